@@ -1,0 +1,1 @@
+"""ridewatch service: HTTP API, SQL storage, analysis worker, jobs and CLI."""

@@ -1,0 +1,1 @@
+"""Identification, baseline and fault decisions (pure functions over arrays)."""

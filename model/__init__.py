@@ -1,0 +1,1 @@
+"""Physics of the 7-DOF full-vehicle ride model (pure: numpy/scipy, no I/O)."""
