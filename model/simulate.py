@@ -1,0 +1,193 @@
+"""Time simulation of the 7-DOF model on sampled road inputs.
+
+Linear tyres: the exact first-order-hold discretisation (the road is taken
+piecewise linear between samples)::
+
+    x[k+1] = Phi x[k] + Gamma0 u[k] + Gamma1 (u[k+1] - u[k])
+    expm([[A h, B h, 0], [0, 0, I], [0, 0, 0]]) = [[Phi, Gamma0, Gamma1], [0, I, I], [0, 0, I]]
+
+run in modal coordinates ``xi = V^-1 x`` (``Phi = V diag(mu) V^-1``), where each
+mode is the scalar recursion ``xi[k+1] = mu xi[k] + g[k]`` that
+``scipy.signal.lfilter`` runs in compiled code: ten minutes at 1 kHz cost a
+few tens of milliseconds.
+
+One-sided tyres (``tyre_contact="one-sided"``): a tyre pushes but cannot
+pull, so the total contact force ``F_static + F_t`` is clipped at zero. The
+equations become piecewise linear and are integrated by
+``scipy.integrate.solve_ivp`` with the road interpolated linearly.
+
+Every simulation reports lift-off: a corner lifts off when its dynamic tyre
+force ``F_t = k_t (z_r - z_u) + c_t (dz_r - dz_u)`` falls below ``-F_static``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Mapping
+
+import numpy as np
+import scipy.integrate
+import scipy.interpolate
+import scipy.linalg
+import scipy.signal
+
+from .parameters import CORNERS, VehicleParameters
+from .system import StateSpace, output_name, road_input_vector, second_order, state_space
+
+TyreContact = Literal["linear", "one-sided"]
+
+
+@dataclass(frozen=True)
+class DiscreteSystem:
+    """First-order-hold exact discretisation of a :class:`StateSpace` at step ``dt_s``."""
+
+    Phi: np.ndarray  #: (14, 14) state transition e^{A h}
+    Gamma0: np.ndarray  #: (14, n_in) = int_0^h e^{A s} ds B
+    Gamma1: np.ndarray  #: (14, n_in) ramp-input term
+    dt_s: float
+
+
+def discretize(system: StateSpace, dt_s: float) -> DiscreteSystem:
+    """FOH discretisation via one matrix exponential of the augmented matrix (module doc)."""
+    n, m = system.B.shape
+    aug = np.zeros((n + 2 * m, n + 2 * m))
+    aug[:n, :n] = system.A * dt_s
+    aug[:n, n:n + m] = system.B * dt_s
+    aug[n:n + m, n + m:] = np.eye(m)
+    F = scipy.linalg.expm(aug)
+    return DiscreteSystem(Phi=F[:n, :n], Gamma0=F[:n, n:n + m], Gamma1=F[:n, n + m:], dt_s=dt_s)
+
+
+@dataclass(frozen=True)
+class LiftOff:
+    """Loss of tyre contact at one corner."""
+
+    lifted: bool
+    first_s: float | None  #: first time the contact force reaches zero, s
+    time_without_contact_s: float
+    min_contact_force_n: float  #: minimum of F_static + F_t (negative: a linear tyre pulling)
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """A simulated record: time, road, states and the named outputs."""
+
+    t_s: np.ndarray  #: (n,)
+    z_r: np.ndarray  #: (4, n) road displacement under each wheel, m
+    x: np.ndarray  #: (14, n) states [q, q']
+    outputs: Mapping[str, np.ndarray]  #: name -> (n,) in the units of system.OUTPUT_UNITS
+    lift_off: Mapping[str, LiftOff]  #: keyed by corner
+    tyre_contact: TyreContact
+    params: VehicleParameters
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.outputs[output_name(name)]
+
+
+def simulate(params: VehicleParameters, t_s: np.ndarray, z_r: np.ndarray,
+             dz_r: np.ndarray | None = None, outputs: tuple[str, ...] | list[str] = (),
+             tyre_contact: TyreContact = "linear", x0: np.ndarray | None = None) -> Simulation:
+    """Simulate from equilibrium (or ``x0``) on road ``z_r`` (4, n) sampled at uniform ``t_s``.
+
+    ``dz_r`` (4, n) road rates are needed where tyre damping is non-zero.
+    ``outputs``: names to compute (aliases allowed); tyre forces are always
+    computed, for lift-off.
+    """
+    t_s = np.asarray(t_s, dtype=float)
+    z_r = np.asarray(z_r, dtype=float)
+    if z_r.shape != (4, t_s.size):
+        raise ValueError(f"z_r must have shape (4, {t_s.size}), got {z_r.shape}")
+    dt = float(t_s[1] - t_s[0])
+    if not np.allclose(np.diff(t_s), dt, rtol=1e-6, atol=1e-12):
+        raise ValueError("t_s must be uniformly sampled")
+    system = state_space(params)
+    u = road_input_vector(system, z_r, dz_r)
+    x0 = np.zeros(14) if x0 is None else np.asarray(x0, dtype=float)
+    if tyre_contact == "linear":
+        x = _simulate_linear(discretize(system, dt), u, x0)
+    elif tyre_contact == "one-sided":
+        x = _simulate_one_sided(system, t_s, u, x0)
+    else:
+        raise ValueError(f"tyre_contact must be 'linear' or 'one-sided', got {tyre_contact!r}")
+    names = tuple(dict.fromkeys([output_name(o) for o in outputs]
+                                + [f"tyre_force_{c}" for c in CORNERS]))
+    sel = system.select(names)
+    y = sel.C @ x + sel.D @ u
+    out = dict(zip(names, y))
+    static = params.static_corner_load_n
+    if tyre_contact == "one-sided":  # the force the road really exerts
+        for i, c in enumerate(CORNERS):
+            out[f"tyre_force_{c}"] = np.maximum(out[f"tyre_force_{c}"], -static[i])
+    lift = {c: _lift_off(t_s, out[f"tyre_force_{c}"], static[i], dt) for i, c in enumerate(CORNERS)}
+    return Simulation(t_s=t_s, z_r=z_r, x=x, outputs=out, lift_off=lift,
+                      tyre_contact=tyre_contact, params=params)
+
+
+def _simulate_linear(d: DiscreteSystem, u: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """x (14, n) from the FOH recursion, run mode by mode with lfilter.
+
+    Complex modes come in conjugate pairs: only the one with Im(mu) > 0 is run
+    and counted twice, x = sum_i w_i Re(V_i xi_i) with w = 2 (pairs) or 1 (real).
+    """
+    mu, V = np.linalg.eig(d.Phi)
+    Vinv = np.linalg.inv(V)
+    keep = mu.imag >= -1e-12 * np.abs(mu)
+    keep &= ~((np.abs(mu.imag) <= 1e-12 * np.abs(mu)) & (mu.imag < 0))
+    weight = np.where(np.abs(mu[keep].imag) > 1e-12 * np.abs(mu[keep]), 2.0, 1.0)
+    mu, V, Vinv = mu[keep], V[:, keep], Vinv[keep]
+    # g[k] = (Gamma0 - Gamma1) u[k] + Gamma1 u[k+1] drives x[k+1]; one real matmul for both
+    P = Vinv @ np.hstack([d.Gamma0 - d.Gamma1, d.Gamma1])  # (n_modes, 2 n_in)
+    ri = np.vstack([P.real, P.imag]) @ np.vstack([u[:, :-1], u[:, 1:]])
+    g = np.empty((mu.size, u.shape[1] - 1), dtype=complex)
+    g.real, g.imag = ri[:mu.size], ri[mu.size:]
+    xi0 = Vinv @ x0
+    xi = np.empty((mu.size, u.shape[1]), dtype=complex)
+    xi[:, 0] = xi0
+    for i in range(mu.size):  # xi[k+1] = mu xi[k] + g[k]
+        xi[i, 1:], _ = scipy.signal.lfilter([1.0], [1.0, -mu[i]], g[i], zi=[mu[i] * xi0[i]])
+    Vw = V * weight
+    return np.hstack([Vw.real, -Vw.imag]) @ np.vstack([xi.real, xi.imag])
+
+
+def _simulate_one_sided(system: StateSpace, t_s: np.ndarray, u: np.ndarray,
+                        x0: np.ndarray) -> np.ndarray:
+    """Integrate M q'' = -K q - C q' + K_r z_r + C_r z_r' + E' f_clip with f_clip = tension removed.
+
+    The linear tyre force F_t is replaced by max(F_t, -F_static): the extra
+    force (max(F_t, -F_static) - F_t) acts on the wheel only.
+    """
+    params = system.params
+    sys2 = second_order(params)
+    Minv = 1.0 / np.diag(sys2.M)
+    static = params.static_corner_load_n
+    k_t, c_t = params.corner_array("k_t"), params.corner_array("c_t")
+    n_in = u.shape[0]
+    z_r_of_t = scipy.interpolate.interp1d(t_s, u, axis=1, assume_sorted=True,
+                                          fill_value="extrapolate")
+
+    def rhs(t, x):
+        ut = z_r_of_t(t)
+        z_rt = ut[:4]
+        dz_rt = ut[4:] if n_in == 8 else np.zeros(4)
+        q, dq = x[:7], x[7:]
+        f_t = k_t * (z_rt - q[3:]) + c_t * (dz_rt - dq[3:])
+        correction = np.maximum(f_t, -static) - f_t
+        ddq = system.A[7:] @ x + system.B[7:] @ ut
+        ddq[3:] += Minv[3:] * correction
+        return np.concatenate([dq, ddq])
+
+    dt = t_s[1] - t_s[0]
+    sol = scipy.integrate.solve_ivp(rhs, (t_s[0], t_s[-1]), x0, t_eval=t_s, method="RK45",
+                                    max_step=dt, rtol=1e-8, atol=1e-10)
+    if not sol.success:  # pragma: no cover - solver failure is a bug to see
+        raise RuntimeError(f"one-sided tyre integration failed: {sol.message}")
+    return sol.y
+
+
+def _lift_off(t_s: np.ndarray, tyre_force_n: np.ndarray, static_n: float, dt_s: float) -> LiftOff:
+    contact = static_n + tyre_force_n
+    off = contact <= 0.0
+    first = float(t_s[np.argmax(off)]) if off.any() else None
+    return LiftOff(lifted=bool(off.any()), first_s=first,
+                   time_without_contact_s=float(off.sum() * dt_s),
+                   min_contact_force_n=float(contact.min()))
