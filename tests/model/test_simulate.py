@@ -1,0 +1,150 @@
+"""Time simulation against a second method, conservation, linearity and the FRF."""
+
+import numpy as np
+import pytest
+import scipy.integrate
+
+from model.frf import frequency_response
+from model.parameters import CORNERS, ZAFIRA_2001
+from model.simulate import simulate
+from model.system import second_order, state_space
+
+FS_HZ = 500.0
+
+
+def smooth_road(t):
+    """A smooth, asymmetric four-wheel road (m) and its rate (m/s)."""
+    f = np.array([[0.7], [1.3], [2.9], [6.1]])
+    a = np.array([[0.01], [0.007], [0.004], [0.002]])
+    return a * np.sin(2 * np.pi * f * t), a * 2 * np.pi * f * np.cos(2 * np.pi * f * t)
+
+
+def test_exact_discretisation_matches_adaptive_integration():
+    """Second method: solve_ivp on x' = A x + B u with the road linear between samples (FOH's premise)."""
+    t = np.arange(0, 4, 1 / FS_HZ)
+    z, _ = smooth_road(t)
+    sim = simulate(ZAFIRA_2001, t, z, outputs=["heave"])
+    ss = state_space(ZAFIRA_2001)
+
+    def rhs(tt, x):
+        return ss.A @ x + ss.B @ np.array([np.interp(tt, t, zi) for zi in z])
+
+    ref = scipy.integrate.solve_ivp(rhs, (0, t[-1]), np.zeros(14), t_eval=t, rtol=1e-11,
+                                    atol=1e-14, max_step=1 / FS_HZ)
+    scale = np.max(np.abs(ref.y), axis=1, keepdims=True)
+    assert np.max(np.abs(sim.x - ref.y) / scale) < 1e-6
+
+
+def test_tyre_damping_rate_inputs_converge_with_sampling():
+    """With c_t > 0 the rate input enters too; the FOH error on a smooth road falls as h^2."""
+    p = ZAFIRA_2001.replace(c_t=(150.0,) * 4)
+    ss = state_space(p)
+
+    def rhs(tt, x):
+        zz, dd = smooth_road(np.array([tt]))
+        return ss.A @ x + ss.B @ np.concatenate([zz[:, 0], dd[:, 0]])
+
+    errors = []
+    for fs in (250.0, 1000.0):
+        t = np.arange(0, 2, 1 / fs)
+        z, dz = smooth_road(t)
+        x = simulate(p, t, z, dz).x
+        ref = scipy.integrate.solve_ivp(rhs, (0, t[-1]), np.zeros(14), t_eval=t, rtol=1e-11,
+                                        atol=1e-14).y
+        errors.append(np.max(np.abs(x - ref)) / np.max(np.abs(ref)))
+    assert errors[1] < 3e-4
+    assert errors[0] / errors[1] == pytest.approx(16, rel=0.25)
+
+
+def test_energy_is_conserved_without_damping():
+    """Undamped, road at rest: T + V = q'Mq/2 + qKq/2 stays at its initial value."""
+    p = ZAFIRA_2001.replace(c=(0.0,) * 4)
+    t = np.arange(0, 10, 1 / FS_HZ)
+    x0 = np.zeros(14)
+    x0[[0, 1, 3]] = [0.02, 0.01, -0.005]
+    sim = simulate(p, t, np.zeros((4, t.size)), x0=x0)
+    sys2 = second_order(p)
+    q, dq = sim.x[:7], sim.x[7:]
+    energy = 0.5 * np.einsum("in,ij,jn->n", dq, sys2.M, dq) + 0.5 * np.einsum(
+        "in,ij,jn->n", q, sys2.K, q)
+    assert np.max(np.abs(energy / energy[0] - 1)) < 1e-9
+
+
+def test_superposition():
+    t = np.arange(0, 3, 1 / FS_HZ)
+    z1, _ = smooth_road(t)
+    z2 = np.roll(z1, 1, axis=0) * 0.5
+    s1, s2 = simulate(ZAFIRA_2001, t, z1), simulate(ZAFIRA_2001, t, z2)
+    s12 = simulate(ZAFIRA_2001, t, 2 * z1 - 3 * z2)
+    assert np.allclose(s12.x, 2 * s1.x - 3 * s2.x, atol=1e-12)
+
+
+@pytest.mark.parametrize("f_hz, output", [(1.2, "heave"), (8.0, "wheel_displacement_front_left"),
+                                          (8.0, "body_acceleration_front_left"),
+                                          (4.0, "tyre_force_rear_right")])
+def test_steady_state_sine_matches_frequency_response(f_hz, output):
+    """Least-squares amplitude and phase of the steady-state response = H(j 2 pi f)."""
+    fs = 2000.0
+    t = np.arange(0, 12, 1 / fs)
+    z = np.zeros((4, t.size))
+    z[0] = 0.01 * np.sin(2 * np.pi * f_hz * t)
+    z[3] = 0.004 * np.sin(2 * np.pi * f_hz * t + 0.3)
+    y = simulate(ZAFIRA_2001, t, z, outputs=[output])[output]
+    tail = t > 8
+    basis = np.column_stack([np.sin(2 * np.pi * f_hz * t[tail]), np.cos(2 * np.pi * f_hz * t[tail])])
+    (a_s, a_c), *_ = np.linalg.lstsq(basis, y[tail], rcond=None)
+    measured = a_s + 1j * a_c  # y = Im(measured e^{j w t}) with sin/cos coefficients
+    H = frequency_response(state_space(ZAFIRA_2001), [f_hz], [output], ["z_r1", "z_r4"]).H[0, 0, 0]
+    expected = 0.01 * H[0] + 0.004 * np.exp(0.3j) * H[1]
+    assert measured == pytest.approx(expected, rel=2e-4)
+
+
+def test_modal_frequencies_match_frequency_response_peaks_when_lightly_damped():
+    """Second method: FRF peaks of a lightly damped car sit at the damped modal frequencies."""
+    from model.modal import modes
+    p = ZAFIRA_2001.replace(c=tuple(0.05 * c for c in ZAFIRA_2001.c))
+    f = np.linspace(5, 10, 20001)
+    hop = [m for m in modes(p) if m.label == "front_axle_hop"][0]
+    r = frequency_response(state_space(p), f, ["z_u1"], ["front_axle"])
+    f_peak = f[np.argmax(np.abs(r("z_u1", "front_axle")))]
+    # peak of displacement response: f_d sqrt(1 - 2 zeta^2) / sqrt(1 - zeta^2) for a single mode
+    assert f_peak == pytest.approx(hop.undamped_frequency_hz, rel=5e-3)
+
+
+def test_lift_off_reported_against_static_load_and_one_sided_tyre_never_pulls():
+    """A 10 cm step at the front wheels throws them off: the linear tyre pulls, the one-sided not."""
+    fs = 2000.0
+    t = np.arange(0, 1.5, 1 / fs)
+    z = np.zeros((4, t.size))
+    ramp = np.clip((t - 0.2) / 0.02, 0, 1) - np.clip((t - 0.24) / 0.02, 0, 1)
+    z[:2] = 0.1 * ramp
+    lin = simulate(ZAFIRA_2001, t, z)
+    one = simulate(ZAFIRA_2001, t, z, tyre_contact="one-sided")
+    static = ZAFIRA_2001.static_corner_load_n
+    for i, c in enumerate(CORNERS[:2]):
+        f = lin[f"tyre_force_{c}"]
+        assert lin.lift_off[c].lifted == bool(np.any(f <= -static[i]))
+        assert lin.lift_off[c].lifted
+        assert lin.lift_off[c].min_contact_force_n < 0
+        assert one.lift_off[c].min_contact_force_n >= -1e-9
+        assert one.lift_off[c].time_without_contact_s > 0
+    assert not lin.lift_off["rear_left"].lifted
+
+
+def test_one_sided_equals_linear_while_tyres_keep_contact():
+    t = np.arange(0, 3, 1 / FS_HZ)
+    z, _ = smooth_road(t)
+    lin = simulate(ZAFIRA_2001, t, z * 0.5)
+    one = simulate(ZAFIRA_2001, t, z * 0.5, tyre_contact="one-sided")
+    assert not any(l.lifted for l in lin.lift_off.values())
+    assert np.max(np.abs(lin.x - one.x)) < 1e-5 * np.max(np.abs(lin.x))
+
+
+def test_bad_inputs_are_refused():
+    t = np.arange(0, 1, 0.01)
+    with pytest.raises(ValueError, match="shape"):
+        simulate(ZAFIRA_2001, t, np.zeros((3, t.size)))
+    with pytest.raises(ValueError, match="road rates"):
+        simulate(ZAFIRA_2001.replace(c_t=(10.0,) * 4), t, np.zeros((4, t.size)))
+    with pytest.raises(ValueError, match="tyre_contact"):
+        simulate(ZAFIRA_2001, t, np.zeros((4, t.size)), tyre_contact="sticky")
