@@ -17,9 +17,11 @@ A sampled record is weighted in the frequency domain by default: the record,
 zero-padded so the filter's memory (the 0.4 Hz high-pass decays as
 exp(-1.78 t/s)) dies out, is multiplied by W_k(f) at the FFT bins. That is the
 analogue filter started at rest at the first sample, band-limited to the
-Nyquist frequency, exact at any sampling rate (1e-7 of the impulse response is
-lost to the finite padding). :func:`wk_sos` gives a causal filter by the
-bilinear transform for streams; it is good only well above 100 Hz sampling.
+Nyquist frequency, exact at any sampling rate: 2e-8 of the impulse response is
+lost to the finite padding; steady sines come out within 1e-6 of A |W_k| / sqrt(2)
+up to 20 Hz at 100 Hz sampling (1e-4 at 45 Hz), within 1e-9 at 1 kHz sampling.
+:func:`wk_sos` gives a causal filter by the bilinear transform for streams; it is
+good only well above 100 Hz sampling.
 
 The weighted RMS a_w is the comfort measure; ISO 2631-1 Annex C.2.3 names the
 reactions to it in overlapping bands (m/s^2).
@@ -125,7 +127,8 @@ def running_rms(x, fs_hz: float, integration_s: float = 1.0) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     n_win = int(round(integration_s * fs_hz))
     if not 1 <= n_win <= x.shape[-1]:
-        raise ParameterError("integration_s", f"{integration_s} s is {n_win} samples; the record has {x.shape[-1]}")
+        raise ParameterError("integration_s",
+                             f"{integration_s} s is {n_win} samples; the record has {x.shape[-1]}")
     c = np.cumsum(x * x, axis=-1)
     c = np.concatenate([np.zeros(c.shape[:-1] + (1,)), c], axis=-1)
     return np.sqrt(np.maximum(c[..., n_win:] - c[..., :-n_win], 0.0) / n_win)

@@ -232,8 +232,9 @@ def synthesize_tracks(length_m: float, road_class: str | float = "C", waviness: 
                       coherence_cutoff_cpm: float = 0.1) -> RoadTracks:
     """Left and right ISO 8608 tracks by spectral synthesis (inverse FFT, random phases).
 
-    On N >= length / dx points (a fast FFT length), bins n_k = k / (N dx) inside ``band_cpm`` (cycles/m,
-    default 0.01-5: wavelengths 100 m to 0.2 m) get amplitude A_k = sqrt(2 G_d(n_k) dn),
+    On N >= length / dx points (rounded up to a fast FFT length), the bins n_k = k / (N dx)
+    inside ``band_cpm`` (cycles/m, default 0.01-5: wavelengths 100 m to 0.2 m; Nyquist
+    bin excluded) get amplitude A_k = sqrt(2 G_d(n_k) dn),
     dn = 1 / (N dx), so that z(x) = sum_k A_k cos(2 pi n_k x + phi_k) and
     var z = sum_k G_d(n_k) dn ~ integral of G_d over the band. With independent
     uniform phase sets E1, E2 (|E| = 1) the tracks are
@@ -244,11 +245,15 @@ def synthesize_tracks(length_m: float, road_class: str | float = "C", waviness: 
     left track's PSD is G_d bin by bin; the right one's scatters about it. Slopes
     are the exact derivative, dz/dx = IFFT(i 2 pi n_k Z_k).
     """
+    for name, value in (("length_m", length_m), ("dx_m", dx_m)):
+        if not (np.isfinite(value) and value > 0):
+            raise ParameterError(name, f"must be a finite positive number, got {value!r}")
     n_min, n_max = band_cpm
     n_points = fft.next_fast_len(int(np.ceil(length_m / dx_m)), real=True)
     dn = 1.0 / (n_points * dx_m)
     if not 0 < n_min < n_max <= 0.5 / dx_m:
-        raise ParameterError("band_cpm", f"need 0 < n_min < n_max <= 1/(2 dx) = {0.5 / dx_m}, got {band_cpm!r}")
+        raise ParameterError("band_cpm",
+                             f"need 0 < n_min < n_max <= 1/(2 dx) = {0.5 / dx_m}, got {band_cpm!r}")
     n_k = dn * np.arange(n_points // 2 + 1)
     in_band = (n_k >= n_min) & (n_k <= n_max) & (np.arange(n_k.size) < n_points / 2)
     if not in_band.any():
@@ -289,5 +294,5 @@ def road_inputs_from_tracks(distance_m_of_t, tracks: RoadTracks, wheelbase_m: fl
 
 
 def _corners(track_axle: np.ndarray) -> np.ndarray:
-    """(track, axle, n) -> (4, n) in corner order: (front, left), (front, right), (rear, left), (rear, right)."""
+    """(track, axle, n) -> (4, n) corners: (front, left), (front, right), (rear, left), (rear, right)."""
     return track_axle.transpose(1, 0, 2).reshape(4, -1)

@@ -25,7 +25,8 @@ def test_study_grid_is_the_spec():
     assert [(b.length_m, b.height_m, b.shape) for b in STUDY_BUMPS.values()] == [
         (0.5, 0.050, "paper"), (0.5, 0.070, "paper"), (0.5, 0.100, "paper")]
     assert STUDY_SPEEDS_KMH == (8, 11, 16, 24, 32)
-    assert (FIELD_BUMP.length_m, FIELD_BUMP.height_m, FIELD_BUMP_WIDTH_M, FIELD_SPEED_KMH) == (0.5, 0.05, 5.8, 8)
+    field = (FIELD_BUMP.length_m, FIELD_BUMP.height_m, FIELD_BUMP_WIDTH_M, FIELD_SPEED_KMH)
+    assert field == (0.5, 0.05, 5.8, 8)
 
 
 @pytest.mark.parametrize("speed_kmh", STUDY_SPEEDS_KMH)
@@ -97,7 +98,7 @@ def test_bad_bump_names_the_field(field, kwargs):
 # --- ISO 8608 -------------------------------------------------------------------------
 
 def test_class_geometric_means_are_iso8608s():
-    """ISO 8608:2016 Table 1 (geometric means of G_d(n0), 10^-6 m^3): A 16 ... H 262 144."""
+    """ISO 8608 road classification table (geometric means of G_d(n0), 10^-6 m^3): A 16 ... H 262 144."""
     table = [16, 64, 256, 1024, 4096, 16384, 65536, 262144]
     assert [iso8608_gd_n0_m3(c) / 1e-6 for c in "ABCDEFGH"] == pytest.approx(table, rel=1e-12)
     assert road_psd(N0, "C") == pytest.approx(256e-6)
