@@ -1,0 +1,1 @@
+"""HTTP layer: dependencies, body reading, the one error mapping, the routers."""

@@ -1,0 +1,1 @@
+"""Credentials: device tokens bound to one vehicle, API keys with reader/admin roles."""

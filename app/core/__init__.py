@@ -1,0 +1,1 @@
+"""Cross-cutting service parts: settings, database, errors, security, rate limiting."""

@@ -1,0 +1,56 @@
+"""Service settings from environment variables prefixed ``RIDEWATCH_``.
+
+One :class:`Settings` object is built at start-up (``get_settings()``) and
+handed to the app factory; tests build their own.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+#: The contract's body limit (gateway protocol v1): 8 MiB after decompression.
+CONTRACT_MAX_BODY_BYTES = 8 * 1024 * 1024
+#: Shortest admin token accepted from the environment (a guessable one is refused).
+MIN_ADMIN_TOKEN_CHARS = 24
+
+
+class Settings(BaseSettings):
+    """Everything the service reads from its environment."""
+
+    model_config = SettingsConfigDict(env_prefix="RIDEWATCH_", extra="ignore")
+
+    database_url: str = Field(
+        "sqlite:///ridewatch.db",
+        description="SQLAlchemy URL: sqlite:///path.db or postgresql+psycopg://user:pw@host/db.",
+    )
+    admin_token: SecretStr | None = Field(
+        None, description="An admin API key accepted in addition to the keys in the database.")
+    max_body_bytes: int = Field(
+        CONTRACT_MAX_BODY_BYTES, gt=0,
+        description="Upload limit in bytes, applied to the body as sent and after decompression.")
+    rate_limit_per_s: float = Field(
+        20.0, gt=0, description="Sustained uploads per second allowed per device (per worker).")
+    rate_limit_burst: int = Field(
+        60, ge=1, description="Uploads a device may send back to back before the rate applies.")
+    db_lock_timeout_s: float = Field(
+        5.0, gt=0,
+        description="Longest wait for a database lock or connection before answering 503.")
+    retry_after_s: int = Field(
+        5, ge=1, description="Retry-After seconds sent with 503 (database unavailable).")
+
+    @field_validator("admin_token")
+    @classmethod
+    def _admin_token_strong(cls, value: SecretStr | None) -> SecretStr | None:
+        if value is not None and len(value.get_secret_value()) < MIN_ADMIN_TOKEN_CHARS:
+            raise ValueError(f"must be at least {MIN_ADMIN_TOKEN_CHARS} characters "
+                             "(generate one with `ridewatch keys create --role admin`)")
+        return value
+
+
+@lru_cache
+def get_settings() -> Settings:
+    """The process's settings, read once from the environment."""
+    return Settings()

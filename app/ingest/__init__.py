@@ -1,0 +1,1 @@
+"""Batch upload of the gateway protocol: parse, validate, convert, deduplicate, store."""

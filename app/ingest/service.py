@@ -1,0 +1,218 @@
+"""Rules of batch upload: check against the registration, convert, fingerprint, store once.
+
+A batch is checked against the vehicle's registered nodes (node, sensor,
+position), its units converted to the stored units (:mod:`app.ingest.units`),
+its samples range-checked, and its channels' durations checked: every
+channel i lasts d_i = n_i / r_i, the batch 0.5-60 s, and two channels differ
+by at most one sample period, |d_i - d_j| <= max(1/r_i, 1/r_j).
+
+The content fingerprint is the SHA-256 of the parsed, converted batch
+(ids, sequence, start time in microseconds, and per channel in node order
+its node, sensor, position, rate, stored unit and float32 samples), so the
+same batch sent gzip-compressed, reformatted or in another unit is the same.
+
+Storing, in the caller's one transaction: insert the batch unless its
+``batch_id`` exists (the database decides). If it existed: the same
+fingerprint is a duplicate (200), another is a conflict (409). If new:
+enqueue analysis work for the vehicle, record whether the batch is late or
+follows a sequence gap, and insert its chunks.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import uuid
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from sqlalchemy.orm import Session
+
+from app.auth.service import Principal
+from app.core.errors import Conflict, Forbidden, InvalidInput
+from app.ingest import repository
+from app.ingest.repository import SAMPLE_DTYPE
+from app.ingest.schemas import DURATION_RANGE_S, MAX_SAMPLES, RATE_RANGE_HZ, BatchIn
+from app.ingest.units import STORED_UNIT, UnitError, factor_to_stored
+from app.models import Node
+from app.vehicles.repository import vehicle_exists
+from app.work import repository as work
+
+#: Plausible sample ranges in the stored units: +-1000 m/s^2 (about 100 g) at a top
+#: mount, +-1000 kPa of pressure fluctuation, 0-400 km/h.
+SAMPLE_RANGE = {"accelerometer": (-1000.0, 1000.0), "tyre_pressure": (-1000.0, 1000.0),
+                "speed": (0.0, 400.0)}
+#: Slack on duration comparisons, s (rounding of n / r).
+_DURATION_SLACK_S = 1e-9
+_EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)
+
+
+@dataclass(frozen=True)
+class PreparedChunk:
+    node_id: str
+    sensor: str
+    position: str | None
+    sample_rate_hz: float
+    samples: np.ndarray  #: (n,) float32 in the stored unit
+
+    @property
+    def duration_s(self) -> float:
+        return self.samples.size / self.sample_rate_hz
+
+
+@dataclass(frozen=True)
+class PreparedBatch:
+    batch: BatchIn
+    chunks: tuple[PreparedChunk, ...]
+    fingerprint: str
+
+    @property
+    def started_at(self) -> dt.datetime:
+        return self.batch.started_at.astimezone(dt.timezone.utc)
+
+    @property
+    def ended_at(self) -> dt.datetime:
+        return self.started_at + dt.timedelta(seconds=max(c.duration_s for c in self.chunks))
+
+    @property
+    def n_samples(self) -> int:
+        return sum(c.samples.size for c in self.chunks)
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    batch_id: uuid.UUID
+    status: Literal["stored", "duplicate"]
+    samples: int
+
+
+def ingest(session: Session, device: Principal, batch: BatchIn) -> IngestResult:
+    """Validate, convert and store a batch once, in the session's transaction."""
+    if batch.vehicle_id != device.vehicle_id:
+        if vehicle_exists(session, batch.vehicle_id):
+            raise Forbidden(f"this device token belongs to another vehicle, not "
+                            f"{batch.vehicle_id!r}", field="vehicle_id")
+        raise InvalidInput(f"vehicle_id {batch.vehicle_id!r} is not this token's vehicle "
+                           f"({device.vehicle_id!r})", field="vehicle_id")
+    prepared = prepare(batch, repository.nodes_by_id(session, batch.vehicle_id))
+    return store(session, prepared)
+
+
+def prepare(batch: BatchIn, nodes: dict[str, Node]) -> PreparedBatch:
+    """Check a batch against the vehicle's nodes and convert it; pure, raises InvalidInput."""
+    total = sum(c.samples.size for c in batch.channels)
+    if total > MAX_SAMPLES:
+        raise InvalidInput(f"{total} samples in all; at most {MAX_SAMPLES}", field="channels")
+    first_channel: dict[str, int] = {}
+    for i, channel in enumerate(batch.channels):
+        if first_channel.setdefault(channel.node_id, i) != i:
+            raise InvalidInput(f"node {channel.node_id!r} already sends "
+                               f"channels[{first_channel[channel.node_id]}]",
+                               field=f"channels[{i}].node_id")
+    chunks = tuple(_prepare_channel(i, channel, nodes) for i, channel in
+                   enumerate(batch.channels))
+    _check_durations(chunks)
+    return PreparedBatch(batch, chunks, _fingerprint(batch, chunks))
+
+
+def store(session: Session, prepared: PreparedBatch) -> IngestResult:
+    batch = prepared.batch
+    inserted = repository.insert_batch(session, {
+        "batch_id": batch.batch_id, "vehicle_id": batch.vehicle_id,
+        "gateway_id": batch.gateway_id, "sequence": batch.sequence,
+        "started_at": prepared.started_at, "ended_at": prepared.ended_at,
+        "n_samples": prepared.n_samples, "fingerprint": prepared.fingerprint})
+    if not inserted:
+        if repository.batch_fingerprint(session, batch.batch_id) != prepared.fingerprint:
+            raise Conflict(f"batch {batch.batch_id} is already stored with different content",
+                           field="batch_id")
+        return IngestResult(batch.batch_id, "duplicate", prepared.n_samples)
+    # The work upsert locks the vehicle's queue row first, so concurrent batches of one
+    # vehicle see each other's sequences below.
+    work.enqueue(session, batch.vehicle_id, prepared.started_at, prepared.ended_at)
+    highest = repository.highest_other_sequence(session, batch.vehicle_id, batch.gateway_id,
+                                                batch.batch_id)
+    if highest is not None and batch.sequence != highest + 1:
+        late = batch.sequence < highest
+        repository.record_sequence(session, batch.batch_id, late=late,
+                                   gap_before=0 if late else batch.sequence - highest - 1)
+    repository.insert_chunks(session, [
+        {"batch_id": batch.batch_id, "vehicle_id": batch.vehicle_id, "node_id": c.node_id,
+         "sensor": c.sensor, "position": c.position, "sample_rate_hz": c.sample_rate_hz,
+         "unit": STORED_UNIT[c.sensor], "started_at": prepared.started_at,
+         "ended_at": prepared.started_at + dt.timedelta(seconds=c.duration_s),
+         "n_samples": c.samples.size, "samples": c.samples.tobytes()}
+        for c in prepared.chunks])
+    return IngestResult(batch.batch_id, "stored", prepared.n_samples)
+
+
+def _prepare_channel(i: int, channel, nodes: dict[str, Node]) -> PreparedChunk:
+    where = f"channels[{i}]"
+    node = nodes.get(channel.node_id)
+    if node is None:
+        raise InvalidInput(f"node {channel.node_id!r} is not registered to this vehicle",
+                           field=f"{where}.node_id")
+    if channel.sensor != node.sensor:
+        raise InvalidInput(f"node {node.node_id!r} is a {node.sensor} node, not "
+                           f"{channel.sensor}", field=f"{where}.sensor")
+    if channel.position != node.position:
+        raise InvalidInput(f"node {node.node_id!r} is registered at "
+                           f"{node.position or 'no position'}, not "
+                           f"{channel.position or 'no position'}", field=f"{where}.position")
+    low_hz, high_hz = RATE_RANGE_HZ[node.sensor]
+    if not low_hz <= channel.sample_rate_hz <= high_hz:
+        raise InvalidInput(f"{node.sensor} sample rate must lie in {low_hz:g}-{high_hz:g} Hz",
+                           field=f"{where}.sample_rate_hz")
+    try:
+        factor = factor_to_stored(node.sensor, channel.unit, node.sensitivity)
+    except UnitError as exc:
+        raise InvalidInput(str(exc), field=f"{where}.unit") from exc
+    if channel.samples.size == 0:
+        raise InvalidInput("a channel needs at least one sample", field=f"{where}.samples")
+    values = channel.samples * factor
+    low, high = SAMPLE_RANGE[node.sensor]
+    outside = np.flatnonzero((values < low) | (values > high))
+    if outside.size:
+        k = int(outside[0])
+        raise InvalidInput(
+            f"{channel.samples[k]:g} {channel.unit} is {values[k]:g} {STORED_UNIT[node.sensor]}, "
+            f"outside the plausible {low:g} to {high:g}", field=f"{where}.samples[{k}]")
+    return PreparedChunk(node.node_id, node.sensor, node.position, channel.sample_rate_hz,
+                         values.astype(SAMPLE_DTYPE))
+
+
+def _check_durations(chunks: tuple[PreparedChunk, ...]) -> None:
+    duration_s = np.array([c.duration_s for c in chunks])
+    period_s = np.array([1.0 / c.sample_rate_hz for c in chunks])
+    longest = int(np.argmax(duration_s))
+    low_s, high_s = DURATION_RANGE_S
+    if duration_s[longest] < low_s:
+        raise InvalidInput(f"the batch holds {duration_s[longest]:g} s of data; at least "
+                           f"{low_s:g} s", field=f"channels[{longest}].samples")
+    shortest = int(np.argmin(duration_s))
+    if duration_s[shortest] > high_s:
+        raise InvalidInput(f"the batch holds {duration_s[shortest]:g} s of data; at most "
+                           f"{high_s:g} s", field=f"channels[{shortest}].samples")
+    # |d_i - d_j| <= max(T_i, T_j) for every pair.
+    excess = (np.abs(duration_s[:, None] - duration_s[None, :])
+              - np.maximum(period_s[:, None], period_s[None, :]))
+    i, j = np.unravel_index(np.argmax(excess), excess.shape)
+    if excess[i, j] > _DURATION_SLACK_S:
+        short, long_ = (i, j) if duration_s[i] < duration_s[j] else (j, i)
+        raise InvalidInput(
+            f"channel {short} lasts {duration_s[short]:g} s and channel {long_} "
+            f"{duration_s[long_]:g} s; channels may differ by one sample period at most",
+            field=f"channels[{short}].samples")
+
+
+def _fingerprint(batch: BatchIn, chunks: tuple[PreparedChunk, ...]) -> str:
+    digest = hashlib.sha256()
+    started_us = (batch.started_at - _EPOCH) // dt.timedelta(microseconds=1)
+    digest.update(f"v1|{batch.batch_id}|{batch.vehicle_id}|{batch.gateway_id}|"
+                  f"{batch.sequence}|{started_us}".encode())
+    for c in sorted(chunks, key=lambda c: c.node_id):
+        digest.update(f"|{c.node_id}|{c.sensor}|{c.position}|{c.sample_rate_hz!r}|"
+                      f"{STORED_UNIT[c.sensor]}|{c.samples.size}|".encode())
+        digest.update(c.samples.tobytes())
+    return digest.hexdigest()

@@ -1,0 +1,207 @@
+"""SQL tables of the service (SQLAlchemy 2 typed models).
+
+The metadata carries a naming convention so that constraint and index names
+are the same on SQLite and PostgreSQL and migrations can address them.
+
+Tables of the ingestion path: ``vehicles``, ``nodes`` (sensor calibration),
+``credentials`` (hashed device tokens and API keys), ``batches`` (one row per
+uploaded batch, unique ``batch_id``), ``chunks`` (one row per channel per
+batch, samples as little-endian float32 bytes in SI-ish stored units) and
+``analysis_work`` (one row per vehicle with data not yet analysed). The
+analysis tables of later issues (windows, baselines, faults) key on
+``vehicles.vehicle_id`` and ``position`` the same way.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import uuid
+
+from sqlalchemy import (JSON, BigInteger, CheckConstraint, DateTime, Float, ForeignKey,
+                        ForeignKeyConstraint, Index, Integer, LargeBinary, MetaData, String,
+                        TypeDecorator, UniqueConstraint, Uuid)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+NAMING_CONVENTION = {
+    "ix": "ix_%(table_name)s_%(column_0_N_name)s",
+    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_N_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+ID_LENGTH = 64
+
+
+class UTCDateTime(TypeDecorator):
+    """A timezone-aware UTC timestamp on both databases.
+
+    SQLite keeps no zone: values are stored as naive UTC and read back as aware UTC.
+    """
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value, dialect):
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            raise ValueError("naive datetime given; the service stores aware UTC times")
+        value = value.astimezone(dt.timezone.utc)
+        return value.replace(tzinfo=None) if dialect.name == "sqlite" else value
+
+    def process_result_value(self, value, dialect):
+        if value is None:
+            return None
+        return value.replace(tzinfo=dt.timezone.utc) if value.tzinfo is None \
+            else value.astimezone(dt.timezone.utc)
+
+
+def utcnow() -> dt.datetime:
+    return dt.datetime.now(dt.timezone.utc)
+
+
+class Base(DeclarativeBase):
+    metadata = MetaData(naming_convention=NAMING_CONVENTION)
+
+
+class Vehicle(Base):
+    """A registered car: its model profile and parameter overrides (spec names, SI units)."""
+
+    __tablename__ = "vehicles"
+
+    vehicle_id: Mapped[str] = mapped_column(String(ID_LENGTH), primary_key=True)
+    profile: Mapped[str] = mapped_column(String(ID_LENGTH))
+    parameters: Mapped[dict] = mapped_column(JSON, default=dict)
+    registered_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class Node(Base):
+    """A sensor node of a vehicle and its calibration.
+
+    ``sensitivity`` is pC/(m/s^2) for accelerometers and pC per 0.1 MPa for
+    tyre-pressure sensors (null: samples in pC cannot be converted).
+    ``position`` is null for the speed node.
+    """
+
+    __tablename__ = "nodes"
+    __table_args__ = (
+        UniqueConstraint("vehicle_id", "sensor", "position"),
+        CheckConstraint("sensor IN ('accelerometer', 'tyre_pressure', 'speed')", name="sensor"),
+        CheckConstraint("(sensor = 'speed') = (position IS NULL)", name="position"),
+    )
+
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), primary_key=True)
+    node_id: Mapped[str] = mapped_column(String(ID_LENGTH), primary_key=True)
+    sensor: Mapped[str] = mapped_column(String(16))
+    position: Mapped[str | None] = mapped_column(String(16))
+    sensitivity: Mapped[float | None] = mapped_column(Float)
+
+
+class Credential(Base):
+    """A device token (bound to one vehicle) or an API key (reader/admin), stored as a hash.
+
+    ``token_hash`` is the SHA-256 hex digest of the token; tokens are 256-bit
+    random strings, so a fast hash cannot be inverted by guessing.
+    """
+
+    __tablename__ = "credentials"
+    __table_args__ = (
+        CheckConstraint("role IN ('device', 'reader', 'admin')", name="role"),
+        CheckConstraint("(role = 'device') = (vehicle_id IS NOT NULL)", name="device_vehicle"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    role: Mapped[str] = mapped_column(String(8))
+    vehicle_id: Mapped[str | None] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), index=True)
+    label: Mapped[str | None] = mapped_column(String(200))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class Batch(Base):
+    """One uploaded batch. ``batch_id`` is the idempotency key: the database decides duplicates.
+
+    ``fingerprint`` is the SHA-256 of the parsed, converted content. ``late``
+    says a higher ``sequence`` of the same gateway was already stored when it
+    arrived; ``gap_before`` counts the sequence numbers skipped between the
+    highest stored one and this batch at its arrival (0 when none).
+    """
+
+    __tablename__ = "batches"
+    __table_args__ = (
+        Index(None, "vehicle_id", "gateway_id", "sequence"),
+        Index(None, "vehicle_id", "started_at"),
+    )
+
+    batch_id: Mapped[uuid.UUID] = mapped_column(Uuid, primary_key=True)
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"))
+    gateway_id: Mapped[str] = mapped_column(String(ID_LENGTH))
+    sequence: Mapped[int] = mapped_column(BigInteger)
+    started_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    ended_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    n_samples: Mapped[int] = mapped_column(Integer)
+    fingerprint: Mapped[str] = mapped_column(String(64))
+    late: Mapped[bool] = mapped_column(default=False)
+    gap_before: Mapped[int] = mapped_column(BigInteger, default=0)
+    received_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class Chunk(Base):
+    """One channel of one batch: ``n_samples`` float32 samples in the stored unit.
+
+    Stored units: accelerometer ``m/s2``, tyre pressure ``kPa`` (fluctuation
+    about the mean), speed ``km/h``. Sample k is at ``started_at + k /
+    sample_rate_hz``; ``ended_at = started_at + n_samples / sample_rate_hz``.
+    The index on (vehicle, sensor, position, started_at) serves time-range reads.
+    """
+
+    __tablename__ = "chunks"
+    __table_args__ = (
+        UniqueConstraint("batch_id", "node_id"),
+        ForeignKeyConstraint(["vehicle_id", "node_id"], ["nodes.vehicle_id", "nodes.node_id"],
+                             ondelete="CASCADE"),
+        Index(None, "vehicle_id", "sensor", "position", "started_at"),
+    )
+
+    id: Mapped[int] = mapped_column(BigInteger().with_variant(Integer, "sqlite"),
+                                    primary_key=True, autoincrement=True)
+    batch_id: Mapped[uuid.UUID] = mapped_column(
+        ForeignKey("batches.batch_id", ondelete="CASCADE"))
+    vehicle_id: Mapped[str] = mapped_column(String(ID_LENGTH))
+    node_id: Mapped[str] = mapped_column(String(ID_LENGTH))
+    sensor: Mapped[str] = mapped_column(String(16))
+    position: Mapped[str | None] = mapped_column(String(16))
+    sample_rate_hz: Mapped[float] = mapped_column(Float)
+    unit: Mapped[str] = mapped_column(String(8))
+    started_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    ended_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    n_samples: Mapped[int] = mapped_column(Integer)
+    samples: Mapped[bytes] = mapped_column(LargeBinary)
+
+
+class AnalysisWork(Base):
+    """A vehicle with stored data not yet analysed: the analysis worker's queue, one row per vehicle.
+
+    Ingestion upserts the row in the batch's own transaction, widening
+    [``pending_from``, ``pending_until``) to the batch's data time and bumping
+    ``version``. A worker claims a row (``claimed_by``/``claimed_at``), analyses,
+    and completes it: the row is deleted only if ``version`` is still the one it
+    claimed, otherwise released so the newer data is picked up again. A claim
+    older than the worker's stale limit may be taken over.
+    """
+
+    __tablename__ = "analysis_work"
+
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), primary_key=True)
+    pending_from: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    pending_until: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    pending_batches: Mapped[int] = mapped_column(Integer)
+    version: Mapped[int] = mapped_column(BigInteger)
+    enqueued_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, index=True)
+    claimed_by: Mapped[str | None] = mapped_column(String(200))
+    claimed_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)

@@ -1,0 +1,34 @@
+"""Pydantic types shared by the API's request and response models."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints
+
+Sensor = Literal["accelerometer", "tyre_pressure", "speed"]
+Position = Literal["front_left", "front_right", "rear_left", "rear_right"]
+#: An identifier chosen by an operator or gateway: 1-64 characters.
+Identifier = Annotated[str, StringConstraints(strict=True, min_length=1, max_length=64)]
+#: A vehicle id, also used in URLs.
+VehicleId = Annotated[str, StringConstraints(strict=True, min_length=1, max_length=64,
+                                             pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$")]
+
+
+class StrictModel(BaseModel):
+    """A request model: unknown fields are an error."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class ErrorDetail(BaseModel):
+    code: str = Field(description="Stable machine-readable code, e.g. `invalid`, `conflict`.")
+    message: str
+    field: str | None = Field(None, description="JSON path of the offending input, e.g. "
+                                                "`channels[1].samples[407]`.")
+
+
+class ErrorBody(BaseModel):
+    """Every error answer of the service."""
+
+    error: ErrorDetail

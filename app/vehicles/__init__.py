@@ -1,0 +1,1 @@
+"""Vehicle registration: profile, parameter overrides, sensor nodes and their calibration."""

@@ -1,0 +1,45 @@
+"""SQL of vehicles and nodes."""
+
+from __future__ import annotations
+
+from sqlalchemy import func, insert, select
+from sqlalchemy.orm import Session
+
+from app.core.db import dialect_insert
+from app.models import Batch, Node, Vehicle
+
+
+def insert_vehicle(session: Session, vehicle_id: str, profile: str, parameters: dict) -> bool:
+    """Insert a vehicle unless the id exists (decided by the primary key); True if inserted."""
+    stmt = (dialect_insert(session, Vehicle)
+            .values(vehicle_id=vehicle_id, profile=profile, parameters=parameters)
+            .on_conflict_do_nothing(index_elements=[Vehicle.vehicle_id])
+            .returning(Vehicle.vehicle_id))
+    return session.execute(stmt).first() is not None
+
+
+def insert_nodes(session: Session, vehicle_id: str, nodes: list[dict]) -> None:
+    session.execute(insert(Node), [{"vehicle_id": vehicle_id, **n} for n in nodes])
+
+
+def get_vehicle(session: Session, vehicle_id: str) -> Vehicle | None:
+    return session.get(Vehicle, vehicle_id)
+
+
+def vehicle_exists(session: Session, vehicle_id: str) -> bool:
+    return session.execute(select(Vehicle.vehicle_id)
+                           .where(Vehicle.vehicle_id == vehicle_id)).first() is not None
+
+
+def list_nodes(session: Session, vehicle_id: str) -> list[Node]:
+    return list(session.scalars(select(Node).where(Node.vehicle_id == vehicle_id)
+                                .order_by(Node.node_id)))
+
+
+def batch_stats(session: Session, vehicle_id: str) -> tuple[int, int, object, object]:
+    """(count, samples, first data time, last data end) of the vehicle's stored batches."""
+    row = session.execute(
+        select(func.count(), func.coalesce(func.sum(Batch.n_samples), 0),
+               func.min(Batch.started_at), func.max(Batch.ended_at))
+        .where(Batch.vehicle_id == vehicle_id)).one()
+    return row[0], row[1], row[2], row[3]

@@ -1,0 +1,1 @@
+"""Alembic migrations of the ridewatch database (run with ``ridewatch db upgrade``)."""
