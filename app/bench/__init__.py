@@ -1,0 +1,21 @@
+"""Benchmarks run by `ridewatch bench NAME`: each module has ``run(json_output) -> dict``.
+
+They print figures (ratios against a baseline measured in the same run); they are
+not tests and assert nothing about speed.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+#: Benchmark name -> module under app.bench.
+BENCHMARKS: dict[str, str] = {
+    "model": "app.bench.model",
+    "kalman": "app.bench.kalman",
+    "ingest": "app.bench.ingest",
+}
+
+
+def run(name: str, json_output: bool = False) -> dict:
+    """Run one benchmark by name and return its figures."""
+    return importlib.import_module(BENCHMARKS[name]).run(json_output=json_output)

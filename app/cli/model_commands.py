@@ -1,0 +1,304 @@
+"""`ridewatch model|simulate|study|validate|bench` commands: the physics from the shell."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from app.cli import CLIError
+
+_SHAPES = {"paper": "paper", "half-sine": "half_sine", "haversine": "haversine",
+           "plateau": "plateau"}
+
+
+def _number_list(text: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}")
+
+
+def _override(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        return name.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME=NUMBER, got {text!r}") from None
+
+
+def _vehicle_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", default="vauxhall-zafira-2001", help="built-in parameter set")
+    p.add_argument("--param", type=_override, action="append", default=[], metavar="NAME=VALUE",
+                   help="override a model parameter by its spec name (k_tf=150000), repeatable")
+
+
+def _params(args):
+    from model.parameters import load_profile
+    return load_profile(args.profile, dict(args.param))
+
+
+def _emit(args, payload: dict, text: str) -> None:
+    print(json.dumps(payload, indent=2) if args.json else text)
+
+
+# --- model modes / frf ----------------------------------------------------------------
+
+def cmd_modes(args) -> int:
+    from model.modal import modes
+    ms = modes(_params(args))
+    payload = {"modes": [{"label": m.label, "frequency_hz": m.frequency_hz,
+                          "undamped_frequency_hz": m.undamped_frequency_hz,
+                          "damping_ratio": m.damping_ratio} for m in ms]}
+    lines = [f"{'mode':<22} {'f_damped [Hz]':>13} {'f_undamped [Hz]':>15} {'zeta':>6}"]
+    lines += [f"{m.label:<22} {m.frequency_hz:>13.3f} {m.undamped_frequency_hz:>15.3f} "
+              f"{m.damping_ratio:>6.3f}" for m in ms]
+    _emit(args, payload, "\n".join(lines))
+    return 0
+
+
+def cmd_frf(args) -> int:
+    from model.frf import frequency_response
+    from model.system import state_space
+    params = _params(args)
+    if args.f_min_hz <= 0 or args.f_max_hz <= args.f_min_hz:
+        raise CLIError("--f-min-hz must be > 0 and below --f-max-hz")
+    f = np.linspace(args.f_min_hz, args.f_max_hz, args.n_freq)
+    scales = args.tyre_stiffness_scale
+    systems = [state_space(params.replace(k_t=tuple(s * k for k in params.k_t))) for s in scales]
+    fr = frequency_response(systems, f, [args.output], [args.input], speed_kmh=args.speed_kmh)
+    curves = []
+    for i, s in enumerate(scales):
+        h = fr.H[i, :, 0, 0]
+        k = int(np.argmax(np.abs(h)))
+        curves.append({"tyre_stiffness_scale": s, "peak_frequency_hz": float(f[k]),
+                       "peak_magnitude": float(abs(h[k])),
+                       "magnitude": np.abs(h).tolist(), "phase_rad": np.angle(h).tolist()})
+    payload = {"output": fr.outputs[0], "input": args.input, "frequency_hz": f.tolist(),
+               "curves": curves}
+    if args.plot:
+        from app.figures import plot_frf
+        plot_frf(fr, [f"k_t x {s:g}" for s in scales], Path(args.plot),
+                 title=f"{fr.outputs[0]} / {args.input}")
+    text = "\n".join(f"k_t x {c['tyre_stiffness_scale']:g}: peak {c['peak_magnitude']:.4g} at "
+                     f"{c['peak_frequency_hz']:.3f} Hz" for c in curves)
+    _emit(args, payload, text)
+    return 0
+
+
+# --- simulate bump --------------------------------------------------------------------
+
+def cmd_simulate_bump(args) -> int:
+    from model.roads import Bump
+    from model.study import bump_metrics, simulate_bump
+    params = _params(args)
+    bump = Bump(args.height_m, args.length_m, _SHAPES[args.shape])
+    if not args.speed_kmh > 0:
+        raise CLIError("--speed-kmh must be positive")
+    sim = simulate_bump(params, bump, args.speed_kmh, fs_hz=args.fs_hz,
+                        tyre_contact=args.tyre_contact)
+    m = bump_metrics(sim).as_dict()
+    payload = {"bump": {"height_m": bump.height_m, "length_m": bump.length_m, "shape": args.shape},
+               "speed_kmh": args.speed_kmh, "tyre_contact": args.tyre_contact, **m}
+    if args.plot:
+        from app.figures import plot_bump_response
+        plot_bump_response(sim, f"{bump.length_m} m x {bump.height_m * 1e3:.0f} mm {args.shape} "
+                                f"bump at {args.speed_kmh:g} km/h", Path(args.plot))
+    lifted = [c for c, v in m["lift_off"].items() if v]
+    text = (f"peak wheel deflection [mm]: "
+            + ", ".join(f"{c} {1e3 * v:.1f}" for c, v in m["wheel_deflection_peak_m"].items())
+            + "\npeak suspension travel [mm]: "
+            + ", ".join(f"{c} {1e3 * v:.1f}" for c, v in m["suspension_travel_peak_m"].items())
+            + f"\nRMS body acceleration over {m['rms_window_s']:.1f} s: "
+              f"{m['body_acceleration_rms_ms2']:.3f} m/s^2 (W_k {m['body_acceleration_wk_rms_ms2']:.3f}"
+              f" m/s^2: {m['comfort']})"
+            + f"\nlift-off: {', '.join(lifted) if lifted else 'none'}")
+    _emit(args, payload, text)
+    return 0
+
+
+# --- study bumps ----------------------------------------------------------------------
+
+STUDY_COLUMNS = ["bump", "height_m", "length_m", "speed_kmh",
+                 *[f"wheel_deflection_peak_{c}_m" for c in
+                   ("front_left", "front_right", "rear_left", "rear_right")],
+                 *[f"suspension_travel_peak_{c}_m" for c in
+                   ("front_left", "front_right", "rear_left", "rear_right")],
+                 "body_acceleration_rms_ms2", "body_acceleration_wk_rms_ms2", "comfort",
+                 "rms_window_s", "lift_off_corners"]
+
+
+def study_rows(grid) -> list[dict]:
+    rows = []
+    for g in grid:
+        m = g.metrics.as_dict()
+        row = {"bump": g.bump_id, "height_m": g.bump.height_m, "length_m": g.bump.length_m,
+               "speed_kmh": g.speed_kmh}
+        row.update({f"wheel_deflection_peak_{c}_m": v for c, v in m["wheel_deflection_peak_m"].items()})
+        row.update({f"suspension_travel_peak_{c}_m": v for c, v in m["suspension_travel_peak_m"].items()})
+        row.update(body_acceleration_rms_ms2=m["body_acceleration_rms_ms2"],
+                   body_acceleration_wk_rms_ms2=m["body_acceleration_wk_rms_ms2"],
+                   comfort=m["comfort"], rms_window_s=m["rms_window_s"],
+                   lift_off_corners=" ".join(c for c, v in m["lift_off"].items() if v))
+        rows.append(row)
+    return rows
+
+
+def cmd_study_bumps(args) -> int:
+    from app.figures import study_figures
+    from model.study import STUDY_TYRE_STIFFNESS_SCALES, bump_grid, tyre_stiffness_frf
+    params = _params(args)
+    out = Path(args.out)
+    print(f"simulating the study grid (3 bumps x 5 speeds, {args.tyre_contact} tyres)...",
+          file=sys.stderr)
+    grid = bump_grid(params, tyre_contact=args.tyre_contact)
+    rows = study_rows(grid)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "bump_study.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=STUDY_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f"{'bump':>4} {'v km/h':>6} {'defl FL mm':>10} {'defl RL mm':>10} {'trav FL mm':>10} "
+          f"{'trav RL mm':>10} {'RMS m/s2':>8} {'Wk m/s2':>8}  lift-off")
+    for r in rows:
+        print(f"{r['bump']:>4} {r['speed_kmh']:>6g} {1e3 * r['wheel_deflection_peak_front_left_m']:>10.1f} "
+              f"{1e3 * r['wheel_deflection_peak_rear_left_m']:>10.1f} "
+              f"{1e3 * r['suspension_travel_peak_front_left_m']:>10.1f} "
+              f"{1e3 * r['suspension_travel_peak_rear_left_m']:>10.1f} "
+              f"{r['body_acceleration_rms_ms2']:>8.3f} {r['body_acceleration_wk_rms_ms2']:>8.3f}  "
+              f"{r['lift_off_corners'] or '-'}")
+    print(f"RMS window: {rows[0]['rms_window_s']:.1f} s from the front wheels reaching the bump",
+          file=sys.stderr)
+    print("computing transfer functions for tyre stiffness at 100, 80 and 65 %...", file=sys.stderr)
+    frf = tyre_stiffness_frf(params)
+    paths = study_figures(grid, frf, [f"k_t x {s:g}" for s in STUDY_TYRE_STIFFNESS_SCALES], out)
+    with open(out / "transfer_functions.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["frequency_hz"] + [f"{o}_kt{s:g}" for s in STUDY_TYRE_STIFFNESS_SCALES
+                                            for o in frf.outputs])
+        mags = np.abs(frf.H[:, :, :, 0])  # (sets, f, outputs)
+        for i, f in enumerate(frf.f_hz):
+            writer.writerow([f"{f:.5g}"] + [f"{v:.6g}" for v in mags[:, i, :].ravel()])
+    print(f"wrote {out / 'bump_study.csv'}, {out / 'transfer_functions.csv'} and "
+          f"{len(paths)} figures in {out}/", file=sys.stderr)
+    return 0
+
+
+# --- validate bump --------------------------------------------------------------------
+
+def read_record(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A CSV with header ``time_s,acceleration_ms2`` (extra columns ignored)."""
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        missing = {"time_s", "acceleration_ms2"} - set(reader.fieldnames or [])
+        if missing:
+            raise CLIError(f"{path}: missing column(s) {', '.join(sorted(missing))}; "
+                           "expected header time_s,acceleration_ms2")
+        t, a = [], []
+        for line, row in enumerate(reader, start=2):
+            try:
+                t.append(float(row["time_s"]))
+                a.append(float(row["acceleration_ms2"]))
+            except (TypeError, ValueError):
+                raise CLIError(f"{path}:{line}: not a number in time_s/acceleration_ms2") from None
+    return np.array(t), np.array(a)
+
+
+def cmd_validate_bump(args) -> int:
+    from model.roads import Bump
+    from model.study import simulate_bump
+    from model.validation import compare
+    params = _params(args)
+    t_meas, a_meas = read_record(Path(args.record))
+    sim = simulate_bump(params, Bump(args.height_m, args.length_m, _SHAPES[args.shape]),
+                        args.speed_kmh, fs_hz=args.fs_hz, tyre_contact=args.tyre_contact,
+                        outputs=("body_acceleration_front_left",))
+    cmp = compare(t_meas, a_meas, sim.t_s, sim["body_acceleration_front_left"])
+    payload = {"rms_error_ms2": cmp.rms_error, "correlation": cmp.correlation,
+               "peak_error_ms2": cmp.peak_error, "peak_measured_ms2": cmp.peak_measured,
+               "peak_predicted_ms2": cmp.peak_predicted, "lag_s": cmp.lag_s}
+    if args.plot:
+        from app.figures import plot_validation
+        plot_validation(cmp.t_s, cmp.measured, cmp.predicted,
+                        f"strut-top acceleration, front left: r = {cmp.correlation:.3f}, "
+                        f"RMS error {cmp.rms_error:.3f} m/s²", Path(args.plot))
+    _emit(args, payload, f"RMS error {cmp.rms_error:.4f} m/s^2, correlation {cmp.correlation:.4f}, "
+                         f"peak error {cmp.peak_error:+.4f} m/s^2 (measured {cmp.peak_measured:.3f},"
+                         f" predicted {cmp.peak_predicted:.3f}), time shift {cmp.lag_s:+.3f} s")
+    return 0
+
+
+# --- bench ----------------------------------------------------------------------------
+
+def cmd_bench(args) -> int:
+    from app.bench import run
+    run(args.name, json_output=args.json)
+    return 0
+
+
+def _bump_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--height-m", type=float, required=True)
+    p.add_argument("--length-m", type=float, required=True)
+    p.add_argument("--speed-kmh", type=float, required=True)
+    p.add_argument("--shape", choices=list(_SHAPES), default="paper")
+    p.add_argument("--tyre-contact", choices=["linear", "one-sided"], default="linear")
+    p.add_argument("--fs-hz", type=float, default=1000.0, help="simulation rate")
+
+
+def register(subparsers) -> None:
+    model = subparsers.add_parser("model", help="modes and transfer functions of the 7-DOF model")
+    msub = model.add_subparsers(dest="model_command", required=True)
+    p = msub.add_parser("modes", help="natural frequencies, damping ratios, labels")
+    _vehicle_options(p)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_modes)
+    from model.frf import INPUTS
+    p = msub.add_parser("frf", help="frequency response of a named output to a named input")
+    _vehicle_options(p)
+    p.add_argument("--output", required=True, help="e.g. heave, z_s1, tyre_deflection_front_left")
+    p.add_argument("--input", required=True, choices=INPUTS)
+    p.add_argument("--tyre-stiffness-scale", type=_number_list, default=[1.0])
+    p.add_argument("--speed-kmh", type=float, help="speed for the 'road' input's rear delay")
+    p.add_argument("--f-min-hz", type=float, default=0.1)
+    p.add_argument("--f-max-hz", type=float, default=20.0)
+    p.add_argument("--n-freq", type=int, default=800)
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", metavar="FILE.png")
+    p.set_defaults(func=cmd_frf)
+
+    sim = subparsers.add_parser("simulate", help="time simulation")
+    ssub = sim.add_subparsers(dest="simulate_command", required=True)
+    p = ssub.add_parser("bump", help="one crossing of a full-width speed bump")
+    _vehicle_options(p)
+    _bump_options(p)
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", metavar="FILE.png")
+    p.set_defaults(func=cmd_simulate_bump)
+
+    study = subparsers.add_parser("study", help="reproduce the study")
+    stsub = study.add_subparsers(dest="study_command", required=True)
+    p = stsub.add_parser("bumps", help="bumps 1-3 at 8-32 km/h: table and figures")
+    _vehicle_options(p)
+    p.add_argument("--out", default="study", help="output directory")
+    p.add_argument("--tyre-contact", choices=["linear", "one-sided"], default="linear")
+    p.set_defaults(func=cmd_study_bumps)
+
+    val = subparsers.add_parser("validate", help="compare a recording with the model")
+    vsub = val.add_subparsers(dest="validate_command", required=True)
+    p = vsub.add_parser("bump", help="strut-top acceleration over a bump (CSV time_s,acceleration_ms2)")
+    _vehicle_options(p)
+    _bump_options(p)
+    p.add_argument("--record", required=True, metavar="FILE.csv")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", metavar="FILE.png")
+    p.set_defaults(func=cmd_validate_bump)
+
+    from app.bench import BENCHMARKS
+    bench = subparsers.add_parser("bench", help="benchmarks (figures, not tests)")
+    bench.add_argument("name", choices=sorted(BENCHMARKS))
+    bench.add_argument("--json", action="store_true")
+    bench.set_defaults(func=cmd_bench)
