@@ -1,0 +1,47 @@
+"""`ridewatch db|keys|vehicles` against a real database file."""
+
+from __future__ import annotations
+
+import pytest
+from fastapi.testclient import TestClient
+from ingest_helpers import make_batch, post_batch
+
+from app.cli import main
+from app.core.config import Settings, get_settings
+from app.main import create_app
+
+
+@pytest.fixture
+def url(tmp_path, monkeypatch) -> str:
+    database_url = f"sqlite:///{tmp_path / 'cli.db'}"
+    monkeypatch.setenv("RIDEWATCH_DATABASE_URL", database_url)
+    get_settings.cache_clear()
+    yield database_url
+    get_settings.cache_clear()
+
+
+def test_db_keys_and_vehicles_commands(url, capsys):
+    assert main(["db", "current"]) == 1
+    assert "run `ridewatch db upgrade`" in capsys.readouterr().out
+    assert main(["keys", "create", "--role", "reader"]) == 2  # schema behind: refused
+    assert "ridewatch db upgrade" in capsys.readouterr().err
+    assert main(["db", "upgrade"]) == 0
+    assert main(["db", "current"]) == 0
+    capsys.readouterr()
+    assert main(["keys", "create", "--role", "reader"]) == 0
+    reader = capsys.readouterr().out.strip()
+    assert main(["vehicles", "add", "zafira-001", "--node", "vib-fl:accelerometer:front_left:3.77",
+                 "--node", "dtps-fl:tyre_pressure:front_left:11.43", "--node", "can:speed",
+                 "--param", "k_f=30000"]) == 0
+    device = capsys.readouterr().out.strip()
+    assert main(["vehicles", "add", "zafira-001", "--node", "can:speed"]) == 2
+    assert "already registered" in capsys.readouterr().err
+    assert main(["vehicles", "add", "bad-1", "--node", "can:speed", "--param", "k_f=-1"]) == 2
+    assert "parameters.k_f" in capsys.readouterr().err
+    with TestClient(create_app(Settings(database_url=url))) as client:
+        assert post_batch(client, device, make_batch()).status_code == 201
+        vehicle = client.get("/api/v1/vehicles/zafira-001",
+                             headers={"Authorization": f"Bearer {reader}"})
+        assert vehicle.status_code == 200 and vehicle.json()["parameters"] == {"k_f": 30000.0}
+        assert client.post("/api/v1/vehicles", json={},
+                           headers={"Authorization": f"Bearer {reader}"}).status_code == 403
