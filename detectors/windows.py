@@ -1,0 +1,164 @@
+"""Analysis windows: cut a vehicle's stream into fixed windows, decimate, judge usability.
+
+A window is ``WINDOW_S`` = 60 s of data: long enough that the wheel-hop frequency is known to
+about 1 % (Au's law ``sqrt(zeta / (2 pi f T))`` = 1.2 % at zeta 0.44, f 7 Hz, T 60 s) and the
+body modes near 1 Hz to a few percent, short enough that speed and road stay roughly steady
+and that a fault is confirmed within minutes. Each channel is low-pass filtered and resampled
+to ``ANALYSIS_RATE_HZ`` = 200 Hz (polyphase FIR, ``scipy.signal.resample_poly``): the fit uses
+0.5-20 Hz only.
+
+A window is usable, or not with one reason, checked in this order on the raw samples:
+
+* ``too_short``: less than the full window of every channel;
+* ``dropout``: a non-finite sample (the caller marks lost data with NaN);
+* ``flatline``: a channel constant for ``FLATLINE_S`` or longer (a dead node);
+* ``clipped``: a channel at its extreme value ``CLIP_SAMPLES`` times or more (a random
+  signal reaches its exact maximum once; a saturated one sits on it);
+* ``standstill``: median speed at or below ``MOVING_SPEED_KMH`` = 5 km/h;
+* ``too_slow``: 5th-percentile speed below ``MIN_SPEED_KMH`` = 15 km/h: the tyre's contact
+  patch swallows the short road waves that excite the wheel hop (model.sensors);
+* ``speed_varying``: speed spread (max - min) over the mean above ``MAX_SPEED_SPREAD``;
+* ``transient``: kurtosis of a decimated channel above ``MAX_KURTOSIS`` (Gaussian road
+  response: 3) or crest factor above ``MAX_CREST``: a single bump or pothole dominates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Mapping
+
+import numpy as np
+import scipy.signal
+import scipy.stats
+
+WINDOW_S = 60.0
+ANALYSIS_RATE_HZ = 200.0
+MOVING_SPEED_KMH = 5.0
+MIN_SPEED_KMH = 15.0
+MAX_SPEED_SPREAD = 0.6
+MAX_KURTOSIS = 6.0
+MAX_CREST = 7.0
+FLATLINE_S = 0.5
+CLIP_SAMPLES = 3
+
+
+@dataclass(frozen=True, eq=False)
+class Window:
+    """One analysis window of a vehicle: data times [start_s, end_s), decimated channels.
+
+    ``acceleration_ms2`` / ``pressure_kpa``: position -> (n,) at ``rate_hz``;
+    ``speed_kmh``: the speed samples inside the window (10 Hz). ``moving_s``: seconds with
+    speed above 5 km/h.
+    """
+
+    start_s: float
+    end_s: float
+    rate_hz: float
+    acceleration_ms2: Mapping[str, np.ndarray]
+    pressure_kpa: Mapping[str, np.ndarray]
+    speed_kmh: np.ndarray
+    usable: bool
+    reason: str  #: "ok" or the first failed check (module docstring)
+    moving_s: float
+
+    @property
+    def positions(self) -> tuple[str, ...]:
+        return tuple(self.acceleration_ms2)
+
+    def to_dict(self) -> dict:
+        """The window's summary (no samples), JSON-serialisable."""
+        v = self.speed_kmh
+        return {"start_s": self.start_s, "end_s": self.end_s, "usable": self.usable,
+                "reason": self.reason, "moving_s": self.moving_s,
+                "mean_speed_kmh": float(v.mean()) if v.size else None,
+                "positions": list(self.positions)}
+
+
+def _blocks(samples: np.ndarray, rate_hz: float, n_windows: int, window_s: float) -> np.ndarray:
+    """(n_windows, n_per_window) with NaN where the stream ended (too short)."""
+    n = int(round(window_s * rate_hz))
+    out = np.full(n_windows * n, np.nan)
+    m = min(samples.size, out.size)
+    out[:m] = samples[:m]
+    return out.reshape(n_windows, n)
+
+
+def _longest_constant_run(x: np.ndarray) -> np.ndarray:
+    """Longest run of equal consecutive samples per row, (rows,) samples."""
+    same = np.diff(x, axis=1) == 0
+    # run lengths by cumulative counts reset at each change
+    idx = np.arange(same.shape[1])
+    last_change = np.maximum.accumulate(np.where(~same, idx, -1), axis=1)
+    return (idx - last_change).max(axis=1, initial=0) + 1
+
+
+def _reasons(raw: list[tuple[np.ndarray, float]], decimated: list[np.ndarray],
+             speed: np.ndarray) -> np.ndarray:
+    """The reason string per window (module docstring), (n_windows,)."""
+    n_w = speed.shape[0]
+    reason = np.full(n_w, "ok", dtype=object)
+
+    def mark(condition, why):
+        reason[(reason == "ok") & condition] = why
+
+    incomplete = np.zeros(n_w, bool)
+    nonfinite = np.zeros(n_w, bool)
+    for x, _ in raw + [(speed, 0.0)]:
+        incomplete |= np.isnan(x[:, -1])
+        nonfinite |= ~np.isfinite(x).all(axis=1)
+    mark(incomplete, "too_short")
+    mark(nonfinite, "dropout")
+    for x, rate in raw:
+        mark(_longest_constant_run(x) >= FLATLINE_S * rate, "flatline")
+    for x, _ in raw:
+        peak = np.nanmax(np.abs(x), axis=1, keepdims=True)
+        mark((np.abs(x) >= peak * (1 - 1e-9)).sum(axis=1) >= CLIP_SAMPLES, "clipped")
+    v = np.nan_to_num(speed)
+    mark(np.median(v, axis=1) <= MOVING_SPEED_KMH, "standstill")
+    mark(np.percentile(v, 5, axis=1) < MIN_SPEED_KMH, "too_slow")
+    mark((v.max(axis=1) - v.min(axis=1)) > MAX_SPEED_SPREAD * np.maximum(v.mean(axis=1), 1e-9),
+         "speed_varying")
+    for y in decimated:
+        y = np.nan_to_num(y - y.mean(axis=1, keepdims=True))
+        rms = np.sqrt((y**2).mean(axis=1)) + 1e-300
+        kurt = scipy.stats.kurtosis(y, axis=1, fisher=False)
+        mark((kurt > MAX_KURTOSIS) | (np.abs(y).max(axis=1) / rms > MAX_CREST), "transient")
+    return reason
+
+
+def analysis_windows(stream, window_s: float = WINDOW_S,
+                     analysis_rate_hz: float = ANALYSIS_RATE_HZ) -> list[Window]:
+    """Cut ``stream`` (a :class:`model.sensors.SensorStream`: channels in m/s2, kPa, km/h) into
+    consecutive windows of ``window_s`` from its start, decimated to ``analysis_rate_hz``.
+
+    The last window is kept even when incomplete (marked ``too_short``), so that the caller
+    knows how far the data was judged. Corners analysed: those with an accelerometer and a
+    tyre-pressure channel. Vectorised over windows.
+    """
+    speed_ch = stream.channel("speed")
+    durations = [ch.duration_s for ch in stream.channels]
+    n_windows = max(1, int(np.ceil(max(durations) / window_s - 1e-9)))
+    speed = _blocks(np.asarray(speed_ch.samples, float), speed_ch.sample_rate_hz, n_windows, window_s)
+    positions = stream.positions
+    raw, decimated = [], {}
+    for p in positions:
+        for sensor in ("accelerometer", "tyre_pressure"):
+            ch = stream.channel(sensor, p)
+            x = _blocks(np.asarray(ch.samples, float), ch.sample_rate_hz, n_windows, window_s)
+            raw.append((x, ch.sample_rate_hz))
+            ratio = Fraction(analysis_rate_hz / ch.sample_rate_hz).limit_denominator(1000)
+            decimated[sensor, p] = scipy.signal.resample_poly(np.nan_to_num(x), ratio.numerator,
+                                                              ratio.denominator, axis=1)
+    reason = _reasons(raw, list(decimated.values()), speed)
+    moving_s = (np.nan_to_num(speed) > MOVING_SPEED_KMH).sum(axis=1) / speed_ch.sample_rate_hz
+    out = []
+    for w in range(n_windows):
+        start = stream.start_s + w * window_s
+        out.append(Window(
+            start_s=start, end_s=start + window_s, rate_hz=analysis_rate_hz,
+            acceleration_ms2={p: decimated["accelerometer", p][w] for p in positions},
+            pressure_kpa={p: decimated["tyre_pressure", p][w] for p in positions},
+            speed_kmh=speed[w][np.isfinite(speed[w])], usable=reason[w] == "ok",
+            reason=str(reason[w]), moving_s=float(moving_s[w])))
+    return out

@@ -1,0 +1,100 @@
+"""Whittle identification: recovers known parameters within its stated confidence intervals,
+coverage near 95 %, scatter at Au's uncertainty floor, invariance to the road class, unusable
+windows refused, results round-trip through JSON."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from detectors.identification import CornerIdentification, corner_peaks, identify_corner
+from detectors.windows import analysis_windows
+from model.parameters import ZAFIRA_2001, Faults, apply_faults, tyre_stiffness_ratio
+from model.sensors import Phase, RoadSegment, simulate_drive
+
+FAULTS = Faults(tyre_pressure_drop_pct={"front_left": 15.0}, damper_scale={"front_left": 0.8},
+                spring_scale={"front_left": 0.9}, payload_kg=150.0)
+TRUE_LOG = np.log([float(tyre_stiffness_ratio(15.0)), 0.8, 0.9, (1290 + 150) / 1290])
+
+
+def _fits(road_class: str, speed_kmh: float, seeds, duration_s=300.0):
+    out = []
+    for seed in seeds:
+        s = simulate_drive(ZAFIRA_2001, duration_s, speed_kmh, rate_hz=200.0, seed=seed,
+                           roads=[RoadSegment(0.0, road_class, 2.0, 100 + seed)],
+                           phases=[Phase(0.0, FAULTS)])
+        out += [identify_corner(w, ZAFIRA_2001, "front_left") for w in analysis_windows(s)]
+    return out
+
+
+@pytest.fixture(scope="module")
+def class_c():
+    return _fits("C", 50.0, range(3))
+
+
+@pytest.fixture(scope="module")
+def class_b():
+    return _fits("B", 40.0, range(2))
+
+
+@pytest.fixture(scope="module")
+def class_d():
+    return _fits("D", 40.0, range(2))
+
+
+def _z(fits):
+    th = np.array([f.theta[:4] for f in fits])
+    sd = np.array([np.sqrt(np.diag(f.covariance))[:4] for f in fits])
+    return (th - TRUE_LOG) / sd
+
+
+def test_recovers_true_ratios_within_stated_ci(class_c):
+    assert all(f.usable for f in class_c)
+    z = _z(class_c)
+    # 95 % CIs: coverage over 15 windows x 4 parameters
+    assert (np.abs(z) < 1.96).mean() >= 0.85
+    # no parameter biased by more than half its standard deviation on average
+    assert np.all(np.abs(z.mean(axis=0)) < 0.5 + 2 / np.sqrt(len(z)))
+    # the standardised errors have about unit spread (stds neither over- nor under-stated)
+    assert np.all((z.std(axis=0) > 0.6) & (z.std(axis=0) < 1.5))
+    f = class_c[0]
+    assert f.tyre_stiffness_ratio.ci_low < f.tyre_stiffness_ratio.value < f.tyre_stiffness_ratio.ci_high
+
+
+def test_wheel_hop_scatter_is_at_aus_floor(class_c):
+    """Au's law: var f / f^2 >= zeta / (2 pi f T); the MLE comes close to it."""
+    truth = corner_peaks(apply_faults(ZAFIRA_2001, FAULTS), "front_left")["wheel_hop"]
+    f_hz = np.array([x.wheel_hop.frequency_hz.value for x in class_c])
+    stated = np.array([x.wheel_hop.frequency_hz.std for x in class_c]) / f_hz
+    au = np.sqrt(truth[1] / (2 * np.pi * truth[0] * 60.0))
+    assert 0.7 * au < np.median(stated) < 1.6 * au
+    assert np.std(f_hz) / truth[0] < 1.6 * au
+    assert abs(np.mean(f_hz) - truth[0]) < 3 * np.median(stated) * truth[0] / np.sqrt(len(f_hz))
+
+
+def test_tyre_stiffness_estimate_does_not_depend_on_road_class(class_b, class_d):
+    """Road level and waviness are fitted: class B and class D (16x rougher) agree."""
+    kb = np.array([f.theta[0] for f in class_b])
+    kd = np.array([f.theta[0] for f in class_d])
+    se = np.sqrt(kb.var() / kb.size + kd.var() / kd.size)
+    assert abs(kb.mean() - kd.mean()) < 3 * se
+    assert abs(kd.mean() - TRUE_LOG[0]) < 0.02
+    gd_b = np.median([f.road_gd_n0_m3.value for f in class_b])
+    gd_d = np.median([f.road_gd_n0_m3.value for f in class_d])
+    assert gd_d / gd_b == pytest.approx(16.0, rel=0.25)
+
+
+def test_unusable_windows_are_refused_not_guessed():
+    s = simulate_drive(ZAFIRA_2001, 120.0, ([0, 60, 61, 120], [8, 8, 0, 0]), rate_hz=200.0)
+    windows = analysis_windows(s)
+    results = [identify_corner(w, ZAFIRA_2001, "front_left") for w in windows]
+    assert [r.reason for r in results] == ["too_slow", "standstill"]
+    assert all(not r.usable and r.theta is None for r in results)
+
+
+def test_result_round_trips_through_json(class_c):
+    f = class_c[0]
+    back = CornerIdentification.from_dict(json.loads(json.dumps(f.to_dict())))
+    assert back == f
