@@ -126,11 +126,14 @@ def _first_line(exc: DBAPIError | Exception) -> str:
     return text.splitlines()[0] if text else type(exc).__name__
 
 
-def dialect_insert(session: Session, table):
-    """``INSERT`` of the session's dialect, which has ``on_conflict_do_nothing/do_update``.
+def dialect_insert(session: Session, model):
+    """Core ``INSERT`` into ``model``'s table in the session's dialect, which has
+    ``on_conflict_do_nothing/do_update``.
 
     Both SQLite (3.24+) and PostgreSQL decide conflicts on a unique key in the
-    database, which is what makes idempotent writes race-free.
+    database, which is what makes idempotent writes race-free. (A Core statement
+    on the table skips the ORM's bulk-persistence layer: a third of the cost of
+    a batch upload's SQL.)
     """
     name = session.get_bind().dialect.name
     if name == "postgresql":
@@ -139,4 +142,4 @@ def dialect_insert(session: Session, table):
         from sqlalchemy.dialects.sqlite import insert
     else:  # pragma: no cover - the service supports these two
         raise NotImplementedError(f"unsupported database dialect {name!r}")
-    return insert(table)
+    return insert(model.__table__)

@@ -1,31 +1,25 @@
-"""POST /api/v1/ingest/batches (device token)."""
+"""POST /api/v1/ingest/batches (device token).
+
+The route reads the body (async, within the limit), then parses, validates
+and stores it in one worker-thread call: one hop off the event loop per
+upload, the transaction committed before the answer is written.
+"""
 
 from __future__ import annotations
 
-from typing import Annotated
-
-from fastapi import APIRouter, Depends, Request, Response
+from fastapi import APIRouter, Request, Response
+from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
 
 from app.api.body import parse_json, read_body
-from app.api.deps import Device, SettingsDep, WriteSession
+from app.api.deps import DatabaseDep, Device, SettingsDep
 from app.api.errors import error_responses, invalid_input
+from app.auth.service import Principal
+from app.core.db import Database
 from app.ingest import service
 from app.ingest.schemas import BatchDuplicate, BatchIn, BatchStored
 
 router = APIRouter(prefix="/api/v1/ingest", tags=["ingest"])
-
-
-async def _raw_body(request: Request, settings: SettingsDep) -> bytes:
-    return await read_body(request, settings.max_body_bytes)
-
-
-def _uploaded_batch(body: Annotated[bytes, Depends(_raw_body)]) -> BatchIn:
-    try:
-        return BatchIn.model_validate(parse_json(body))
-    except ValidationError as exc:
-        raise invalid_input(exc.errors()) from None
-
 
 #: The request body, documented from the model (it is read and parsed by the route itself).
 BATCH_REQUEST_BODY = {"requestBody": {
@@ -33,6 +27,15 @@ BATCH_REQUEST_BODY = {"requestBody": {
     "content": {"application/json": {"schema": {"$ref": "#/components/schemas/BatchIn"}}},
     "description": "Optionally `Content-Encoding: gzip`; at most 8 MiB, compressed or not.",
 }}
+
+
+def _parse_and_store(database: Database, device: Principal, body: bytes) -> service.IngestResult:
+    try:
+        batch = BatchIn.model_validate(parse_json(body))
+    except ValidationError as exc:
+        raise invalid_input(exc.errors()) from None
+    with database.write() as session:
+        return service.ingest(session, device, batch)
 
 
 @router.post(
@@ -43,10 +46,12 @@ BATCH_REQUEST_BODY = {"requestBody": {
                **error_responses(401, 403, 409, 413, 415, 422, 429, 503)},
     openapi_extra=BATCH_REQUEST_BODY,
 )
-def upload_batch(device: Device, batch: Annotated[BatchIn, Depends(_uploaded_batch)],
-                 session: WriteSession, response: Response) -> BatchStored | BatchDuplicate:
+async def upload_batch(request: Request, device: Device, database: DatabaseDep,
+                       settings: SettingsDep, response: Response
+                       ) -> BatchStored | BatchDuplicate:
     """Store a batch once; a retry with the same `batch_id` and content is a duplicate."""
-    result = service.ingest(session, device, batch)
+    body = await read_body(request, settings.max_body_bytes)
+    result = await run_in_threadpool(_parse_and_store, database, device, body)
     if result.status == "duplicate":
         response.status_code = 200
         return BatchDuplicate(batch_id=result.batch_id)

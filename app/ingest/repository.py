@@ -31,9 +31,10 @@ def nodes_by_id(session: Session, vehicle_id: str) -> dict[str, Node]:
 
 def insert_batch(session: Session, row: dict) -> bool:
     """Insert a batch unless its ``batch_id`` exists (the database decides); True if inserted."""
+    table = Batch.__table__
     stmt = (dialect_insert(session, Batch).values(**row)
-            .on_conflict_do_nothing(index_elements=[Batch.batch_id])
-            .returning(Batch.batch_id))
+            .on_conflict_do_nothing(index_elements=[table.c.batch_id])
+            .returning(table.c.batch_id))
     return session.execute(stmt).first() is not None
 
 
@@ -52,13 +53,13 @@ def highest_other_sequence(session: Session, vehicle_id: str, gateway_id: str,
 
 
 def record_sequence(session: Session, batch_id: uuid.UUID, late: bool, gap_before: int) -> None:
-    session.execute(update(Batch).where(Batch.batch_id == batch_id)
+    session.execute(update(Batch.__table__).where(Batch.batch_id == batch_id)
                     .values(late=late, gap_before=gap_before))
 
 
 def insert_chunks(session: Session, rows: list[dict]) -> None:
     """All channels of a batch in one statement."""
-    session.execute(insert(Chunk), rows)
+    session.execute(insert(Chunk.__table__), rows)
 
 
 def missing_sequences(session: Session, vehicle_id: str, gateway_id: str) -> list[tuple[int, int]]:

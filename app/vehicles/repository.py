@@ -13,8 +13,8 @@ def insert_vehicle(session: Session, vehicle_id: str, profile: str, parameters: 
     """Insert a vehicle unless the id exists (decided by the primary key); True if inserted."""
     stmt = (dialect_insert(session, Vehicle)
             .values(vehicle_id=vehicle_id, profile=profile, parameters=parameters)
-            .on_conflict_do_nothing(index_elements=[Vehicle.vehicle_id])
-            .returning(Vehicle.vehicle_id))
+            .on_conflict_do_nothing(index_elements=[Vehicle.__table__.c.vehicle_id])
+            .returning(Vehicle.__table__.c.vehicle_id))
     return session.execute(stmt).first() is not None
 
 
