@@ -12,7 +12,7 @@ import uuid
 from dataclasses import dataclass
 
 import numpy as np
-from sqlalchemy import func, insert, select, update
+from sqlalchemy import Row, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert
@@ -24,9 +24,12 @@ SAMPLE_DTYPE = np.dtype("<f4")
 MAX_CHUNK_S = DURATION_RANGE_S[1] + 1.0 / min(lo for lo, _ in RATE_RANGE_HZ.values())
 
 
-def nodes_by_id(session: Session, vehicle_id: str) -> dict[str, Node]:
-    return {n.node_id: n for n in session.scalars(select(Node)
-                                                  .where(Node.vehicle_id == vehicle_id))}
+def nodes_by_id(session: Session, vehicle_id: str) -> dict[str, Row]:
+    """The vehicle's nodes by id (rows with node_id, sensor, position, sensitivity)."""
+    nodes = Node.__table__.c
+    rows = session.execute(select(nodes.node_id, nodes.sensor, nodes.position,
+                                  nodes.sensitivity).where(nodes.vehicle_id == vehicle_id))
+    return {row.node_id: row for row in rows}
 
 
 def insert_batch(session: Session, row: dict) -> bool:
@@ -39,17 +42,19 @@ def insert_batch(session: Session, row: dict) -> bool:
 
 
 def batch_fingerprint(session: Session, batch_id: uuid.UUID) -> str | None:
-    return session.execute(select(Batch.fingerprint)
-                           .where(Batch.batch_id == batch_id)).scalar_one_or_none()
+    batches = Batch.__table__.c
+    return session.execute(select(batches.fingerprint)
+                           .where(batches.batch_id == batch_id)).scalar_one_or_none()
 
 
 def highest_other_sequence(session: Session, vehicle_id: str, gateway_id: str,
                            batch_id: uuid.UUID) -> int | None:
     """The highest sequence stored for this gateway other than ``batch_id``'s (None if none)."""
+    batches = Batch.__table__.c
     return session.execute(
-        select(func.max(Batch.sequence))
-        .where(Batch.vehicle_id == vehicle_id, Batch.gateway_id == gateway_id,
-               Batch.batch_id != batch_id)).scalar_one()
+        select(func.max(batches.sequence))
+        .where(batches.vehicle_id == vehicle_id, batches.gateway_id == gateway_id,
+               batches.batch_id != batch_id)).scalar_one()
 
 
 def record_sequence(session: Session, batch_id: uuid.UUID, late: bool, gap_before: int) -> None:

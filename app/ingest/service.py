@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from sqlalchemy import Row
 from sqlalchemy.orm import Session
 
 from app.auth.service import Principal
@@ -35,7 +36,6 @@ from app.ingest import repository
 from app.ingest.repository import SAMPLE_DTYPE
 from app.ingest.schemas import DURATION_RANGE_S, MAX_SAMPLES, RATE_RANGE_HZ, BatchIn
 from app.ingest.units import STORED_UNIT, UnitError, factor_to_stored
-from app.models import Node
 from app.vehicles.repository import vehicle_exists
 from app.work import repository as work
 
@@ -99,7 +99,7 @@ def ingest(session: Session, device: Principal, batch: BatchIn) -> IngestResult:
     return store(session, prepared)
 
 
-def prepare(batch: BatchIn, nodes: dict[str, Node]) -> PreparedBatch:
+def prepare(batch: BatchIn, nodes: dict[str, Row]) -> PreparedBatch:
     """Check a batch against the vehicle's nodes and convert it; pure, raises InvalidInput."""
     total = sum(c.samples.size for c in batch.channels)
     if total > MAX_SAMPLES:
@@ -147,7 +147,7 @@ def store(session: Session, prepared: PreparedBatch) -> IngestResult:
     return IngestResult(batch.batch_id, "stored", prepared.n_samples)
 
 
-def _prepare_channel(i: int, channel, nodes: dict[str, Node]) -> PreparedChunk:
+def _prepare_channel(i: int, channel, nodes: dict[str, Row]) -> PreparedChunk:
     where = f"channels[{i}]"
     node = nodes.get(channel.node_id)
     if node is None:
