@@ -1,0 +1,137 @@
+"""A vehicle's healthy baseline, learned from its first 10 minutes of moving data.
+
+After registration or a reset the baseline is ``learning``: each usable window (the vehicle
+moving, above 15 km/h for the identification) adds its identified log ratios ``x_i`` with
+their standard deviations ``sigma_i`` per corner and parameter, and its seconds of moving data
+(speed above 5 km/h) to ``progress_s``. Once ``progress_s`` reaches ``BASELINE_MOVING_S`` =
+600 s the baseline is ``ready`` and frozen, per corner and parameter:
+
+* outliers dropped: ``|x_i - median| > 4 * 1.4826 * MAD`` (a window the model could not fit);
+* between-window scatter beyond the stated stds (DerSimonian-Laird):
+  ``tau^2 = max(0, (Q - (n - 1)) / (sum w - sum w^2 / sum w))``, ``w = 1 / sigma_i^2``,
+  ``Q = sum w (x_i - x_w)^2``;
+* centre the weighted mean with ``w* = 1 / (sigma_i^2 + tau^2)``, its std ``1 / sqrt(sum w*)``.
+
+The body and wheel-hop peaks (frequency, damping ratio) are kept as medians, for evidence.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from .identification import CornerIdentification
+
+#: Moving data that makes a baseline, s (gateway protocol: 10 minutes).
+BASELINE_MOVING_S = 600.0
+#: Parameters monitored per corner (log ratios of CornerIdentification.log_ratio).
+PARAMETERS = ("tyre_stiffness", "damper", "spring")
+PEAK_QUANTITIES = ("wheel_hop_frequency_hz", "wheel_hop_damping_ratio", "body_frequency_hz",
+                   "body_damping_ratio")
+
+
+@dataclass(frozen=True)
+class ParameterBaseline:
+    """Healthy level of one log ratio: centre, std of the centre, extra scatter tau, windows used."""
+
+    log_ratio: float
+    std: float
+    tau: float
+    n_windows: int
+
+    @property
+    def ratio(self) -> float:
+        return float(np.exp(self.log_ratio))
+
+
+def peak_values(result: CornerIdentification) -> dict[str, float]:
+    """The evidence quantities (PEAK_QUANTITIES) of one identification."""
+    return {"wheel_hop_frequency_hz": result.wheel_hop.frequency_hz.value,
+            "wheel_hop_damping_ratio": result.wheel_hop.damping_ratio.value,
+            "body_frequency_hz": result.body.frequency_hz.value,
+            "body_damping_ratio": result.body.damping_ratio.value}
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """Learning samples, then the frozen per-corner levels (see module docstring).
+
+    ``samples[position][parameter]``: ((x, sigma), ...) while learning; ``peak_samples``
+    likewise for the peaks. ``levels`` and ``peaks`` are filled when ``status`` is ready.
+    """
+
+    status: str = "learning"  #: "learning" | "ready"
+    progress_s: float = 0.0
+    started_s: float | None = None  #: data time of the first window used
+    ready_s: float | None = None  #: data time at which it became ready
+    samples: Mapping[str, Mapping[str, tuple[tuple[float, float], ...]]] = field(default_factory=dict)
+    peak_samples: Mapping[str, Mapping[str, tuple[float, ...]]] = field(default_factory=dict)
+    levels: Mapping[str, Mapping[str, ParameterBaseline]] = field(default_factory=dict)
+    peaks: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+
+    @property
+    def ready(self) -> bool:
+        return self.status == "ready"
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["samples"] = {p: {k: [list(s) for s in v] for k, v in ps.items()} for p, ps in self.samples.items()}
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Baseline":
+        d = dict(d)
+        d["samples"] = {p: {k: tuple(tuple(s) for s in v) for k, v in ps.items()}
+                        for p, ps in d["samples"].items()}
+        d["peak_samples"] = {p: {k: tuple(v) for k, v in ps.items()} for p, ps in d["peak_samples"].items()}
+        d["levels"] = {p: {k: ParameterBaseline(**v) for k, v in ps.items()} for p, ps in d["levels"].items()}
+        return cls(**d)
+
+
+def robust_level(x: np.ndarray, sigma: np.ndarray) -> ParameterBaseline:
+    """Outlier-trimmed random-effects weighted mean of x (n,) with stds sigma (n,) (module doc)."""
+    med = np.median(x)
+    mad = 1.4826 * np.median(np.abs(x - med))
+    keep = np.abs(x - med) <= 4 * max(mad, 1e-12) if x.size >= 3 else np.ones(x.size, bool)
+    x, sigma = x[keep], sigma[keep]
+    w = 1.0 / sigma**2
+    xw = np.sum(w * x) / np.sum(w)
+    q = np.sum(w * (x - xw) ** 2)
+    tau2 = max(0.0, (q - (x.size - 1)) / (np.sum(w) - np.sum(w**2) / np.sum(w))) if x.size > 1 else 0.0
+    ws = 1.0 / (sigma**2 + tau2)
+    return ParameterBaseline(log_ratio=float(np.sum(ws * x) / np.sum(ws)),
+                             std=float(1.0 / np.sqrt(np.sum(ws))), tau=float(np.sqrt(tau2)),
+                             n_windows=int(x.size))
+
+
+def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentification],
+                    moving_s: float) -> Baseline:
+    """Add one window's identifications (position -> result) while learning; freeze when done.
+
+    Only windows with at least one usable corner count; a ready baseline is returned unchanged.
+    """
+    usable = {p: r for p, r in results.items() if r.usable}
+    if baseline.ready or not usable:
+        return baseline
+    samples = {p: dict(v) for p, v in baseline.samples.items()}
+    peak_samples = {p: dict(v) for p, v in baseline.peak_samples.items()}
+    for p, r in usable.items():
+        samples.setdefault(p, {})
+        peak_samples.setdefault(p, {})
+        for name in PARAMETERS:
+            samples[p][name] = samples[p].get(name, ()) + (r.log_ratio(name),)
+        for name, value in peak_values(r).items():
+            peak_samples[p][name] = peak_samples[p].get(name, ()) + (value,)
+    start = baseline.started_s if baseline.started_s is not None else min(r.start_s for r in usable.values())
+    progress = baseline.progress_s + moving_s
+    if progress < BASELINE_MOVING_S:
+        return dataclasses.replace(baseline, progress_s=progress, started_s=start, samples=samples,
+                                   peak_samples=peak_samples)
+    levels = {p: {name: robust_level(*np.array(s[name]).T) for name in PARAMETERS} for p, s in samples.items()}
+    peaks = {p: {name: float(np.median(v)) for name, v in s.items()} for p, s in peak_samples.items()}
+    return Baseline(status="ready", progress_s=progress, started_s=start,
+                    ready_s=max(r.end_s for r in usable.values()), samples=samples,
+                    peak_samples=peak_samples, levels=levels, peaks=peaks)

@@ -1,0 +1,57 @@
+"""One vehicle's stream through windows, identification and decisions, in data order.
+
+The worker's loop as one pure function, for batch re-analysis, scenarios and benchmarks: the
+state goes in and comes out, each window's identification warm-starts the next one's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from model.parameters import VehicleParameters
+from model.sensors import SensorNoise
+
+from .decision import DetectorState, Step, step
+from .identification import CornerIdentification, identify_window
+from .windows import Window, analysis_windows
+
+
+@dataclass(frozen=True, eq=False)
+class StreamAnalysis:
+    """Per window: the window, its identifications (position -> result) and the decision step."""
+
+    windows: tuple[Window, ...]
+    results: tuple[dict[str, CornerIdentification], ...]
+    steps: tuple[Step, ...]
+
+    @property
+    def state(self) -> DetectorState:
+        return self.steps[-1].state
+
+    @property
+    def last_results(self) -> dict[str, CornerIdentification]:
+        """The latest usable identification per position (warm start of the next stream)."""
+        out: dict[str, CornerIdentification] = {}
+        for res in self.results:
+            out.update({p: r for p, r in res.items() if r.usable})
+        return out
+
+
+def analyse_stream(stream, params: VehicleParameters, state: DetectorState | None = None,
+                   warm_start: dict[str, CornerIdentification] | None = None,
+                   noise: SensorNoise = SensorNoise()) -> StreamAnalysis:
+    """Windows of ``stream`` (complete ones only) through :func:`identify_window` and :func:`step`."""
+    state = state or DetectorState()
+    warm = dict(warm_start or {})
+    windows, results, steps = [], [], []
+    for window in analysis_windows(stream):
+        if window.reason == "too_short":
+            break
+        res = identify_window(window, params, warm, noise)
+        warm.update({p: r for p, r in res.items() if r.usable})
+        out = step(state, res, window.moving_s, params)
+        state = out.state
+        windows.append(window)
+        results.append(res)
+        steps.append(out)
+    return StreamAnalysis(tuple(windows), tuple(results), tuple(steps))
