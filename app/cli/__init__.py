@@ -26,13 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(f"app.cli.{name}")
-        except ModuleNotFoundError as exc:  # a group not built yet
-            if exc.name != f"app.cli.{name}":
-                raise
-            continue
-        module.register(subparsers)
+        importlib.import_module(f"app.cli.{name}").register(subparsers)
     return parser
 
 
