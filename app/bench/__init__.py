@@ -13,6 +13,7 @@ BENCHMARKS: dict[str, str] = {
     "model": "app.bench.model",
     "kalman": "app.bench.kalman",
     "ingest": "app.bench.ingest",
+    "detectors": "app.bench.detectors",
 }
 
 

@@ -1,0 +1,62 @@
+"""CUSUM threshold against a Monte Carlo run length (Siegmund's approximation checked by a
+second method), the budget's arithmetic, robust baseline levels, no decisions while learning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from detectors.baseline import robust_level
+from detectors.decision import (CHAINS_PER_VEHICLE, K_REF, THRESHOLD_H, DetectorState,
+                                cusum_threshold, siegmund_arl, step)
+from detectors.identification import CornerIdentification
+
+
+def _run_lengths(h: float, k: float, n_runs: int, rng) -> np.ndarray:
+    """Run length of S_n = max(0, S_{n-1} + x_n - k), x ~ N(0, 1), to S > h; vectorised over runs."""
+    s = np.zeros(n_runs)
+    length = np.zeros(n_runs, int)
+    alive = np.ones(n_runs, bool)
+    n = 0
+    while alive.any():
+        n += 1
+        s[alive] = np.maximum(0.0, s[alive] + rng.standard_normal(alive.sum()) - k)
+        done = alive & (s > h)
+        length[done] = n
+        alive &= ~done
+    return length
+
+
+@pytest.mark.parametrize("h", [3.0, 5.0])
+def test_siegmund_arl_matches_monte_carlo(h):
+    arl = _run_lengths(h, K_REF, 4000, np.random.default_rng(1)).mean()
+    assert siegmund_arl(h) == pytest.approx(arl, rel=0.08)
+
+
+def test_threshold_spends_one_false_alarm_per_1000_vehicle_hours():
+    arl0 = siegmund_arl(THRESHOLD_H)
+    assert arl0 == pytest.approx(CHAINS_PER_VEHICLE * 1000 * 60, rel=1e-6)
+    # a larger budget or fewer chains means a lower threshold
+    assert cusum_threshold(10.0) < THRESHOLD_H
+    assert cusum_threshold(chains=3) < THRESHOLD_H
+
+
+def test_robust_level_ignores_an_outlier_and_finds_extra_scatter():
+    rng = np.random.default_rng(0)
+    sigma = np.full(40, 0.02)
+    x = 0.01 + rng.normal(0, 0.05, 40)  # true scatter 0.05 > stated 0.02
+    x[3] = 2.0
+    level = robust_level(x, sigma)
+    assert level.n_windows == 39
+    assert level.log_ratio == pytest.approx(0.01, abs=3 * 0.05 / np.sqrt(39))
+    assert level.tau == pytest.approx(np.sqrt(0.05**2 - 0.02**2), rel=0.3)
+
+
+def test_no_decision_while_learning():
+    """Even a hopeless window does not raise a fault before the baseline is ready."""
+    bad = CornerIdentification(position="front_left", start_s=0.0, end_s=60.0, usable=False,
+                               reason="too_slow")
+    out = step(DetectorState(), {"front_left": bad}, moving_s=60.0, params=None)
+    assert out.opened == () and out.state.baseline.status == "learning"
+    assert out.state.baseline.progress_s == 0.0  # no usable corner: no progress
+    assert out.state.analyzed_through_s == 60.0

@@ -1,0 +1,80 @@
+"""Window usability: each fault of the data is named, clean driving passes, decimation keeps
+the analysis band."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from detectors.windows import analysis_windows
+from model.parameters import ZAFIRA_2001
+from model.sensors import Channel, SensorNoise, SensorStream, simulate_drive
+
+
+@pytest.fixture(scope="module")
+def drive():
+    return simulate_drive(ZAFIRA_2001, 120.0, 50.0, rate_hz=1000.0, seed=1)
+
+
+def _with(stream, sensor, change):
+    chans = tuple(dataclasses.replace(c, samples=change(c.samples.copy())) if c.sensor == sensor else c
+                  for c in stream.channels)
+    return SensorStream(stream.start_s, chans)
+
+
+def _reasons(stream):
+    return [w.reason for w in analysis_windows(stream)]
+
+
+def test_clean_drive_is_usable_and_decimated_to_200_hz(drive):
+    windows = analysis_windows(drive)
+    assert [w.reason for w in windows] == ["ok", "ok"]
+    w = windows[0]
+    assert (w.start_s, w.end_s, w.rate_hz, w.moving_s) == (0.0, 60.0, 200.0, 60.0)
+    raw = drive.channel("accelerometer", "front_left").samples[:60000]
+    f1, p1 = scipy.signal.welch(raw, fs=1000.0, nperseg=8000)
+    f2, p2 = scipy.signal.welch(w.acceleration_ms2["front_left"], fs=200.0, nperseg=1600)
+    band = (f2 > 0.5) & (f2 < 20)
+    np.testing.assert_allclose(p2[band], np.interp(f2[band], f1, p1), rtol=1e-2)
+
+
+def _set(i0, i1, value):
+    def change(x):
+        x[i0:i1] = value
+        return x
+    return change
+
+
+@pytest.mark.parametrize("sensor, change, reason", [
+    ("accelerometer", _set(70000, 70100, np.nan), "dropout"),
+    ("tyre_pressure", _set(70000, 71000, 0.25), "flatline"),
+    ("accelerometer", lambda x: np.concatenate([x[:60000], np.clip(x[60000:], -2.5, 2.5)]), "clipped"),
+    ("accelerometer", lambda x: x + 40 * np.exp(-((np.arange(x.size) - 90000) / 30.0) ** 2), "transient"),
+    ("speed", lambda v: np.where(np.arange(v.size) > 900, 10.0, v), "too_slow"),
+    ("speed", lambda v: np.where(np.arange(v.size) > 700, 3.0, v), "standstill"),
+    ("speed", lambda v: np.linspace(20, 90, v.size), "speed_varying"),
+])
+def test_each_defect_is_named(drive, sensor, change, reason):
+    """Second window corrupted, first one untouched."""
+    stream = _with(drive, sensor, change)
+    got = _reasons(stream)
+    if sensor == "speed" and reason == "speed_varying":
+        assert got == ["speed_varying", "ok"]  # 20->55 km/h in the first minute: too much
+    else:
+        assert got == ["ok", reason]
+
+
+def test_short_stream_marks_its_last_window(drive):
+    short = SensorStream(drive.start_s, tuple(
+        Channel(c.sensor, c.position, c.sample_rate_hz, c.unit, c.samples[: int(90 * c.sample_rate_hz)])
+        for c in drive.channels))
+    assert _reasons(short) == ["ok", "too_short"]
+
+
+def test_500_hz_nodes_are_resampled():
+    s = simulate_drive(ZAFIRA_2001, 60.0, 40.0, rate_hz=500.0, noise=SensorNoise())
+    (w,) = analysis_windows(s)
+    assert w.usable and w.acceleration_ms2["front_left"].size == 12000
