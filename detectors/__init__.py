@@ -11,4 +11,6 @@ Everything returned is a frozen dataclass with ``to_dict()``; ``DetectorState.fr
 resumes a stored state. ``DETECTOR_VERSION`` names the method (stored with each result).
 """
 
-DETECTOR_VERSION = "whittle-cusum-1"
+from .version import DETECTOR_VERSION
+
+__all__ = ["DETECTOR_VERSION"]

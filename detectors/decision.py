@@ -50,7 +50,7 @@ import scipy.optimize
 
 from model.parameters import VehicleParameters, pressure_drop_pct
 
-from . import DETECTOR_VERSION
+from .version import DETECTOR_VERSION
 from .baseline import PARAMETERS, Baseline, peak_values, update_baseline
 from .identification import Z95, CornerIdentification
 from .windows import WINDOW_S
