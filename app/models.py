@@ -205,3 +205,131 @@ class AnalysisWork(Base):
     enqueued_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, index=True)
     claimed_by: Mapped[str | None] = mapped_column(String(200))
     claimed_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+
+
+# --- analysis (issue 5): windows, detector state, faults, the batch ledger ----------------
+
+class AnalysisWindow(Base):
+    """One analysis window at one corner: data times [started_at, ended_at), what was identified.
+
+    Ratios are to the profile's nominal values (``*_std`` their standard deviations); peaks
+    are the corner's body (~1 Hz) and wheel-hop (~8-9 Hz) transfer-function peaks.
+    ``identification`` holds the detector's whole result (theta, covariance, estimates).
+    The unique key (vehicle, position, window start, detector_version) lets re-analysis upsert;
+    the same key serves "latest window of a corner" and per-corner trends.
+    """
+
+    __tablename__ = "analysis_windows"
+    __table_args__ = (
+        UniqueConstraint("vehicle_id", "position", "started_at", "detector_version"),
+    )
+
+    id: Mapped[int] = mapped_column(BigInteger().with_variant(Integer, "sqlite"),
+                                    primary_key=True, autoincrement=True)
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"))
+    position: Mapped[str] = mapped_column(String(16))
+    started_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    ended_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    detector_version: Mapped[str] = mapped_column(String(32))
+    usable: Mapped[bool]
+    reason: Mapped[str] = mapped_column(String(32))
+    moving_s: Mapped[float | None] = mapped_column(Float)
+    mean_speed_kmh: Mapped[float | None] = mapped_column(Float)
+    wheel_hop_frequency_hz: Mapped[float | None] = mapped_column(Float)
+    wheel_hop_frequency_hz_std: Mapped[float | None] = mapped_column(Float)
+    wheel_hop_damping_ratio: Mapped[float | None] = mapped_column(Float)
+    wheel_hop_damping_ratio_std: Mapped[float | None] = mapped_column(Float)
+    body_frequency_hz: Mapped[float | None] = mapped_column(Float)
+    body_frequency_hz_std: Mapped[float | None] = mapped_column(Float)
+    body_damping_ratio: Mapped[float | None] = mapped_column(Float)
+    body_damping_ratio_std: Mapped[float | None] = mapped_column(Float)
+    tyre_stiffness_ratio: Mapped[float | None] = mapped_column(Float)
+    tyre_stiffness_ratio_std: Mapped[float | None] = mapped_column(Float)
+    damper_ratio: Mapped[float | None] = mapped_column(Float)
+    damper_ratio_std: Mapped[float | None] = mapped_column(Float)
+    spring_ratio: Mapped[float | None] = mapped_column(Float)
+    spring_ratio_std: Mapped[float | None] = mapped_column(Float)
+    sprung_mass_ratio: Mapped[float | None] = mapped_column(Float)
+    road_gd_n0_m3: Mapped[float | None] = mapped_column(Float)
+    identification: Mapped[dict | None] = mapped_column(JSON)
+    analysed_by: Mapped[str] = mapped_column(String(200))
+    analysed_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class DetectorStateRecord(Base):
+    """A vehicle's detector state (``DetectorState.to_dict()``) and how far its data is analysed.
+
+    ``analyzed_through``: the data time up to which every stored batch has been analysed
+    (null before any analysis). ``warm_start``: the latest usable identification per corner.
+    ``revision`` rises with every write; a worker's result is stored only if the revision is
+    still the one it read (a claim taken over, or a baseline reset, makes it stale).
+    """
+
+    __tablename__ = "detector_states"
+
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), primary_key=True)
+    detector_version: Mapped[str] = mapped_column(String(32))
+    state: Mapped[dict] = mapped_column(JSON)
+    warm_start: Mapped[dict] = mapped_column(JSON, default=dict)
+    analyzed_through: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    baseline_status: Mapped[str] = mapped_column(String(8))
+    baseline_progress_s: Mapped[float] = mapped_column(Float)
+    revision: Mapped[int] = mapped_column(BigInteger)
+    updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class Fault(Base):
+    """A fault at a corner. ``detected_at``/``evidence_from``/``resolved_at`` are data times.
+
+    ``fault_key`` is the detector's stable key of the fault; (vehicle, key, version) is unique.
+    ``resolution``: ``returned_to_baseline`` or ``baseline_reset`` once resolved. The index on
+    (vehicle, status, detected_at) serves the newest-first listing with a status filter.
+    """
+
+    __tablename__ = "faults"
+    __table_args__ = (
+        UniqueConstraint("vehicle_id", "fault_key", "detector_version"),
+        CheckConstraint("status IN ('open', 'acknowledged', 'resolved')", name="status"),
+        Index(None, "vehicle_id", "detected_at"),
+        Index(None, "vehicle_id", "status", "detected_at"),
+    )
+
+    fault_id: Mapped[uuid.UUID] = mapped_column(Uuid, primary_key=True)
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"))
+    fault_key: Mapped[str] = mapped_column(String(128))
+    kind: Mapped[str] = mapped_column(String(32))
+    position: Mapped[str] = mapped_column(String(16))
+    status: Mapped[str] = mapped_column(String(16))
+    detected_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    evidence_from: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    resolved_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    resolution: Mapped[str | None] = mapped_column(String(32))
+    estimate: Mapped[dict] = mapped_column(JSON)
+    evidence: Mapped[dict] = mapped_column(JSON)
+    detector_version: Mapped[str] = mapped_column(String(32))
+    acknowledged_by: Mapped[str | None] = mapped_column(String(200))
+    acknowledged_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class AnalysedBatch(Base):
+    """The worker's ledger: a stored batch it has accounted for.
+
+    ``analysed``: its data lies in analysed windows; ``late``: it arrived after the data time
+    it covers had been analysed, and is left for re-analysis.
+    """
+
+    __tablename__ = "analysed_batches"
+    __table_args__ = (
+        CheckConstraint("status IN ('analysed', 'late')", name="status"),
+    )
+
+    batch_id: Mapped[uuid.UUID] = mapped_column(
+        ForeignKey("batches.batch_id", ondelete="CASCADE"), primary_key=True)
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), index=True)
+    status: Mapped[str] = mapped_column(String(8))
+    recorded_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
