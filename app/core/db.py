@@ -126,20 +126,21 @@ def _first_line(exc: DBAPIError | Exception) -> str:
     return text.splitlines()[0] if text else type(exc).__name__
 
 
-def dialect_insert(session: Session, model):
-    """Core ``INSERT`` into ``model``'s table in the session's dialect, which has
-    ``on_conflict_do_nothing/do_update``.
+def dialect_insert(session_or_dialect: Session | str, model_or_table):
+    """Core ``INSERT`` into a model's table in the session's (or the named) dialect, which
+    has ``on_conflict_do_nothing/do_update``.
 
     Both SQLite (3.24+) and PostgreSQL decide conflicts on a unique key in the
     database, which is what makes idempotent writes race-free. (A Core statement
     on the table skips the ORM's bulk-persistence layer: a third of the cost of
     a batch upload's SQL.)
     """
-    name = session.get_bind().dialect.name
+    name = (session_or_dialect if isinstance(session_or_dialect, str)
+            else session_or_dialect.get_bind().dialect.name)
     if name == "postgresql":
         from sqlalchemy.dialects.postgresql import insert
     elif name == "sqlite":
         from sqlalchemy.dialects.sqlite import insert
     else:  # pragma: no cover - the service supports these two
         raise NotImplementedError(f"unsupported database dialect {name!r}")
-    return insert(model.__table__)
+    return insert(getattr(model_or_table, "__table__", model_or_table))

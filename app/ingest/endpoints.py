@@ -1,23 +1,33 @@
 """POST /api/v1/ingest/batches (device token).
 
-The route reads the body (async, within the limit), then parses, validates
-and stores it in one worker-thread call: one hop off the event loop per
-upload, the transaction committed before the answer is written.
+One worker-thread hop authenticates the device (role and upload rate, as
+:func:`app.api.deps.device`) and reads its vehicle's nodes. The body is read
+(async, within the limit), parsed, validated and prepared on the event loop
+(CPU only, no I/O), then handed to the process's :class:`BatchWriter`, which
+commits it together with the batches of concurrent uploads; the answer is
+written after that commit.
 """
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request, Response
+from dataclasses import dataclass
+from typing import Annotated
+
+import orjson
+from fastapi import APIRouter, Depends, Request, Response
 from fastapi.concurrency import run_in_threadpool
+from fastapi.security import HTTPAuthorizationCredentials
 from pydantic import ValidationError
+from sqlalchemy import Row
+from starlette.datastructures import State
 
 from app.api.body import parse_json, read_body
-from app.api.deps import DatabaseDep, Device, SettingsDep
+from app.api.deps import bearer, device, get_database, get_settings
 from app.api.errors import error_responses, invalid_input
-from app.auth.service import Principal
-from app.core.db import Database
-from app.ingest import service
+from app.auth.service import Principal, authenticate
+from app.ingest import repository, service
 from app.ingest.schemas import BatchDuplicate, BatchIn, BatchStored
+from app.ingest.writer import BatchWriter
 
 router = APIRouter(prefix="/api/v1/ingest", tags=["ingest"])
 
@@ -29,13 +39,38 @@ BATCH_REQUEST_BODY = {"requestBody": {
 }}
 
 
-def _parse_and_store(database: Database, device: Principal, body: bytes) -> service.IngestResult:
-    try:
-        batch = BatchIn.model_validate(parse_json(body))
-    except ValidationError as exc:
-        raise invalid_input(exc.errors()) from None
-    with database.write() as session:
-        return service.ingest(session, device, batch)
+@dataclass(frozen=True)
+class Uploader:
+    """An authenticated device within its upload rate, and its vehicle's nodes by id."""
+
+    device: Principal
+    nodes: dict[str, Row]
+
+
+def _authorize(request: Request, token: str | None) -> Uploader:
+    with get_database(request).read() as session:
+        caller = device(request, authenticate(session, token, request.app.state.admin_token_hash))
+        return Uploader(caller, repository.nodes_by_id(session, caller.vehicle_id))
+
+
+async def uploader(request: Request,
+                   credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
+                   ) -> Uploader:
+    return await run_in_threadpool(_authorize, request,
+                                   credentials.credentials if credentials else None)
+
+
+def _other_vehicle_error(request: Request, caller: Principal, batch: BatchIn) -> Exception:
+    with get_database(request).read() as session:
+        return service.other_vehicle_error(session, caller, batch)
+
+
+def batch_writer(state: State) -> BatchWriter:
+    """The app's writer, created on the first upload (on the event loop: no race)."""
+    writer = getattr(state, "batch_writer", None)
+    if writer is None:
+        writer = state.batch_writer = BatchWriter(state.database)
+    return writer
 
 
 @router.post(
@@ -46,13 +81,20 @@ def _parse_and_store(database: Database, device: Principal, body: bytes) -> serv
                **error_responses(401, 403, 409, 413, 415, 422, 429, 503)},
     openapi_extra=BATCH_REQUEST_BODY,
 )
-async def upload_batch(request: Request, device: Device, database: DatabaseDep,
-                       settings: SettingsDep, response: Response
-                       ) -> BatchStored | BatchDuplicate:
+async def upload_batch(request: Request, caller: Annotated[Uploader, Depends(uploader)]
+                       ) -> Response:
     """Store a batch once; a retry with the same `batch_id` and content is a duplicate."""
-    body = await read_body(request, settings.max_body_bytes)
-    result = await run_in_threadpool(_parse_and_store, database, device, body)
+    body = await read_body(request, get_settings(request).max_body_bytes)
+    try:
+        batch = BatchIn.model_validate(parse_json(body))
+    except ValidationError as exc:
+        raise invalid_input(exc.errors()) from None
+    if batch.vehicle_id != caller.device.vehicle_id:
+        raise await run_in_threadpool(_other_vehicle_error, request, caller.device, batch)
+    result = await batch_writer(request.app.state).store(service.prepare(batch, caller.nodes))
     if result.status == "duplicate":
-        response.status_code = 200
-        return BatchDuplicate(batch_id=result.batch_id)
-    return BatchStored(batch_id=result.batch_id, samples=result.samples)
+        answer, status = {"batch_id": str(result.batch_id), "status": "duplicate"}, 200
+    else:
+        answer = {"batch_id": str(result.batch_id), "status": "stored", "samples": result.samples}
+        status = 201
+    return Response(orjson.dumps(answer), status_code=status, media_type="application/json")

@@ -7,12 +7,14 @@ back into numpy arrays for the analysis and re-analysis jobs.
 from __future__ import annotations
 
 import datetime as dt
+import functools
 import math
 import uuid
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import numpy as np
-from sqlalchemy import Row, func, insert, select, update
+from sqlalchemy import Row, bindparam, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert
@@ -24,46 +26,60 @@ SAMPLE_DTYPE = np.dtype("<f4")
 MAX_CHUNK_S = DURATION_RANGE_S[1] + 1.0 / min(lo for lo, _ in RATE_RANGE_HZ.values())
 
 
+# Statements are built once and executed with parameters: building an SQLAlchemy
+# statement per call costs several times what executing it does.
+_NODES = (select(Node.__table__.c.node_id, Node.__table__.c.sensor, Node.__table__.c.position,
+                 Node.__table__.c.sensitivity)
+          .where(Node.__table__.c.vehicle_id == bindparam("vehicle_id")))
+_FINGERPRINT = (select(Batch.__table__.c.fingerprint)
+                .where(Batch.__table__.c.batch_id == bindparam("batch_id")))
+_HIGHEST_SEQUENCE = (select(func.max(Batch.__table__.c.sequence))
+                     .where(Batch.__table__.c.vehicle_id == bindparam("vehicle_id"),
+                            Batch.__table__.c.gateway_id == bindparam("gateway_id"),
+                            Batch.__table__.c.batch_id.not_in(
+                                bindparam("excluding", expanding=True))))
+_RECORD_SEQUENCE = (update(Batch.__table__)
+                    .where(Batch.__table__.c.batch_id == bindparam("b_batch_id"))
+                    .values(late=bindparam("late"), gap_before=bindparam("gap_before")))
+
+
+@functools.cache
+def _insert_batch_statement(dialect: str):
+    table = Batch.__table__
+    return (dialect_insert(dialect, table).on_conflict_do_nothing(index_elements=[table.c.batch_id])
+            .returning(table.c.batch_id))
+
+
 def nodes_by_id(session: Session, vehicle_id: str) -> dict[str, Row]:
     """The vehicle's nodes by id (rows with node_id, sensor, position, sensitivity)."""
-    nodes = Node.__table__.c
-    rows = session.execute(select(nodes.node_id, nodes.sensor, nodes.position,
-                                  nodes.sensitivity).where(nodes.vehicle_id == vehicle_id))
-    return {row.node_id: row for row in rows}
+    return {row.node_id: row for row in session.execute(_NODES, {"vehicle_id": vehicle_id})}
 
 
 def insert_batch(session: Session, row: dict) -> bool:
     """Insert a batch unless its ``batch_id`` exists (the database decides); True if inserted."""
-    table = Batch.__table__
-    stmt = (dialect_insert(session, Batch).values(**row)
-            .on_conflict_do_nothing(index_elements=[table.c.batch_id])
-            .returning(table.c.batch_id))
-    return session.execute(stmt).first() is not None
+    statement = _insert_batch_statement(session.get_bind().dialect.name)
+    return session.execute(statement, row).first() is not None
 
 
 def batch_fingerprint(session: Session, batch_id: uuid.UUID) -> str | None:
-    batches = Batch.__table__.c
-    return session.execute(select(batches.fingerprint)
-                           .where(batches.batch_id == batch_id)).scalar_one_or_none()
+    return session.execute(_FINGERPRINT, {"batch_id": batch_id}).scalar_one_or_none()
 
 
-def highest_other_sequence(session: Session, vehicle_id: str, gateway_id: str,
-                           batch_id: uuid.UUID) -> int | None:
-    """The highest sequence stored for this gateway other than ``batch_id``'s (None if none)."""
-    batches = Batch.__table__.c
-    return session.execute(
-        select(func.max(batches.sequence))
-        .where(batches.vehicle_id == vehicle_id, batches.gateway_id == gateway_id,
-               batches.batch_id != batch_id)).scalar_one()
+def highest_sequence(session: Session, vehicle_id: str, gateway_id: str,
+                     excluding: Collection[uuid.UUID]) -> int | None:
+    """The highest sequence stored for this gateway, batches ``excluding`` aside (None if none)."""
+    return session.execute(_HIGHEST_SEQUENCE, {
+        "vehicle_id": vehicle_id, "gateway_id": gateway_id,
+        "excluding": list(excluding)}).scalar_one()
 
 
 def record_sequence(session: Session, batch_id: uuid.UUID, late: bool, gap_before: int) -> None:
-    session.execute(update(Batch.__table__).where(Batch.batch_id == batch_id)
-                    .values(late=late, gap_before=gap_before))
+    session.execute(_RECORD_SEQUENCE, {"b_batch_id": batch_id, "late": late,
+                                       "gap_before": gap_before})
 
 
 def insert_chunks(session: Session, rows: list[dict]) -> None:
-    """All channels of a batch in one statement."""
+    """Chunks of one or more batches in one statement (executemany)."""
     session.execute(insert(Chunk.__table__), rows)
 
 

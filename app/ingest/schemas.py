@@ -37,7 +37,7 @@ def _samples_array(value: object) -> np.ndarray:
         raise PydanticCustomError("sample_type", "must be a number, not {got}",
                                   {"index": index, "got": _json_type(value[index])})
     try:
-        samples = np.array(value, dtype=np.float64)
+        samples = np.fromiter(value, dtype=np.float64, count=len(value))
     except OverflowError:  # an integer beyond float64
         samples = np.array([v if abs(v) < 1e308 else np.inf for v in value])
     finite = np.isfinite(samples)

@@ -11,11 +11,13 @@ The content fingerprint is the SHA-256 of the parsed, converted batch
 its node, sensor, position, rate, stored unit and float32 samples), so the
 same batch sent gzip-compressed, reformatted or in another unit is the same.
 
-Storing, in the caller's one transaction: insert the batch unless its
-``batch_id`` exists (the database decides). If it existed: the same
-fingerprint is a duplicate (200), another is a conflict (409). If new:
-enqueue analysis work for the vehicle, record whether the batch is late or
-follows a sequence gap, and insert its chunks.
+Storing (:func:`store_group`) takes several prepared batches into the
+caller's one transaction (group commit: one commit for all), as if stored
+one after another: insert each batch unless its ``batch_id`` exists (the
+database decides). If it existed: the same fingerprint is a duplicate (200),
+another is a conflict (409), and nothing of it is written. If new: enqueue
+analysis work for the vehicle, record whether the batch is late or follows
+a sequence gap, and insert its chunks.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import uuid
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -31,7 +34,7 @@ from sqlalchemy import Row
 from sqlalchemy.orm import Session
 
 from app.auth.service import Principal
-from app.core.errors import Conflict, Forbidden, InvalidInput
+from app.core.errors import Conflict, Forbidden, InvalidInput, RidewatchError
 from app.ingest import repository
 from app.ingest.repository import SAMPLE_DTYPE
 from app.ingest.schemas import DURATION_RANGE_S, MAX_SAMPLES, RATE_RANGE_HZ, BatchIn
@@ -87,16 +90,13 @@ class IngestResult:
     samples: int
 
 
-def ingest(session: Session, device: Principal, batch: BatchIn) -> IngestResult:
-    """Validate, convert and store a batch once, in the session's transaction."""
-    if batch.vehicle_id != device.vehicle_id:
-        if vehicle_exists(session, batch.vehicle_id):
-            raise Forbidden(f"this device token belongs to another vehicle, not "
-                            f"{batch.vehicle_id!r}", field="vehicle_id")
-        raise InvalidInput(f"vehicle_id {batch.vehicle_id!r} is not this token's vehicle "
-                           f"({device.vehicle_id!r})", field="vehicle_id")
-    prepared = prepare(batch, repository.nodes_by_id(session, batch.vehicle_id))
-    return store(session, prepared)
+def other_vehicle_error(session: Session, device: Principal, batch: BatchIn) -> RidewatchError:
+    """The error for a batch naming a vehicle other than the token's: 403 if it exists, else 422."""
+    if vehicle_exists(session, batch.vehicle_id):
+        return Forbidden(f"this device token belongs to another vehicle, not "
+                         f"{batch.vehicle_id!r}", field="vehicle_id")
+    return InvalidInput(f"vehicle_id {batch.vehicle_id!r} is not this token's vehicle "
+                        f"({device.vehicle_id!r})", field="vehicle_id")
 
 
 def prepare(batch: BatchIn, nodes: dict[str, Row]) -> PreparedBatch:
@@ -116,35 +116,68 @@ def prepare(batch: BatchIn, nodes: dict[str, Row]) -> PreparedBatch:
     return PreparedBatch(batch, chunks, _fingerprint(batch, chunks))
 
 
-def store(session: Session, prepared: PreparedBatch) -> IngestResult:
+def store_group(session: Session, group: Sequence[PreparedBatch]
+                ) -> list[IngestResult | Conflict]:
+    """Store prepared batches in the session's transaction; the outcome of each, in order.
+
+    The batches are stored as if one after another in the order of (vehicle,
+    gateway, sequence, batch_id), which is also the order of the locks taken:
+    first every batch row (the inserts), then each vehicle's work-queue row,
+    then the sequence records and chunks, which take no contested lock. Groups
+    committed concurrently by several processes therefore take locks in one
+    global order and cannot deadlock. The work upsert (a row lock on
+    PostgreSQL) comes before the sequence reads, so concurrent groups with
+    batches of one vehicle see each other's sequences.
+    """
+    ordered = sorted(group, key=lambda p: (p.batch.vehicle_id, p.batch.gateway_id,
+                                           p.batch.sequence, p.batch.batch_id))
+    outcomes: dict[int, IngestResult | Conflict] = {}
+    stored: list[PreparedBatch] = []
+    for prepared in ordered:
+        outcome = _insert_batch(session, prepared)
+        outcomes[id(prepared)] = outcome
+        if isinstance(outcome, IngestResult) and outcome.status == "stored":
+            stored.append(prepared)
+    for prepared in stored:
+        work.enqueue(session, prepared.batch.vehicle_id, prepared.started_at, prepared.ended_at)
+    later = {p.batch.batch_id for p in stored}  # not yet stored in the serial order
+    for prepared in stored:
+        batch = prepared.batch
+        highest = repository.highest_sequence(session, batch.vehicle_id, batch.gateway_id,
+                                              excluding=later)
+        later.discard(batch.batch_id)
+        if highest is not None and batch.sequence != highest + 1:
+            late = batch.sequence < highest
+            repository.record_sequence(session, batch.batch_id, late=late,
+                                       gap_before=0 if late else batch.sequence - highest - 1)
+    if stored:
+        repository.insert_chunks(session, [_chunk_row(p, c) for p in stored for c in p.chunks])
+    return [outcomes[id(p)] for p in group]
+
+
+def _insert_batch(session: Session, prepared: PreparedBatch) -> IngestResult | Conflict:
+    """Insert the batch row unless its batch_id exists: stored, duplicate or a conflict."""
     batch = prepared.batch
     inserted = repository.insert_batch(session, {
         "batch_id": batch.batch_id, "vehicle_id": batch.vehicle_id,
         "gateway_id": batch.gateway_id, "sequence": batch.sequence,
         "started_at": prepared.started_at, "ended_at": prepared.ended_at,
         "n_samples": prepared.n_samples, "fingerprint": prepared.fingerprint})
-    if not inserted:
-        if repository.batch_fingerprint(session, batch.batch_id) != prepared.fingerprint:
-            raise Conflict(f"batch {batch.batch_id} is already stored with different content",
-                           field="batch_id")
-        return IngestResult(batch.batch_id, "duplicate", prepared.n_samples)
-    # The work upsert locks the vehicle's queue row first, so concurrent batches of one
-    # vehicle see each other's sequences below.
-    work.enqueue(session, batch.vehicle_id, prepared.started_at, prepared.ended_at)
-    highest = repository.highest_other_sequence(session, batch.vehicle_id, batch.gateway_id,
-                                                batch.batch_id)
-    if highest is not None and batch.sequence != highest + 1:
-        late = batch.sequence < highest
-        repository.record_sequence(session, batch.batch_id, late=late,
-                                   gap_before=0 if late else batch.sequence - highest - 1)
-    repository.insert_chunks(session, [
-        {"batch_id": batch.batch_id, "vehicle_id": batch.vehicle_id, "node_id": c.node_id,
-         "sensor": c.sensor, "position": c.position, "sample_rate_hz": c.sample_rate_hz,
-         "unit": STORED_UNIT[c.sensor], "started_at": prepared.started_at,
-         "ended_at": prepared.started_at + dt.timedelta(seconds=c.duration_s),
-         "n_samples": c.samples.size, "samples": c.samples.tobytes()}
-        for c in prepared.chunks])
-    return IngestResult(batch.batch_id, "stored", prepared.n_samples)
+    if inserted:
+        return IngestResult(batch.batch_id, "stored", prepared.n_samples)
+    if repository.batch_fingerprint(session, batch.batch_id) != prepared.fingerprint:
+        return Conflict(f"batch {batch.batch_id} is already stored with different content",
+                        field="batch_id")
+    return IngestResult(batch.batch_id, "duplicate", prepared.n_samples)
+
+
+def _chunk_row(prepared: PreparedBatch, chunk: PreparedChunk) -> dict:
+    return {"batch_id": prepared.batch.batch_id, "vehicle_id": prepared.batch.vehicle_id,
+            "node_id": chunk.node_id, "sensor": chunk.sensor, "position": chunk.position,
+            "sample_rate_hz": chunk.sample_rate_hz, "unit": STORED_UNIT[chunk.sensor],
+            "started_at": prepared.started_at,
+            "ended_at": prepared.started_at + dt.timedelta(seconds=chunk.duration_s),
+            "n_samples": chunk.samples.size, "samples": chunk.samples.tobytes()}
 
 
 def _prepare_channel(i: int, channel, nodes: dict[str, Row]) -> PreparedChunk:
