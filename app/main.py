@@ -11,6 +11,7 @@ import contextlib
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
+from app.analysis.endpoints import router as analysis_router
 from app.api.errors import install_error_handlers
 from app.auth.service import hash_token
 from app.core import migrations
@@ -43,7 +44,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                   if settings.admin_token else None)
     app.state.upload_limiter = TokenBucket(settings.rate_limit_per_s, settings.rate_limit_burst)
     install_error_handlers(app, settings.retry_after_s)
-    for router in (ingest_router, vehicles_router, health_router):
+    for router in (ingest_router, vehicles_router, analysis_router, health_router):
         app.include_router(router)
     app.openapi = lambda: _openapi(app)
     return app

@@ -11,11 +11,24 @@ from app.core.config import get_settings
 
 
 def cmd_serve(args) -> int:
+    """uvicorn, and an analysis worker thread unless RIDEWATCH_WORKER_IN_PROCESS=false."""
     import uvicorn
 
+    from app.analysis.config import WorkerSettings
+    from app.analysis.worker import start_thread
+
     _database().dispose()  # refuse to start on a schema behind head
-    uvicorn.run("app.main:create_app", factory=True, host=args.host, port=args.port,
-                workers=args.workers, log_level=args.log_level)
+    worker_settings = WorkerSettings()
+    worker = (start_thread(get_settings().database_url, worker_settings)
+              if worker_settings.in_process else None)
+    try:
+        uvicorn.run("app.main:create_app", factory=True, host=args.host, port=args.port,
+                    workers=args.workers, log_level=args.log_level)
+    finally:
+        if worker is not None:
+            thread, stop = worker
+            stop.set()
+            thread.join(30.0)
     return 0
 
 

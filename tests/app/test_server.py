@@ -36,7 +36,8 @@ def serving(database_url: str):
     """A `ridewatch serve` process; yields its base URL; SIGKILLed at the end."""
     port = free_port()
     env = {**os.environ, "RIDEWATCH_DATABASE_URL": database_url,
-           "RIDEWATCH_ADMIN_TOKEN": ADMIN_TOKEN}
+           "RIDEWATCH_ADMIN_TOKEN": ADMIN_TOKEN,
+           "RIDEWATCH_WORKER_IN_PROCESS": "false"}  # these tests inspect the work queue
     process = subprocess.Popen([RIDEWATCH, "serve", "--port", str(port), "--log-level",
                                 "warning"], env=env, stdout=subprocess.DEVNULL,
                                stderr=subprocess.PIPE)

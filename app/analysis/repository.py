@@ -1,0 +1,168 @@
+"""SQL of the analysis: detector state, windows, faults, the batch ledger, the read-back queries."""
+
+from __future__ import annotations
+
+import datetime as dt
+import uuid
+from collections.abc import Sequence
+
+from sqlalchemy import and_, case, func, or_, select, update
+from sqlalchemy.orm import Session
+
+from app.analysis.assembly import BatchSpan
+from app.core.db import dialect_insert
+from app.ingest.repository import MAX_CHUNK_S
+from app.models import (AnalysedBatch, AnalysisWindow, Batch, DetectorStateRecord, Fault, Node,
+                        utcnow)
+
+OPEN_STATUSES = ("open", "acknowledged")
+
+
+def get_state(session: Session, vehicle_id: str) -> DetectorStateRecord | None:
+    return session.get(DetectorStateRecord, vehicle_id)
+
+
+def save_state(session: Session, vehicle_id: str, expected_revision: int | None,
+               values: dict) -> bool:
+    """Write the vehicle's state if its revision is still ``expected_revision`` (None: no row yet).
+
+    The database decides: an UPDATE guarded by the revision, or an INSERT that conflicts on the
+    primary key. False means another writer got there first (nothing written).
+    """
+    table = DetectorStateRecord.__table__
+    if expected_revision is None:
+        stmt = (dialect_insert(session, DetectorStateRecord)
+                .values(vehicle_id=vehicle_id, revision=1, updated_at=utcnow(), **values)
+                .on_conflict_do_nothing(index_elements=[table.c.vehicle_id])
+                .returning(table.c.vehicle_id))
+    else:
+        stmt = (update(table).where(table.c.vehicle_id == vehicle_id,
+                                    table.c.revision == expected_revision)
+                .values(revision=expected_revision + 1, updated_at=utcnow(), **values)
+                .returning(table.c.vehicle_id))
+    return session.execute(stmt).first() is not None
+
+
+def corner_channels(session: Session, vehicle_id: str) -> list[tuple[str, str | None]]:
+    """(sensor, position) of the vehicle's registered nodes, speed first."""
+    rows = session.execute(select(Node.sensor, Node.position)
+                           .where(Node.vehicle_id == vehicle_id)
+                           .order_by(Node.position.is_not(None), Node.position, Node.sensor))
+    return [tuple(r) for r in rows]
+
+
+def batch_spans_after(session: Session, vehicle_id: str,
+                      cursor: dt.datetime | None) -> list[BatchSpan]:
+    """The vehicle's batches ending after ``cursor`` (all if None), by data start."""
+    where = [Batch.vehicle_id == vehicle_id]
+    if cursor is not None:
+        where += [Batch.started_at >= cursor - dt.timedelta(seconds=MAX_CHUNK_S),
+                  Batch.ended_at > cursor]
+    rows = session.execute(select(Batch.batch_id, Batch.started_at, Batch.ended_at)
+                           .where(*where).order_by(Batch.started_at, Batch.batch_id))
+    return [BatchSpan(*r) for r in rows]
+
+
+def unaccounted_batches_before(session: Session, vehicle_id: str, cursor: dt.datetime,
+                               since: dt.datetime) -> list[uuid.UUID]:
+    """Batches of the claim's range (data from ``since``) ending by ``cursor`` and not in the
+    ledger: they arrived after that data time was analysed (late)."""
+    rows = session.execute(
+        select(Batch.batch_id)
+        .outerjoin(AnalysedBatch, AnalysedBatch.batch_id == Batch.batch_id)
+        .where(Batch.vehicle_id == vehicle_id, Batch.started_at >= since,
+               Batch.ended_at <= cursor, AnalysedBatch.batch_id.is_(None)))
+    return [r[0] for r in rows]
+
+
+def record_batches(session: Session, vehicle_id: str, batch_ids: Sequence[uuid.UUID],
+                   status: str) -> None:
+    if batch_ids:
+        stmt = dialect_insert(session, AnalysedBatch).on_conflict_do_nothing(
+            index_elements=[AnalysedBatch.__table__.c.batch_id])
+        session.execute(stmt, [{"batch_id": b, "vehicle_id": vehicle_id, "status": status,
+                                "recorded_at": utcnow()} for b in batch_ids])
+
+
+def late_batch_count(session: Session, vehicle_id: str) -> int:
+    return session.execute(select(func.count()).select_from(AnalysedBatch).where(
+        AnalysedBatch.vehicle_id == vehicle_id, AnalysedBatch.status == "late")).scalar_one()
+
+
+def upsert_windows(session: Session, rows: list[dict]) -> None:
+    """Insert window rows; one already stored under the same key is replaced (re-analysis)."""
+    if not rows:
+        return
+    table = AnalysisWindow.__table__
+    stmt = dialect_insert(session, AnalysisWindow)
+    keys = ("vehicle_id", "position", "started_at", "detector_version")
+    session.execute(stmt.on_conflict_do_update(
+        index_elements=[table.c[k] for k in keys],
+        set_={c.name: stmt.excluded[c.name] for c in table.columns
+              if c.name not in keys and c.name != "id"}), rows)
+
+
+def upsert_faults(session: Session, rows: list[dict]) -> None:
+    """Insert faults or update them by (vehicle, key, version): estimate and evidence always;
+    status only on resolution (an acknowledged fault stays acknowledged while open)."""
+    table = Fault.__table__
+    for row in rows:
+        stmt = dialect_insert(session, Fault).values(**row)
+        new = stmt.excluded
+        session.execute(stmt.on_conflict_do_update(
+            index_elements=[table.c.vehicle_id, table.c.fault_key, table.c.detector_version],
+            set_={"estimate": new.estimate, "evidence": new.evidence,
+                  "resolved_at": new.resolved_at, "resolution": new.resolution,
+                  "updated_at": new.updated_at,
+                  "status": case((new.status == "resolved", new.status),
+                                 else_=table.c.status)}))
+
+
+def resolve_open_faults(session: Session, vehicle_id: str, resolved_at: dt.datetime | None,
+                        resolution: str) -> int:
+    result = session.execute(
+        update(Fault).where(Fault.vehicle_id == vehicle_id, Fault.status.in_(OPEN_STATUSES))
+        .values(status="resolved", resolved_at=resolved_at, resolution=resolution,
+                updated_at=utcnow()))
+    return result.rowcount
+
+
+def open_faults(session: Session, vehicle_id: str) -> list[Fault]:
+    return list(session.scalars(select(Fault).where(
+        Fault.vehicle_id == vehicle_id, Fault.status.in_(OPEN_STATUSES))
+        .order_by(Fault.detected_at.desc())))
+
+
+def list_faults(session: Session, vehicle_id: str, status: str | None, limit: int,
+                after: tuple[dt.datetime, uuid.UUID] | None) -> list[Fault]:
+    """Newest first by (detected_at, fault_id); ``after``: the last item of the previous page."""
+    where = [Fault.vehicle_id == vehicle_id]
+    if status is not None:
+        where.append(Fault.status == status)
+    if after is not None:
+        at, fault_id = after
+        where.append(or_(Fault.detected_at < at,
+                         and_(Fault.detected_at == at, Fault.fault_id < fault_id)))
+    return list(session.scalars(select(Fault).where(*where)
+                                .order_by(Fault.detected_at.desc(), Fault.fault_id.desc())
+                                .limit(limit)))
+
+
+def latest_window(session: Session, vehicle_id: str, position: str, detector_version: str,
+                  usable_only: bool) -> AnalysisWindow | None:
+    """The corner's latest window (served by the windows' unique key)."""
+    where = [AnalysisWindow.vehicle_id == vehicle_id, AnalysisWindow.position == position,
+             AnalysisWindow.detector_version == detector_version]
+    if usable_only:
+        where.append(AnalysisWindow.usable.is_(True))
+    return session.scalars(select(AnalysisWindow).where(*where)
+                           .order_by(AnalysisWindow.started_at.desc()).limit(1)).first()
+
+
+def window_starts(session: Session, vehicle_id: str) -> list[tuple[str, dt.datetime, str]]:
+    """(position, started_at, analysed_by) of every stored window, in order (tests, re-analysis)."""
+    return [tuple(r) for r in session.execute(
+        select(AnalysisWindow.position, AnalysisWindow.started_at, AnalysisWindow.analysed_by)
+        .where(AnalysisWindow.vehicle_id == vehicle_id)
+        .order_by(AnalysisWindow.position, AnalysisWindow.started_at))]
+

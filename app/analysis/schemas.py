@@ -1,0 +1,106 @@
+"""Response models of the read-back API (health, faults, baseline reset)."""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Literal
+
+from pydantic import BaseModel, Field
+
+from app.schemas import Position
+
+FaultKind = Literal["tyre_under_inflation", "damper_wear", "spring_weakening"]
+FaultStatus = Literal["open", "acknowledged", "resolved"]
+
+
+class EstimateOut(BaseModel):
+    """A value with its standard deviation and 95 % confidence interval."""
+
+    value: float
+    std: float
+    ci_low: float
+    ci_high: float
+
+
+class PeakOut(BaseModel):
+    """A transfer-function peak of the corner: frequency (Hz), damping ratio, amplitude (m/m)."""
+
+    frequency_hz: EstimateOut
+    damping_ratio: EstimateOut
+    amplitude: EstimateOut
+
+
+class WindowOut(BaseModel):
+    """An analysis window: data times, whether the data could tell, and why not."""
+
+    started_at: dt.datetime
+    ended_at: dt.datetime
+    usable: bool
+    reason: str = Field(description="`ok` or why the window is unusable (standstill, too_slow, "
+                                    "dropout, clipped, transient, too_short, ...).")
+    mean_speed_kmh: float | None
+
+
+class CornerHealth(BaseModel):
+    status: Literal["ok", "fault"]
+    open_faults: list[FaultKind] = Field(description="Kinds of the corner's open faults.")
+    latest_window: WindowOut | None = Field(description="The latest analysed window.")
+    current_window: WindowOut | None = Field(description="The latest usable window, which "
+                                                         "`current` and `peaks` come from.")
+    current: dict[str, EstimateOut] | None = Field(
+        description="Ratios to the profile's nominal values: tyre_stiffness_ratio, "
+                    "damper_ratio, spring_ratio, sprung_mass_ratio (95 % CI).")
+    peaks: dict[Literal["body", "wheel_hop"], PeakOut] | None = Field(
+        description="Body (~1 Hz) and wheel-hop (~8-9 Hz) peaks of the latest usable window.")
+    baseline: dict[str, float] | None = Field(
+        description="The healthy baseline once ready: ratios to nominal and the peaks' "
+                    "frequencies and damping ratios.")
+
+
+class BaselineOut(BaseModel):
+    status: Literal["learning", "ready"]
+    progress_s: float = Field(description="Moving data (speed > 5 km/h) learned from, s.")
+    required_s: float = Field(description="Moving data a baseline needs, s (10 minutes).")
+    started_at: dt.datetime | None = Field(description="Data time of the first window learned.")
+    ready_at: dt.datetime | None = Field(description="Data time at which it became ready.")
+
+
+class VehicleHealth(BaseModel):
+    vehicle_id: str
+    analyzed_through: dt.datetime | None = Field(
+        description="Data time up to which every stored batch has been analysed "
+                    "(null before any analysis).")
+    detector_version: str
+    baseline: BaselineOut
+    corners: dict[Position, CornerHealth]
+    open_faults: int
+    late_batches: int = Field(description="Batches that arrived after their data time had been "
+                                          "analysed; left for re-analysis.")
+
+
+class FaultOut(BaseModel):
+    fault_id: str
+    kind: FaultKind
+    position: Position
+    status: FaultStatus
+    detected_at: dt.datetime = Field(description="Data time: end of the window on which the "
+                                                 "fault was first confirmed.")
+    evidence_from: dt.datetime = Field(description="Data time: start of the first window of "
+                                                   "the evidence.")
+    resolved_at: dt.datetime | None = Field(description="Data time of the resolution.")
+    resolution: Literal["returned_to_baseline", "baseline_reset"] | None
+    estimate: dict[str, float] = Field(
+        description="pressure_drop_pct (tyre), damping_change_pct (damper) or "
+                    "stiffness_change_pct (spring), with _std, and the ratio to baseline with "
+                    "its 95 % CI.")
+    evidence: dict[str, float] = Field(
+        description="Baseline against current parameter ratio and peaks.")
+    detector_version: str
+    acknowledged_by: str | None
+    acknowledged_at: dt.datetime | None
+
+
+class FaultPage(BaseModel):
+    items: list[FaultOut] = Field(description="Newest first (by detected_at).")
+    next_cursor: str | None = Field(description="Pass as `cursor` for the next page; null at "
+                                                "the end.")

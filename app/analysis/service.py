@@ -1,0 +1,361 @@
+"""Rules of the online analysis: the worker step, the baseline reset, health and faults.
+
+**Worker step** (:func:`analyse_next`), for the vehicle waiting longest:
+
+1. claim its work row (a short write transaction; one worker per vehicle at a time);
+2. read, in a read transaction, its detector state, the batches from ``analyzed_through`` on,
+   and their chunks; plan runs of contiguous data (:mod:`app.analysis.assembly`);
+3. run :func:`detectors.pipeline.analyse_stream` on each run, the state carried through;
+4. in ONE write transaction: store the state (only if its revision is still the one read in 2,
+   so a claim taken over or a baseline reset in the meantime makes this result stale and
+   nothing is written), the windows, the faults opened, updated and resolved, the batches
+   accounted for, and complete the claim.
+
+A window is analysed once: the state's revision guards its cursor, and the windows' unique key
+(vehicle, position, start, detector_version) backs it up. A crash before step 4 loses nothing:
+the claim goes stale and the next worker redoes the step from the stored state.
+"""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import datetime as dt
+import logging
+import uuid
+from dataclasses import dataclass
+
+from sqlalchemy.orm import Session
+
+from app.analysis import repository
+from app.analysis.assembly import (Run, from_data_s, plan_runs, run_stream, to_data_s)
+from app.analysis.schemas import (BaselineOut, CornerHealth, EstimateOut, FaultOut, FaultPage,
+                                  PeakOut, VehicleHealth, WindowOut)
+from app.core.db import Database
+from app.core.errors import InvalidInput, NotFound
+from app.ingest.repository import read_channel
+from app.models import AnalysisWindow, DetectorStateRecord, Fault, utcnow
+from app.vehicles.repository import get_vehicle
+from app.work import repository as work
+from detectors.baseline import BASELINE_MOVING_S, PEAK_QUANTITIES
+from detectors.decision import DetectorState
+from detectors.decision import Fault as DetectedFault
+from detectors.identification import CornerIdentification
+from detectors.pipeline import analyse_stream
+from detectors.version import DETECTOR_VERSION
+from detectors.windows import WINDOW_S
+from model.parameters import VehicleParameters, load_profile
+
+log = logging.getLogger(__name__)
+_FAULT_NAMESPACE = uuid.UUID("6f1d0c3e-6a43-4d5e-9a55-2c8f0e9b1d27")
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """What one worker step did for one vehicle."""
+
+    vehicle_id: str
+    stored: bool  #: False: the result was stale (claim taken over, or a reset) and dropped
+    windows: int = 0
+    analyzed_through: dt.datetime | None = None
+    opened: int = 0
+    resolved: int = 0
+    late_batches: int = 0
+    more_pending: bool = False
+
+
+@dataclass(frozen=True)
+class _Snapshot:
+    """What step 2 read: the state row's revision (None: no row), state, warm start, cursor."""
+
+    revision: int | None
+    state: DetectorState
+    warm_start: dict[str, CornerIdentification]
+    cursor: dt.datetime | None
+
+
+def analyse_next(database: Database, worker_id: str, stale_after_s: float,
+                 max_windows: int) -> StepOutcome | None:
+    """Claim the vehicle waiting longest and analyse its new data (module docstring); None if idle."""
+    with database.write() as session:
+        claim = work.claim_next(session, worker_id, stale_after_s)
+    if claim is None:
+        return None
+    vehicle_id = claim.vehicle_id
+    with database.read() as session:
+        snapshot = _snapshot(session, vehicle_id)
+        params = _vehicle_parameters(session, vehicle_id)
+        spans = repository.batch_spans_after(session, vehicle_id, snapshot.cursor)
+        runs, more = plan_runs(snapshot.cursor, spans, max_windows)
+        channels = repository.corner_channels(session, vehicle_id)
+        streams = [_read_run(session, vehicle_id, channels, run) for run in runs]
+        late = (repository.unaccounted_batches_before(session, vehicle_id, snapshot.cursor,
+                                                      claim.pending_from)
+                if snapshot.cursor is not None else [])
+    corners = sorted({p for s, p in channels if p is not None})
+    result = _analyse(vehicle_id, runs, streams, corners, snapshot, params, worker_id)
+    with database.write() as session:
+        stored = repository.save_state(session, vehicle_id, snapshot.revision, result.state_values)
+        if not stored:  # stale: leave the data pending for a step on the newer state
+            work.enqueue(session, vehicle_id, claim.pending_from, claim.pending_until)
+            work.complete(session, claim)
+            return StepOutcome(vehicle_id, stored=False)
+        repository.upsert_windows(session, result.windows)
+        repository.upsert_faults(session, result.faults)
+        repository.record_batches(session, vehicle_id, result.analysed_batches, "analysed")
+        repository.record_batches(session, vehicle_id, late, "late")
+        if more:
+            work.enqueue(session, vehicle_id, result.cursor, max(s.ended_at for s in spans))
+        work.complete(session, claim)
+    return StepOutcome(vehicle_id, True, len(result.windows), result.cursor, result.opened,
+                       result.resolved, len(late), more)
+
+
+def _snapshot(session: Session, vehicle_id: str) -> _Snapshot:
+    record = repository.get_state(session, vehicle_id)
+    if record is None:
+        return _Snapshot(None, DetectorState(), {}, None)
+    warm = {p: CornerIdentification.from_dict(d) for p, d in record.warm_start.items()}
+    return _Snapshot(record.revision, DetectorState.from_dict(record.state), warm,
+                     record.analyzed_through)
+
+
+def _vehicle_parameters(session: Session, vehicle_id: str) -> VehicleParameters:
+    vehicle = get_vehicle(session, vehicle_id)
+    return load_profile(vehicle.profile, vehicle.parameters)
+
+
+def _read_run(session: Session, vehicle_id: str, channels, run: Run):
+    if not run.n_windows:
+        return None
+    return run_stream(run, {(sensor, position): read_channel(
+        session, vehicle_id, sensor, position, run.start, run.analysed_until)
+        for sensor, position in channels})
+
+
+@dataclass
+class _Result:
+    state_values: dict
+    cursor: dt.datetime | None
+    windows: list[dict]
+    faults: list[dict]
+    analysed_batches: list
+    opened: int
+    resolved: int
+
+
+def _analyse(vehicle_id: str, runs: list[Run], streams, corners: list[str], snapshot: _Snapshot,
+             params: VehicleParameters, worker_id: str) -> _Result:
+    """Step 3: the detectors over each run, state carried through; rows for step 4."""
+    state, warm, cursor = snapshot.state, dict(snapshot.warm_start), snapshot.cursor
+    windows: list[dict] = []
+    faults: dict[str, tuple[DetectedFault, bool]] = {}  # key -> (latest, opened in this step)
+    analysed_batches = []
+    for run, stream in zip(runs, streams):
+        k = 0
+        while k < run.n_windows:
+            analysis = analyse_stream(_from_window(stream, k), params, state, warm)
+            for window, results, step in zip(analysis.windows, analysis.results, analysis.steps):
+                windows += [_window_row(vehicle_id, r, window.moving_s, worker_id)
+                            for r in results.values()]
+                for f in step.opened:
+                    faults[f.key] = (f, True)
+                for f in step.updated + step.resolved:
+                    faults[f.key] = (f, faults.get(f.key, (f, False))[1])
+                state = step.state
+            warm.update(analysis.last_results)
+            k += len(analysis.windows)
+            if k < run.n_windows:  # a window the detectors could not judge (data missing at its end)
+                windows += _unjudged_rows(vehicle_id, corners, run.start, k, "dropout", worker_id)
+                k += 1
+        if run.closed and run.end > run.analysed_until:
+            windows += [_bare_row(vehicle_id, p, run.analysed_until, run.end, "too_short",
+                                  worker_id) for p in corners]
+        cursor = run.judged_until
+        analysed_batches += [b.batch_id for b in run.batches if b.ended_at <= cursor]
+    state = dataclasses.replace(state, analyzed_through_s=to_data_s(cursor) if cursor else None)
+    values = {"detector_version": DETECTOR_VERSION, "state": state.to_dict(),
+              "warm_start": {p: r.to_dict() for p, r in warm.items()},
+              "analyzed_through": cursor, "baseline_status": state.baseline.status,
+              "baseline_progress_s": state.baseline.progress_s}
+    fault_rows = [_fault_row(vehicle_id, f) for f, _ in faults.values()]
+    return _Result(values, cursor, windows, fault_rows, analysed_batches,
+                   opened=sum(o for _, o in faults.values()),
+                   resolved=sum(f.status == "resolved" for f, _ in faults.values()))
+
+
+def _from_window(stream, k: int):
+    """The stream from its k-th window on."""
+    if k == 0:
+        return stream
+    chans = tuple(dataclasses.replace(c, samples=c.samples[int(round(k * WINDOW_S * c.sample_rate_hz)):])
+                  for c in stream.channels)
+    return dataclasses.replace(stream, start_s=stream.start_s + k * WINDOW_S, channels=chans)
+
+
+def _bare_row(vehicle_id: str, position: str, start: dt.datetime, end: dt.datetime, reason: str,
+              worker_id: str) -> dict:
+    """A window the detectors did not see, judged unusable."""
+    row = {c.name: None for c in AnalysisWindow.__table__.columns if c.name != "id"}
+    row.update(vehicle_id=vehicle_id, position=position, started_at=start, ended_at=end,
+               detector_version=DETECTOR_VERSION, usable=False, reason=reason,
+               analysed_by=worker_id, analysed_at=utcnow())
+    return row
+
+
+def _unjudged_rows(vehicle_id, corners, run_start, k, reason, worker_id) -> list[dict]:
+    start = run_start + dt.timedelta(seconds=k * WINDOW_S)
+    end = start + dt.timedelta(seconds=WINDOW_S)
+    return [_bare_row(vehicle_id, p, start, end, reason, worker_id) for p in corners]
+
+
+def _window_row(vehicle_id: str, r: CornerIdentification, moving_s: float, worker_id: str) -> dict:
+    row = _bare_row(vehicle_id, r.position, from_data_s(r.start_s), from_data_s(r.end_s),
+                    r.reason, worker_id)
+    row.update(usable=r.usable, moving_s=moving_s, mean_speed_kmh=r.mean_speed_kmh,
+               identification=r.to_dict())
+    if r.usable:
+        for name in ("tyre_stiffness_ratio", "damper_ratio", "spring_ratio"):
+            est = getattr(r, name)
+            row[name], row[f"{name}_std"] = est.value, est.std
+        for peak in ("wheel_hop", "body"):
+            p = getattr(r, peak)
+            for q in ("frequency_hz", "damping_ratio"):
+                est = getattr(p, q)
+                row[f"{peak}_{q}"], row[f"{peak}_{q}_std"] = est.value, est.std
+        row["sprung_mass_ratio"] = r.sprung_mass_ratio.value
+        row["road_gd_n0_m3"] = r.road_gd_n0_m3.value
+    return row
+
+
+def fault_id(vehicle_id: str, key: str, detector_version: str = DETECTOR_VERSION) -> uuid.UUID:
+    """A fault's id, stable for (vehicle, detector key, version)."""
+    return uuid.uuid5(_FAULT_NAMESPACE, f"{vehicle_id}/{detector_version}/{key}")
+
+
+def _fault_row(vehicle_id: str, f: DetectedFault) -> dict:
+    return {"fault_id": fault_id(vehicle_id, f.key), "vehicle_id": vehicle_id,
+            "fault_key": f.key, "kind": f.kind, "position": f.position, "status": f.status,
+            "detected_at": from_data_s(f.detected_at_s),
+            "evidence_from": from_data_s(f.evidence_from_s),
+            "resolved_at": from_data_s(f.resolved_at_s) if f.resolved_at_s is not None else None,
+            "resolution": "returned_to_baseline" if f.status == "resolved" else None,
+            "estimate": dict(f.estimate), "evidence": dict(f.evidence),
+            "detector_version": DETECTOR_VERSION, "updated_at": utcnow()}
+
+
+# --- baseline reset -------------------------------------------------------------------------
+
+def reset_baseline(session: Session, vehicle_id: str) -> VehicleHealth:
+    """Learn the baseline again from the next 10 minutes of moving data (from analyzed_through).
+
+    The CUSUM chains start afresh and the vehicle's open faults are resolved
+    (``resolution: baseline_reset``, at the analysed data time). The state's revision rises, so
+    a worker step computed on the old state is dropped and redone.
+    """
+    _require_vehicle(session, vehicle_id)
+    record = repository.get_state(session, vehicle_id)
+    cursor = record.analyzed_through if record else None
+    warm = record.warm_start if record else {}
+    state = DetectorState(analyzed_through_s=to_data_s(cursor) if cursor else None)
+    repository.save_state(session, vehicle_id, record.revision if record else None, {
+        "detector_version": DETECTOR_VERSION, "state": state.to_dict(), "warm_start": warm,
+        "analyzed_through": cursor, "baseline_status": state.baseline.status,
+        "baseline_progress_s": state.baseline.progress_s})
+    repository.resolve_open_faults(session, vehicle_id, cursor, "baseline_reset")
+    session.flush()
+    session.expire_all()
+    return health(session, vehicle_id)
+
+
+# --- read-back --------------------------------------------------------------------------------
+
+def _require_vehicle(session: Session, vehicle_id: str) -> None:
+    if get_vehicle(session, vehicle_id) is None:
+        raise NotFound(f"no vehicle {vehicle_id!r}", field="vehicle_id")
+
+
+def health(session: Session, vehicle_id: str) -> VehicleHealth:
+    """The contract's health read-back: analyzed_through, baseline, corners, open faults."""
+    _require_vehicle(session, vehicle_id)
+    record: DetectorStateRecord | None = repository.get_state(session, vehicle_id)
+    state = DetectorState.from_dict(record.state) if record else DetectorState()
+    b = state.baseline
+    open_faults = repository.open_faults(session, vehicle_id)
+    corners = {}
+    for position in sorted({p for _, p in repository.corner_channels(session, vehicle_id) if p}):
+        corners[position] = _corner(session, vehicle_id, position, state,
+                                    [f for f in open_faults if f.position == position])
+    return VehicleHealth(
+        vehicle_id=vehicle_id, analyzed_through=record.analyzed_through if record else None,
+        detector_version=DETECTOR_VERSION,
+        baseline=BaselineOut(
+            status=b.status, progress_s=b.progress_s, required_s=BASELINE_MOVING_S,
+            started_at=from_data_s(b.started_s) if b.started_s is not None else None,
+            ready_at=from_data_s(b.ready_s) if b.ready_s is not None else None),
+        corners=corners, open_faults=len(open_faults),
+        late_batches=repository.late_batch_count(session, vehicle_id))
+
+
+def _corner(session: Session, vehicle_id: str, position: str, state: DetectorState,
+            faults: list[Fault]) -> CornerHealth:
+    latest = repository.latest_window(session, vehicle_id, position, DETECTOR_VERSION, False)
+    usable = (latest if latest is not None and latest.usable else
+              repository.latest_window(session, vehicle_id, position, DETECTOR_VERSION, True))
+    current = peaks = None
+    if usable is not None:
+        r = CornerIdentification.from_dict(usable.identification)
+        current = {name: EstimateOut(**dataclasses.asdict(getattr(r, name)))
+                   for name in ("tyre_stiffness_ratio", "damper_ratio", "spring_ratio",
+                                "sprung_mass_ratio")}
+        peaks = {name: PeakOut(**{q: EstimateOut(**dataclasses.asdict(getattr(getattr(r, name), q)))
+                                  for q in ("frequency_hz", "damping_ratio", "amplitude")})
+                 for name in ("body", "wheel_hop")}
+    levels = state.baseline.levels.get(position)
+    baseline = None
+    if levels is not None:
+        baseline = {f"{name}_ratio": level.ratio for name, level in levels.items()}
+        baseline.update({q: state.baseline.peaks[position][q] for q in PEAK_QUANTITIES})
+    return CornerHealth(
+        status="fault" if faults else "ok", open_faults=[f.kind for f in faults],
+        latest_window=_window_out(latest), current_window=_window_out(usable), current=current,
+        peaks=peaks, baseline=baseline)
+
+
+def _window_out(w: AnalysisWindow | None) -> WindowOut | None:
+    if w is None:
+        return None
+    return WindowOut(started_at=w.started_at, ended_at=w.ended_at, usable=w.usable,
+                     reason=w.reason, mean_speed_kmh=w.mean_speed_kmh)
+
+
+def faults(session: Session, vehicle_id: str, status: str | None, limit: int,
+           cursor: str | None) -> FaultPage:
+    """A vehicle's faults, newest first (by detected_at), with an opaque cursor to the next page."""
+    _require_vehicle(session, vehicle_id)
+    rows = repository.list_faults(session, vehicle_id, status, limit + 1, _decode_cursor(cursor))
+    page = rows[:limit]
+    next_cursor = _encode_cursor(page[-1]) if len(rows) > limit else None
+    return FaultPage(items=[fault_out(f) for f in page], next_cursor=next_cursor)
+
+
+def fault_out(f: Fault) -> FaultOut:
+    return FaultOut(fault_id=str(f.fault_id), kind=f.kind, position=f.position, status=f.status,
+                    detected_at=f.detected_at, evidence_from=f.evidence_from,
+                    resolved_at=f.resolved_at, resolution=f.resolution, estimate=f.estimate,
+                    evidence=f.evidence, detector_version=f.detector_version,
+                    acknowledged_by=f.acknowledged_by, acknowledged_at=f.acknowledged_at)
+
+
+def _encode_cursor(f: Fault) -> str:
+    return base64.urlsafe_b64encode(f"{f.detected_at.isoformat()}|{f.fault_id}".encode()).decode()
+
+
+def _decode_cursor(cursor: str | None) -> tuple[dt.datetime, uuid.UUID] | None:
+    if cursor is None:
+        return None
+    try:
+        at, fid = base64.urlsafe_b64decode(cursor.encode()).decode().split("|")
+        return dt.datetime.fromisoformat(at), uuid.UUID(fid)
+    except (ValueError, UnicodeDecodeError):
+        raise InvalidInput("cursor is not one this service returned", field="cursor") from None

@@ -1,0 +1,280 @@
+"""The analysis worker and the read-back API end to end, on SQLite and PostgreSQL.
+
+Simulated drives (model.sensors) are uploaded as contract batches through the HTTP app; the
+worker analyses them from the database; the answers are checked against what was simulated
+(the fault's kind, corner, size and onset) and against the pure pipeline run in one go
+(detectors.pipeline.analyse_stream) as the second method.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import gzip
+import json
+import threading
+
+import numpy as np
+import pytest
+from sqlalchemy import text
+from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA
+
+from app.analysis import service
+from app.analysis.config import WorkerSettings
+from app.analysis.demo import demo_drive, stream_batches
+from app.analysis.repository import window_starts
+from app.analysis.worker import AnalysisWorker
+from app.auth.service import issue_token
+from app.core.config import Settings
+from app.core.db import Database
+from detectors.pipeline import analyse_stream
+from model.parameters import load_profile
+from model.sensors import SensorStream, simulate_drive
+
+T0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.timezone.utc)
+VEHICLE = ZAFIRA["vehicle_id"]
+ONSET_MIN = 11.0
+TYRE_DROP_PCT = 35.0
+
+
+def _float32(stream: SensorStream) -> SensorStream:
+    """The stream as stored (float32 samples)."""
+    return dataclasses.replace(stream, channels=tuple(
+        dataclasses.replace(c, samples=c.samples.astype(np.float32).astype(float))
+        for c in stream.channels))
+
+
+@pytest.fixture
+def settings(database_url) -> Settings:
+    """The service's test settings, with an upload rate a replayed drive stays within."""
+    return Settings(database_url=database_url, admin_token=ADMIN_TOKEN, db_lock_timeout_s=1.0,
+                    rate_limit_per_s=1e4, rate_limit_burst=10_000)
+
+
+@pytest.fixture(scope="module")
+def tyre_drive() -> list[dict]:
+    """19 min at 200 Hz: healthy, then front-left tyre 35 % under-inflated from minute 11."""
+    stream = demo_drive(19.0, "tyre", TYRE_DROP_PCT, ONSET_MIN, rate_hz=200.0, seed=3)
+    return list(stream_batches(stream, VEHICLE, T0))
+
+
+@pytest.fixture(scope="module")
+def short_stream() -> SensorStream:
+    """7 min at 200 Hz, 60 km/h, healthy."""
+    return _float32(simulate_drive(load_profile(), 420.0, 60.0, rate_hz=200.0, seed=4))
+
+
+def _upload(client, token: str, batches) -> None:
+    for batch in batches:
+        response = client.post("/api/v1/ingest/batches",
+                               content=gzip.compress(json.dumps(batch).encode(), 1),
+                               headers={"Authorization": f"Bearer {token}",
+                                        "Content-Type": "application/json",
+                                        "Content-Encoding": "gzip"})
+        assert response.status_code == 201, response.text
+
+
+def _worker(database_url: str, worker_id: str, **settings) -> AnalysisWorker:
+    return AnalysisWorker(Database.from_url(database_url),
+                          WorkerSettings(in_process=False, **settings), worker_id)
+
+
+def _health(client) -> dict:
+    response = client.get(f"/api/v1/vehicles/{VEHICLE}/health", headers=ADMIN)
+    assert response.status_code == 200, response.text
+    return response.json()
+
+
+def _faults(client, **params) -> list[dict]:
+    response = client.get(f"/api/v1/vehicles/{VEHICLE}/faults", headers=ADMIN, params=params)
+    assert response.status_code == 200, response.text
+    return response.json()["items"]
+
+
+def _at(text: str) -> dt.datetime:
+    return dt.datetime.fromisoformat(text)
+
+
+def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
+        client, device_token, settings, tyre_drive):
+    worker = _worker(settings.database_url, "w1")
+    _upload(client, device_token, tyre_drive[:30])  # 5 min
+    worker.run_until_idle()
+    h = _health(client)
+    assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=5)
+    assert h["baseline"]["status"] == "learning" and h["baseline"]["progress_s"] == 300.0
+    assert h["corners"]["front_left"]["status"] == "ok" and h["open_faults"] == 0
+    assert _faults(client) == []
+
+    _upload(client, device_token, tyre_drive[30:96])  # to 16 min
+    worker.run_until_idle()
+    h = _health(client)
+    assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=16)
+    assert h["baseline"]["status"] == "ready"
+    assert _at(h["baseline"]["ready_at"]) == T0 + dt.timedelta(minutes=10)
+    fl = h["corners"]["front_left"]
+    assert fl["status"] == "fault" and fl["open_faults"] == ["tyre_under_inflation"]
+    assert h["open_faults"] == 1
+    # the current wheel hop sits below the baseline's (tyre stiffness falls with pressure)
+    assert fl["peaks"]["wheel_hop"]["frequency_hz"]["value"] < 0.97 * fl["baseline"]["wheel_hop_frequency_hz"]
+    assert fl["current"]["tyre_stiffness_ratio"]["ci_high"] < fl["baseline"]["tyre_stiffness_ratio"]
+
+    (fault,) = _faults(client)
+    assert (fault["kind"], fault["position"], fault["status"]) == (
+        "tyre_under_inflation", "front_left", "open")
+    assert abs(fault["estimate"]["pressure_drop_pct"] - TYRE_DROP_PCT) < 5.0
+    onset = T0 + dt.timedelta(minutes=ONSET_MIN)
+    evidence_from, detected_at = _at(fault["evidence_from"]), _at(fault["detected_at"])
+    # data times on the window grid: evidence starts with the fault, confirmed within 5 min
+    assert onset <= evidence_from < detected_at <= onset + dt.timedelta(minutes=5)
+    assert (detected_at - T0).total_seconds() % 60.0 == 0.0
+    assert _faults(client, status="open") == [fault]
+    assert _faults(client, status="resolved") == []
+
+    reset = client.post(f"/api/v1/vehicles/{VEHICLE}/baseline/reset", headers=ADMIN)
+    assert reset.status_code == 200, reset.text
+    assert reset.json()["baseline"] == {"status": "learning", "progress_s": 0.0,
+                                        "required_s": 600.0, "started_at": None,
+                                        "ready_at": None}
+    assert reset.json()["open_faults"] == 0
+    (resolved,) = _faults(client, status="resolved")
+    assert resolved["fault_id"] == fault["fault_id"] and resolved["resolution"] == "baseline_reset"
+    assert _at(resolved["resolved_at"]) == T0 + dt.timedelta(minutes=16)
+
+    _upload(client, device_token, tyre_drive[96:])  # 3 more minutes, tyre still low
+    worker.run_until_idle()
+    h = _health(client)
+    assert h["baseline"] == {**h["baseline"], "status": "learning", "progress_s": 180.0}
+    assert _at(h["baseline"]["started_at"]) == T0 + dt.timedelta(minutes=16)
+    assert h["open_faults"] == 0 and len(_faults(client)) == 1  # nothing raised while learning
+    worker.database.dispose()
+
+
+def test_read_back_needs_a_reader_key_and_a_known_vehicle(client, device_token, database):
+    with database.write() as session:
+        reader = {"Authorization": f"Bearer {issue_token(session, 'reader')}"}
+    device = {"Authorization": f"Bearer {device_token}"}
+    base = f"/api/v1/vehicles/{VEHICLE}"
+    h = client.get(f"{base}/health", headers=reader)
+    assert h.status_code == 200
+    assert (h.json()["analyzed_through"], h.json()["baseline"]["status"]) == (None, "learning")
+    assert h.json()["corners"]["front_left"]["latest_window"] is None
+    assert client.get(f"{base}/faults", headers=reader).json() == {"items": [], "next_cursor": None}
+    for path in ("/health", "/faults"):
+        assert client.get(base + path).status_code == 401
+        assert client.get(base + path, headers={"Authorization": "Bearer nope"}).status_code == 401
+        assert client.get(base + path, headers=device).status_code == 403
+        assert client.get(f"/api/v1/vehicles/nope{path}", headers=reader).status_code == 404
+    assert client.post(f"{base}/baseline/reset", headers=reader).status_code == 403
+    assert client.post(f"{base}/baseline/reset", headers=device).status_code == 403
+    assert client.post(f"{base}/baseline/reset").status_code == 401
+    assert client.post("/api/v1/vehicles/nope/baseline/reset", headers=ADMIN).status_code == 404
+    bad = client.get(f"{base}/faults", headers=reader, params={"cursor": "x"})
+    assert bad.status_code == 422 and bad.json()["error"]["field"] == "cursor"
+    assert client.get(f"{base}/faults", headers=reader,
+                      params={"status": "gone"}).status_code == 422
+
+
+def test_a_restarted_worker_resumes_and_matches_the_pipeline_in_one_go(
+        client, device_token, settings, short_stream):
+    batches = list(stream_batches(short_stream, VEHICLE, T0))
+    _upload(client, device_token, batches[:18])  # 3 min
+    first = _worker(settings.database_url, "before-restart")
+    assert sum(o.windows for o in first.run_until_idle()) == 3
+    first.database.dispose()
+    _upload(client, device_token, batches[18:])
+    second = _worker(settings.database_url, "after-restart")
+    assert sum(o.windows for o in second.run_until_idle()) == 4
+    with second.database.read() as session:
+        stored = window_starts(session, VEHICLE)
+        rows = session.execute(
+            text("SELECT tyre_stiffness_ratio, damper_ratio, spring_ratio FROM analysis_windows "
+                 "ORDER BY started_at")).all()
+    second.database.dispose()
+    assert [(s - T0).total_seconds() for _, s, _ in stored] == [60.0 * k for k in range(7)]
+    assert [w for _, _, w in stored] == ["before-restart"] * 3 + ["after-restart"] * 4
+    whole = analyse_stream(short_stream, load_profile())
+    expected = [(r["front_left"].tyre_stiffness_ratio.value, r["front_left"].damper_ratio.value,
+                 r["front_left"].spring_ratio.value) for r in whole.results]
+    np.testing.assert_allclose(np.array(rows, float), np.array(expected), rtol=1e-6)
+    h = _health(client)
+    assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=7)
+    assert h["baseline"]["progress_s"] == 420.0
+
+
+def test_two_workers_never_analyse_a_window_twice(client, device_token, settings, short_stream):
+    _upload(client, device_token, stream_batches(short_stream, VEHICLE, T0))
+    workers = [_worker(settings.database_url, f"w{i}", max_windows_per_claim=1) for i in (1, 2)]
+    outcomes: dict[str, list] = {}
+    threads = [threading.Thread(target=lambda w=w: outcomes.setdefault(w.worker_id, w.run_until_idle()))
+               for w in workers]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    done = [o for out in outcomes.values() for o in out if o.stored]
+    assert sum(o.windows for o in done) == 7
+    with workers[0].database.read() as session:
+        starts = [s for _, s, _ in window_starts(session, VEHICLE)]
+    assert len(starts) == len(set(starts)) == 7
+    for w in workers:
+        w.database.dispose()
+
+
+def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, settings,
+                                                     short_stream, monkeypatch):
+    """Worker A stalls after analysing; its claim goes stale and B analyses and stores the same
+    windows; A's result is then refused by the state's revision, nothing is stored twice."""
+    _upload(client, device_token, stream_batches(short_stream, VEHICLE, T0))
+    a = _worker(settings.database_url, "stalled")
+    b = _worker(settings.database_url, "taker", stale_after_s=1e-6)
+    analysed, release = threading.Event(), threading.Event()
+    original = service._analyse
+
+    def stalling(*args):
+        result = original(*args)
+        if args[-1] == "stalled":
+            analysed.set()
+            release.wait(30)
+        return result
+
+    monkeypatch.setattr(service, "_analyse", stalling)
+    outcome_a = []
+    thread = threading.Thread(target=lambda: outcome_a.append(a.run_once()))
+    thread.start()
+    assert analysed.wait(30)
+    outcome_b = b.run_once()
+    release.set()
+    thread.join(30)
+    assert outcome_b.stored and outcome_b.windows == 7
+    assert outcome_a[0].stored is False
+    with b.database.read() as session:
+        assert {w for _, _, w in window_starts(session, VEHICLE)} == {"taker"}
+    assert sum(o.windows for o in b.run_until_idle()) == 0  # A's data was re-queued: nothing new
+    for w in (a, b):
+        w.database.dispose()
+
+
+def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_token, settings,
+                                                             short_stream):
+    batches = list(stream_batches(short_stream, VEHICLE, T0))
+    worker = _worker(settings.database_url, "w")
+    lost = batches[3]  # data 30-40 s
+    _upload(client, device_token, batches[:3] + batches[4:12])  # to 2 min, gap at 30 s
+    worker.run_until_idle()
+    assert _health(client)["analyzed_through"] is None  # waits: the gap may still be filled
+    _upload(client, device_token, batches[12:])  # data reaches 7 min: the gap is final
+    worker.run_until_idle()
+    with worker.database.read() as session:
+        stored = window_starts(session, VEHICLE)
+    starts = [(s - T0).total_seconds() for _, s, _ in stored]
+    assert starts == [0.0] + [40.0 + 60.0 * k for k in range(6)]
+    h = _health(client)
+    assert _at(h["analyzed_through"]) == T0 + dt.timedelta(seconds=400)
+    assert h["corners"]["front_left"]["latest_window"]["usable"] is True
+    _upload(client, device_token, [lost])  # arrives after its data time was judged
+    worker.run_until_idle()
+    h = _health(client)
+    assert _at(h["analyzed_through"]) == T0 + dt.timedelta(seconds=400)
+    assert h["late_batches"] == 1
+    worker.database.dispose()
