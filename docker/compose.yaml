@@ -24,8 +24,27 @@ services:
       RIDEWATCH_DATABASE_URL: postgresql+psycopg://ridewatch:ridewatch@db/ridewatch
       RIDEWATCH_ADMIN_TOKEN: ${RIDEWATCH_ADMIN_TOKEN:?set an admin token of 24+ characters}
       RIDEWATCH_WORKERS: "2"
+      RIDEWATCH_WORKER_IN_PROCESS: "false"  # analysis runs in the worker service below
     ports:
       - "127.0.0.1:8000:8000"
+
+  worker:
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    command: ["ridewatch", "worker"]
+    depends_on:
+      db:
+        condition: service_healthy
+      api:
+        condition: service_healthy  # the api container runs `ridewatch db upgrade` first
+    restart: on-failure  # a worker refuses a schema behind head and retries
+    healthcheck:
+      disable: true  # the image's check probes the HTTP port, which a worker does not open
+    environment:
+      RIDEWATCH_DATABASE_URL: postgresql+psycopg://ridewatch:ridewatch@db/ridewatch
+    deploy:
+      replicas: 2  # claims keep workers off each other's vehicles; scale with --scale worker=N
 
 volumes:
   pgdata:

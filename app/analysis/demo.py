@@ -126,7 +126,7 @@ class LoopbackServer:
 
 
 def run_demo(database_url: str, minutes: float = 18.0, fault: str = "tyre",
-             size_pct: float | None = None, onset_min: float = 11.0, rate_hz: float = 500.0,
+             size_pct: float | None = None, onset_min: float = 11.0, rate_hz: float = 1000.0,
              progress_every_min: float = 2.0, seed: int = 0,
              say: Callable[[str], None] = print) -> dict:
     """The demo (module docstring); returns {"health": ..., "faults": [...], "timings_s": ...}."""

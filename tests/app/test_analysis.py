@@ -13,13 +13,16 @@ import datetime as dt
 import gzip
 import json
 import threading
+import time
 
+import httpx
 import numpy as np
 import pytest
 from sqlalchemy import text
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA
+from test_server import serving
 
-from app.analysis import service
+from app.analysis import repository, service
 from app.analysis.config import WorkerSettings
 from app.analysis.demo import demo_drive, stream_batches
 from app.analysis.repository import window_starts
@@ -278,3 +281,40 @@ def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_toke
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(seconds=400)
     assert h["late_batches"] == 1
     worker.database.dispose()
+
+
+def test_faults_page_newest_first_with_a_cursor(client, device_token, database):
+    with database.write() as session:
+        repository.upsert_faults(session, [
+            {"fault_id": service.fault_id(VEHICLE, f"k{i}"), "vehicle_id": VEHICLE,
+             "fault_key": f"k{i}", "kind": "damper_wear", "position": "front_left",
+             "status": "open" if i % 2 else "resolved",
+             "detected_at": T0 + dt.timedelta(minutes=i), "evidence_from": T0,
+             "resolved_at": None, "resolution": None, "estimate": {"damping_change_pct": -30.0},
+             "evidence": {}, "detector_version": "test", "updated_at": T0} for i in range(5)])
+    seen, cursor = [], None
+    while True:
+        page = client.get(f"/api/v1/vehicles/{VEHICLE}/faults", headers=ADMIN,
+                          params={"limit": 2, **({"cursor": cursor} if cursor else {})}).json()
+        seen += [_at(f["detected_at"]) for f in page["items"]]
+        if (cursor := page["next_cursor"]) is None:
+            break
+    assert seen == [T0 + dt.timedelta(minutes=i) for i in (4, 3, 2, 1, 0)]
+    assert [f["status"] for f in _faults(client, status="open")] == ["open", "open"]
+
+
+def test_serve_runs_a_worker_in_process(database_url, short_stream):
+    """`ridewatch serve` analyses uploads by itself (RIDEWATCH_WORKER_IN_PROCESS defaults on)."""
+    with serving(database_url, {"RIDEWATCH_WORKER_IN_PROCESS": "true",
+                                "RIDEWATCH_WORKER_POLL_INTERVAL_S": "0.1"}) as base:
+        token = httpx.post(f"{base}/api/v1/vehicles", json=ZAFIRA, headers=ADMIN
+                           ).json()["device_token"]
+        for batch in list(stream_batches(short_stream, VEHICLE, T0))[:6]:
+            assert httpx.post(f"{base}/api/v1/ingest/batches", json=batch,
+                              headers={"Authorization": f"Bearer {token}"}).status_code == 201
+        deadline = time.monotonic() + 30
+        while (h := httpx.get(f"{base}/api/v1/vehicles/{VEHICLE}/health", headers=ADMIN
+                              ).json())["analyzed_through"] is None:
+            assert time.monotonic() < deadline, "the in-process worker analysed nothing"
+            time.sleep(0.1)
+    assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=1)

@@ -32,12 +32,15 @@ def free_port() -> int:
 
 
 @contextlib.contextmanager
-def serving(database_url: str):
-    """A `ridewatch serve` process; yields its base URL; SIGKILLed at the end."""
+def serving(database_url: str, extra_env: dict | None = None):
+    """A `ridewatch serve` process; yields its base URL; SIGKILLed at the end.
+
+    Its in-process analysis worker is off unless ``extra_env`` turns it on (these tests
+    inspect the work queue)."""
     port = free_port()
     env = {**os.environ, "RIDEWATCH_DATABASE_URL": database_url,
-           "RIDEWATCH_ADMIN_TOKEN": ADMIN_TOKEN,
-           "RIDEWATCH_WORKER_IN_PROCESS": "false"}  # these tests inspect the work queue
+           "RIDEWATCH_ADMIN_TOKEN": ADMIN_TOKEN, "RIDEWATCH_WORKER_IN_PROCESS": "false",
+           **(extra_env or {})}
     process = subprocess.Popen([RIDEWATCH, "serve", "--port", str(port), "--log-level",
                                 "warning"], env=env, stdout=subprocess.DEVNULL,
                                stderr=subprocess.PIPE)
