@@ -165,8 +165,10 @@ def _post_json(port: int, path: str, body: dict, token: str) -> dict:
 def _service_run(database_url: str) -> dict:
     migrations.upgrade(database_url)
     port = _free_port()
+    # Ingestion alone: no in-process analysis worker competing for the one worker's CPU.
     env = {"RIDEWATCH_DATABASE_URL": database_url, "RIDEWATCH_ADMIN_TOKEN": ADMIN_TOKEN,
-           "RIDEWATCH_RATE_LIMIT_PER_S": "1000000", "RIDEWATCH_RATE_LIMIT_BURST": "1000000"}
+           "RIDEWATCH_RATE_LIMIT_PER_S": "1000000", "RIDEWATCH_RATE_LIMIT_BURST": "1000000",
+           "RIDEWATCH_WORKER_IN_PROCESS": "false"}
     command = [str(Path(sys.executable).with_name("ridewatch")), "serve", "--port", str(port),
                "--workers", "1", "--log-level", "warning"]
     with _server(command, env, port):
@@ -221,16 +223,24 @@ def run(json_output: bool = False) -> dict:
         print(json.dumps(results, indent=2))
     else:
         print(f"ingest: {results['batch']}, {CONNECTIONS} connections, {MEASURE_S:g} s measured")
-        for name in ("bare", "bare_orjson", "sqlite", "postgresql"):
+        print("  baselines (parse and discard):")
+        _print_line("bare", results["bare"], "FastAPI's stock request.json(): the target's baseline")
+        _print_line("bare_orjson", results["bare_orjson"], "orjson, for information")
+        print("  service (committed, durable):")
+        for name in ("sqlite", "postgresql"):
             if name not in results:
                 print(f"  {name:<11} skipped (PostgreSQL not installed)")
                 continue
             f = results[name]
-            ratio = (f"  {f['ratio_to_bare']:.2f} x bare, {f['ratio_to_bare_orjson']:.2f} x "
-                     f"bare_orjson" if "ratio_to_bare" in f else "")
-            print(f"  {name:<11} {f['samples_per_s'] / 1e6:6.2f} M samples/s "
-                  f"({f['batches_per_s']:6.1f} batches/s)  p50 {f['p50_ms']:6.1f} ms  "
-                  f"p99 {f['p99_ms']:6.1f} ms{ratio}  statuses {f['statuses']}")
+            _print_line(name, f, f"{f['ratio_to_bare']:.2f} x bare "
+                                 f"({f['ratio_to_bare_orjson']:.2f} x bare_orjson), "
+                                 f"{f['rows_committed']} rows")
         print(f"  targets: >= {TARGET_SAMPLES_PER_S / 1e6:g} M samples/s committed and "
-              f">= {TARGET_RATIO} of bare (FastAPI's stock request.json())")
+              f">= {TARGET_RATIO} x bare")
     return results
+
+
+def _print_line(name: str, f: dict, note: str) -> None:
+    print(f"  {name:<11} {f['samples_per_s'] / 1e6:6.2f} M samples/s "
+          f"({f['batches_per_s']:6.1f} batches/s)  p50 {f['p50_ms']:6.1f} ms  "
+          f"p99 {f['p99_ms']:6.1f} ms  statuses {f['statuses']}  {note}")

@@ -92,17 +92,25 @@ class BatchWriter:
                     return
                 group = self._queue[:self.max_group]
                 del self._queue[:self.max_group]
-            for upload, outcome in zip(group, self._commit(group)):
+            outcomes = commit_group(self.database, [u.prepared for u in group])
+            for upload, outcome in zip(group, outcomes):
                 upload.settle(outcome)
 
-    def _commit(self, group: list[_Upload]) -> list[IngestResult | BaseException]:
-        """Outcomes of one group: the transaction commits all its batches or none."""
-        try:
-            with self.database.write() as session:
-                return service.store_group(session, [u.prepared for u in group])
-        except Unavailable as exc:
-            return [exc] * len(group)
-        except Exception as exc:
-            if len(group) == 1:
-                return [exc]
-            return [outcome for upload in group for outcome in self._commit([upload])]
+
+
+def commit_group(database: Database, group: list[PreparedBatch]
+                 ) -> list[IngestResult | BaseException]:
+    """Store batches in one transaction; the outcome of each (a result or its error), in order.
+
+    The database unavailable: nothing kept, Unavailable for all. Another
+    failure: each batch again in a transaction of its own, so only the bad one fails.
+    """
+    try:
+        with database.write() as session:
+            return service.store_group(session, group)
+    except Unavailable as exc:
+        return [exc] * len(group)
+    except Exception as exc:
+        if len(group) == 1:
+            return [exc]
+        return [outcome for prepared in group for outcome in commit_group(database, [prepared])]
