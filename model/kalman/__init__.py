@@ -5,12 +5,12 @@ the output of a shaping filter of white noise (:mod:`.road`); the augmented
 continuous model is discretised exactly, process noise by Van Loan
 (:mod:`.discrete`); streams are decimated to the analysis rate through a
 low-pass the model carries too (:mod:`.resample`). filterpy's KalmanFilter is
-the reference; the fast path is the steady-state (DARE) filter run in modal
-form through scipy.signal.lfilter or as a batched recursion (:mod:`.filters`).
-A window gives estimates with covariance, innovations, NIS and its chi-square
-test, the log-likelihood and ride metrics (:mod:`.window`); the likelihood is
-maximised over named parameters with intervals from the curvature
-(:mod:`.likelihood`).
+the reference; the fast path is the steady-state (DARE) filter run as a
+recursion vectorised over streams and chunks, with a steady RTS smoother
+(:mod:`.filters`). A window gives estimates with covariance, innovations, NIS
+and its chi-square test, the log-likelihood and ride metrics (:mod:`.window`);
+the likelihood is maximised over named parameters with intervals from the
+curvature (:mod:`.likelihood`).
 
 Typical use::
 
@@ -20,7 +20,8 @@ Typical use::
 
 from .discrete import (QUANTITIES, AntiAlias, FilterModel, Sensors, augmented_system, decimated, filter_model,
                        van_loan)
-from .filters import FilterRun, ReferenceRun, SteadyStateFilter, run_filterpy, run_steady_state, steady_state
+from .filters import (FilterRun, ReferenceRun, SmootherGains, SteadyStateFilter, recursion, run_filterpy,
+                      run_steady_state, smooth_steady_state, smoother_gains, steady_state)
 from .likelihood import (PARAMETER_NAMES, LikelihoodFit, fit_parameters, log_likelihood_grid,
                          with_parameters)
 from .resample import ANALYSIS_FS_HZ, Decimated, decimate, decimation_factor
@@ -31,8 +32,9 @@ from .window import (EstimatedRideMetrics, KalmanResult, NisTest, filter_window,
 __all__ = [
     "ANALYSIS_FS_HZ", "PARAMETER_NAMES", "QUANTITIES", "AntiAlias", "Decimated", "EstimatedRideMetrics",
     "FilterModel", "FilterRun", "KalmanResult", "LikelihoodFit", "NisTest", "ReferenceRun", "RoadModel",
-    "Sensors", "SteadyStateFilter", "augmented_system", "decimate", "decimated", "decimation_factor", "envelope_tracks",
+    "Sensors", "SmootherGains", "SteadyStateFilter", "augmented_system", "decimate", "decimated", "decimation_factor", "envelope_tracks",
     "filter_model", "filter_window", "fit_parameters", "log_likelihood", "log_likelihood_grid",
-    "ride_metrics", "run_filterpy", "run_kalman", "run_steady_state", "speed_segments", "steady_state",
+    "recursion", "ride_metrics", "run_filterpy", "run_kalman", "run_steady_state", "smooth_steady_state",
+    "smoother_gains", "speed_segments", "steady_state",
     "road_block", "track_coherence", "track_psd_m3", "van_loan", "with_parameters",
 ]

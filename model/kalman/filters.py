@@ -87,12 +87,13 @@ class FilterRun:
 
     ``innovations`` (..., n_y, N); ``estimates`` (..., n_q, N) posterior means of
     the model's quantities (None if not asked for); ``x_next`` (..., n) the prior
-    state at sample N, to continue with.
+    state at sample N, to continue with; ``x_prior`` (..., n, N) the priors (if kept).
     """
 
     innovations: np.ndarray
     estimates: np.ndarray | None
     x_next: np.ndarray
+    x_prior: np.ndarray | None = None
 
 
 #: Columns (streams times chunks) a step of the recursion works on at once.
@@ -101,88 +102,157 @@ BLOCK_COLUMNS = 512
 MIN_CHUNK = 64
 
 
+def recursion(step: np.ndarray, readout: np.ndarray, u: np.ndarray,
+              x0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``x[k+1] = A x[k] + B u[k]``, ``out[k] = C x[k] + D u[k]`` over ``u`` (..., n_u, N) from ``x0`` (..., n).
+
+    ``step`` = [A, B] (n, n + n_u), ``readout`` = [C, D] (n_out, n + n_u); returns
+    (out (..., n_out, N), x[N] (..., n)). All columns advance together, one
+    matrix product per sample, over blocks of about :data:`BLOCK_COLUMNS`
+    columns. Few streams are cut into chunks of L samples run side by side:
+    each chunk's zero-state end state is ``x_c = sum_k A^(L-1-k) B u[k]`` (one
+    product with the Krylov matrix), the true starts follow from
+    ``x_start[c + 1] = A^L x_start[c] + x_c``, and the chunks then run from
+    those starts: exact, by superposition.
+    """
+    u = np.asarray(u, dtype=float)
+    lead, (n_u, n_samples) = u.shape[:-2], u.shape[-2:]
+    n = step.shape[0]
+    u3 = u.reshape((-1, n_u, n_samples))
+    x0 = np.zeros((u3.shape[0], n)) if x0 is None else np.broadcast_to(x0, lead + (n,)).reshape(-1, n)
+    out = np.empty((u3.shape[0], readout.shape[0], n_samples))
+    x_next = np.empty((u3.shape[0], n))
+    for i in range(0, u3.shape[0], BLOCK_COLUMNS):
+        block = slice(i, i + BLOCK_COLUMNS)
+        x_next[block] = _run_block(step, readout, u3[block], x0[block], out[block])
+    return out.reshape(lead + out.shape[1:]), x_next.reshape(lead + (n,))
+
+
 def run_steady_state(ssf: SteadyStateFilter, y: np.ndarray, x0: np.ndarray | None = None,
-                     estimates: bool = True) -> FilterRun:
+                     estimates: bool = True, keep_states: bool = False) -> FilterRun:
     """Run the steady-state filter over ``y`` (..., n_y, N) from prior state ``x0`` (..., n) (default 0).
 
-    The recursion ``x-[k+1] = F x-[k] + Phi K y[k]`` steps all columns at once
-    (one matrix product per sample over blocks of about :data:`BLOCK_COLUMNS`
-    columns), then ``[e; C_q x+] = M_x x- + M_y y`` for all samples in one
-    product (:meth:`SteadyStateFilter.output_maps`). Few streams are cut into
-    chunks of L samples run side by side: each chunk's zero-state end state is
-    ``x_c = sum_k F^(L-1-k) Phi K y[k]`` (one product with the Krylov matrix),
-    the true starts follow from ``x_start[c + 1] = F^L x_start[c] + x_c``, and
-    the chunks then run from those starts: exact, by superposition.
+    :func:`recursion` with ``x-[k+1] = F x-[k] + Phi K y[k]`` and the readout
+    ``[e; C_q x+] = M_x x- + M_y y`` (:meth:`SteadyStateFilter.output_maps`),
+    plus ``x-`` itself with ``keep_states``.
     """
-    y = np.asarray(y, dtype=float)
-    lead, (n_y, n_samples) = y.shape[:-2], y.shape[-2:]
-    n = ssf.model.n_states
-    y3 = y.reshape((-1, n_y, n_samples))
-    x0 = np.zeros((y3.shape[0], n)) if x0 is None else np.broadcast_to(x0, lead + (n,)).reshape(-1, n)
+    model = ssf.model
+    n, n_y = model.n_states, model.H.shape[0]
     M_x, M_y = ssf.output_maps(estimates)
-    step = np.hstack([ssf.F, ssf.model.Phi @ ssf.K])
-    readout = np.hstack([M_x, M_y])
-    outputs = np.empty((y3.shape[0], readout.shape[0], n_samples))
-    x_next = np.empty((y3.shape[0], n))
-    for i in range(0, y3.shape[0], BLOCK_COLUMNS):
-        block = slice(i, i + BLOCK_COLUMNS)
-        x_next[block] = _run_block(step, readout, y3[block], x0[block], outputs[block])
-    outputs = outputs.reshape(lead + outputs.shape[1:])
-    return FilterRun(innovations=outputs[..., :n_y, :], estimates=outputs[..., n_y:, :] if estimates else None,
-                     x_next=x_next.reshape(lead + (n,)))
+    if keep_states:
+        M_x, M_y = np.vstack([M_x, np.eye(n)]), np.vstack([M_y, np.zeros((n, n_y))])
+    out, x_next = recursion(np.hstack([ssf.F, model.Phi @ ssf.K]), np.hstack([M_x, M_y]), y, x0)
+    n_q = model.C_q.shape[0] if estimates else 0
+    return FilterRun(innovations=out[..., :n_y, :], estimates=out[..., n_y:n_y + n_q, :] if estimates else None,
+                     x_next=x_next, x_prior=out[..., n_y + n_q:, :] if keep_states else None)
+
+
+@dataclass(frozen=True, eq=False)
+class SmootherGains:
+    """Steady Rauch-Tung-Striebel smoother of a steady-state filter.
+
+    ``C_s = P+ Phi' (P-)^-1`` (n, n); ``P_smooth`` solves ``P = C_s P C_s' + P+ - C_s P- C_s'``
+    (the smoothed covariance away from the window's end); ``quantity_covariance`` C_q P_smooth C_q'.
+    """
+
+    C_s: np.ndarray
+    P_smooth: np.ndarray
+    quantity_covariance: np.ndarray
+
+
+@lru_cache(maxsize=512)
+def smoother_gains(ssf: SteadyStateFilter) -> SmootherGains:
+    """The steady RTS smoother of ``ssf`` (cached)."""
+    C_s = scipy.linalg.solve(ssf.P_prior, ssf.model.Phi @ ssf.P_post, assume_a="pos").T
+    P = scipy.linalg.solve_discrete_lyapunov(C_s, ssf.P_post - C_s @ ssf.P_prior @ C_s.T)
+    P = 0.5 * (P + P.T)
+    return SmootherGains(C_s=C_s, P_smooth=P, quantity_covariance=ssf.model.C_q @ P @ ssf.model.C_q.T)
+
+
+def smooth_steady_state(ssf: SteadyStateFilter, run: FilterRun,
+                        x_smooth_next: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Smoothed quantities of a run kept with states: (C_q x_s (..., n_q, N), x_s[0] (..., n)).
+
+    x_s[k] = x+[k] + C_s (x_s[k+1] - x-[k+1]), backwards from x_s[N] =
+    ``x_smooth_next`` (default ``run.x_next``: the record ends at N, so
+    x_s[N-1] = x+[N-1]); x+ = x- + K e. Run as :func:`recursion` in reversed
+    time with input u[k] = x+[k] - C_s x-[k+1].
+    """
+    C_s = smoother_gains(ssf).C_s
+    C_q = ssf.model.C_q
+    x_prior = run.x_prior
+    x_post = x_prior + ssf.K @ run.innovations
+    x_prior_next = np.concatenate([x_prior[..., 1:], run.x_next[..., None]], axis=-1)
+    u = (x_post - C_s @ x_prior_next)[..., ::-1]
+    start = run.x_next if x_smooth_next is None else x_smooth_next
+    n = C_s.shape[0]
+    out, x_first = recursion(np.hstack([C_s, np.eye(n)]), np.hstack([C_q @ C_s, C_q]), u, start)
+    return out[..., ::-1], x_first
+
+
+#: Local steps copied out at a time (a cache-sized transpose).
+_COPY_STEPS = 64
 
 
 def _run_block(step: np.ndarray, readout: np.ndarray, y: np.ndarray, x0: np.ndarray,
                outputs: np.ndarray) -> np.ndarray:
-    """Streams y (S, n_y, N) from x0 (S, n): fills ``outputs`` (S, n_out, N), returns the prior state at N (S, n).
+    """Streams y (S, n_y, N) from x0 (S, n): fills ``outputs`` (S, n_out, N), returns the state at N (S, n).
 
-    ``step`` = [F, Phi K] (n, n + n_y), ``readout`` = [M_x, M_y] (n_out, n + n_y).
-    Column s * chunks + c of the work array is chunk c of stream s;
-    ``w[k] = [x-[k]; y[k]]`` for the local steps k = 0..L.
+    ``step`` = [A, B] (n, n + n_u), ``readout`` = [C, D] (n_out, n + n_u). Column
+    s * chunks + c of the work array is chunk c of stream s, and its local step k
+    holds ``w[k] = [out[k - 1]; x[k]; u[k]]``, so that one product per step,
+    ``w[k + 1][:n_out + n] = [C, D; A, B] w[k][n_out:]``, writes both the
+    outputs of step k and the next state in place.
     """
-    n_streams, n_y, n_samples = y.shape
-    n = step.shape[0]
+    n_streams, n_u, n_samples = y.shape
+    n, n_out = step.shape[0], readout.shape[0]
     length = -(-n_samples // int(np.clip(BLOCK_COLUMNS // n_streams, 1, max(1, n_samples // MIN_CHUNK))))
     chunks = -(-n_samples // length)  # every chunk holds samples
-    padded = np.zeros((n_streams, n_y, chunks * length))
+    padded = np.zeros((n_streams, n_u, chunks * length))
     padded[..., :n_samples] = y
-    y_steps = padded.reshape(n_streams, n_y, chunks, length).transpose(3, 1, 0, 2).reshape(length, n_y, -1)
-    w = np.empty((length + 1, n + n_y, n_streams * chunks))
-    w[:length, n:] = y_steps
-    w[length, n:] = 0.0
+    u_steps = padded.reshape(n_streams, n_u, chunks, length).transpose(3, 1, 0, 2).reshape(length, n_u, -1)
+    w = np.empty((length + 1, n_out + n + n_u, n_streams * chunks))
+    w[:length, n_out + n:] = u_steps
+    w[length, n_out + n:] = 0.0
     start = np.zeros((n, n_streams, chunks))
     start[:, :, 0] = x0.T
     if chunks > 1:
-        F, G = step[:, :n], step[:, n:]
-        krylov = np.empty((n, length, n_y))  # krylov[:, k] = F^(L-1-k) G
-        power = G
+        A, B = step[:, :n], step[:, n:]
+        krylov = np.empty((n, length, n_u))  # krylov[:, k] = A^(L-1-k) B
+        power = B
         for k in range(length - 1, -1, -1):
             krylov[:, k] = power
-            power = F @ power
-        x_end = (krylov.reshape(n, -1) @ y_steps.reshape(-1, n_streams * chunks)).reshape(n, n_streams, chunks)
-        F_L = np.linalg.matrix_power(F, length)
+            power = A @ power
+        x_end = (krylov.reshape(n, -1) @ u_steps.reshape(-1, n_streams * chunks)).reshape(n, n_streams, chunks)
+        A_L = np.linalg.matrix_power(A, length)
         for c in range(1, chunks):
-            start[:, :, c] = F_L @ start[:, :, c - 1] + x_end[:, :, c - 1]
-    w[0, :n] = start.reshape(n, -1)
-    for k in range(length):  # x-[k+1] = F x-[k] + Phi K y[k]
-        np.matmul(step, w[k], out=w[k + 1, :n])
-    out = np.matmul(readout, w[:length]).reshape(length, -1, n_streams, chunks)  # (L, n_out, S, chunks)
+            start[:, :, c] = A_L @ start[:, :, c - 1] + x_end[:, :, c - 1]
+    w[0, n_out:n_out + n] = start.reshape(n, -1)
+    M = np.vstack([readout, step])
+    for k in range(length):  # [out[k]; x[k+1]] = M [x[k]; u[k]]
+        np.matmul(M, w[k, n_out:], out=w[k + 1, :n_out + n])
+    out = w[1:, :n_out].reshape(length, n_out, n_streams, chunks)  # out[k] = w[k + 1]
     full = (chunks - 1) * length
-    if chunks > 1:
-        outputs[..., :full].reshape(n_streams, -1, chunks - 1, length)[...] = out[..., :-1].transpose(2, 1, 3, 0)
     k_next = n_samples - full  # local step of sample N in the last chunk
-    outputs[..., full:] = out[:k_next, :, :, -1].transpose(2, 1, 0)
-    return w[k_next, :n].reshape(n, n_streams, chunks)[:, :, -1].T
+    by_chunk = outputs[..., :full].reshape(n_streams, n_out, chunks - 1, length) if chunks > 1 else None
+    for k0 in range(0, length, _COPY_STEPS):
+        k1 = min(k0 + _COPY_STEPS, length)
+        if by_chunk is not None:
+            by_chunk[..., k0:k1] = out[k0:k1, :, :, :-1].transpose(2, 1, 3, 0)
+        if k0 < k_next:
+            outputs[..., full + k0:full + min(k1, k_next)] = out[k0:min(k1, k_next), :, :, -1].transpose(2, 1, 0)
+    return w[k_next, n_out:n_out + n].reshape(n, n_streams, chunks)[:, :, -1].T
 
 
 @dataclass(frozen=True)
 class ReferenceRun:
-    """filterpy's time-varying filter over N samples: priors, posteriors, innovations and S_k."""
+    """filterpy's time-varying filter over N samples: priors, posteriors, innovations, S_k (and RTS smoothing)."""
 
     x_prior: np.ndarray  #: (n, N)
     x_post: np.ndarray  #: (n, N)
     innovations: np.ndarray  #: (n_y, N)
     S: np.ndarray  #: (N, n_y, n_y)
+    x_smooth: np.ndarray | None  #: (n, N) filterpy's rts_smoother, if asked for
 
     def estimates(self, model: FilterModel) -> np.ndarray:
         """Posterior quantities C_q x+, (n_q, N)."""
@@ -190,11 +260,12 @@ class ReferenceRun:
 
 
 def run_filterpy(model: FilterModel, y: np.ndarray, x0: np.ndarray | None = None,
-                 P0: np.ndarray | None = None) -> ReferenceRun:
+                 P0: np.ndarray | None = None, smooth: bool = False) -> ReferenceRun:
     """The reference: filterpy.kalman.KalmanFilter, update then predict at each sample of ``y`` (n_y, N).
 
     Starts from prior ``x0`` (n,) (default 0) and ``P0`` (n, n) (default: the
     state's stationary covariance, the exact prior of a stationary record).
+    ``smooth``: also run filterpy's ``rts_smoother`` over the posteriors.
     """
     y = np.asarray(y, dtype=float)
     n, (n_y, n_samples) = model.n_states, y.shape
@@ -204,9 +275,13 @@ def run_filterpy(model: FilterModel, y: np.ndarray, x0: np.ndarray | None = None
     kf.P = model.stationary_covariance() if P0 is None else np.array(P0, dtype=float)
     x_prior, x_post = np.empty((n, n_samples)), np.empty((n, n_samples))
     innovations, S = np.empty((n_y, n_samples)), np.empty((n_samples, n_y, n_y))
+    P_post = np.empty((n_samples, n, n)) if smooth else None
     for k in range(n_samples):
         x_prior[:, k] = kf.x[:, 0]
         kf.update(y[:, k])
         x_post[:, k], innovations[:, k], S[k] = kf.x[:, 0], kf.y[:, 0], kf.S
+        if smooth:
+            P_post[k] = kf.P
         kf.predict()
-    return ReferenceRun(x_prior=x_prior, x_post=x_post, innovations=innovations, S=S)
+    x_smooth = kf.rts_smoother(x_post.T.copy(), P_post)[0].T if smooth else None
+    return ReferenceRun(x_prior=x_prior, x_post=x_post, innovations=innovations, S=S, x_smooth=x_smooth)

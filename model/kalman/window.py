@@ -2,10 +2,11 @@
 
 Speed comes from the speed channel: its mean over blocks of :data:`SPEED_BLOCK_S`
 is rounded to a geometric grid of ratio :data:`SPEED_BIN_RATIO` (model speed
-within 2.5 % of the true one, i.e. the road's temporal PSD level, which goes
-as ``v^(w-1)``, within 2.5 % for w = 2), consecutive blocks in one bin form a
-segment, and each segment runs the steady-state filter of its speed (models and
-gains are cached per bin), the state carried over from one to the next.
+within 0.5 % of the true one: a 2 % error already lowered the NIS by 2.7 %,
+more than its 95 % band on a minute of data), consecutive blocks in one bin
+form a segment, and each segment runs the steady-state filter of its speed
+(models and gains are cached per bin, about 15 ms to build one), the state
+carried over from one to the next.
 
 The data's Gaussian log-likelihood under the model is, from the innovations
 ``e[k]`` and their covariance ``S`` (steady per segment)::
@@ -29,12 +30,12 @@ from model.comfort import ComfortReport, comfort_report
 from model.parameters import CORNERS, Faults, ParameterError, VehicleParameters, apply_faults
 
 from .discrete import MIN_SPEED_KMH, QUANTITIES, AntiAlias, Sensors, filter_model
-from .filters import SteadyStateFilter, run_steady_state, steady_state
+from .filters import SteadyStateFilter, run_steady_state, smooth_steady_state, smoother_gains, steady_state
 from .resample import ANALYSIS_FS_HZ, decimate
 from .road import RoadModel
 
 #: Speed grid ratio between neighbouring model speeds.
-SPEED_BIN_RATIO = 1.05
+SPEED_BIN_RATIO = 1.01
 #: Block over which the speed channel is averaged before binning, s.
 SPEED_BLOCK_S = 1.0
 #: Samples left out of the likelihood and the NIS test at the start of a window, s.
@@ -94,8 +95,10 @@ class KalmanResult:
     """The filter over one window of N samples at ``fs_hz`` (units of model.system.OUTPUT_UNITS).
 
     ``estimates``/``std`` (n_q, N): posterior mean and standard deviation of each
-    of ``quantities``; ``covariance`` (n_seg, n_q, n_q): their joint posterior
-    covariance per speed segment; ``innovations`` (n_y, N) and
+    of ``quantities`` (smoothed or filtered, ``smoothed``); ``covariance``
+    (n_seg, n_q, n_q): their joint covariance per speed segment (for the
+    smoother its steady value, which grows to the filter's over the window's
+    last second or so); ``innovations`` (n_y, N) and
     ``innovation_covariance`` (n_seg, n_y, n_y); ``nis`` (N,);
     ``log_likelihood`` over samples ``burn_in`` .. N-1;
     ``segments`` (n_seg + 1,) sample boundaries with model ``segment_speed_kmh``.
@@ -114,6 +117,7 @@ class KalmanResult:
     burn_in: int
     segments: np.ndarray
     segment_speed_kmh: np.ndarray
+    smoothed: bool  #: estimates from the RTS smoother (else the causal filter)
     params: VehicleParameters
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -142,17 +146,31 @@ def _segment_filters(params, sensors, road, fs_hz, speed_kmh, n_samples, anti_al
 
 
 def _run_segments(filters: list[SteadyStateFilter], bounds: np.ndarray, y: np.ndarray, estimates: bool,
-                  x0: np.ndarray | None = None):
-    """Innovations (..., n_y, N), NIS (..., N), per-sample log-likelihood (..., N), estimates or None."""
-    parts = []
+                  smooth: bool = False):
+    """Innovations (..., n_y, N), NIS (..., N), per-sample log-likelihood (..., N), estimates or None.
+
+    Segments run forward with the state carried over; with ``smooth`` the RTS
+    pass then runs backward over them, the smoothed state carried back.
+    """
+    runs, x0 = [], None
     for ssf, i0, i1 in zip(filters, bounds[:-1], bounds[1:]):
-        run = run_steady_state(ssf, y[..., i0:i1], x0, estimates=estimates)
-        x0 = run.x_next
-        e = run.innovations
-        nis = np.einsum("...ik,ij,...jk->...k", e, ssf.S_inv, e)  # e' S^-1 e
-        parts.append((e, nis, -0.5 * (ssf.log_det_2pi_S + nis), run.estimates))
-    joined = [np.concatenate([p[j] for p in parts], axis=-1) for j in range(3)]
-    return (*joined, np.concatenate([p[3] for p in parts], axis=-1) if estimates else None)
+        runs.append(run_steady_state(ssf, y[..., i0:i1], x0, estimates=estimates and not smooth,
+                                     keep_states=estimates and smooth))
+        x0 = runs[-1].x_next
+    e = np.concatenate([r.innovations for r in runs], axis=-1)
+    nis = np.concatenate([np.einsum("...ik,ij,...jk->...k", r.innovations, f.S_inv, r.innovations)
+                          for f, r in zip(filters, runs)], axis=-1)  # e' S^-1 e
+    log_det = np.repeat([f.log_det_2pi_S for f in filters], np.diff(bounds))
+    ll = -0.5 * (log_det + nis)
+    if not estimates:
+        return e, nis, ll, None
+    if not smooth:
+        return e, nis, ll, np.concatenate([r.estimates for r in runs], axis=-1)
+    parts, x_smooth_next = [], None
+    for f, r in zip(reversed(filters), reversed(runs)):
+        est, x_smooth_next = smooth_steady_state(f, r, x_smooth_next)
+        parts.append(est)
+    return e, nis, ll, np.concatenate(parts[::-1], axis=-1)
 
 
 def _checked(y: np.ndarray, sensors: Sensors) -> np.ndarray:
@@ -168,11 +186,16 @@ def _checked(y: np.ndarray, sensors: Sensors) -> np.ndarray:
 def run_kalman(y, fs_hz: float, speed_kmh, params: VehicleParameters, sensors: Sensors = Sensors(),
                road: RoadModel = RoadModel(), *, faults: Faults | None = None,
                anti_alias: AntiAlias | None = None, burn_in_s: float = BURN_IN_S,
-               quantities: tuple[str, ...] = QUANTITIES) -> KalmanResult:
+               quantities: tuple[str, ...] = QUANTITIES, smooth: bool = True) -> KalmanResult:
     """Filter one window ``y`` (n_y, N) sampled at ``fs_hz`` (channels in ``sensors.measurements`` order,
     m/s^2 and kPa) at ``speed_kmh`` (scalar or (N,) km/h) with the model of ``params`` (+ ``faults``).
 
     ``anti_alias``: the low-pass the data went through (from :func:`decimate`), or None.
+    ``smooth``: estimates and their covariance from the steady RTS smoother (the
+    window is analysed after the fact: each estimate uses the samples after it
+    too, which matters behind the decimator's lag: tyre deflection error 25 % ->
+    7 % of its RMS at 200 Hz); else the causal filter's. Innovations, NIS and
+    likelihood are the filter's either way.
     """
     y = _checked(y, sensors)
     if y.ndim != 2:
@@ -181,27 +204,27 @@ def run_kalman(y, fs_hz: float, speed_kmh, params: VehicleParameters, sensors: S
     n = y.shape[-1]
     bounds, speeds, filters = _segment_filters(model_params, sensors, road, fs_hz, speed_kmh, n,
                                                anti_alias, quantities)
-    e, nis, ll, est = _run_segments(filters, bounds, y, estimates=True)
-    cov = np.stack([f.quantity_covariance for f in filters])
+    e, nis, ll, est = _run_segments(filters, bounds, y, estimates=True, smooth=smooth)
+    cov = np.stack([(smoother_gains(f) if smooth else f).quantity_covariance for f in filters])
     std = np.repeat(np.sqrt(np.diagonal(cov, axis1=1, axis2=2)).T, np.diff(bounds), axis=1)
     burn_in = min(int(round(burn_in_s * fs_hz)), n - 1)
     return KalmanResult(fs_hz=float(fs_hz), quantities=tuple(quantities), measurements=sensors.measurements,
                         estimates=est, std=std, covariance=cov, innovations=e,
                         innovation_covariance=np.stack([f.S for f in filters]), nis=nis,
                         log_likelihood=float(ll[burn_in:].sum()), burn_in=burn_in, segments=bounds,
-                        segment_speed_kmh=speeds, params=model_params)
+                        segment_speed_kmh=speeds, smoothed=smooth, params=model_params)
 
 
 def filter_window(y, fs_hz: float, speed_kmh, params: VehicleParameters, sensors: Sensors = Sensors(),
                   road: RoadModel = RoadModel(), *, faults: Faults | None = None,
                   analysis_fs_hz: float = ANALYSIS_FS_HZ, burn_in_s: float = BURN_IN_S,
-                  quantities: tuple[str, ...] = QUANTITIES) -> KalmanResult:
+                  quantities: tuple[str, ...] = QUANTITIES, smooth: bool = True) -> KalmanResult:
     """:func:`run_kalman` on a raw window at the sensors' rate, decimated to ``analysis_fs_hz`` first."""
     d = decimate(_checked(y, sensors), fs_hz, analysis_fs_hz)
     speed = np.asarray(speed_kmh, dtype=float)
     speed = speed if speed.ndim == 0 else speed[::d.factor]
     return run_kalman(d.y, d.fs_hz, speed, params, sensors, road, faults=faults, anti_alias=d.anti_alias,
-                      burn_in_s=burn_in_s, quantities=quantities)
+                      burn_in_s=burn_in_s, quantities=quantities, smooth=smooth)
 
 
 def log_likelihood(y, fs_hz: float, speed_kmh, params: VehicleParameters, sensors: Sensors = Sensors(),
