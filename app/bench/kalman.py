@@ -115,14 +115,15 @@ def run(json_output: bool = False) -> dict:
     if json_output:
         print(json.dumps(figures, indent=2))
     else:
-        print(f"one {FS_HZ:.0f} Hz stream, {figures['states']} states (model built in "
-              f"{1e3 * figures['model_build_s']:.0f} ms): filterpy {figures['filterpy_us_per_sample']:.1f} us/sample, "
-              f"fast path {figures['fast_us_per_sample']:.3f} us/sample -> {figures['speedup_vs_filterpy']:.0f}x faster")
-        print(f"  same estimates: max |x+ fast - x+ filterpy| = {figures['max_abs_state_diff']:.1e} "
-              f"({figures['max_rel_state_diff']:.1e} of the state's RMS) over {REFERENCE_S:.0f} s")
-        print(f"fleet batch, {figures['fleet_windows']} windows x {figures['fleet_window_samples']} samples at 200 Hz, "
-              f"{figures['fleet_states']} states: {figures['fleet_samples_per_s'] / 1e6:.1f} million samples/s "
-              f"on one core ({figures['fleet_cpu_s']:.2f} s CPU)")
+        f = figures
+        print(f"one {FS_HZ:.0f} Hz stream, {f['states']} states (model built in {1e3 * f['model_build_s']:.0f} ms): "
+              f"filterpy {f['filterpy_us_per_sample']:.1f} us/sample, fast path {f['fast_us_per_sample']:.3f} "
+              f"us/sample -> {f['speedup_vs_filterpy']:.0f}x faster")
+        print(f"  same estimates: max |x+ fast - x+ filterpy| = {f['max_abs_state_diff']:.1e} "
+              f"({f['max_rel_state_diff']:.1e} of the state's RMS) over {REFERENCE_S:.0f} s")
+        print(f"fleet batch, {f['fleet_windows']} windows x {f['fleet_window_samples']} samples at 200 Hz, "
+              f"{f['fleet_states']} states: {f['fleet_samples_per_s'] / 1e6:.1f} million samples/s "
+              f"on one core ({f['fleet_cpu_s']:.2f} s CPU)")
     return figures
 
 

@@ -30,11 +30,12 @@ from .window import (EstimatedRideMetrics, KalmanResult, NisTest, filter_window,
                      ride_metrics, run_kalman, speed_segments)
 
 __all__ = [
-    "ANALYSIS_FS_HZ", "PARAMETER_NAMES", "QUANTITIES", "AntiAlias", "Decimated", "EstimatedRideMetrics",
-    "FilterModel", "FilterRun", "KalmanResult", "LikelihoodFit", "NisTest", "ReferenceRun", "RoadModel",
-    "Sensors", "SmootherGains", "SteadyStateFilter", "augmented_system", "decimate", "decimated", "decimation_factor", "envelope_tracks",
+    "ANALYSIS_FS_HZ", "PARAMETER_NAMES", "QUANTITIES", "AntiAlias", "Decimated",
+    "EstimatedRideMetrics", "FilterModel", "FilterRun", "KalmanResult", "LikelihoodFit", "NisTest",
+    "ReferenceRun", "RoadModel", "Sensors", "SmootherGains", "SteadyStateFilter",
+    "augmented_system", "decimate", "decimated", "decimation_factor", "envelope_tracks",
     "filter_model", "filter_window", "fit_parameters", "log_likelihood", "log_likelihood_grid",
-    "recursion", "ride_metrics", "run_filterpy", "run_kalman", "run_steady_state", "smooth_steady_state",
-    "smoother_gains", "speed_segments", "steady_state",
-    "road_block", "track_coherence", "track_psd_m3", "van_loan", "with_parameters",
+    "recursion", "ride_metrics", "run_filterpy", "run_kalman", "run_steady_state",
+    "smooth_steady_state", "smoother_gains", "speed_segments", "steady_state", "road_block",
+    "track_coherence", "track_psd_m3", "van_loan", "with_parameters",
 ]

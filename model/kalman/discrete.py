@@ -128,7 +128,8 @@ class AntiAlias:
         if not (isinstance(self.factor, int) and self.factor >= 2):
             raise ParameterError("factor", f"must be an integer >= 2, got {self.factor!r}")
         if not (np.isfinite(self.cutoff_hz) and 0 < self.cutoff_hz < 0.5 * self.source_fs_hz):
-            raise ParameterError("cutoff_hz", f"must lie in (0, {0.5 * self.source_fs_hz}), got {self.cutoff_hz!r}")
+            raise ParameterError("cutoff_hz",
+                                 f"must lie in (0, {0.5 * self.source_fs_hz}), got {self.cutoff_hz!r}")
 
     @property
     def fs_hz(self) -> float:

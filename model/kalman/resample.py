@@ -5,8 +5,10 @@ everything above the new Nyquist frequency, but the exact discrete model of a
 road driven vehicle keeps the power folded down from above it: for the
 ``f^-2`` road seen by the tyre-pressure sensor the folded power at Nyquist is
 ``pi^2 / 4 = 2.5`` times the in-band power, and the innovations (whose variance
-sits mostly at high frequency) came out 5-35 % below their predicted
-covariance on such data. So the decimation here is a causal digital
+sits mostly at high frequency) came out 6-16 % below their predicted
+covariance at 20-130 km/h after resample_poly from 1 kHz to 200 Hz; modelling
+the low-pass as an analogue filter still left the NIS 1 % low (the bilinear
+transform's warping near the source Nyquist). So the decimation here is a causal digital
 Butterworth low-pass (:class:`~model.kalman.discrete.AntiAlias`, order 2 at
 0.4 times the new rate: 80 Hz for 200 Hz) followed by keeping every q-th
 sample, and the filter's model carries the same digital low-pass as states on

@@ -41,13 +41,14 @@ TRUTH = ("tyre_deflection_front_left", "suspension_travel_front_left", "body_acc
 
 @functools.lru_cache(maxsize=None)
 def drive(tyre_scale: float = 1.0, speed_kmh=SPEED_KMH, record_s=RECORD_S, fs_hz=FS_NODE_HZ, seed=1,
-          road_class="C"):
+          road_class="C", tyre_damping=0.0):
     """(y (2, N) at fs_hz with sensor noise, Simulation): the car on an enveloped ISO 8608 road.
 
     ``tyre_scale``: front-left k_t over nominal; ``speed_kmh``: a number, or a tuple of
-    (duration_s, speed_kmh) legs.
+    (duration_s, speed_kmh) legs; ``tyre_damping``: c_t at every corner, N s/m.
     """
-    params = apply_faults(PARAMS, Faults(tyre_stiffness_scale={"front_left": tyre_scale}))
+    params = apply_faults(PARAMS.replace(c_t=(tyre_damping,) * 4),
+                          Faults(tyre_stiffness_scale={"front_left": tyre_scale}))
     t = np.arange(int(round(record_s * fs_hz))) / fs_hz
     if isinstance(speed_kmh, tuple):
         speed = np.concatenate([np.full(int(round(d * fs_hz)), v) for d, v in speed_kmh])[:t.size]
@@ -223,6 +224,16 @@ def test_nis_is_consistent_from_100_hz_to_10_khz(fs_hz, target_hz):
     assert result.fs_hz == target_hz and result.nis_test().consistent
 
 
+def test_tyre_damping_enters_through_the_road_rate_states():
+    """With c_t > 0 the road's rate v C A xi drives the tyre dampers: the model with c_t = 150 N s/m
+    is consistent on data simulated with it, the model without tyre damping is not."""
+    y, _ = drive(record_s=30.0, tyre_damping=150.0)
+    damped = PARAMS.replace(c_t=(150.0,) * 4)
+    assert filter_window(y, FS_NODE_HZ, SPEED_KMH, damped).nis_test().consistent
+    test = filter_window(y, FS_NODE_HZ, SPEED_KMH, PARAMS).nis_test()
+    assert test.mean_nis > test.upper
+
+
 def test_speed_channel_segments_and_a_speed_change():
     """40 then 80 km/h: two segments at model speeds within 0.5 %, the state carried across; NIS consistent."""
     legs = ((30.0, 40.0), (30.0, 80.0))
@@ -258,6 +269,18 @@ def test_log_likelihood_is_maximal_at_the_true_tyre_stiffness_and_damping():
     soft = fit_parameters(d.y, d.fs_hz, SPEED_KMH, PARAMS, {"tyre_stiffness_scale_front_left": 1.0},
                           anti_alias=d.anti_alias)
     assert soft["tyre_stiffness_scale_front_left"] == pytest.approx(0.65, abs=0.02)
+
+
+def test_road_level_and_waviness_are_estimated_from_the_data():
+    """From a class B level and waviness 2.3 the fit finds the synthesis' class C level G_d(n0) = 256e-6 m^3
+    within 5 % and waviness 2 within 0.05, both inside their 99 % intervals."""
+    y, _ = drive()
+    d = decimate(y, FS_NODE_HZ)
+    fit = fit_parameters(d.y, d.fs_hz, SPEED_KMH, PARAMS, {"road_gd_n0_m3": 64e-6, "road_waviness": 2.3},
+                         anti_alias=d.anti_alias, confidence=0.99)
+    assert fit["road_gd_n0_m3"] == pytest.approx(256e-6, rel=0.05)
+    assert fit["road_waviness"] == pytest.approx(2.0, abs=0.05)
+    assert np.all((fit.ci_low < [256e-6, 2.0]) & ([256e-6, 2.0] < fit.ci_high))
 
 
 def test_log_likelihood_is_the_gaussian_density_of_the_innovations():
@@ -318,7 +341,8 @@ def test_fast_path_equals_filterpy():
     corner = [model.quantities.index(q) for q in ("tyre_deflection_front_left", "suspension_travel_front_left")]
     diff = np.abs(fast.estimates[corner, late] - ref.estimates(model)[corner, late])
     assert np.max(diff / rms[corner]) < 1e-6
-    assert np.max(np.abs(fast.innovations[:, late] - ref.innovations[:, late])) < 1e-6 * np.abs(ref.innovations).max()
+    innovation_diff = np.abs(fast.innovations[:, late] - ref.innovations[:, late])
+    assert np.max(innovation_diff) < 1e-6 * np.abs(ref.innovations).max()
     early = slice(int(2 * d.fs_hz), int(22 * d.fs_hz))
     assert np.max(np.abs(fast.estimates[corner, early] - ref.estimates(model)[corner, early]) / rms[corner]) > 1e-5
 
