@@ -91,7 +91,10 @@ def log_likelihood_grid(y, fs_hz: float, speed_kmh, params: VehicleParameters,
 
 @dataclass(frozen=True)
 class LikelihoodFit:
-    """Maximum-likelihood values of ``names`` with ``confidence`` intervals from the observed information."""
+    """Maximum-likelihood values of ``names`` with ``confidence`` intervals from the observed information.
+
+    ``std`` and the interval are nan when the Hessian at the maximum is not positive definite.
+    """
 
     names: tuple[str, ...]
     values: np.ndarray  #: (k,) natural units
@@ -152,7 +155,8 @@ def fit_parameters(y, fs_hz: float, speed_kmh, params: VehicleParameters, initia
                                   bounds=theta_bounds, options={"eps": 0.25 * steps})
     hessian = _hessian(neg_ll, opt.x, steps)
     cov = np.linalg.inv(hessian)
-    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    # a Hessian that is not positive definite (a flat or bounded direction) gives no interval
+    sigma = np.sqrt(np.diag(cov)) if np.linalg.eigvalsh(hessian).min() > 0 else np.full(len(names), np.nan)
     z = scipy.stats.norm.ppf(0.5 + confidence / 2)
     values = np.array([_from_theta(n, t) for n, t in zip(names, opt.x)])
     low = np.array([_from_theta(n, t - z * s) for n, t, s in zip(names, opt.x, sigma)])
