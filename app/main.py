@@ -13,6 +13,7 @@ from fastapi.openapi.utils import get_openapi
 
 from app.analysis.endpoints import router as analysis_router
 from app.api.errors import install_error_handlers
+from app.dashboard.endpoints import router as dashboard_router
 from app.auth.service import hash_token
 from app.core import migrations
 from app.core.config import Settings, get_settings
@@ -44,7 +45,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                   if settings.admin_token else None)
     app.state.upload_limiter = TokenBucket(settings.rate_limit_per_s, settings.rate_limit_burst)
     install_error_handlers(app, settings.retry_after_s)
-    for router in (ingest_router, vehicles_router, analysis_router, health_router):
+    for router in (ingest_router, vehicles_router, analysis_router, health_router,
+                   dashboard_router):
         app.include_router(router)
     app.openapi = lambda: _openapi(app)
     return app

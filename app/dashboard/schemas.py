@@ -1,0 +1,139 @@
+"""Response models of the dashboard queries (fleet, faults, fault detail, trends, coverage)."""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Literal
+
+from pydantic import BaseModel, Field
+
+from app.analysis.schemas import FaultKind, FaultOut
+from app.schemas import Position
+
+VehicleStatus = Literal["ok", "fault", "learning", "no_recent_data"]
+FleetSort = Literal["vehicle_id", "status", "open_faults", "last_data_at"]
+#: Trend resolutions and their bucket lengths, s (weeks start on Monday 00:00 UTC).
+RESOLUTIONS_S: dict[str, int] = {"10min": 600, "hour": 3600, "day": 86400, "week": 604800}
+Resolution = Literal["10min", "hour", "day", "week"]
+#: Identified quantities a trend carries (columns of the windows table), with units.
+TREND_QUANTITIES: dict[str, str] = {
+    "wheel_hop_frequency_hz": "Hz", "body_frequency_hz": "Hz",
+    "wheel_hop_damping_ratio": "1", "body_damping_ratio": "1",
+    "tyre_stiffness_ratio": "1", "damper_ratio": "1", "spring_ratio": "1",
+}
+
+
+class FleetVehicle(BaseModel):
+    vehicle_id: str
+    profile: str
+    status: VehicleStatus = Field(description="`fault`: an open or acknowledged fault; "
+                                              "`no_recent_data`: no data within `stale_after_h`; "
+                                              "`learning`: baseline not ready; else `ok` "
+                                              "(in that order of precedence).")
+    open_faults: int = Field(description="Open and acknowledged faults.")
+    open_faults_by_kind: dict[FaultKind, int]
+    last_data_at: dt.datetime | None = Field(description="Data time of the end of the latest "
+                                                         "stored batch.")
+    analyzed_through: dt.datetime | None
+    baseline_status: Literal["learning", "ready"]
+
+
+class FleetPage(BaseModel):
+    items: list[FleetVehicle]
+    counts: dict[VehicleStatus, int] = Field(description="Vehicles per status over the whole "
+                                                         "fleet (before the status filter).")
+    next_cursor: str | None = Field(description="Pass as `cursor` for the next page; null at "
+                                                "the end.")
+
+
+class FleetFault(FaultOut):
+    vehicle_id: str
+
+
+class FleetFaultPage(BaseModel):
+    items: list[FleetFault] = Field(description="Newest first (by detected_at, then fault_id).")
+    next_cursor: str | None
+
+
+class FaultActionOut(BaseModel):
+    action: Literal["acknowledge", "resolve"]
+    actor: str = Field(description="The API key that acted (role, id and label).")
+    at: dt.datetime = Field(description="Wall-clock UTC time of the action.")
+    note: str | None
+
+
+class EvidenceRow(BaseModel):
+    """One quantity, healthy baseline against the fault's current level."""
+
+    quantity: str
+    unit: str
+    baseline: float
+    current: float
+    change_pct: float
+
+
+class TransferCurve(BaseModel):
+    """|H| of one output per metre of road under the fault's wheel, baseline and current."""
+
+    output: str
+    unit: str
+    baseline: list[float]
+    current: list[float]
+
+
+class TransferFunctions(BaseModel):
+    f_hz: list[float]
+    input: str = Field(description="Road displacement under the fault's wheel (z_r1..z_r4).")
+    ratios_baseline: dict[str, float] = Field(
+        description="Corner parameter ratios to nominal the baseline curves use "
+                    "(tyre_stiffness, damper, spring).")
+    ratios_current: dict[str, float]
+    curves: list[TransferCurve]
+
+
+class FaultDetail(FleetFault):
+    parameter: Literal["tyre_stiffness", "damper", "spring"]
+    comparison: list[EvidenceRow] = Field(description="Baseline against current parameter ratio, "
+                                                      "peak frequencies and damping ratios.")
+    transfer_functions: TransferFunctions
+    actions: list[FaultActionOut]
+
+
+class FaultActionIn(BaseModel):
+    note: str | None = Field(None, max_length=2000)
+
+
+class TrendPoint(BaseModel):
+    bucket_start: dt.datetime
+    windows: int
+    usable_windows: int
+    mean: dict[str, float | None] = Field(description="Mean of each quantity over the bucket's "
+                                                      "usable windows.")
+    mean_std: dict[str, float | None] = Field(description="Mean of the windows' own standard "
+                                                          "deviations (typical window uncertainty).")
+
+
+class Trend(BaseModel):
+    vehicle_id: str
+    position: Position
+    resolution: Resolution
+    detector_version: str
+    units: dict[str, str]
+    points: list[TrendPoint]
+
+
+class CoverageDay(BaseModel):
+    day: dt.date
+    batches: int
+    samples: int
+    sequence_gaps: int = Field(description="Sequence numbers skipped before the day's batches "
+                                           "(lost batches, as seen at arrival).")
+    gap_events: int = Field(description="Batches that arrived after a gap.")
+    late_batches: int = Field(description="Batches that arrived after a higher sequence number.")
+    first_data_at: dt.datetime
+    last_data_at: dt.datetime
+
+
+class Coverage(BaseModel):
+    vehicle_id: str
+    days: list[CoverageDay]

@@ -1,0 +1,249 @@
+"""Rules of the dashboard queries: statuses, cursors, fault evidence, acknowledge and resolve.
+
+Cursors are opaque to clients: URL-safe base64 of the JSON key of the last item of a page.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as dt
+import json
+import uuid
+
+from sqlalchemy.orm import Session
+
+from app.analysis import repository as analysis_repository
+from app.analysis.repository import OPEN_STATUSES
+from app.analysis.service import fault_out
+from app.auth.service import Principal
+from app.core.errors import Conflict, InvalidInput, NotFound
+from app.dashboard import repository, transfer
+from app.dashboard.repository import FAULT_KINDS
+from app.dashboard.schemas import (RESOLUTIONS_S, TREND_QUANTITIES, Coverage, CoverageDay,
+                                   EvidenceRow, FaultActionOut, FaultDetail, FleetFault,
+                                   FleetFaultPage, FleetPage, FleetVehicle, TransferCurve,
+                                   TransferFunctions, Trend, TrendPoint)
+from app.models import Fault, utcnow
+from app.vehicles.repository import get_vehicle
+from detectors.baseline import PARAMETERS
+from detectors.decision import DetectorState
+from detectors.version import DETECTOR_VERSION
+from model.parameters import CORNERS, load_profile
+
+#: The parameter each fault kind is a loss of.
+KIND_PARAMETER = {"tyre_under_inflation": "tyre_stiffness", "damper_wear": "damper",
+                  "spring_weakening": "spring"}
+#: Peak quantities of the evidence and their units.
+PEAK_UNITS = {"body_frequency_hz": "Hz", "wheel_hop_frequency_hz": "Hz",
+              "body_damping_ratio": "1", "wheel_hop_damping_ratio": "1"}
+#: Longest range a trend or coverage query may span.
+MAX_RANGE = dt.timedelta(days=400)
+
+
+def encode_cursor(key: list) -> str:
+    return base64.urlsafe_b64encode(json.dumps(key).encode()).decode()
+
+
+def decode_cursor(cursor: str | None, size: int) -> list | None:
+    if cursor is None:
+        return None
+    try:
+        key = json.loads(base64.urlsafe_b64decode(cursor.encode()))
+    except (ValueError, UnicodeDecodeError):
+        key = None
+    if not isinstance(key, list) or len(key) != size:
+        raise InvalidInput("cursor is not one this service returned", field="cursor")
+    return key
+
+
+def _require_vehicle(session: Session, vehicle_id: str) -> None:
+    if get_vehicle(session, vehicle_id) is None:
+        raise NotFound(f"no vehicle {vehicle_id!r}", field="vehicle_id")
+
+
+# --- fleet -----------------------------------------------------------------------------------
+
+def fleet(session: Session, *, status: str | None = None, prefix: str | None = None,
+          sort: str = "status", descending: bool = False, limit: int = 100,
+          cursor: str | None = None, stale_after_h: float = 24.0,
+          now: dt.datetime | None = None) -> FleetPage:
+    """Every vehicle with its status and counts; filter by status and id prefix; keyset pages."""
+    now = now or utcnow()
+    after = decode_cursor(cursor, 2)
+    rows = repository.fleet(session, now, stale_after_h * 3600.0, status, prefix, sort,
+                            descending, limit + 1, tuple(after) if after else None)
+    page = rows[:limit]
+    items = [FleetVehicle(vehicle_id=r.vehicle_id, profile=r.profile, status=r.status,
+                          open_faults=r.open_faults,
+                          open_faults_by_kind={k: getattr(r, k) for k in FAULT_KINDS},
+                          last_data_at=r.last_data_at, analyzed_through=r.analyzed_through,
+                          baseline_status=r.baseline_status) for r in page]
+    next_cursor = (encode_cursor([page[-1].sort_key, page[-1].vehicle_id])
+                   if len(rows) > limit else None)
+    return FleetPage(items=items, next_cursor=next_cursor,
+                     counts=repository.fleet_status_counts(session, now, stale_after_h * 3600.0))
+
+
+# --- faults ----------------------------------------------------------------------------------
+
+def fleet_fault(f: Fault) -> FleetFault:
+    return FleetFault(**fault_out(f).model_dump(), vehicle_id=f.vehicle_id)
+
+
+def faults(session: Session, *, vehicle_id: str | None = None, status: str | None = None,
+           kind: str | None = None, position: str | None = None,
+           detected_from: dt.datetime | None = None, detected_to: dt.datetime | None = None,
+           limit: int = 50, cursor: str | None = None) -> FleetFaultPage:
+    """Faults across the fleet, newest first, filtered; keyset pages on (detected_at, fault_id)."""
+    key = decode_cursor(cursor, 2)
+    try:
+        after = (dt.datetime.fromisoformat(key[0]), uuid.UUID(key[1])) if key else None
+    except (TypeError, ValueError):
+        raise InvalidInput("cursor is not one this service returned", field="cursor") from None
+    rows = repository.list_faults(session, vehicle_id=vehicle_id, status=status, kind=kind,
+                                  position=position, detected_from=detected_from,
+                                  detected_to=detected_to, limit=limit + 1, after=after)
+    page = rows[:limit]
+    next_cursor = (encode_cursor([page[-1].detected_at.isoformat(), str(page[-1].fault_id)])
+                   if len(rows) > limit else None)
+    return FleetFaultPage(items=[fleet_fault(f) for f in page], next_cursor=next_cursor)
+
+
+def _get_fault(session: Session, fault_id: uuid.UUID) -> Fault:
+    fault = repository.get_fault(session, fault_id)
+    if fault is None:
+        raise NotFound(f"no fault {fault_id}", field="fault_id")
+    return fault
+
+
+def _baseline_ratios(session: Session, fault: Fault) -> dict[str, float]:
+    """The corner's healthy levels from the detector state (1, nominal, where none is stored)."""
+    record = analysis_repository.get_state(session, fault.vehicle_id)
+    levels = (DetectorState.from_dict(record.state).baseline.levels.get(fault.position, {})
+              if record else {})
+    return {name: levels[name].ratio if name in levels else 1.0 for name in PARAMETERS}
+
+
+def fault_detail(session: Session, fault_id: uuid.UUID) -> FaultDetail:
+    """A fault with its evidence as a table and the transfer functions behind it.
+
+    Baseline curves use the corner's baseline ratios; current curves the same with the fault's
+    parameter at its current level (``current_<parameter>_ratio`` of the evidence).
+    """
+    fault = _get_fault(session, fault_id)
+    name = KIND_PARAMETER[fault.kind]
+    ev = fault.evidence
+    baseline = _baseline_ratios(session, fault)
+    baseline[name] = ev.get(f"baseline_{name}_ratio", baseline[name])
+    current = dict(baseline)
+    current[name] = ev.get(f"current_{name}_ratio", baseline[name])
+    rows = [(f"{name}_ratio", "1", baseline[name], current[name])]
+    rows += [(q, u, ev[f"baseline_{q}"], ev[f"current_{q}"]) for q, u in PEAK_UNITS.items()
+             if f"baseline_{q}" in ev and f"current_{q}" in ev]
+    comparison = [EvidenceRow(quantity=q, unit=u, baseline=b, current=c,
+                              change_pct=100.0 * (c / b - 1.0) if b else float("nan"))
+                  for q, u, b, c in rows]
+    vehicle = get_vehicle(session, fault.vehicle_id)
+    params = load_profile(vehicle.profile, vehicle.parameters)
+    curves = transfer.corner_curves(params, fault.position, baseline, current)
+    tf = TransferFunctions(
+        f_hz=transfer.F_HZ.tolist(),
+        input=f"z_r{CORNERS.index(fault.position) + 1}",
+        ratios_baseline=baseline, ratios_current=current,
+        curves=[TransferCurve(output=f"{q}_{fault.position}", unit=transfer.CURVE_OUTPUTS[q],
+                              baseline=m[0].tolist(), current=m[1].tolist())
+                for q, m in curves.items()])
+    actions = [FaultActionOut(action=a.action, actor=a.actor, at=a.at, note=a.note)
+               for a in repository.fault_actions(session, fault.fault_id)]
+    return FaultDetail(**fleet_fault(fault).model_dump(), parameter=name, comparison=comparison,
+                       transfer_functions=tf, actions=actions)
+
+
+def actor_name(session: Session, principal: Principal) -> str:
+    """Who acted: the API key's role, id and label (the environment's admin token by name)."""
+    if principal.credential_id is None:
+        return f"{principal.role} token (RIDEWATCH_ADMIN_TOKEN)"
+    label = repository.credential_label(session, principal.credential_id)
+    return f"{principal.role} key {principal.credential_id}" + (f" ({label})" if label else "")
+
+
+def acknowledge(session: Session, fault_id: uuid.UUID, principal: Principal,
+                note: str | None = None) -> FaultDetail:
+    """An open fault becomes acknowledged; who and when are recorded. 409 unless open."""
+    fault = _get_fault(session, fault_id)
+    at, actor = utcnow(), actor_name(session, principal)
+    if not repository.set_fault_status(session, fault_id, ("open",), {
+            "status": "acknowledged", "acknowledged_by": actor, "acknowledged_at": at}):
+        raise Conflict(f"fault {fault_id} is {fault.status}; only an open fault can be "
+                       "acknowledged", field="status")
+    repository.record_action(session, fault_id, "acknowledge", actor, note, at)
+    session.expire_all()
+    return fault_detail(session, fault_id)
+
+
+def resolve(session: Session, fault_id: uuid.UUID, principal: Principal,
+            note: str | None = None) -> FaultDetail:
+    """An open or acknowledged fault is resolved by an operator (``resolution`` stays null:
+    neither the detectors' return to baseline nor a reset). ``resolved_at`` is a data time: the
+    vehicle's ``analyzed_through`` (not before ``detected_at``). Who and when are recorded."""
+    fault = _get_fault(session, fault_id)
+    record = analysis_repository.get_state(session, fault.vehicle_id)
+    through = record.analyzed_through if record else None
+    resolved_at = max(fault.detected_at, through) if through else fault.detected_at
+    at, actor = utcnow(), actor_name(session, principal)
+    if not repository.set_fault_status(session, fault_id, OPEN_STATUSES, {
+            "status": "resolved", "resolved_at": resolved_at}):
+        raise Conflict(f"fault {fault_id} is already resolved", field="status")
+    repository.record_action(session, fault_id, "resolve", actor, note, at)
+    session.expire_all()
+    return fault_detail(session, fault_id)
+
+
+# --- trends and coverage ---------------------------------------------------------------------
+
+def _range(since: dt.datetime | None, until: dt.datetime | None,
+           default: dt.timedelta) -> tuple[dt.datetime, dt.datetime]:
+    until = until or utcnow()
+    since = since or until - default
+    for name, value in (("since", since), ("until", until)):
+        if value.tzinfo is None:
+            raise InvalidInput(f"{name} needs a time zone (e.g. 2026-12-12T10:00:00Z)", field=name)
+    if not since < until:
+        raise InvalidInput("since must be before until", field="since")
+    if until - since > MAX_RANGE:
+        raise InvalidInput(f"range longer than {MAX_RANGE.days} days", field="since")
+    return since, until
+
+
+def _from_epoch(seconds: int) -> dt.datetime:
+    return dt.datetime.fromtimestamp(int(seconds), dt.timezone.utc)
+
+
+def trend(session: Session, vehicle_id: str, position: str, resolution: str,
+          since: dt.datetime | None = None, until: dt.datetime | None = None,
+          detector_version: str = DETECTOR_VERSION) -> Trend:
+    """A corner's identified quantities averaged per bucket of ``resolution`` (in SQL)."""
+    _require_vehicle(session, vehicle_id)
+    width_s = RESOLUTIONS_S[resolution]
+    since, until = _range(since, until, dt.timedelta(seconds=200 * width_s))
+    rows = repository.trend(session, vehicle_id, position, detector_version, width_s, since, until)
+    points = [TrendPoint(bucket_start=_from_epoch(r.bucket_s), windows=r.windows,
+                         usable_windows=r.usable_windows,
+                         mean={q: getattr(r, q) for q in TREND_QUANTITIES},
+                         mean_std={q: getattr(r, f"{q}_std") for q in TREND_QUANTITIES})
+              for r in rows]
+    return Trend(vehicle_id=vehicle_id, position=position, resolution=resolution,
+                 detector_version=detector_version, units=TREND_QUANTITIES, points=points)
+
+
+def coverage(session: Session, vehicle_id: str, since: dt.datetime | None = None,
+             until: dt.datetime | None = None) -> Coverage:
+    """Batches received per UTC day of data: sequence gaps, late batches."""
+    _require_vehicle(session, vehicle_id)
+    since, until = _range(since, until, dt.timedelta(days=30))
+    days = [CoverageDay(day=_from_epoch(r.day_s).date(), batches=r.batches, samples=r.samples,
+                        sequence_gaps=r.sequence_gaps, gap_events=r.gap_events,
+                        late_batches=r.late_batches, first_data_at=r.first_data_at,
+                        last_data_at=r.last_data_at)
+            for r in repository.coverage(session, vehicle_id, since, until)]
+    return Coverage(vehicle_id=vehicle_id, days=days)
