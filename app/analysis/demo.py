@@ -25,7 +25,7 @@ import numpy as np
 from model.sensors import SensorStream
 
 #: Default fault sizes, % (issue 5's targets): tyre pressure drop, damping loss, stiffness loss.
-DEFAULT_SIZE_PCT = {"tyre": 35.0, "damper": 30.0, "spring": 25.0}
+DEFAULT_SIZE_PCT = {"tyre": 20.0, "damper": 30.0, "spring": 25.0}
 DEMO_NODES = [
     {"node_id": "vib-fl", "sensor": "accelerometer", "position": "front_left", "sensitivity": 3.770},
     {"node_id": "dtps-fl", "sensor": "tyre_pressure", "position": "front_left", "sensitivity": 11.43},

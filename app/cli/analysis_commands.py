@@ -53,7 +53,7 @@ def register(subparsers) -> None:
     p.add_argument("--fault", choices=["tyre", "damper", "spring", "none"], default="tyre",
                    help="front-left fault from minute 11 (after the 10-minute baseline)")
     p.add_argument("--size-pct", type=float, default=None,
-                   help="fault size, %% (default tyre 35, damper 30, spring 25)")
+                   help="fault size, %% (default tyre 20, damper 30, spring 25)")
     p.add_argument("--rate-hz", type=float, default=1000.0, help="accelerometer and DTPS rate")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--database", help="SQLAlchemy URL (default RIDEWATCH_DATABASE_URL, "
