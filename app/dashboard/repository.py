@@ -1,5 +1,8 @@
 """SQL of the dashboard: fleet overview, faults across the fleet, fault actions, trends, coverage.
 
+The read queries are built as statements (``*_statement``), which the service executes and the
+benchmark EXPLAINs.
+
 Aggregation happens in SQL. Time buckets are integer arithmetic on epoch seconds
 (:class:`epoch_s`, one expression per dialect), so the same statement groups by hour, day or
 week on SQLite and PostgreSQL: ``bucket = origin + (t - origin) / width * width`` (integer
@@ -12,7 +15,7 @@ import datetime as dt
 import uuid
 from collections.abc import Sequence
 
-from sqlalchemy import (BigInteger, ColumnElement, and_, case, func, literal, or_,
+from sqlalchemy import (BigInteger, ColumnElement, Select, and_, case, func, literal, or_,
                         select, update)
 from sqlalchemy.ext.compiler import compiles
 from sqlalchemy.orm import Session
@@ -50,7 +53,7 @@ def _epoch_s_postgresql(element, compiler, **kw):
 
 def bucket_s(column, width_s: int) -> ColumnElement[int]:
     """Start of the ``width_s`` bucket holding ``column``, s since the epoch."""
-    return (literal(BUCKET_ORIGIN_S) + (epoch_s(column) - BUCKET_ORIGIN_S) / width_s * width_s
+    return (literal(BUCKET_ORIGIN_S) + (epoch_s(column) - BUCKET_ORIGIN_S) // width_s * width_s
             ).cast(BigInteger)
 
 
@@ -92,9 +95,9 @@ def _sort_key(fleet, sort: str) -> ColumnElement:
     return fleet.c[sort]
 
 
-def fleet(session: Session, now: dt.datetime, stale_after_s: float, status: str | None,
-          prefix: str | None, sort: str, descending: bool, limit: int,
-          after: tuple[object, str] | None) -> list:
+def fleet_statement(now: dt.datetime, stale_after_s: float, status: str | None,
+                    prefix: str | None, sort: str, descending: bool, limit: int,
+                    after: tuple[object, str] | None) -> Select:
     """Vehicles with status, counts and times, ordered by (sort key, vehicle_id), keyset-paged.
 
     ``after``: (sort key, vehicle_id) of the previous page's last row. Rows carry ``sort_key``.
@@ -115,7 +118,7 @@ def fleet(session: Session, now: dt.datetime, stale_after_s: float, status: str 
             where.append(or_(beyond(key, value), and_(key == value,
                                                       beyond(f.c.vehicle_id, vehicle_id))))
     order = [key.desc(), f.c.vehicle_id.desc()] if descending else [key, f.c.vehicle_id]
-    return list(session.execute(select(f, key).where(*where).order_by(*order).limit(limit)))
+    return select(f, key).where(*where).order_by(*order).limit(limit)
 
 
 def fleet_status_counts(session: Session, now: dt.datetime, stale_after_s: float) -> dict[str, int]:
@@ -126,10 +129,10 @@ def fleet_status_counts(session: Session, now: dt.datetime, stale_after_s: float
 
 # --- faults across the fleet -----------------------------------------------------------------
 
-def list_faults(session: Session, *, vehicle_id: str | None, status: str | None,
-                kind: str | None, position: str | None, detected_from: dt.datetime | None,
-                detected_to: dt.datetime | None, limit: int,
-                after: tuple[dt.datetime, uuid.UUID] | None) -> list[Fault]:
+def faults_statement(*, vehicle_id: str | None, status: str | None, kind: str | None,
+                     position: str | None, detected_from: dt.datetime | None,
+                     detected_to: dt.datetime | None, limit: int,
+                     after: tuple[dt.datetime, uuid.UUID] | None) -> Select:
     """Newest first by (detected_at, fault_id); ``detected_from`` inclusive, ``detected_to`` not."""
     where = []
     for column, value in ((Fault.vehicle_id, vehicle_id), (Fault.status, status),
@@ -144,9 +147,8 @@ def list_faults(session: Session, *, vehicle_id: str | None, status: str | None,
         at, fault_id = after
         where.append(or_(Fault.detected_at < at,
                          and_(Fault.detected_at == at, Fault.fault_id < fault_id)))
-    return list(session.scalars(select(Fault).where(*where)
-                                .order_by(Fault.detected_at.desc(), Fault.fault_id.desc())
-                                .limit(limit)))
+    return (select(Fault).where(*where)
+            .order_by(Fault.detected_at.desc(), Fault.fault_id.desc()).limit(limit))
 
 
 def get_fault(session: Session, fault_id: uuid.UUID) -> Fault | None:
@@ -180,29 +182,27 @@ def credential_label(session: Session, credential_id: int) -> str | None:
 
 # --- trends and coverage ---------------------------------------------------------------------
 
-def trend(session: Session, vehicle_id: str, position: str, detector_version: str,
-          width_s: int, since: dt.datetime, until: dt.datetime) -> list:
+def trend_statement(vehicle_id: str, position: str, detector_version: str, width_s: int,
+                    since: dt.datetime, until: dt.datetime) -> Select:
     """Per bucket: windows, usable windows, mean and mean std of each quantity (usable only:
     unusable windows carry NULLs, which AVG skips). Served by the windows' unique key."""
     w = AnalysisWindow
     bucket = bucket_s(w.started_at, width_s).label("bucket_s")
     means = [func.avg(getattr(w, q)).label(q) for q in TREND_QUANTITIES]
     stds = [func.avg(getattr(w, f"{q}_std")).label(f"{q}_std") for q in TREND_QUANTITIES]
-    return list(session.execute(
-        select(bucket, func.count().label("windows"),
+    return (select(bucket, func.count().label("windows"),
                func.sum(case((w.usable.is_(True), 1), else_=0)).label("usable_windows"),
                *means, *stds)
         .where(w.vehicle_id == vehicle_id, w.position == position,
                w.started_at >= since, w.started_at < until,
                w.detector_version == detector_version)
-        .group_by(bucket).order_by(bucket)))
+            .group_by(bucket).order_by(bucket))
 
 
-def coverage(session: Session, vehicle_id: str, since: dt.datetime, until: dt.datetime) -> list:
+def coverage_statement(vehicle_id: str, since: dt.datetime, until: dt.datetime) -> Select:
     """Per UTC day of data: batches, samples, sequence gaps, late batches, first/last data time."""
     day = bucket_s(Batch.started_at, 86400).label("day_s")
-    return list(session.execute(
-        select(day, func.count().label("batches"),
+    return (select(day, func.count().label("batches"),
                func.coalesce(func.sum(Batch.n_samples), 0).label("samples"),
                func.coalesce(func.sum(Batch.gap_before), 0).label("sequence_gaps"),
                func.sum(case((Batch.gap_before > 0, 1), else_=0)).label("gap_events"),
@@ -211,5 +211,5 @@ def coverage(session: Session, vehicle_id: str, since: dt.datetime, until: dt.da
                func.max(Batch.ended_at).label("last_data_at"))
         .where(Batch.vehicle_id == vehicle_id, Batch.started_at >= since,
                Batch.started_at < until)
-        .group_by(day).order_by(day)))
+            .group_by(day).order_by(day))
 

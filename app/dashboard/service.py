@@ -70,8 +70,9 @@ def fleet(session: Session, *, status: str | None = None, prefix: str | None = N
     """Every vehicle with its status and counts; filter by status and id prefix; keyset pages."""
     now = now or utcnow()
     after = decode_cursor(cursor, 2)
-    rows = repository.fleet(session, now, stale_after_h * 3600.0, status, prefix, sort,
-                            descending, limit + 1, tuple(after) if after else None)
+    rows = list(session.execute(repository.fleet_statement(
+        now, stale_after_h * 3600.0, status, prefix, sort, descending, limit + 1,
+        tuple(after) if after else None)))
     page = rows[:limit]
     items = [FleetVehicle(vehicle_id=r.vehicle_id, profile=r.profile, status=r.status,
                           open_faults=r.open_faults,
@@ -100,9 +101,9 @@ def faults(session: Session, *, vehicle_id: str | None = None, status: str | Non
         after = (dt.datetime.fromisoformat(key[0]), uuid.UUID(key[1])) if key else None
     except (TypeError, ValueError):
         raise InvalidInput("cursor is not one this service returned", field="cursor") from None
-    rows = repository.list_faults(session, vehicle_id=vehicle_id, status=status, kind=kind,
-                                  position=position, detected_from=detected_from,
-                                  detected_to=detected_to, limit=limit + 1, after=after)
+    rows = list(session.scalars(repository.faults_statement(
+        vehicle_id=vehicle_id, status=status, kind=kind, position=position,
+        detected_from=detected_from, detected_to=detected_to, limit=limit + 1, after=after)))
     page = rows[:limit]
     next_cursor = (encode_cursor([page[-1].detected_at.isoformat(), str(page[-1].fault_id)])
                    if len(rows) > limit else None)
@@ -225,8 +226,9 @@ def trend(session: Session, vehicle_id: str, position: str, resolution: str,
     """A corner's identified quantities averaged per bucket of ``resolution`` (in SQL)."""
     _require_vehicle(session, vehicle_id)
     width_s = RESOLUTIONS_S[resolution]
-    since, until = _range(since, until, dt.timedelta(seconds=200 * width_s))
-    rows = repository.trend(session, vehicle_id, position, detector_version, width_s, since, until)
+    since, until = _range(since, until, min(dt.timedelta(seconds=200 * width_s), MAX_RANGE))
+    rows = session.execute(repository.trend_statement(vehicle_id, position, detector_version,
+                                                      width_s, since, until))
     points = [TrendPoint(bucket_start=_from_epoch(r.bucket_s), windows=r.windows,
                          usable_windows=r.usable_windows,
                          mean={q: getattr(r, q) for q in TREND_QUANTITIES},
@@ -245,5 +247,5 @@ def coverage(session: Session, vehicle_id: str, since: dt.datetime | None = None
                         sequence_gaps=r.sequence_gaps, gap_events=r.gap_events,
                         late_batches=r.late_batches, first_data_at=r.first_data_at,
                         last_data_at=r.last_data_at)
-            for r in repository.coverage(session, vehicle_id, since, until)]
+            for r in session.execute(repository.coverage_statement(vehicle_id, since, until))]
     return Coverage(vehicle_id=vehicle_id, days=days)
