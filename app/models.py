@@ -333,3 +333,66 @@ class AnalysedBatch(Base):
         ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), index=True)
     status: Mapped[str] = mapped_column(String(8))
     recorded_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+# --- re-analysis (issue 7): jobs and their per-vehicle tasks ---------------------------------
+
+class ReanalysisJob(Base):
+    """A batch re-analysis of stored data (``app.jobs``), written under its own ``version``.
+
+    ``version`` (``DETECTOR_VERSION + "+r<job_id>"``) labels the windows and faults it writes;
+    when every task is done the job's vehicles switch to it in one transaction (their state rows'
+    ``detector_version`` is the active version). ``vehicles``: the vehicle ids asked for (null:
+    all); ``since``/``until`` bound the data time re-analysed; ``rebaseline``: learn the baseline
+    again from ``since``. ``summary`` once done, ``error`` once failed.
+    """
+
+    __tablename__ = "reanalysis_jobs"
+    __table_args__ = (
+        CheckConstraint("status IN ('queued', 'running', 'done', 'failed')", name="status"),
+    )
+
+    job_id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    status: Mapped[str] = mapped_column(String(8))
+    version: Mapped[str | None] = mapped_column(String(32), unique=True)
+    vehicles: Mapped[list | None] = mapped_column(JSON)
+    since: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    until: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    rebaseline: Mapped[bool] = mapped_column(default=False)
+    requested_by: Mapped[str | None] = mapped_column(String(200))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    started_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    finished_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    error: Mapped[str | None] = mapped_column(String(2000))
+    summary: Mapped[dict | None] = mapped_column(JSON)
+
+
+class ReanalysisTask(Base):
+    """One vehicle of a job: its detector state handed from one chunk of windows to the next.
+
+    ``state``/``warm_start``/``analyzed_through`` are where the task stands (null before its first
+    chunk); ``chunks`` rises with every chunk stored (a runner's result is stored only if it is
+    still the count it read, so two runners never store a chunk twice). ``windows_total`` is
+    planned when the job starts; ``windows``, ``opened``, ``resolved`` add up per chunk.
+    """
+
+    __tablename__ = "reanalysis_tasks"
+    __table_args__ = (
+        CheckConstraint("status IN ('pending', 'done')", name="status"),
+    )
+
+    job_id: Mapped[int] = mapped_column(
+        ForeignKey("reanalysis_jobs.job_id", ondelete="CASCADE"), primary_key=True)
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), primary_key=True)
+    status: Mapped[str] = mapped_column(String(8), default="pending")
+    state: Mapped[dict | None] = mapped_column(JSON)
+    warm_start: Mapped[dict | None] = mapped_column(JSON)
+    analyzed_through: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    chunks: Mapped[int] = mapped_column(Integer, default=0)
+    windows_total: Mapped[int] = mapped_column(Integer, default=0)
+    windows: Mapped[int] = mapped_column(Integer, default=0)
+    opened: Mapped[int] = mapped_column(Integer, default=0)
+    resolved: Mapped[int] = mapped_column(Integer, default=0)
+    cpu_s: Mapped[float] = mapped_column(Float, default=0.0)
+    updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
