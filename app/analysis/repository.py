@@ -6,7 +6,7 @@ import datetime as dt
 import uuid
 from collections.abc import Sequence
 
-from sqlalchemy import and_, case, func, or_, select, update
+from sqlalchemy import and_, case, func, or_, select, true, update
 from sqlalchemy.orm import Session
 
 from app.analysis.assembly import BatchSpan
@@ -20,6 +20,18 @@ OPEN_STATUSES = ("open", "acknowledged")
 
 def get_state(session: Session, vehicle_id: str) -> DetectorStateRecord | None:
     return session.get(DetectorStateRecord, vehicle_id)
+
+
+def active_version(session: Session, vehicle_id: str) -> str | None:
+    """The version the vehicle's results are read and written under: its state row's
+    ``detector_version`` (None before any analysis). Re-analysis switches it (app.jobs)."""
+    return session.execute(select(DetectorStateRecord.detector_version).where(
+        DetectorStateRecord.vehicle_id == vehicle_id)).scalar_one_or_none()
+
+
+def _of_version(column, version: str | None):
+    """``column = version``; no condition when None (a vehicle not analysed yet)."""
+    return true() if version is None else column == version
 
 
 def save_state(session: Session, vehicle_id: str, expected_revision: int | None,
@@ -127,16 +139,19 @@ def resolve_open_faults(session: Session, vehicle_id: str, resolved_at: dt.datet
     return result.rowcount
 
 
-def open_faults(session: Session, vehicle_id: str) -> list[Fault]:
+def open_faults(session: Session, vehicle_id: str, version: str | None = None) -> list[Fault]:
     return list(session.scalars(select(Fault).where(
-        Fault.vehicle_id == vehicle_id, Fault.status.in_(OPEN_STATUSES))
+        Fault.vehicle_id == vehicle_id, Fault.status.in_(OPEN_STATUSES),
+        _of_version(Fault.detector_version, version))
         .order_by(Fault.detected_at.desc())))
 
 
 def list_faults(session: Session, vehicle_id: str, status: str | None, limit: int,
-                after: tuple[dt.datetime, uuid.UUID] | None) -> list[Fault]:
-    """Newest first by (detected_at, fault_id); ``after``: the last item of the previous page."""
-    where = [Fault.vehicle_id == vehicle_id]
+                after: tuple[dt.datetime, uuid.UUID] | None,
+                version: str | None = None) -> list[Fault]:
+    """Newest first by (detected_at, fault_id); ``after``: the last item of the previous page;
+    ``version``: of that version only (None: any)."""
+    where = [Fault.vehicle_id == vehicle_id, _of_version(Fault.detector_version, version)]
     if status is not None:
         where.append(Fault.status == status)
     if after is not None:
@@ -148,11 +163,11 @@ def list_faults(session: Session, vehicle_id: str, status: str | None, limit: in
                                 .limit(limit)))
 
 
-def latest_window(session: Session, vehicle_id: str, position: str, detector_version: str,
-                  usable_only: bool) -> AnalysisWindow | None:
-    """The corner's latest window (served by the windows' unique key)."""
+def latest_window(session: Session, vehicle_id: str, position: str,
+                  detector_version: str | None, usable_only: bool) -> AnalysisWindow | None:
+    """The corner's latest window of the version (None: any; served by the windows' unique key)."""
     where = [AnalysisWindow.vehicle_id == vehicle_id, AnalysisWindow.position == position,
-             AnalysisWindow.detector_version == detector_version]
+             _of_version(AnalysisWindow.detector_version, detector_version)]
     if usable_only:
         where.append(AnalysisWindow.usable.is_(True))
     return session.scalars(select(AnalysisWindow).where(*where)

@@ -66,12 +66,14 @@ class StepOutcome:
 
 @dataclass(frozen=True)
 class _Snapshot:
-    """What step 2 read: the state row's revision (None: no row), state, warm start, cursor."""
+    """What step 2 read: the state row's revision (None: no row), state, warm start, cursor, and
+    the version the results are stored under (the vehicle's active version)."""
 
     revision: int | None
     state: DetectorState
     warm_start: dict[str, CornerIdentification]
     cursor: dt.datetime | None
+    version: str = DETECTOR_VERSION
 
 
 def analyse_next(database: Database, worker_id: str, stale_after_s: float,
@@ -117,7 +119,7 @@ def _snapshot(session: Session, vehicle_id: str) -> _Snapshot:
         return _Snapshot(None, DetectorState(), {}, None)
     warm = {p: CornerIdentification.from_dict(d) for p, d in record.warm_start.items()}
     return _Snapshot(record.revision, DetectorState.from_dict(record.state), warm,
-                     record.analyzed_through)
+                     record.analyzed_through, record.detector_version)
 
 
 def _vehicle_parameters(session: Session, vehicle_id: str) -> VehicleParameters:
@@ -148,6 +150,7 @@ def _analyse(vehicle_id: str, runs: list[Run], streams, corners: list[str], snap
              params: VehicleParameters, worker_id: str) -> _Result:
     """Step 3: the detectors over each run, state carried through; rows for step 4."""
     state, warm, cursor = snapshot.state, dict(snapshot.warm_start), snapshot.cursor
+    version = snapshot.version
     windows: list[dict] = []
     faults: dict[str, tuple[DetectedFault, bool]] = {}  # key -> (latest, opened in this step)
     analysed_batches = []
@@ -156,7 +159,7 @@ def _analyse(vehicle_id: str, runs: list[Run], streams, corners: list[str], snap
         while k < run.n_windows:
             analysis = analyse_stream(_from_window(stream, k), params, state, warm)
             for window, results, step in zip(analysis.windows, analysis.results, analysis.steps):
-                windows += [_window_row(vehicle_id, r, window.moving_s, worker_id)
+                windows += [_window_row(vehicle_id, r, window.moving_s, worker_id, version)
                             for r in results.values()]
                 for f in step.opened:
                     faults[f.key] = (f, True)
@@ -166,19 +169,20 @@ def _analyse(vehicle_id: str, runs: list[Run], streams, corners: list[str], snap
             warm.update(analysis.last_results)
             k += len(analysis.windows)
             if k < run.n_windows:  # a window the detectors could not judge (data missing at its end)
-                windows += _unjudged_rows(vehicle_id, corners, run.start, k, "dropout", worker_id)
+                windows += _unjudged_rows(vehicle_id, corners, run.start, k, "dropout", worker_id,
+                                          version)
                 k += 1
         if run.closed and run.end > run.analysed_until:
             windows += [_bare_row(vehicle_id, p, run.analysed_until, run.end, "too_short",
-                                  worker_id) for p in corners]
+                                  worker_id, version) for p in corners]
         cursor = run.judged_until
         analysed_batches += [b.batch_id for b in run.batches if b.ended_at <= cursor]
     state = dataclasses.replace(state, analyzed_through_s=to_data_s(cursor) if cursor else None)
-    values = {"detector_version": DETECTOR_VERSION, "state": state.to_dict(),
+    values = {"detector_version": version, "state": state.to_dict(),
               "warm_start": {p: r.to_dict() for p, r in warm.items()},
               "analyzed_through": cursor, "baseline_status": state.baseline.status,
               "baseline_progress_s": state.baseline.progress_s}
-    fault_rows = [_fault_row(vehicle_id, f) for f, _ in faults.values()]
+    fault_rows = [_fault_row(vehicle_id, f, version) for f, _ in faults.values()]
     return _Result(values, cursor, windows, fault_rows, analysed_batches,
                    opened=sum(o for _, o in faults.values()),
                    resolved=sum(f.status == "resolved" for f, _ in faults.values()))
@@ -194,24 +198,25 @@ def _from_window(stream, k: int):
 
 
 def _bare_row(vehicle_id: str, position: str, start: dt.datetime, end: dt.datetime, reason: str,
-              worker_id: str) -> dict:
+              worker_id: str, version: str) -> dict:
     """A window the detectors did not see, judged unusable."""
     row = {c.name: None for c in AnalysisWindow.__table__.columns if c.name != "id"}
     row.update(vehicle_id=vehicle_id, position=position, started_at=start, ended_at=end,
-               detector_version=DETECTOR_VERSION, usable=False, reason=reason,
+               detector_version=version, usable=False, reason=reason,
                analysed_by=worker_id, analysed_at=utcnow())
     return row
 
 
-def _unjudged_rows(vehicle_id, corners, run_start, k, reason, worker_id) -> list[dict]:
+def _unjudged_rows(vehicle_id, corners, run_start, k, reason, worker_id, version) -> list[dict]:
     start = run_start + dt.timedelta(seconds=k * WINDOW_S)
     end = start + dt.timedelta(seconds=WINDOW_S)
-    return [_bare_row(vehicle_id, p, start, end, reason, worker_id) for p in corners]
+    return [_bare_row(vehicle_id, p, start, end, reason, worker_id, version) for p in corners]
 
 
-def _window_row(vehicle_id: str, r: CornerIdentification, moving_s: float, worker_id: str) -> dict:
+def _window_row(vehicle_id: str, r: CornerIdentification, moving_s: float, worker_id: str,
+                version: str) -> dict:
     row = _bare_row(vehicle_id, r.position, from_data_s(r.start_s), from_data_s(r.end_s),
-                    r.reason, worker_id)
+                    r.reason, worker_id, version)
     row.update(usable=r.usable, moving_s=moving_s, mean_speed_kmh=r.mean_speed_kmh,
                identification=r.to_dict())
     if r.usable:
@@ -233,15 +238,15 @@ def fault_id(vehicle_id: str, key: str, detector_version: str = DETECTOR_VERSION
     return uuid.uuid5(_FAULT_NAMESPACE, f"{vehicle_id}/{detector_version}/{key}")
 
 
-def _fault_row(vehicle_id: str, f: DetectedFault) -> dict:
-    return {"fault_id": fault_id(vehicle_id, f.key), "vehicle_id": vehicle_id,
+def _fault_row(vehicle_id: str, f: DetectedFault, version: str) -> dict:
+    return {"fault_id": fault_id(vehicle_id, f.key, version), "vehicle_id": vehicle_id,
             "fault_key": f.key, "kind": f.kind, "position": f.position, "status": f.status,
             "detected_at": from_data_s(f.detected_at_s),
             "evidence_from": from_data_s(f.evidence_from_s),
             "resolved_at": from_data_s(f.resolved_at_s) if f.resolved_at_s is not None else None,
             "resolution": "returned_to_baseline" if f.status == "resolved" else None,
             "estimate": dict(f.estimate), "evidence": dict(f.evidence),
-            "detector_version": DETECTOR_VERSION, "updated_at": utcnow()}
+            "detector_version": version, "updated_at": utcnow()}
 
 
 # --- baseline reset -------------------------------------------------------------------------
@@ -259,7 +264,8 @@ def reset_baseline(session: Session, vehicle_id: str) -> VehicleHealth:
     warm = record.warm_start if record else {}
     state = DetectorState(analyzed_through_s=to_data_s(cursor) if cursor else None)
     repository.save_state(session, vehicle_id, record.revision if record else None, {
-        "detector_version": DETECTOR_VERSION, "state": state.to_dict(), "warm_start": warm,
+        "detector_version": record.detector_version if record else DETECTOR_VERSION,
+        "state": state.to_dict(), "warm_start": warm,
         "analyzed_through": cursor, "baseline_status": state.baseline.status,
         "baseline_progress_s": state.baseline.progress_s})
     repository.resolve_open_faults(session, vehicle_id, cursor, "baseline_reset")
@@ -280,15 +286,16 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
     _require_vehicle(session, vehicle_id)
     record: DetectorStateRecord | None = repository.get_state(session, vehicle_id)
     state = DetectorState.from_dict(record.state) if record else DetectorState()
+    version = record.detector_version if record else None  # the active version (None: no analysis yet)
     b = state.baseline
-    open_faults = repository.open_faults(session, vehicle_id)
+    open_faults = repository.open_faults(session, vehicle_id, version)
     corners = {}
     for position in sorted({p for _, p in repository.corner_channels(session, vehicle_id) if p}):
-        corners[position] = _corner(session, vehicle_id, position, state,
+        corners[position] = _corner(session, vehicle_id, position, state, version,
                                     [f for f in open_faults if f.position == position])
     return VehicleHealth(
         vehicle_id=vehicle_id, analyzed_through=record.analyzed_through if record else None,
-        detector_version=DETECTOR_VERSION,
+        detector_version=version or DETECTOR_VERSION,
         baseline=BaselineOut(
             status=b.status, progress_s=b.progress_s, required_s=BASELINE_MOVING_S,
             started_at=from_data_s(b.started_s) if b.started_s is not None else None,
@@ -298,10 +305,10 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
 
 
 def _corner(session: Session, vehicle_id: str, position: str, state: DetectorState,
-            faults: list[Fault]) -> CornerHealth:
-    latest = repository.latest_window(session, vehicle_id, position, DETECTOR_VERSION, False)
+            version: str | None, faults: list[Fault]) -> CornerHealth:
+    latest = repository.latest_window(session, vehicle_id, position, version, False)
     usable = (latest if latest is not None and latest.usable else
-              repository.latest_window(session, vehicle_id, position, DETECTOR_VERSION, True))
+              repository.latest_window(session, vehicle_id, position, version, True))
     current = peaks = None
     if usable is not None:
         r = CornerIdentification.from_dict(usable.identification)
@@ -331,9 +338,11 @@ def _window_out(w: AnalysisWindow | None) -> WindowOut | None:
 
 def faults(session: Session, vehicle_id: str, status: str | None, limit: int,
            cursor: str | None) -> FaultPage:
-    """A vehicle's faults, newest first (by detected_at), with an opaque cursor to the next page."""
+    """A vehicle's faults of its active version, newest first (by detected_at), with an opaque
+    cursor to the next page."""
     _require_vehicle(session, vehicle_id)
-    rows = repository.list_faults(session, vehicle_id, status, limit + 1, _decode_cursor(cursor))
+    rows = repository.list_faults(session, vehicle_id, status, limit + 1, _decode_cursor(cursor),
+                                  repository.active_version(session, vehicle_id))
     page = rows[:limit]
     next_cursor = _encode_cursor(page[-1]) if len(rows) > limit else None
     return FaultPage(items=[fault_out(f) for f in page], next_cursor=next_cursor)
