@@ -48,8 +48,9 @@ WINDOWS_PER_DAY = 2
 BATCHES_PER_DAY = 2
 FAULT_EVERY_DAYS = 30
 REPEATS = 5
-#: A unique constraint's index: its name on PostgreSQL, and SQLite's automatic name for it.
-WINDOWS_KEY = ("uq_analysis_windows_vehicle_id_position_started_at_detector_version",
+#: The windows' unique key: its name on PostgreSQL (the naming convention's, cut to 63
+#: characters with a hash), and SQLite's automatic name for a unique constraint's index.
+WINDOWS_KEY = ("uq_analysis_windows_vehicle_id_position_started_at_dete_383b",
                "sqlite_autoindex_analysis_windows_1")
 #: The query -> the index its plan must use (any of the names).
 EXPECTED_INDEXES = {
