@@ -38,7 +38,7 @@ from app.models import (AnalysisWindow, Batch, DetectorStateRecord, Fault, Node,
                         utcnow)
 from detectors.baseline import ParameterBaseline
 from detectors.decision import Baseline, DetectorState
-from detectors.identification import corner_peaks
+from detectors.identification import CornerIdentification, Estimate, Peak, corner_peaks
 from detectors.version import DETECTOR_VERSION
 from model.parameters import CORNERS, ZAFIRA_2001, pressure_drop_pct
 
@@ -81,6 +81,27 @@ def _peaks(ratios: dict[str, float], position: str) -> dict[str, float]:
     peaks = corner_peaks(corner_parameters(ZAFIRA_2001, position, ratios), position)
     return {f"{name}_{q}": peaks[name][i] for name in ("body", "wheel_hop")
             for i, q in enumerate(("frequency_hz", "damping_ratio"))}
+
+
+def _identification(position: str, at: dt.datetime, tyre_ratio: float,
+                    peaks: dict[str, float]) -> dict:
+    """A usable window's identification (what the analysis worker stores), for the seed."""
+    def est(value: float, rel_std: float) -> Estimate:
+        return Estimate.log_normal(math.log(value), rel_std)
+
+    def peak(name: str) -> Peak:
+        return Peak(est(peaks[f"{name}_frequency_hz"], 0.01), est(peaks[f"{name}_damping_ratio"],
+                                                                    0.05), est(1.0, 0.1))
+
+    theta = (math.log(tyre_ratio), 0.0, 0.0, 0.0)
+    return CornerIdentification(
+        position=position, start_s=at.timestamp(), end_s=at.timestamp() + 60.0, usable=True,
+        reason="ok", mean_speed_kmh=50.0, theta=theta,
+        covariance=tuple(tuple(0.03**2 if i == j else 0.0 for j in range(4)) for i in range(4)),
+        tyre_stiffness_ratio=est(tyre_ratio, 0.03), damper_ratio=est(1.0, 0.04),
+        spring_ratio=est(1.0, 0.03), sprung_mass_ratio=est(1.0, 0.02),
+        road_gd_n0_m3=est(16e-6, 0.1), body=peak("body"),
+        wheel_hop=peak("wheel_hop")).to_dict()
 
 
 def seed_example(database: Database, now: dt.datetime | None = None, days: int = 14,
@@ -126,6 +147,9 @@ def seed_example(database: Database, now: dt.datetime | None = None, days: int =
                     tyre_stiffness_ratio=r, tyre_stiffness_ratio_std=0.03,
                     damper_ratio=1.0, damper_ratio_std=0.04, spring_ratio=1.0,
                     spring_ratio_std=0.03, sprung_mass_ratio=1.0, road_gd_n0_m3=16e-6,
+                    identification=_identification(position, at, r, {
+                        **peaks, "wheel_hop_frequency_hz": peaks["wheel_hop_frequency_hz"]
+                        * r ** 0.5}),
                     analysed_by="seed"))
     last_data = {"zafira-001": now, "zafira-002": now, "zafira-003": now,
                  "zafira-004": now - dt.timedelta(days=3)}

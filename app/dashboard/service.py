@@ -117,10 +117,10 @@ def _get_fault(session: Session, fault_id: uuid.UUID) -> Fault:
     return fault
 
 
-def _baseline_ratios(session: Session, fault: Fault) -> dict[str, float]:
+def _baseline_ratios(session: Session, vehicle_id: str, position: str) -> dict[str, float]:
     """The corner's healthy levels from the detector state (1, nominal, where none is stored)."""
-    record = analysis_repository.get_state(session, fault.vehicle_id)
-    levels = (DetectorState.from_dict(record.state).baseline.levels.get(fault.position, {})
+    record = analysis_repository.get_state(session, vehicle_id)
+    levels = (DetectorState.from_dict(record.state).baseline.levels.get(position, {})
               if record else {})
     return {name: levels[name].ratio if name in levels else 1.0 for name in PARAMETERS}
 
@@ -134,7 +134,7 @@ def fault_detail(session: Session, fault_id: uuid.UUID) -> FaultDetail:
     fault = _get_fault(session, fault_id)
     name = KIND_PARAMETER[fault.kind]
     ev = fault.evidence
-    baseline = _baseline_ratios(session, fault)
+    baseline = _baseline_ratios(session, fault.vehicle_id, fault.position)
     baseline[name] = ev.get(f"baseline_{name}_ratio", baseline[name])
     current = dict(baseline)
     current[name] = ev.get(f"current_{name}_ratio", baseline[name])
@@ -144,20 +144,37 @@ def fault_detail(session: Session, fault_id: uuid.UUID) -> FaultDetail:
     comparison = [EvidenceRow(quantity=q, unit=u, baseline=b, current=c,
                               change_pct=100.0 * (c / b - 1.0) if b else float("nan"))
                   for q, u, b, c in rows]
-    vehicle = get_vehicle(session, fault.vehicle_id)
-    params = load_profile(vehicle.profile, vehicle.parameters)
-    curves = transfer.corner_curves(params, fault.position, baseline, current)
-    tf = TransferFunctions(
-        f_hz=transfer.F_HZ.tolist(),
-        input=f"z_r{CORNERS.index(fault.position) + 1}",
-        ratios_baseline=baseline, ratios_current=current,
-        curves=[TransferCurve(output=f"{q}_{fault.position}", unit=transfer.CURVE_OUTPUTS[q],
-                              baseline=m[0].tolist(), current=m[1].tolist())
-                for q, m in curves.items()])
+    tf = _transfer_functions(session, fault.vehicle_id, fault.position, baseline, current)
     actions = [FaultActionOut(action=a.action, actor=a.actor, at=a.at, note=a.note)
                for a in repository.fault_actions(session, fault.fault_id)]
     return FaultDetail(**fleet_fault(fault).model_dump(), parameter=name, comparison=comparison,
                        transfer_functions=tf, actions=actions)
+
+
+def _transfer_functions(session: Session, vehicle_id: str, position: str,
+                        baseline: dict[str, float], current: dict[str, float]) -> TransferFunctions:
+    vehicle = get_vehicle(session, vehicle_id)
+    params = load_profile(vehicle.profile, vehicle.parameters)
+    curves = transfer.corner_curves(params, position, baseline, current)
+    return TransferFunctions(
+        f_hz=transfer.F_HZ.tolist(), input=f"z_r{CORNERS.index(position) + 1}",
+        ratios_baseline=baseline, ratios_current=current,
+        curves=[TransferCurve(output=f"{q}_{position}", unit=transfer.CURVE_OUTPUTS[q],
+                              baseline=m[0].tolist(), current=m[1].tolist())
+                for q, m in curves.items()])
+
+
+def corner_transfer(session: Session, vehicle_id: str, position: str) -> TransferFunctions | None:
+    """A corner's transfer functions: baseline levels against its latest usable window's
+    ratios (None before any usable window)."""
+    _require_vehicle(session, vehicle_id)
+    window = analysis_repository.latest_window(session, vehicle_id, position, DETECTOR_VERSION,
+                                               usable_only=True)
+    if window is None:
+        return None
+    baseline = _baseline_ratios(session, vehicle_id, position)
+    current = {name: getattr(window, f"{name}_ratio") or 1.0 for name in PARAMETERS}
+    return _transfer_functions(session, vehicle_id, position, baseline, current)
 
 
 def actor_name(session: Session, principal: Principal) -> str:

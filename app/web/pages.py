@@ -1,0 +1,239 @@
+"""Routes of the dashboard page: sign-in, fleet, vehicle, faults, fault detail and its actions.
+
+Pages read through the same services as the REST queries (:mod:`app.dashboard.service`); forms
+POST urlencoded bodies (parsed here, no multipart dependency) with the session's CSRF token.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import secrets
+import urllib.parse
+import uuid
+from pathlib import Path
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from fastapi.templating import Jinja2Templates
+
+from app.analysis import service as analysis
+from app.api.deps import DatabaseDep
+from app.auth import service as auth
+from app.core.errors import Conflict, Forbidden, RidewatchError
+from app.dashboard import service
+from app.dashboard.schemas import RESOLUTIONS_S
+from app.models import utcnow
+from app.web import charts, session as sessions
+from app.web.session import LOGIN_COOKIE, LOGIN_TTL_S, SESSION_COOKIE, SESSION_TTL_S, WebSession
+from model.parameters import CORNERS
+
+router = APIRouter(prefix="/dashboard", include_in_schema=False)
+templates = Jinja2Templates(directory=Path(__file__).parent / "templates")
+#: Data time shown per trend resolution.
+TREND_SPAN = {"10min": dt.timedelta(days=2), "hour": dt.timedelta(days=14),
+              "day": dt.timedelta(days=365), "week": dt.timedelta(days=365)}
+
+
+def _when(value: dt.datetime | None) -> str:
+    return value.strftime("%Y-%m-%d %H:%M UTC") if value else "—"
+
+
+def _ago(value: dt.datetime | None) -> str:
+    if value is None:
+        return "never"
+    s = (utcnow() - value).total_seconds()
+    for unit, size in (("d", 86400), ("h", 3600), ("min", 60)):
+        if abs(s) >= size:
+            return f"{s / size:.0f} {unit} ago"
+    return "just now"
+
+
+def _signed(value: float, digits: int = 0) -> str:
+    """+12 / −3 with a true minus sign."""
+    return f"{value:+.{digits}f}".replace("-", "\u2212")
+
+
+def _quantity(name: str) -> str:
+    """A column name as words: wheel_hop_frequency_hz -> wheel-hop frequency."""
+    return name.removesuffix("_hz").replace("wheel_hop", "wheel-hop").replace("_", " ")
+
+
+templates.env.filters.update(when=_when, ago=_ago, signed=_signed, quantity=_quantity,
+                             label=lambda s: str(s).replace("_", " ") if s else "")
+
+
+def _web_session(request: Request, database: DatabaseDep) -> WebSession | None:
+    with database.read() as session:
+        return sessions.verify(request.app.state.web_secret, request.cookies.get(SESSION_COOKIE),
+                               session, request.app.state.admin_token_hash)
+
+
+WebSessionDep = Annotated[WebSession | None, Depends(_web_session)]
+
+
+async def _form(request: Request) -> dict[str, str]:
+    body = (await request.body()).decode("utf-8", "replace")
+    return {k: v[0] for k, v in urllib.parse.parse_qs(body, max_num_fields=20).items()}
+
+
+FormDep = Annotated[dict[str, str], Depends(_form)]
+
+
+def _render(request: Request, name: str, web: WebSession | None, status_code: int = 200,
+            **context) -> HTMLResponse:
+    csrf = web.csrf_token(request.app.state.web_secret) if web else None
+    return templates.TemplateResponse(request, name, {
+        "web": web, "csrf": csrf, "is_admin": bool(web and web.principal.role == "admin"),
+        **context}, status_code=status_code)
+
+
+def _to_login() -> RedirectResponse:
+    return RedirectResponse("/dashboard/login", status_code=303)
+
+
+def _secure(request: Request) -> bool:
+    return request.url.scheme == "https"
+
+
+def _check_csrf(request: Request, web: WebSession, form: dict[str, str]) -> None:
+    if not sessions.tokens_match(form.get("csrf_token"),
+                                 web.csrf_token(request.app.state.web_secret)):
+        raise Forbidden("the form's CSRF token is missing or wrong; reload the page",
+                        field="csrf_token")
+
+
+# --- sign-in ---------------------------------------------------------------------------------
+
+@router.get("/login")
+def login_form(request: Request, web: WebSessionDep, error: str | None = None) -> Response:
+    nonce = secrets.token_urlsafe(16)
+    response = _render(request, "login.html", None, error=error,
+                       login_token=sessions.login_token(request.app.state.web_secret, nonce))
+    response.set_cookie(LOGIN_COOKIE, nonce, max_age=LOGIN_TTL_S, httponly=True,
+                        samesite="strict", secure=_secure(request), path="/dashboard")
+    return response
+
+
+@router.post("/login")
+def login(request: Request, database: DatabaseDep, form: FormDep) -> Response:
+    secret = request.app.state.web_secret
+    nonce = request.cookies.get(LOGIN_COOKIE, "")
+    if not nonce or not sessions.tokens_match(form.get("login_token"),
+                                              sessions.login_token(secret, nonce)):
+        return RedirectResponse("/dashboard/login?error=expired", status_code=303)
+    key = form.get("api_key", "").strip()
+    try:
+        with database.read() as session:
+            principal = auth.authenticate(session, key, request.app.state.admin_token_hash)
+    except RidewatchError:
+        return RedirectResponse("/dashboard/login?error=unknown", status_code=303)
+    if principal.role not in ("reader", "admin"):
+        return RedirectResponse("/dashboard/login?error=device", status_code=303)
+    response = RedirectResponse("/dashboard", status_code=303)
+    response.set_cookie(SESSION_COOKIE, sessions.issue(secret, principal, key),
+                        max_age=SESSION_TTL_S, httponly=True, samesite="strict",
+                        secure=_secure(request), path="/dashboard")
+    response.delete_cookie(LOGIN_COOKIE, path="/dashboard")
+    return response
+
+
+@router.post("/logout")
+def logout(request: Request, web: WebSessionDep, form: FormDep) -> Response:
+    if web is not None:
+        _check_csrf(request, web, form)
+    response = _to_login()
+    response.delete_cookie(SESSION_COOKIE, path="/dashboard")
+    return response
+
+
+# --- pages -----------------------------------------------------------------------------------
+
+@router.get("")
+def fleet_page(request: Request, web: WebSessionDep, database: DatabaseDep,
+               status: str | None = None, sort: str = "status", cursor: str | None = None
+               ) -> Response:
+    if web is None:
+        return _to_login()
+    with database.read() as session:
+        page = service.fleet(session, status=status or None, sort=sort, cursor=cursor, limit=100)
+        open_faults = service.faults(session, status="open", limit=10)
+    return _render(request, "fleet.html", web, page=page, status=status, sort=sort,
+                   open_faults=open_faults.items)
+
+
+@router.get("/vehicles/{vehicle_id}")
+def vehicle_page(request: Request, vehicle_id: str, web: WebSessionDep, database: DatabaseDep,
+                 position: str | None = None, resolution: str = "hour") -> Response:
+    if web is None:
+        return _to_login()
+    resolution = resolution if resolution in RESOLUTIONS_S else "hour"
+    with database.read() as session:
+        health = analysis.health(session, vehicle_id)
+        faults = service.faults(session, vehicle_id=vehicle_id, limit=20).items
+        open_positions = [f.position for f in faults if f.status != "resolved"]
+        position = (position if position in CORNERS else
+                    open_positions[0] if open_positions else CORNERS[0])
+        until = health.analyzed_through or utcnow()
+        trend = service.trend(session, vehicle_id, position, resolution,
+                              since=until - TREND_SPAN[resolution],
+                              until=until + dt.timedelta(seconds=1))
+        coverage = service.coverage(session, vehicle_id, since=until - dt.timedelta(days=14),
+                                    until=until + dt.timedelta(days=1))
+        transfer = service.corner_transfer(session, vehicle_id, position)
+        row = next((v for v in service.fleet(session, prefix=vehicle_id, limit=1000).items
+                    if v.vehicle_id == vehicle_id), None)
+    corner_faults = [f for f in faults if f.position == position]
+    return _render(request, "vehicle.html", web, vehicle_id=vehicle_id, health=health, row=row,
+                   faults=faults, position=position, positions=CORNERS, resolution=resolution,
+                   resolutions=list(RESOLUTIONS_S), coverage=coverage.days[::-1],
+                   trend_charts=charts.trend_charts(trend, corner_faults),
+                   transfer_charts=charts.transfer_charts(transfer, "latest window")
+                   if transfer else [])
+
+
+@router.get("/faults")
+def faults_page(request: Request, web: WebSessionDep, database: DatabaseDep,
+                status: str | None = "open", cursor: str | None = None) -> Response:
+    if web is None:
+        return _to_login()
+    status = status if status in ("open", "acknowledged", "resolved") else None
+    with database.read() as session:
+        page = service.faults(session, status=status, limit=50, cursor=cursor)
+    return _render(request, "faults.html", web, page=page, status=status)
+
+
+@router.get("/faults/{fault_id}")
+def fault_page(request: Request, fault_id: uuid.UUID, web: WebSessionDep,
+               database: DatabaseDep, message: str | None = None) -> Response:
+    if web is None:
+        return _to_login()
+    with database.read() as session:
+        detail = service.fault_detail(session, fault_id)
+    return _render(request, "fault.html", web, fault=detail, message=message,
+                   transfer_charts=charts.transfer_charts(detail.transfer_functions,
+                                                          "fault's current level"))
+
+
+@router.post("/faults/{fault_id}/{action}")
+def fault_action(request: Request, fault_id: uuid.UUID, action: str, web: WebSessionDep,
+                 database: DatabaseDep, form: FormDep) -> Response:
+    if web is None:
+        return _to_login()
+    _check_csrf(request, web, form)
+    if action not in ("acknowledge", "resolve"):
+        return Response(status_code=404)
+    auth.require_role(web.principal, "admin")
+    note = form.get("note") or None
+    message = "acknowledged" if action == "acknowledge" else "resolved"
+    try:
+        with database.write() as session:
+            getattr(service, action)(session, fault_id, web.principal, note)
+    except Conflict as exc:
+        message = exc.message
+    back = form.get("back", "")
+    target = back if back.startswith("/dashboard/") and "//" not in back[1:] else \
+        f"/dashboard/faults/{fault_id}"
+    sep = "&" if "?" in target else "?"
+    return RedirectResponse(f"{target}{sep}{urllib.parse.urlencode({'message': message})}",
+                            status_code=303)
