@@ -1,0 +1,65 @@
+"""Where the tasks run: this process, a local process pool, or a Dask distributed cluster.
+
+All three take the same module-level task function and argument tuples (keys, not arrays) and
+are driven by one loop that polls the futures, calls ``tick`` between polls and raises the
+first task error (the tasks not started are cancelled).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Sequence
+
+#: Seconds between polls of the futures (and progress ticks).
+POLL_S = 0.2
+#: Modules the pool's fork server imports once, so that each worker starts warm.
+_PRELOAD = ["app.jobs.service"]
+
+
+def default_workers() -> int:
+    return os.cpu_count() or 1
+
+
+def run_all(task: Callable, arguments: Sequence[tuple], workers: int | None = None,
+            dask_address: str | None = None, tick: Callable[[], None] = lambda: None) -> list:
+    """``task(*a)`` for every ``a``: on the Dask scheduler at ``dask_address`` if given, else on
+    ``workers`` processes (None: one per CPU; 0: a thread of this process). Results in order."""
+    if not arguments:
+        return []
+    if dask_address is not None:
+        from dask.distributed import Client
+
+        with Client(dask_address) as client:
+            futures = [client.submit(task, *a, pure=False)
+                       for a in arguments]
+            return _drain(futures, tick, cancel=client.cancel)
+    if workers == 0:
+        executor = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+    else:
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(_PRELOAD)
+        executor = concurrent.futures.ProcessPoolExecutor(
+            max_workers=min(workers or default_workers(), len(arguments)), mp_context=context)
+    with executor:
+        futures = [executor.submit(task, *a) for a in arguments]
+        return _drain(futures, tick, cancel=lambda fs: [f.cancel() for f in fs])
+
+
+def _drain(futures: list, tick: Callable[[], None], cancel: Callable[[list], object]) -> list:
+    pending = list(futures)
+    try:
+        while pending:
+            finished = [f for f in pending if f.done()]
+            for f in finished:
+                f.result()  # raises the task's error
+                pending.remove(f)
+            tick()
+            if pending and not finished:
+                time.sleep(POLL_S)
+    except BaseException:
+        cancel(pending)
+        raise
+    return [f.result() for f in futures]

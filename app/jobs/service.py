@@ -1,0 +1,288 @@
+"""Rules of batch re-analysis: plan a job, the per-vehicle task, the switch-over, pruning.
+
+**Versions.** A job writes its windows and faults under its own version,
+``DETECTOR_VERSION + "+r<job_id>"``, next to the results in use, which it never touches. A
+vehicle's *active version* is its detector state row's ``detector_version``: the online worker
+writes under it and the health and faults queries read it (:mod:`app.analysis.service`).
+
+**Tasks.** A vehicle is one task (its baseline and CUSUM chains are sequential in data time). A
+task carries keys only (database URL, job id, vehicle id) and reads its data itself, in chunks of
+``CHUNK_WINDOWS`` windows planned exactly as the online worker plans them
+(:func:`app.analysis.assembly.plan_runs`) and analysed by the online worker's own step
+(:func:`app.analysis.service._analyse`), so the same data and state give the same windows and
+faults. Each chunk is ONE write transaction: its windows and faults (upserts keyed by vehicle,
+position or fault key, window start and version) and the task's state handed on (guarded by the
+task's chunk count). A job killed at any point resumes from the last stored chunk; a chunk
+redone after a crash rewrites the same rows.
+
+**Start state.** Without ``since`` the task replays the vehicle's data from its first batch with
+a fresh state (the baseline is learned from the first 10 minutes of moving data, as online).
+From ``since`` on, the baseline in use is kept (if it is ready) with fresh CUSUM chains;
+``rebaseline`` learns it again from ``since``.
+
+**Switch-over.** When every task is done, ONE write transaction makes each vehicle's task state
+its detector state under the job's version (revision raised, so an online step computed on the
+old state is dropped and redone), queues the data after the job's end for the online worker,
+accounts the batches read in the ledger, and marks the job done. Until that commit every query
+reads the old version; after it, the new one. Old versions stay until :func:`prune`.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from sqlalchemy.orm import Session
+
+from app.analysis import repository as analysis
+from app.analysis.assembly import plan_runs
+from app.analysis.service import _analyse, _read_run, _Snapshot, _vehicle_parameters
+from app.core.db import Database
+from app.core.errors import InvalidInput, NotFound
+from app.jobs import executors, repository
+from app.jobs.schemas import JobOut, JobProgress, JobSummary, ReanalysisIn
+from app.models import ReanalysisJob, ReanalysisTask, utcnow
+from app.vehicles.repository import vehicle_exists
+from app.work import repository as work
+from detectors.baseline import Baseline
+from detectors.decision import DetectorState
+from detectors.identification import CornerIdentification
+from detectors.version import DETECTOR_VERSION
+
+#: Windows (60 s) analysed per chunk of a task: bounds memory (a 1 kHz corner is 1 MB a
+#: window) and the work lost to a crash; the state is handed on between chunks.
+CHUNK_WINDOWS = 20
+#: Windows planned at most in one look at a vehicle's data (its whole history, in practice).
+_PLAN_ALL = 10**9
+
+
+def job_version(job_id: int) -> str:
+    """The version label of a job's results."""
+    return f"{DETECTOR_VERSION}+r{job_id}"
+
+
+# --- jobs -------------------------------------------------------------------------------------
+
+def create_job(session: Session, request: ReanalysisIn, requested_by: str | None = None,
+               resume: bool = False) -> ReanalysisJob:
+    """A queued job for ``request`` (vehicles checked). ``resume``: an unfinished job asking for
+    the same is returned instead, so starting a killed job again carries it on."""
+    vehicles = sorted(set(request.vehicles)) if request.vehicles else None
+    for i, vehicle_id in enumerate(request.vehicles or ()):
+        if not vehicle_exists(session, vehicle_id):
+            raise InvalidInput(f"no vehicle {vehicle_id!r}", field=f"vehicles[{i}]")
+    values = {"vehicles": vehicles, "since": request.since, "until": request.until,
+              "rebaseline": request.rebaseline}
+    if resume:
+        for job in repository.unfinished_jobs(session):
+            if {k: getattr(job, k) for k in values} == values:
+                return job
+    return repository.insert_job(session, job_version, requested_by=requested_by, **values)
+
+
+def job_status(session: Session, job_id: int) -> JobOut:
+    job = repository.get_job(session, job_id)
+    if job is None:
+        raise NotFound(f"no re-analysis job {job_id}", field="job_id")
+    progress = None
+    if job.status == "running":
+        done, total, windows_done, windows_total, _ = repository.progress(session, job_id)
+        progress = JobProgress(vehicles_done=done, vehicles_total=total,
+                               windows_done=windows_done, windows_total=windows_total)
+    return JobOut(job_id=job.job_id, status=job.status, version=job.version,
+                  vehicles=job.vehicles, since=job.since, until=job.until,
+                  rebaseline=job.rebaseline, created_at=job.created_at,
+                  started_at=job.started_at, finished_at=job.finished_at, progress=progress,
+                  summary=JobSummary(**job.summary) if job.summary else None, error=job.error)
+
+
+def run_job(database_url: str, job_id: int, workers: int | None = None,
+            dask_address: str | None = None,
+            on_progress: Callable[[JobProgress], None] | None = None) -> JobOut:
+    """Run (or resume) a job to the end: plan its tasks, run the pending ones on ``workers``
+    processes (0: in this process) or the Dask scheduler at ``dask_address``, switch over.
+
+    A failing task fails the job (``error`` says why) and is raised; running the job again
+    resumes it. ``on_progress`` is called about five times a second with the progress.
+    """
+    database = Database.from_url(database_url)
+    started = time.monotonic()
+    try:
+        with database.write() as session:
+            pending = _start(session, job_id)
+
+        def tick() -> None:
+            if on_progress is not None:
+                with database.read() as session:
+                    done, total, windows_done, windows_total, _ = repository.progress(session, job_id)
+                on_progress(JobProgress(vehicles_done=done, vehicles_total=total,
+                                        windows_done=windows_done, windows_total=windows_total))
+
+        tick()
+        executors.run_all(reanalyse_vehicle, [(database_url, job_id, v) for v in pending],
+                          workers, dask_address, tick)
+        with database.write() as session:
+            _switch_over(session, job_id, wall_s=time.monotonic() - started)
+        with database.read() as session:
+            return job_status(session, job_id)
+    except BaseException as exc:
+        with database.write() as session:
+            repository.update_job(session, job_id, status="failed", finished_at=utcnow(),
+                                  error=f"{type(exc).__name__}: {exc}"[:2000])
+        raise
+    finally:
+        release_databases(database_url)
+        database.dispose()
+
+
+def _start(session: Session, job_id: int) -> list[str]:
+    """Mark the job running, create its tasks (windows planned) if new; the pending vehicles."""
+    job = repository.get_job(session, job_id)
+    if job is None:
+        raise NotFound(f"no re-analysis job {job_id}", field="job_id")
+    if job.status == "done":
+        raise InvalidInput(f"job {job_id} is done already", field="job_id")
+    vehicles = job.vehicles or repository.vehicles_with_data(session)
+    known = {t.vehicle_id for t in repository.tasks(session, job_id)}
+    repository.insert_tasks(session, [
+        {"job_id": job_id, "vehicle_id": v, "status": "pending", "chunks": 0,
+         "windows_total": _planned_windows(session, job, v), "windows": 0, "opened": 0,
+         "resolved": 0, "cpu_s": 0.0, "updated_at": utcnow()} for v in vehicles if v not in known])
+    repository.update_job(session, job_id, status="running", error=None, finished_at=None,
+                          started_at=job.started_at or utcnow())
+    return [t.vehicle_id for t in repository.tasks(session, job_id) if t.status == "pending"]
+
+
+def _spans(session: Session, job: ReanalysisJob, vehicle_id: str, cursor: dt.datetime | None):
+    spans = analysis.batch_spans_after(session, vehicle_id, cursor)
+    return [s for s in spans if job.until is None or s.ended_at <= job.until]
+
+
+def _planned_windows(session: Session, job: ReanalysisJob, vehicle_id: str) -> int:
+    runs, _ = plan_runs(job.since, _spans(session, job, vehicle_id, job.since), _PLAN_ALL)
+    return sum(r.n_windows for r in runs)
+
+
+# --- the task ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TaskOutcome:
+    """What a task did in this run (a resumed task counts only its remaining chunks)."""
+
+    vehicle_id: str
+    chunks: int
+    windows: int
+    cpu_s: float
+
+
+def reanalyse_vehicle(database_url: str, job_id: int, vehicle_id: str) -> TaskOutcome:
+    """The task: analyse one vehicle's data for the job, chunk by chunk, from where it stands."""
+    database = _database(database_url)
+    chunks = windows = 0
+    cpu_start = time.process_time()
+    while True:
+        cpu0 = time.process_time()
+        with database.read() as session:
+            job = repository.get_job(session, job_id)
+            task = repository.get_task(session, job_id, vehicle_id)
+            if task is None or task.status == "done":
+                break
+            snapshot = _task_snapshot(session, job, task)
+            params = _vehicle_parameters(session, vehicle_id)
+            runs, more = plan_runs(snapshot.cursor, _spans(session, job, vehicle_id,
+                                                           snapshot.cursor), CHUNK_WINDOWS)
+            channels = analysis.corner_channels(session, vehicle_id)
+            streams = [_read_run(session, vehicle_id, channels, run) for run in runs]
+        corners = sorted({p for _, p in channels if p is not None})
+        result = _analyse(vehicle_id, runs, streams, corners, snapshot, params,
+                          f"reanalysis:{job_id}")
+        n_windows = sum(r.n_windows for r in runs)
+        values = {"state": result.state_values["state"],
+                  "warm_start": result.state_values["warm_start"],
+                  "analyzed_through": result.cursor, "status": "pending" if more else "done"}
+        with database.write() as session:
+            if repository.store_chunk(session, job_id, vehicle_id, task.chunks, values, n_windows,
+                                      result.opened, result.resolved,
+                                      time.process_time() - cpu0):
+                analysis.upsert_windows(session, result.windows)
+                analysis.upsert_faults(session, result.faults)
+        chunks, windows = chunks + 1, windows + n_windows
+    return TaskOutcome(vehicle_id, chunks, windows, time.process_time() - cpu_start)
+
+
+def _task_snapshot(session: Session, job: ReanalysisJob, task: ReanalysisTask) -> _Snapshot:
+    """Where the task stands: its handed-on state, or the start state (module docstring)."""
+    if task.state is not None:
+        warm = {p: CornerIdentification.from_dict(d) for p, d in task.warm_start.items()}
+        return _Snapshot(None, DetectorState.from_dict(task.state), warm, task.analyzed_through,
+                         job.version)
+    baseline = Baseline()
+    record = analysis.get_state(session, task.vehicle_id)
+    if job.since is not None and not job.rebaseline and record is not None:
+        in_use = DetectorState.from_dict(record.state).baseline
+        baseline = in_use if in_use.ready else baseline
+    return _Snapshot(None, DetectorState(baseline=baseline), {}, job.since, job.version)
+
+
+# --- switch-over ------------------------------------------------------------------------------
+
+def _switch_over(session: Session, job_id: int, wall_s: float) -> None:
+    """Every vehicle of the job with data analysed onto the job's version, and the job done."""
+    job = repository.get_job(session, job_id)
+    all_tasks = repository.tasks(session, job_id)
+    if any(t.status != "done" for t in all_tasks):
+        raise RuntimeError(f"job {job_id}: tasks still pending; run it again to resume")
+    switched = 0
+    for task in all_tasks:
+        if task.state is None or task.analyzed_through is None:
+            continue  # no whole window of data: the vehicle keeps its version
+        state = DetectorState.from_dict(task.state)
+        repository.switch_state(session, task.vehicle_id, {
+            "detector_version": job.version, "state": task.state, "warm_start": task.warm_start,
+            "analyzed_through": task.analyzed_through,
+            "baseline_status": state.baseline.status,
+            "baseline_progress_s": state.baseline.progress_s})
+        end = repository.data_end(session, task.vehicle_id)
+        if end is not None and end > task.analyzed_through:
+            work.enqueue(session, task.vehicle_id, task.analyzed_through, end)
+        repository.account_batches(session, task.vehicle_id, job.since, task.analyzed_through,
+                                   job.started_at)
+        switched += 1
+    _, total, windows, _, cpu_s = repository.progress(session, job_id)
+    summary = JobSummary(version=job.version, vehicles=total, switched=switched, windows=windows,
+                         faults_opened=sum(t.opened for t in all_tasks),
+                         faults_resolved=sum(t.resolved for t in all_tasks),
+                         cpu_s=round(cpu_s, 3), wall_s=round(wall_s, 3))
+    repository.update_job(session, job_id, status="done", finished_at=utcnow(),
+                          summary=summary.model_dump(), error=None)
+
+
+# --- versions ---------------------------------------------------------------------------------
+
+def prune(session: Session, vehicle_ids: Sequence[str] | None = None) -> tuple[int, int]:
+    """Delete the results of versions no vehicle uses any more; (windows, faults) deleted."""
+    return repository.prune(session, vehicle_ids)
+
+
+# --- one engine per process and database, shared by the tasks it runs ------------------------
+
+_databases: dict[str, Database] = {}
+_databases_lock = threading.Lock()
+
+
+def _database(database_url: str) -> Database:
+    with _databases_lock:
+        if database_url not in _databases:
+            _databases[database_url] = Database.from_url(database_url)
+        return _databases[database_url]
+
+
+def release_databases(database_url: str) -> None:
+    """Close this process's task engine on ``database_url`` (tasks run in-process are done)."""
+    with _databases_lock:
+        database = _databases.pop(database_url, None)
+    if database is not None:
+        database.dispose()

@@ -1,0 +1,235 @@
+"""Batch re-analysis (app.jobs) on SQLite and PostgreSQL: versions, switch-over, resumption.
+
+Simulated drives (model.sensors via app.analysis.demo) are stored through the ingest service.
+The references: the online worker's results on the same data (same detector version: the same
+windows and faults), an uninterrupted job (for a job killed half-way), and the simulated fault
+itself (its corner, kind and onset) for the baseline kept or learned again.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+
+import numpy as np
+import pytest
+from sqlalchemy import func, select
+
+from app.analysis import service as analysis
+from app.analysis.config import WorkerSettings
+from app.analysis.demo import demo_drive
+from app.analysis.worker import AnalysisWorker
+from app.bench.reanalysis import register_vehicle, store_stream
+from app.core.db import Database
+from app.jobs import service
+from app.jobs.schemas import ReanalysisIn
+from app.models import AnalysisWindow, Fault
+from detectors.version import DETECTOR_VERSION
+from model.sensors import SensorStream
+
+T0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.timezone.utc)
+ONSET_MIN = 11.0
+WINDOW_VALUES = ("tyre_stiffness_ratio", "damper_ratio", "spring_ratio", "wheel_hop_frequency_hz",
+                 "body_frequency_hz", "mean_speed_kmh")
+
+
+@pytest.fixture(scope="module")
+def tyre_drive() -> SensorStream:
+    """19 min at 200 Hz: healthy, then the front-left tyre 35 % under-inflated from minute 11."""
+    return demo_drive(19.0, "tyre", 35.0, ONSET_MIN, rate_hz=200.0, seed=3)
+
+
+@pytest.fixture
+def database(database_url):
+    db = Database.from_url(database_url)
+    yield db
+    db.dispose()
+
+
+def _store(database: Database, stream: SensorStream, *vehicle_ids: str) -> None:
+    for vehicle_id in vehicle_ids:
+        register_vehicle(database, vehicle_id)
+        store_stream(database, vehicle_id, stream, T0)
+
+
+def _analyse_online(database: Database) -> None:
+    AnalysisWorker(database, WorkerSettings(in_process=False), "online").run_until_idle()
+
+
+def _job(database: Database, **request) -> int:
+    with database.write() as session:
+        return service.create_job(session, ReanalysisIn(**request)).job_id
+
+
+def _windows(database: Database, vehicle_id: str, version: str) -> list[tuple]:
+    with database.read() as session:
+        rows = session.scalars(select(AnalysisWindow).where(
+            AnalysisWindow.vehicle_id == vehicle_id, AnalysisWindow.detector_version == version)
+            .order_by(AnalysisWindow.position, AnalysisWindow.started_at)).all()
+    return [(w.position, w.started_at, w.ended_at, w.usable, w.reason,
+             *(np.nan if getattr(w, k) is None else getattr(w, k) for k in WINDOW_VALUES))
+            for w in rows]
+
+
+def _faults(database: Database, vehicle_id: str, version: str) -> list[tuple]:
+    with database.read() as session:
+        rows = session.scalars(select(Fault).where(
+            Fault.vehicle_id == vehicle_id, Fault.detector_version == version)
+            .order_by(Fault.fault_key)).all()
+    return [(f.fault_key, f.kind, f.position, f.status, f.detected_at, f.evidence_from,
+             f.estimate) for f in rows]
+
+
+def _assert_same_windows(a: list[tuple], b: list[tuple]) -> None:
+    assert [w[:5] for w in a] == [w[:5] for w in b]
+    np.testing.assert_allclose(np.array([w[5:] for w in a], float),
+                               np.array([w[5:] for w in b], float), rtol=1e-9)
+
+
+def _assert_same_faults(a: list[tuple], b: list[tuple]) -> None:
+    assert [f[:6] for f in a] == [f[:6] for f in b]
+    for fa, fb in zip(a, b):
+        assert fa[6].keys() == fb[6].keys()
+        np.testing.assert_allclose([fa[6][k] for k in fa[6]], [fb[6][k] for k in fa[6]], rtol=1e-9)
+
+
+def _health(database: Database, vehicle_id: str):
+    with database.read() as session:
+        return analysis.health(session, vehicle_id)
+
+
+def test_a_reanalysis_reproduces_the_online_results_and_switches_over_when_done(
+        database, database_url, tyre_drive, monkeypatch):
+    _store(database, tyre_drive, "car-a")
+    _analyse_online(database)
+    online_windows = _windows(database, "car-a", DETECTOR_VERSION)
+    online_faults = _faults(database, "car-a", DETECTOR_VERSION)
+    assert len(online_windows) == 19 and [f[1] for f in online_faults] == ["tyre_under_inflation"]
+    job_id = _job(database)
+    version = service.job_version(job_id)
+    seen_during = []
+
+    def while_running(progress) -> None:  # what the queries answer while the job runs
+        if 0 < progress.windows_done < progress.windows_total:
+            h = _health(database, "car-a")
+            with database.read() as session:
+                page = analysis.faults(session, "car-a", None, 50, None)
+            seen_during.append((h.detector_version, {f.detector_version for f in page.items},
+                                len(_windows(database, "car-a", version))))
+
+    monkeypatch.setattr(service, "CHUNK_WINDOWS", 5)
+    out = service.run_job(database_url, job_id, workers=0, on_progress=while_running)
+    assert seen_during, "no progress seen while the job ran"
+    for health_version, fault_versions, new_windows in seen_during:
+        assert (health_version, fault_versions) == (DETECTOR_VERSION, {DETECTOR_VERSION})
+        assert new_windows > 0  # written alongside, not yet in use
+    assert out.status == "done" and out.version == version
+    s = out.summary
+    assert (s.vehicles, s.switched, s.windows, s.faults_opened) == (1, 1, 19, 1)
+
+    _assert_same_windows(_windows(database, "car-a", version), online_windows)
+    _assert_same_faults(_faults(database, "car-a", version), online_faults)
+    h = _health(database, "car-a")
+    assert h.detector_version == version and h.open_faults == 1
+    assert h.analyzed_through == T0 + dt.timedelta(minutes=19)
+    with database.read() as session:
+        (fault,) = analysis.faults(session, "car-a", None, 50, None).items
+    assert fault.detector_version == version and fault.kind == "tyre_under_inflation"
+    assert len(_windows(database, "car-a", DETECTOR_VERSION)) == 19  # the old one stays
+
+    with database.write() as session:
+        assert service.prune(session) == (19, 1)
+    assert _windows(database, "car-a", DETECTOR_VERSION) == []
+    assert len(_windows(database, "car-a", version)) == 19
+    # the online worker carries on under the new version
+    store_stream(database, "car-a", tyre_drive, T0 + dt.timedelta(minutes=19), first_sequence=200)
+    _analyse_online(database)
+    assert len(_windows(database, "car-a", version)) == 38
+    assert _windows(database, "car-a", DETECTOR_VERSION) == []
+
+
+def test_a_job_killed_half_way_resumes_without_duplicates_or_gaps(
+        database, database_url, tyre_drive, monkeypatch):
+    _store(database, tyre_drive, "car-a", "car-b")
+    reference = _job(database)
+    service.run_job(database_url, reference, workers=0)
+
+    monkeypatch.setattr(service, "CHUNK_WINDOWS", 5)  # 4 chunks per vehicle
+    calls = []
+    original = service._analyse
+
+    def crashing(*args):
+        calls.append(args[0])
+        if len(calls) == 6:  # the first vehicle done, the second in its second chunk
+            raise RuntimeError("simulated crash")
+        return original(*args)
+
+    monkeypatch.setattr(service, "_analyse", crashing)
+    request = {"vehicles": ["car-b", "car-a"]}
+    killed = _job(database, **request)
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        service.run_job(database_url, killed, workers=0)
+    with database.read() as session:
+        status = service.job_status(session, killed)
+    assert status.status == "failed" and status.error == "RuntimeError: simulated crash"
+    for vehicle_id in ("car-a", "car-b"):  # nothing switched: the reference is still in use
+        assert _health(database, vehicle_id).detector_version == service.job_version(reference)
+
+    with database.write() as session:  # started again with the same request: the same job
+        again = service.create_job(session, ReanalysisIn(**request), resume=True)
+    assert again.job_id == killed
+    calls.clear()
+    out = service.run_job(database_url, killed, workers=0)
+    assert len(calls) == 3  # the second vehicle's three remaining chunks only
+    assert out.status == "done" and out.summary.windows == 38 and out.summary.switched == 2
+    for vehicle_id in ("car-a", "car-b"):
+        resumed = _windows(database, vehicle_id, out.version)
+        starts = [w[1] for w in resumed]
+        assert starts == [T0 + dt.timedelta(minutes=k) for k in range(19)]  # no gap, no twice
+        _assert_same_windows(resumed, _windows(database, vehicle_id, service.job_version(reference)))
+        _assert_same_faults(_faults(database, vehicle_id, out.version),
+                            _faults(database, vehicle_id, service.job_version(reference)))
+        assert _health(database, vehicle_id).detector_version == out.version
+
+
+def test_rebaseline_learns_the_baseline_again_from_since(database, database_url, tyre_drive):
+    """From the onset on, the baseline in use (healthy) finds the tyre again within minutes;
+    learned again from the onset, the low tyre is the new baseline: no fault, still learning
+    (8 of the 10 minutes)."""
+    _store(database, tyre_drive, "car-a")
+    _analyse_online(database)
+    onset = T0 + dt.timedelta(minutes=ONSET_MIN)
+    kept = service.run_job(database_url, _job(database, since=onset), workers=0)
+    (fault,) = _faults(database, "car-a", kept.version)
+    assert fault[1:4] == ("tyre_under_inflation", "front_left", "open")
+    assert onset <= fault[5] < fault[4] <= onset + dt.timedelta(minutes=5)
+    assert _health(database, "car-a").baseline.status == "ready"
+
+    relearned = service.run_job(database_url, _job(database, since=onset, rebaseline=True),
+                                workers=0)
+    assert relearned.summary.faults_opened == 0
+    assert _faults(database, "car-a", relearned.version) == []
+    h = _health(database, "car-a")
+    assert h.detector_version == relearned.version and h.open_faults == 0
+    assert (h.baseline.status, h.baseline.progress_s) == ("learning", 480.0)
+    assert h.baseline.started_at == onset
+    assert [w[1] for w in _windows(database, "car-a", relearned.version)] == [
+        onset + dt.timedelta(minutes=k) for k in range(8)]
+
+
+def test_dask_local_cluster_gives_the_same_results_as_the_process_pool(
+        database, database_url, tyre_drive):
+    from dask.distributed import LocalCluster
+
+    _store(database, tyre_drive, "car-a", "car-b")
+    pool = service.run_job(database_url, _job(database), workers=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster:
+        on_dask = service.run_job(database_url, _job(database), dask_address=cluster.scheduler_address)
+    assert pool.summary.windows == on_dask.summary.windows == 38
+    for vehicle_id in ("car-a", "car-b"):
+        _assert_same_windows(_windows(database, vehicle_id, on_dask.version),
+                             _windows(database, vehicle_id, pool.version))
+        _assert_same_faults(_faults(database, vehicle_id, on_dask.version),
+                            _faults(database, vehicle_id, pool.version))
+    with database.read() as session:
+        assert session.execute(select(func.count()).select_from(AnalysisWindow)).scalar_one() == 76
