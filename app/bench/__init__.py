@@ -14,6 +14,7 @@ BENCHMARKS: dict[str, str] = {
     "kalman": "app.bench.kalman",
     "ingest": "app.bench.ingest",
     "detectors": "app.bench.detectors",
+    "reanalysis": "app.bench.reanalysis",
     "dashboard": "app.bench.dashboard",
 }
 
