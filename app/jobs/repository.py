@@ -99,6 +99,23 @@ def switch_state(session: Session, vehicle_id: str, values: dict) -> None:
               "revision": table.c.revision + 1}))
 
 
+def carry_acknowledgements(session: Session, vehicle_id: str, old_version: str,
+                           new_version: str) -> None:
+    """Open faults of the new version that an operator acknowledged under the old one (same
+    detector key) stay acknowledged, by the same person at the same time."""
+    old = Fault.__table__.alias("old")
+    new = Fault.__table__
+    same = (select(old.c[c]).where(old.c.vehicle_id == vehicle_id, old.c.fault_key == new.c.fault_key,
+                                   old.c.detector_version == old_version,
+                                   old.c.acknowledged_at.is_not(None)).scalar_subquery()
+            for c in ("acknowledged_by", "acknowledged_at"))
+    by, at = same
+    session.execute(update(new).where(
+        new.c.vehicle_id == vehicle_id, new.c.detector_version == new_version,
+        new.c.status == "open", at.is_not(None))
+        .values(status="acknowledged", acknowledged_by=by, acknowledged_at=at))
+
+
 def data_end(session: Session, vehicle_id: str) -> dt.datetime | None:
     return session.execute(select(func.max(Batch.ended_at))
                            .where(Batch.vehicle_id == vehicle_id)).scalar_one()

@@ -22,8 +22,9 @@ From ``since`` on, the baseline in use is kept (if it is ready) with fresh CUSUM
 
 **Switch-over.** When every task is done, ONE write transaction makes each vehicle's task state
 its detector state under the job's version (revision raised, so an online step computed on the
-old state is dropped and redone), queues the data after the job's end for the online worker,
-accounts the batches read in the ledger, and marks the job done. Until that commit every query
+old state is dropped and redone), keeps acknowledged the open faults acknowledged under the old
+version, queues the data after the job's end (``until``, or data stored since the job started)
+for the online worker, accounts the batches read in the ledger, and marks the job done. Until that commit every query
 reads the old version; after it, the new one. Old versions stay until :func:`prune`.
 """
 
@@ -240,11 +241,14 @@ def _switch_over(session: Session, job_id: int, wall_s: float) -> None:
         if task.state is None or task.analyzed_through is None:
             continue  # no whole window of data: the vehicle keeps its version
         state = DetectorState.from_dict(task.state)
+        old_version = analysis.active_version(session, task.vehicle_id)
         repository.switch_state(session, task.vehicle_id, {
             "detector_version": job.version, "state": task.state, "warm_start": task.warm_start,
             "analyzed_through": task.analyzed_through,
             "baseline_status": state.baseline.status,
             "baseline_progress_s": state.baseline.progress_s})
+        if old_version is not None:
+            repository.carry_acknowledgements(session, task.vehicle_id, old_version, job.version)
         end = repository.data_end(session, task.vehicle_id)
         if end is not None and end > task.analyzed_through:
             work.enqueue(session, task.vehicle_id, task.analyzed_through, end)

@@ -9,10 +9,11 @@ itself (its corner, kind and onset) for the baseline kept or learned again.
 from __future__ import annotations
 
 import datetime as dt
+import time
 
 import numpy as np
 import pytest
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 
 from app.analysis import service as analysis
 from app.analysis.config import WorkerSettings
@@ -216,6 +217,28 @@ def test_rebaseline_learns_the_baseline_again_from_since(database, database_url,
         onset + dt.timedelta(minutes=k) for k in range(8)]
 
 
+def test_until_stops_the_job_and_the_online_worker_carries_on_under_the_new_version(
+        database, database_url, tyre_drive):
+    _store(database, tyre_drive, "car-a")
+    _analyse_online(database)
+    with database.write() as session:  # an operator acknowledged the online fault
+        session.execute(update(Fault).values(status="acknowledged", acknowledged_by="admin:1",
+                                             acknowledged_at=T0 + dt.timedelta(hours=2)))
+    out = service.run_job(database_url, _job(database, until=T0 + dt.timedelta(minutes=16)),
+                          workers=0)
+    assert out.summary.windows == 16
+    h = _health(database, "car-a")
+    assert (h.detector_version, h.analyzed_through) == (out.version, T0 + dt.timedelta(minutes=16))
+    (fault,) = _faults(database, "car-a", out.version)
+    with database.read() as session:
+        (carried,) = analysis.faults(session, "car-a", None, 50, None).items
+    assert (carried.status, carried.acknowledged_by) == ("acknowledged", "admin:1")
+    _analyse_online(database)  # the rest was queued for the online worker at the switch
+    _assert_same_windows(_windows(database, "car-a", out.version),
+                         _windows(database, "car-a", DETECTOR_VERSION))
+    assert _health(database, "car-a").late_batches == 0
+
+
 def test_dask_local_cluster_gives_the_same_results_as_the_process_pool(
         database, database_url, tyre_drive):
     from dask.distributed import LocalCluster
@@ -233,3 +256,76 @@ def test_dask_local_cluster_gives_the_same_results_as_the_process_pool(
                             _faults(database, vehicle_id, pool.version))
     with database.read() as session:
         assert session.execute(select(func.count()).select_from(AnalysisWindow)).scalar_one() == 76
+
+
+def test_the_api_starts_a_job_and_reports_queued_running_failed_and_done(
+        client, database, database_url, tyre_drive, monkeypatch):
+    from ingest_helpers import ADMIN
+
+    from app.auth.service import issue_token
+
+    monkeypatch.setenv("RIDEWATCH_REANALYSIS_IN_PROCESS", "false")  # queued until run below
+    _store(database, tyre_drive, "car-a")
+    with database.write() as session:
+        reader = {"Authorization": f"Bearer {issue_token(session, 'reader')}"}
+    assert client.post("/api/v1/reanalysis", json={}).status_code == 401
+    assert client.post("/api/v1/reanalysis", json={}, headers=reader).status_code == 403
+    for body, field in (({"vehicles": ["nope"]}, "vehicles[0]"),
+                        ({"since": "2026-12-12T10:00:00"}, "since"),
+                        ({"since": "2026-12-12T11:00:00Z", "until": "2026-12-12T10:00:00Z"}, None),
+                        ({"vehicles": []}, "vehicles")):
+        bad = client.post("/api/v1/reanalysis", json=body, headers=ADMIN)
+        assert bad.status_code == 422, (body, bad.text)
+        assert bad.json()["error"].get("field") == field, bad.json()
+
+    started = client.post("/api/v1/reanalysis", json={"vehicles": ["car-a"]}, headers=ADMIN)
+    assert started.status_code == 202, started.text
+    job_id = started.json()["job_id"]
+    assert started.json() == {"job_id": job_id, "status": "queued",
+                              "location": f"/api/v1/reanalysis/{job_id}"}
+    url = f"/api/v1/reanalysis/{job_id}"
+    assert client.get(url).status_code == 401
+    assert client.get(url, headers=reader).status_code == 403
+    assert client.get("/api/v1/reanalysis/9999", headers=ADMIN).status_code == 404
+    queued = client.get(url, headers=ADMIN).json()
+    assert (queued["status"], queued["version"], queued["vehicles"]) == (
+        "queued", service.job_version(job_id), ["car-a"])
+    assert queued["progress"] is None and queued["summary"] is None
+
+    def broken(*args):
+        raise RuntimeError("detectors unavailable")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(service, "_analyse", broken)
+        with pytest.raises(RuntimeError):
+            service.run_job(database_url, job_id, workers=0)
+    failed = client.get(url, headers=ADMIN).json()
+    assert (failed["status"], failed["error"]) == ("failed", "RuntimeError: detectors unavailable")
+
+    seen = []
+    service.run_job(database_url, job_id, workers=0,
+                    on_progress=lambda _: seen.append(client.get(url, headers=ADMIN).json()))
+    assert {s["status"] for s in seen} == {"running"}
+    assert {(s["progress"]["vehicles_total"], s["progress"]["windows_total"]) for s in seen} == {
+        (1, 19)}
+    assert seen[-1]["progress"] == {"vehicles_done": 1, "vehicles_total": 1,
+                                    "windows_done": 19, "windows_total": 19}
+    done = client.get(url, headers=ADMIN).json()
+    assert done["status"] == "done" and done["error"] is None and done["progress"] is None
+    assert {k: done["summary"][k] for k in ("version", "vehicles", "switched", "windows",
+                                            "faults_opened")} == {
+        "version": service.job_version(job_id), "vehicles": 1, "switched": 1, "windows": 19,
+        "faults_opened": 1}
+
+    # run by the service itself (a thread, tasks in-process here)
+    monkeypatch.setenv("RIDEWATCH_REANALYSIS_IN_PROCESS", "true")
+    monkeypatch.setenv("RIDEWATCH_REANALYSIS_WORKERS", "0")
+    second = client.post("/api/v1/reanalysis", json={}, headers=ADMIN).json()["job_id"]
+    deadline = time.monotonic() + 60
+    while (status := client.get(f"/api/v1/reanalysis/{second}", headers=ADMIN).json())[
+            "status"] in ("queued", "running"):
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    assert status["status"] == "done" and status["summary"]["windows"] == 19
+    health = client.get("/api/v1/vehicles/car-a/health", headers=ADMIN).json()
+    assert health["detector_version"] == service.job_version(second)
