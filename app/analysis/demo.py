@@ -1,97 +1,51 @@
 """``ridewatch demo``: a simulated car through the real service, end to end.
 
 Migrates the database, starts the service on loopback (uvicorn in a thread), registers a
-vehicle with front-left nodes, simulates a drive (:func:`model.sensors.simulate_drive`: a
-healthy stretch long enough to learn the baseline, then a fault at the front left), uploads it
-as the contract's batches (10 s, gzip, device token) over HTTP, runs the analysis worker as data
-arrives and prints progress, then the health and the faults read back over HTTP.
+vehicle with front-left nodes, simulates a drive (:mod:`app.gateway_sim`: a healthy stretch
+long enough to learn the baseline, then a fault at the front left, by default the study's
+35 % tyre under-inflation), uploads it as a gateway does (10 s contract batches, gzip, device
+token, retries) over HTTP, runs the analysis worker after every window of data and prints
+progress, then the health and the faults read back over HTTP, and writes a figure of the
+baseline against the current transfer functions at the front left with the wheel-hop trend.
 """
 
 from __future__ import annotations
 
 import datetime as dt
-import gzip
-import json
 import secrets
 import socket
 import threading
 import time
-import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
+from pathlib import Path
 
 import httpx
 import numpy as np
 
+from app.gateway_sim import DEFAULT_NODES, DriveSpec, FaultEvent, register_vehicle, simulate, upload_stream
 from model.sensors import SensorStream
 
-#: Default fault sizes, % (issue 5's targets): tyre pressure drop, damping loss, stiffness loss.
-DEFAULT_SIZE_PCT = {"tyre": 20.0, "damper": 30.0, "spring": 25.0}
-DEMO_NODES = [
-    {"node_id": "vib-fl", "sensor": "accelerometer", "position": "front_left", "sensitivity": 3.770},
-    {"node_id": "dtps-fl", "sensor": "tyre_pressure", "position": "front_left", "sensitivity": 11.43},
-    {"node_id": "can", "sensor": "speed"},
-]
-_BATCH_NAMESPACE = uuid.UUID("0b8f6f3e-5d1c-4f7e-9a55-2d2f4a1c9e10")
+#: Default fault sizes, % (issue 5): tyre pressure drop (the study's 35 %), damping loss,
+#: stiffness loss.
+DEFAULT_SIZE_PCT = {"tyre": 35.0, "damper": 30.0, "spring": 25.0}
+DEFAULT_FIGURE = "demo_transfer_functions.png"
 
 
-def stream_batches(stream: SensorStream, vehicle_id: str, started_at: dt.datetime,
-                   nodes: list[dict] = DEMO_NODES, gateway_id: str = "gw-demo",
-                   batch_s: float = 10.0, first_sequence: int = 1) -> Iterator[dict]:
-    """The stream as contract batches of ``batch_s`` (data time ``started_at`` = stream start).
-
-    ``batch_id`` is a UUID derived from vehicle, gateway and sequence (a retry reuses it).
-    """
-    node_of = {(n["sensor"], n.get("position")): n["node_id"] for n in nodes}
-    n_batches = int(np.ceil(max(c.duration_s for c in stream.channels) / batch_s - 1e-9))
-    for b in range(n_batches):
-        sequence = first_sequence + b
-        t0 = started_at + dt.timedelta(seconds=b * batch_s)
-        channels = []
-        for c in stream.channels:
-            lo, hi = int(round(b * batch_s * c.sample_rate_hz)), int(round((b + 1) * batch_s * c.sample_rate_hz))
-            channel = {"node_id": node_of[c.sensor, c.position], "sensor": c.sensor,
-                       "sample_rate_hz": c.sample_rate_hz, "unit": c.unit,
-                       "samples": np.asarray(c.samples[lo:hi], np.float32).tolist()}
-            if c.position is not None:
-                channel["position"] = c.position
-            channels.append(channel)
-        yield {"batch_id": str(uuid.uuid5(_BATCH_NAMESPACE, f"{vehicle_id}/{gateway_id}/{sequence}")),
-               "vehicle_id": vehicle_id, "gateway_id": gateway_id, "sequence": sequence,
-               "started_at": t0.isoformat(timespec="milliseconds").replace("+00:00", "Z"),
-               "channels": channels}
-
-
-def upload(client: httpx.Client, device_token: str, batch: dict, attempts: int = 5) -> dict:
-    """POST one batch gzip-compressed, retrying 429/503 (same batch_id) after Retry-After."""
-    body = gzip.compress(json.dumps(batch).encode(), compresslevel=1)
-    headers = {"Authorization": f"Bearer {device_token}", "Content-Type": "application/json",
-               "Content-Encoding": "gzip"}
-    for attempt in range(attempts):
-        response = client.post("/api/v1/ingest/batches", content=body, headers=headers)
-        if response.status_code not in (429, 503) or attempt == attempts - 1:
-            response.raise_for_status()
-            return response.json()
-        time.sleep(float(response.headers.get("Retry-After", "1")))
-    raise AssertionError("unreachable")
+def demo_spec(minutes: float, fault: str, size_pct: float, onset_min: float, rate_hz: float,
+              seed: int = 0) -> DriveSpec:
+    """A drive on class B-C roads at 40-80 km/h, the front-left fault from ``onset_min`` on."""
+    knots = np.arange(0.0, minutes + 5.0, 5.0)
+    speeds = 60.0 + 20.0 * np.sin(np.arange(knots.size) * 1.3)
+    return DriveSpec(minutes=minutes, speed_knots=tuple(zip(knots, speeds)),
+                     roads=((0.0, "B", 2.0), (minutes / 3, "C", 1.8)),
+                     faults=() if fault == "none" else (FaultEvent(fault, size_pct, onset_min),),
+                     rate_hz=rate_hz, seed=seed)
 
 
 def demo_drive(minutes: float, fault: str, size_pct: float, onset_min: float, rate_hz: float,
                seed: int = 0) -> SensorStream:
-    """A drive on class B-C roads at 40-80 km/h, the front-left fault from ``onset_min`` on."""
-    from model.parameters import Faults, load_profile
-    from model.sensors import Phase, RoadSegment, simulate_drive
-
-    duration_s = minutes * 60.0
-    faults = {"tyre": Faults(tyre_pressure_drop_pct={"front_left": size_pct}),
-              "damper": Faults(damper_scale={"front_left": 1 - size_pct / 100}),
-              "spring": Faults(spring_scale={"front_left": 1 - size_pct / 100}),
-              "none": Faults()}[fault]
-    knots = np.arange(0.0, duration_s + 300.0, 300.0)
-    speeds = 60.0 + 20.0 * np.sin(np.arange(knots.size) * 1.3)
-    roads = [RoadSegment(0.0, "B", 2.0, seed + 1), RoadSegment(duration_s / 3, "C", 1.8, seed + 2)]
-    phases = [Phase(0.0)] + ([Phase(onset_min * 60.0, faults)] if fault != "none" else [])
-    return simulate_drive(load_profile(), duration_s, (knots, speeds), roads=roads, phases=phases,
-                          rate_hz=rate_hz, seed=seed)
+    """The demo's sensor stream (:func:`demo_spec` through :func:`app.gateway_sim.simulate`)."""
+    return simulate(demo_spec(minutes, fault, size_pct, onset_min, rate_hz, seed))
 
 
 class LoopbackServer:
@@ -128,13 +82,15 @@ class LoopbackServer:
 def run_demo(database_url: str, minutes: float = 18.0, fault: str = "tyre",
              size_pct: float | None = None, onset_min: float = 11.0, rate_hz: float = 1000.0,
              progress_every_min: float = 2.0, seed: int = 0,
+             figure: str | Path | None = DEFAULT_FIGURE,
              say: Callable[[str], None] = print) -> dict:
-    """The demo (module docstring); returns {"health": ..., "faults": [...], "timings_s": ...}."""
+    """The demo (module docstring); returns {"health", "faults", "trend", "figure", "timings_s"}."""
     from app.analysis.worker import AnalysisWorker
     from app.core import migrations
     from app.core.config import Settings
     from app.core.db import Database
     from app.main import create_app
+    from detectors.windows import WINDOW_S
 
     size_pct = DEFAULT_SIZE_PCT.get(fault, 0.0) if size_pct is None else size_pct
     timings: dict[str, float] = {}
@@ -153,35 +109,119 @@ def run_demo(database_url: str, minutes: float = 18.0, fault: str = "tyre",
     timings["simulate"] = time.perf_counter() - t0
     database = Database.from_url(database_url)
     worker = AnalysisWorker(database)
-    upload_s = analyse_s = 0.0
+    batch_s = 10.0
+    per_window = max(1, int(round(WINDOW_S / batch_s)))
+    per_progress = int(round(progress_every_min * 60 / batch_s))
+    trend: list[tuple[float, float, float]] = []  # (drive min, wheel-hop Hz, std)
+    clock = {"upload": 0.0, "analyse": 0.0, "mark": time.perf_counter()}
     with LoopbackServer(create_app(settings)) as server, \
             httpx.Client(base_url=server.url, timeout=60.0) as client:
         auth = {"Authorization": f"Bearer {admin}"}
         say(f"service on {server.url}, database {database_url}")
-        reg = client.post("/api/v1/vehicles", headers=auth,
-                          json={"vehicle_id": vehicle_id, "profile": "vauxhall-zafira-2001",
-                                "nodes": DEMO_NODES})
-        reg.raise_for_status()
-        token = reg.json()["device_token"]
-        say(f"registered {vehicle_id}; uploading 10 s batches (gzip) and analysing:")
-        per_progress = int(round(progress_every_min * 6))
-        batches = list(stream_batches(stream, vehicle_id, started))
-        for k, batch in enumerate(batches, start=1):
-            t0 = time.perf_counter()
-            upload(client, token, batch)
-            upload_s += time.perf_counter() - t0
-            if k % per_progress == 0 or k == len(batches):
-                t0 = time.perf_counter()
+        token = register_vehicle(client, admin, vehicle_id, DEFAULT_NODES)
+        say(f"registered {vehicle_id}; uploading {batch_s:g} s batches (gzip) and analysing:")
+        n_batches = int(np.ceil(minutes * 60 / batch_s - 1e-9))
+
+        def analyse(k: int, _batch: dict) -> None:
+            now = time.perf_counter()
+            clock["upload"] += now - clock["mark"]
+            if k % per_window == 0 or k == n_batches:
                 worker.run_until_idle()
-                analyse_s += time.perf_counter() - t0
                 health = client.get(f"/api/v1/vehicles/{vehicle_id}/health", headers=auth).json()
-                say(_progress_line(k * 10.0, health, started))
+                fl = health["corners"].get("front_left", {})
+                window, peaks = fl.get("current_window"), fl.get("peaks")
+                if window and peaks and (not trend or trend[-1][0] != _drive_min(window["ended_at"], started)):
+                    hop = peaks["wheel_hop"]["frequency_hz"]
+                    trend.append((_drive_min(window["ended_at"], started), hop["value"], hop["std"]))
+                if k % per_progress == 0 or k == n_batches:
+                    say(_progress_line(k * batch_s, health, started))
+            clock["mark"] = time.perf_counter()
+            clock["analyse"] += clock["mark"] - now
+
+        upload_stream(client, token, stream, vehicle_id, started, batch_s=batch_s,
+                      gateway_id="gw-demo", every=analyse)
         health = client.get(f"/api/v1/vehicles/{vehicle_id}/health", headers=auth).json()
         faults = client.get(f"/api/v1/vehicles/{vehicle_id}/faults", headers=auth).json()["items"]
     database.dispose()
-    timings.update(upload=upload_s, analyse=analyse_s, total=time.perf_counter() - t_start)
+    timings.update(upload=clock["upload"], analyse=clock["analyse"])
+    path = None
+    if figure is not None and "front_left" in health["corners"]:
+        t0 = time.perf_counter()
+        path = transfer_function_figure(health, trend, onset_min if fault != "none" else None,
+                                        figure, f"{vehicle_id}: {what}")
+        timings["figure"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t_start
     _report(health, faults, started, onset_min, fault, size_pct, timings, say)
-    return {"vehicle_id": vehicle_id, "health": health, "faults": faults, "timings_s": timings}
+    if path is not None:
+        say(f"figure: {path}")
+    return {"vehicle_id": vehicle_id, "health": health, "faults": faults, "trend": trend,
+            "figure": str(path) if path else None, "timings_s": timings}
+
+
+def _drive_min(t: str, started: dt.datetime) -> float:
+    return (dt.datetime.fromisoformat(t) - started).total_seconds() / 60.0
+
+
+def transfer_function_figure(health: dict, trend, onset_min: float | None, path: str | Path,
+                             title: str, position: str = "front_left") -> Path | None:
+    """PNG: |tyre deflection / road| and |body acceleration / road| at ``position`` (road under
+    that wheel, model.frf) for the baseline's and the current window's identified k_t, c, k
+    ratios (sprung mass at the profile's, so that only the corner's parameters differ), and the
+    identified wheel-hop frequency per window over the drive (+-1 std) against the baseline's."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from detectors.identification import corner_parameters
+    from model.frf import frequency_response
+    from model.parameters import CORNERS, load_profile
+    from model.system import state_space
+
+    corner = health["corners"][position]
+    if not corner.get("baseline") or not corner.get("current"):
+        return None
+    names = ("tyre_stiffness_ratio", "damper_ratio", "spring_ratio")
+    sets = {"baseline": [corner["baseline"][n] for n in names],
+            "current": [corner["current"][n]["value"] for n in names]}
+    params = load_profile()
+    f = np.linspace(0.3, 20.0, 800)
+    i = CORNERS.index(position)
+    outputs = (f"tyre_deflection_{position}", f"body_acceleration_{position}")
+    fr = frequency_response([state_space(corner_parameters(params, position, np.log(r + [1.0])))
+                             for r in sets.values()], f, outputs=outputs, inputs=(f"z_r{i + 1}",))
+    fig, axes = plt.subplots(3, 1, figsize=(8, 10))
+    for s, (label, ratios) in enumerate(sets.items()):
+        legend = f"{label}: k_t x{ratios[0]:.3f}, c x{ratios[1]:.3f}, k x{ratios[2]:.3f}"
+        style = "-" if label == "current" else "--"
+        axes[0].plot(f, np.abs(fr.H[s, :, 0, 0]), style, label=legend)
+        axes[1].plot(f, np.abs(fr.H[s, :, 1, 0]), style, label=legend)
+    axes[0].set_ylabel("|tyre deflection / road| (m/m)")
+    axes[1].set_ylabel("|body acceleration / road| (m/s^2 per m)")
+    for ax in axes[:2]:
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("frequency (Hz)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0].set_title(title, fontsize=9)
+    if trend:
+        t, hop, sd = np.array(trend).T
+        axes[2].errorbar(t, hop, yerr=sd, fmt="o", ms=3, label="identified per window (+-1 std)")
+    axes[2].axhline(corner["baseline"]["wheel_hop_frequency_hz"], color="k", ls="--",
+                    label="baseline")
+    if onset_min is not None:
+        axes[2].axvline(onset_min, color="r", ls=":", label="fault onset")
+    axes[2].set_xlabel("drive time (min)")
+    axes[2].set_ylabel(f"wheel-hop frequency, {position} (Hz)")
+    axes[2].grid(alpha=0.3)
+    axes[2].legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path.resolve()
 
 
 def _minutes(t: str | None, started: dt.datetime) -> str:

@@ -1,4 +1,5 @@
-"""`ridewatch worker|demo` commands: the analysis worker process and the end-to-end demo."""
+"""`ridewatch worker|demo|simulate drive`: the analysis worker, the end-to-end demo, simulated
+gateways posting to a running service."""
 
 from __future__ import annotations
 
@@ -37,8 +38,105 @@ def cmd_demo(args) -> int:
         raise CLIError("--minutes must be at least 11 (10 minutes of baseline, then the fault)")
     run_demo(args.database or get_settings().database_url, minutes=args.minutes,
              fault=args.fault, size_pct=args.size_pct, onset_min=min(11.0, args.minutes - 1),
-             rate_hz=args.rate_hz, seed=args.seed)
+             rate_hz=args.rate_hz, seed=args.seed, figure=args.figure)
     return 0
+
+
+def _knots(text: str, what: str) -> list[tuple[float, str]]:
+    """``V`` or ``V@MIN,V@MIN,...`` -> [(minute, V), ...] (a bare value holds from minute 0)."""
+    out = []
+    for part in text.split(","):
+        value, _, minute = part.partition("@")
+        try:
+            out.append((float(minute or 0.0), value.strip()))
+        except ValueError:
+            raise CLIError(f"{what} {text!r}: expected VALUE or VALUE@MINUTE,...") from None
+    return sorted(out)
+
+
+def drive_spec(args, seed: int):
+    """The :class:`app.gateway_sim.DriveSpec` of ``simulate drive``'s options."""
+    from app.gateway_sim import DriveSpec, FaultEvent
+
+    try:
+        speeds = tuple((m, float(v)) for m, v in _knots(args.speed_kmh, "--speed-kmh"))
+        roads = tuple((m, c.upper(), args.waviness) for m, c in _knots(args.road_class, "--road-class"))
+        payloads = tuple((m, float(v)) for p in args.payload_kg for m, v in _knots(p, "--payload-kg"))
+        faults = tuple(FaultEvent.parse(f) for f in args.fault)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    if any(c not in "ABCDEFGH" or len(c) != 1 for _, c, _ in roads):
+        raise CLIError(f"--road-class {args.road_class!r}: ISO 8608 classes A-H")
+    return DriveSpec(minutes=args.minutes, speed_knots=speeds, roads=roads, payloads=payloads,
+                     faults=faults, rate_hz=args.rate_hz, seed=seed, noise_scale=args.noise_scale)
+
+
+def cmd_simulate_drive(args) -> int:
+    import datetime as dt
+
+    import httpx
+
+    from app.gateway_sim import GatewayError, UploadStats, register_vehicle, simulate, upload_stream
+
+    if bool(args.token) == bool(args.register):
+        raise CLIError("give either --token (a registered vehicle's device token, with "
+                       "--vehicle-id) or --register ADMIN_KEY")
+    if args.token and (not args.vehicle_id or args.vehicles != 1):
+        raise CLIError("--token uploads one vehicle: give its --vehicle-id (and --vehicles 1)")
+    started = (dt.datetime.fromisoformat(args.start.replace("Z", "+00:00")) if args.start else
+               dt.datetime.now(dt.timezone.utc).replace(microsecond=0)
+               - dt.timedelta(minutes=args.minutes))
+    with httpx.Client(base_url=args.url, timeout=60.0) as client:
+        for v in range(args.vehicles):
+            spec = drive_spec(args, args.seed + v)
+            vehicle_id = args.vehicle_id or f"sim-{started:%Y%m%d%H%M}-{args.seed}"
+            vehicle_id += f"-{v + 1:03d}" if args.vehicles > 1 else ""
+            try:
+                token = args.token or register_vehicle(client, args.register, vehicle_id)
+                stream = simulate(spec)
+                stats = upload_stream(client, token, stream, vehicle_id, started,
+                                      gateway_id=f"gw-{vehicle_id}", batch_s=args.batch_s,
+                                      first_sequence=args.first_sequence,
+                                      stats=UploadStats(), max_attempts=args.max_attempts)
+            except (GatewayError, httpx.TransportError) as exc:
+                raise CLIError(str(exc)) from None
+            print(f"{vehicle_id}: {spec.minutes:g} min at {spec.rate_hz:g} Hz, "
+                  f"{stats.stored} batches stored, {stats.duplicate} duplicates, "
+                  f"{stats.retries} retries {stats.retry_causes or ''}".rstrip()
+                  + (f"; device token {token}" if args.register else ""))
+    return 0
+
+
+def register_simulate_drive(simulate_subparsers) -> None:
+    """``ridewatch simulate drive`` (added to model_commands' ``simulate`` group)."""
+    p = simulate_subparsers.add_parser(
+        "drive", help="simulated vehicles posting to a running service as gateways do")
+    p.add_argument("--url", default="http://127.0.0.1:8000", help="service base URL")
+    p.add_argument("--token", help="device token of a registered vehicle (with --vehicle-id)")
+    p.add_argument("--register", metavar="ADMIN_KEY",
+                   help="register new vehicles with this admin key first")
+    p.add_argument("--vehicle-id", help="vehicle id (default sim-<start>-<seed>[-NNN])")
+    p.add_argument("--vehicles", type=int, default=1, help="vehicles, one after the other "
+                                                           "(seeds --seed, --seed + 1, ...)")
+    p.add_argument("--minutes", type=float, default=15.0, help="minutes of driving")
+    p.add_argument("--speed-kmh", default="60", help="km/h, or a profile KMH@MIN,... "
+                                                      "(linear between; 0 = stopped)")
+    p.add_argument("--road-class", default="C", help="ISO 8608 class, or CLASS@MIN,...")
+    p.add_argument("--waviness", type=float, default=2.0)
+    p.add_argument("--payload-kg", action="append", default=[],
+                   help="KG@MIN: payload carried from that minute (repeatable)")
+    p.add_argument("--fault", action="append", default=[],
+                   help="KIND:SIZE@MINUTE[:POSITION], KIND tyre (pressure drop %%), damper or "
+                        "spring (loss %%); e.g. tyre:35@11 (repeatable)")
+    p.add_argument("--rate-hz", type=float, default=1000.0, help="accelerometer and DTPS rate")
+    p.add_argument("--noise-scale", type=float, default=1.0, help="sensor noise x the spec's")
+    p.add_argument("--batch-s", type=float, default=10.0, help="seconds of data per batch")
+    p.add_argument("--first-sequence", type=int, default=1)
+    p.add_argument("--max-attempts", type=int, default=8, help="attempts per batch")
+    p.add_argument("--start", help="data time of the first sample (RFC 3339; default: now "
+                                   "minus --minutes)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_simulate_drive)
 
 
 def register(subparsers) -> None:
@@ -53,9 +151,11 @@ def register(subparsers) -> None:
     p.add_argument("--fault", choices=["tyre", "damper", "spring", "none"], default="tyre",
                    help="front-left fault from minute 11 (after the 10-minute baseline)")
     p.add_argument("--size-pct", type=float, default=None,
-                   help="fault size, %% (default tyre 20, damper 30, spring 25)")
+                   help="fault size, %% (default tyre 35, damper 30, spring 25)")
     p.add_argument("--rate-hz", type=float, default=1000.0, help="accelerometer and DTPS rate")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--figure", default="demo_transfer_functions.png", metavar="FILE.png",
+                   help="baseline vs current transfer functions (default ./%(default)s)")
     p.add_argument("--database", help="SQLAlchemy URL (default RIDEWATCH_DATABASE_URL, "
                                       "sqlite:///ridewatch.db in the working directory)")
     p.set_defaults(func=cmd_demo)

@@ -278,6 +278,8 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", metavar="FILE.png")
     p.set_defaults(func=cmd_simulate_bump)
+    from app.cli.analysis_commands import register_simulate_drive
+    register_simulate_drive(ssub)
 
     study = subparsers.add_parser("study", help="reproduce the study")
     stsub = study.add_subparsers(dest="study_command", required=True)
