@@ -22,6 +22,8 @@ from app.core.ratelimit import TokenBucket
 from app.health.endpoints import router as health_router
 from app.ingest.endpoints import router as ingest_router
 from app.ingest.schemas import BatchIn
+from app.ops import metrics as ops_metrics
+from app.ops.middleware import RequestMiddleware
 from app.schemas import ErrorBody
 from app.vehicles.endpoints import router as vehicles_router
 
@@ -46,8 +48,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.upload_limiter = TokenBucket(settings.rate_limit_per_s, settings.rate_limit_burst)
     install_error_handlers(app, settings.retry_after_s)
     for router in (ingest_router, vehicles_router, analysis_router, health_router,
-                   dashboard_router):
+                   dashboard_router, ops_metrics.router):
         app.include_router(router)
+    app.state.metrics = ops_metrics.Metrics(database)
+    app.add_middleware(RequestMiddleware, metrics=app.state.metrics)
     app.openapi = lambda: _openapi(app)
     return app
 

@@ -16,14 +16,20 @@ def cmd_serve(args) -> int:
 
     from app.analysis.config import WorkerSettings
     from app.analysis.worker import start_thread
+    from app.ops.logging import log_config
+    from app.ops.metrics import prepare_multiprocess
 
     _database().dispose()  # refuse to start on a schema behind head
     worker_settings = WorkerSettings()
     worker = (start_thread(get_settings().database_url, worker_settings)
               if worker_settings.in_process else None)
+    prepare_multiprocess(args.workers)
     try:
         uvicorn.run("app.main:create_app", factory=True, host=args.host, port=args.port,
-                    workers=args.workers, log_level=args.log_level)
+                    workers=args.workers, log_level=args.log_level,
+                    log_config=log_config(args.log_level),
+                    timeout_keep_alive=args.timeout_keep_alive,
+                    limit_concurrency=args.limit_concurrency)
     finally:
         if worker is not None:
             thread, stop = worker
@@ -148,6 +154,10 @@ def register(subparsers) -> None:
     p.add_argument("--port", type=int, default=8000)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--log-level", default="info")
+    p.add_argument("--timeout-keep-alive", type=int, default=5, metavar="S",
+                   help="close an idle keep-alive connection after S seconds")
+    p.add_argument("--limit-concurrency", type=int, default=1000, metavar="N",
+                   help="answer 503 beyond N open connections and tasks per worker")
     p.set_defaults(func=cmd_serve)
 
     db = subparsers.add_parser("db", help="database schema (Alembic migrations)")

@@ -1,0 +1,1 @@
+"""Operations: JSON logs with request ids, Prometheus metrics, raw-data retention."""

@@ -1,0 +1,84 @@
+"""Raw-data retention: delete stored samples (chunks) older than ``RIDEWATCH_RETENTION_DAYS``.
+
+A chunk is deleted when its data ends before both the cutoff (now - retention days) and its
+vehicle's ``analyzed_through``: data the analysis has not reached yet is kept however old it
+is. The analysis results (windows, faults, detector state) and the batch rows (ids,
+fingerprints, sequence records: what makes a late retry of a deleted batch still a duplicate,
+and what the coverage queries count) are kept; only the samples go. Deletes run in
+transactions of at most ``chunk_limit`` rows, so uploads are never held up for long.
+
+The database gives the space back lazily: PostgreSQL's autovacuum makes it reusable (``VACUUM
+FULL`` returns it to the OS, under an exclusive lock); SQLite reuses the freed pages and
+``VACUUM`` shrinks the file.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from dataclasses import dataclass
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+from sqlalchemy import delete, func, select
+
+from app.core.db import Database
+from app.ingest.repository import SAMPLE_DTYPE
+from app.models import Chunk, DetectorStateRecord, utcnow
+
+#: Rows deleted per transaction.
+CHUNK_LIMIT = 5000
+
+
+class RetentionSettings(BaseSettings):
+    """``RIDEWATCH_RETENTION_DAYS``: how long raw samples are kept (unset: for ever)."""
+
+    model_config = SettingsConfigDict(env_prefix="RIDEWATCH_", extra="ignore")
+
+    retention_days: float | None = Field(
+        None, gt=0, description="Days of raw samples kept (by data time); analysis results "
+                                "and batch records are kept for ever.")
+
+
+@dataclass(frozen=True)
+class RetentionReport:
+    cutoff: dt.datetime
+    chunks: int  #: chunks deleted (or that would be, on a dry run)
+    samples: int
+    dry_run: bool
+
+    @property
+    def sample_bytes(self) -> int:
+        return self.samples * SAMPLE_DTYPE.itemsize
+
+
+def _expired(cutoff: dt.datetime):
+    """WHERE clause: the chunk ends before the cutoff and before its vehicle's analysed time."""
+    analyzed_through = (select(DetectorStateRecord.analyzed_through)
+                        .where(DetectorStateRecord.vehicle_id == Chunk.vehicle_id)
+                        .scalar_subquery())
+    return (Chunk.ended_at <= cutoff, Chunk.ended_at <= analyzed_through)
+
+
+def apply_retention(database: Database, days: float, *, dry_run: bool = False,
+                    now: dt.datetime | None = None, chunk_limit: int = CHUNK_LIMIT
+                    ) -> RetentionReport:
+    """Delete (or on a dry run, count) the chunks that retention expires (module docstring)."""
+    cutoff = (now or utcnow()) - dt.timedelta(days=days)
+    where = _expired(cutoff)
+    if dry_run:
+        with database.read() as session:
+            chunks, samples = session.execute(
+                select(func.count(), func.coalesce(func.sum(Chunk.n_samples), 0))
+                .where(*where)).one()
+        return RetentionReport(cutoff, chunks, samples, dry_run=True)
+    chunks = samples = 0
+    while True:
+        with database.write() as session:
+            rows = session.execute(select(Chunk.id, Chunk.n_samples).where(*where)
+                                   .order_by(Chunk.id).limit(chunk_limit)).all()
+            if rows:
+                session.execute(delete(Chunk).where(Chunk.id.in_([r.id for r in rows])))
+        chunks += len(rows)
+        samples += sum(r.n_samples for r in rows)
+        if len(rows) < chunk_limit:
+            return RetentionReport(cutoff, chunks, samples, dry_run=False)
