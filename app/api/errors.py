@@ -14,6 +14,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import DataError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.core.db import UNAVAILABLE_ERRORS
@@ -100,6 +101,12 @@ def install_error_handlers(app: FastAPI, retry_after_s: int) -> None:
         async def _unavailable(_: Request, exc: Exception) -> JSONResponse:
             return error_response(Unavailable(f"database unavailable: {type(exc).__name__}"),
                                   retry_after_s)
+
+    @app.exception_handler(DataError)
+    async def _unstorable(_: Request, exc: DataError) -> JSONResponse:
+        """A value the database refuses (PostgreSQL: a NUL character in a string) is bad input."""
+        reason = str(exc.orig).strip().splitlines()[0] if exc.orig else type(exc).__name__
+        return error_response(InvalidInput(f"a value the database cannot store: {reason}"))
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
