@@ -1,39 +1,59 @@
-"""Sequential fault decisions per corner and parameter against the healthy baseline (CUSUM).
+"""Fault decisions per corner and parameter against the healthy baseline: CUSUM + Shewhart.
 
 For each corner and parameter (tyre stiffness, damper, spring; log ratios ``x_n`` with stds
 ``sigma_n`` from the identification) and the baseline level ``mu_b`` (std ``sigma_b``, extra
 scatter ``tau``), each usable window gives the standardised deviation
 
-    z_n = (x_n - mu_b) / s_n,    s_n = sqrt(sigma_n^2 + tau^2),
+    z_n = (x_n - mu_b) / s_n,    s_n = sqrt(sigma_n^2 + tau^2).
 
-clipped to +-``Z_CLIP`` (so that no single window, however odd, raises a fault). A fault is a
-*loss* of stiffness or damping, so a lower one-sided CUSUM runs on it:
+A fault is a *loss* of stiffness or damping, so both rules are one-sided (low):
 
-    S_n = max(0, S_{n-1} - z_n - k_n),   k_n = K_REF + 2 sigma_b / s_n,   alarm when S_n > h
+* **CUSUM** (small, lasting changes) on z clipped to +-``Z_CLIP`` (so that one odd window adds
+  at most 4 to it):
 
-(the reference ``K_REF`` = 0.5 targets shifts of one standard deviation and more; the
-``2 sigma_b / s_n`` term absorbs an error of the baseline's own centre up to two of its
-standard deviations, which would otherwise bias every later z alike).
+      S_n = max(0, S_{n-1} - clip(z_n) - k_n),   k_n = K_REF + 2 sigma_b / s_n,   alarm when S_n > h
 
-**False-alarm budget and threshold.** ``FALSE_ALARMS_PER_1000_H`` = 1 false alarm per 1000
-vehicle-hours, shared by ``CHAINS_PER_VEHICLE`` = 12 chains (4 corners x 3 parameters) and
-spent at ``3600 / WINDOW_S`` = 60 windows an hour, so each chain needs an in-control average run
-length ARL0 = 12 * 1000 * 60 = 720 000 windows. Siegmund's approximation for N(0, 1) increments
+  (the reference ``K_REF`` = 0.5 targets shifts of one standard deviation and more; the
+  ``2 sigma_b / s_n`` term absorbs an error of the baseline's own centre up to two of its
+  standard deviations, which would otherwise bias every later z alike).
+* **Shewhart** (large changes, one window): alarm when
 
-    ARL0(h) = (exp(2 k b) - 2 k b - 1) / (2 k^2),   b = h + 1.166
+      z*_n = (x_n - mu_b) / sqrt(s_n^2 + sigma_b^2) < -h_S
 
-solved for h gives ``THRESHOLD_H`` (11.7 at k = 0.5). Clipping only shortens the increments'
-tails, so the true ARL0 is longer still. With ``Z_CLIP`` = 4 a fault needs at least four windows
-(four minutes of usable driving).
+  (unclipped; the baseline's error enters the one window's variance).
 
-A run starts when S leaves 0: ``evidence_from`` is the start of its first window and
-``detected_at`` the end of the window where ``S > h``. The fault's size is the inverse-variance
-mean of the log ratios since ``evidence_from`` against the baseline and is updated while the
-fault stays open. It resolves when the windows favour the baseline over the fault's level by
-Wald's odds of 1000:1: ``R_n = max(0, R_{n-1} + l_n)``,
+**False-alarm budget and thresholds.** ``FALSE_ALARMS_PER_1000_H`` = B = 1 false alarm per
+1000 vehicle-hours, shared by ``CHAINS_PER_VEHICLE`` = C = 12 chains (4 corners x 3
+parameters) at ``W = 3600 / WINDOW_S`` = 120 windows an hour, and split between the rules:
+``SHEWHART_SHARE`` = 1/2 to the Shewhart rule, the rest to the CUSUM (a union bound: the
+vehicle's false-alarm rate is at most the sum of the two).
+
+* CUSUM: each chain needs an in-control average run length
+  ``ARL0 = C W 1000 / (B (1 - share))`` = 2 880 000 windows. Siegmund's approximation for
+  N(0, 1) increments ``ARL0(h) = (exp(2 k b) - 2 k b - 1) / (2 k^2)``, ``b = h + 1.166``,
+  solved for h gives ``THRESHOLD_H`` (13.0 at k = 0.5). Clipping only shortens the
+  increments' tails and ``k_n >= K_REF``, so the true ARL0 is longer still.
+* Shewhart: a chain-window may exceed with probability ``p = share B / (1000 C W)`` =
+  3.5e-7, and ``h_S = Phi^-1(1 - p / SHEWHART_TAIL_MARGIN)`` = 5.39 with a margin of
+  ``SHEWHART_TAIL_MARGIN`` = 10 on the tail probability: the Gaussian tail of z* is checked on
+  simulated healthy drives (tests/detectors, ``ridewatch bench scenarios``) only to about
+  3.5 sigma; beyond, the budget still holds if the real tail at h_S is up to 10 times the
+  Gaussian one (5.0 would be the Gaussian threshold without margin).
+
+With ``WINDOW_S`` = 30 s a 35 % under-inflation (-24 % of k_t, about 7 s_n) passes h_S in the
+first whole window after its onset: detected within a minute; smaller faults accumulate in
+the CUSUM (at most 4 - k_n a window: four windows or more, two minutes).
+
+A run starts when S leaves 0 (or with a Shewhart alarm): ``evidence_from`` is the start of its
+first window and ``detected_at`` the end of the window that raised the alarm. The fault's size
+is the inverse-variance mean of the log ratios of the run's windows against the baseline,
+**without the run's first window** once there are others (that window usually straddles the
+onset, so it holds only part of the change and would bias the size towards zero), and from
+the alarm window on after a Shewhart alarm (a step: the windows before it predate it). It is
+updated while the fault stays open. It resolves when the windows favour the baseline over the
+fault's level by Wald's odds of 1000:1: ``R_n = max(0, R_{n-1} + l_n)``,
 ``l_n = clip(((z_n - m)^2 - z_n^2) / 2, +-Z_CLIP)`` (z_n unclipped here), ``m`` the fault level in
-units of ``s_n``,
-resolved when ``R_n > log 1000``; the chain then starts afresh.
+units of ``s_n``, resolved when ``R_n > log 1000``; the chain then starts afresh.
 
 Payload, speed and road are nuisance parameters of the identification, not chains: they never
 raise a fault. No decision is taken while the baseline is learning.
@@ -47,6 +67,7 @@ from typing import Mapping
 
 import numpy as np
 import scipy.optimize
+import scipy.stats
 
 from model.parameters import VehicleParameters, pressure_drop_pct
 
@@ -57,6 +78,8 @@ from .windows import WINDOW_S
 
 FALSE_ALARMS_PER_1000_H = 1.0
 CHAINS_PER_VEHICLE = 12
+SHEWHART_SHARE = 0.5
+SHEWHART_TAIL_MARGIN = 10.0
 K_REF = 0.5
 Z_CLIP = 4.0
 RESOLVE_LOG_ODDS = float(np.log(1000.0))
@@ -73,13 +96,27 @@ def siegmund_arl(h: float, k: float = K_REF) -> float:
 
 def cusum_threshold(false_alarms_per_1000_h: float = FALSE_ALARMS_PER_1000_H,
                     chains: int = CHAINS_PER_VEHICLE, window_s: float = WINDOW_S,
-                    k: float = K_REF) -> float:
-    """h such that ``chains`` CUSUMs over windows of ``window_s`` spend the vehicle's budget."""
-    arl0 = chains * (1000.0 / false_alarms_per_1000_h) * 3600.0 / window_s
+                    k: float = K_REF, share: float = 1.0 - SHEWHART_SHARE) -> float:
+    """h such that ``chains`` CUSUMs over windows of ``window_s`` spend ``share`` of the budget:
+    ARL0(h) = chains * 1000 / (budget * share) * 3600 / window_s."""
+    arl0 = chains * (1000.0 / (false_alarms_per_1000_h * share)) * 3600.0 / window_s
     return float(scipy.optimize.brentq(lambda h: siegmund_arl(h, k) - arl0, 0.0, 100.0))
 
 
+def shewhart_tail_probability(false_alarms_per_1000_h: float = FALSE_ALARMS_PER_1000_H,
+                              chains: int = CHAINS_PER_VEHICLE, window_s: float = WINDOW_S,
+                              share: float = SHEWHART_SHARE) -> float:
+    """p: exceedances allowed per chain-window, share * budget / (1000 h * chains * windows/h)."""
+    return share * false_alarms_per_1000_h / 1000.0 / (chains * 3600.0 / window_s)
+
+
+def shewhart_threshold(margin: float = SHEWHART_TAIL_MARGIN, **budget) -> float:
+    """h_S = Phi^-1(1 - p / margin) (module docstring); ``budget``: shewhart_tail_probability's."""
+    return float(-scipy.stats.norm.ppf(shewhart_tail_probability(**budget) / margin))
+
+
 THRESHOLD_H = cusum_threshold()
+SHEWHART_H = shewhart_threshold()
 
 
 @dataclass(frozen=True)
@@ -106,8 +143,11 @@ class Chain:
 
     s: float = 0.0
     run_start_s: float | None = None
-    run_sum_w: float = 0.0
+    run_sum_w: float = 0.0  #: sum of w = 1/s^2 and of w x over the size's windows
     run_sum_wx: float = 0.0
+    first_w: float = 0.0  #: the run's first window (w, w x), held back from the size
+    first_wx: float = 0.0
+    run_windows: int = 0
     resolve: float = 0.0
     fault: Fault | None = None
     trace: tuple[float, ...] = ()  #: S of the run's last TRACE_WINDOWS windows (for figures)
@@ -178,6 +218,24 @@ def _evidence(name: str, baseline: Baseline, position: str, result: CornerIdenti
     return ev
 
 
+def _with_window(chain: Chain, w: float, x: float, restart_size: bool = False) -> Chain:
+    """The run with one more window (weight w, log ratio x): a run's first window is held back
+    (``first_*``), later ones enter the size's sums; ``restart_size``: this window alone."""
+    if restart_size:
+        return dataclasses.replace(chain, run_sum_w=w, run_sum_wx=w * x, run_windows=chain.run_windows + 1)
+    if chain.run_windows == 0:
+        return dataclasses.replace(chain, first_w=w, first_wx=w * x, run_windows=1)
+    return dataclasses.replace(chain, run_sum_w=chain.run_sum_w + w, run_sum_wx=chain.run_sum_wx + w * x,
+                               run_windows=chain.run_windows + 1)
+
+
+def _size(chain: Chain) -> tuple[float, float]:
+    """(mean log ratio, its weight) of the size's windows (the first one alone if no others)."""
+    if chain.run_sum_w == 0.0:
+        return chain.first_wx / chain.first_w, chain.first_w
+    return chain.run_sum_wx / chain.run_sum_w, chain.run_sum_w
+
+
 def _advance(chain: Chain, name: str, position: str, result: CornerIdentification,
              baseline: Baseline, params: VehicleParameters):
     """One window through one chain -> (chain, event) with event None/"opened"/"updated"/"resolved"."""
@@ -188,8 +246,8 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
     z = float(np.clip(z_raw, -Z_CLIP, Z_CLIP))
     w = 1.0 / s**2
     if chain.fault is not None:  # open: update the size, test for a return to baseline
-        sum_w, sum_wx = chain.run_sum_w + w, chain.run_sum_wx + w * x
-        mean = sum_wx / sum_w
+        run = _with_window(chain, w, x)
+        mean, sum_w = _size(run)
         m = (mean - level.log_ratio) / s
         llr = float(np.clip(((z_raw - m) ** 2 - z_raw**2) / 2, -Z_CLIP, Z_CLIP))
         resolve = max(0.0, chain.resolve + llr)
@@ -198,20 +256,19 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
                                     evidence=_evidence(name, baseline, position, result, mean))
         if resolve > RESOLVE_LOG_ODDS:
             return Chain(), dataclasses.replace(fault, status="resolved", resolved_at_s=result.end_s), "resolved"
-        return dataclasses.replace(chain, run_sum_w=sum_w, run_sum_wx=sum_wx, resolve=resolve,
-                                   fault=fault), fault, "updated"
+        return dataclasses.replace(run, resolve=resolve, fault=fault), fault, "updated"
     k = K_REF + 2 * level.std / s
     s_new = max(0.0, float(chain.s - z - k))
-    if s_new == 0.0:
+    shewhart = (x - level.log_ratio) / np.hypot(s, level.std) < -SHEWHART_H
+    if s_new == 0.0 and not shewhart:
         return Chain(), None, None
     start = chain.run_start_s if chain.run_start_s is not None else result.start_s
-    run = dataclasses.replace(chain, s=s_new, run_start_s=start, run_sum_w=chain.run_sum_w + w,
-                              run_sum_wx=chain.run_sum_wx + w * x,
+    run = dataclasses.replace(_with_window(chain, w, x, restart_size=shewhart), s=s_new, run_start_s=start,
                               trace=(chain.trace + (s_new,))[-TRACE_WINDOWS:])
-    if s_new <= THRESHOLD_H:
+    if s_new <= THRESHOLD_H and not shewhart:
         return run, None, None
-    mean = run.run_sum_wx / run.run_sum_w
-    d_std = float(np.hypot(1 / np.sqrt(run.run_sum_w), level.std))
+    mean, sum_w = _size(run)
+    d_std = float(np.hypot(1 / np.sqrt(sum_w), level.std))
     fault = Fault(key=f"{FAULT_KINDS[name]}:{position}:{start:.3f}", kind=FAULT_KINDS[name],
                   position=position, status="open", evidence_from_s=start,
                   detected_at_s=result.end_s, resolved_at_s=None,

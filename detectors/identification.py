@@ -57,8 +57,8 @@ THETA_NAMES = ("log_tyre_stiffness_ratio", "log_damper_ratio", "log_spring_ratio
 N_PHYSICAL = 4
 #: Band of the fit, Hz: above the accelerometer's low-frequency noise, through the wheel hop.
 BAND_HZ = (0.5, 20.0)
-#: Welch segment length, s (bin spacing 1/16 Hz; bins used every 1/8 Hz).
-SEGMENT_S = 16.0
+#: Welch segment length, s (bin spacing 1/8 Hz; bins used every 1/4 Hz; 6 segments a window).
+SEGMENT_S = 8.0
 #: Coherency cutoff of left/right tracks assumed by the fit (model.roads' default), cycles/m.
 COHERENCE_CUTOFF_CPM = 0.1
 #: Speed quantiles over which S_rr is averaged.

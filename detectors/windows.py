@@ -1,9 +1,11 @@
 """Analysis windows: cut a vehicle's stream into fixed windows, decimate, judge usability.
 
-A window is ``WINDOW_S`` = 60 s of data: long enough that the wheel-hop frequency is known to
-about 1 % (Au's law ``sqrt(zeta / (2 pi f T))`` = 1.2 % at zeta 0.44, f 7 Hz, T 60 s) and the
-body modes near 1 Hz to a few percent, short enough that speed and road stay roughly steady
-and that a fault is confirmed within minutes. Each channel is low-pass filtered and resampled
+A window is ``WINDOW_S`` = 30 s of data: long enough that the wheel-hop frequency is known to
+under 2 % (Au's law ``sqrt(zeta / (2 pi f T))`` = 1.8 % at zeta 0.44, f 7 Hz, T 30 s; the tyre
+stiffness ratio to about 4 %, so that a 35 % under-inflation, -24 % of k_t, stands 7 standard
+deviations out in one window) and the body modes near 1 Hz to several percent, short enough
+that speed and road stay roughly steady and that a large fault is confirmed within a minute of
+its onset (the window that straddles the onset, then one whole window). Each channel is low-pass filtered and resampled
 to ``ANALYSIS_RATE_HZ`` = 200 Hz (polyphase FIR, ``scipy.signal.resample_poly``): the fit uses
 0.5-20 Hz only.
 
@@ -32,7 +34,7 @@ import numpy as np
 import scipy.signal
 import scipy.stats
 
-WINDOW_S = 60.0
+WINDOW_S = 30.0
 ANALYSIS_RATE_HZ = 200.0
 MOVING_SPEED_KMH = 5.0
 MIN_SPEED_KMH = 15.0

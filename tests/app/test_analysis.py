@@ -32,6 +32,7 @@ from app.auth.service import issue_token
 from app.core.config import Settings
 from app.core.db import Database
 from detectors.pipeline import analyse_stream
+from detectors.windows import WINDOW_S
 from model.parameters import load_profile
 from model.sensors import SensorStream, simulate_drive
 
@@ -129,9 +130,9 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     assert abs(fault["estimate"]["pressure_drop_pct"] - TYRE_DROP_PCT) < 5.0
     onset = T0 + dt.timedelta(minutes=ONSET_MIN)
     evidence_from, detected_at = _at(fault["evidence_from"]), _at(fault["detected_at"])
-    # data times on the window grid: evidence starts with the fault, confirmed within 5 min
-    assert onset <= evidence_from < detected_at <= onset + dt.timedelta(minutes=5)
-    assert (detected_at - T0).total_seconds() % 60.0 == 0.0
+    # data times on the window grid: evidence starts with the fault, confirmed within a minute
+    assert onset <= evidence_from < detected_at <= onset + dt.timedelta(minutes=1)
+    assert (detected_at - T0).total_seconds() % WINDOW_S == 0.0
     assert _faults(client, status="open") == [fault]
     assert _faults(client, status="resolved") == []
 
@@ -184,19 +185,21 @@ def test_a_restarted_worker_resumes_and_matches_the_pipeline_in_one_go(
     batches = list(stream_batches(short_stream, VEHICLE, T0))
     _upload(client, device_token, batches[:18])  # 3 min
     first = _worker(settings.database_url, "before-restart")
-    assert sum(o.windows for o in first.run_until_idle()) == 3
+    assert sum(o.windows for o in first.run_until_idle()) == 180 / WINDOW_S
     first.database.dispose()
     _upload(client, device_token, batches[18:])
     second = _worker(settings.database_url, "after-restart")
-    assert sum(o.windows for o in second.run_until_idle()) == 4
+    assert sum(o.windows for o in second.run_until_idle()) == 240 / WINDOW_S
     with second.database.read() as session:
         stored = window_starts(session, VEHICLE)
         rows = session.execute(
             text("SELECT tyre_stiffness_ratio, damper_ratio, spring_ratio FROM analysis_windows "
                  "ORDER BY started_at")).all()
     second.database.dispose()
-    assert [(s - T0).total_seconds() for _, s, _ in stored] == [60.0 * k for k in range(7)]
-    assert [w for _, _, w in stored] == ["before-restart"] * 3 + ["after-restart"] * 4
+    n = int(420 / WINDOW_S)
+    assert [(s - T0).total_seconds() for _, s, _ in stored] == [WINDOW_S * k for k in range(n)]
+    assert [w for _, _, w in stored] == (["before-restart"] * int(180 / WINDOW_S)
+                                         + ["after-restart"] * int(240 / WINDOW_S))
     whole = analyse_stream(short_stream, load_profile())
     expected = [(r["front_left"].tyre_stiffness_ratio.value, r["front_left"].damper_ratio.value,
                  r["front_left"].spring_ratio.value) for r in whole.results]
@@ -217,10 +220,10 @@ def test_two_workers_never_analyse_a_window_twice(client, device_token, settings
     for t in threads:
         t.join(60)
     done = [o for out in outcomes.values() for o in out if o.stored]
-    assert sum(o.windows for o in done) == 7
+    assert sum(o.windows for o in done) == 420 / WINDOW_S
     with workers[0].database.read() as session:
         starts = [s for _, s, _ in window_starts(session, VEHICLE)]
-    assert len(starts) == len(set(starts)) == 7
+    assert len(starts) == len(set(starts)) == 420 / WINDOW_S
     for w in workers:
         w.database.dispose()
 
@@ -250,7 +253,7 @@ def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, setti
     outcome_b = b.run_once()
     release.set()
     thread.join(30)
-    assert outcome_b.stored and outcome_b.windows == 7
+    assert outcome_b.stored and outcome_b.windows == 420 / WINDOW_S
     assert outcome_a[0].stored is False
     with b.database.read() as session:
         assert {w for _, _, w in window_starts(session, VEHICLE)} == {"taker"}
@@ -263,8 +266,8 @@ def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_toke
                                                              short_stream):
     batches = list(stream_batches(short_stream, VEHICLE, T0))
     worker = _worker(settings.database_url, "w")
-    lost = batches[3]  # data 30-40 s
-    _upload(client, device_token, batches[:3] + batches[4:12])  # to 2 min, gap at 30 s
+    lost = batches[1]  # data 10-20 s
+    _upload(client, device_token, batches[:1] + batches[2:12])  # to 2 min, gap at 10 s
     worker.run_until_idle()
     assert _health(client)["analyzed_through"] is None  # waits: the gap may still be filled
     _upload(client, device_token, batches[12:])  # data reaches 7 min: the gap is final
@@ -272,14 +275,15 @@ def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_toke
     with worker.database.read() as session:
         stored = window_starts(session, VEHICLE)
     starts = [(s - T0).total_seconds() for _, s, _ in stored]
-    assert starts == [0.0] + [40.0 + 60.0 * k for k in range(6)]
+    n = int((420 - 20) / WINDOW_S)  # whole windows from the end of the gap
+    assert starts == [0.0] + [20.0 + WINDOW_S * k for k in range(n)]  # 0: the 10 s too short
     h = _health(client)
-    assert _at(h["analyzed_through"]) == T0 + dt.timedelta(seconds=400)
+    assert _at(h["analyzed_through"]) == T0 + dt.timedelta(seconds=20 + n * WINDOW_S)
     assert h["corners"]["front_left"]["latest_window"]["usable"] is True
     _upload(client, device_token, [lost])  # arrives after its data time was judged
     worker.run_until_idle()
     h = _health(client)
-    assert _at(h["analyzed_through"]) == T0 + dt.timedelta(seconds=400)
+    assert _at(h["analyzed_through"]) == T0 + dt.timedelta(seconds=20 + n * WINDOW_S)
     assert h["late_batches"] == 1
     worker.database.dispose()
 
@@ -315,7 +319,7 @@ def test_serve_runs_a_worker_in_process(database_url, short_stream):
                               headers={"Authorization": f"Bearer {token}"}).status_code == 201
         deadline = time.monotonic() + 30
         while (h := httpx.get(f"{base}/api/v1/vehicles/{VEHICLE}/health", headers=ADMIN
-                              ).json())["analyzed_through"] is None:
+                              ).json())["analyzed_through"] != "2026-12-12T10:01:00Z":
             assert time.monotonic() < deadline, "the in-process worker analysed nothing"
             time.sleep(0.1)
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=1)

@@ -5,11 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.stats
 
 from detectors.baseline import robust_level
-from detectors.decision import (CHAINS_PER_VEHICLE, K_REF, THRESHOLD_H, DetectorState,
-                                cusum_threshold, siegmund_arl, step)
+from detectors.decision import (CHAINS_PER_VEHICLE, K_REF, SHEWHART_H, SHEWHART_SHARE,
+                                SHEWHART_TAIL_MARGIN, THRESHOLD_H, DetectorState,
+                                cusum_threshold, shewhart_tail_probability, siegmund_arl, step)
 from detectors.identification import CornerIdentification
+from detectors.windows import WINDOW_S
 
 
 def _run_lengths(h: float, k: float, n_runs: int, rng) -> np.ndarray:
@@ -34,11 +37,31 @@ def test_siegmund_arl_matches_monte_carlo(h):
 
 
 def test_threshold_spends_one_false_alarm_per_1000_vehicle_hours():
+    windows_per_hour = 3600 / WINDOW_S
     arl0 = siegmund_arl(THRESHOLD_H)
-    assert arl0 == pytest.approx(CHAINS_PER_VEHICLE * 1000 * 60, rel=1e-6)
+    assert arl0 == pytest.approx(CHAINS_PER_VEHICLE * 1000 / (1 - SHEWHART_SHARE) * windows_per_hour,
+                                 rel=1e-6)
+    # the two rules' shares add up to the budget (union bound), per vehicle-hour
+    per_hour = CHAINS_PER_VEHICLE * windows_per_hour * (1 / arl0 + shewhart_tail_probability())
+    assert per_hour == pytest.approx(1e-3, rel=1e-6)
     # a larger budget or fewer chains means a lower threshold
     assert cusum_threshold(10.0) < THRESHOLD_H
     assert cusum_threshold(chains=3) < THRESHOLD_H
+
+
+def test_shewhart_threshold_matches_its_tail_by_monte_carlo():
+    """P(z < -h_S) for z ~ N(0, 1) by importance sampling (z ~ N(-h_S, 1), weights
+    exp(h_S^2 / 2 + h_S z)) against p / margin: a second method for Phi^-1."""
+    rng = np.random.default_rng(3)
+    z = rng.standard_normal(200_000) - SHEWHART_H
+    weights = np.exp(SHEWHART_H**2 / 2 + SHEWHART_H * z)
+    p_hat = np.mean(weights * (z < -SHEWHART_H))
+    assert p_hat == pytest.approx(shewhart_tail_probability() / SHEWHART_TAIL_MARGIN, rel=0.02)
+    # plain Monte Carlo at the Gaussian threshold of a 1000 x larger budget (p ~ 3.5e-4)
+    x = rng.standard_normal(2_000_000)
+    p_big = shewhart_tail_probability(false_alarms_per_1000_h=1000.0)
+    h_big = -scipy.stats.norm.ppf(p_big)
+    assert np.mean(x < -h_big) == pytest.approx(p_big, rel=4 / np.sqrt(p_big * x.size))
 
 
 def test_robust_level_ignores_an_outlier_and_finds_extra_scatter():

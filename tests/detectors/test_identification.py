@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from detectors.identification import CornerIdentification, corner_peaks, identify_corner
-from detectors.windows import analysis_windows
+from detectors.windows import WINDOW_S, analysis_windows
 from model.parameters import ZAFIRA_2001, Faults, apply_faults, tyre_stiffness_ratio
 from model.sensors import Phase, RoadSegment, simulate_drive
 
@@ -68,7 +68,7 @@ def test_wheel_hop_scatter_is_at_aus_floor(class_c):
     truth = corner_peaks(apply_faults(ZAFIRA_2001, FAULTS), "front_left")["wheel_hop"]
     f_hz = np.array([x.wheel_hop.frequency_hz.value for x in class_c])
     stated = np.array([x.wheel_hop.frequency_hz.std for x in class_c]) / f_hz
-    au = np.sqrt(truth[1] / (2 * np.pi * truth[0] * 60.0))
+    au = np.sqrt(truth[1] / (2 * np.pi * truth[0] * WINDOW_S))
     assert 0.7 * au < np.median(stated) < 1.6 * au
     assert np.std(f_hz) / truth[0] < 1.6 * au
     assert abs(np.mean(f_hz) - truth[0]) < 3 * np.median(stated) * truth[0] / np.sqrt(len(f_hz))
@@ -90,7 +90,8 @@ def test_unusable_windows_are_refused_not_guessed():
     s = simulate_drive(ZAFIRA_2001, 120.0, ([0, 60, 61, 120], [8, 8, 0, 0]), rate_hz=200.0)
     windows = analysis_windows(s)
     results = [identify_corner(w, ZAFIRA_2001, "front_left") for w in windows]
-    assert [r.reason for r in results] == ["too_slow", "standstill"]
+    assert [r.reason for r in results] == [
+        "too_slow" if w.end_s <= 60.0 else "standstill" for w in windows]
     assert all(not r.usable and r.theta is None for r in results)
 
 

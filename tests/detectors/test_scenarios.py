@@ -1,6 +1,8 @@
-"""Scenarios end to end (simulated sensor streams -> windows -> identification -> CUSUM):
-faults are found at the right corner, of the right kind and size, within the regulation's
-10 minutes; payload, speed, road class and waviness never raise one; re-inflation resolves."""
+"""Scenarios end to end (simulated sensor streams -> windows -> identification -> decisions):
+faults are found at the right corner, of the right kind and size, within issue 5's targets
+(35 % under-inflation within a minute of its onset, 20 % within 3 minutes, damper -30 % within
+5, spring -25 % within 10); payload, speed, road class and waviness never raise one;
+re-inflation resolves."""
 
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ import pytest
 
 from detectors.decision import DetectorState
 from detectors.pipeline import analyse_stream
+from detectors.windows import WINDOW_S
 from model.parameters import ZAFIRA_2001, Faults
 from model.sensors import Phase, RoadSegment, simulate_drive
 
@@ -36,8 +39,10 @@ def test_healthy_drive_with_payload_speed_and_road_changes_raises_nothing():
     assert a.state.baseline.ready
     assert _opened(a) == []
     mass = np.array([r["front_left"].sprung_mass_ratio.value for r in a.results])
+    start = np.array([w.start_s for w in a.windows])
     # the payload is seen as mass (the fit puts it at the CG; this one sits 0.8 m behind it)
-    assert np.median(mass[14:21]) - np.median(mass[:10]) > 0.1
+    loaded, empty = (start >= 840) & (start < 1260), start < 600
+    assert np.median(mass[loaded]) - np.median(mass[empty]) > 0.1
 
 
 @pytest.fixture(scope="module")
@@ -46,10 +51,10 @@ def pressure_drop():
                    Phase(1260.0)], duration_s=1500.0)
 
 
-def test_pressure_drop_found_sized_and_within_ten_minutes(pressure_drop):
+def test_pressure_drop_found_sized_and_within_three_minutes(pressure_drop):
     (fault,) = _opened(pressure_drop)
     assert (fault.kind, fault.position) == ("tyre_under_inflation", "front_left")
-    assert ONSET_S <= fault.evidence_from_s < fault.detected_at_s <= ONSET_S + 600.0
+    assert ONSET_S <= fault.evidence_from_s < fault.detected_at_s <= ONSET_S + 180.0
     est = fault.estimate
     assert abs(est["pressure_drop_pct"] - 20.0) < max(2.5 * est["pressure_drop_pct_std"], 3.0)
     ev = fault.evidence
@@ -64,10 +69,23 @@ def test_reinflation_resolves_the_fault(pressure_drop):
     assert pressure_drop.state.open_faults == ()
 
 
+def test_large_under_inflation_is_found_in_the_first_whole_window():
+    """35 %: about 7 standard deviations in one window, past the Shewhart threshold. The onset
+    falls inside a window; the next whole window confirms it, within a minute of the onset,
+    and the size leaves out the straddling window (within the issue's +-5 points)."""
+    onset = ONSET_S + 0.4 * WINDOW_S
+    a = _drive([Phase(0.0), Phase(onset, Faults(tyre_pressure_drop_pct={"front_left": 35.0}))],
+               duration_s=onset + 90.0)
+    (fault,) = _opened(a)
+    assert fault.kind == "tyre_under_inflation"
+    assert fault.evidence_from_s <= onset < fault.detected_at_s <= onset + 60.0
+    assert fault.estimate["pressure_drop_pct"] == pytest.approx(35.0, abs=5.0)
+
+
 @pytest.mark.parametrize("faults, kind, key, size_pct, within_s", [
-    (Faults(damper_scale={"front_left": 0.7}), "damper_wear", "damping_change_pct", -30.0, 600.0),
-    # the body modes are known to ~7 % a window (spring) against ~2 % (damper): slower
-    (Faults(spring_scale={"front_left": 0.8}), "spring_weakening", "stiffness_change_pct", -20.0, 900.0),
+    (Faults(damper_scale={"front_left": 0.7}), "damper_wear", "damping_change_pct", -30.0, 300.0),
+    # the body modes are known to ~9 % a window (spring) against ~3 % (damper): slower
+    (Faults(spring_scale={"front_left": 0.75}), "spring_weakening", "stiffness_change_pct", -25.0, 600.0),
 ])
 def test_damper_wear_and_spring_weakening_are_told_apart(faults, kind, key, size_pct, within_s):
     a = _drive([Phase(0.0), Phase(ONSET_S, faults)], duration_s=ONSET_S + within_s)

@@ -1,5 +1,6 @@
 """Window usability: each fault of the data is named, clean driving passes, decimation keeps
-the analysis band."""
+the analysis band. The checks are exercised on 60 s windows (a corruption in the second one
+leaves the first untouched); the default length cuts the same drive into WINDOW_S pieces."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from detectors.windows import analysis_windows
+from detectors.windows import WINDOW_S, analysis_windows
 from model.parameters import ZAFIRA_2001
 from model.sensors import Channel, SensorNoise, SensorStream, simulate_drive
 
@@ -26,11 +27,17 @@ def _with(stream, sensor, change):
 
 
 def _reasons(stream):
-    return [w.reason for w in analysis_windows(stream)]
+    return [w.reason for w in analysis_windows(stream, window_s=60.0)]
+
+
+def test_default_windows_tile_the_drive(drive):
+    windows = analysis_windows(drive)
+    assert [(w.start_s, w.end_s, w.reason) for w in windows] == [
+        (k * WINDOW_S, (k + 1) * WINDOW_S, "ok") for k in range(int(120 / WINDOW_S))]
 
 
 def test_clean_drive_is_usable_and_decimated_to_200_hz(drive):
-    windows = analysis_windows(drive)
+    windows = analysis_windows(drive, window_s=60.0)
     assert [w.reason for w in windows] == ["ok", "ok"]
     w = windows[0]
     assert (w.start_s, w.end_s, w.rate_hz, w.moving_s) == (0.0, 60.0, 200.0, 60.0)
@@ -76,5 +83,5 @@ def test_short_stream_marks_its_last_window(drive):
 
 def test_500_hz_nodes_are_resampled():
     s = simulate_drive(ZAFIRA_2001, 60.0, 40.0, rate_hz=500.0, noise=SensorNoise())
-    (w,) = analysis_windows(s)
+    (w,) = analysis_windows(s, window_s=60.0)
     assert w.usable and w.acceleration_ms2["front_left"].size == 12000
