@@ -22,6 +22,7 @@ from app.core.ratelimit import TokenBucket
 from app.health.endpoints import router as health_router
 from app.ingest.endpoints import router as ingest_router
 from app.ingest.schemas import BatchIn
+from app.jobs.endpoints import router as jobs_router
 from app.ops import metrics as ops_metrics
 from app.ops.middleware import RequestMiddleware
 from app.schemas import ErrorBody
@@ -48,7 +49,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.upload_limiter = TokenBucket(settings.rate_limit_per_s, settings.rate_limit_burst)
     install_error_handlers(app, settings.retry_after_s)
     for router in (ingest_router, vehicles_router, analysis_router, health_router,
-                   dashboard_router, ops_metrics.router):
+                   dashboard_router, ops_metrics.router, jobs_router):
         app.include_router(router)
     app.state.metrics = ops_metrics.Metrics(database)
     app.add_middleware(RequestMiddleware, metrics=app.state.metrics)

@@ -12,7 +12,8 @@ import importlib
 import sys
 
 #: Modules under app.cli that contribute command groups, in help order.
-COMMAND_MODULES = ("model_commands", "service_commands", "analysis_commands", "ops_commands")
+COMMAND_MODULES = ("model_commands", "service_commands", "analysis_commands", "ops_commands",
+                   "reanalyze_commands")
 
 
 class CLIError(Exception):

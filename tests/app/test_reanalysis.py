@@ -25,10 +25,16 @@ from app.jobs import service
 from app.jobs.schemas import ReanalysisIn
 from app.models import AnalysisWindow, Fault
 from detectors.version import DETECTOR_VERSION
+from detectors.windows import WINDOW_S
 from model.sensors import SensorStream
 
 T0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.timezone.utc)
 ONSET_MIN = 11.0
+DRIVE_MIN = 19.0
+#: Analysis windows of the drive (and per minute).
+N = round(DRIVE_MIN * 60.0 / WINDOW_S)
+PER_MIN = round(60.0 / WINDOW_S)
+SHORT_MIN = 7.0
 WINDOW_VALUES = ("tyre_stiffness_ratio", "damper_ratio", "spring_ratio", "wheel_hop_frequency_hz",
                  "body_frequency_hz", "mean_speed_kmh")
 
@@ -36,7 +42,13 @@ WINDOW_VALUES = ("tyre_stiffness_ratio", "damper_ratio", "spring_ratio", "wheel_
 @pytest.fixture(scope="module")
 def tyre_drive() -> SensorStream:
     """19 min at 200 Hz: healthy, then the front-left tyre 35 % under-inflated from minute 11."""
-    return demo_drive(19.0, "tyre", 35.0, ONSET_MIN, rate_hz=200.0, seed=3)
+    return demo_drive(DRIVE_MIN, "tyre", 35.0, ONSET_MIN, rate_hz=200.0, seed=3)
+
+
+@pytest.fixture(scope="module")
+def short_drive() -> SensorStream:
+    """7 min at 200 Hz, healthy."""
+    return demo_drive(SHORT_MIN, "none", 0.0, 0.0, rate_hz=200.0, seed=4)
 
 
 @pytest.fixture
@@ -93,6 +105,11 @@ def _assert_same_faults(a: list[tuple], b: list[tuple]) -> None:
         np.testing.assert_allclose([fa[6][k] for k in fa[6]], [fb[6][k] for k in fa[6]], rtol=1e-9)
 
 
+def _grid(start: dt.datetime, n: int) -> list[dt.datetime]:
+    """The start times of n whole windows from ``start``."""
+    return [start + dt.timedelta(seconds=k * WINDOW_S) for k in range(n)]
+
+
 def _health(database: Database, vehicle_id: str):
     with database.read() as session:
         return analysis.health(session, vehicle_id)
@@ -104,7 +121,7 @@ def test_a_reanalysis_reproduces_the_online_results_and_switches_over_when_done(
     _analyse_online(database)
     online_windows = _windows(database, "car-a", DETECTOR_VERSION)
     online_faults = _faults(database, "car-a", DETECTOR_VERSION)
-    assert len(online_windows) == 19 and [f[1] for f in online_faults] == ["tyre_under_inflation"]
+    assert len(online_windows) == N and [f[1] for f in online_faults] == ["tyre_under_inflation"]
     job_id = _job(database)
     version = service.job_version(job_id)
     seen_during = []
@@ -125,42 +142,46 @@ def test_a_reanalysis_reproduces_the_online_results_and_switches_over_when_done(
         assert new_windows > 0  # written alongside, not yet in use
     assert out.status == "done" and out.version == version
     s = out.summary
-    assert (s.vehicles, s.switched, s.windows, s.faults_opened) == (1, 1, 19, 1)
+    assert (s.vehicles, s.switched, s.windows, s.faults_opened) == (1, 1, N, 1)
 
     _assert_same_windows(_windows(database, "car-a", version), online_windows)
     _assert_same_faults(_faults(database, "car-a", version), online_faults)
     h = _health(database, "car-a")
     assert h.detector_version == version and h.open_faults == 1
-    assert h.analyzed_through == T0 + dt.timedelta(minutes=19)
+    assert h.analyzed_through == T0 + dt.timedelta(minutes=DRIVE_MIN)
     with database.read() as session:
         (fault,) = analysis.faults(session, "car-a", None, 50, None).items
     assert fault.detector_version == version and fault.kind == "tyre_under_inflation"
-    assert len(_windows(database, "car-a", DETECTOR_VERSION)) == 19  # the old one stays
+    assert len(_windows(database, "car-a", DETECTOR_VERSION)) == N  # the old one stays
 
     with database.write() as session:
-        assert service.prune(session) == (19, 1)
+        assert service.prune(session) == (N, 1)
     assert _windows(database, "car-a", DETECTOR_VERSION) == []
-    assert len(_windows(database, "car-a", version)) == 19
+    assert len(_windows(database, "car-a", version)) == N
     # the online worker carries on under the new version
-    store_stream(database, "car-a", tyre_drive, T0 + dt.timedelta(minutes=19), first_sequence=200)
+    store_stream(database, "car-a", tyre_drive, T0 + dt.timedelta(minutes=DRIVE_MIN),
+                 first_sequence=200)
     _analyse_online(database)
-    assert len(_windows(database, "car-a", version)) == 38
+    assert len(_windows(database, "car-a", version)) == 2 * N
     assert _windows(database, "car-a", DETECTOR_VERSION) == []
 
 
 def test_a_job_killed_half_way_resumes_without_duplicates_or_gaps(
-        database, database_url, tyre_drive, monkeypatch):
-    _store(database, tyre_drive, "car-a", "car-b")
+        database, database_url, tyre_drive, short_drive, monkeypatch):
+    _store(database, tyre_drive, "car-a")
+    _store(database, short_drive, "car-b")
+    n_b = round(SHORT_MIN * PER_MIN)
     reference = _job(database)
     service.run_job(database_url, reference, workers=0)
 
-    monkeypatch.setattr(service, "CHUNK_WINDOWS", 5)  # 4 chunks per vehicle
+    monkeypatch.setattr(service, "CHUNK_WINDOWS", 5)
+    chunks_a, chunks_b = -(-N // 5), -(-n_b // 5)
     calls = []
     original = service._analyse
 
     def crashing(*args):
         calls.append(args[0])
-        if len(calls) == 6:  # the first vehicle done, the second in its second chunk
+        if len(calls) == chunks_a + 2:  # car-a done, car-b in its second chunk
             raise RuntimeError("simulated crash")
         return original(*args)
 
@@ -180,12 +201,12 @@ def test_a_job_killed_half_way_resumes_without_duplicates_or_gaps(
     assert again.job_id == killed
     calls.clear()
     out = service.run_job(database_url, killed, workers=0)
-    assert len(calls) == 3  # the second vehicle's three remaining chunks only
-    assert out.status == "done" and out.summary.windows == 38 and out.summary.switched == 2
-    for vehicle_id in ("car-a", "car-b"):
+    assert len(calls) == chunks_b - 1  # car-b's remaining chunks only
+    assert out.status == "done" and out.summary.windows == N + n_b and out.summary.switched == 2
+    for vehicle_id, n in (("car-a", N), ("car-b", n_b)):
         resumed = _windows(database, vehicle_id, out.version)
         starts = [w[1] for w in resumed]
-        assert starts == [T0 + dt.timedelta(minutes=k) for k in range(19)]  # no gap, no twice
+        assert starts == _grid(T0, n)  # no gap, nothing twice
         _assert_same_windows(resumed, _windows(database, vehicle_id, service.job_version(reference)))
         _assert_same_faults(_faults(database, vehicle_id, out.version),
                             _faults(database, vehicle_id, service.job_version(reference)))
@@ -213,8 +234,8 @@ def test_rebaseline_learns_the_baseline_again_from_since(database, database_url,
     assert h.detector_version == relearned.version and h.open_faults == 0
     assert (h.baseline.status, h.baseline.progress_s) == ("learning", 480.0)
     assert h.baseline.started_at == onset
-    assert [w[1] for w in _windows(database, "car-a", relearned.version)] == [
-        onset + dt.timedelta(minutes=k) for k in range(8)]
+    assert [w[1] for w in _windows(database, "car-a", relearned.version)] == _grid(
+        onset, round((DRIVE_MIN - ONSET_MIN) * PER_MIN))
 
 
 def test_until_stops_the_job_and_the_online_worker_carries_on_under_the_new_version(
@@ -226,7 +247,7 @@ def test_until_stops_the_job_and_the_online_worker_carries_on_under_the_new_vers
                                              acknowledged_at=T0 + dt.timedelta(hours=2)))
     out = service.run_job(database_url, _job(database, until=T0 + dt.timedelta(minutes=16)),
                           workers=0)
-    assert out.summary.windows == 16
+    assert out.summary.windows == 16 * PER_MIN
     h = _health(database, "car-a")
     assert (h.detector_version, h.analyzed_through) == (out.version, T0 + dt.timedelta(minutes=16))
     (fault,) = _faults(database, "car-a", out.version)
@@ -240,22 +261,24 @@ def test_until_stops_the_job_and_the_online_worker_carries_on_under_the_new_vers
 
 
 def test_dask_local_cluster_gives_the_same_results_as_the_process_pool(
-        database, database_url, tyre_drive):
+        database, database_url, tyre_drive, short_drive):
     from dask.distributed import LocalCluster
 
-    _store(database, tyre_drive, "car-a", "car-b")
+    _store(database, tyre_drive, "car-a")
+    _store(database, short_drive, "car-b")
+    n_b = round(SHORT_MIN * PER_MIN)
     pool = service.run_job(database_url, _job(database), workers=2)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                       dashboard_address=None) as cluster:
         on_dask = service.run_job(database_url, _job(database), dask_address=cluster.scheduler_address)
-    assert pool.summary.windows == on_dask.summary.windows == 38
+    assert pool.summary.windows == on_dask.summary.windows == N + n_b
     for vehicle_id in ("car-a", "car-b"):
         _assert_same_windows(_windows(database, vehicle_id, on_dask.version),
                              _windows(database, vehicle_id, pool.version))
         _assert_same_faults(_faults(database, vehicle_id, on_dask.version),
                             _faults(database, vehicle_id, pool.version))
     with database.read() as session:
-        assert session.execute(select(func.count()).select_from(AnalysisWindow)).scalar_one() == 76
+        assert session.execute(select(func.count()).select_from(AnalysisWindow)).scalar_one() == 2 * (N + n_b)
 
 
 def test_the_api_starts_a_job_and_reports_queued_running_failed_and_done(
@@ -307,14 +330,14 @@ def test_the_api_starts_a_job_and_reports_queued_running_failed_and_done(
                     on_progress=lambda _: seen.append(client.get(url, headers=ADMIN).json()))
     assert {s["status"] for s in seen} == {"running"}
     assert {(s["progress"]["vehicles_total"], s["progress"]["windows_total"]) for s in seen} == {
-        (1, 19)}
+        (1, N)}
     assert seen[-1]["progress"] == {"vehicles_done": 1, "vehicles_total": 1,
-                                    "windows_done": 19, "windows_total": 19}
+                                    "windows_done": N, "windows_total": N}
     done = client.get(url, headers=ADMIN).json()
     assert done["status"] == "done" and done["error"] is None and done["progress"] is None
     assert {k: done["summary"][k] for k in ("version", "vehicles", "switched", "windows",
                                             "faults_opened")} == {
-        "version": service.job_version(job_id), "vehicles": 1, "switched": 1, "windows": 19,
+        "version": service.job_version(job_id), "vehicles": 1, "switched": 1, "windows": N,
         "faults_opened": 1}
 
     # run by the service itself (a thread, tasks in-process here)
@@ -326,6 +349,6 @@ def test_the_api_starts_a_job_and_reports_queued_running_failed_and_done(
             "status"] in ("queued", "running"):
         assert time.monotonic() < deadline
         time.sleep(0.1)
-    assert status["status"] == "done" and status["summary"]["windows"] == 19
+    assert status["status"] == "done" and status["summary"]["windows"] == N
     health = client.get("/api/v1/vehicles/car-a/health", headers=ADMIN).json()
     assert health["detector_version"] == service.job_version(second)
