@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 import scipy.optimize
@@ -280,7 +281,8 @@ class CornerIdentification:
 
     ``theta`` / ``covariance``: the fitted vector of :data:`THETA_NAMES` and its covariance
     (inverse Fisher information); the named estimates derive from them. Unusable windows carry
-    ``usable=False`` and a ``reason`` and no estimates.
+    ``usable=False`` and a ``reason`` and no estimates. ``ride``: the window's ride metrics at
+    the corner (:func:`detectors.ride.corner_ride_metrics`, filled by the pipeline).
     """
 
     position: str
@@ -302,6 +304,7 @@ class CornerIdentification:
     wheel_hop: Peak | None = None
     neg_log_likelihood: float | None = None
     iterations: int = 0
+    ride: Mapping[str, float] | None = None  #: ride metrics from the Kalman filter (detectors.ride)
 
     def log_ratio(self, name: str) -> tuple[float, float]:
         """(log ratio, its std) of ``"tyre_stiffness"``, ``"damper"``, ``"spring"`` or ``"sprung_mass"``."""

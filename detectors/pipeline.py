@@ -1,11 +1,14 @@
 """One vehicle's stream through windows, identification and decisions, in data order.
 
 The worker's loop as one pure function, for batch re-analysis, scenarios and benchmarks: the
-state goes in and comes out, each window's identification warm-starts the next one's.
+state goes in and comes out, each window's identification warm-starts the next one's. Each
+usable identification carries the window's ride metrics from the Kalman filter run with the
+identified parameters (:mod:`detectors.ride`; ``ride=False`` skips them).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from model.parameters import VehicleParameters
@@ -13,6 +16,7 @@ from model.sensors import SensorNoise
 
 from .decision import DetectorState, Step, step
 from .identification import CornerIdentification, identify_window
+from .ride import corner_ride_metrics
 from .windows import Window, analysis_windows
 
 
@@ -39,7 +43,7 @@ class StreamAnalysis:
 
 def analyse_stream(stream, params: VehicleParameters, state: DetectorState | None = None,
                    warm_start: dict[str, CornerIdentification] | None = None,
-                   noise: SensorNoise = SensorNoise()) -> StreamAnalysis:
+                   noise: SensorNoise = SensorNoise(), ride: bool = True) -> StreamAnalysis:
     """Windows of ``stream`` (complete ones only) through :func:`identify_window` and :func:`step`."""
     state = state or DetectorState()
     warm = dict(warm_start or {})
@@ -48,6 +52,9 @@ def analyse_stream(stream, params: VehicleParameters, state: DetectorState | Non
         if window.reason == "too_short":
             break
         res = identify_window(window, params, warm, noise)
+        if ride:
+            res = {p: dataclasses.replace(r, ride=corner_ride_metrics(window, params, r))
+                   for p, r in res.items()}
         warm.update({p: r for p, r in res.items() if r.usable})
         out = step(state, res, window.moving_s, params)
         state = out.state

@@ -39,6 +39,9 @@ class WindowOut(BaseModel):
     reason: str = Field(description="`ok` or why the window is unusable (standstill, too_slow, "
                                     "dropout, clipped, transient, too_short, ...).")
     mean_speed_kmh: float | None
+    ride: dict[str, float] | None = Field(None, description=(
+        "Ride metrics at the corner from the Kalman filter (detectors.ride): comfort_wk_rms_ms2 "
+        "(ISO 2631-1), suspension_travel_peak_m, tyre_deflection_peak_m, near_lift_off_s, ..."))
 
 
 class CornerHealth(BaseModel):

@@ -333,7 +333,8 @@ def _window_out(w: AnalysisWindow | None) -> WindowOut | None:
     if w is None:
         return None
     return WindowOut(started_at=w.started_at, ended_at=w.ended_at, usable=w.usable,
-                     reason=w.reason, mean_speed_kmh=w.mean_speed_kmh)
+                     reason=w.reason, mean_speed_kmh=w.mean_speed_kmh,
+                     ride=(w.identification or {}).get("ride"))
 
 
 def faults(session: Session, vehicle_id: str, status: str | None, limit: int,

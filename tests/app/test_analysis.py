@@ -123,6 +123,10 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     # the current wheel hop sits below the baseline's (tyre stiffness falls with pressure)
     assert fl["peaks"]["wheel_hop"]["frequency_hz"]["value"] < 0.97 * fl["baseline"]["wheel_hop_frequency_hz"]
     assert fl["current"]["tyre_stiffness_ratio"]["ci_high"] < fl["baseline"]["tyre_stiffness_ratio"]
+    # the latest window carries its ride metrics from the Kalman filter (stored with the window)
+    ride = fl["latest_window"]["ride"]
+    assert 0.05 < ride["comfort_wk_rms_ms2"] < 5.0 and 0.0 <= ride["near_lift_off_s"] <= WINDOW_S
+    assert 1e-4 < ride["tyre_deflection_peak_m"] < 0.05 < ride["suspension_travel_peak_m"] + 0.05
 
     (fault,) = _faults(client)
     assert (fault["kind"], fault["position"], fault["status"]) == (
