@@ -12,6 +12,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
 from app.analysis.endpoints import router as analysis_router
+from app import web
 from app.api.errors import install_error_handlers
 from app.dashboard.endpoints import router as dashboard_router
 from app.auth.service import hash_token
@@ -51,6 +52,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in (ingest_router, vehicles_router, analysis_router, health_router,
                    dashboard_router, ops_metrics.router, jobs_router):
         app.include_router(router)
+    web.install(app)
     app.state.metrics = ops_metrics.Metrics(database)
     app.add_middleware(RequestMiddleware, metrics=app.state.metrics)
     app.openapi = lambda: _openapi(app)
