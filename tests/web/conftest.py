@@ -1,0 +1,87 @@
+"""Browser fixtures: the service under a real uvicorn on a loopback port, Debian's Chromium
+driven by Playwright (never a downloaded browser). Outside CI the browser tests skip when
+Chromium or Playwright is missing; in CI (``CI=true``) they fail instead."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import uvicorn
+
+from app.auth.service import issue_token
+from app.bench.dashboard import seed_example
+from app.core import migrations
+from app.core.config import Settings
+from app.core.db import Database
+from app.main import create_app
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu",
+                 "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", "--no-first-run"]
+ADMIN_TOKEN = "admin-token-for-browser-tests-0123456789"
+
+
+def _require(ok: bool, message: str) -> None:
+    if not ok:
+        if os.environ.get("CI") == "true":
+            pytest.fail(message + "; CI must run the browser tests")
+        pytest.skip(message)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    _require(Path(CHROMIUM).exists() or shutil.which("chromium") is not None,
+             "Debian's chromium not installed")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        _require(False, "playwright (dev extras) not installed")
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM if Path(CHROMIUM).exists()
+                                    else shutil.which("chromium"), args=CHROMIUM_ARGS)
+        yield browser
+        browser.close()
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    """A seeded database and the service on it under uvicorn: (base URL, database, keys)."""
+    path = tmp_path_factory.mktemp("web") / "ridewatch.db"
+    url = f"sqlite:///{path}"
+    migrations.upgrade(url)
+    database = Database.from_url(url)
+    fleet = seed_example(database)
+    with database.write() as session:
+        reader = issue_token(session, "reader", label="ops screen")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    app = create_app(Settings(database_url=url, admin_token=ADMIN_TOKEN))
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        assert time.monotonic() < deadline and thread.is_alive(), "uvicorn did not start"
+        time.sleep(0.05)
+    yield {"base": f"http://127.0.0.1:{port}", "database": database, "fleet": fleet,
+           "reader": reader, "admin": ADMIN_TOKEN}
+    server.should_exit = True
+    thread.join(10)
+    database.dispose()
+
+
+@pytest.fixture(scope="module")
+def screenshots(tmp_path_factory) -> Path:
+    """Where screenshots go: $RIDEWATCH_SCREENSHOT_DIR if set (to look at them), else a temp dir."""
+    target = os.environ.get("RIDEWATCH_SCREENSHOT_DIR")
+    path = Path(target) if target else tmp_path_factory.mktemp("screenshots")
+    path.mkdir(parents=True, exist_ok=True)
+    return path
