@@ -31,8 +31,8 @@ MAX_CHUNK_S = DURATION_RANGE_S[1] + 1.0 / min(lo for lo, _ in RATE_RANGE_HZ.valu
 _NODES = (select(Node.__table__.c.node_id, Node.__table__.c.sensor, Node.__table__.c.position,
                  Node.__table__.c.sensitivity)
           .where(Node.__table__.c.vehicle_id == bindparam("vehicle_id")))
-_FINGERPRINT = (select(Batch.__table__.c.fingerprint)
-                .where(Batch.__table__.c.batch_id == bindparam("batch_id")))
+_FINGERPRINTS = (select(Batch.__table__.c.batch_id, Batch.__table__.c.fingerprint)
+                 .where(Batch.__table__.c.batch_id.in_(bindparam("batch_ids", expanding=True))))
 _HIGHEST_SEQUENCE = (select(func.max(Batch.__table__.c.sequence))
                      .where(Batch.__table__.c.vehicle_id == bindparam("vehicle_id"),
                             Batch.__table__.c.gateway_id == bindparam("gateway_id"),
@@ -41,6 +41,7 @@ _HIGHEST_SEQUENCE = (select(func.max(Batch.__table__.c.sequence))
 _RECORD_SEQUENCE = (update(Batch.__table__)
                     .where(Batch.__table__.c.batch_id == bindparam("b_batch_id"))
                     .values(late=bindparam("late"), gap_before=bindparam("gap_before")))
+_INSERT_CHUNKS = insert(Chunk.__table__)
 
 
 @functools.cache
@@ -55,14 +56,19 @@ def nodes_by_id(session: Session, vehicle_id: str) -> dict[str, Row]:
     return {row.node_id: row for row in session.execute(_NODES, {"vehicle_id": vehicle_id})}
 
 
-def insert_batch(session: Session, row: dict) -> bool:
-    """Insert a batch unless its ``batch_id`` exists (the database decides); True if inserted."""
+def insert_batches(session: Session, rows: list[dict]) -> set[uuid.UUID]:
+    """Insert batches unless their ``batch_id`` exists (the database decides); the ids inserted.
+
+    One multi-row ``INSERT ... ON CONFLICT DO NOTHING RETURNING`` (SQLAlchemy's
+    insertmanyvalues): one round trip for the group. The rows' ``batch_id`` must be distinct.
+    """
     statement = _insert_batch_statement(session.get_bind().dialect.name)
-    return session.execute(statement, row).first() is not None
+    return set(session.execute(statement, rows).scalars())
 
 
-def batch_fingerprint(session: Session, batch_id: uuid.UUID) -> str | None:
-    return session.execute(_FINGERPRINT, {"batch_id": batch_id}).scalar_one_or_none()
+def batch_fingerprints(session: Session, batch_ids: Collection[uuid.UUID]) -> dict[uuid.UUID, str]:
+    """The stored fingerprints of these batches, by batch_id."""
+    return dict(session.execute(_FINGERPRINTS, {"batch_ids": list(batch_ids)}).all())
 
 
 def highest_sequence(session: Session, vehicle_id: str, gateway_id: str,
@@ -73,14 +79,14 @@ def highest_sequence(session: Session, vehicle_id: str, gateway_id: str,
         "excluding": list(excluding)}).scalar_one()
 
 
-def record_sequence(session: Session, batch_id: uuid.UUID, late: bool, gap_before: int) -> None:
-    session.execute(_RECORD_SEQUENCE, {"b_batch_id": batch_id, "late": late,
-                                       "gap_before": gap_before})
+def record_sequences(session: Session, rows: list[dict]) -> None:
+    """Mark batches late or after a gap: rows of b_batch_id, late, gap_before (executemany)."""
+    session.execute(_RECORD_SEQUENCE, rows)
 
 
 def insert_chunks(session: Session, rows: list[dict]) -> None:
     """Chunks of one or more batches in one statement (executemany)."""
-    session.execute(insert(Chunk.__table__), rows)
+    session.execute(_INSERT_CHUNKS, rows)
 
 
 def missing_sequences(session: Session, vehicle_id: str, gateway_id: str) -> list[tuple[int, int]]:

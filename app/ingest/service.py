@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import datetime as dt
 import hashlib
+import itertools
 import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -122,53 +123,78 @@ def store_group(session: Session, group: Sequence[PreparedBatch]
 
     The batches are stored as if one after another in the order of (vehicle,
     gateway, sequence, batch_id), which is also the order of the locks taken:
-    first every batch row (the inserts), then each vehicle's work-queue row,
-    then the sequence records and chunks, which take no contested lock. Groups
-    committed concurrently by several processes therefore take locks in one
-    global order and cannot deadlock. The work upsert (a row lock on
+    first every batch row (one multi-row insert), then each vehicle's work-queue
+    row, then the sequence records and chunks, which take no contested lock.
+    Groups committed concurrently by several processes therefore take locks in
+    one global order and cannot deadlock. The work upsert (a row lock on
     PostgreSQL) comes before the sequence reads, so concurrent groups with
-    batches of one vehicle see each other's sequences.
+    batches of one vehicle see each other's sequences. A few statements per
+    group, not per batch: each is a round trip to PostgreSQL.
     """
     ordered = sorted(group, key=lambda p: (p.batch.vehicle_id, p.batch.gateway_id,
                                            p.batch.sequence, p.batch.batch_id))
-    outcomes: dict[int, IngestResult | Conflict] = {}
-    stored: list[PreparedBatch] = []
+    first = {}  # batch_id -> its first copy in the order: the one that may be inserted
     for prepared in ordered:
-        outcome = _insert_batch(session, prepared)
-        outcomes[id(prepared)] = outcome
-        if isinstance(outcome, IngestResult) and outcome.status == "stored":
-            stored.append(prepared)
-    for prepared in stored:
-        work.enqueue(session, prepared.batch.vehicle_id, prepared.started_at, prepared.ended_at)
-    later = {p.batch.batch_id for p in stored}  # not yet stored in the serial order
-    for prepared in stored:
-        batch = prepared.batch
-        highest = repository.highest_sequence(session, batch.vehicle_id, batch.gateway_id,
-                                              excluding=later)
-        later.discard(batch.batch_id)
-        if highest is not None and batch.sequence != highest + 1:
-            late = batch.sequence < highest
-            repository.record_sequence(session, batch.batch_id, late=late,
-                                       gap_before=0 if late else batch.sequence - highest - 1)
+        first.setdefault(prepared.batch.batch_id, prepared)
+    inserted = repository.insert_batches(session, [_batch_row(p) for p in first.values()])
+    stored = [p for batch_id, p in first.items() if batch_id in inserted]
+    fingerprints = {p.batch.batch_id: p.fingerprint for p in stored}
+    if len(inserted) < len(first):
+        fingerprints |= repository.batch_fingerprints(session, first.keys() - inserted)
+    outcomes = {id(p): _outcome(p, stored=p is first[p.batch.batch_id] and
+                                p.batch.batch_id in inserted,
+                                stored_fingerprint=fingerprints.get(p.batch.batch_id))
+                for p in ordered}
+    for vehicle_id, batches in itertools.groupby(stored, key=lambda p: p.batch.vehicle_id):
+        batches = list(batches)
+        work.enqueue(session, vehicle_id, min(p.started_at for p in batches),
+                     max(p.ended_at for p in batches), batches=len(batches))
+    sequence_rows = [row for (vehicle_id, gateway_id), batches in itertools.groupby(
+        stored, key=lambda p: (p.batch.vehicle_id, p.batch.gateway_id))
+        for row in _sequence_records(session, vehicle_id, gateway_id, list(batches))]
+    if sequence_rows:
+        repository.record_sequences(session, sequence_rows)
     if stored:
         repository.insert_chunks(session, [_chunk_row(p, c) for p in stored for c in p.chunks])
     return [outcomes[id(p)] for p in group]
 
 
-def _insert_batch(session: Session, prepared: PreparedBatch) -> IngestResult | Conflict:
-    """Insert the batch row unless its batch_id exists: stored, duplicate or a conflict."""
+def _outcome(prepared: PreparedBatch, stored: bool, stored_fingerprint: str | None
+             ) -> IngestResult | Conflict:
+    """Stored; else a duplicate if the stored batch of its id has its fingerprint; else a conflict."""
     batch = prepared.batch
-    inserted = repository.insert_batch(session, {
-        "batch_id": batch.batch_id, "vehicle_id": batch.vehicle_id,
-        "gateway_id": batch.gateway_id, "sequence": batch.sequence,
-        "started_at": prepared.started_at, "ended_at": prepared.ended_at,
-        "n_samples": prepared.n_samples, "fingerprint": prepared.fingerprint})
-    if inserted:
+    if stored:
         return IngestResult(batch.batch_id, "stored", prepared.n_samples)
-    if repository.batch_fingerprint(session, batch.batch_id) != prepared.fingerprint:
+    if stored_fingerprint != prepared.fingerprint:
         return Conflict(f"batch {batch.batch_id} is already stored with different content",
                         field="batch_id")
     return IngestResult(batch.batch_id, "duplicate", prepared.n_samples)
+
+
+def _sequence_records(session: Session, vehicle_id: str, gateway_id: str,
+                      batches: list[PreparedBatch]) -> list[dict]:
+    """Late and gap records of one gateway's new batches (in sequence order), stored one by one:
+    each follows the highest sequence stored before it (those before the group, and its
+    predecessors in the group)."""
+    highest = repository.highest_sequence(session, vehicle_id, gateway_id,
+                                          excluding=[p.batch.batch_id for p in batches])
+    rows = []
+    for prepared in batches:
+        sequence = prepared.batch.sequence
+        if highest is not None and sequence != highest + 1:
+            late = sequence < highest
+            rows.append({"b_batch_id": prepared.batch.batch_id, "late": late,
+                         "gap_before": 0 if late else sequence - highest - 1})
+        highest = sequence if highest is None else max(highest, sequence)
+    return rows
+
+
+def _batch_row(prepared: PreparedBatch) -> dict:
+    batch = prepared.batch
+    return {"batch_id": batch.batch_id, "vehicle_id": batch.vehicle_id,
+            "gateway_id": batch.gateway_id, "sequence": batch.sequence,
+            "started_at": prepared.started_at, "ended_at": prepared.ended_at,
+            "n_samples": prepared.n_samples, "fingerprint": prepared.fingerprint}
 
 
 def _chunk_row(prepared: PreparedBatch, chunk: PreparedChunk) -> dict:

@@ -1,7 +1,8 @@
 """SQL of the analysis work queue.
 
-* :func:`enqueue` (ingestion, same transaction as the batch): upsert the
-  vehicle's row, widening [pending_from, pending_until) and bumping ``version``.
+* :func:`enqueue` (ingestion, same transaction as the batches): upsert the
+  vehicle's row, widening [pending_from, pending_until), adding the batches to
+  ``pending_batches`` and bumping ``version``.
   On PostgreSQL the upsert also takes the row lock that orders concurrent
   batches of one vehicle.
 * :func:`claim_next` (worker): take the oldest unclaimed row, or one whose
@@ -14,9 +15,10 @@
 from __future__ import annotations
 
 import datetime as dt
+import functools
 from dataclasses import dataclass
 
-from sqlalchemy import case, delete, or_, select, update
+from sqlalchemy import bindparam, case, delete, or_, select, update
 from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert
@@ -35,25 +37,34 @@ class WorkClaim:
     worker_id: str
 
 
-def enqueue(session: Session, vehicle_id: str, data_from: dt.datetime,
-            data_until: dt.datetime) -> None:
-    """Mark a vehicle as having new data over [data_from, data_until)."""
+@functools.cache
+def _enqueue_statement(dialect: str):
+    """The upsert of :func:`enqueue`, built once per dialect (building costs more than running)."""
     table = AnalysisWork.__table__
-    stmt = dialect_insert(session, AnalysisWork).values(
-        vehicle_id=vehicle_id, pending_from=data_from, pending_until=data_until,
-        pending_batches=1, version=1, enqueued_at=utcnow())
+    stmt = dialect_insert(dialect, table).values(
+        vehicle_id=bindparam("vehicle_id"), pending_from=bindparam("data_from"),
+        pending_until=bindparam("data_until"), pending_batches=bindparam("batches"), version=1,
+        enqueued_at=bindparam("now"))
     new = stmt.excluded
-    session.execute(stmt.on_conflict_do_update(
+    return stmt.on_conflict_do_update(
         index_elements=[table.c.vehicle_id],
         set_={
             "pending_from": case((new.pending_from < table.c.pending_from, new.pending_from),
                                  else_=table.c.pending_from),
             "pending_until": case((new.pending_until > table.c.pending_until, new.pending_until),
                                   else_=table.c.pending_until),
-            "pending_batches": table.c.pending_batches + 1,
+            "pending_batches": table.c.pending_batches + new.pending_batches,
             "version": table.c.version + 1,
             "enqueued_at": new.enqueued_at,
-        }))
+        })
+
+
+def enqueue(session: Session, vehicle_id: str, data_from: dt.datetime,
+            data_until: dt.datetime, batches: int = 1) -> None:
+    """Mark a vehicle as having ``batches`` new batches of data over [data_from, data_until)."""
+    session.execute(_enqueue_statement(session.get_bind().dialect.name), {
+        "vehicle_id": vehicle_id, "data_from": data_from, "data_until": data_until,
+        "batches": batches, "now": utcnow()})
 
 
 def claim_next(session: Session, worker_id: str, stale_after_s: float = 600.0) -> WorkClaim | None:

@@ -10,7 +10,7 @@ import uuid
 import httpx
 import numpy as np
 from ingest_helpers import make_batch
-from sqlalchemy import func, select
+from sqlalchemy import event, func, select
 from sqlalchemy.exc import IntegrityError
 from test_unavailable import write_lock_held
 
@@ -111,3 +111,26 @@ def test_concurrent_uploads_answer_each_and_store_once(client, device_token, dat
     assert sorted(by_content[winner]) == [200, 201] and by_content[loser] == [409, 409]
     assert sorted(statuses[2:6]) == [200, 200, 201, 201]
 
+
+
+def test_a_group_costs_a_few_statements_whatever_its_size(device_token, database):
+    """Round trips to PostgreSQL are the cost of a group: the statements of a group are
+    per group (insert, work upsert, sequence read, sequence records, chunks), not per batch."""
+    executed: list[str] = []
+
+    def count(_conn, _cursor, statement, *_args):
+        executed.append(statement)
+
+    event.listen(database.engine, "before_cursor_execute", count)
+    try:
+        for sequences in ((1, 2), (4, 5, 7, 9, 10, 11, 12, 13)):  # the second with gaps
+            executed.clear()
+            assert [o.status for o in commit_group(database, [
+                prepared(database, body(s)) for s in sequences])] == ["stored"] * len(sequences)
+            assert len([s for s in executed if not s.startswith(("BEGIN", "SELECT node"))]) <= 5
+    finally:
+        event.remove(database.engine, "before_cursor_execute", count)
+    with database.read() as session:
+        rows = {b.sequence: (b.late, b.gap_before) for b in session.query(Batch)}
+    assert rows[4] == rows[7] == rows[9] == (False, 1)  # after 3, 6 and 8 missing
+    assert all(rows[s] == (False, 0) for s in (1, 2, 5, 10, 11, 12, 13))
