@@ -8,6 +8,9 @@ one indexed lookup per request.
 Roles: ``device`` uploads its own vehicle's batches and reads nothing;
 ``reader`` reads; ``admin`` does everything a reader does and registers
 vehicles. A missing or unknown token is 401, a known one without the right 403.
+
+:class:`TokenCache` keeps what a token was found to be for a few seconds,
+so that a device uploading several times a second is looked up once per TTL.
 """
 
 from __future__ import annotations
@@ -15,8 +18,10 @@ from __future__ import annotations
 import hashlib
 import hmac
 import secrets
-from dataclasses import dataclass
-from typing import Literal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Generic, Literal, TypeVar
 
 from sqlalchemy.orm import Session
 
@@ -26,6 +31,7 @@ from app.core.errors import Forbidden, Unauthorized
 Role = Literal["device", "reader", "admin"]
 API_KEY_ROLES: tuple[Role, ...] = ("reader", "admin")
 _PREFIX = {"device": "rwd_", "reader": "rwk_", "admin": "rwk_"}
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -76,3 +82,37 @@ def require_role(principal: Principal, needed: Role) -> Principal:
         raise Forbidden(f"this action needs the {needed!r} role; the token is a "
                         f"{principal.role!r} credential")
     return principal
+
+
+@dataclass
+class TokenCache(Generic[T]):
+    """What known tokens were found to be, by token hash, each for ``ttl_s`` after its lookup.
+
+    Staleness bound: credentials are neither changed nor revoked through the
+    service, so an entry can only be out of date if the database is edited
+    behind the service's back (a credential deleted, a node changed); each
+    process then acts on the old value for at most ``ttl_s``. Unknown tokens
+    are not cached (a credential just created elsewhere works at once). Keys
+    are hashes: the cache holds no token in clear. At most ``max_entries``
+    entries (expired ones are dropped first, then all).
+    """
+
+    ttl_s: float = 5.0
+    max_entries: int = 10_000
+    clock: Callable[[], float] = time.monotonic
+    _entries: dict[str, tuple[float, T]] = field(default_factory=dict, repr=False)
+
+    def get(self, token: str) -> T | None:
+        """The value cached for ``token`` if it is younger than ``ttl_s``, else None."""
+        entry = self._entries.get(hash_token(token))
+        if entry is None or entry[0] <= self.clock():
+            return None
+        return entry[1]
+
+    def put(self, token: str, value: T) -> None:
+        now = self.clock()
+        if len(self._entries) >= self.max_entries:
+            self._entries = {k: e for k, e in self._entries.items() if e[0] > now}
+            if len(self._entries) >= self.max_entries:
+                self._entries.clear()
+        self._entries[hash_token(token)] = (now + self.ttl_s, value)

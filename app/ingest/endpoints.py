@@ -1,7 +1,10 @@
 """POST /api/v1/ingest/batches (device token).
 
-One worker-thread hop authenticates the device (role and upload rate, as
-:func:`app.api.deps.device`) and reads its vehicle's nodes. The body is read
+One worker-thread hop authenticates the device and reads its vehicle's nodes;
+what it found is cached for :data:`UPLOADER_TTL_S` (:class:`TokenCache`, whose
+docstring gives the staleness bound), so a device's next uploads within that
+time take no database read. The role and upload rate are checked on every
+upload (as :func:`app.api.deps.device`). The body is read
 (async, within the limit), parsed, validated and prepared on the event loop
 (CPU only, no I/O), then handed to the process's :class:`BatchWriter`, which
 commits it together with the batches of concurrent uploads; the answer is
@@ -24,12 +27,14 @@ from starlette.datastructures import State
 from app.api.body import parse_json, read_body
 from app.api.deps import bearer, device, get_database, get_settings
 from app.api.errors import error_responses, invalid_input
-from app.auth.service import Principal, authenticate
+from app.auth.service import Principal, TokenCache, authenticate, require_role
 from app.ingest import repository, service
 from app.ingest.schemas import BatchDuplicate, BatchIn, BatchStored
 from app.ingest.writer import BatchWriter
 
 router = APIRouter(prefix="/api/v1/ingest", tags=["ingest"])
+#: How long an uploader's credential and nodes are reused without a database read, s.
+UPLOADER_TTL_S = 5.0
 
 #: The request body, documented from the model (it is read and parsed by the route itself).
 BATCH_REQUEST_BODY = {"requestBody": {
@@ -47,22 +52,37 @@ class Uploader:
     nodes: dict[str, Row]
 
 
-def _authorize(request: Request, token: str | None) -> Uploader:
+def _look_up(request: Request, token: str | None) -> Uploader:
     with get_database(request).read() as session:
-        caller = device(request, authenticate(session, token, request.app.state.admin_token_hash))
+        caller = require_role(authenticate(session, token, request.app.state.admin_token_hash),
+                              "device")
         return Uploader(caller, repository.nodes_by_id(session, caller.vehicle_id))
 
 
 async def uploader(request: Request,
                    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
                    ) -> Uploader:
-    return await run_in_threadpool(_authorize, request,
-                                   credentials.credentials if credentials else None)
+    token = credentials.credentials if credentials else None
+    cache = uploader_cache(request.app.state)
+    found = cache.get(token) if token else None
+    if found is None:
+        found = await run_in_threadpool(_look_up, request, token)
+        cache.put(token, found)
+    device(request, found.device)
+    return found
 
 
 def _other_vehicle_error(request: Request, caller: Principal, batch: BatchIn) -> Exception:
     with get_database(request).read() as session:
         return service.other_vehicle_error(session, caller, batch)
+
+
+def uploader_cache(state: State) -> TokenCache[Uploader]:
+    """The app's cache of uploaders, created on the first upload (on the event loop: no race)."""
+    cache = getattr(state, "uploader_cache", None)
+    if cache is None:
+        cache = state.uploader_cache = TokenCache(UPLOADER_TTL_S)
+    return cache
 
 
 def batch_writer(state: State) -> BatchWriter:
