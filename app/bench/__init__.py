@@ -16,6 +16,7 @@ BENCHMARKS: dict[str, str] = {
     "detectors": "app.bench.detectors",
     "reanalysis": "app.bench.reanalysis",
     "dashboard": "app.bench.dashboard",
+    "scenarios": "app.bench.scenarios",
 }
 
 

@@ -236,6 +236,10 @@ def cmd_validate_bump(args) -> int:
 
 def cmd_bench(args) -> int:
     from app.bench import run
+    if args.name == "scenarios":  # the one benchmark with a size
+        from app.bench.scenarios import run as run_scenarios
+        run_scenarios(args.json, vehicles=args.vehicles, hours=args.hours)
+        return 0
     run(args.name, json_output=args.json)
     return 0
 
@@ -303,4 +307,8 @@ def register(subparsers) -> None:
     bench = subparsers.add_parser("bench", help="benchmarks (figures, not tests)")
     bench.add_argument("name", choices=sorted(BENCHMARKS))
     bench.add_argument("--json", action="store_true")
+    bench.add_argument("--vehicles", type=int, default=3,
+                       help="scenarios: vehicles per fault kind and size")
+    bench.add_argument("--hours", type=float, default=4.0,
+                       help="scenarios: healthy vehicle-hours")
     bench.set_defaults(func=cmd_bench)
