@@ -10,6 +10,7 @@ from __future__ import annotations
 import concurrent.futures
 import multiprocessing
 import os
+import threading
 import time
 from collections.abc import Callable, Sequence
 
@@ -42,10 +43,25 @@ def run_all(task: Callable, arguments: Sequence[tuple], workers: int | None = No
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(_PRELOAD)
         executor = concurrent.futures.ProcessPoolExecutor(
-            max_workers=min(workers or default_workers(), len(arguments)), mp_context=context)
+            max_workers=min(workers or default_workers(), len(arguments)), mp_context=context,
+            initializer=_exit_with, initargs=(os.getpid(),))
     with executor:
         futures = [executor.submit(task, *a) for a in arguments]
         return _drain(futures, tick, cancel=lambda fs: [f.cancel() for f in fs])
+
+
+def _exit_with(parent_pid: int) -> None:
+    """In a pool worker: exit when the process that runs the job is gone (killed), instead of
+    lingering under the fork server (the job, run again, redoes the unfinished chunk)."""
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            try:
+                os.kill(parent_pid, 0)
+            except ProcessLookupError:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def _drain(futures: list, tick: Callable[[], None], cancel: Callable[[list], object]) -> list:
