@@ -116,7 +116,7 @@ def _health(database: Database, vehicle_id: str):
 
 
 def test_a_reanalysis_reproduces_the_online_results_and_switches_over_when_done(
-        database, database_url, tyre_drive, monkeypatch):
+        database, database_url, tyre_drive, short_drive, monkeypatch):
     _store(database, tyre_drive, "car-a")
     _analyse_online(database)
     online_windows = _windows(database, "car-a", DETECTOR_VERSION)
@@ -159,10 +159,10 @@ def test_a_reanalysis_reproduces_the_online_results_and_switches_over_when_done(
     assert _windows(database, "car-a", DETECTOR_VERSION) == []
     assert len(_windows(database, "car-a", version)) == N
     # the online worker carries on under the new version
-    store_stream(database, "car-a", tyre_drive, T0 + dt.timedelta(minutes=DRIVE_MIN),
+    store_stream(database, "car-a", short_drive, T0 + dt.timedelta(minutes=DRIVE_MIN),
                  first_sequence=200)
     _analyse_online(database)
-    assert len(_windows(database, "car-a", version)) == 2 * N
+    assert len(_windows(database, "car-a", version)) == N + round(SHORT_MIN * PER_MIN)
     assert _windows(database, "car-a", DETECTOR_VERSION) == []
 
 
