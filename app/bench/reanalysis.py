@@ -12,12 +12,18 @@ workers (:func:`app.jobs.service.run_job`). Figures:
   (``cpu_vs_real_time``). Target: an hour of driving in under 10 CPU s.
 * ``speedup_2_workers``: wall time of the 1-worker job over the 2-worker job (the baseline
   measured in the same run). Target >= 1.7 on 2 cores.
+
+Each pool size runs ``REPEATS`` times, interleaved (1, 2, 1, 2), and the fastest of each is
+taken: other work on the machine only ever slows a run down. The load average before and after
+is printed with the figures (on a shared machine a speed-up is only meaningful when the load
+was below the core count).
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import json
+import os
 import tempfile
 import time
 import uuid
@@ -29,6 +35,7 @@ from app.core.db import Database
 from model.sensors import SensorStream
 
 VEHICLES = 4
+REPEATS = 2
 HOURS = 1.0
 RATE_HZ = 1000.0
 T0 = dt.datetime(2026, 12, 1, 8, 0, tzinfo=dt.timezone.utc)
@@ -101,15 +108,18 @@ def run(json_output: bool = False) -> dict:
         for i in range(VEHICLES):
             register_vehicle(database, f"bench-{i:03d}")
             store_stream(database, f"bench-{i:03d}", stream, T0)
-        runs = {}
-        for workers in (1, 2):
-            with database.write() as session:
-                job_id = service.create_job(session, ReanalysisIn()).job_id
-            w0 = time.perf_counter()
-            out = service.run_job(url, job_id, workers=workers)
-            runs[workers] = (time.perf_counter() - w0, out.summary)
+        load_before = os.getloadavg()[0]
+        runs: dict[int, list] = {1: [], 2: []}
+        for _ in range(REPEATS):
+            for workers in (1, 2):
+                with database.write() as session:
+                    job_id = service.create_job(session, ReanalysisIn()).job_id
+                w0 = time.perf_counter()
+                out = service.run_job(url, job_id, workers=workers)
+                runs[workers].append((time.perf_counter() - w0, out.summary))
+        load_after = os.getloadavg()[0]
         database.dispose()
-    (wall_1, one), (wall_2, two) = runs[1], runs[2]
+    (wall_1, one), (wall_2, two) = (min(runs[w], key=lambda r: r[0]) for w in (1, 2))
     vehicle_hours = VEHICLES * HOURS
     cpu_per_hour = one.cpu_s / vehicle_hours
     figures = {
@@ -123,6 +133,7 @@ def run(json_output: bool = False) -> dict:
         "cpu_s_2_workers": two.cpu_s,
         "speedup_2_workers": wall_1 / wall_2,
         "simulate_cpu_s_per_vehicle_hour": simulate_cpu_s / HOURS,
+        "load_average_before": load_before, "load_average_after": load_after,
     }
     if json_output:
         print(json.dumps(figures, indent=2))
@@ -132,6 +143,7 @@ def run(json_output: bool = False) -> dict:
               f"({figures['vehicle_hours_per_cpu_s']:.2f} vehicle-hours per CPU s; "
               f"{1e3 * figures['cpu_s_per_window']:.0f} ms per 60-s window = "
               f"{figures['cpu_vs_real_time']:.5f} x real time; target < 10 s per hour)")
-        print(f"wall: 1 worker {wall_1:.1f} s, 2 workers {wall_2:.1f} s: speed-up "
-              f"{figures['speedup_2_workers']:.2f}x (target >= 1.7x)")
+        print(f"wall (best of {REPEATS}): 1 worker {wall_1:.1f} s, 2 workers {wall_2:.1f} s: "
+              f"speed-up {figures['speedup_2_workers']:.2f}x (target >= 1.7x); load average "
+              f"{load_before:.1f} before, {load_after:.1f} after, on {os.cpu_count()} CPUs")
     return figures
