@@ -1,12 +1,14 @@
 """Request and response models of batch upload (gateway protocol v1).
 
 The envelope is validated by pydantic; sample arrays go straight from the
-parsed JSON list to a float64 numpy array (one C-level pass, no per-sample
-model), refusing anything but finite numbers and naming the first bad index.
+parsed JSON list to a float64 numpy array (NumPy's C-level type inference, no
+per-sample model or Python check), refusing anything but finite numbers and
+naming the first bad index.
 """
 
 from __future__ import annotations
 
+import sys
 import uuid
 from typing import Annotated, Literal
 
@@ -26,26 +28,46 @@ DURATION_RANGE_S = (0.5, 60.0)
 RATE_RANGE_HZ = {"accelerometer": (100.0, 10_000.0), "tyre_pressure": (100.0, 10_000.0),
                  "speed": (1.0, 100.0)}
 _NUMBER_TYPES = frozenset((float, int))
+_FLOAT_MAX = sys.float_info.max
 
 
 def _samples_array(value: object) -> np.ndarray:
     """A JSON array of finite numbers as float64; errors carry the index in ``ctx``."""
     if type(value) is not list:
         raise PydanticCustomError("samples_type", "must be an array of numbers")
-    if not _NUMBER_TYPES.issuperset(map(type, value)):
-        index = next(i for i, v in enumerate(value) if type(v) not in _NUMBER_TYPES)
-        raise PydanticCustomError("sample_type", "must be a number, not {got}",
-                                  {"index": index, "got": _json_type(value[index])})
-    try:
-        samples = np.fromiter(value, dtype=np.float64, count=len(value))
-    except OverflowError:  # an integer beyond float64
-        samples = np.array([v if abs(v) < 1e308 else np.inf for v in value])
+    samples = _numbers(value)
+    if samples is None:
+        if not _NUMBER_TYPES.issuperset(map(type, value)):
+            index = next(i for i, v in enumerate(value) if type(v) not in _NUMBER_TYPES)
+            raise PydanticCustomError("sample_type", "must be a number, not {got}",
+                                      {"index": index, "got": _json_type(value[index])})
+        # integers beyond NumPy's: an int64 or float64 overflow
+        samples = np.array([v if abs(v) <= _FLOAT_MAX else np.inf for v in value],
+                           dtype=np.float64)
     finite = np.isfinite(samples)
     if not finite.all():
         index = int(np.argmin(finite))
         raise PydanticCustomError("sample_not_finite", "must be a finite number, not {got}",
                                   {"index": index, "got": repr(float(samples[index]))})
     return samples
+
+
+def _numbers(value: list) -> np.ndarray | None:
+    """The list as float64 if NumPy takes it for a 1-D array of numbers, else None.
+
+    One C-level pass infers the array's type: strings, nulls, objects, nested
+    arrays and huge integers give another type or shape. Booleans alone pass as
+    0 and 1, so the few samples equal to 0 or 1 are looked at one by one.
+    """
+    try:
+        samples = np.array(value)
+    except (ValueError, OverflowError):
+        return None
+    if samples.ndim != 1 or samples.dtype.kind not in "iuf":
+        return None
+    if any(type(value[i]) is bool for i in np.flatnonzero((samples == 0) | (samples == 1))):
+        return None
+    return samples.astype(np.float64, copy=False)
 
 
 def _json_type(value: object) -> str:
