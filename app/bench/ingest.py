@@ -16,8 +16,9 @@ for a fixed time against
 
 Figures: samples/s committed (201 answers only, checked against the rows in
 the database afterwards), p50/p99 latency, and each service run as ratios of
-both baselines' samples/s. Targets: >= 1.5 million samples/s per worker,
->= 0.6 of ``bare``.
+both baselines' samples/s. Service and baselines run on the same uvicorn
+(httptools, uvloop; log level warning: no line per request). Targets:
+>= 1.5 million samples/s per worker, >= 0.6 of ``bare``.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from app.bench.postgres import ThrowawayPostgres, find_bindir
+from app.cli.service_commands import UVICORN_HTTP, UVICORN_LOOP
 from app.core import migrations
 
 DURATION_S = 10.0
@@ -194,7 +196,8 @@ def _count_batches(database_url: str) -> int:
 def _bare_runs() -> dict:
     port = _free_port()
     command = [sys.executable, "-m", "uvicorn", "app.bench.bare_app:create_bare_app",
-               "--factory", "--port", str(port), "--workers", "1", "--log-level", "warning"]
+               "--factory", "--port", str(port), "--workers", "1", "--log-level", "warning",
+               "--http", UVICORN_HTTP, "--loop", UVICORN_LOOP]
     with _server(command, {}, port):
         return {"bare": _drive(port, "/bare", None, _Bodies()),
                 "bare_orjson": _drive(port, "/bare-orjson", None, _Bodies())}

@@ -9,6 +9,9 @@ import sys
 from app.cli import CLIError
 from app.core.config import get_settings
 
+#: uvicorn's C HTTP parser and event loop (uvicorn[standard]), named so that a missing one fails.
+UVICORN_HTTP, UVICORN_LOOP = "httptools", "uvloop"
+
 
 def cmd_serve(args) -> int:
     """uvicorn, and an analysis worker thread unless RIDEWATCH_WORKER_IN_PROCESS=false."""
@@ -29,7 +32,8 @@ def cmd_serve(args) -> int:
                     workers=args.workers, log_level=args.log_level,
                     log_config=log_config(args.log_level),
                     timeout_keep_alive=args.timeout_keep_alive,
-                    limit_concurrency=args.limit_concurrency)
+                    limit_concurrency=args.limit_concurrency, http=UVICORN_HTTP,
+                    loop=UVICORN_LOOP)
     finally:
         if worker is not None:
             thread, stop = worker
