@@ -109,8 +109,8 @@ def second_order(params: VehicleParameters) -> SecondOrderSystem:
     k, c = params.corner_array("k"), params.corner_array("c")
     k_t, c_t = params.corner_array("k_t"), params.corner_array("c_t")
     M = np.diag([params.m_s, params.I_p, params.I_r, *params.m_u])
-    K = S.T @ np.diag(k) @ S + E.T @ np.diag(k_t) @ E
-    C = S.T @ np.diag(c) @ S + E.T @ np.diag(c_t) @ E
+    K = (S.T * k) @ S + (E.T * k_t) @ E
+    C = (S.T * c) @ S + (E.T * c_t) @ E
     return SecondOrderSystem(M=M, C=C, K=K, K_r=E.T * k_t, C_r=E.T * c_t, T=T)
 
 
@@ -143,37 +143,50 @@ class StateSpace:
                           self.inputs, names, self.params)
 
 
+#: First row of each per-corner quantity in OUTPUTS (4 rows each), and of the CG outputs.
+_ROW = {q: 4 * i for i, q in enumerate(CORNER_QUANTITIES)}
+_CG_ROW = 4 * len(CORNER_QUANTITIES)
+_CORNER = np.arange(4)
+
+
 def _output_maps(params: VehicleParameters, T: np.ndarray):
-    """Output = Cq q + Cv q' + Ca q'' + Dz z_r + Dv z_r', one row per output in OUTPUTS."""
-    n_out = len(OUTPUTS)
-    Cq, Cv, Ca = (np.zeros((n_out, N_DOF)) for _ in range(3))
-    Dz, Dv = np.zeros((n_out, 4)), np.zeros((n_out, 4))
-    row = {name: i for i, name in enumerate(OUTPUTS)}
+    """Output = Cq q + Cv q' + Ca q'' + Dz z_r + Dv z_r', rows in OUTPUTS order.
+
+    Per corner: body rows are T on [z_s, theta, phi], wheel rows select z_ui;
+    tyre deflection = z_u - z_r, suspension travel = z_s,corner - z_u, tyre
+    force = k_t (z_r - z_u) + c_t (z_r' - z_u'), DTPS = g_p (z_r - z_u).
+    """
+    n = len(OUTPUTS)
+    Cq, Cv, Ca = np.zeros((3, n, N_DOF))
+    Dz, Dv = np.zeros((2, n, 4))
     k_t, c_t = params.corner_array("k_t"), params.corner_array("c_t")
     g_p = params.dtps_gain_kpa_per_m()
-    for i, corner in enumerate(CORNERS):
-        body = np.zeros(N_DOF)
-        body[:3] = T[i]
-        wheel = np.zeros(N_DOF)
-        wheel[3 + i] = 1.0
-        Cq[row[f"body_displacement_{corner}"]] = body
-        Cv[row[f"body_velocity_{corner}"]] = body
-        Ca[row[f"body_acceleration_{corner}"]] = body
-        Cq[row[f"wheel_displacement_{corner}"]] = wheel
-        Cv[row[f"wheel_velocity_{corner}"]] = wheel
-        Ca[row[f"wheel_acceleration_{corner}"]] = wheel
-        Cq[row[f"tyre_deflection_{corner}"]] = wheel
-        Dz[row[f"tyre_deflection_{corner}"], i] = -1.0
-        Cq[row[f"suspension_travel_{corner}"]] = body - wheel
-        r = row[f"tyre_force_{corner}"]
-        Cq[r], Cv[r] = -k_t[i] * wheel, -c_t[i] * wheel
-        Dz[r, i], Dv[r, i] = k_t[i], c_t[i]
-        r = row[f"dtps_pressure_{corner}"]
-        Cq[r], Dz[r, i] = -g_p * wheel, g_p
-    for j, (disp, vel, acc) in enumerate([("heave", "heave_velocity", "heave_acceleration"),
-                                          ("pitch", "pitch_velocity", "pitch_acceleration"),
-                                          ("roll", "roll_velocity", "roll_acceleration")]):
-        Cq[row[disp], j] = Cv[row[vel], j] = Ca[row[acc], j] = 1.0
+
+    def body(M, q):
+        M[_ROW[q]:_ROW[q] + 4, :3] = T
+
+    def wheel(M, q, value=1.0):
+        M[_ROW[q] + _CORNER, 3 + _CORNER] = value
+
+    body(Cq, "body_displacement")
+    body(Cv, "body_velocity")
+    body(Ca, "body_acceleration")
+    wheel(Cq, "wheel_displacement")
+    wheel(Cv, "wheel_velocity")
+    wheel(Ca, "wheel_acceleration")
+    wheel(Cq, "tyre_deflection")
+    Dz[_ROW["tyre_deflection"] + _CORNER, _CORNER] = -1.0
+    body(Cq, "suspension_travel")
+    wheel(Cq, "suspension_travel", -1.0)
+    wheel(Cq, "tyre_force", -k_t)
+    wheel(Cv, "tyre_force", -c_t)
+    Dz[_ROW["tyre_force"] + _CORNER, _CORNER] = k_t
+    Dv[_ROW["tyre_force"] + _CORNER, _CORNER] = c_t
+    wheel(Cq, "dtps_pressure", -g_p)
+    Dz[_ROW["dtps_pressure"] + _CORNER, _CORNER] = g_p
+    # heave, pitch, roll; their velocities; their accelerations (CG_OUTPUTS order)
+    for j, M in enumerate((Cq, Cv, Ca)):
+        M[_CG_ROW + 3 * j + np.arange(3), np.arange(3)] = 1.0
     return Cq, Cv, Ca, Dz, Dv
 
 
@@ -184,13 +197,18 @@ def state_space(params: VehicleParameters) -> StateSpace:
     C = [Cq - Ca M^-1 K, Cv - Ca M^-1 C] and D = [Dz + Ca M^-1 K_r, Dv + Ca M^-1 C_r].
     """
     sys2 = second_order(params)
-    Minv = np.diag(1.0 / np.diag(sys2.M))
-    A = np.block([[np.zeros((N_DOF, N_DOF)), np.eye(N_DOF)],
-                  [-Minv @ sys2.K, -Minv @ sys2.C]])
-    B = np.vstack([np.zeros((N_DOF, 8)), np.hstack([Minv @ sys2.K_r, Minv @ sys2.C_r])])
+    m = np.diag(sys2.M)[:, None]
+    # q'' = F [q, q', z_r, z_r']: the rows of M^-1 [-K, -C, K_r, C_r]
+    F = np.hstack([-sys2.K, -sys2.C, sys2.K_r, sys2.C_r]) / m
+    A = np.zeros((N_STATES, N_STATES))
+    A[:N_DOF, N_DOF:] = np.eye(N_DOF)
+    A[N_DOF:] = F[:, :N_STATES]
+    B = np.zeros((N_STATES, 8))
+    B[N_DOF:] = F[:, N_STATES:]
     Cq, Cv, Ca, Dz, Dv = _output_maps(params, sys2.T)
-    C = np.hstack([Cq - Ca @ Minv @ sys2.K, Cv - Ca @ Minv @ sys2.C])
-    D = np.hstack([Dz + Ca @ Minv @ sys2.K_r, Dv + Ca @ Minv @ sys2.C_r])
+    CaF = Ca @ F
+    C = np.hstack([Cq, Cv]) + CaF[:, :N_STATES]
+    D = np.hstack([Dz, Dv]) + CaF[:, N_STATES:]
     with_rates = bool(np.any(params.corner_array("c_t") > 0))
     n_in = 8 if with_rates else 4
     return StateSpace(A=A, B=B[:, :n_in], C=C, D=D[:, :n_in], states=STATES,
