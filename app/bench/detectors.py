@@ -36,7 +36,7 @@ def run(json_output: bool = False) -> dict:
     total_cpu = time.process_time() - c0
     per_hour = total_cpu * 3600.0 / duration_s
     figures = {
-        "windows": len(windows), "window_split_cpu_s_per_window": windows_cpu / len(windows),
+        "windows": len(windows), "window_s": windows[0].end_s - windows[0].start_s, "window_split_cpu_s_per_window": windows_cpu / len(windows),
         "identification_cpu_s_per_window_corner": ident_cpu / len(windows),
         "pipeline_cpu_s_per_vehicle_hour": per_hour,
         "pipeline_vs_real_time": per_hour / 3600.0,
@@ -45,7 +45,8 @@ def run(json_output: bool = False) -> dict:
     if json_output:
         print(json.dumps(figures, indent=2))
     else:
-        print(f"{len(windows)} windows of 60 s (1 kHz, one corner): split+decimate "
+        print(f"{len(windows)} windows of {windows[0].end_s - windows[0].start_s:g} s "
+              f"(1 kHz, one corner): split+decimate "
               f"{1e3 * figures['window_split_cpu_s_per_window']:.1f} ms, identification "
               f"{1e3 * figures['identification_cpu_s_per_window_corner']:.0f} ms per window")
         print(f"whole pipeline: {per_hour:.1f} CPU s per vehicle-hour = "
