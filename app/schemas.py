@@ -8,8 +8,11 @@ from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
 Sensor = Literal["accelerometer", "tyre_pressure", "speed"]
 Position = Literal["front_left", "front_right", "rear_left", "rear_right"]
-#: An identifier chosen by an operator or gateway: 1-64 characters.
-Identifier = Annotated[str, StringConstraints(strict=True, min_length=1, max_length=64)]
+#: An identifier chosen by an operator or gateway: 1-64 characters, no control characters
+#: (C0, DEL, C1; NUL included), so that SQLite and PostgreSQL (which cannot store NUL) answer
+#: the same 422 naming the field.
+Identifier = Annotated[str, StringConstraints(strict=True, min_length=1, max_length=64,
+                                              pattern=r"^[^\x00-\x1f\x7f-\x9f]+$")]
 #: A vehicle id, also used in URLs.
 VehicleId = Annotated[str, StringConstraints(strict=True, min_length=1, max_length=64,
                                              pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$")]
