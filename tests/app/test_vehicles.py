@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 
 import pytest
 from ingest_helpers import ADMIN, ZAFIRA, error_of, make_batch, post_batch
@@ -58,6 +59,9 @@ def _node(i, **changes):
     (_node(2, position="front_left"), "nodes[2].position"),
     (_node(0, position=None), "nodes[0].position"),
     (_node(2, colour="red"), "nodes[2].colour"),
+    (_node(0, node_id="vib\x00fl"), "nodes[0].node_id"),  # PostgreSQL cannot store NUL
+    (_node(1, node_id="dtps\nfl"), "nodes[1].node_id"),
+    (_node(2, node_id="can\x9b"), "nodes[2].node_id"),  # C1 control (CSI)
 ])
 def test_invalid_registration_is_422_naming_the_field(client, body, field):
     response = client.post("/api/v1/vehicles", json=body, headers=ADMIN)
@@ -69,3 +73,48 @@ def test_invalid_registration_is_422_naming_the_field(client, body, field):
 def test_unknown_vehicle_is_404(client):
     response = client.get("/api/v1/vehicles/nope", headers=ADMIN)
     assert response.status_code == 404 and error_of(response)["code"] == "not_found"
+
+
+@pytest.mark.parametrize("content_type, content", [
+    ("text/plain", json.dumps(ZAFIRA)),
+    (None, json.dumps(ZAFIRA)),
+    ("application/x-www-form-urlencoded", "vehicle_id=zafira-001"),
+    ("application/json", "{\"vehicle_id\": "),
+    ("application/json", "[" * 100_000 + "]" * 100_000),  # nested past the parser's depth
+], ids=["text", "missing", "form", "truncated", "deep"])
+def test_registration_body_not_json_is_415(client, content_type, content):
+    headers = {**ADMIN, **({"Content-Type": content_type} if content_type else {})}
+    response = client.post("/api/v1/vehicles", content=content, headers=headers)
+    assert response.status_code == 415, response.text
+    assert error_of(response)["code"] == "unsupported_media_type"
+    assert client.get("/api/v1/vehicles/zafira-001", headers=ADMIN).status_code == 404
+
+
+def test_json_with_charset_registers(client):
+    response = client.post("/api/v1/vehicles", content=json.dumps(ZAFIRA),
+                           headers={**ADMIN, "Content-Type": "application/json; charset=utf-8"})
+    assert response.status_code == 201, response.text
+
+
+@pytest.mark.parametrize("field, value", [
+    ("vehicle_id", "zafira\x00001"), ("gateway_id", "gw\x00"), ("gateway_id", "gw\x7f"),
+    ("channels[0].node_id", "vib-fl\r"),
+])
+def test_control_characters_in_batch_identifiers_are_422_naming_the_field(
+        client, device_token, field, value):
+    batch = make_batch()
+    if field.startswith("channels"):
+        batch["channels"][0]["node_id"] = value
+    else:
+        batch[field] = value
+    response = post_batch(client, device_token, batch)
+    assert response.status_code == 422, response.text
+    assert error_of(response)["field"] == field
+    stats = client.get("/api/v1/vehicles/zafira-001", headers=ADMIN).json()["batches"]
+    assert stats["count"] == 0
+
+
+def test_printable_unicode_identifiers_are_accepted(client, device_token):
+    batch = make_batch()
+    batch["gateway_id"] = "gw-München-7"
+    assert post_batch(client, device_token, batch).status_code == 201
