@@ -8,7 +8,7 @@ workers (:func:`app.jobs.service.run_job`). Figures:
 
 * ``cpu_s_per_vehicle_hour``: CPU seconds of the tasks (reading the chunks, splicing, the
   detectors, writing the results) per vehicle-hour of data, from the 1-worker run; its inverse
-  ``vehicle_hours_per_cpu_s``; ``cpu_s_per_window`` against the window's 60 s of data
+  ``vehicle_hours_per_cpu_s``; ``cpu_s_per_window`` against the window's ``WINDOW_S`` of data
   (``cpu_vs_real_time``). Target: an hour of driving in under 10 CPU s.
 * ``speedup_2_workers``: wall time of the 1-worker job over the 2-worker job (the baseline
   measured in the same run). Target >= 1.7 on 2 cores.
@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from app.core.db import Database
+from detectors.windows import WINDOW_S
 from model.sensors import SensorStream
 
 VEHICLES = 4
@@ -141,7 +142,7 @@ def run(json_output: bool = False) -> dict:
         print(f"{VEHICLES} vehicles x {HOURS:g} h at {RATE_HZ:g} Hz ({one.windows} windows): "
               f"{cpu_per_hour:.2f} CPU s per vehicle-hour "
               f"({figures['vehicle_hours_per_cpu_s']:.2f} vehicle-hours per CPU s; "
-              f"{1e3 * figures['cpu_s_per_window']:.0f} ms per 60-s window = "
+              f"{1e3 * figures['cpu_s_per_window']:.0f} ms per {WINDOW_S:g}-s window = "
               f"{figures['cpu_vs_real_time']:.5f} x real time; target < 10 s per hour)")
         print(f"wall (best of {REPEATS}): 1 worker {wall_1:.1f} s, 2 workers {wall_2:.1f} s: "
               f"speed-up {figures['speedup_2_workers']:.2f}x (target >= 1.7x); load average "

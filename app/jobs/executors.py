@@ -18,6 +18,10 @@ from collections.abc import Callable, Sequence
 POLL_S = 0.2
 #: Modules the pool's fork server imports once, so that each worker starts warm.
 _PRELOAD = ["app.jobs.service"]
+#: One BLAS/OpenMP thread per worker process (as Dask's nannies set too): the processes are the
+#: parallelism; BLAS threads on top only spin (a third more CPU for the same work) and
+#: oversubscribe the cores.
+_SINGLE_THREADED = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 def default_workers() -> int:
@@ -40,6 +44,8 @@ def run_all(task: Callable, arguments: Sequence[tuple], workers: int | None = No
     if workers == 0:
         executor = concurrent.futures.ThreadPoolExecutor(max_workers=1)
     else:
+        for name, value in _SINGLE_THREADED.items():  # read by the fork server when it starts
+            os.environ.setdefault(name, value)
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(_PRELOAD)
         executor = concurrent.futures.ProcessPoolExecutor(
