@@ -17,6 +17,7 @@ BENCHMARKS: dict[str, str] = {
     "reanalysis": "app.bench.reanalysis",
     "dashboard": "app.bench.dashboard",
     "scenarios": "app.bench.scenarios",
+    "load": "app.bench.load",
 }
 
 
