@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import datetime as dt
 import sys
 import time
@@ -15,9 +16,9 @@ class ProgressBar:
 
     WIDTH = 30
 
-    def __init__(self, stream=sys.stderr):
-        self.stream = stream
-        self.tty = stream.isatty()
+    def __init__(self, stream=None):
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty()
         self.started = time.monotonic()
         self._last_decile = -1
 
@@ -45,9 +46,10 @@ def _time(text: str) -> dt.datetime:
     try:
         value = dt.datetime.fromisoformat(text)
     except ValueError:
-        raise CLIError(f"{text!r} is not an ISO 8601 time (e.g. 2026-12-12T10:00:00Z)") from None
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not an ISO 8601 time (e.g. 2026-12-12T10:00:00Z)") from None
     if value.tzinfo is None:
-        raise CLIError(f"{text!r} has no time zone (e.g. 2026-12-12T10:00:00Z)")
+        raise argparse.ArgumentTypeError(f"{text!r} has no time zone (e.g. 2026-12-12T10:00:00Z)")
     return value
 
 

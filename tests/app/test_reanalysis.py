@@ -352,3 +352,29 @@ def test_the_api_starts_a_job_and_reports_queued_running_failed_and_done(
     assert status["status"] == "done" and status["summary"]["windows"] == N
     health = client.get("/api/v1/vehicles/car-a/health", headers=ADMIN).json()
     assert health["detector_version"] == service.job_version(second)
+
+
+def test_the_command_line_runs_lists_and_prunes(database, database_url, short_drive,
+                                                        capsys):
+    from app.cli import main
+
+    _store(database, short_drive, "car-a")
+    _analyse_online(database)
+    n = round(SHORT_MIN * PER_MIN)
+    base = ["reanalyze", "--database", database_url, "--workers", "0"]
+    with pytest.raises(SystemExit) as bad_time:
+        main(base + ["--since", "2026-12-12T10:00:00"])
+    assert bad_time.value.code == 2 and "has no time zone" in capsys.readouterr().err
+    assert main(base + ["--vehicle", "nope"]) == 2
+    assert "no vehicle 'nope'" in capsys.readouterr().err
+    assert main(base + ["--vehicle", "car-a"]) == 0
+    out, err = capsys.readouterr()
+    version = service.job_version(int(out.split()[1]))
+    assert f"1 vehicles (1 switched to {version}), {n} windows" in out
+    assert "100.0 %" in err and f"windows {n}/{n}" in err  # the progress (a line per 10 %)
+    assert main(base[:3] + ["--versions"]) == 0
+    listed = [line.split() for line in capsys.readouterr().out.splitlines()[1:]]
+    assert listed == [["car-a", DETECTOR_VERSION, str(n), "0"], ["car-a", version, str(n), "0", "*"]]
+    assert main(base[:3] + ["--prune"]) == 0
+    assert f"pruned {n} windows and 0 faults" in capsys.readouterr().out
+    assert _windows(database, "car-a", DETECTOR_VERSION) == []
