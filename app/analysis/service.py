@@ -119,7 +119,14 @@ def _snapshot(session: Session, vehicle_id: str) -> _Snapshot:
         return _Snapshot(None, DetectorState(), {}, None)
     warm = {p: CornerIdentification.from_dict(d) for p, d in record.warm_start.items()}
     return _Snapshot(record.revision, DetectorState.from_dict(record.state), warm,
-                     record.analyzed_through, record.detector_version)
+                     record.analyzed_through, results_version(record.detector_version))
+
+
+def results_version(active: str) -> str:
+    """The version new results are stored under: the vehicle's active version while it is the
+    current detectors' (``DETECTOR_VERSION`` or a re-analysis's ``DETECTOR_VERSION+r<job>``),
+    else ``DETECTOR_VERSION`` (the detectors changed: the vehicle moves on to their version)."""
+    return active if active.split("+", 1)[0] == DETECTOR_VERSION else DETECTOR_VERSION
 
 
 def _vehicle_parameters(session: Session, vehicle_id: str) -> VehicleParameters:

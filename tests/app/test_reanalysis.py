@@ -23,7 +23,7 @@ from app.bench.reanalysis import register_vehicle, store_stream
 from app.core.db import Database
 from app.jobs import service
 from app.jobs.schemas import ReanalysisIn
-from app.models import AnalysisWindow, Fault
+from app.models import AnalysisWindow, DetectorStateRecord, Fault
 from detectors.version import DETECTOR_VERSION
 from detectors.windows import WINDOW_S
 from model.sensors import SensorStream
@@ -378,3 +378,20 @@ def test_the_command_line_runs_lists_and_prunes(database, database_url, short_dr
     assert main(base[:3] + ["--prune"]) == 0
     assert f"pruned {n} windows and 0 faults" in capsys.readouterr().out
     assert _windows(database, "car-a", DETECTOR_VERSION) == []
+
+
+def test_the_online_worker_moves_on_to_new_detectors_and_keeps_a_reanalysis_of_the_current(
+        database, database_url, short_drive):
+    """Results are stored under the vehicle's active version while it is the current detectors'
+    (a re-analysis's); under an older detectors' version, new results carry DETECTOR_VERSION."""
+    _store(database, short_drive, "car-a")
+    _analyse_online(database)
+    with database.write() as session:  # as if analysed so far by older detectors
+        session.execute(update(DetectorStateRecord).values(detector_version="older-detectors-1"))
+    assert _health(database, "car-a").detector_version == "older-detectors-1"
+    later = T0 + dt.timedelta(minutes=SHORT_MIN)
+    store_stream(database, "car-a", short_drive, later, first_sequence=100)
+    _analyse_online(database)
+    assert _health(database, "car-a").detector_version == DETECTOR_VERSION
+    assert _windows(database, "car-a", DETECTOR_VERSION)[-1][1] == later + dt.timedelta(
+        minutes=SHORT_MIN) - dt.timedelta(seconds=WINDOW_S)
