@@ -15,8 +15,8 @@ workers (:func:`app.jobs.service.run_job`). Figures:
 
 Each pool size runs ``REPEATS`` times, interleaved (1, 2, 1, 2), and the fastest of each is
 taken: other work on the machine only ever slows a run down. The load average before and after
-is printed with the figures (on a shared machine a speed-up is only meaningful when the load
-was below the core count).
+and the cores each run obtained (task CPU seconds per wall second) are printed with the figures:
+on a shared machine the speed-up is bounded by the cores the 2-worker run could get.
 """
 
 from __future__ import annotations
@@ -133,6 +133,8 @@ def run(json_output: bool = False) -> dict:
         "wall_s_1_worker": wall_1, "wall_s_2_workers": wall_2,
         "cpu_s_2_workers": two.cpu_s,
         "speedup_2_workers": wall_1 / wall_2,
+        "cores_obtained_1_worker": one.cpu_s / wall_1,
+        "cores_obtained_2_workers": two.cpu_s / wall_2,
         "simulate_cpu_s_per_vehicle_hour": simulate_cpu_s / HOURS,
         "load_average_before": load_before, "load_average_after": load_after,
     }
@@ -145,6 +147,8 @@ def run(json_output: bool = False) -> dict:
               f"{1e3 * figures['cpu_s_per_window']:.0f} ms per {WINDOW_S:g}-s window = "
               f"{figures['cpu_vs_real_time']:.5f} x real time; target < 10 s per hour)")
         print(f"wall (best of {REPEATS}): 1 worker {wall_1:.1f} s, 2 workers {wall_2:.1f} s: "
-              f"speed-up {figures['speedup_2_workers']:.2f}x (target >= 1.7x); load average "
-              f"{load_before:.1f} before, {load_after:.1f} after, on {os.cpu_count()} CPUs")
+              f"speed-up {figures['speedup_2_workers']:.2f}x (target >= 1.7x); cores obtained "
+              f"{figures['cores_obtained_1_worker']:.2f} and "
+              f"{figures['cores_obtained_2_workers']:.2f}; load average {load_before:.1f} "
+              f"before, {load_after:.1f} after, on {os.cpu_count()} CPUs")
     return figures
