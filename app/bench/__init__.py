@@ -7,6 +7,7 @@ not tests and assert nothing about speed.
 from __future__ import annotations
 
 import importlib
+import inspect
 
 #: Benchmark name -> module under app.bench.
 BENCHMARKS: dict[str, str] = {
@@ -21,6 +22,10 @@ BENCHMARKS: dict[str, str] = {
 }
 
 
-def run(name: str, json_output: bool = False) -> dict:
-    """Run one benchmark by name and return its figures."""
-    return importlib.import_module(BENCHMARKS[name]).run(json_output=json_output)
+def run(name: str, json_output: bool = False, **sizes) -> dict:
+    """Run one benchmark by name and return its figures; ``sizes`` it does not take are refused."""
+    bench = importlib.import_module(BENCHMARKS[name]).run
+    unknown = set(sizes) - set(inspect.signature(bench).parameters)
+    if unknown:
+        raise ValueError(f"benchmark {name!r} takes no --{', --'.join(sorted(unknown))}")
+    return bench(json_output=json_output, **sizes)

@@ -234,13 +234,17 @@ def cmd_validate_bump(args) -> int:
 
 # --- bench ----------------------------------------------------------------------------
 
+#: Size options of benchmarks; each is passed on to the benchmarks whose run() takes it.
+BENCH_SIZES = {"vehicles": (int, "scenarios: vehicles per fault kind and size"),
+               "hours": (float, "scenarios: healthy vehicle-hours"),
+               "minutes": (float, "load: minutes of sustained uploads"),
+               "gateways": (int, "load: simulated gateways")}
+
+
 def cmd_bench(args) -> int:
     from app.bench import run
-    if args.name == "scenarios":  # the one benchmark with a size
-        from app.bench.scenarios import run as run_scenarios
-        run_scenarios(args.json, vehicles=args.vehicles, hours=args.hours)
-        return 0
-    run(args.name, json_output=args.json)
+    sizes = {k: getattr(args, k) for k in BENCH_SIZES if getattr(args, k) is not None}
+    run(args.name, json_output=args.json, **sizes)
     return 0
 
 
@@ -307,8 +311,6 @@ def register(subparsers) -> None:
     bench = subparsers.add_parser("bench", help="benchmarks (figures, not tests)")
     bench.add_argument("name", choices=sorted(BENCHMARKS))
     bench.add_argument("--json", action="store_true")
-    bench.add_argument("--vehicles", type=int, default=3,
-                       help="scenarios: vehicles per fault kind and size")
-    bench.add_argument("--hours", type=float, default=4.0,
-                       help="scenarios: healthy vehicle-hours")
+    for size, (kind, text) in BENCH_SIZES.items():
+        bench.add_argument(f"--{size}", type=kind, help=text)
     bench.set_defaults(func=cmd_bench)
