@@ -57,6 +57,13 @@ def bucket_s(column, width_s: int) -> ColumnElement[int]:
             ).cast(BigInteger)
 
 
+def _of_active_version(version_column, vehicle_column) -> ColumnElement[bool]:
+    """Rows of their vehicle's active version (its detector state's; app.jobs switches it)."""
+    active = (select(DetectorStateRecord.detector_version)
+              .where(DetectorStateRecord.vehicle_id == vehicle_column).scalar_subquery())
+    return version_column == active
+
+
 # --- fleet overview --------------------------------------------------------------------------
 
 def _fleet_subquery(now: dt.datetime, stale_after_s: float):
@@ -64,7 +71,9 @@ def _fleet_subquery(now: dt.datetime, stale_after_s: float):
     open_counts = (select(Fault.vehicle_id, func.count().label("n"),
                           *[func.sum(case((Fault.kind == k, 1), else_=0)).label(k)
                             for k in FAULT_KINDS])
-                   .where(Fault.status.in_(OPEN_STATUSES)).group_by(Fault.vehicle_id)
+                   .where(Fault.status.in_(OPEN_STATUSES),
+                          _of_active_version(Fault.detector_version, Fault.vehicle_id))
+                   .group_by(Fault.vehicle_id)
                    .subquery("open_counts"))
     last_data = (select(func.max(Batch.ended_at)).where(Batch.vehicle_id == Vehicle.vehicle_id)
                  .correlate(Vehicle).scalar_subquery())
@@ -133,8 +142,11 @@ def faults_statement(*, vehicle_id: str | None, status: str | None, kind: str | 
                      position: str | None, detected_from: dt.datetime | None,
                      detected_to: dt.datetime | None, limit: int,
                      after: tuple[dt.datetime, uuid.UUID] | None) -> Select:
-    """Newest first by (detected_at, fault_id); ``detected_from`` inclusive, ``detected_to`` not."""
-    where = []
+    """Newest first by (detected_at, fault_id); ``detected_from`` inclusive, ``detected_to`` not.
+
+    Only each vehicle's active version: a re-analysis's new faults replace the old ones at its
+    switch-over (older versions stay in the table until pruned)."""
+    where = [_of_active_version(Fault.detector_version, Fault.vehicle_id)]
     for column, value in ((Fault.vehicle_id, vehicle_id), (Fault.status, status),
                           (Fault.kind, kind), (Fault.position, position)):
         if value is not None:

@@ -168,8 +168,9 @@ def corner_transfer(session: Session, vehicle_id: str, position: str) -> Transfe
     """A corner's transfer functions: baseline levels against its latest usable window's
     ratios (None before any usable window)."""
     _require_vehicle(session, vehicle_id)
-    window = analysis_repository.latest_window(session, vehicle_id, position, DETECTOR_VERSION,
-                                               usable_only=True)
+    window = analysis_repository.latest_window(
+        session, vehicle_id, position, analysis_repository.active_version(session, vehicle_id),
+        usable_only=True)
     if window is None:
         return None
     baseline = _baseline_ratios(session, vehicle_id, position)
@@ -239,9 +240,12 @@ def _from_epoch(seconds: int) -> dt.datetime:
 
 def trend(session: Session, vehicle_id: str, position: str, resolution: str,
           since: dt.datetime | None = None, until: dt.datetime | None = None,
-          detector_version: str = DETECTOR_VERSION) -> Trend:
-    """A corner's identified quantities averaged per bucket of ``resolution`` (in SQL)."""
+          detector_version: str | None = None) -> Trend:
+    """A corner's identified quantities averaged per bucket of ``resolution`` (in SQL), of
+    ``detector_version`` (default: the vehicle's active version)."""
     _require_vehicle(session, vehicle_id)
+    detector_version = (detector_version or analysis_repository.active_version(session, vehicle_id)
+                        or DETECTOR_VERSION)
     width_s = RESOLUTIONS_S[resolution]
     since, until = _range(since, until, min(dt.timedelta(seconds=200 * width_s), MAX_RANGE))
     rows = session.execute(repository.trend_statement(vehicle_id, position, detector_version,

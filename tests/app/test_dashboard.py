@@ -260,3 +260,28 @@ def test_report_views_and_a_select_only_role(database, fleet):
         with database.engine.connect().execution_options(isolation_level="AUTOCOMMIT") as c:
             c.exec_driver_sql(f"DROP OWNED BY {role}")
             c.exec_driver_sql(f"DROP ROLE {role}")
+
+
+def test_only_the_active_version_counts_after_a_reanalysis(client, database, fleet, reader):
+    """A re-analysis writes faults under a new version beside the old; once a vehicle switches
+    (its detector state's version), the fleet and the fault list show that version only."""
+    from app.models import DetectorStateRecord
+    with database.write() as session:
+        old = session.execute(select(Fault).where(Fault.vehicle_id == "zafira-001",
+                                                  Fault.status == "open")).scalar_one()
+        new_version = old.detector_version + "+r1"
+        session.add(Fault(**{c.key: getattr(old, c.key) for c in Fault.__table__.columns
+                             if c.key not in ("fault_id", "fault_key", "detector_version")},
+                          fault_id=uuid.uuid4(), fault_key=old.fault_key + "+r1",
+                          detector_version=new_version))
+    def open_tyre_faults():
+        fleet_row = next(v for v in client.get("/api/v1/fleet", headers=reader).json()["items"]
+                         if v["vehicle_id"] == "zafira-001")
+        listed = client.get("/api/v1/faults", headers=reader,
+                            params={"vehicle_id": "zafira-001", "status": "open"}).json()["items"]
+        return fleet_row["open_faults"], [f["detector_version"] for f in listed]
+    assert open_tyre_faults() == (1, [old.detector_version])  # not switched yet
+    with database.write() as session:
+        state = session.get(DetectorStateRecord, "zafira-001")
+        state.detector_version = new_version
+    assert open_tyre_faults() == (1, [new_version])
