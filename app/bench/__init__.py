@@ -26,10 +26,10 @@ def run(name: str, json_output: bool = False, **sizes) -> dict:
     """Run one benchmark by name and return its figures; ``sizes`` it does not take are refused."""
     try:
         bench = importlib.import_module(BENCHMARKS[name]).run
+        unknown = set(sizes) - set(inspect.signature(bench).parameters)
+        if unknown:
+            raise ValueError(f"benchmark {name!r} takes no --{', --'.join(sorted(unknown))}")
+        return bench(json_output=json_output, **sizes)
     except ModuleNotFoundError as exc:  # the baselines are dev dependencies (python-control)
         raise ValueError(f"benchmark {name!r} needs {exc.name!r}: "
                          "pip install -e '.[dev]'") from None
-    unknown = set(sizes) - set(inspect.signature(bench).parameters)
-    if unknown:
-        raise ValueError(f"benchmark {name!r} takes no --{', --'.join(sorted(unknown))}")
-    return bench(json_output=json_output, **sizes)
