@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import time
+from typing import Callable
 
 #: Benchmark name -> module under app.bench.
 BENCHMARKS: dict[str, str] = {
@@ -33,3 +35,14 @@ def run(name: str, json_output: bool = False, **sizes) -> dict:
     except ModuleNotFoundError as exc:  # the baselines are dev dependencies (python-control)
         raise ValueError(f"benchmark {name!r} needs {exc.name!r}: "
                          "pip install -e '.[dev]'") from None
+
+
+def best_of(fn: Callable[[], object], repeats: int = 5,
+            clock: Callable[[], float] = time.perf_counter) -> float:
+    """The shortest of ``repeats`` timings of ``fn()`` on ``clock`` (wall by default), s."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = clock()
+        fn()
+        best = min(best, clock() - t0)
+    return best

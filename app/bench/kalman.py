@@ -26,21 +26,14 @@ import time
 
 import numpy as np
 
+from app.bench import best_of
+
 FS_HZ = 1000.0
 SPEED_KMH = 60.0
 RECORD_S = 60.0
 REFERENCE_S = 8.0
 FLEET_WINDOWS = 1024
 FLEET_WINDOW_S = 10.0
-
-
-def _best_of(fn, repeats: int) -> float:
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t0)
-    return best
 
 
 def _stream() -> np.ndarray:
@@ -73,9 +66,10 @@ def measure() -> dict:
 
     n_ref = int(REFERENCE_S * FS_HZ)
     ref_holder = []
-    t_ref = _best_of(lambda: ref_holder.append(run_filterpy(model, y[:, :n_ref], P0=ssf.P_prior)), 2)
+    t_ref = best_of(lambda: ref_holder.append(run_filterpy(model, y[:, :n_ref], P0=ssf.P_prior)),
+                    2, clock=time.process_time)
     ref = ref_holder[-1]
-    t_fast = _best_of(lambda: run_steady_state(ssf, y), 5)
+    t_fast = best_of(lambda: run_steady_state(ssf, y), 5, clock=time.process_time)
     fast = run_steady_state(ssf, y[:, :n_ref], keep_states=True)
     x_post = fast.x_prior + ssf.K @ fast.innovations
     diff = np.abs(x_post - ref.x_post)
@@ -96,7 +90,7 @@ def measure() -> dict:
         nis = np.einsum("wik,ij,wjk->wk", run.innovations, fleet_ssf.S_inv, run.innovations)
         return -0.5 * (fleet_ssf.log_det_2pi_S * n_win + nis.sum(axis=-1))
 
-    t_fleet = _best_of(fleet, 3)
+    t_fleet = best_of(fleet, 3, clock=time.process_time)
     return {
         "states": model.n_states, "model_build_s": build_s,
         "filterpy_us_per_sample": 1e6 * per_sample_ref, "fast_us_per_sample": 1e6 * per_sample_fast,

@@ -15,14 +15,7 @@ import time
 
 import numpy as np
 
-
-def _best_of(fn, repeats: int = 5) -> float:
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+from app.bench import best_of
 
 
 def run(json_output: bool = False) -> dict:
@@ -42,8 +35,8 @@ def run(json_output: bool = False) -> dict:
     scale = np.max(np.abs(ref), axis=0, keepdims=True)
     scale[scale == 0] = 1.0
     max_rel = float(np.max(np.abs(ours - ref) / scale))
-    t_ours = _best_of(lambda: frequency_response(ss, f_hz))
-    t_ref = _best_of(lambda: control.frequency_response(ref_sys, 2 * np.pi * f_hz))
+    t_ours = best_of(lambda: frequency_response(ss, f_hz))
+    t_ref = best_of(lambda: control.frequency_response(ref_sys, 2 * np.pi * f_hz))
 
     fs_hz, duration_s, speed_kmh = 1000.0, 600.0, 50.0
 
