@@ -65,7 +65,7 @@ class StepOutcome:
 
 
 @dataclass(frozen=True)
-class _Snapshot:
+class Snapshot:
     """What step 2 read: the state row's revision (None: no row), state, warm start, cursor, and
     the version the results are stored under (the vehicle's active version)."""
 
@@ -86,16 +86,16 @@ def analyse_next(database: Database, worker_id: str, stale_after_s: float,
     vehicle_id = claim.vehicle_id
     with database.read() as session:
         snapshot = _snapshot(session, vehicle_id)
-        params = _vehicle_parameters(session, vehicle_id)
+        params = vehicle_parameters(session, vehicle_id)
         spans = repository.batch_spans_after(session, vehicle_id, snapshot.cursor)
         runs, more = plan_runs(snapshot.cursor, spans, max_windows)
         channels = repository.corner_channels(session, vehicle_id)
-        streams = [_read_run(session, vehicle_id, channels, run) for run in runs]
+        streams = [read_run(session, vehicle_id, channels, run) for run in runs]
         late = (repository.unaccounted_batches_before(session, vehicle_id, snapshot.cursor,
                                                       claim.pending_from)
                 if snapshot.cursor is not None else [])
     corners = sorted({p for s, p in channels if p is not None})
-    result = _analyse(vehicle_id, runs, streams, corners, snapshot, params, worker_id)
+    result = analyse_runs(vehicle_id, runs, streams, corners, snapshot, params, worker_id)
     with database.write() as session:
         stored = repository.save_state(session, vehicle_id, snapshot.revision, result.state_values)
         if not stored:  # stale: leave the data pending for a step on the newer state
@@ -113,12 +113,12 @@ def analyse_next(database: Database, worker_id: str, stale_after_s: float,
                        result.resolved, len(late), more)
 
 
-def _snapshot(session: Session, vehicle_id: str) -> _Snapshot:
+def _snapshot(session: Session, vehicle_id: str) -> Snapshot:
     record = repository.get_state(session, vehicle_id)
     if record is None:
-        return _Snapshot(None, DetectorState(), {}, None)
+        return Snapshot(None, DetectorState(), {}, None)
     warm = {p: CornerIdentification.from_dict(d) for p, d in record.warm_start.items()}
-    return _Snapshot(record.revision, DetectorState.from_dict(record.state), warm,
+    return Snapshot(record.revision, DetectorState.from_dict(record.state), warm,
                      record.analyzed_through, results_version(record.detector_version))
 
 
@@ -129,12 +129,14 @@ def results_version(active: str) -> str:
     return active if active.split("+", 1)[0] == DETECTOR_VERSION else DETECTOR_VERSION
 
 
-def _vehicle_parameters(session: Session, vehicle_id: str) -> VehicleParameters:
+def vehicle_parameters(session: Session, vehicle_id: str) -> VehicleParameters:
+    """The vehicle's model parameters: its profile with its registered overrides."""
     vehicle = get_vehicle(session, vehicle_id)
     return load_profile(vehicle.profile, vehicle.parameters)
 
 
-def _read_run(session: Session, vehicle_id: str, channels, run: Run):
+def read_run(session: Session, vehicle_id: str, channels, run: Run):
+    """The stored samples of one contiguous run as the detectors' SensorStream (None if empty)."""
     if not run.n_windows:
         return None
     return run_stream(run, {(sensor, position): read_channel(
@@ -143,7 +145,7 @@ def _read_run(session: Session, vehicle_id: str, channels, run: Run):
 
 
 @dataclass
-class _Result:
+class AnalysisResult:
     state_values: dict
     cursor: dt.datetime | None
     windows: list[dict]
@@ -153,8 +155,8 @@ class _Result:
     resolved: int
 
 
-def _analyse(vehicle_id: str, runs: list[Run], streams, corners: list[str], snapshot: _Snapshot,
-             params: VehicleParameters, worker_id: str) -> _Result:
+def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
+                 snapshot: Snapshot, params: VehicleParameters, worker_id: str) -> AnalysisResult:
     """Step 3: the detectors over each run, state carried through; rows for step 4."""
     state, warm, cursor = snapshot.state, dict(snapshot.warm_start), snapshot.cursor
     version = snapshot.version
@@ -190,7 +192,7 @@ def _analyse(vehicle_id: str, runs: list[Run], streams, corners: list[str], snap
               "analyzed_through": cursor, "baseline_status": state.baseline.status,
               "baseline_progress_s": state.baseline.progress_s}
     fault_rows = [_fault_row(vehicle_id, f, version) for f, _ in faults.values()]
-    return _Result(values, cursor, windows, fault_rows, analysed_batches,
+    return AnalysisResult(values, cursor, windows, fault_rows, analysed_batches,
                    opened=sum(o for _, o in faults.values()),
                    resolved=sum(f.status == "resolved" for f, _ in faults.values()))
 

@@ -9,7 +9,7 @@ writes under it and the health and faults queries read it (:mod:`app.analysis.se
 task carries keys only (database URL, job id, vehicle id) and reads its data itself, in chunks of
 ``CHUNK_WINDOWS`` windows planned exactly as the online worker plans them
 (:func:`app.analysis.assembly.plan_runs`) and analysed by the online worker's own step
-(:func:`app.analysis.service._analyse`), so the same data and state give the same windows and
+(:func:`app.analysis.service.analyse_runs`), so the same data and state give the same windows and
 faults. Each chunk is ONE write transaction: its windows and faults (upserts keyed by vehicle,
 position or fault key, window start and version) and the task's state handed on (guarded by the
 task's chunk count). A job killed at any point resumes from the last stored chunk; a chunk
@@ -40,7 +40,7 @@ from sqlalchemy.orm import Session
 
 from app.analysis import repository as analysis
 from app.analysis.assembly import plan_runs
-from app.analysis.service import _analyse, _read_run, _Snapshot, _vehicle_parameters
+from app.analysis.service import analyse_runs, read_run, Snapshot, vehicle_parameters
 from app.core.db import Database
 from app.core.errors import InvalidInput, NotFound
 from app.jobs import executors, repository
@@ -192,13 +192,13 @@ def reanalyse_vehicle(database_url: str, job_id: int, vehicle_id: str) -> TaskOu
             if task is None or task.status == "done":
                 break
             snapshot = _task_snapshot(session, job, task)
-            params = _vehicle_parameters(session, vehicle_id)
+            params = vehicle_parameters(session, vehicle_id)
             runs, more = plan_runs(snapshot.cursor, _spans(session, job, vehicle_id,
                                                            snapshot.cursor), CHUNK_WINDOWS)
             channels = analysis.corner_channels(session, vehicle_id)
-            streams = [_read_run(session, vehicle_id, channels, run) for run in runs]
+            streams = [read_run(session, vehicle_id, channels, run) for run in runs]
         corners = sorted({p for _, p in channels if p is not None})
-        result = _analyse(vehicle_id, runs, streams, corners, snapshot, params,
+        result = analyse_runs(vehicle_id, runs, streams, corners, snapshot, params,
                           f"reanalysis:{job_id}")
         n_windows = sum(r.n_windows for r in runs)
         values = {"state": result.state_values["state"],
@@ -214,18 +214,18 @@ def reanalyse_vehicle(database_url: str, job_id: int, vehicle_id: str) -> TaskOu
     return TaskOutcome(vehicle_id, chunks, windows, time.process_time() - cpu_start)
 
 
-def _task_snapshot(session: Session, job: ReanalysisJob, task: ReanalysisTask) -> _Snapshot:
+def _task_snapshot(session: Session, job: ReanalysisJob, task: ReanalysisTask) -> Snapshot:
     """Where the task stands: its handed-on state, or the start state (module docstring)."""
     if task.state is not None:
         warm = {p: CornerIdentification.from_dict(d) for p, d in task.warm_start.items()}
-        return _Snapshot(None, DetectorState.from_dict(task.state), warm, task.analyzed_through,
+        return Snapshot(None, DetectorState.from_dict(task.state), warm, task.analyzed_through,
                          job.version)
     baseline = Baseline()
     record = analysis.get_state(session, task.vehicle_id)
     if job.since is not None and not job.rebaseline and record is not None:
         in_use = DetectorState.from_dict(record.state).baseline
         baseline = in_use if in_use.ready else baseline
-    return _Snapshot(None, DetectorState(baseline=baseline), {}, job.since, job.version)
+    return Snapshot(None, DetectorState(baseline=baseline), {}, job.since, job.version)
 
 
 # --- switch-over ------------------------------------------------------------------------------

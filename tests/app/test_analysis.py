@@ -240,7 +240,7 @@ def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, setti
     a = _worker(settings.database_url, "stalled")
     b = _worker(settings.database_url, "taker", stale_after_s=1e-6)
     analysed, release = threading.Event(), threading.Event()
-    original = service._analyse
+    original = service.analyse_runs
 
     def stalling(*args):
         result = original(*args)
@@ -249,7 +249,7 @@ def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, setti
             release.wait(30)
         return result
 
-    monkeypatch.setattr(service, "_analyse", stalling)
+    monkeypatch.setattr(service, "analyse_runs", stalling)
     outcome_a = []
     thread = threading.Thread(target=lambda: outcome_a.append(a.run_once()))
     thread.start()

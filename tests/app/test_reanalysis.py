@@ -177,7 +177,7 @@ def test_a_job_killed_half_way_resumes_without_duplicates_or_gaps(
     monkeypatch.setattr(service, "CHUNK_WINDOWS", 5)
     chunks_a, chunks_b = -(-N // 5), -(-n_b // 5)
     calls = []
-    original = service._analyse
+    original = service.analyse_runs
 
     def crashing(*args):
         calls.append(args[0])
@@ -185,7 +185,7 @@ def test_a_job_killed_half_way_resumes_without_duplicates_or_gaps(
             raise RuntimeError("simulated crash")
         return original(*args)
 
-    monkeypatch.setattr(service, "_analyse", crashing)
+    monkeypatch.setattr(service, "analyse_runs", crashing)
     request = {"vehicles": ["car-b", "car-a"]}
     killed = _job(database, **request)
     with pytest.raises(RuntimeError, match="simulated crash"):
@@ -319,7 +319,7 @@ def test_the_api_starts_a_job_and_reports_queued_running_failed_and_done(
         raise RuntimeError("detectors unavailable")
 
     with monkeypatch.context() as patch:
-        patch.setattr(service, "_analyse", broken)
+        patch.setattr(service, "analyse_runs", broken)
         with pytest.raises(RuntimeError):
             service.run_job(database_url, job_id, workers=0)
     failed = client.get(url, headers=ADMIN).json()
