@@ -284,7 +284,7 @@ class Fault(Base):
     """A fault at a corner. ``detected_at``/``evidence_from``/``resolved_at`` are data times.
 
     ``fault_key`` is the detector's stable key of the fault; (vehicle, key, version) is unique.
-    ``resolution``: ``returned_to_baseline`` or ``baseline_reset`` once resolved. The index on
+    ``resolution``: ``returned_to_baseline``, ``baseline_reset`` or ``operator`` once resolved. The index on
     (vehicle, status, detected_at) serves the newest-first listing with a status filter.
     """
 

@@ -91,7 +91,7 @@ class FaultOut(BaseModel):
     evidence_from: dt.datetime = Field(description="Data time: start of the first window of "
                                                    "the evidence.")
     resolved_at: dt.datetime | None = Field(description="Data time of the resolution.")
-    resolution: Literal["returned_to_baseline", "baseline_reset"] | None
+    resolution: Literal["returned_to_baseline", "baseline_reset", "operator"] | None
     estimate: dict[str, float] = Field(
         description="pressure_drop_pct (tyre), damping_change_pct (damper) or "
                     "stiffness_change_pct (spring), with _std, and the ratio to baseline with "

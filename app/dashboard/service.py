@@ -202,7 +202,7 @@ def acknowledge(session: Session, fault_id: uuid.UUID, principal: Principal,
 
 def resolve(session: Session, fault_id: uuid.UUID, principal: Principal,
             note: str | None = None) -> FaultDetail:
-    """An open or acknowledged fault is resolved by an operator (``resolution`` stays null:
+    """An open or acknowledged fault is resolved by an operator (``resolution`` ``operator``:
     neither the detectors' return to baseline nor a reset). ``resolved_at`` is a data time: the
     vehicle's ``analyzed_through`` (not before ``detected_at``). Who and when are recorded."""
     fault = _get_fault(session, fault_id)
@@ -211,7 +211,7 @@ def resolve(session: Session, fault_id: uuid.UUID, principal: Principal,
     resolved_at = max(fault.detected_at, through) if through else fault.detected_at
     at, actor = utcnow(), actor_name(session, principal)
     if not repository.set_fault_status(session, fault_id, OPEN_STATUSES, {
-            "status": "resolved", "resolved_at": resolved_at}):
+            "status": "resolved", "resolved_at": resolved_at, "resolution": "operator"}):
         raise Conflict(f"fault {fault_id} is already resolved", field="status")
     repository.record_action(session, fault_id, "resolve", actor, note, at)
     session.expire_all()

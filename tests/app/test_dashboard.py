@@ -160,13 +160,15 @@ def test_acknowledge_then_resolve_records_who_and_when(client, database, fleet, 
     assert done.json()["actions"][1]["actor"].endswith("(workshop)")
     with database.read() as session:
         stored = session.get(Fault, uuid.UUID(fault_id))
-        assert stored.status == "resolved" and stored.resolution is None
+        assert stored.status == "resolved" and stored.resolution == "operator"
         assert stored.resolved_at >= stored.detected_at
     assert client.post(f"{url}/resolve", headers=ADMIN).status_code == 409
     # the per-vehicle listing of the analysis API still reads the manually resolved fault
     listed = client.get("/api/v1/vehicles/zafira-001/faults", headers=reader)
     assert listed.status_code == 200
-    assert {f["status"] for f in listed.json()["items"]} == {"resolved"}
+    items = {f["fault_id"]: f for f in listed.json()["items"]}
+    assert {f["status"] for f in items.values()} == {"resolved"}
+    assert items[fault_id]["resolution"] == "operator"
 
 
 @pytest.mark.parametrize("resolution,width", [("hour", dt.timedelta(hours=1)),
