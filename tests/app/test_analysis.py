@@ -314,8 +314,8 @@ def test_faults_page_newest_first_with_a_cursor(client, device_token, database):
 
 def test_serve_runs_a_worker_in_process(database_url, short_stream):
     """`ridewatch serve` analyses uploads by itself (RIDEWATCH_WORKER_IN_PROCESS defaults on)."""
-    with serving(database_url, {"RIDEWATCH_WORKER_IN_PROCESS": "true",
-                                "RIDEWATCH_WORKER_POLL_INTERVAL_S": "0.1"}) as base:
+    with serving(database_url, extra_env={"RIDEWATCH_WORKER_IN_PROCESS": "true",
+                                          "RIDEWATCH_WORKER_POLL_INTERVAL_S": "0.1"}) as base:
         token = httpx.post(f"{base}/api/v1/vehicles", json=ZAFIRA, headers=ADMIN
                            ).json()["device_token"]
         for batch in list(stream_batches(short_stream, VEHICLE, T0))[:6]:

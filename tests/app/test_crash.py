@@ -15,7 +15,7 @@ from sqlalchemy import func, select
 
 from app.core.db import Database
 from app.models import Batch, Chunk
-from test_ops import serve_process
+from test_server import serving
 
 GATEWAYS, BATCHES_PER_GATEWAY = 3, 40
 
@@ -43,7 +43,7 @@ def _gateway(g: int, token: str, target: dict, acked: list, stop: threading.Even
 
 def test_sigkill_during_uploads_loses_no_acknowledged_batch(database_url, tmp_path):
     target, acked, stop = {}, [], threading.Event()
-    with serve_process(database_url, tmp_path / "first.log") as base:
+    with serving(database_url, log_path=tmp_path / "first.log") as base:
         target["base"] = base
         token = httpx.post(f"{base}/api/v1/vehicles", json=ZAFIRA, headers=ADMIN
                            ).json()["device_token"]
@@ -57,7 +57,7 @@ def test_sigkill_during_uploads_loses_no_acknowledged_batch(database_url, tmp_pa
     acked_before_kill = list(acked)  # the server is SIGKILLed here, uploads in flight
     assert 0 < len(acked_before_kill) < GATEWAYS * BATCHES_PER_GATEWAY
     try:
-        with serve_process(database_url, tmp_path / "second.log") as base:
+        with serving(database_url, log_path=tmp_path / "second.log") as base:
             target["base"] = base
             for t in threads:
                 t.join(60)

@@ -21,7 +21,7 @@ from app.auth.service import hash_token
 from app.core.config import CONTRACT_MAX_BODY_BYTES
 from app.ingest.repository import missing_sequences
 from app.models import Batch, Chunk, Credential
-from test_ops import serve_process
+from test_server import serving
 
 SQLITE_ONLY = pytest.mark.parametrize("database_url", ["sqlite"], indirect=True)
 #: Strings that break naively built SQL, LIKE patterns, paths and JSON.
@@ -201,7 +201,8 @@ def test_slow_clients_neither_block_others_nor_keep_idle_connections(database_ur
     headers do not hold up other requests (one event loop, no thread per connection), and an
     idle keep-alive connection is closed after the timeout. (uvicorn has no timeout for a
     request that never completes: a reverse proxy's header/body timeouts cover that.)"""
-    with serve_process(database_url, tmp_path / "serve.log", "--timeout-keep-alive", "1") as base:
+    with serving(database_url, "--timeout-keep-alive", "1",
+                 log_path=tmp_path / "serve.log") as base:
         port = int(base.rsplit(":", 1)[1])
         slow = [socket.create_connection(("127.0.0.1", port)) for _ in range(20)]
         for s in slow:

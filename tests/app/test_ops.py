@@ -2,19 +2,15 @@
 
 from __future__ import annotations
 
-import contextlib
 import datetime as dt
 import json
 import logging
-import os
-import signal
-import subprocess
 import time
 import uuid
 
 import httpx
 import pytest
-from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, make_batch, post_batch, register
+from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, make_batch, post_batch
 from prometheus_client.parser import text_string_to_metric_families
 from sqlalchemy import func, select
 
@@ -25,40 +21,13 @@ from app.models import AnalysisWindow, Batch, Chunk, Fault
 from app.ops.logging import JsonFormatter, redact
 from app.ops.metrics import analysis_lag_s
 from app.ops.retention import apply_retention
-from test_server import RIDEWATCH, free_port
+from test_server import serving
 
 
 def samples(text: str) -> dict[tuple[str, tuple], float]:
     """Prometheus text -> {(sample name, sorted labels): value}."""
     return {(s.name, tuple(sorted(s.labels.items()))): s.value
             for family in text_string_to_metric_families(text) for s in family.samples}
-
-
-@contextlib.contextmanager
-def serve_process(database_url: str, log_path, *args: str):
-    """`ridewatch serve` (its own process group, so every uvicorn worker is killed at the end),
-    stderr to ``log_path``; yields the base URL once ready."""
-    port = free_port()
-    env = {**os.environ, "RIDEWATCH_DATABASE_URL": database_url,
-           "RIDEWATCH_ADMIN_TOKEN": ADMIN_TOKEN, "RIDEWATCH_WORKER_IN_PROCESS": "false"}
-    env.pop("PROMETHEUS_MULTIPROC_DIR", None)
-    with open(log_path, "wb") as log:
-        process = subprocess.Popen([RIDEWATCH, "serve", "--port", str(port), *args], env=env,
-                                   stdout=log, stderr=log, start_new_session=True)
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 30
-        while True:
-            with contextlib.suppress(httpx.TransportError):
-                if httpx.get(f"{base}/readyz", timeout=1).status_code == 200:
-                    break
-            assert process.poll() is None, log_path.read_text()
-            assert time.monotonic() < deadline, "server did not become ready"
-            time.sleep(0.05)
-        yield base
-    finally:
-        os.killpg(process.pid, signal.SIGKILL)
-        process.wait()
 
 
 def test_two_workers_log_json_lines_without_tokens_and_sum_their_metrics(database_url,
@@ -68,7 +37,7 @@ def test_two_workers_log_json_lines_without_tokens_and_sum_their_metrics(databas
     by either worker, counts the uploads of both (multiprocess mode)."""
     log_path = tmp_path / "serve.log"
     n_batches = 6
-    with serve_process(database_url, log_path, "--workers", "2") as base:
+    with serving(database_url, "--workers", "2", log_path=log_path) as base:
         token = httpx.post(f"{base}/api/v1/vehicles", json=ZAFIRA, headers=ADMIN
                            ).json()["device_token"]
         for s in range(n_batches):

@@ -10,6 +10,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -32,32 +33,38 @@ def free_port() -> int:
 
 
 @contextlib.contextmanager
-def serving(database_url: str, extra_env: dict | None = None):
-    """A `ridewatch serve` process; yields its base URL; SIGKILLed at the end.
+def serving(database_url: str, *args: str, log_path: Path | None = None,
+            extra_env: dict | None = None):
+    """A `ridewatch serve` process with ``args``; yields its base URL once ready.
 
-    Its in-process analysis worker is off unless ``extra_env`` turns it on (these tests
-    inspect the work queue)."""
+    It runs in its own process group, so that every uvicorn worker is SIGKILLed at the end;
+    stderr goes to ``log_path`` (a temporary file if None). Its in-process analysis worker is
+    off unless ``extra_env`` turns it on (these tests inspect the work queue)."""
     port = free_port()
     env = {**os.environ, "RIDEWATCH_DATABASE_URL": database_url,
            "RIDEWATCH_ADMIN_TOKEN": ADMIN_TOKEN, "RIDEWATCH_WORKER_IN_PROCESS": "false",
            **(extra_env or {})}
-    process = subprocess.Popen([RIDEWATCH, "serve", "--port", str(port), "--log-level",
-                                "warning"], env=env, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.PIPE)
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 20
-        while True:
-            with contextlib.suppress(httpx.TransportError):
-                if httpx.get(f"{base}/readyz", timeout=1).status_code == 200:
-                    break
-            assert process.poll() is None, process.stderr.read().decode()
-            assert time.monotonic() < deadline, "server did not become ready"
-            time.sleep(0.05)
-        yield base
-    finally:
-        process.send_signal(signal.SIGKILL)
-        process.wait()
+    env.pop("PROMETHEUS_MULTIPROC_DIR", None)
+    with contextlib.ExitStack() as stack:
+        if log_path is None:
+            log_path = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "serve.log"
+        with open(log_path, "wb") as log:
+            process = subprocess.Popen([RIDEWATCH, "serve", "--port", str(port), *args], env=env,
+                                       stdout=log, stderr=log, start_new_session=True)
+        base = f"http://127.0.0.1:{port}"
+        try:
+            deadline = time.monotonic() + 30
+            while True:
+                with contextlib.suppress(httpx.TransportError):
+                    if httpx.get(f"{base}/readyz", timeout=1).status_code == 200:
+                        break
+                assert process.poll() is None, log_path.read_text()
+                assert time.monotonic() < deadline, "server did not become ready"
+                time.sleep(0.05)
+            yield base
+        finally:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
 
 
 def upload(base: str, token: str, body: dict) -> httpx.Response:
