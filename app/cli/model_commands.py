@@ -109,7 +109,7 @@ def cmd_simulate_bump(args) -> int:
         plot_bump_response(sim, f"{bump.length_m} m x {bump.height_m * 1e3:.0f} mm {args.shape} "
                                 f"bump at {args.speed_kmh:g} km/h", Path(args.plot))
     lifted = [c for c, v in m["lift_off"].items() if v]
-    text = (f"peak wheel deflection [mm]: "
+    text = ("peak wheel deflection [mm]: "
             + ", ".join(f"{c} {1e3 * v:.1f}" for c, v in m["wheel_deflection_peak_m"].items())
             + "\npeak suspension travel [mm]: "
             + ", ".join(f"{c} {1e3 * v:.1f}" for c, v in m["suspension_travel_peak_m"].items())
