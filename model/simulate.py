@@ -131,9 +131,8 @@ def _simulate_linear(d: DiscreteSystem, u: np.ndarray, x0: np.ndarray) -> np.nda
     """
     mu, V = np.linalg.eig(d.Phi)
     Vinv = np.linalg.inv(V)
-    keep = mu.imag >= -1e-12 * np.abs(mu)
-    keep &= ~((np.abs(mu.imag) <= 1e-12 * np.abs(mu)) & (mu.imag < 0))
-    weight = np.where(np.abs(mu[keep].imag) > 1e-12 * np.abs(mu[keep]), 2.0, 1.0)
+    keep = mu.imag >= 0  # LAPACK returns real eigenvalues with an imaginary part of exactly 0
+    weight = np.where(mu[keep].imag > 0, 2.0, 1.0)
     mu, V, Vinv = mu[keep], V[:, keep], Vinv[keep]
     # g[k] = (Gamma0 - Gamma1) u[k] + Gamma1 u[k+1] drives x[k+1]; one real matmul for both
     P = Vinv @ np.hstack([d.Gamma0 - d.Gamma1, d.Gamma1])  # (n_modes, 2 n_in)

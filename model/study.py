@@ -35,12 +35,14 @@ STUDY_TYRE_STIFFNESS_SCALES = (1.0, 0.8, 0.65)
 
 def simulate_bump(params: VehicleParameters, bump: Bump, speed_kmh: float, *, fs_hz: float = 1000.0,
                   tyre_contact: TyreContact = "linear", lead_s: float = 0.5,
-                  settle_s: float | None = None, outputs=BUMP_OUTPUTS) -> Simulation:
-    """One crossing of a full-width bump at constant speed; front wheels reach it at t = 0."""
-    v_ms = speed_kmh / 3.6
-    crossing_s = (bump.length_m + params.wheelbase_m) / v_ms
-    settle = RMS_WINDOW_S - crossing_s + 0.1 if settle_s is None else settle_s
-    t = np.arange(-lead_s, crossing_s + max(settle, 3.0), 1.0 / fs_hz)
+                  settle_s: float = 3.0, outputs=BUMP_OUTPUTS) -> Simulation:
+    """One crossing of a full-width bump at constant speed; front wheels reach it at t = 0.
+
+    The record runs until ``settle_s`` after the rear wheels leave the bump, and at
+    least through the metrics window [0, RMS_WINDOW_S].
+    """
+    crossing_s = (bump.length_m + params.wheelbase_m) / (speed_kmh / 3.6)
+    t = np.arange(-lead_s, max(RMS_WINDOW_S + 0.1, crossing_s + settle_s), 1.0 / fs_hz)
     z_r, dz_r = bump_inputs(t, bump, speed_kmh, params.wheelbase_m, t_front_s=0.0)
     return simulate(params, t, z_r, dz_r, outputs=outputs, tyre_contact=tyre_contact)
 

@@ -14,8 +14,9 @@ import sys
 
 # The numerics are many small matrices (14 states, 2 channels): BLAS threads only contend
 # with each other and with the service's workers. One thread per process unless set.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 #: Modules under app.cli that contribute command groups, in help order.
 COMMAND_MODULES = ("model_commands", "service_commands", "analysis_commands", "ops_commands",
