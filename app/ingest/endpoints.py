@@ -24,11 +24,12 @@ from pydantic import ValidationError
 from sqlalchemy import Row
 from starlette.datastructures import State
 
-from app.api.body import parse_json, read_body
+from app.api.body import read_body
 from app.api.deps import bearer, device, get_database, get_settings
 from app.api.errors import error_responses, invalid_input
 from app.auth.service import Principal, TokenCache, authenticate, require_role
 from app.ingest import repository, service
+from app.ingest.parsing import parse_batch
 from app.ingest.schemas import BatchDuplicate, BatchIn, BatchStored
 from app.ingest.writer import BatchWriter
 
@@ -106,7 +107,7 @@ async def upload_batch(request: Request, caller: Annotated[Uploader, Depends(upl
     """Store a batch once; a retry with the same `batch_id` and content is a duplicate."""
     body = await read_body(request, get_settings(request).max_body_bytes)
     try:
-        batch = BatchIn.model_validate(parse_json(body))
+        batch = BatchIn.model_validate(parse_batch(body))
     except ValidationError as exc:
         raise invalid_input(exc.errors()) from None
     if batch.vehicle_id != caller.device.vehicle_id:

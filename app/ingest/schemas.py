@@ -1,9 +1,10 @@
 """Request and response models of batch upload (gateway protocol v1).
 
-The envelope is validated by pydantic; sample arrays go straight from the
-parsed JSON list to a float64 numpy array (NumPy's C-level type inference, no
-per-sample model or Python check), refusing anything but finite numbers and
-naming the first bad index.
+The envelope is validated by pydantic. Sample arrays come as float64 numpy
+arrays from the batch parser's fast path (:mod:`app.ingest.parsing`), or as
+parsed JSON lists, which go to a float64 array by NumPy's C-level type
+inference (no per-sample model or Python check); either way anything but
+finite numbers is refused, naming the first bad index.
 """
 
 from __future__ import annotations
@@ -33,9 +34,12 @@ _FLOAT_MAX = sys.float_info.max
 
 def _samples_array(value: object) -> np.ndarray:
     """A JSON array of finite numbers as float64; errors carry the index in ``ctx``."""
-    if type(value) is not list:
+    if type(value) is np.ndarray:  # from app.ingest.parsing: float64, 1-D
+        samples = value
+    elif type(value) is not list:
         raise PydanticCustomError("samples_type", "must be an array of numbers")
-    samples = _numbers(value)
+    else:
+        samples = _numbers(value)
     if samples is None:
         if not _NUMBER_TYPES.issuperset(map(type, value)):
             index = next(i for i, v in enumerate(value) if type(v) not in _NUMBER_TYPES)
