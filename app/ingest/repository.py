@@ -10,11 +10,11 @@ import datetime as dt
 import functools
 import math
 import uuid
-from collections.abc import Collection
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from sqlalchemy import Row, bindparam, func, insert, select, update
+from sqlalchemy import Row, bindparam, func, insert, literal, select, union_all, update
 from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert
@@ -33,11 +33,6 @@ _NODES = (select(Node.__table__.c.node_id, Node.__table__.c.sensor, Node.__table
           .where(Node.__table__.c.vehicle_id == bindparam("vehicle_id")))
 _FINGERPRINTS = (select(Batch.__table__.c.batch_id, Batch.__table__.c.fingerprint)
                  .where(Batch.__table__.c.batch_id.in_(bindparam("batch_ids", expanding=True))))
-_HIGHEST_SEQUENCE = (select(func.max(Batch.__table__.c.sequence))
-                     .where(Batch.__table__.c.vehicle_id == bindparam("vehicle_id"),
-                            Batch.__table__.c.gateway_id == bindparam("gateway_id"),
-                            Batch.__table__.c.batch_id.not_in(
-                                bindparam("excluding", expanding=True))))
 _RECORD_SEQUENCE = (update(Batch.__table__)
                     .where(Batch.__table__.c.batch_id == bindparam("b_batch_id"))
                     .values(late=bindparam("late"), gap_before=bindparam("gap_before")))
@@ -71,12 +66,33 @@ def batch_fingerprints(session: Session, batch_ids: Collection[uuid.UUID]) -> di
     return dict(session.execute(_FINGERPRINTS, {"batch_ids": list(batch_ids)}).all())
 
 
-def highest_sequence(session: Session, vehicle_id: str, gateway_id: str,
-                     excluding: Collection[uuid.UUID]) -> int | None:
-    """The highest sequence stored for this gateway, batches ``excluding`` aside (None if none)."""
-    return session.execute(_HIGHEST_SEQUENCE, {
-        "vehicle_id": vehicle_id, "gateway_id": gateway_id,
-        "excluding": list(excluding)}).scalar_one()
+@functools.cache
+def _highest_sequences_statement(n_gateways: int):
+    """``SELECT i, (SELECT max(sequence) ... gateway i) UNION ALL ...``: each gateway's highest
+    sequence by its own index lookup, all in one statement (one round trip)."""
+    batches = Batch.__table__.c
+    excluding = bindparam("excluding", expanding=True)
+
+    def highest(i: int):
+        return (select(func.max(batches.sequence))
+                .where(batches.vehicle_id == bindparam(f"vehicle_{i}"),
+                       batches.gateway_id == bindparam(f"gateway_{i}"),
+                       batches.batch_id.not_in(excluding)).scalar_subquery())
+
+    return union_all(*(select(literal(i).label("i"), highest(i).label("highest"))
+                       for i in range(n_gateways)))
+
+
+def highest_sequences(session: Session, gateways: Sequence[tuple[str, str]],
+                      excluding: Collection[uuid.UUID]) -> list[int | None]:
+    """The highest sequence stored for each (vehicle_id, gateway_id), batches ``excluding``
+    aside (None for a gateway with none), in the order given."""
+    parameters = {"excluding": list(excluding)}
+    for i, (vehicle_id, gateway_id) in enumerate(gateways):
+        parameters |= {f"vehicle_{i}": vehicle_id, f"gateway_{i}": gateway_id}
+    rows = session.execute(_highest_sequences_statement(len(gateways)), parameters)
+    highest = {i: value for i, value in rows}
+    return [highest[i] for i in range(len(gateways))]
 
 
 def record_sequences(session: Session, rows: list[dict]) -> None:

@@ -128,8 +128,9 @@ def store_group(session: Session, group: Sequence[PreparedBatch]
     Groups committed concurrently by several processes therefore take locks in
     one global order and cannot deadlock. The work upsert (a row lock on
     PostgreSQL) comes before the sequence reads, so concurrent groups with
-    batches of one vehicle see each other's sequences. A few statements per
-    group, not per batch: each is a round trip to PostgreSQL.
+    batches of one vehicle see each other's sequences. Five statements per
+    group at most, whatever its batches, vehicles and gateways: each is a
+    round trip to PostgreSQL.
     """
     ordered = sorted(group, key=lambda p: (p.batch.vehicle_id, p.batch.gateway_id,
                                            p.batch.sequence, p.batch.batch_id))
@@ -145,17 +146,22 @@ def store_group(session: Session, group: Sequence[PreparedBatch]
                                 p.batch.batch_id in inserted,
                                 stored_fingerprint=fingerprints.get(p.batch.batch_id))
                 for p in ordered}
-    for vehicle_id, batches in itertools.groupby(stored, key=lambda p: p.batch.vehicle_id):
-        batches = list(batches)
-        work.enqueue(session, vehicle_id, min(p.started_at for p in batches),
-                     max(p.ended_at for p in batches), batches=len(batches))
-    sequence_rows = [row for (vehicle_id, gateway_id), batches in itertools.groupby(
-        stored, key=lambda p: (p.batch.vehicle_id, p.batch.gateway_id))
-        for row in _sequence_records(session, vehicle_id, gateway_id, list(batches))]
+    if not stored:
+        return [outcomes[id(p)] for p in group]
+    by_vehicle = [list(b) for _, b in itertools.groupby(stored, key=lambda p: p.batch.vehicle_id)]
+    work.enqueue_all(session, [work.NewData(
+        batches[0].batch.vehicle_id, min(p.started_at for p in batches),
+        max(p.ended_at for p in batches), len(batches)) for batches in by_vehicle])
+    by_gateway = [list(b) for _, b in itertools.groupby(
+        stored, key=lambda p: (p.batch.vehicle_id, p.batch.gateway_id))]
+    highest = repository.highest_sequences(
+        session, [(b[0].batch.vehicle_id, b[0].batch.gateway_id) for b in by_gateway],
+        excluding=[p.batch.batch_id for p in stored])
+    sequence_rows = [row for batches, before in zip(by_gateway, highest)
+                     for row in _sequence_records(before, batches)]
     if sequence_rows:
         repository.record_sequences(session, sequence_rows)
-    if stored:
-        repository.insert_chunks(session, [_chunk_row(p, c) for p in stored for c in p.chunks])
+    repository.insert_chunks(session, [_chunk_row(p, c) for p in stored for c in p.chunks])
     return [outcomes[id(p)] for p in group]
 
 
@@ -171,13 +177,10 @@ def _outcome(prepared: PreparedBatch, stored: bool, stored_fingerprint: str | No
     return IngestResult(batch.batch_id, "duplicate", prepared.n_samples)
 
 
-def _sequence_records(session: Session, vehicle_id: str, gateway_id: str,
-                      batches: list[PreparedBatch]) -> list[dict]:
+def _sequence_records(highest: int | None, batches: list[PreparedBatch]) -> list[dict]:
     """Late and gap records of one gateway's new batches (in sequence order), stored one by one:
-    each follows the highest sequence stored before it (those before the group, and its
-    predecessors in the group)."""
-    highest = repository.highest_sequence(session, vehicle_id, gateway_id,
-                                          excluding=[p.batch.batch_id for p in batches])
+    each follows the highest sequence stored before it (``highest``, that before the group,
+    and its predecessors in the group)."""
     rows = []
     for prepared in batches:
         sequence = prepared.batch.sequence

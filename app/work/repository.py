@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import datetime as dt
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from sqlalchemy import bindparam, case, delete, or_, select, update
@@ -59,12 +60,28 @@ def _enqueue_statement(dialect: str):
         })
 
 
+@dataclass(frozen=True)
+class NewData:
+    """``batches`` new batches of a vehicle's data over [data_from, data_until)."""
+
+    vehicle_id: str
+    data_from: dt.datetime
+    data_until: dt.datetime
+    batches: int = 1
+
+
 def enqueue(session: Session, vehicle_id: str, data_from: dt.datetime,
             data_until: dt.datetime, batches: int = 1) -> None:
     """Mark a vehicle as having ``batches`` new batches of data over [data_from, data_until)."""
-    session.execute(_enqueue_statement(session.get_bind().dialect.name), {
-        "vehicle_id": vehicle_id, "data_from": data_from, "data_until": data_until,
-        "batches": batches, "now": utcnow()})
+    enqueue_all(session, [NewData(vehicle_id, data_from, data_until, batches)])
+
+
+def enqueue_all(session: Session, new_data: Sequence[NewData]) -> None:
+    """:func:`enqueue` for several vehicles (distinct), in the order given: one executemany."""
+    now = utcnow()
+    session.execute(_enqueue_statement(session.get_bind().dialect.name), [
+        {"vehicle_id": d.vehicle_id, "data_from": d.data_from, "data_until": d.data_until,
+         "batches": d.batches, "now": now} for d in new_data])
 
 
 def claim_next(session: Session, worker_id: str, stale_after_s: float = 600.0) -> WorkClaim | None:
