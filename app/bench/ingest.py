@@ -2,8 +2,9 @@
 
 Batches as the contract's gateways send them: 10 s x 2 channels x 1 kHz
 (accelerometer and tyre pressure, 20000 samples, about 170 kB of JSON). The
-same client (a few keep-alive connections, each sending back to back) runs
-for a fixed time against
+same closed-loop client (keep-alive connections, each the gateway of a
+vehicle of its own, sending back to back) runs for a fixed time at each of
+:data:`CONNECTION_LEVELS` concurrent connections against
 
 * the service on SQLite (a file, WAL, synchronous=FULL),
 * the service on PostgreSQL (a throwaway cluster with durable defaults:
@@ -11,14 +12,19 @@ for a fixed time against
 * two bare FastAPI endpoints that only parse the same bodies and discard
   them (:mod:`app.bench.bare_app`): ``bare``, FastAPI's stock
   ``await request.json()`` (the baseline the targets name), and
-  ``bare_orjson``, parsing with the service's own parser (the strict one:
-  what the service adds beyond parsing).
+  ``bare_orjson``, parsing with orjson (for information).
+
+A fleet's gateways upload concurrently: a worker taking 300 batches/s is
+serving some 3000 cars, with (Little's law) about throughput x latency of
+them in flight at once. With few connections a closed loop measures latency
+(each connection waits for its commit), not throughput; the sweep shows both.
+Throughput is each target's best over the sweep, and the ratio to ``bare`` is
+taken between those (and is printed per level too).
 
 Figures: samples/s committed (201 answers only, checked against the rows in
-the database afterwards), p50/p99 latency, and each service run as ratios of
-both baselines' samples/s. Service and baselines run on the same uvicorn
-(httptools, uvloop; log level warning: no line per request). Targets:
->= 1.5 million samples/s per worker, >= 0.6 of ``bare``.
+the database afterwards), p50/p99 latency. Service and baselines run on the
+same uvicorn (httptools, uvloop; log level warning: no line per request).
+Targets: >= 1.5 million samples/s per worker, >= 0.6 of ``bare``.
 """
 
 from __future__ import annotations
@@ -45,17 +51,17 @@ from app.core import migrations
 DURATION_S = 10.0
 RATE_HZ = 1000.0
 SAMPLES_PER_BATCH = 2 * int(DURATION_S * RATE_HZ)
-CONNECTIONS = 4
+#: Concurrent client connections, one run at each.
+CONNECTION_LEVELS = (4, 16, 32)
 WARMUP_S = 1.0
 MEASURE_S = 8.0
 TARGET_SAMPLES_PER_S = 1.5e6
 TARGET_RATIO = 0.6
 ADMIN_TOKEN = "bench-admin-token-" + "0" * 16
-VEHICLE = {"vehicle_id": "bench-001", "nodes": [
-    {"node_id": "vib-fl", "sensor": "accelerometer", "position": "front_left",
-     "sensitivity": 3.77},
-    {"node_id": "dtps-fl", "sensor": "tyre_pressure", "position": "front_left",
-     "sensitivity": 11.43}]}
+NODES = [{"node_id": "vib-fl", "sensor": "accelerometer", "position": "front_left",
+          "sensitivity": 3.77},
+         {"node_id": "dtps-fl", "sensor": "tyre_pressure", "position": "front_left",
+          "sensitivity": 11.43}]
 
 
 def _free_port() -> int:
@@ -64,10 +70,11 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-class _Bodies:
-    """Distinct batches (own batch_id, sequence, start time) over a few sample sets."""
+class _Fleet:
+    """One gateway per connection, each its own vehicle: distinct batches (own batch_id, the
+    gateway's next sequence and start time) over a few sample sets."""
 
-    def __init__(self, n_sets: int = 8, seed: int = 0):
+    def __init__(self, gateways: int, n_sets: int = 8, seed: int = 0):
         rng = np.random.default_rng(seed)
         n = int(DURATION_S * RATE_HZ)
         self._channels = [json.dumps([
@@ -78,35 +85,37 @@ class _Bodies:
              "sample_rate_hz": RATE_HZ, "unit": "kPa",
              "samples": rng.normal(0.0, 0.4, n).round(4).tolist()}]).encode()
             for _ in range(n_sets)]
-        self._lock = threading.Lock()
-        self._sequence = 0
+        self.vehicle_ids = [f"bench-{i:03d}" for i in range(gateways)]
+        self._sequences = [0] * gateways
+        self.tokens: list[str | None] = [None] * gateways
 
-    def next(self) -> bytes:
-        with self._lock:
-            self._sequence += 1
-            sequence = self._sequence
+    def next(self, gateway: int) -> bytes:
+        """The gateway's next batch (called by its one client thread)."""
+        self._sequences[gateway] += 1
+        sequence = self._sequences[gateway]
         started = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(1.8e9 + DURATION_S * sequence))
-        head = (f'{{"batch_id": "{uuid.uuid4()}", "vehicle_id": "{VEHICLE["vehicle_id"]}", '
-                f'"gateway_id": "gw-bench", "sequence": {sequence}, '
+        head = (f'{{"batch_id": "{uuid.uuid4()}", "vehicle_id": "{self.vehicle_ids[gateway]}", '
+                f'"gateway_id": "gw-{gateway:03d}", "sequence": {sequence}, '
                 f'"started_at": "{started}.000Z", "channels": ').encode()
-        return head + self._channels[sequence % len(self._channels)] + b"}"
+        return head + self._channels[(sequence + gateway) % len(self._channels)] + b"}"
 
 
-def _drive(port: int, path: str, token: str | None, bodies: _Bodies) -> dict:
-    """CONNECTIONS keep-alive clients for WARMUP_S + MEASURE_S; figures over the measured part."""
-    headers = {"Content-Type": "application/json"}
-    if token:
-        headers["Authorization"] = f"Bearer {token}"
+def _drive(port: int, path: str, fleet: _Fleet, connections: int) -> dict:
+    """The fleet's first ``connections`` gateways, one keep-alive connection each, for
+    WARMUP_S + MEASURE_S; figures over the measured part."""
     start = time.perf_counter()
     measure_from, stop_at = start + WARMUP_S, start + WARMUP_S + MEASURE_S
     latencies_s: list[float] = []
     statuses: dict[int, int] = {}
     lock = threading.Lock()
 
-    def client() -> None:
+    def client(gateway: int) -> None:
+        headers = {"Content-Type": "application/json"}
+        if fleet.tokens[gateway]:
+            headers["Authorization"] = f"Bearer {fleet.tokens[gateway]}"
         connection = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
         while True:
-            body = bodies.next()
+            body = fleet.next(gateway)
             sent = time.perf_counter()
             if sent >= stop_at:
                 break
@@ -120,7 +129,7 @@ def _drive(port: int, path: str, token: str | None, bodies: _Bodies) -> dict:
                     statuses[response.status] = statuses.get(response.status, 0) + 1
         connection.close()
 
-    threads = [threading.Thread(target=client) for _ in range(CONNECTIONS)]
+    threads = [threading.Thread(target=client, args=(i,)) for i in range(connections)]
     for t in threads:
         t.start()
     for t in threads:
@@ -174,10 +183,13 @@ def _service_run(database_url: str) -> dict:
     command = [str(Path(sys.executable).with_name("ridewatch")), "serve", "--port", str(port),
                "--workers", "1", "--log-level", "warning"]
     with _server(command, env, port):
-        token = _post_json(port, "/api/v1/vehicles", VEHICLE, ADMIN_TOKEN)["device_token"]
-        figures = _drive(port, "/api/v1/ingest/batches", token, _Bodies())
-    figures["rows_committed"] = _count_batches(database_url)
-    return figures
+        fleet = _Fleet(max(CONNECTION_LEVELS))
+        fleet.tokens = [_post_json(port, "/api/v1/vehicles",
+                                   {"vehicle_id": vehicle_id, "nodes": NODES},
+                                   ADMIN_TOKEN)["device_token"] for vehicle_id in fleet.vehicle_ids]
+        by_level = {n: _drive(port, "/api/v1/ingest/batches", fleet, n)
+                    for n in CONNECTION_LEVELS}
+    return {"by_connections": by_level, "rows_committed": _count_batches(database_url)}
 
 
 def _count_batches(database_url: str) -> int:
@@ -199,51 +211,67 @@ def _bare_runs() -> dict:
                "--factory", "--port", str(port), "--workers", "1", "--log-level", "warning",
                "--http", UVICORN_HTTP, "--loop", UVICORN_LOOP]
     with _server(command, {}, port):
-        return {"bare": _drive(port, "/bare", None, _Bodies()),
-                "bare_orjson": _drive(port, "/bare-orjson", None, _Bodies())}
+        return {name: {"by_connections": {n: _drive(port, path, _Fleet(max(CONNECTION_LEVELS)), n)
+                                          for n in CONNECTION_LEVELS}}
+                for name, path in (("bare", "/bare"), ("bare_orjson", "/bare-orjson"))}
 
 
 def run(json_output: bool = False) -> dict:
     """Measure, print and return the figures."""
     results: dict = {"batch": f"{DURATION_S:g} s x 2 channels x {RATE_HZ:g} Hz "
                               f"({SAMPLES_PER_BATCH} samples, JSON)",
-                     "connections": CONNECTIONS, "measured_s": MEASURE_S, **_bare_runs()}
+                     "connection_levels": list(CONNECTION_LEVELS), "measured_s": MEASURE_S,
+                     **_bare_runs()}
     with tempfile.TemporaryDirectory(prefix="rw-bench-") as tmp:
         results["sqlite"] = _service_run(f"sqlite:///{Path(tmp) / 'bench.db'}")
     if find_bindir() is not None:
         with ThrowawayPostgres(durable=True) as cluster:
             results["postgresql"] = _service_run(cluster.create_database("bench"))
-    bare, strict = results["bare"]["samples_per_s"], results["bare_orjson"]["samples_per_s"]
+    targets = [name for name in ("bare", "bare_orjson", "sqlite", "postgresql") if name in results]
+    for name in targets:
+        figures = results[name]
+        best = max(figures["by_connections"], key=lambda n: figures["by_connections"][n]
+                   ["samples_per_s"])
+        figures["samples_per_s"] = figures["by_connections"][best]["samples_per_s"]
+        figures["best_at_connections"] = best
+    bare = results["bare"]["samples_per_s"]
     for name in ("sqlite", "postgresql"):
         if name in results:
             figures = results[name]
             figures["ratio_to_bare"] = figures["samples_per_s"] / bare if bare else None
-            figures["ratio_to_bare_orjson"] = figures["samples_per_s"] / strict if strict else None
+            figures["ratio_to_bare_by_connections"] = {
+                n: f["samples_per_s"] / results["bare"]["by_connections"][n]["samples_per_s"]
+                for n, f in figures["by_connections"].items()}
             figures["meets_targets"] = bool(
                 figures["samples_per_s"] >= TARGET_SAMPLES_PER_S
                 and (figures["ratio_to_bare"] or 0) >= TARGET_RATIO)
     if json_output:
         print(json.dumps(results, indent=2))
-    else:
-        print(f"ingest: {results['batch']}, {CONNECTIONS} connections, {MEASURE_S:g} s measured")
-        print("  baselines (parse and discard):")
-        _print_line("bare", results["bare"], "FastAPI's stock request.json(): the target's baseline")
-        _print_line("bare_orjson", results["bare_orjson"], "orjson, for information")
-        print("  service (committed, durable):")
-        for name in ("sqlite", "postgresql"):
-            if name not in results:
-                print(f"  {name:<11} skipped (PostgreSQL not installed)")
-                continue
+        return results
+    print(f"ingest: {results['batch']}, {MEASURE_S:g} s measured at each of "
+          f"{', '.join(map(str, CONNECTION_LEVELS))} connections")
+    print(f"  {'target':<11} {'conns':>5} {'M samples/s':>11} {'batches/s':>9} {'p50 ms':>7} "
+          f"{'p99 ms':>7}  {'x bare':>6}  statuses")
+    for name in targets:
+        for n, f in results[name]["by_connections"].items():
+            ratio = results[name].get("ratio_to_bare_by_connections", {}).get(n)
+            print(f"  {name:<11} {n:>5} {f['samples_per_s'] / 1e6:11.2f} "
+                  f"{f['batches_per_s']:9.1f} {_ms(f['p50_ms'])} {_ms(f['p99_ms'])}  "
+                  f"{'' if ratio is None else f'{ratio:6.2f}':>6}  {f['statuses']}")
+    if "postgresql" not in results:
+        print("  postgresql  skipped (PostgreSQL not installed)")
+    print("  throughput (best over the sweep), committed and durable:")
+    for name in ("sqlite", "postgresql"):
+        if name in results:
             f = results[name]
-            _print_line(name, f, f"{f['ratio_to_bare']:.2f} x bare "
-                                 f"({f['ratio_to_bare_orjson']:.2f} x bare_orjson), "
-                                 f"{f['rows_committed']} rows")
-        print(f"  targets: >= {TARGET_SAMPLES_PER_S / 1e6:g} M samples/s committed and "
-              f">= {TARGET_RATIO} x bare")
+            print(f"  {name:<11} {f['samples_per_s'] / 1e6:.2f} M samples/s "
+                  f"(at {f['best_at_connections']} connections) = {f['ratio_to_bare']:.2f} x bare "
+                  f"({bare / 1e6:.2f} M samples/s at {results['bare']['best_at_connections']}); "
+                  f"{f['rows_committed']} rows; targets {'met' if f['meets_targets'] else 'MISSED'}")
+    print(f"  targets: >= {TARGET_SAMPLES_PER_S / 1e6:g} M samples/s committed and "
+          f">= {TARGET_RATIO} x bare")
     return results
 
 
-def _print_line(name: str, f: dict, note: str) -> None:
-    print(f"  {name:<11} {f['samples_per_s'] / 1e6:6.2f} M samples/s "
-          f"({f['batches_per_s']:6.1f} batches/s)  p50 {f['p50_ms']:6.1f} ms  "
-          f"p99 {f['p99_ms']:6.1f} ms  statuses {f['statuses']}  {note}")
+def _ms(value: float | None) -> str:
+    return f"{'-':>7}" if value is None else f"{value:7.1f}"
