@@ -9,7 +9,7 @@ import uuid
 
 import httpx
 import numpy as np
-from ingest_helpers import make_batch
+from ingest_helpers import ZAFIRA, make_batch, register
 from sqlalchemy import event, func, select
 from sqlalchemy.exc import IntegrityError
 from test_unavailable import write_lock_held
@@ -113,24 +113,38 @@ def test_concurrent_uploads_answer_each_and_store_once(client, device_token, dat
 
 
 
-def test_a_group_costs_a_few_statements_whatever_its_size(device_token, database):
-    """Round trips to PostgreSQL are the cost of a group: the statements of a group are
-    per group (insert, work upsert, sequence read, sequence records, chunks), not per batch."""
+def test_a_group_costs_a_few_statements_whatever_its_size(client, device_token, database):
+    """Round trips to PostgreSQL are the cost of a group: its statements (insert, work upsert,
+    sequence read, sequence records, chunks) are per group, not per batch, vehicle or gateway;
+    and each gateway's gaps and each vehicle's pending batches come out as if stored one by one."""
+    register(client, {**ZAFIRA, "vehicle_id": "zafira-002"})
     executed: list[str] = []
 
     def count(_conn, _cursor, statement, *_args):
         executed.append(statement)
 
+    def batch(vehicle: str, gateway: str, sequence: int) -> dict:
+        return {**body(sequence), "vehicle_id": vehicle, "gateway_id": gateway,
+                "batch_id": str(uuid.uuid5(uuid.NAMESPACE_URL, f"{vehicle}/{gateway}/{sequence}"))}
+
+    groups = [[("zafira-001", "gw-a", s) for s in (1, 2)],
+              [("zafira-001", "gw-a", s) for s in (4, 5, 7, 9, 10)]      # gaps after 2, 5, 7
+              + [("zafira-001", "gw-b", s) for s in (1, 3)]               # another gateway
+              + [("zafira-002", "gw-a", s) for s in (6, 2, 3)]]           # in sequence order
     event.listen(database.engine, "before_cursor_execute", count)
     try:
-        for sequences in ((1, 2), (4, 5, 7, 9, 10, 11, 12, 13)):  # the second with gaps
+        for group in groups:
             executed.clear()
             assert [o.status for o in commit_group(database, [
-                prepared(database, body(s)) for s in sequences])] == ["stored"] * len(sequences)
+                prepared(database, batch(*b)) for b in group])] == ["stored"] * len(group)
             assert len([s for s in executed if not s.startswith(("BEGIN", "SELECT node"))]) <= 5
     finally:
         event.remove(database.engine, "before_cursor_execute", count)
     with database.read() as session:
-        rows = {b.sequence: (b.late, b.gap_before) for b in session.query(Batch)}
-    assert rows[4] == rows[7] == rows[9] == (False, 1)  # after 3, 6 and 8 missing
-    assert all(rows[s] == (False, 0) for s in (1, 2, 5, 10, 11, 12, 13))
+        rows = {(b.vehicle_id[-1], b.gateway_id[-1], b.sequence): (b.late, b.gap_before)
+                for b in session.query(Batch)}
+        pending = {w.vehicle_id: w.pending_batches for w in session.query(AnalysisWork)}
+    assert {k: v for k, v in rows.items() if v != (False, 0)} == {
+        ("1", "a", 4): (False, 1), ("1", "a", 7): (False, 1), ("1", "a", 9): (False, 1),
+        ("1", "b", 3): (False, 1), ("2", "a", 6): (False, 2)}
+    assert pending == {"zafira-001": 9, "zafira-002": 3}
