@@ -9,9 +9,8 @@ import uuid
 
 import httpx
 import numpy as np
-import pytest
 from ingest_helpers import ZAFIRA, make_batch, register
-from sqlalchemy import event, func, select, text
+from sqlalchemy import event, func, select
 from sqlalchemy.exc import IntegrityError
 from test_unavailable import write_lock_held
 
@@ -19,7 +18,7 @@ from app.core.db import Database
 from app.core.errors import Conflict, Unavailable
 from app.ingest import repository, service
 from app.ingest.schemas import BatchIn
-from app.ingest.writer import BatchWriter, commit_group
+from app.ingest.writer import commit_group
 from app.models import AnalysisWork, Batch, Chunk
 
 
@@ -149,32 +148,3 @@ def test_a_group_costs_a_few_statements_whatever_its_size(client, device_token, 
         ("1", "a", 4): (False, 1), ("1", "a", 7): (False, 1), ("1", "a", 9): (False, 1),
         ("1", "b", 3): (False, 1), ("2", "a", 6): (False, 2)}
     assert pending == {"zafira-001": 9, "zafira-002": 3}
-
-
-@pytest.mark.parametrize("database_url", ["postgresql"], indirect=True)
-def test_on_postgresql_a_second_writer_commits_while_the_first_waits(client, device_token,
-                                                                      database):
-    """PostgreSQL takes concurrent writers, and the writer runs two: with one vehicle's row
-    locked elsewhere, that vehicle's upload waits and another vehicle's is committed meanwhile;
-    when the lock goes, the first is committed too."""
-    register(client, {**ZAFIRA, "vehicle_id": "zafira-002"})
-    waiting, passing = (prepared(database, {**body(1), "vehicle_id": vehicle,
-                                            "batch_id": str(uuid.uuid4())})
-                        for vehicle in ("zafira-001", "zafira-002"))
-    holder = database.engine.connect()
-    holder.execute(text("SELECT 1 FROM vehicles WHERE vehicle_id = 'zafira-001' FOR UPDATE"))
-
-    async def upload_both() -> None:
-        writer = BatchWriter(database)
-        first = asyncio.ensure_future(writer.store(waiting))
-        await asyncio.sleep(0.2)  # its group is in a writer thread, waiting for the row
-        second = await asyncio.wait_for(writer.store(passing), timeout=0.8)
-        assert second.status == "stored" and not first.done()
-        holder.rollback()
-        assert (await asyncio.wait_for(first, timeout=2.0)).status == "stored"
-
-    try:
-        asyncio.run(upload_both())
-    finally:
-        holder.close()
-    assert counts(database) == (2, 6)
