@@ -1,19 +1,11 @@
-"""Group commit: writer threads store the batches of concurrent uploads together.
+"""Group commit: one writer thread per process stores the batches of concurrent uploads together.
 
-Uploads hand their prepared batches to the process's :class:`BatchWriter`
-and await their own outcome. A writer thread takes whatever has queued up
-(at most ``max_group`` batches) into one transaction,
-:func:`app.ingest.service.store_group`, and commits once: one fsync (SQLite)
-or one WAL flush (PostgreSQL) for the group instead of one per batch, while
-the event loop goes on parsing the next uploads. An upload is answered only
-after the commit of its group.
-
-SQLite has one writer at a time, so it gets one thread. PostgreSQL takes
-concurrent writers: there :data:`POSTGRES_WRITERS` threads overlap one
-group's round trips and commit with the next group's, which is where the
-time of a group goes when few uploads are in flight. Concurrent groups are
-safe for the same reason as groups of several processes are (the global
-lock order of :func:`~app.ingest.service.store_group`).
+Uploads hand their prepared batches to the :class:`BatchWriter` and await
+their own outcome. The writer takes whatever has queued up (at most
+``max_group`` batches) into one transaction, :func:`app.ingest.service.store_group`,
+and commits once: one fsync (SQLite) or one WAL flush (PostgreSQL) for the
+group instead of one per batch, while the event loop goes on parsing the
+next uploads. An upload is answered only after the commit of its group.
 
 Outcomes are per batch (stored, duplicate, conflict). If the database is
 unavailable or locked, nothing of the group is kept and every batch of it
@@ -36,10 +28,8 @@ from app.ingest.service import IngestResult, PreparedBatch
 
 #: Most batches in one transaction (bounds a group's latency and memory).
 MAX_GROUP = 32
-#: A writer thread ends after this long without an upload, s.
+#: The writer thread ends after this long without an upload, s.
 IDLE_S = 1.0
-#: Writer threads per process on PostgreSQL (SQLite: one).
-POSTGRES_WRITERS = 2
 
 
 @dataclass
@@ -69,29 +59,25 @@ def _settle(future: asyncio.Future, outcome: IngestResult | BaseException) -> No
 
 
 class BatchWriter:
-    """The process's writer of batches: ``await writer.store(prepared)``."""
+    """The process's one writer of batches: ``await writer.store(prepared)``."""
 
-    def __init__(self, database: Database, max_group: int = MAX_GROUP, idle_s: float = IDLE_S,
-                 writers: int | None = None):
+    def __init__(self, database: Database, max_group: int = MAX_GROUP, idle_s: float = IDLE_S):
         self.database = database
         self.max_group = max_group
         self.idle_s = idle_s
-        self.writers = writers or (1 if database.engine.dialect.name == "sqlite"
-                                   else POSTGRES_WRITERS)
         self._queue: list[_Upload] = []
         self._wakeup = threading.Condition()
-        self._running = 0  # writer threads alive
-        self._waiting = 0  # of them, waiting for an upload
+        self._running = False
 
     async def store(self, prepared: PreparedBatch) -> IngestResult:
         """Store a batch once (in the next group commit); raises Conflict or Unavailable."""
         upload = _Upload(prepared, asyncio.get_running_loop())
         with self._wakeup:
             self._queue.append(upload)
-            if self._waiting:
+            if self._running:
                 self._wakeup.notify()
-            elif self._running < self.writers:
-                self._running += 1
+            else:
+                self._running = True
                 threading.Thread(target=self._run, name="ridewatch-batch-writer",
                                  daemon=True).start()
         return await upload.future
@@ -100,17 +86,16 @@ class BatchWriter:
         while True:
             with self._wakeup:
                 if not self._queue:
-                    self._waiting += 1
                     self._wakeup.wait(self.idle_s)
-                    self._waiting -= 1
                 if not self._queue:
-                    self._running -= 1
+                    self._running = False
                     return
                 group = self._queue[:self.max_group]
                 del self._queue[:self.max_group]
             outcomes = commit_group(self.database, [u.prepared for u in group])
             for upload, outcome in zip(group, outcomes):
                 upload.settle(outcome)
+
 
 
 def commit_group(database: Database, group: list[PreparedBatch]
