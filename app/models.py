@@ -157,6 +157,8 @@ class Chunk(Base):
     about the mean), speed ``km/h``. Sample k is at ``started_at + k /
     sample_rate_hz``; ``ended_at = started_at + n_samples / sample_rate_hz``.
     The index on (vehicle, sensor, position, started_at) serves time-range reads.
+    On PostgreSQL ``samples`` is stored EXTERNAL (migration 0005): out of line,
+    with no compression attempt (float32 noise does not compress).
     """
 
     __tablename__ = "chunks"

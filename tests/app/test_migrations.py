@@ -7,7 +7,8 @@ from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from fastapi.testclient import TestClient
-from ingest_helpers import ADMIN_TOKEN
+from ingest_helpers import ADMIN_TOKEN, make_batch, post_batch
+from sqlalchemy import text
 
 from app.core import migrations
 from app.core.config import Settings
@@ -53,3 +54,27 @@ def test_readiness_follows_the_schema(database_url):
         assert response.status_code == 503
         assert "ridewatch db upgrade" in response.json()["error"]["message"]
         assert client.get("/livez").status_code == 200
+
+
+@pytest.mark.parametrize("database_url", ["postgresql"], indirect=True)
+def test_postgresql_stores_samples_uncompressed_without_trying(client, device_token,
+                                                               database_url):
+    """Revision 0005: chunk samples are EXTERNAL (out of line, no pglz attempt): a stored
+    chunk takes its float32 bytes exactly; downgrading restores EXTENDED."""
+    assert post_batch(client, device_token, make_batch(duration_s=2.0)).status_code == 201
+    engine = make_engine(database_url)
+
+    def storage() -> str:
+        with engine.connect() as connection:
+            return connection.execute(text(
+                "SELECT attstorage FROM pg_attribute WHERE attrelid = 'chunks'::regclass "
+                "AND attname = 'samples'")).scalar_one()
+
+    with engine.connect() as connection:
+        sizes = connection.execute(text(
+            "SELECT pg_column_size(samples), 4 * n_samples FROM chunks WHERE n_samples = 2000"
+        )).all()
+    assert storage() == "e" and len(sizes) == 2 and all(a == b for a, b in sizes)
+    command.downgrade(migrations.alembic_config(database_url), "0004")
+    assert storage() == "x"
+    engine.dispose()
