@@ -8,7 +8,8 @@ the body into its own tape and hands each ``samples`` array over as a buffer
 of doubles, in about 0.2 ms.
 
 The fast path gives exactly what the general parser would, or is not taken:
-the body must be an object with distinct keys (no more than the model has)
+the body must be an object with distinct keys (no more than the model has,
+none with a NUL)
 whose ``channels`` is an array of at most :data:`MAX_CHANNELS` such objects,
 each with an array of numbers as ``samples``,
 and the body's ``[`` bytes must be exactly those arrays (so no sample is
@@ -59,12 +60,12 @@ def _fast_batch(document: Any, body: bytes) -> dict | None:
 
 
 def _distinct_object(value: Any, max_keys: int) -> dict | None:
-    """A simdjson object as a dict of its (lazy) values, if its keys are distinct and few
-    (a lookup by key is a linear search)."""
+    """A simdjson object as a dict of its (lazy) values, if its keys are distinct, few (a
+    lookup by key is a linear search) and free of NUL (a lookup stops at the first)."""
     if not isinstance(value, simdjson.Object):
         return None
     keys = list(value.keys())
-    if len(keys) > max_keys or len(set(keys)) != len(keys):
+    if len(keys) > max_keys or len(set(keys)) != len(keys) or any("\0" in k for k in keys):
         return None
     return {key: value[key] for key in keys}
 

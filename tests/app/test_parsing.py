@@ -37,7 +37,11 @@ def _channel(node_id: str, samples: list[str], extra: list[str], drop: int = -1)
 
 extra_fields = st.lists(st.sampled_from([
     '"unit": "g"',                  # a duplicate key (the last one counts)
+    '"\\u0075nit": "g"',            # the same, spelled with an escape
+    '"unit\\u0000": "g"',           # a key with a NUL (simdjson's lookup stops there)
+    '"sequence\\u0000x": 3',
     '"note": "[not an array]"',     # a '[' inside a string
+    '"[": 1',                       # ... inside a key
     '"note": "\\u005b"',            # an escaped '['
     '"tags": [1, 2]',               # another array
     '"meta": {"k": [1]}',           # an array inside an object
@@ -48,12 +52,15 @@ extra_fields = st.lists(st.sampled_from([
 @st.composite
 def bodies(draw) -> bytes:
     n_channels = draw(st.integers(0, 3))
-    plain = st.floats(-1e3, 1e3).map(repr)
-    channels = [_channel(f"n{i}", draw(st.lists(
-        st.one_of(plain, sample_tokens) if draw(st.integers(0, 3)) == 0 else plain,
-        max_size=30)),
-        draw(extra_fields) if draw(st.integers(0, 2)) == 0 else [],
-        drop=draw(st.sampled_from([-1, -1, 2, 5]))) for i in range(n_channels)]
+    plain = st.lists(st.floats(-1e3, 1e3).map(repr), max_size=30)
+    channels = []
+    for i in range(n_channels):
+        samples = draw(plain)
+        if draw(st.booleans()):  # one sample of another kind, anywhere
+            samples.insert(draw(st.integers(0, len(samples))), draw(sample_tokens))
+        channels.append(_channel(f"n{i}", samples,
+                                 draw(extra_fields) if draw(st.integers(0, 2)) == 0 else [],
+                                 drop=draw(st.sampled_from([-1, -1, 2, 5]))))
     envelope = [f'"batch_id": "{uuid.UUID(int=draw(st.integers(0, 2**128 - 1)))}"',
                 '"vehicle_id": "car-1"', '"gateway_id": "gw-1"',
                 f'"sequence": {draw(st.sampled_from(["7"] * 8 + ["-1", "1e2", "2" * 20]))}',
@@ -80,33 +87,39 @@ def _outcome(parse, body: bytes):
 
 
 @given(bodies())
-@settings(max_examples=400, deadline=None, database=None)
+@settings(max_examples=600, deadline=None, database=None, derandomize=True)
 def test_the_fast_path_gives_what_the_general_parser_gives(body):
     assert _outcome(parse_batch, body) == _outcome(parse_json, body)
 
 
+def _body(channel: str) -> bytes:
+    return ("{" + ", ".join([
+        f'"batch_id": "{uuid.uuid4()}"', '"vehicle_id": "car-1"', '"gateway_id": "gw-1"',
+        '"sequence": 1', '"started_at": "2026-05-01T08:00:00Z"', f'"channels": [{channel}]'])
+        + "}").encode()
+
+
 def test_an_ordinary_batch_takes_the_fast_path():
     """A contract batch comes back with float64 arrays (the fast path), equal to the general
-    parser's lists, bit for bit; nested arrays, a '[' in a string and duplicate keys do not."""
-    samples = [0.5, -0.0, 5e-324, 1e308, 3, -7, 18446744073709551615]
-    body = ("{" + ", ".join([
-        f'"batch_id": "{uuid.uuid4()}"', '"vehicle_id": "car-1"', '"gateway_id": "gw-1"',
-        '"sequence": 1', '"started_at": "2026-05-01T08:00:00Z"',
-        f'"channels": [{_channel("n0", [repr(s) for s in samples], [])}]']) + "}").encode()
+    parser's lists, bit for bit. A nested array, a '[' in a string, a duplicate key and a key
+    with a NUL go to the general parser, and give what it gives."""
+    samples = [repr(s) for s in (0.5, -0.0, 5e-324, 1e308, 3, -7, 18446744073709551615)]
+    body = _body(_channel("n0", samples, []))
     fast = parse_batch(body)["channels"][0]["samples"]
     assert isinstance(fast, np.ndarray) and fast.dtype == np.float64
-    assert fast.tobytes() == np.array(samples, dtype=np.float64).tobytes()
+    assert fast.tobytes() == np.array(parse_json(body)["channels"][0]["samples"],
+                                      dtype=np.float64).tobytes()
     for other in (body.replace(b"[0.5,", b"[[0.5],"), body.replace(b'"gw-1"', b'"gw-["'),
-                  body.replace(b'"unit": "m/s2"', b'"unit": "m/s2", "unit": "g"')):
+                  _body(_channel("n0", samples, ['"unit": "g"'], drop=2)),
+                  _body(_channel("n0", samples, ['"unit\\u0000": "g"'], drop=2))):
         assert isinstance(parse_batch(other)["channels"][0]["samples"], list)
+        assert _outcome(parse_batch, other) == _outcome(parse_json, other)
 
 
 @pytest.mark.parametrize("samples, index", [("[[1.0], [2.0]]", 0), ("[1.0, true]", 1),
                                              ("[1.0, NaN]", 1), ("[2, 1e400]", 1)])
 def test_samples_that_are_not_finite_numbers_are_named(samples, index):
-    body = ('{"batch_id": "%s", "vehicle_id": "car-1", "gateway_id": "gw-1", "sequence": 1, '
-            '"started_at": "2026-05-01T08:00:00Z", "channels": [%s]}'
-            % (uuid.uuid4(), _channel("n0", [samples[1:-1]], []))).encode()
+    body = _body(_channel("n0", [samples[1:-1]], []))
     with pytest.raises(ValidationError) as caught:
         BatchIn.model_validate(parse_batch(body))
     (error,) = caught.value.errors()
