@@ -125,8 +125,8 @@ class Batch(Base):
     """One uploaded batch. ``batch_id`` is the idempotency key: the database decides duplicates.
 
     ``fingerprint`` is the SHA-256 of the parsed, converted content. ``late``
-    says a higher ``sequence`` of the same gateway was already stored when it
-    arrived; ``gap_before`` counts the sequence numbers skipped between the
+    says a ``sequence`` of the same gateway at or above its own (a higher one, or
+    the same under another batch_id) was already stored when it arrived; ``gap_before`` counts the sequence numbers skipped between the
     highest stored one and this batch at its arrival (0 when none).
     """
 

@@ -122,22 +122,23 @@ def store_group(session: Session, group: Sequence[PreparedBatch]
     """Store prepared batches in the session's transaction; the outcome of each, in order.
 
     The batches are stored as if one after another in the order of (vehicle,
-    gateway, sequence, batch_id), which is also the order of the locks taken:
-    first every batch row (one multi-row insert), then each vehicle's work-queue
-    row, then the sequence records and chunks, which take no contested lock.
-    Groups committed concurrently by several processes therefore take locks in
-    one global order and cannot deadlock. The work upsert (a row lock on
-    PostgreSQL) comes before the sequence reads, so concurrent groups with
-    batches of one vehicle see each other's sequences. Five statements per
-    group at most, whatever its batches, vehicles and gateways: each is a
-    round trip to PostgreSQL.
+    gateway, sequence, batch_id). Locks are taken in one global order: first
+    every batch row in batch_id order (one multi-row insert), then each
+    vehicle's work-queue row in vehicle order, then the sequence records and
+    chunks, which touch only the group's own new rows. Groups committed
+    concurrently, by one process or several, therefore cannot deadlock. The
+    work upsert (a row lock on PostgreSQL) comes before the sequence reads, so
+    concurrent groups with batches of one vehicle see each other's sequences.
+    Six statements per group at most (five without a duplicate), whatever its
+    batches, vehicles and gateways: each is a round trip to PostgreSQL.
     """
     ordered = sorted(group, key=lambda p: (p.batch.vehicle_id, p.batch.gateway_id,
                                            p.batch.sequence, p.batch.batch_id))
     first = {}  # batch_id -> its first copy in the order: the one that may be inserted
     for prepared in ordered:
         first.setdefault(prepared.batch.batch_id, prepared)
-    inserted = repository.insert_batches(session, [_batch_row(p) for p in first.values()])
+    inserted = repository.insert_batches(session, [
+        _batch_row(p) for p in sorted(first.values(), key=lambda p: p.batch.batch_id)])
     stored = [p for batch_id, p in first.items() if batch_id in inserted]
     fingerprints = {p.batch.batch_id: p.fingerprint for p in stored}
     if len(inserted) < len(first):
@@ -185,7 +186,7 @@ def _sequence_records(highest: int | None, batches: list[PreparedBatch]) -> list
     for prepared in batches:
         sequence = prepared.batch.sequence
         if highest is not None and sequence != highest + 1:
-            late = sequence < highest
+            late = sequence <= highest
             rows.append({"b_batch_id": prepared.batch.batch_id, "late": late,
                          "gap_before": 0 if late else sequence - highest - 1})
         highest = sequence if highest is None else max(highest, sequence)

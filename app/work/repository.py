@@ -78,6 +78,8 @@ def enqueue(session: Session, vehicle_id: str, data_from: dt.datetime,
 
 def enqueue_all(session: Session, new_data: Sequence[NewData]) -> None:
     """:func:`enqueue` for several vehicles (distinct), in the order given: one executemany."""
+    if not new_data:
+        return
     now = utcnow()
     session.execute(_enqueue_statement(session.get_bind().dialect.name), [
         {"vehicle_id": d.vehicle_id, "data_from": d.data_from, "data_until": d.data_until,

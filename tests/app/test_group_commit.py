@@ -113,38 +113,57 @@ def test_concurrent_uploads_answer_each_and_store_once(client, device_token, dat
 
 
 
-def test_a_group_costs_a_few_statements_whatever_its_size(client, device_token, database):
-    """Round trips to PostgreSQL are the cost of a group: its statements (insert, work upsert,
-    sequence read, sequence records, chunks) are per group, not per batch, vehicle or gateway;
-    and each gateway's gaps and each vehicle's pending batches come out as if stored one by one."""
+def test_a_group_costs_a_few_statements_whatever_its_size(client, device_token, database,
+                                                          monkeypatch):
+    """Round trips to PostgreSQL are the cost of a group: its statements (insert, stored
+    fingerprints if a duplicate, work upsert, sequence read, sequence records, chunks) are per
+    group, not per batch, vehicle or gateway; each gateway's gaps and late batches (a sequence
+    stored before, under another batch_id, too) and each vehicle's pending batches come out as
+    if stored one by one; and the batch rows, whose locks come first, go in batch_id order
+    (one global lock order for concurrent groups)."""
     register(client, {**ZAFIRA, "vehicle_id": "zafira-002"})
     executed: list[str] = []
+    inserted_orders: list[list[uuid.UUID]] = []
+    insert_batches = repository.insert_batches
 
     def count(_conn, _cursor, statement, *_args):
         executed.append(statement)
 
-    def batch(vehicle: str, gateway: str, sequence: int) -> dict:
+    def recording_insert(session, rows):
+        inserted_orders.append([row["batch_id"] for row in rows])
+        return insert_batches(session, rows)
+
+    def batch(vehicle: str, gateway: str, sequence: int, resent: int = 0) -> dict:
         return {**body(sequence), "vehicle_id": vehicle, "gateway_id": gateway,
-                "batch_id": str(uuid.uuid5(uuid.NAMESPACE_URL, f"{vehicle}/{gateway}/{sequence}"))}
+                "batch_id": str(uuid.uuid5(uuid.NAMESPACE_URL,
+                                           f"{vehicle}/{gateway}/{sequence}/{resent}"))}
 
     groups = [[("zafira-001", "gw-a", s) for s in (1, 2)],
               [("zafira-001", "gw-a", s) for s in (4, 5, 7, 9, 10)]      # gaps after 2, 5, 7
+              + [("zafira-001", "gw-a", 2)]                               # a duplicate
               + [("zafira-001", "gw-b", s) for s in (1, 3)]               # another gateway
-              + [("zafira-002", "gw-a", s) for s in (6, 2, 3)]]           # in sequence order
+              + [("zafira-002", "gw-a", s) for s in (6, 2, 3)],           # in sequence order
+              [("zafira-001", "gw-a", 8), ("zafira-001", "gw-a", 10, 1)]]  # late; 10 again
+    monkeypatch.setattr(repository, "insert_batches", recording_insert)
     event.listen(database.engine, "before_cursor_execute", count)
     try:
+        seen = set()
         for group in groups:
             executed.clear()
-            assert [o.status for o in commit_group(database, [
-                prepared(database, batch(*b)) for b in group])] == ["stored"] * len(group)
-            assert len([s for s in executed if not s.startswith(("BEGIN", "SELECT node"))]) <= 5
+            outcomes = commit_group(database, [prepared(database, batch(*b)) for b in group])
+            assert [o.status for o in outcomes] == [
+                "duplicate" if b in seen else "stored" for b in group]
+            seen |= set(group)
+            assert len([s for s in executed if not s.startswith(("BEGIN", "SELECT node"))]) <= 6
     finally:
         event.remove(database.engine, "before_cursor_execute", count)
+    assert all(order == sorted(order) and len(order) > 1 for order in inserted_orders)
     with database.read() as session:
-        rows = {(b.vehicle_id[-1], b.gateway_id[-1], b.sequence): (b.late, b.gap_before)
+        rows = {(b.vehicle_id[-1], b.gateway_id[-1], b.sequence, b.late, b.gap_before)
                 for b in session.query(Batch)}
         pending = {w.vehicle_id: w.pending_batches for w in session.query(AnalysisWork)}
-    assert {k: v for k, v in rows.items() if v != (False, 0)} == {
-        ("1", "a", 4): (False, 1), ("1", "a", 7): (False, 1), ("1", "a", 9): (False, 1),
-        ("1", "b", 3): (False, 1), ("2", "a", 6): (False, 2)}
-    assert pending == {"zafira-001": 9, "zafira-002": 3}
+    assert {r for r in rows if r[3:] != (False, 0)} == {
+        ("1", "a", 4, False, 1), ("1", "a", 7, False, 1), ("1", "a", 9, False, 1),
+        ("1", "b", 3, False, 1), ("2", "a", 6, False, 2),
+        ("1", "a", 8, True, 0), ("1", "a", 10, True, 0)}
+    assert pending == {"zafira-001": 11, "zafira-002": 3}
