@@ -21,8 +21,9 @@ them in flight at once. With few connections a closed loop measures latency
 Throughput is each target's best over the sweep, and the ratio to ``bare`` is
 taken between those (and is printed per level too).
 
-Figures: samples/s committed (201 answers only, checked against the rows in
-the database afterwards), p50/p99 latency. Service and baselines run on the
+Figures: samples/s committed (201 answers in the measured part), p50/p99
+latency; afterwards the rows in the database are checked to be exactly the
+201 answers of the whole run (warm-up included). Service and baselines run on the
 same uvicorn (httptools, uvloop; log level warning: no line per request).
 Targets: >= 1.5 million samples/s per worker, >= 0.6 of ``bare``.
 """
@@ -102,11 +103,12 @@ class _Fleet:
 
 def _drive(port: int, path: str, fleet: _Fleet, connections: int) -> dict:
     """The fleet's first ``connections`` gateways, one keep-alive connection each, for
-    WARMUP_S + MEASURE_S; figures over the measured part."""
+    WARMUP_S + MEASURE_S; figures over the measured part, and ``created_all``, every 201."""
     start = time.perf_counter()
     measure_from, stop_at = start + WARMUP_S, start + WARMUP_S + MEASURE_S
     latencies_s: list[float] = []
     statuses: dict[int, int] = {}
+    created_all = [0] * connections
     lock = threading.Lock()
 
     def client(gateway: int) -> None:
@@ -123,6 +125,7 @@ def _drive(port: int, path: str, fleet: _Fleet, connections: int) -> dict:
             response = connection.getresponse()
             response.read()
             done = time.perf_counter()
+            created_all[gateway] += response.status == 201
             if sent >= measure_from and done <= stop_at:
                 with lock:
                     latencies_s.append(done - sent)
@@ -140,7 +143,8 @@ def _drive(port: int, path: str, fleet: _Fleet, connections: int) -> dict:
             "samples_per_s": created * SAMPLES_PER_BATCH / MEASURE_S,
             "p50_ms": float(np.percentile(latency_ms, 50)) if latency_ms.size else None,
             "p99_ms": float(np.percentile(latency_ms, 99)) if latency_ms.size else None,
-            "statuses": {str(k): v for k, v in sorted(statuses.items())}}
+            "statuses": {str(k): v for k, v in sorted(statuses.items())},
+            "created_all": sum(created_all)}
 
 
 @contextlib.contextmanager
@@ -189,7 +193,10 @@ def _service_run(database_url: str) -> dict:
                                    ADMIN_TOKEN)["device_token"] for vehicle_id in fleet.vehicle_ids]
         by_level = {n: _drive(port, "/api/v1/ingest/batches", fleet, n)
                     for n in CONNECTION_LEVELS}
-    return {"by_connections": by_level, "rows_committed": _count_batches(database_url)}
+    rows = _count_batches(database_url)
+    # each 201 answer is one new row, and no other answer adds one
+    return {"by_connections": by_level, "rows_committed": rows,
+            "rows_match_201s": rows == sum(f["created_all"] for f in by_level.values())}
 
 
 def _count_batches(database_url: str) -> int:
@@ -267,7 +274,8 @@ def run(json_output: bool = False) -> dict:
             print(f"  {name:<11} {f['samples_per_s'] / 1e6:.2f} M samples/s "
                   f"(at {f['best_at_connections']} connections) = {f['ratio_to_bare']:.2f} x bare "
                   f"({bare / 1e6:.2f} M samples/s at {results['bare']['best_at_connections']}); "
-                  f"{f['rows_committed']} rows; targets {'met' if f['meets_targets'] else 'MISSED'}")
+                  f"{f['rows_committed']} rows, {'=' if f['rows_match_201s'] else 'NOT ='} "
+                  f"the 201 answers; targets {'met' if f['meets_targets'] else 'MISSED'}")
     print(f"  targets: >= {TARGET_SAMPLES_PER_S / 1e6:g} M samples/s committed and "
           f">= {TARGET_RATIO} x bare")
     return results
