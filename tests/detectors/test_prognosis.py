@@ -1,0 +1,103 @@
+"""Prognosis: the weighted line through a corner's windows, checked against closed forms (an
+exact line, a steady leak in kPa per day, a damper and a spring wearing at a steady rate) and by
+coverage over seeds (its 95 % intervals, with and without more scatter than the stds say; no
+prediction without a trend)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from detectors.prognosis import LIMITS, MIN_WINDOWS, days_to_limit, fit_trend, prognosis
+from model.parameters import load_profile, tyre_stiffness_ratio
+
+PARAMS = load_profile()
+RNG_SEEDS = range(500)
+#: Coverage of a 95 % interval over 500 seeds lies in [0.93, 0.97] with probability 0.98.
+COVERAGE = (0.93, 0.97)
+
+
+def _times(rng, n: int = 150, span_days: float = 14.0) -> np.ndarray:
+    """Windows on random days over the span, 0 at the latest."""
+    t = np.sort(rng.uniform(-span_days, 0.0, n))
+    return t - t[-1]
+
+
+@pytest.mark.parametrize("a, b, limit", [(2.0, 0.5, 10.0), (-2.0, -0.5, -10.0)])
+def test_an_exact_line_is_recovered_with_its_crossing_time(a, b, limit):
+    """Rising towards a positive limit or falling towards a negative one (0 is the baseline)."""
+    t = _times(np.random.default_rng(0))
+    trend = fit_trend(t, a + b * t, np.full(t.size, 0.5))
+    assert trend.level == pytest.approx(a, abs=1e-12)
+    assert trend.rate_per_day == pytest.approx(b, abs=1e-12)
+    assert trend.chi2_reduced < 1e-20  # no scatter: the stds' covariance is kept as it is
+    days, _ = days_to_limit(trend, limit)
+    assert days == pytest.approx((limit - a) / b, rel=1e-10)
+    assert days_to_limit(trend, a / 2) == (0.0, 0.0)  # already past it
+    assert days_to_limit(fit_trend(t, a - b * t, np.full(t.size, 0.5)), limit) is None  # away
+
+
+@pytest.mark.parametrize("scatter", [1.0, 2.0])
+def test_intervals_cover_the_true_rate_and_crossing(scatter):
+    """Windows scattering ``scatter`` times their stated std: the reduced chi-square
+    inflates the covariance, and the rate's and the crossing time's 95 % intervals cover."""
+    a, b, s, limit = 2.0, 0.6, 2.0, 6.0  # the rise is 7 to 15 sd(b)
+    true_days = (limit - a) / b
+    rate_hits = days_hits = predicted = 0
+    for seed in RNG_SEEDS:
+        rng = np.random.default_rng(seed)
+        t = _times(rng)
+        trend = fit_trend(t, a + b * t + rng.normal(0.0, scatter * s, t.size), np.full(t.size, s))
+        rate_hits += abs(trend.rate_per_day - b) < 1.96 * np.sqrt(trend.covariance[1][1])
+        found = days_to_limit(trend, limit)
+        if found is not None:
+            predicted += 1
+            days_hits += abs(found[0] - true_days) < 1.96 * found[1]
+    assert predicted == len(RNG_SEEDS)
+    assert COVERAGE[0] <= rate_hits / len(RNG_SEEDS) <= COVERAGE[1]
+    # the delta method's normal T = (q_h - a) / b is a little skewed at 7 sd(b)
+    assert COVERAGE[0] - 0.02 <= days_hits / predicted <= COVERAGE[1]
+
+
+def test_no_prediction_without_a_trend():
+    """A steady corner: a significant trend is claimed in about 2.5 % of seeds (one-sided)."""
+    claimed = 0
+    for seed in RNG_SEEDS:
+        rng = np.random.default_rng(seed)
+        t = _times(rng)
+        trend = fit_trend(t, rng.normal(0.0, 2.0, t.size), np.full(t.size, 2.0))
+        claimed += days_to_limit(trend, 20.0) is not None
+    assert claimed / len(RNG_SEEDS) < 0.05
+
+
+def test_a_steady_leak_in_kpa_per_day():
+    """A tyre losing 1 % of its 230 kPa a day, now 5 % low, seen through its stiffness
+    k_t(p) = k_t0 (alpha + (1 - alpha) p / p0): 2.3 kPa/day, and 15 days to UN R141's 20 %."""
+    t = _times(np.random.default_rng(1))
+    log_ratio = np.log(tyre_stiffness_ratio(5.0 + t, PARAMS.tyre_carcass_share))
+    p = prognosis("tyre_stiffness", t, log_ratio, np.full(t.size, 0.01), PARAMS)
+    assert (p.quantity, p.limit) == ("pressure_drop_pct", 20.0)
+    assert p.now == pytest.approx(5.0, abs=1e-9)
+    assert p.rate_per_day == pytest.approx(1.0, rel=1e-9)
+    assert p.rate_kpa_per_day == pytest.approx(2.3, rel=1e-9)
+    assert p.days_to_limit == pytest.approx(15.0, rel=1e-9)
+    assert p.days_to_limit_ci[0] < p.days_to_limit < p.days_to_limit_ci[1]
+
+
+@pytest.mark.parametrize("name", ["damper", "spring"])
+def test_suspension_wear_in_percent(name):
+    """A damper or spring 20 % down and losing 1 % of its baseline a day: ten (damper,
+    -30 %) or five (spring, -25 %) days to go."""
+    t = _times(np.random.default_rng(2))
+    p = prognosis(name, t, np.log(0.8 - 0.01 * t), np.full(t.size, 0.01), PARAMS)
+    quantity, limit = LIMITS[name]
+    assert (p.quantity, p.limit) == (quantity, limit)
+    assert p.now == pytest.approx(-20.0, abs=1e-9)
+    assert p.rate_per_day == pytest.approx(-1.0, rel=1e-9)
+    assert p.rate_kpa_per_day is None
+    assert p.days_to_limit == pytest.approx(-20.0 - limit, rel=1e-9)
+
+
+def test_too_few_windows_are_refused():
+    with pytest.raises(ValueError, match=str(MIN_WINDOWS)):
+        fit_trend(np.zeros(MIN_WINDOWS - 1), np.zeros(MIN_WINDOWS - 1), np.ones(MIN_WINDOWS - 1))
