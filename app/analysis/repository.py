@@ -174,6 +174,19 @@ def latest_window(session: Session, vehicle_id: str, position: str,
                            .order_by(AnalysisWindow.started_at.desc()).limit(1)).first()
 
 
+def trend_windows(session: Session, vehicle_id: str, position: str, detector_version: str | None,
+                  since: dt.datetime, limit: int) -> list[tuple]:
+    """The corner's latest ``limit`` usable windows ending after ``since``, newest first: rows of
+    (ended_at, tyre_stiffness_ratio, _std, damper_ratio, _std, spring_ratio, _std)."""
+    w = AnalysisWindow
+    return list(session.execute(
+        select(w.ended_at, w.tyre_stiffness_ratio, w.tyre_stiffness_ratio_std, w.damper_ratio,
+               w.damper_ratio_std, w.spring_ratio, w.spring_ratio_std)
+        .where(w.vehicle_id == vehicle_id, w.position == position, w.usable.is_(True),
+               _of_version(w.detector_version, detector_version), w.started_at >= since)
+        .order_by(w.started_at.desc()).limit(limit)))
+
+
 def window_starts(session: Session, vehicle_id: str) -> list[tuple[str, dt.datetime, str]]:
     """(position, started_at, analysed_by) of every stored window, in order (tests, re-analysis)."""
     return [tuple(r) for r in session.execute(

@@ -44,6 +44,27 @@ class WindowOut(BaseModel):
         "(ISO 2631-1), suspension_travel_peak_m, tyre_deflection_peak_m, near_lift_off_s, ..."))
 
 
+class PrognosisOut(BaseModel):
+    """A parameter's trend against the baseline and when it reaches the service's limit."""
+
+    quantity: Literal["pressure_drop_pct", "damping_change_pct", "stiffness_change_pct"]
+    now: float = Field(description="Its value now, on the fitted line (% from baseline).")
+    now_std: float
+    rate_per_day: float = Field(description="Its rate of change, % per day of data time.")
+    rate_per_day_std: float
+    rate_kpa_per_day: float | None = Field(None, description="Tyres: the leak, kPa per day.")
+    rate_kpa_per_day_std: float | None = None
+    limit: float = Field(description="The value the service calls a fault (UN R141's 20 % "
+                                     "for tyres, -30 % damping, -25 % spring stiffness).")
+    days_to_limit: float | None = Field(description="Days of data time until the limit at this "
+                                                    "rate; 0 if reached; null without a "
+                                                    "significant trend towards it.")
+    days_to_limit_std: float | None
+    days_to_limit_ci: tuple[float, float] | None = Field(description="95 % interval, days.")
+    windows: int = Field(description="Usable windows the trend is fitted to.")
+    span_days: float
+
+
 class CornerHealth(BaseModel):
     status: Literal["ok", "fault"]
     open_faults: list[FaultKind] = Field(description="Kinds of the corner's open faults.")
@@ -58,6 +79,10 @@ class CornerHealth(BaseModel):
     baseline: dict[str, float] | None = Field(
         description="The healthy baseline once ready: ratios to nominal and the peaks' "
                     "frequencies and damping ratios.")
+    prognosis: dict[FaultKind, PrognosisOut] | None = Field(None, description=(
+        "Once the baseline is ready and enough windows have followed: each fault kind's trend "
+        "(detectors.prognosis) over the latest usable windows (at most 14 days, 2000 windows, "
+        "since the baseline or the kind's last resolved fault)."))
 
 
 class BaselineOut(BaseModel):

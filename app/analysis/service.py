@@ -25,12 +25,13 @@ import logging
 import uuid
 from dataclasses import dataclass
 
+import numpy as np
 from sqlalchemy.orm import Session
 
 from app.analysis import repository
 from app.analysis.assembly import (Run, from_data_s, plan_runs, run_stream, to_data_s)
 from app.analysis.schemas import (BaselineOut, CornerHealth, EstimateOut, FaultOut, FaultPage,
-                                  PeakOut, VehicleHealth, WindowOut)
+                                  PeakOut, PrognosisOut, VehicleHealth, WindowOut)
 from app.core.db import Database
 from app.core.errors import InvalidInput, NotFound
 from app.ingest.repository import read_channel
@@ -38,15 +39,21 @@ from app.models import AnalysisWindow, DetectorStateRecord, Fault, utcnow
 from app.vehicles.repository import get_vehicle
 from app.work import repository as work
 from detectors.baseline import BASELINE_MOVING_S, PEAK_QUANTITIES
-from detectors.decision import DetectorState
+from detectors.decision import FAULT_KINDS, DetectorState
 from detectors.decision import Fault as DetectedFault
 from detectors.identification import CornerIdentification
 from detectors.pipeline import analyse_stream
+from detectors.prognosis import DAY_S, MIN_WINDOWS, prognosis
 from detectors.version import DETECTOR_VERSION
 from detectors.windows import WINDOW_S
 from model.parameters import VehicleParameters, load_profile
 
 log = logging.getLogger(__name__)
+#: Prognosis: the longest trend (data days) and the most windows it is fitted to, and how many
+#: resolved faults are looked at for the latest per kind.
+TREND_DAYS = 14.0
+TREND_WINDOWS = 2000
+RESOLVED_LOOKED_AT = 100
 _FAULT_NAMESPACE = uuid.UUID("6f1d0c3e-6a43-4d5e-9a55-2c8f0e9b1d27")
 
 
@@ -298,10 +305,14 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
     version = record.detector_version if record else None  # the active version (None: no analysis yet)
     b = state.baseline
     open_faults = repository.open_faults(session, vehicle_id, version)
+    resolved = repository.list_faults(session, vehicle_id, "resolved", RESOLVED_LOOKED_AT, None,
+                                      version)
+    params = vehicle_parameters(session, vehicle_id)
     corners = {}
     for position in sorted({p for _, p in repository.corner_channels(session, vehicle_id) if p}):
         corners[position] = _corner(session, vehicle_id, position, state, version,
-                                    [f for f in open_faults if f.position == position])
+                                    [f for f in open_faults if f.position == position],
+                                    [f for f in resolved if f.position == position], params)
     return VehicleHealth(
         vehicle_id=vehicle_id, analyzed_through=record.analyzed_through if record else None,
         detector_version=version or DETECTOR_VERSION,
@@ -314,7 +325,8 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
 
 
 def _corner(session: Session, vehicle_id: str, position: str, state: DetectorState,
-            version: str | None, faults: list[Fault]) -> CornerHealth:
+            version: str | None, faults: list[Fault], resolved: list[Fault],
+            params: VehicleParameters) -> CornerHealth:
     latest = repository.latest_window(session, vehicle_id, position, version, False)
     usable = (latest if latest is not None and latest.usable else
               repository.latest_window(session, vehicle_id, position, version, True))
@@ -328,14 +340,43 @@ def _corner(session: Session, vehicle_id: str, position: str, state: DetectorSta
                                   for q in ("frequency_hz", "damping_ratio", "amplitude")})
                  for name in ("body", "wheel_hop")}
     levels = state.baseline.levels.get(position)
-    baseline = None
+    baseline = prognoses = None
     if levels is not None:
         baseline = {f"{name}_ratio": level.ratio for name, level in levels.items()}
         baseline.update({q: state.baseline.peaks[position][q] for q in PEAK_QUANTITIES})
+        prognoses = _prognoses(session, vehicle_id, position, version, state, resolved, params)
     return CornerHealth(
         status="fault" if faults else "ok", open_faults=[f.kind for f in faults],
         latest_window=_window_out(latest), current_window=_window_out(usable), current=current,
-        peaks=peaks, baseline=baseline)
+        peaks=peaks, baseline=baseline, prognosis=prognoses)
+
+
+def _prognoses(session: Session, vehicle_id: str, position: str, version: str | None,
+               state: DetectorState, resolved: list[Fault], params: VehicleParameters
+               ) -> dict[str, PrognosisOut] | None:
+    """Each fault kind's trend at the corner (detectors.prognosis) over its latest usable
+    windows: at most TREND_DAYS and TREND_WINDOWS, since the baseline became ready or the
+    kind's last resolved fault; None before MIN_WINDOWS of them."""
+    rows = repository.trend_windows(session, vehicle_id, position, version,
+                                    from_data_s(state.baseline.ready_s), TREND_WINDOWS)
+    if not rows:
+        return None
+    newest = rows[0].ended_at
+    out = {}
+    for k, (name, kind) in enumerate(FAULT_KINDS.items()):
+        since = max([newest - dt.timedelta(days=TREND_DAYS)]
+                    + [f.resolved_at for f in resolved if f.kind == kind and f.resolved_at])
+        used = [r for r in rows if r.ended_at > since]
+        if len(used) < MIN_WINDOWS:
+            continue
+        level = state.baseline.levels[position][name]
+        ratio = np.array([r[1 + 2 * k] for r in used])
+        log_std = np.array([r[2 + 2 * k] for r in used]) / ratio
+        t_days = np.array([(r.ended_at - newest).total_seconds() for r in used]) / DAY_S
+        out[kind] = PrognosisOut(**dataclasses.asdict(prognosis(
+            name, t_days, np.log(ratio) - level.log_ratio, np.hypot(log_std, level.tau),
+            params)))
+    return out or None
 
 
 def _window_out(w: AnalysisWindow | None) -> WindowOut | None:

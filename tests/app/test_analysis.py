@@ -109,6 +109,7 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=5)
     assert h["baseline"]["status"] == "learning" and h["baseline"]["progress_s"] == 300.0
     assert h["corners"]["front_left"]["status"] == "ok" and h["open_faults"] == 0
+    assert h["corners"]["front_left"]["prognosis"] is None  # no baseline to trend against yet
     assert _faults(client) == []
 
     _upload(client, device_token, tyre_drive[30:96])  # to 16 min
@@ -127,6 +128,14 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     ride = fl["latest_window"]["ride"]
     assert 0.05 < ride["comfort_wk_rms_ms2"] < 5.0 and 0.0 <= ride["near_lift_off_s"] <= WINDOW_S
     assert 1e-4 < ride["tyre_deflection_peak_m"] < 0.05 < ride["suspension_travel_peak_m"] + 0.05
+    # prognosis over the 12 windows since the baseline: the tyre is past UN R141's 20 %
+    tyre = fl["prognosis"]["tyre_under_inflation"]
+    assert (tyre["quantity"], tyre["limit"], tyre["windows"]) == ("pressure_drop_pct", 20.0, 12)
+    assert tyre["now"] > 20.0 and tyre["rate_per_day"] > 0 and tyre["days_to_limit"] == 0.0
+    assert tyre["rate_kpa_per_day"] == pytest.approx(2.3 * tyre["rate_per_day"])
+    assert {k: p["quantity"] for k, p in fl["prognosis"].items()} == {
+        "tyre_under_inflation": "pressure_drop_pct", "damper_wear": "damping_change_pct",
+        "spring_weakening": "stiffness_change_pct"}
 
     (fault,) = _faults(client)
     assert (fault["kind"], fault["position"], fault["status"]) == (
