@@ -27,12 +27,14 @@ driving (the trend needs windows on more than one drive to be precise).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from model.parameters import VehicleParameters, pressure_drop_pct
 
+from .baseline import ParameterBaseline
 from .identification import Z95
 
 #: The limits in the contract's units, from the baseline: UN R141's tyre-pressure warning at
@@ -146,3 +148,27 @@ def prognosis(name: str, t_days: np.ndarray, log_ratio: np.ndarray, log_std: np.
         days_to_limit_ci=None if days is None else (max(0.0, days - Z95 * days_std),
                                                      days + Z95 * days_std),
         windows=trend.windows, span_days=trend.span_days, **kpa)
+
+
+def corner_prognoses(end_s: np.ndarray, log_ratios: Mapping[str, tuple[np.ndarray, np.ndarray]],
+                     levels: Mapping[str, ParameterBaseline], params: VehicleParameters,
+                     since_s: Mapping[str, float] | None = None) -> dict[str, Prognosis]:
+    """A corner's prognoses from its usable windows ending at ``end_s`` (data time, s).
+
+    ``log_ratios[name]``: the windows' log ratios to nominal and their stds (x_n, sigma_n) for
+    each :data:`LIMITS` parameter; ``levels``: the baseline's; ``since_s[name]``: only windows
+    ending after it count. Time 0 is the corner's latest window; a parameter with fewer than
+    :data:`MIN_WINDOWS` windows gets none.
+    """
+    end_s = np.asarray(end_s, dtype=float)
+    since_s = since_s or {}
+    out = {}
+    for name, (x, sigma) in log_ratios.items():
+        keep = end_s > since_s.get(name, -np.inf)
+        if np.count_nonzero(keep) < MIN_WINDOWS:
+            continue
+        level = levels[name]
+        out[name] = prognosis(name, (end_s[keep] - end_s.max()) / DAY_S,
+                              np.asarray(x)[keep] - level.log_ratio,
+                              np.hypot(np.asarray(sigma)[keep], level.tau), params)
+    return out

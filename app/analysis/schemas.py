@@ -82,7 +82,8 @@ class CornerHealth(BaseModel):
     prognosis: dict[FaultKind, PrognosisOut] | None = Field(None, description=(
         "Once the baseline is ready and enough windows have followed: each fault kind's trend "
         "(detectors.prognosis) over the latest usable windows (at most 14 days, 2000 windows, "
-        "since the baseline or the kind's last resolved fault)."))
+        "since the kind's latest change: the baseline, an open fault's evidence_from, a "
+        "fault's resolution)."))
 
 
 class BaselineOut(BaseModel):

@@ -43,7 +43,7 @@ from detectors.decision import FAULT_KINDS, DetectorState
 from detectors.decision import Fault as DetectedFault
 from detectors.identification import CornerIdentification
 from detectors.pipeline import analyse_stream
-from detectors.prognosis import DAY_S, MIN_WINDOWS, prognosis
+from detectors.prognosis import DAY_S, corner_prognoses
 from detectors.version import DETECTOR_VERSION
 from detectors.windows import WINDOW_S
 from model.parameters import VehicleParameters, load_profile
@@ -344,7 +344,8 @@ def _corner(session: Session, vehicle_id: str, position: str, state: DetectorSta
     if levels is not None:
         baseline = {f"{name}_ratio": level.ratio for name, level in levels.items()}
         baseline.update({q: state.baseline.peaks[position][q] for q in PEAK_QUANTITIES})
-        prognoses = _prognoses(session, vehicle_id, position, version, state, resolved, params)
+        prognoses = _prognoses(session, vehicle_id, position, version, state, faults + resolved,
+                               params)
     return CornerHealth(
         status="fault" if faults else "ok", open_faults=[f.kind for f in faults],
         latest_window=_window_out(latest), current_window=_window_out(usable), current=current,
@@ -352,31 +353,27 @@ def _corner(session: Session, vehicle_id: str, position: str, state: DetectorSta
 
 
 def _prognoses(session: Session, vehicle_id: str, position: str, version: str | None,
-               state: DetectorState, resolved: list[Fault], params: VehicleParameters
+               state: DetectorState, faults: list[Fault], params: VehicleParameters
                ) -> dict[str, PrognosisOut] | None:
-    """Each fault kind's trend at the corner (detectors.prognosis) over its latest usable
-    windows: at most TREND_DAYS and TREND_WINDOWS, since the baseline became ready or the
-    kind's last resolved fault; None before MIN_WINDOWS of them."""
+    """Each fault kind's trend at the corner (:func:`detectors.prognosis.corner_prognoses`)
+    over its latest usable windows: at most TREND_DAYS and TREND_WINDOWS, and only since the
+    latest change the detector found in that kind (the baseline becoming ready, the start of
+    an open fault's evidence, a fault's resolution): a line does not fit across a step."""
     rows = repository.trend_windows(session, vehicle_id, position, version,
                                     from_data_s(state.baseline.ready_s), TREND_WINDOWS)
     if not rows:
         return None
-    newest = rows[0].ended_at
-    out = {}
+    end_s = np.array([to_data_s(r.ended_at) for r in rows])
+    log_ratios, since_s = {}, {}
     for k, (name, kind) in enumerate(FAULT_KINDS.items()):
-        since = max([newest - dt.timedelta(days=TREND_DAYS)]
-                    + [f.resolved_at for f in resolved if f.kind == kind and f.resolved_at])
-        used = [r for r in rows if r.ended_at > since]
-        if len(used) < MIN_WINDOWS:
-            continue
-        level = state.baseline.levels[position][name]
-        ratio = np.array([r[1 + 2 * k] for r in used])
-        log_std = np.array([r[2 + 2 * k] for r in used]) / ratio
-        t_days = np.array([(r.ended_at - newest).total_seconds() for r in used]) / DAY_S
-        out[kind] = PrognosisOut(**dataclasses.asdict(prognosis(
-            name, t_days, np.log(ratio) - level.log_ratio, np.hypot(log_std, level.tau),
-            params)))
-    return out or None
+        ratio, std = (np.array([r[i] for r in rows]) for i in (1 + 2 * k, 2 + 2 * k))
+        log_ratios[name] = np.log(ratio), std / ratio
+        since_s[name] = max([end_s.max() - TREND_DAYS * DAY_S]
+                            + [to_data_s(f.resolved_at or f.evidence_from) for f in faults
+                               if f.kind == kind])
+    found = corner_prognoses(end_s, log_ratios, state.baseline.levels[position], params, since_s)
+    return {FAULT_KINDS[name]: PrognosisOut(**dataclasses.asdict(p))
+            for name, p in found.items()} or None
 
 
 def _window_out(w: AnalysisWindow | None) -> WindowOut | None:

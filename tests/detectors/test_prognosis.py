@@ -1,15 +1,18 @@
 """Prognosis: the weighted line through a corner's windows, checked against closed forms (an
-exact line, a steady leak in kPa per day, a damper and a spring wearing at a steady rate) and by
+exact line, a steady leak in kPa per day, a damper and a spring wearing at a steady rate), by
 coverage over seeds (its 95 % intervals, with and without more scatter than the stds say; no
-prediction without a trend)."""
+prediction without a trend), and end to end on a slow leak over five days of drives."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from detectors.prognosis import LIMITS, MIN_WINDOWS, days_to_limit, fit_trend, prognosis
-from model.parameters import load_profile, tyre_stiffness_ratio
+from detectors.pipeline import analyse_stream
+from detectors.prognosis import (LIMITS, MIN_WINDOWS, corner_prognoses, days_to_limit, fit_trend,
+                                 prognosis)
+from model.parameters import ZAFIRA_2001, Faults, load_profile, tyre_stiffness_ratio
+from model.sensors import Phase, RoadSegment, simulate_drive
 
 PARAMS = load_profile()
 RNG_SEEDS = range(500)
@@ -101,3 +104,33 @@ def test_suspension_wear_in_percent(name):
 def test_too_few_windows_are_refused():
     with pytest.raises(ValueError, match=str(MIN_WINDOWS)):
         fit_trend(np.zeros(MIN_WINDOWS - 1), np.zeros(MIN_WINDOWS - 1), np.ones(MIN_WINDOWS - 1))
+
+
+def test_a_slow_leak_over_days_is_measured_from_the_drives():
+    """End to end: a car's baseline drive, then a 6-minute drive a day with the front-left tyre
+    2 % lower each day (4.6 kPa/day), through the identification and decisions. A 30 s window
+    sizes a pressure drop to about 5 points (200 Hz nodes), yet over five days the leak is
+    measured: 2 %/day within the rate's interval, significant, and the days to 20 % (five from
+    the last drive, at 10 %) within theirs."""
+    params, state, warm, end_s, x, sigma = ZAFIRA_2001, None, None, [], [], []
+    for day, (minutes, drop_pct) in enumerate([(11.0, 0.0)] + [(6.0, 2.0 * d) for d in range(1, 6)]):
+        stream = simulate_drive(params, 60.0 * minutes, 60.0, rate_hz=200.0,
+                                roads=(RoadSegment(0.0, "C", 2.0, day),),
+                                phases=(Phase(0.0, Faults(tyre_pressure_drop_pct={
+                                    "front_left": drop_pct})),),
+                                seed=10 + day, start_s=day * 86400.0)
+        a = analyse_stream(stream, params, state, warm, ride=False)
+        state, warm = a.state, a.last_results
+        for window, result in zip(a.windows, a.results):
+            r = result["front_left"]
+            if r.usable and state.baseline.ready and window.start_s >= state.baseline.ready_s:
+                end_s.append(window.end_s)
+                x.append(r.log_ratio("tyre_stiffness")[0])
+                sigma.append(r.log_ratio("tyre_stiffness")[1])
+    p = corner_prognoses(np.array(end_s), {"tyre_stiffness": (np.array(x), np.array(sigma))},
+                         state.baseline.levels["front_left"], params)["tyre_stiffness"]
+    assert abs(p.rate_per_day - 2.0) < 1.96 * p.rate_per_day_std
+    assert p.rate_per_day > 3.0 * p.rate_per_day_std
+    assert p.rate_kpa_per_day == pytest.approx(2.3 * p.rate_per_day)
+    assert p.days_to_limit == pytest.approx((20.0 - p.now) / p.rate_per_day)
+    assert p.days_to_limit_ci[0] < 5.0 < p.days_to_limit_ci[1]
