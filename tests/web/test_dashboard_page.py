@@ -63,6 +63,9 @@ def test_reader_sees_the_fleet_the_fault_and_the_plots(page, served, screenshots
     assert "front left" in page.locator("h2").first.inner_text()
     assert page.locator("svg.chart").count() == 5  # 3 trends + 2 transfer functions
     assert _svg_paths(page) >= 9  # one per series: 3 ratios, 2 frequencies, 2 x 2 curves
+    prognosis = page.locator("table.prognosis tbody tr")
+    assert prognosis.count() == 3  # tyre, damper, spring of the corner shown
+    assert "reached" in prognosis.first.inner_text()  # the seeded tyre is 29 % low
     box = page.locator("svg.chart").first.bounding_box()
     assert box["width"] > 300 and box["height"] > 100  # rendered, not collapsed
     page.screenshot(path=screenshots / "vehicle.png", full_page=True)
