@@ -3,32 +3,46 @@
 For one corner and parameter (tyre stiffness, damper, spring), usable windows n at data
 times t_n (days, 0 at the latest window) give log ratios to the baseline
 ``y_n = x_n - mu_b`` with stds ``s_n = sqrt(sigma_n^2 + tau^2)`` (as the decision's, see
-:mod:`detectors.decision`). Each is taken to the contract's quantity q_n (pressure drop in %
-of nominal through ``k_t(p) = k_t0 (alpha + (1 - alpha) p / p0)``, or damping / stiffness
-change in %), std ``|dq/dy| s_n``: a leak is a straight line in pressure, not in log
-stiffness. Weighted least squares of the line ``q = a + b t``:
+:mod:`detectors.decision`). Each is taken to the contract's quantity q_n (pressure drop in % of
+nominal through ``k_t(p) = k_t0 (alpha + (1 - alpha) p / p0)``, or damping / stiffness change in
+%), std ``|dq/dy| s_n``: a leak is a straight line in pressure, not in log stiffness. Weighted
+least squares of the line ``q = a + b t``:
 
     beta = (X^T W X)^-1 X^T W q,   X = [1, t_n],   W = diag(1 / sd(q_n)^2),
     cov(beta) = (X^T W X)^-1 max(1, chi^2 / (n - 2))
 
 so ``a`` is the value now and ``b`` its rate per day; the reduced chi-square inflates the
-covariance when the windows scatter more than their stds say. The limit ``q_h``
-(:data:`LIMITS`) is the size the service calls a fault worth acting on. If ``a`` is past it
-the limit is reached (0 days); else, if the trend towards it is significant
-(``|b| > 1.96 sd(b)``, the right sign), it is reached after
+covariance when the windows scatter more than their stds say. ``dq/dy`` is taken on the fitted
+line (a second pass), not at each window's noisy value, which would weight windows with more
+loss more. The baseline centre's own std ``sigma_b`` is common to every window: it adds
+``(|dq/dy| sigma_b)^2`` to var(a) and not to var(b).
 
-    T = (q_h - a) / b   days,   var(T) = (var(a) + 2 T cov(a, b) + T^2 var(b)) / b^2
+What the line is good for (``status``):
 
-(delta method), otherwise there is no prediction.
+* ``reached``: ``a`` is past the limit ``q_h`` (:data:`LIMITS`): 0 days;
+* ``too_short``: the windows span under :data:`MIN_SPAN_DAYS`: a rate per day from one drive
+  is an extrapolation, so no prediction;
+* ``not_steady``: a quadratic term is significant (|c| > :data:`Z_TREND` sd(c)): the change
+  is not steady (a ramp that stopped, a step), so no prediction, and ``now`` is the weighted
+  mean of the last day's windows rather than the line's end;
+* ``trend``: ``b`` points towards the limit beyond :data:`Z_TREND` sd(b) (one-sided: 0.13 % of
+  steady chains, 1.6 % of a steady vehicle's 12), and the limit is reached after
+
+      T = (q_h - a) / b   days,   var(T) = (var(a) + 2 T cov(a, b) + T^2 var(b)) / b^2
+
+  (delta method; its interval is a little short on the far side for weak trends);
+* ``no_trend``: otherwise.
 
 The time axis is data time, so a slow leak shows as kPa per calendar day, observed while
-driving (the trend needs windows on more than one drive to be precise).
+driving. Errors shared by the windows of one drive (tyre temperature, say) are not modelled:
+the reduced chi-square takes them in only on average.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -43,14 +57,21 @@ LIMITS = {"tyre_stiffness": ("pressure_drop_pct", 20.0), "damper": ("damping_cha
           "spring": ("stiffness_change_pct", -25.0)}
 #: Fewest windows for a trend (a line through fewer says nothing about its scatter).
 MIN_WINDOWS = 10
+#: Shortest span of windows that gives a rate per day, days.
+MIN_SPAN_DAYS = 1.0
+#: One-sided significance of a trend, and of a curvature, in standard deviations.
+Z_TREND = 3.0
 DAY_S = 86400.0
+
+Status = Literal["reached", "trend", "no_trend", "too_short", "not_steady"]
 
 
 @dataclass(frozen=True)
 class Trend:
     """A weighted straight line ``q = a + b t``: ``level`` a (now), ``rate_per_day`` b,
     ``covariance`` 2x2 of (a, b); ``windows``, ``span_days``: what it is fitted to;
-    ``chi2_reduced``: scatter about the line relative to the stds."""
+    ``chi2_reduced``: scatter about the line relative to the stds; ``curvature_z``: a
+    quadratic term's estimate over its std (the line's lack of fit)."""
 
     level: float
     rate_per_day: float
@@ -58,6 +79,7 @@ class Trend:
     windows: int
     span_days: float
     chi2_reduced: float
+    curvature_z: float
 
 
 @dataclass(frozen=True)
@@ -65,13 +87,14 @@ class Prognosis:
     """A parameter's value and rate in the contract's units, and the days until its limit.
 
     ``quantity``: ``pressure_drop_pct``, ``damping_change_pct`` or ``stiffness_change_pct``;
-    ``now``/``now_std`` its value on the line at the latest window, ``rate_per_day``/``_std``
-    its rate; ``limit`` the value the service calls a fault; ``days_to_limit`` (0 if reached;
-    None without a significant trend towards it), ``days_to_limit_std`` and the 95 % interval;
-    ``rate_kpa_per_day`` for tyres (a leak is positive).
+    ``now``/``now_std`` its value at the latest window, ``rate_per_day``/``_std`` its rate;
+    ``limit`` the value the service calls a fault; ``status`` (see the module); with status
+    ``trend``, ``days_to_limit``, its std and 95 % interval (0 days when ``reached``, else
+    None); ``leak_kpa_per_day`` for tyres (pressure lost a day).
     """
 
     quantity: str
+    status: Status
     now: float
     now_std: float
     rate_per_day: float
@@ -82,35 +105,44 @@ class Prognosis:
     days_to_limit_ci: tuple[float, float] | None
     windows: int
     span_days: float
-    rate_kpa_per_day: float | None = None
-    rate_kpa_per_day_std: float | None = None
+    leak_kpa_per_day: float | None = None
+    leak_kpa_per_day_std: float | None = None
+
+
+def _wls(x: np.ndarray, q: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Weighted least squares of q on the columns of x: (beta, inflated covariance, chi2_red)."""
+    information = x.T @ (w[:, None] * x)
+    beta = np.linalg.solve(information, x.T @ (w * q))
+    chi2_reduced = float(w @ (q - x @ beta) ** 2 / (q.size - x.shape[1]))
+    return beta, np.linalg.inv(information) * max(1.0, chi2_reduced), chi2_reduced
 
 
 def fit_trend(t_days: np.ndarray, q: np.ndarray, q_std: np.ndarray) -> Trend:
     """Weighted least squares of ``q = a + b t`` (``t_days`` with 0 at the latest window),
-    ``q_std`` the stds of ``q``; the covariance inflated by the reduced chi-square if over 1."""
+    ``q_std`` the stds of ``q``; the covariance inflated by the reduced chi-square if over 1;
+    and the significance of a quadratic term."""
     t_days, q, q_std = (np.asarray(v, dtype=float) for v in (t_days, q, q_std))
     if t_days.size < MIN_WINDOWS:
         raise ValueError(f"a trend needs {MIN_WINDOWS} windows or more, not {t_days.size}")
-    x = np.column_stack([np.ones_like(t_days), t_days])
+    if np.ptp(t_days) == 0.0 or not np.all(q_std > 0):
+        raise ValueError("a trend needs windows at different times, with stds above zero")
     w = 1.0 / q_std**2
-    information = x.T @ (w[:, None] * x)
-    beta = np.linalg.solve(information, x.T @ (w * q))
-    chi2_reduced = float(w @ (q - x @ beta) ** 2 / (t_days.size - 2))
-    covariance = np.linalg.inv(information) * max(1.0, chi2_reduced)
+    line = np.column_stack([np.ones_like(t_days), t_days])
+    beta, covariance, chi2_reduced = _wls(line, q, w)
+    c, c_cov, _ = _wls(np.column_stack([line, t_days**2]), q, w)
     return Trend(float(beta[0]), float(beta[1]), tuple(map(tuple, covariance.tolist())),
-                 int(t_days.size), float(np.ptp(t_days)), chi2_reduced)
+                 int(t_days.size), float(np.ptp(t_days)), chi2_reduced,
+                 float(c[2] / np.sqrt(c_cov[2, 2])))
 
 
-def days_to_limit(trend: Trend, limit: float) -> tuple[float, float] | None:
-    """(T, sd T) until the line reaches ``limit`` from the baseline's side (0 is the baseline):
-    (0, 0) if past it now, None without a significant trend towards it."""
+def days_to_limit(trend: Trend, limit: float, level_var: float | None = None
+                  ) -> tuple[float, float] | None:
+    """(T, sd T) until the line reaches ``limit`` from the baseline's side (0 is the baseline),
+    None without a significant trend towards it; ``level_var``: var(a) if not the line's."""
     (var_a, cov_ab), (_, var_b) = trend.covariance
-    towards = np.sign(limit)
-    if (trend.level - limit) * towards >= 0:
-        return 0.0, 0.0
+    var_a = var_a if level_var is None else level_var
     b = trend.rate_per_day
-    if b * towards <= Z95 * np.sqrt(var_b):
+    if b * np.sign(limit) <= Z_TREND * np.sqrt(var_b):
         return None
     days = (limit - trend.level) / b
     return float(days), float(np.sqrt(var_a + 2 * days * cov_ab + days**2 * var_b) / abs(b))
@@ -126,28 +158,59 @@ def quantity(name: str, log_ratio: np.ndarray, params: VehicleParameters
     return 100.0 * (ratio - 1.0), 100.0 * ratio
 
 
+def _log_ratio(name: str, q: np.ndarray, params: VehicleParameters) -> np.ndarray:
+    """The inverse of :func:`quantity`."""
+    if name == "tyre_stiffness":
+        alpha = params.tyre_carcass_share
+        return np.log(alpha + (1.0 - alpha) * (1.0 - q / 100.0))
+    return np.log1p(q / 100.0)
+
+
 def prognosis(name: str, t_days: np.ndarray, log_ratio: np.ndarray, log_std: np.ndarray,
-              params: VehicleParameters) -> Prognosis:
+              params: VehicleParameters, baseline_std: float = 0.0) -> Prognosis:
     """The trend of parameter ``name`` (a :data:`LIMITS` key) from windows at ``t_days`` (0 at
-    the latest) with log ratios to the baseline and their stds, in the contract's units."""
+    the latest) with log ratios to the baseline and their stds, in the contract's units;
+    ``baseline_std``: the std of the baseline's centre (log ratio)."""
     name_of_quantity, limit = LIMITS[name]
+    t_days, log_std = np.asarray(t_days, dtype=float), np.asarray(log_std, dtype=float)
     q, dq_dy = quantity(name, log_ratio, params)
-    trend = fit_trend(t_days, q, np.abs(dq_dy) * np.asarray(log_std, dtype=float))
+    first = fit_trend(t_days, q, np.abs(dq_dy) * log_std)
+    on_line = np.clip(first.level + first.rate_per_day * t_days, q.min(), q.max())
+    _, dq_dy_line = quantity(name, _log_ratio(name, on_line, params), params)
+    trend = fit_trend(t_days, q, np.abs(dq_dy_line) * log_std)
     (var_a, _), (_, var_b) = trend.covariance
-    found = days_to_limit(trend, limit)
+    base_var = (dq_dy_line[np.argmax(t_days)] * baseline_std) ** 2
+    now, now_var = trend.level, var_a + base_var
+    found = None
+    if abs(trend.curvature_z) > Z_TREND:
+        recent = t_days > -1.0
+        w = 1.0 / (dq_dy_line[recent] * log_std[recent]) ** 2
+        now = float(np.sum(w * q[recent]) / np.sum(w))
+        chi2_recent = float(w @ (q[recent] - now) ** 2) / max(1, w.size - 1)
+        now_var = max(1.0, chi2_recent) / float(np.sum(w)) + base_var
+    if (now - limit) * np.sign(limit) >= 0:
+        status, found = "reached", (0.0, 0.0)
+    elif trend.span_days < MIN_SPAN_DAYS:
+        status = "too_short"
+    elif abs(trend.curvature_z) > Z_TREND:
+        status = "not_steady"
+    else:
+        found = days_to_limit(trend, limit, now_var)
+        status = "no_trend" if found is None else "trend"
     days, days_std = found if found is not None else (None, None)
-    kpa = {}
+    leak = {}
     if name == "tyre_stiffness":
         kpa_per_pct = params.tyre_pressure_bar  # 100 kPa/bar x p0 / 100 %
-        kpa = {"rate_kpa_per_day": trend.rate_per_day * kpa_per_pct,
-               "rate_kpa_per_day_std": float(np.sqrt(var_b)) * kpa_per_pct}
+        leak = {"leak_kpa_per_day": trend.rate_per_day * kpa_per_pct,
+                "leak_kpa_per_day_std": float(np.sqrt(var_b)) * kpa_per_pct}
     return Prognosis(
-        quantity=name_of_quantity, now=trend.level, now_std=float(np.sqrt(var_a)),
-        rate_per_day=trend.rate_per_day, rate_per_day_std=float(np.sqrt(var_b)), limit=limit,
-        days_to_limit=days, days_to_limit_std=days_std,
+        quantity=name_of_quantity, status=status, now=float(now),
+        now_std=float(np.sqrt(now_var)), rate_per_day=trend.rate_per_day,
+        rate_per_day_std=float(np.sqrt(var_b)), limit=limit, days_to_limit=days,
+        days_to_limit_std=days_std,
         days_to_limit_ci=None if days is None else (max(0.0, days - Z95 * days_std),
                                                      days + Z95 * days_std),
-        windows=trend.windows, span_days=trend.span_days, **kpa)
+        windows=trend.windows, span_days=trend.span_days, **leak)
 
 
 def corner_prognoses(end_s: np.ndarray, log_ratios: Mapping[str, tuple[np.ndarray, np.ndarray]],
@@ -170,5 +233,5 @@ def corner_prognoses(end_s: np.ndarray, log_ratios: Mapping[str, tuple[np.ndarra
         level = levels[name]
         out[name] = prognosis(name, (end_s[keep] - end_s.max()) / DAY_S,
                               np.asarray(x)[keep] - level.log_ratio,
-                              np.hypot(np.asarray(sigma)[keep], level.tau), params)
+                              np.hypot(np.asarray(sigma)[keep], level.tau), params, level.std)
     return out

@@ -176,8 +176,9 @@ def latest_window(session: Session, vehicle_id: str, position: str,
 
 def trend_windows(session: Session, vehicle_id: str, position: str, detector_version: str | None,
                   since: dt.datetime, limit: int) -> list[tuple]:
-    """The corner's latest ``limit`` usable windows ending after ``since``, newest first: rows of
-    (ended_at, tyre_stiffness_ratio, _std, damper_ratio, _std, spring_ratio, _std)."""
+    """The corner's latest ``limit`` usable windows starting at or after ``since``, newest
+    first: rows of (ended_at, tyre_stiffness_ratio, _std, damper_ratio, _std, spring_ratio,
+    _std)."""
     w = AnalysisWindow
     return list(session.execute(
         select(w.ended_at, w.tyre_stiffness_ratio, w.tyre_stiffness_ratio_std, w.damper_ratio,

@@ -48,17 +48,22 @@ class PrognosisOut(BaseModel):
     """A parameter's trend against the baseline and when it reaches the service's limit."""
 
     quantity: Literal["pressure_drop_pct", "damping_change_pct", "stiffness_change_pct"]
-    now: float = Field(description="Its value now, on the fitted line (% from baseline).")
+    status: Literal["reached", "trend", "no_trend", "too_short", "not_steady"] = Field(
+        description="reached: past the limit; trend: a significant steady trend towards it "
+                    "(days_to_limit given); no_trend; too_short: the windows span under a day; "
+                    "not_steady: the change is not a straight line (a ramp that stopped).")
+    now: float = Field(description="Its value now (% from baseline): on the line, or the last "
+                                   "day's mean when not steady.")
     now_std: float
-    rate_per_day: float = Field(description="Its rate of change, % per day of data time.")
+    rate_per_day: float = Field(description="The line's rate, % per day of data time.")
     rate_per_day_std: float
-    rate_kpa_per_day: float | None = Field(None, description="Tyres: the leak, kPa per day.")
-    rate_kpa_per_day_std: float | None = None
+    leak_kpa_per_day: float | None = Field(None, description="Tyres: pressure lost per day, kPa.")
+    leak_kpa_per_day_std: float | None = None
     limit: float = Field(description="The value the service calls a fault (UN R141's 20 % "
                                      "for tyres, -30 % damping, -25 % spring stiffness).")
     days_to_limit: float | None = Field(description="Days of data time until the limit at this "
-                                                    "rate; 0 if reached; null without a "
-                                                    "significant trend towards it.")
+                                                    "rate (status trend), 0 when reached, "
+                                                    "else null.")
     days_to_limit_std: float | None
     days_to_limit_ci: tuple[float, float] | None = Field(description="95 % interval, days.")
     windows: int = Field(description="Usable windows the trend is fitted to.")

@@ -357,8 +357,9 @@ def _prognoses(session: Session, vehicle_id: str, position: str, version: str | 
                ) -> dict[str, PrognosisOut] | None:
     """Each fault kind's trend at the corner (:func:`detectors.prognosis.corner_prognoses`)
     over its latest usable windows: at most TREND_DAYS and TREND_WINDOWS, and only since the
-    latest change the detector found in that kind (the baseline becoming ready, the start of
-    an open fault's evidence, a fault's resolution): a line does not fit across a step."""
+    latest change the detector found in that kind (the baseline becoming ready, an open
+    fault's evidence after its first window, which straddles the onset, a fault's
+    resolution): a line does not fit across a step."""
     rows = repository.trend_windows(session, vehicle_id, position, version,
                                     from_data_s(state.baseline.ready_s), TREND_WINDOWS)
     if not rows:
@@ -368,9 +369,9 @@ def _prognoses(session: Session, vehicle_id: str, position: str, version: str | 
     for k, (name, kind) in enumerate(FAULT_KINDS.items()):
         ratio, std = (np.array([r[i] for r in rows]) for i in (1 + 2 * k, 2 + 2 * k))
         log_ratios[name] = np.log(ratio), std / ratio
-        since_s[name] = max([end_s.max() - TREND_DAYS * DAY_S]
-                            + [to_data_s(f.resolved_at or f.evidence_from) for f in faults
-                               if f.kind == kind])
+        since_s[name] = max([end_s.max() - TREND_DAYS * DAY_S] + [
+            to_data_s(f.resolved_at) if f.resolved_at else to_data_s(f.evidence_from) + WINDOW_S
+            for f in faults if f.kind == kind])
     found = corner_prognoses(end_s, log_ratios, state.baseline.levels[position], params, since_s)
     return {FAULT_KINDS[name]: PrognosisOut(**dataclasses.asdict(p))
             for name, p in found.items()} or None

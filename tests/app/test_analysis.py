@@ -128,15 +128,13 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     ride = fl["latest_window"]["ride"]
     assert 0.05 < ride["comfort_wk_rms_ms2"] < 5.0 and 0.0 <= ride["near_lift_off_s"] <= WINDOW_S
     assert 1e-4 < ride["tyre_deflection_peak_m"] < 0.05 < ride["suspension_travel_peak_m"] + 0.05
-    # prognosis over the 10 windows since the fault's evidence began (the line starts at the
-    # change the detector found): the tyre is past UN R141's 20 %
-    tyre = fl["prognosis"]["tyre_under_inflation"]
-    assert (tyre["quantity"], tyre["limit"], tyre["windows"]) == ("pressure_drop_pct", 20.0, 10)
-    assert tyre["now"] > 20.0 and tyre["days_to_limit"] == 0.0  # (5 minutes: no rate to speak of)
-    assert tyre["rate_kpa_per_day"] == pytest.approx(2.3 * tyre["rate_per_day"])
-    assert {k: p["quantity"] for k, p in fl["prognosis"].items()} == {
-        "tyre_under_inflation": "pressure_drop_pct", "damper_wear": "damping_change_pct",
-        "spring_weakening": "stiffness_change_pct"}
+    # prognosis over the 9 windows after the fault's first (which straddles the onset) is none
+    # yet (10 needed); the damper's and spring's lines, since the baseline, span minutes
+    assert set(fl["prognosis"]) == {"damper_wear", "spring_weakening"}
+    damper = fl["prognosis"]["damper_wear"]
+    assert (damper["quantity"], damper["limit"], damper["windows"]) == (
+        "damping_change_pct", -30.0, 12)
+    assert damper["status"] == "too_short" and damper["days_to_limit"] is None
 
     (fault,) = _faults(client)
     assert (fault["kind"], fault["position"], fault["status"]) == (

@@ -34,9 +34,9 @@ def test_an_exact_line_is_recovered_with_its_crossing_time(a, b, limit):
     assert trend.level == pytest.approx(a, abs=1e-12)
     assert trend.rate_per_day == pytest.approx(b, abs=1e-12)
     assert trend.chi2_reduced < 1e-20  # no scatter: the stds' covariance is kept as it is
+    assert abs(trend.curvature_z) < 1e-6  # a line: no quadratic term
     days, _ = days_to_limit(trend, limit)
     assert days == pytest.approx((limit - a) / b, rel=1e-10)
-    assert days_to_limit(trend, a / 2) == (0.0, 0.0)  # already past it
     assert days_to_limit(fit_trend(t, a - b * t, np.full(t.size, 0.5)), limit) is None  # away
 
 
@@ -79,10 +79,10 @@ def test_a_steady_leak_in_kpa_per_day():
     t = _times(np.random.default_rng(1))
     log_ratio = np.log(tyre_stiffness_ratio(5.0 + t, PARAMS.tyre_carcass_share))
     p = prognosis("tyre_stiffness", t, log_ratio, np.full(t.size, 0.01), PARAMS)
-    assert (p.quantity, p.limit) == ("pressure_drop_pct", 20.0)
+    assert (p.quantity, p.limit, p.status) == ("pressure_drop_pct", 20.0, "trend")
     assert p.now == pytest.approx(5.0, abs=1e-9)
     assert p.rate_per_day == pytest.approx(1.0, rel=1e-9)
-    assert p.rate_kpa_per_day == pytest.approx(2.3, rel=1e-9)
+    assert p.leak_kpa_per_day == pytest.approx(2.3, rel=1e-9)
     assert p.days_to_limit == pytest.approx(15.0, rel=1e-9)
     assert p.days_to_limit_ci[0] < p.days_to_limit < p.days_to_limit_ci[1]
 
@@ -97,8 +97,51 @@ def test_suspension_wear_in_percent(name):
     assert (p.quantity, p.limit) == (quantity, limit)
     assert p.now == pytest.approx(-20.0, abs=1e-9)
     assert p.rate_per_day == pytest.approx(-1.0, rel=1e-9)
-    assert p.rate_kpa_per_day is None
+    assert p.leak_kpa_per_day is None
     assert p.days_to_limit == pytest.approx(-20.0 - limit, rel=1e-9)
+
+
+def test_past_the_limit_short_spans_and_changes_that_stopped_give_no_days():
+    """Reached: 0 days. Under a day of windows: no rate to extrapolate. A leak that ramped to
+    15 % over a day and then held for two: not a line, so no days, and "now" is the last day's
+    level (15 %), not the line's overshoot."""
+    rng = np.random.default_rng(3)
+    alpha = PARAMS.tyre_carcass_share
+
+    def tyre(t, drop_pct, std=0.005):
+        y = np.log(tyre_stiffness_ratio(drop_pct, alpha)) + rng.normal(0.0, std, t.size)
+        return prognosis("tyre_stiffness", t, y, np.full(t.size, std), PARAMS)
+
+    t = _times(rng)
+    assert (tyre(t, 25.0 + 0 * t).status, tyre(t, 25.0 + 0 * t).days_to_limit) == ("reached", 0.0)
+    short = tyre(_times(rng, span_days=0.02), 5.0 + _times(rng, span_days=0.02))
+    assert (short.status, short.days_to_limit) == ("too_short", None)
+    plateau = tyre(t, np.clip(15.0 * (t + 3.0), 0.0, 15.0))
+    assert (plateau.status, plateau.days_to_limit) == ("not_steady", None)
+    assert abs(plateau.now - 15.0) < 3 * plateau.now_std < 1.5
+
+
+def test_the_baseline_error_is_in_the_level_not_the_rate():
+    """The baseline centre's std is common to every window: now_std grows by it in quadrature,
+    rate_per_day_std does not move."""
+    t = _times(np.random.default_rng(4))
+    y, s = -0.001 * t, np.full(t.size, 0.02)
+    without, with_ = (prognosis("damper", t, y, s, PARAMS, baseline_std=b) for b in (0.0, 0.01))
+    assert with_.now_std == pytest.approx(np.hypot(without.now_std, 100.0 * 0.01), rel=1e-6)
+    assert with_.rate_per_day_std == without.rate_per_day_std
+
+
+def test_noisy_windows_do_not_pull_the_level_towards_the_limit():
+    """Weights from dq/dy on the fitted line, not at each noisy window: over 300 seeds of 300
+    windows scattering 5.7 points each, the mean error of "now" is under a fifth of its std."""
+    alpha, errors = PARAMS.tyre_carcass_share, []
+    for seed in range(300):
+        rng = np.random.default_rng(seed)
+        t = _times(rng, n=300)
+        y = np.log(tyre_stiffness_ratio(10.0 + 0.5 * t, alpha)) + rng.normal(0.0, 0.04, t.size)
+        p = prognosis("tyre_stiffness", t, y, np.full(t.size, 0.04), PARAMS)
+        errors.append((p.now - 10.0) / p.now_std)
+    assert abs(np.mean(errors)) < 0.2
 
 
 def test_too_few_windows_are_refused():
@@ -131,6 +174,6 @@ def test_a_slow_leak_over_days_is_measured_from_the_drives():
                          state.baseline.levels["front_left"], params)["tyre_stiffness"]
     assert abs(p.rate_per_day - 2.0) < 1.96 * p.rate_per_day_std
     assert p.rate_per_day > 3.0 * p.rate_per_day_std
-    assert p.rate_kpa_per_day == pytest.approx(2.3 * p.rate_per_day)
+    assert p.leak_kpa_per_day == pytest.approx(2.3 * p.rate_per_day)
     assert p.days_to_limit == pytest.approx((20.0 - p.now) / p.rate_per_day)
     assert p.days_to_limit_ci[0] < 5.0 < p.days_to_limit_ci[1]
