@@ -30,7 +30,8 @@ What the line is good for (``status``):
 
       T = (q_h - a) / b   days,   var(T) = (var(a) + 2 T cov(a, b) + T^2 var(b)) / b^2
 
-  (delta method; its interval is a little short on the far side for weak trends);
+  (delta method), with Fieller's 95 % interval (:func:`days_to_limit`), which stays right
+  for weak trends where the delta method's falls short on the far side;
 * ``no_trend``: otherwise.
 
 The time axis is data time, so a slow leak shows as kPa per calendar day, observed while
@@ -136,16 +137,26 @@ def fit_trend(t_days: np.ndarray, q: np.ndarray, q_std: np.ndarray) -> Trend:
 
 
 def days_to_limit(trend: Trend, limit: float, level_var: float | None = None
-                  ) -> tuple[float, float] | None:
-    """(T, sd T) until the line reaches ``limit`` from the baseline's side (0 is the baseline),
-    None without a significant trend towards it; ``level_var``: var(a) if not the line's."""
+                  ) -> tuple[float, float, tuple[float, float]] | None:
+    """(T, sd T, 95 % interval) until the line reaches ``limit`` from the baseline's side (0 is
+    the baseline), None without a significant trend towards it; ``level_var``: var(a) if not
+    the line's. sd T by the delta method; the interval is Fieller's: the T with
+
+        (q_h - a - b T)^2 <= 1.96^2 (var(a) + 2 T cov(a, b) + T^2 var(b)),
+
+    the roots of a quadratic, bounded since |b| > 1.96 sd(b) (the delta method's symmetric
+    interval falls short on the far side when b is only a few sd)."""
     (var_a, cov_ab), (_, var_b) = trend.covariance
     var_a = var_a if level_var is None else level_var
     b = trend.rate_per_day
     if b * np.sign(limit) <= Z_TREND * np.sqrt(var_b):
         return None
-    days = (limit - trend.level) / b
-    return float(days), float(np.sqrt(var_a + 2 * days * cov_ab + days**2 * var_b) / abs(b))
+    d, z2 = limit - trend.level, Z95**2
+    days = d / b
+    quadratic = (b * b - z2 * var_b, -2.0 * (d * b + z2 * cov_ab), d * d - z2 * var_a)
+    low, high = np.sort(np.roots(quadratic).real)
+    return (float(days), float(np.sqrt(var_a + 2 * days * cov_ab + days**2 * var_b) / abs(b)),
+            (max(0.0, float(low)), float(high)))
 
 
 def quantity(name: str, log_ratio: np.ndarray, params: VehicleParameters
@@ -189,7 +200,7 @@ def prognosis(name: str, t_days: np.ndarray, log_ratio: np.ndarray, log_std: np.
         chi2_recent = float(w @ (q[recent] - now) ** 2) / max(1, w.size - 1)
         now_var = max(1.0, chi2_recent) / float(np.sum(w)) + base_var
     if (now - limit) * np.sign(limit) >= 0:
-        status, found = "reached", (0.0, 0.0)
+        status, found = "reached", (0.0, 0.0, (0.0, 0.0))
     elif trend.span_days < MIN_SPAN_DAYS:
         status = "too_short"
     elif abs(trend.curvature_z) > Z_TREND:
@@ -197,7 +208,7 @@ def prognosis(name: str, t_days: np.ndarray, log_ratio: np.ndarray, log_std: np.
     else:
         found = days_to_limit(trend, limit, now_var)
         status = "no_trend" if found is None else "trend"
-    days, days_std = found if found is not None else (None, None)
+    days, days_std, days_ci = found if found is not None else (None, None, None)
     leak = {}
     if name == "tyre_stiffness":
         kpa_per_pct = params.tyre_pressure_bar  # 100 kPa/bar x p0 / 100 %
@@ -207,10 +218,7 @@ def prognosis(name: str, t_days: np.ndarray, log_ratio: np.ndarray, log_std: np.
         quantity=name_of_quantity, status=status, now=float(now),
         now_std=float(np.sqrt(now_var)), rate_per_day=trend.rate_per_day,
         rate_per_day_std=float(np.sqrt(var_b)), limit=limit, days_to_limit=days,
-        days_to_limit_std=days_std,
-        days_to_limit_ci=None if days is None else (max(0.0, days - Z95 * days_std),
-                                                     days + Z95 * days_std),
-        windows=trend.windows, span_days=trend.span_days, **leak)
+        days_to_limit_std=days_std, days_to_limit_ci=days_ci, windows=trend.windows, span_days=trend.span_days, **leak)
 
 
 def corner_prognoses(end_s: np.ndarray, log_ratios: Mapping[str, tuple[np.ndarray, np.ndarray]],

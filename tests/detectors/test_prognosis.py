@@ -35,16 +35,22 @@ def test_an_exact_line_is_recovered_with_its_crossing_time(a, b, limit):
     assert trend.rate_per_day == pytest.approx(b, abs=1e-12)
     assert trend.chi2_reduced < 1e-20  # no scatter: the stds' covariance is kept as it is
     assert abs(trend.curvature_z) < 1e-6  # a line: no quadratic term
-    days, _ = days_to_limit(trend, limit)
+    days, _, (low, high) = days_to_limit(trend, limit)
     assert days == pytest.approx((limit - a) / b, rel=1e-10)
+    assert low < days < high
     assert days_to_limit(fit_trend(t, a - b * t, np.full(t.size, 0.5)), limit) is None  # away
 
 
-@pytest.mark.parametrize("scatter", [1.0, 2.0])
-def test_intervals_cover_the_true_rate_and_crossing(scatter):
-    """Windows scattering ``scatter`` times their stated std: the reduced chi-square
-    inflates the covariance, and the rate's and the crossing time's 95 % intervals cover."""
-    a, b, s, limit = 2.0, 0.6, 2.0, 6.0  # the rise is 7 to 15 sd(b)
+@pytest.mark.parametrize("scatter, sd_b", [(1.0, 8.0), (2.0, 8.0), (1.0, 3.5)])
+def test_intervals_cover_the_true_rate_and_crossing(scatter, sd_b):
+    """Windows scattering ``scatter`` times their stated std, the trend ``sd_b`` of its stds
+    (at 2x scatter, half that): the reduced chi-square inflates the covariance, and the
+    rate's and the crossing time's 95 % intervals cover, Fieller's also for a weak trend
+    (where the delta method's covers about 85 %), among the seeds that predict."""
+    a, s, limit = 2.0, 2.0, 6.0
+    sd_rate = np.sqrt(fit_trend(_times(np.random.default_rng(0)), np.zeros(150),
+                                np.full(150, s)).covariance[1][1])
+    b = sd_b * sd_rate
     true_days = (limit - a) / b
     rate_hits = days_hits = predicted = 0
     for seed in RNG_SEEDS:
@@ -55,11 +61,10 @@ def test_intervals_cover_the_true_rate_and_crossing(scatter):
         found = days_to_limit(trend, limit)
         if found is not None:
             predicted += 1
-            days_hits += abs(found[0] - true_days) < 1.96 * found[1]
-    assert predicted == len(RNG_SEEDS)
+            days_hits += found[2][0] < true_days < found[2][1]
+    assert predicted >= len(RNG_SEEDS) / 2
     assert COVERAGE[0] <= rate_hits / len(RNG_SEEDS) <= COVERAGE[1]
-    # the delta method's normal T = (q_h - a) / b is a little skewed at 7 sd(b)
-    assert COVERAGE[0] - 0.02 <= days_hits / predicted <= COVERAGE[1]
+    assert COVERAGE[0] <= days_hits / predicted <= COVERAGE[1] + 0.01
 
 
 def test_no_prediction_without_a_trend():
