@@ -277,6 +277,8 @@ _TIME = {"sqlite": "(strftime('%Y-%m-%d %H:%M:%S', {x}, 'unixepoch') || '.000000
          "postgresql": "to_timestamp({x})"}
 _TRUE = {"sqlite": "1", "postgresql": "true"}
 _FALSE = {"sqlite": "0", "postgresql": "false"}
+#: A uuid from the counter i (32 hex digits).
+_UUID = {"sqlite": "printf('%032x', i)", "postgresql": "CAST(lpad(to_hex(i), 32, '0') AS uuid)"}
 
 
 def seed_fleet(engine: Engine, now: dt.datetime, n_vehicles: int = N_VEHICLES,
@@ -324,9 +326,8 @@ def seed_fleet(engine: Engine, now: dt.datetime, n_vehicles: int = N_VEHICLES,
         (_SERIES[d].format(n=n_vehicles * per_vehicle_batches) +
          "INSERT INTO batches (batch_id, vehicle_id, gateway_id, sequence, started_at, ended_at, "
          "n_samples, fingerprint, late, gap_before, received_at) "
-         + ("SELECT printf('%032x', i), " if d == "sqlite" else
-            "SELECT CAST(lpad(to_hex(i), 32, '0') AS uuid), ")
-         + f"{vid.format(x=f'i / {per_vehicle_batches}')}, 'gw', i % {per_vehicle_batches}, "
+         f"SELECT {_UUID[d]}, {vid.format(x=f'i / {per_vehicle_batches}')}, 'gw', "
+         f"i % {per_vehicle_batches}, "
          f"{tm.format(x=f'{t0} + (i % {per_vehicle_batches}) * {86400 // BATCHES_PER_DAY}')}, "
          f"{tm.format(x=f'{t0} + (i % {per_vehicle_batches}) * {86400 // BATCHES_PER_DAY} + 60')}, "
          f"120000, 'seed', CASE WHEN i % 97 = 0 THEN {_TRUE[d]} ELSE {_FALSE[d]} END, "
@@ -334,9 +335,7 @@ def seed_fleet(engine: Engine, now: dt.datetime, n_vehicles: int = N_VEHICLES,
         (_SERIES[d].format(n=n_vehicles * per_vehicle_faults) +
          "INSERT INTO faults (fault_id, vehicle_id, fault_key, kind, position, status, "
          "detected_at, evidence_from, estimate, evidence, detector_version, updated_at) "
-         + ("SELECT printf('%032x', i), " if d == "sqlite" else
-            "SELECT CAST(lpad(to_hex(i), 32, '0') AS uuid), ")
-         + f"{vid.format(x=f'i / {per_vehicle_faults}')}, 'k' || i, {kinds}, "
+         f"SELECT {_UUID[d]}, {vid.format(x=f'i / {per_vehicle_faults}')}, 'k' || i, {kinds}, "
          f"{corner.format(x='i % 4')}, CASE WHEN i % 10 = 0 THEN 'open' ELSE 'resolved' END, "
          f"{tm.format(x=f'{t0} + (i % {per_vehicle_faults} + 1) * {FAULT_EVERY_DAYS * 86400} + i % 86400')}, "
          f"{tm.format(x=f'{t0} + (i % {per_vehicle_faults} + 1) * {FAULT_EVERY_DAYS * 86400}')}, "
