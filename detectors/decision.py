@@ -86,6 +86,9 @@ RESOLVE_LOG_ODDS = float(np.log(1000.0))
 TRACE_WINDOWS = 120
 FAULT_KINDS = {"tyre_stiffness": "tyre_under_inflation", "damper": "damper_wear",
                "spring": "spring_weakening"}
+#: The contract's size of each kind of fault, in % from the baseline.
+QUANTITIES = {"tyre_stiffness": "pressure_drop_pct", "damper": "damping_change_pct",
+              "spring": "stiffness_change_pct"}
 
 
 def siegmund_arl(h: float, k: float = K_REF) -> float:
@@ -192,19 +195,26 @@ class Step:
     resolved: tuple[Fault, ...] = ()
 
 
+def contract_quantity(name: str, log_ratio, params: VehicleParameters):
+    """The contract's size (:data:`QUANTITIES`) of log ratios to the baseline, and its
+    derivative dq/dy: pressure drop through k_t(p), or the change of c or k, in %."""
+    ratio = np.exp(log_ratio)
+    if name == "tyre_stiffness":
+        alpha = params.tyre_carcass_share
+        return pressure_drop_pct(ratio, alpha), -100.0 * ratio / (1.0 - alpha)
+    return 100.0 * (ratio - 1.0), 100.0 * ratio
+
+
 def _estimate(name: str, log_ratio: float, std: float, params: VehicleParameters) -> dict[str, float]:
     """The contract's estimate of a change of size exp(log_ratio) (std of the log ratio)."""
     ratio = float(np.exp(log_ratio))
+    size, d_size = contract_quantity(name, log_ratio, params)
+    key = QUANTITIES[name]
     out = {"ratio_to_baseline": ratio, "ratio_ci_low": float(np.exp(log_ratio - Z95 * std)),
-           "ratio_ci_high": float(np.exp(log_ratio + Z95 * std))}
+           "ratio_ci_high": float(np.exp(log_ratio + Z95 * std)),
+           key: float(size), f"{key}_std": float(abs(d_size) * std)}
     if name == "tyre_stiffness":
-        alpha = params.tyre_carcass_share
-        drop = float(pressure_drop_pct(ratio, alpha))
-        out.update(pressure_drop_pct=drop, pressure_drop_pct_std=100.0 * ratio * std / (1 - alpha),
-                   stiffness_change_pct=100.0 * (ratio - 1))
-    else:
-        key = "damping_change_pct" if name == "damper" else "stiffness_change_pct"
-        out.update({key: 100.0 * (ratio - 1), f"{key}_std": 100.0 * ratio * std})
+        out["stiffness_change_pct"] = 100.0 * (ratio - 1)
     return out
 
 

@@ -47,15 +47,16 @@ from typing import Literal
 
 import numpy as np
 
-from model.parameters import VehicleParameters, pressure_drop_pct
+from model.parameters import VehicleParameters
 
 from .baseline import ParameterBaseline
+from .decision import QUANTITIES, contract_quantity
 from .identification import Z95
 
-#: The limits in the contract's units, from the baseline: UN R141's tyre-pressure warning at
-#: 20 % low, and the damper and spring changes the service's targets call faults.
-LIMITS = {"tyre_stiffness": ("pressure_drop_pct", 20.0), "damper": ("damping_change_pct", -30.0),
-          "spring": ("stiffness_change_pct", -25.0)}
+#: The limits in the contract's units (:data:`~detectors.decision.QUANTITIES`), from the
+#: baseline: UN R141's tyre-pressure warning at 20 % low, and the damper and spring changes
+#: the service's targets call faults.
+LIMITS = {"tyre_stiffness": 20.0, "damper": -30.0, "spring": -25.0}
 #: Fewest windows for a trend (a line through fewer says nothing about its scatter).
 MIN_WINDOWS = 10
 #: Shortest span of windows that gives a rate per day, days.
@@ -159,18 +160,8 @@ def days_to_limit(trend: Trend, limit: float, level_var: float | None = None
             (max(0.0, float(low)), float(high)))
 
 
-def quantity(name: str, log_ratio: np.ndarray, params: VehicleParameters
-             ) -> tuple[np.ndarray, np.ndarray]:
-    """The contract's quantity of log ratios to the baseline, and dq/dy."""
-    ratio = np.exp(np.asarray(log_ratio, dtype=float))
-    if name == "tyre_stiffness":
-        alpha = params.tyre_carcass_share
-        return pressure_drop_pct(ratio, alpha), -100.0 * ratio / (1.0 - alpha)
-    return 100.0 * (ratio - 1.0), 100.0 * ratio
-
-
 def _log_ratio(name: str, q: np.ndarray, params: VehicleParameters) -> np.ndarray:
-    """The inverse of :func:`quantity`."""
+    """The inverse of :func:`~detectors.decision.contract_quantity`."""
     if name == "tyre_stiffness":
         alpha = params.tyre_carcass_share
         return np.log(alpha + (1.0 - alpha) * (1.0 - q / 100.0))
@@ -182,12 +173,12 @@ def prognosis(name: str, t_days: np.ndarray, log_ratio: np.ndarray, log_std: np.
     """The trend of parameter ``name`` (a :data:`LIMITS` key) from windows at ``t_days`` (0 at
     the latest) with log ratios to the baseline and their stds, in the contract's units;
     ``baseline_std``: the std of the baseline's centre (log ratio)."""
-    name_of_quantity, limit = LIMITS[name]
+    limit = LIMITS[name]
     t_days, log_std = np.asarray(t_days, dtype=float), np.asarray(log_std, dtype=float)
-    q, dq_dy = quantity(name, log_ratio, params)
+    q, dq_dy = contract_quantity(name, np.asarray(log_ratio, dtype=float), params)
     first = fit_trend(t_days, q, np.abs(dq_dy) * log_std)
     on_line = np.clip(first.level + first.rate_per_day * t_days, q.min(), q.max())
-    _, dq_dy_line = quantity(name, _log_ratio(name, on_line, params), params)
+    _, dq_dy_line = contract_quantity(name, _log_ratio(name, on_line, params), params)
     trend = fit_trend(t_days, q, np.abs(dq_dy_line) * log_std)
     (var_a, _), (_, var_b) = trend.covariance
     base_var = (dq_dy_line[np.argmax(t_days)] * baseline_std) ** 2
@@ -215,7 +206,7 @@ def prognosis(name: str, t_days: np.ndarray, log_ratio: np.ndarray, log_std: np.
         leak = {"leak_kpa_per_day": trend.rate_per_day * kpa_per_pct,
                 "leak_kpa_per_day_std": float(np.sqrt(var_b)) * kpa_per_pct}
     return Prognosis(
-        quantity=name_of_quantity, status=status, now=float(now),
+        quantity=QUANTITIES[name], status=status, now=float(now),
         now_std=float(np.sqrt(now_var)), rate_per_day=trend.rate_per_day,
         rate_per_day_std=float(np.sqrt(var_b)), limit=limit, days_to_limit=days,
         days_to_limit_std=days_std, days_to_limit_ci=days_ci, windows=trend.windows, span_days=trend.span_days, **leak)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from detectors.decision import QUANTITIES
 from detectors.pipeline import analyse_stream
 from detectors.prognosis import (LIMITS, MIN_WINDOWS, corner_prognoses, days_to_limit, fit_trend,
                                  prognosis)
@@ -98,7 +99,7 @@ def test_suspension_wear_in_percent(name):
     -30 %) or five (spring, -25 %) days to go."""
     t = _times(np.random.default_rng(2))
     p = prognosis(name, t, np.log(0.8 - 0.01 * t), np.full(t.size, 0.01), PARAMS)
-    quantity, limit = LIMITS[name]
+    quantity, limit = QUANTITIES[name], LIMITS[name]
     assert (p.quantity, p.limit) == (quantity, limit)
     assert p.now == pytest.approx(-20.0, abs=1e-9)
     assert p.rate_per_day == pytest.approx(-1.0, rel=1e-9)
