@@ -366,8 +366,9 @@ def _prognoses(session: Session, vehicle_id: str, position: str, version: str | 
         return None
     end_s = np.array([to_data_s(r.ended_at) for r in rows])
     log_ratios, since_s = {}, {}
-    for k, (name, kind) in enumerate(FAULT_KINDS.items()):
-        ratio, std = (np.array([r[i] for r in rows]) for i in (1 + 2 * k, 2 + 2 * k))
+    for name, kind in FAULT_KINDS.items():
+        ratio, std = (np.array([getattr(r, f"{name}_ratio{suffix}") for r in rows])
+                      for suffix in ("", "_std"))
         log_ratios[name] = np.log(ratio), std / ratio
         since_s[name] = max([end_s.max() - TREND_DAYS * DAY_S] + [
             to_data_s(f.resolved_at) if f.resolved_at else to_data_s(f.evidence_from) + WINDOW_S
