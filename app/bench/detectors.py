@@ -36,7 +36,8 @@ def run(json_output: bool = False) -> dict:
     total_cpu = time.process_time() - c0
     per_hour = total_cpu * 3600.0 / duration_s
     figures = {
-        "windows": len(windows), "window_s": windows[0].end_s - windows[0].start_s, "window_split_cpu_s_per_window": windows_cpu / len(windows),
+        "windows": len(windows), "window_s": windows[0].end_s - windows[0].start_s,
+        "window_split_cpu_s_per_window": windows_cpu / len(windows),
         "identification_cpu_s_per_window_corner": ident_cpu / len(windows),
         "pipeline_cpu_s_per_vehicle_hour": per_hour,
         "pipeline_vs_real_time": per_hour / 3600.0,
