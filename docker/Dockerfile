@@ -5,13 +5,13 @@ FROM python:3.11-slim
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1
 WORKDIR /srv/ridewatch
 
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md constraints.txt ./
 COPY app ./app
 COPY model ./model
 COPY detectors ./detectors
 COPY migrations ./migrations
 COPY alembic.ini ./
-RUN pip install . && useradd --create-home --uid 10001 ridewatch \
+RUN pip install -c constraints.txt . && useradd --create-home --uid 10001 ridewatch \
     && mkdir -p /var/lib/ridewatch && chown ridewatch /var/lib/ridewatch
 
 USER ridewatch

@@ -35,6 +35,9 @@ from .parameters import CORNERS, VehicleParameters
 from .system import StateSpace, output_name, road_input_vector, second_order, state_space
 
 TyreContact = Literal["linear", "one-sided"]
+#: Local error tolerances of the one-sided integration (RK45, at most one sample per step).
+ONE_SIDED_RTOL = 1e-8
+ONE_SIDED_ATOL = 1e-10
 
 
 @dataclass(frozen=True)
@@ -177,7 +180,7 @@ def _simulate_one_sided(system: StateSpace, t_s: np.ndarray, u: np.ndarray,
 
     dt = t_s[1] - t_s[0]
     sol = scipy.integrate.solve_ivp(rhs, (t_s[0], t_s[-1]), x0, t_eval=t_s, method="RK45",
-                                    max_step=dt, rtol=1e-8, atol=1e-10)
+                                    max_step=dt, rtol=ONE_SIDED_RTOL, atol=ONE_SIDED_ATOL)
     if not sol.success:  # pragma: no cover - solver failure is a bug to see
         raise RuntimeError(f"one-sided tyre integration failed: {sol.message}")
     return sol.y

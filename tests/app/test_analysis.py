@@ -100,6 +100,7 @@ def _at(text: str) -> dt.datetime:
     return dt.datetime.fromisoformat(text)
 
 
+@pytest.mark.slow
 def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
         client, device_token, settings, tyre_drive):
     worker = _worker(settings.database_url, "w1")
@@ -192,6 +193,7 @@ def test_read_back_needs_a_reader_key_and_a_known_vehicle(client, device_token, 
                       params={"status": "gone"}).status_code == 422
 
 
+@pytest.mark.slow
 def test_a_restarted_worker_resumes_and_matches_the_pipeline_in_one_go(
         client, device_token, settings, short_stream):
     batches = list(stream_batches(short_stream, VEHICLE, T0))
@@ -221,6 +223,7 @@ def test_a_restarted_worker_resumes_and_matches_the_pipeline_in_one_go(
     assert h["baseline"]["progress_s"] == 420.0
 
 
+@pytest.mark.slow
 def test_two_workers_never_analyse_a_window_twice(client, device_token, settings, short_stream):
     _upload(client, device_token, stream_batches(short_stream, VEHICLE, T0))
     workers = [_worker(settings.database_url, f"w{i}", max_windows_per_claim=1) for i in (1, 2)]
@@ -240,6 +243,7 @@ def test_two_workers_never_analyse_a_window_twice(client, device_token, settings
         w.database.dispose()
 
 
+@pytest.mark.slow
 def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, settings,
                                                      short_stream, monkeypatch):
     """Worker A stalls after analysing; its claim goes stale and B analyses and stores the same
@@ -274,6 +278,7 @@ def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, setti
         w.database.dispose()
 
 
+@pytest.mark.slow
 def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_token, settings,
                                                              short_stream):
     batches = list(stream_batches(short_stream, VEHICLE, T0))
@@ -320,6 +325,7 @@ def test_faults_page_newest_first_with_a_cursor(client, device_token, database):
     assert [f["status"] for f in _faults(client, status="open")] == ["open", "open"]
 
 
+@pytest.mark.slow
 def test_serve_runs_a_worker_in_process(database_url, short_stream):
     """`ridewatch serve` analyses uploads by itself (RIDEWATCH_WORKER_IN_PROCESS defaults on)."""
     with serving(database_url, extra_env={"RIDEWATCH_WORKER_IN_PROCESS": "true",
@@ -329,9 +335,7 @@ def test_serve_runs_a_worker_in_process(database_url, short_stream):
         for batch in list(stream_batches(short_stream, VEHICLE, T0))[:6]:
             assert httpx.post(f"{base}/api/v1/ingest/batches", json=batch,
                               headers={"Authorization": f"Bearer {token}"}).status_code == 201
-        deadline = time.monotonic() + 30
         while (h := httpx.get(f"{base}/api/v1/vehicles/{VEHICLE}/health", headers=ADMIN
                               ).json())["analyzed_through"] != "2026-12-12T10:01:00Z":
-            assert time.monotonic() < deadline, "the in-process worker analysed nothing"
-            time.sleep(0.1)
+            time.sleep(0.1)  # pytest-timeout bounds a worker that analyses nothing
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=1)

@@ -33,6 +33,7 @@ def test_model_modes_param_override_moves_wheel_hop(capsys):
         m["undamped_frequency_hz"] for m in base["modes"] if "hop" in m["label"])
 
 
+@pytest.mark.slow
 def test_simulate_bump_json_keys_and_plot(capsys, tmp_path):
     png = tmp_path / "bump.png"
     out = run_json(capsys, ["simulate", "bump", "--height-m", "0.1", "--length-m", "0.5",
@@ -54,6 +55,7 @@ def test_frf_json_peaks_fall_with_tyre_stiffness(capsys):
     assert len(out["curves"][0]["magnitude"]) == len(out["frequency_hz"])
 
 
+@pytest.mark.slow
 def test_study_bumps_writes_table_and_figures(tmp_path, capsys):
     assert main(["study", "bumps", "--out", str(tmp_path)]) == 0
     rows = list(csv.DictReader(open(tmp_path / "bump_study.csv")))

@@ -10,6 +10,7 @@ import time
 import uuid
 
 import httpx
+import pytest
 from ingest_helpers import ADMIN, ZAFIRA, make_batch
 from sqlalchemy import func, select
 
@@ -41,6 +42,7 @@ def _gateway(g: int, token: str, target: dict, acked: list, stop: threading.Even
             time.sleep(0.05)
 
 
+@pytest.mark.slow
 def test_sigkill_during_uploads_loses_no_acknowledged_batch(database_url, tmp_path):
     target, acked, stop = {}, [], threading.Event()
     with serving(database_url, log_path=tmp_path / "first.log") as base:
@@ -51,8 +53,8 @@ def test_sigkill_during_uploads_loses_no_acknowledged_batch(database_url, tmp_pa
                    for g in range(GATEWAYS)]
         for t in threads:
             t.start()
-        deadline = time.monotonic() + 30
-        while len(acked) < 10 and time.monotonic() < deadline:
+        while len(acked) < 10:  # pytest-timeout bounds gateways that never get through
+            assert any(t.is_alive() for t in threads), "the gateways stopped before 10 acks"
             time.sleep(0.01)
     acked_before_kill = list(acked)  # the server is SIGKILLed here, uploads in flight
     assert 0 < len(acked_before_kill) < GATEWAYS * BATCHES_PER_GATEWAY

@@ -138,6 +138,7 @@ def test_fault_detail_shows_the_evidence_and_the_shifted_wheel_hop(client, fleet
     assert missing.status_code == 404
 
 
+@pytest.mark.slow
 def test_acknowledge_then_resolve_records_who_and_when(client, database, fleet, reader):
     fault_id = fleet["open_fault_id"]
     url = f"/api/v1/faults/{fault_id}"
@@ -198,6 +199,7 @@ def test_week_buckets_start_on_monday(client, fleet, reader):
     assert sum(p["windows"] for p in body["points"]) == 14 * 12
 
 
+@pytest.mark.slow
 def test_coverage_counts_batches_gaps_and_late_per_day(client, fleet, reader):
     body = client.get("/api/v1/vehicles/zafira-001/coverage", headers=reader,
                       params={"since": fleet["start"].isoformat(),

@@ -90,6 +90,7 @@ def _pg_ctl(cluster: ThrowawayPostgres, *args: str) -> None:
     cluster._run(str(cluster.bindir / "pg_ctl"), "-D", str(cluster.data), "-w", *args)
 
 
+@pytest.mark.slow
 def test_postgresql_stopped_mid_uploads_is_503_and_recovers_without_restart(own_postgres):
     cluster, url = own_postgres
     batches = _batches(30)
@@ -98,8 +99,8 @@ def test_postgresql_stopped_mid_uploads_is_503_and_recovers_without_restart(own_
         token = register(client, ZAFIRA)
         gateway = threading.Thread(target=_gateway, args=(client, token, batches, acked, stats))
         gateway.start()
-        deadline = time.monotonic() + 30
-        while len(acked) < 5 and time.monotonic() < deadline:
+        while len(acked) < 5:  # pytest-timeout bounds a gateway that never gets through
+            assert gateway.is_alive(), "the gateway stopped before 5 acknowledgements"
             time.sleep(0.005)
         _pg_ctl(cluster, "-m", "fast", "stop")  # uploads in flight
         try:
@@ -118,6 +119,7 @@ def test_postgresql_stopped_mid_uploads_is_503_and_recovers_without_restart(own_
     _assert_each_stored_once_complete(url, batches)  # the 503 probe (sequence 99) kept nothing
 
 
+@pytest.mark.slow
 def test_sqlite_exclusive_lock_past_timeout_is_503_and_recovers(tmp_path, sqlite_template):
     path = tmp_path / "ridewatch.db"
     shutil.copy(sqlite_template, path)

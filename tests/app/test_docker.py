@@ -63,6 +63,7 @@ def test_image_is_slim_non_root_and_installs_like_the_readme():
     assert re.search(r"^FROM python:3\.\d+-slim", DOCKERFILE, re.M)
     user = re.findall(r"^USER (\S+)", DOCKERFILE, re.M)
     assert user and user[-1] not in ("root", "0")
-    assert re.search(r"pip install \.( |$)", DOCKERFILE, re.M)
+    assert re.search(r"pip install -c constraints\.txt \.( |$)", DOCKERFILE, re.M)
+    assert re.search(r"^COPY .*constraints\.txt", DOCKERFILE, re.M)
     for package in ("app", "model", "detectors", "migrations"):
         assert re.search(rf"^COPY {package} ", DOCKERFILE, re.M)

@@ -28,6 +28,7 @@ def credentials(client) -> dict[str, dict]:
     return {"admin": ADMIN, "device": {"Authorization": f"Bearer {token}"}, "none": {}}
 
 
+@pytest.mark.slow
 def test_every_operation_answers_as_documented(client, credentials):
     """(schemathesis' pytest plugin does not load under this pytest: its strategies are driven
     by hypothesis directly, one bounded run per operation.)"""

@@ -56,6 +56,7 @@ def _batch(k: int) -> dict:
     return make_batch(k, started_at=f"2026-12-12T10:{10 + k:02d}:00.000Z", seed=k)
 
 
+@pytest.mark.slow
 def test_retry_rules_against_the_live_service(database_url):
     """One `ridewatch serve` per database: every failure kind once (each case a new batch)."""
     with serving(database_url) as base:

@@ -195,6 +195,7 @@ def test_tokens_are_stored_only_as_hashes_and_compared_in_constant_time(client, 
         assert response.status_code == 401
 
 
+@pytest.mark.slow
 @SQLITE_ONLY
 def test_slow_clients_neither_block_others_nor_keep_idle_connections(database_url, tmp_path):
     """uvicorn under `ridewatch serve --timeout-keep-alive 1`: connections stuck in their

@@ -30,6 +30,7 @@ def samples(text: str) -> dict[tuple[str, tuple], float]:
             for family in text_string_to_metric_families(text) for s in family.samples}
 
 
+@pytest.mark.slow
 def test_two_workers_log_json_lines_without_tokens_and_sum_their_metrics(database_url,
                                                                           tmp_path):
     """`ridewatch serve --workers 2`: every stderr line is JSON; each request one line with its
@@ -60,7 +61,8 @@ def test_two_workers_log_json_lines_without_tokens_and_sum_their_metrics(databas
         for _ in range(4):
             with httpx.Client() as fresh:
                 scrapes.append(samples(fresh.get(f"{base}/metrics", headers=ADMIN).text))
-        time.sleep(0.3)  # let the last request lines reach the log
+        while log_path.read_text().count('"message": "request"') < 2 * n_batches + 6:
+            time.sleep(0.05)  # the last request lines reach the log (pytest-timeout bounds it)
     for scraped in scrapes:
         assert scraped[("ridewatch_batches_total", (("outcome", "stored"),))] == n_batches
         assert scraped[("ridewatch_batches_total", (("outcome", "duplicate"),))] == n_batches

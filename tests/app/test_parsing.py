@@ -86,6 +86,7 @@ def _outcome(parse, body: bytes):
         for c in batch.channels]}
 
 
+@pytest.mark.slow
 @given(bodies())
 @settings(max_examples=600, deadline=None, database=None, derandomize=True)
 def test_the_fast_path_gives_what_the_general_parser_gives(body):

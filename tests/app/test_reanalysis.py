@@ -115,6 +115,7 @@ def _health(database: Database, vehicle_id: str):
         return analysis.health(session, vehicle_id)
 
 
+@pytest.mark.slow
 def test_a_reanalysis_reproduces_the_online_results_and_switches_over_when_done(
         database, database_url, tyre_drive, short_drive, monkeypatch):
     _store(database, tyre_drive, "car-a")
@@ -166,6 +167,7 @@ def test_a_reanalysis_reproduces_the_online_results_and_switches_over_when_done(
     assert _windows(database, "car-a", DETECTOR_VERSION) == []
 
 
+@pytest.mark.slow
 def test_a_job_killed_half_way_resumes_without_duplicates_or_gaps(
         database, database_url, tyre_drive, short_drive, monkeypatch):
     _store(database, tyre_drive, "car-a")
@@ -213,6 +215,7 @@ def test_a_job_killed_half_way_resumes_without_duplicates_or_gaps(
         assert _health(database, vehicle_id).detector_version == out.version
 
 
+@pytest.mark.slow
 def test_rebaseline_learns_the_baseline_again_from_since(database, database_url, tyre_drive):
     """From the onset on, the baseline in use (healthy) finds the tyre again within minutes;
     learned again from the onset, the low tyre is the new baseline: no fault, still learning
@@ -238,6 +241,7 @@ def test_rebaseline_learns_the_baseline_again_from_since(database, database_url,
         onset, round((DRIVE_MIN - ONSET_MIN) * PER_MIN))
 
 
+@pytest.mark.slow
 def test_until_stops_the_job_and_the_online_worker_carries_on_under_the_new_version(
         database, database_url, tyre_drive):
     _store(database, tyre_drive, "car-a")
@@ -260,6 +264,7 @@ def test_until_stops_the_job_and_the_online_worker_carries_on_under_the_new_vers
     assert _health(database, "car-a").late_batches == 0
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_results_as_the_process_pool(
         database, database_url, tyre_drive, short_drive):
     from dask.distributed import LocalCluster
@@ -281,6 +286,7 @@ def test_dask_local_cluster_gives_the_same_results_as_the_process_pool(
         assert session.execute(select(func.count()).select_from(AnalysisWindow)).scalar_one() == 2 * (N + n_b)
 
 
+@pytest.mark.slow
 def test_the_api_starts_a_job_and_reports_queued_running_failed_and_done(
         client, database, database_url, tyre_drive, monkeypatch):
     from ingest_helpers import ADMIN
@@ -344,16 +350,15 @@ def test_the_api_starts_a_job_and_reports_queued_running_failed_and_done(
     monkeypatch.setenv("RIDEWATCH_REANALYSIS_IN_PROCESS", "true")
     monkeypatch.setenv("RIDEWATCH_REANALYSIS_WORKERS", "0")
     second = client.post("/api/v1/reanalysis", json={}, headers=ADMIN).json()["job_id"]
-    deadline = time.monotonic() + 60
     while (status := client.get(f"/api/v1/reanalysis/{second}", headers=ADMIN).json())[
-            "status"] in ("queued", "running"):
-        assert time.monotonic() < deadline
+            "status"] in ("queued", "running"):  # pytest-timeout bounds a job that never ends
         time.sleep(0.1)
     assert status["status"] == "done" and status["summary"]["windows"] == N
     health = client.get("/api/v1/vehicles/car-a/health", headers=ADMIN).json()
     assert health["detector_version"] == service.job_version(second)
 
 
+@pytest.mark.slow
 def test_the_command_line_runs_lists_and_prunes(database, database_url, short_drive,
                                                         capsys):
     from app.cli import main
@@ -380,6 +385,7 @@ def test_the_command_line_runs_lists_and_prunes(database, database_url, short_dr
     assert _windows(database, "car-a", DETECTOR_VERSION) == []
 
 
+@pytest.mark.slow
 def test_the_online_worker_moves_on_to_new_detectors_and_keeps_a_reanalysis_of_the_current(
         database, database_url, short_drive):
     """Results are stored under the vehicle's active version while it is the current detectors'

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import httpx
 import numpy as np
+import pytest
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, make_batch
 
 from app.core.db import Database
@@ -53,13 +54,12 @@ def serving(database_url: str, *args: str, log_path: Path | None = None,
                                        stdout=log, stderr=log, start_new_session=True)
         base = f"http://127.0.0.1:{port}"
         try:
-            deadline = time.monotonic() + 30
-            while True:
+            while True:  # no wall-clock guess (a loaded machine imports slowly): the process
+                # either becomes ready or exits, and pytest-timeout bounds a hang
                 with contextlib.suppress(httpx.TransportError):
-                    if httpx.get(f"{base}/readyz", timeout=1).status_code == 200:
+                    if httpx.get(f"{base}/readyz", timeout=5).status_code == 200:
                         break
                 assert process.poll() is None, log_path.read_text()
-                assert time.monotonic() < deadline, "server did not become ready"
                 time.sleep(0.05)
             yield base
         finally:
@@ -73,6 +73,7 @@ def upload(base: str, token: str, body: dict) -> httpx.Response:
                                "Content-Type": "application/json"}, timeout=30)
 
 
+@pytest.mark.slow
 def test_concurrent_duplicates_on_two_workers_store_once(database_url):
     with serving(database_url) as first, serving(database_url) as second:
         token = httpx.post(f"{first}/api/v1/vehicles", json=ZAFIRA, headers=ADMIN
@@ -103,6 +104,7 @@ def test_concurrent_duplicates_on_two_workers_store_once(database_url):
     db.dispose()
 
 
+@pytest.mark.slow
 def test_restart_loses_no_acknowledged_batch(database_url):
     bodies = [make_batch(sequence=s, seed=s, started_at=f"2026-12-12T10:16:{s:02d}.000Z")
               for s in range(5)]

@@ -59,6 +59,7 @@ def _claimed_by(database: Database) -> str | None:
         return session.scalar(select(AnalysisWork.claimed_by))
 
 
+@pytest.mark.slow
 def test_worker_sigkilled_mid_analysis_resumes_without_loss_or_repeat(settings, drive):
     stream, whole = drive
     with TestClient(create_app(settings)) as client:
@@ -67,10 +68,8 @@ def test_worker_sigkilled_mid_analysis_resumes_without_loss_or_repeat(settings, 
     database = Database.from_url(settings.database_url)
     try:
         first = _worker(settings.database_url)
-        deadline = time.monotonic() + 60
         while not (_windows(database) and f":{first.pid}:" in (_claimed_by(database) or "")):
-            assert first.poll() is None, first.stdout.read().decode()
-            assert time.monotonic() < deadline, "first step never committed"
+            assert first.poll() is None, first.stdout.read().decode()  # pytest-timeout bounds a hang
             time.sleep(0.01)
         first.send_signal(signal.SIGKILL)  # a step committed, the next one claimed and under way
         first.wait()

@@ -50,6 +50,7 @@ def _z(fits):
     return (th - TRUE_LOG) / sd
 
 
+@pytest.mark.slow
 def test_recovers_true_ratios_within_stated_ci(class_c):
     assert all(f.usable for f in class_c)
     z = _z(class_c)
@@ -74,6 +75,7 @@ def test_wheel_hop_scatter_is_at_aus_floor(class_c):
     assert abs(np.mean(f_hz) - truth[0]) < 3 * np.median(stated) * truth[0] / np.sqrt(len(f_hz))
 
 
+@pytest.mark.slow
 def test_tyre_stiffness_estimate_does_not_depend_on_road_class(class_b, class_d):
     """Road level and waviness are fitted: class B and class D (16x rougher) agree."""
     kb = np.array([f.theta[0] for f in class_b])

@@ -155,6 +155,7 @@ def test_too_few_windows_are_refused():
         fit_trend(np.zeros(MIN_WINDOWS - 1), np.zeros(MIN_WINDOWS - 1), np.ones(MIN_WINDOWS - 1))
 
 
+@pytest.mark.slow
 def test_a_slow_leak_over_days_is_measured_from_the_drives():
     """End to end: a car's baseline drive, then a 6-minute drive a day with the front-left tyre
     2 % lower each day (4.6 kPa/day), through the identification and decisions. A 30 s window

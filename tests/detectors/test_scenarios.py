@@ -32,6 +32,7 @@ def _opened(analysis):
     return [f for s in analysis.steps for f in s.opened]
 
 
+@pytest.mark.slow
 def test_healthy_drive_with_payload_speed_and_road_changes_raises_nothing():
     phases = [Phase(0.0), Phase(800.0, Faults(payload_kg=300.0, payload_x_m=-0.8)),
               Phase(1300.0, Faults(payload_kg=80.0, payload_x_m=0.3))]
@@ -51,6 +52,7 @@ def pressure_drop():
                    Phase(1260.0)], duration_s=1500.0)
 
 
+@pytest.mark.slow
 def test_pressure_drop_found_sized_and_within_three_minutes(pressure_drop):
     (fault,) = _opened(pressure_drop)
     assert (fault.kind, fault.position) == ("tyre_under_inflation", "front_left")
@@ -69,6 +71,7 @@ def test_reinflation_resolves_the_fault(pressure_drop):
     assert pressure_drop.state.open_faults == ()
 
 
+@pytest.mark.slow
 def test_large_under_inflation_is_found_in_the_first_whole_window():
     """35 %: about 7 standard deviations in one window, past the Shewhart threshold. The onset
     falls inside a window; the next whole window confirms it, within a minute of the onset,
@@ -87,6 +90,7 @@ def test_large_under_inflation_is_found_in_the_first_whole_window():
     # the body modes are known to ~9 % a window (spring) against ~3 % (damper): slower
     (Faults(spring_scale={"front_left": 0.75}), "spring_weakening", "stiffness_change_pct", -25.0, 600.0),
 ])
+@pytest.mark.slow
 def test_damper_wear_and_spring_weakening_are_told_apart(faults, kind, key, size_pct, within_s):
     a = _drive([Phase(0.0), Phase(ONSET_S, faults)], duration_s=ONSET_S + within_s)
     opened = _opened(a)
@@ -95,6 +99,7 @@ def test_damper_wear_and_spring_weakening_are_told_apart(faults, kind, key, size
     assert opened[0].estimate[key] == pytest.approx(size_pct, abs=3 * opened[0].estimate[f"{key}_std"] + 2)
 
 
+@pytest.mark.slow
 def test_state_resumes_from_what_was_stored():
     """Analysing in two parts through JSON gives the same decisions as in one go."""
     phases = [Phase(0.0), Phase(600.0, Faults(damper_scale={"front_left": 0.6}))]

@@ -247,6 +247,7 @@ def test_speed_channel_segments_and_a_speed_change():
 
 # --- likelihood ----------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_log_likelihood_is_maximal_at_the_true_tyre_stiffness_and_damping():
     """On the 60 s record: the grid maximum over k_t1 and c_1 scales lies at the truth, and the fit
     (L-BFGS-B from 15 % off) lands within 4 % (seeds 1-5: at most 1.8 % for k_t, 2.9 % for c) with
@@ -271,6 +272,7 @@ def test_log_likelihood_is_maximal_at_the_true_tyre_stiffness_and_damping():
     assert soft["tyre_stiffness_scale_front_left"] == pytest.approx(0.65, abs=0.02)
 
 
+@pytest.mark.slow
 def test_road_level_and_waviness_are_estimated_from_the_data():
     """From a class B level and waviness 2.3 the fit finds the synthesis' class C level G_d(n0) = 256e-6 m^3
     within 5 % and waviness 2 within 0.05, both inside their 99 % intervals."""
@@ -316,6 +318,7 @@ def test_named_parameters_change_the_model():
 
 # --- fast path against the reference ----------------------------------------------------------------
 
+@pytest.mark.slow
 def test_fast_path_equals_filterpy():
     """Started at the steady state, filterpy's KalmanFilter and the steady-state recursion agree over
     the whole record (1e-9 of each quantity's RMS; filterpy's rts_smoother and ours to 1e-6); started
@@ -347,6 +350,7 @@ def test_fast_path_equals_filterpy():
     assert np.max(np.abs(fast.estimates[corner, early] - ref.estimates(model)[corner, early]) / rms[corner]) > 1e-5
 
 
+@pytest.mark.slow
 def test_batched_streams_equal_single_runs_and_runs_chain():
     """Many streams in one call (no chunks) = one stream (cut into chunks internally); a record split
     in two and continued from x_next = the whole record."""

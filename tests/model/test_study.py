@@ -38,6 +38,7 @@ def test_full_width_bump_is_left_right_symmetric():
         m.suspension_travel_peak_m["rear_right"], rel=1e-9)
 
 
+@pytest.mark.slow
 def test_lift_off_at_the_front_when_dynamic_load_exceeds_static_load():
     """Spec: static front tyre deflection ~22 mm; the 100 mm bump at 32 km/h asks for more."""
     sim = simulate_bump(ZAFIRA_2001, STUDY_BUMPS[3], 32.0)

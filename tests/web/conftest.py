@@ -67,9 +67,8 @@ def served(tmp_path_factory):
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        assert time.monotonic() < deadline and thread.is_alive(), "uvicorn did not start"
+    while not server.started:  # no wall-clock guess: pytest-timeout bounds a hang
+        assert thread.is_alive(), "uvicorn did not start"
         time.sleep(0.05)
     yield {"base": f"http://127.0.0.1:{port}", "database": database, "fleet": fleet,
            "reader": reader, "admin": ADMIN_TOKEN}

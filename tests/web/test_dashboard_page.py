@@ -48,6 +48,7 @@ def _svg_paths(page) -> int:
     return page.locator("svg.chart path").count()
 
 
+@pytest.mark.slow
 def test_reader_sees_the_fleet_the_fault_and_the_plots(page, served, screenshots):
     sign_in(page, served, served["reader"])
     row = page.locator("table.fleet tr.row-fault")
