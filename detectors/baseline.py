@@ -1,10 +1,14 @@
 """A vehicle's healthy baseline, learned from its first 10 minutes of moving data.
 
 After registration or a reset the baseline is ``learning``: each usable window (the vehicle
-moving, above 15 km/h for the identification) adds its identified log ratios ``x_i`` with
-their standard deviations ``sigma_i`` per corner and parameter, and its seconds of moving data
-(speed above 5 km/h) to ``progress_s``. Once ``progress_s`` reaches ``BASELINE_MOVING_S`` =
-600 s the baseline is ``ready`` and frozen, per corner and parameter:
+moving, above 12 km/h for the identification) adds per corner its monitored quantities
+``v_i`` (log ratios of k_t, c and k, and the DTPS gain relative to the tyre, u: 
+detectors.identification.MONITORED) with their covariance ``C_i``, and its seconds of moving
+data (speed above 5 km/h) to ``progress_s``. Once ``progress_s`` reaches ``BASELINE_MOVING_S``
+= 600 s the baseline is ``ready`` and frozen. First u's level (below) gives the corner's
+:class:`GainPrior`, ``u ~ N(m_u, std^2 + tau^2 + GAIN_DRIFT^2)``; every window, the baseline's
+own and every later one, is conditioned on it (identification.conditioned), which sharpens
+k_t two to four times. Then per corner and parameter, on the conditioned ``x_i, sigma_i``:
 
 * outliers dropped: ``|x_i - median| > 4 * 1.4826 * MAD`` (a window the model could not fit);
 * between-window scatter beyond the stated stds (DerSimonian-Laird):
@@ -23,12 +27,17 @@ from typing import Mapping
 
 import numpy as np
 
-from .identification import CornerIdentification
+from model.parameters import VehicleParameters
+
+from .identification import (GAIN_DRIFT, MONITORED, CornerIdentification, GainPrior, conditioned,
+                             with_gain_prior)
 
 #: Moving data that makes a baseline, s (gateway protocol: 10 minutes).
 BASELINE_MOVING_S = 600.0
 #: Parameters monitored per corner (log ratios of CornerIdentification.log_ratio).
-PARAMETERS = ("tyre_stiffness", "damper", "spring")
+PARAMETERS = MONITORED[:3]
+#: Index of u in the monitored vector.
+_GAIN = MONITORED.index("dtps_gain_to_tyre")
 PEAK_QUANTITIES = ("wheel_hop_frequency_hz", "wheel_hop_damping_ratio", "body_frequency_hz",
                    "body_damping_ratio")
 
@@ -59,35 +68,46 @@ def peak_values(result: CornerIdentification) -> dict[str, float]:
 class Baseline:
     """Learning samples, then the frozen per-corner levels (see module docstring).
 
-    ``samples[position][parameter]``: ((x, sigma), ...) while learning; ``peak_samples``
-    likewise for the peaks. ``levels`` and ``peaks`` are filled when ``status`` is ready.
+    ``samples[position]``: ((v, C), ...) per window, the monitored vector and its covariance
+    (unconditioned); ``peak_samples[position][quantity]``: the peaks. ``levels``,
+    ``gain_levels`` (u per position) and ``peaks`` are filled when ``status`` is ready.
     """
 
     status: str = "learning"  #: "learning" | "ready"
     progress_s: float = 0.0
     started_s: float | None = None  #: data time of the first window used
     ready_s: float | None = None  #: data time at which it became ready
-    samples: Mapping[str, Mapping[str, tuple[tuple[float, float], ...]]] = field(default_factory=dict)
+    samples: Mapping[str, tuple[tuple[tuple[float, ...], tuple[tuple[float, ...], ...]], ...]] = field(
+        default_factory=dict)
     peak_samples: Mapping[str, Mapping[str, tuple[float, ...]]] = field(default_factory=dict)
     levels: Mapping[str, Mapping[str, ParameterBaseline]] = field(default_factory=dict)
+    gain_levels: Mapping[str, ParameterBaseline] = field(default_factory=dict)
     peaks: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
 
     @property
     def ready(self) -> bool:
         return self.status == "ready"
 
+    def gain_prior(self, position: str) -> GainPrior | None:
+        """The corner's prior on u once ready (module docstring), else None."""
+        level = self.gain_levels.get(position)
+        if level is None:
+            return None
+        return GainPrior(level.log_ratio, float(np.sqrt(level.std**2 + level.tau**2 + GAIN_DRIFT**2)))
+
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
-        d["samples"] = {p: {k: [list(s) for s in v] for k, v in ps.items()} for p, ps in self.samples.items()}
+        d["samples"] = {p: [[list(v), [list(r) for r in c]] for v, c in ps] for p, ps in self.samples.items()}
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "Baseline":
         d = dict(d)
-        d["samples"] = {p: {k: tuple(tuple(s) for s in v) for k, v in ps.items()}
+        d["samples"] = {p: tuple((tuple(v), tuple(tuple(r) for r in c)) for v, c in ps)
                         for p, ps in d["samples"].items()}
         d["peak_samples"] = {p: {k: tuple(v) for k, v in ps.items()} for p, ps in d["peak_samples"].items()}
         d["levels"] = {p: {k: ParameterBaseline(**v) for k, v in ps.items()} for p, ps in d["levels"].items()}
+        d["gain_levels"] = {p: ParameterBaseline(**v) for p, v in d.get("gain_levels", {}).items()}
         return cls(**d)
 
 
@@ -107,22 +127,33 @@ def robust_level(x: np.ndarray, sigma: np.ndarray) -> ParameterBaseline:
                              n_windows=int(x.size))
 
 
+def _corner_levels(samples) -> tuple[ParameterBaseline, dict[str, ParameterBaseline]]:
+    """u's level, then the fault parameters' levels on the windows conditioned on u's prior."""
+    v = np.array([x for x, _ in samples])  # (n, 4)
+    C = np.array([c for _, c in samples])  # (n, 4, 4)
+    gain = robust_level(v[:, _GAIN], np.sqrt(C[:, _GAIN, _GAIN]))
+    prior_var = gain.std**2 + gain.tau**2 + GAIN_DRIFT**2
+    a = np.eye(len(MONITORED))[_GAIN]
+    cond = [conditioned(x, c, a, gain.log_ratio, prior_var) for x, c in zip(v, C)]
+    x = np.array([xc for xc, _ in cond])
+    sd = np.sqrt(np.array([np.diag(cc) for _, cc in cond]))
+    return gain, {name: robust_level(x[:, k], sd[:, k]) for k, name in enumerate(PARAMETERS)}
+
+
 def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentification],
                     moving_s: float) -> Baseline:
-    """Add one window's identifications (position -> result) while learning; freeze when done.
-
-    Only windows with at least one usable corner count; a ready baseline is returned unchanged.
-    """
+    """Add one window's identifications (position -> result, unconditioned) while learning;
+    freeze when done. Only windows with at least one usable corner count; a ready baseline is
+    returned unchanged."""
     usable = {p: r for p, r in results.items() if r.usable}
     if baseline.ready or not usable:
         return baseline
-    samples = {p: dict(v) for p, v in baseline.samples.items()}
+    samples = dict(baseline.samples)
     peak_samples = {p: dict(v) for p, v in baseline.peak_samples.items()}
     for p, r in usable.items():
-        samples.setdefault(p, {})
+        v, c = r.monitored()
+        samples[p] = samples.get(p, ()) + ((tuple(map(float, v)), tuple(tuple(map(float, row)) for row in c)),)
         peak_samples.setdefault(p, {})
-        for name in PARAMETERS:
-            samples[p][name] = samples[p].get(name, ()) + (r.log_ratio(name),)
         for name, value in peak_values(r).items():
             peak_samples[p][name] = peak_samples[p].get(name, ()) + (value,)
     start = baseline.started_s if baseline.started_s is not None else min(r.start_s for r in usable.values())
@@ -130,8 +161,20 @@ def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentificati
     if progress < BASELINE_MOVING_S:
         return dataclasses.replace(baseline, progress_s=progress, started_s=start, samples=samples,
                                    peak_samples=peak_samples)
-    levels = {p: {name: robust_level(*np.array(s[name]).T) for name in PARAMETERS} for p, s in samples.items()}
+    corners = {p: _corner_levels(s) for p, s in samples.items()}
     peaks = {p: {name: float(np.median(v)) for name, v in s.items()} for p, s in peak_samples.items()}
     return Baseline(status="ready", progress_s=progress, started_s=start,
                     ready_s=max(r.end_s for r in usable.values()), samples=samples,
-                    peak_samples=peak_samples, levels=levels, peaks=peaks)
+                    peak_samples=peak_samples, levels={p: lv for p, (_, lv) in corners.items()},
+                    gain_levels={p: g for p, (g, _) in corners.items()}, peaks=peaks)
+
+
+def conditioned_on_baseline(baseline: Baseline, results: Mapping[str, CornerIdentification],
+                            params: VehicleParameters) -> dict[str, CornerIdentification]:
+    """Each corner's result conditioned on its :class:`GainPrior` once the baseline is ready
+    (identification.with_gain_prior); unchanged while it learns or where it has no prior."""
+    out = {}
+    for position, result in results.items():
+        prior = baseline.gain_prior(position)
+        out[position] = result if prior is None else with_gain_prior(result, prior, params)
+    return out

@@ -23,18 +23,21 @@ A fault is a *loss* of stiffness or damping, so both rules are one-sided (low):
   (unclipped; the baseline's error enters the one window's variance).
 
 **False-alarm budget and thresholds.** ``FALSE_ALARMS_PER_1000_H`` = B = 1 false alarm per
-1000 vehicle-hours, shared by ``CHAINS_PER_VEHICLE`` = C = 12 chains (4 corners x 3
-parameters) at ``W = 3600 / WINDOW_S`` = 120 windows an hour, and split between the rules:
+1000 vehicle-hours, shared by the vehicle's C chains, ``CHAINS_PER_CORNER`` = 3 per monitored
+corner (C = 3 for the usual front-left pair of nodes, 12 for a car instrumented at all four
+corners), at ``W = 3600 / WINDOW_S`` = 120 windows an hour, and split between the rules:
 ``SHEWHART_SHARE`` = 1/2 to the Shewhart rule, the rest to the CUSUM (a union bound: the
 vehicle's false-alarm rate is at most the sum of the two).
 
 * CUSUM: each chain needs an in-control average run length
-  ``ARL0 = C W 1000 / (B (1 - share))`` = 2 880 000 windows. Siegmund's approximation for
-  N(0, 1) increments ``ARL0(h) = (exp(2 k b) - 2 k b - 1) / (2 k^2)``, ``b = h + 1.166``,
-  solved for h gives ``THRESHOLD_H`` (13.0 at k = 0.5). Clipping only shortens the
-  increments' tails and ``k_n >= K_REF``, so the true ARL0 is longer still.
-* Shewhart: a chain-window may exceed with probability ``p = share B / (1000 C W)`` =
-  3.5e-7, and ``h_S = Phi^-1(1 - p / SHEWHART_TAIL_MARGIN)`` = 5.39 with a margin of
+  ``ARL0 = C W 1000 / (B (1 - share))`` (2 880 000 windows at C = 12). Siegmund's
+  approximation for N(0, 1) increments ``ARL0(h) = (exp(2 k b) - 2 k b - 1) / (2 k^2)``,
+  ``b = h + 1.166``, solved for h gives the threshold (:func:`thresholds`: 11.6 at C = 3, 13.0
+  at C = 12, k = 0.5). Clipping only shortens the increments' tails and ``k_n >= K_REF``, so
+  the true ARL0 is longer still.
+* Shewhart: a chain-window may exceed with probability ``p = share B / (1000 C W)``
+  (3.5e-7 at C = 12), and ``h_S = Phi^-1(1 - p / SHEWHART_TAIL_MARGIN)`` (5.14 at C = 3, 5.39
+  at C = 12) with a margin of
   ``SHEWHART_TAIL_MARGIN`` = 10 on the tail probability: the Gaussian tail of z* is checked on
   simulated healthy drives (tests/detectors, ``ridewatch bench scenarios``) only to about
   3.5 sigma; beyond, the budget still holds if the real tail at h_S is up to 10 times the
@@ -62,6 +65,7 @@ raise a fault. No decision is taken while the baseline is learning.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -77,7 +81,10 @@ from .identification import Z95, CornerIdentification
 from .windows import WINDOW_S
 
 FALSE_ALARMS_PER_1000_H = 1.0
-CHAINS_PER_VEHICLE = 12
+#: One chain per fault parameter at each monitored corner.
+CHAINS_PER_CORNER = len(PARAMETERS)
+#: A car instrumented at all four corners: the default of the budget's functions.
+FULL_CAR_CHAINS = 4 * CHAINS_PER_CORNER
 SHEWHART_SHARE = 0.5
 SHEWHART_TAIL_MARGIN = 10.0
 K_REF = 0.5
@@ -98,7 +105,7 @@ def siegmund_arl(h: float, k: float = K_REF) -> float:
 
 
 def cusum_threshold(false_alarms_per_1000_h: float = FALSE_ALARMS_PER_1000_H,
-                    chains: int = CHAINS_PER_VEHICLE, window_s: float = WINDOW_S,
+                    chains: int = FULL_CAR_CHAINS, window_s: float = WINDOW_S,
                     k: float = K_REF, share: float = 1.0 - SHEWHART_SHARE) -> float:
     """h such that ``chains`` CUSUMs over windows of ``window_s`` spend ``share`` of the budget:
     ARL0(h) = chains * 1000 / (budget * share) * 3600 / window_s."""
@@ -107,7 +114,7 @@ def cusum_threshold(false_alarms_per_1000_h: float = FALSE_ALARMS_PER_1000_H,
 
 
 def shewhart_tail_probability(false_alarms_per_1000_h: float = FALSE_ALARMS_PER_1000_H,
-                              chains: int = CHAINS_PER_VEHICLE, window_s: float = WINDOW_S,
+                              chains: int = FULL_CAR_CHAINS, window_s: float = WINDOW_S,
                               share: float = SHEWHART_SHARE) -> float:
     """p: exceedances allowed per chain-window, share * budget / (1000 h * chains * windows/h)."""
     return share * false_alarms_per_1000_h / 1000.0 / (chains * 3600.0 / window_s)
@@ -118,8 +125,11 @@ def shewhart_threshold(margin: float = SHEWHART_TAIL_MARGIN, **budget) -> float:
     return float(-scipy.stats.norm.ppf(shewhart_tail_probability(**budget) / margin))
 
 
-THRESHOLD_H = cusum_threshold()
-SHEWHART_H = shewhart_threshold()
+@functools.lru_cache(maxsize=None)
+def thresholds(monitored_corners: int) -> tuple[float, float]:
+    """(CUSUM h, Shewhart h_S) of a vehicle whose baseline monitors this many corners."""
+    chains = CHAINS_PER_CORNER * monitored_corners
+    return cusum_threshold(chains=chains), shewhart_threshold(chains=chains)
 
 
 @dataclass(frozen=True)
@@ -248,6 +258,7 @@ def _size(chain: Chain) -> tuple[float, float]:
 
 def _advance(chain: Chain, name: str, position: str, result: CornerIdentification,
              baseline: Baseline, params: VehicleParameters):
+    h, h_shewhart = thresholds(len(baseline.levels))
     """One window through one chain -> (chain, event) with event None/"opened"/"updated"/"resolved"."""
     level = baseline.levels[position][name]
     x, sigma = result.log_ratio(name)
@@ -269,13 +280,13 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
         return dataclasses.replace(run, resolve=resolve, fault=fault), fault, "updated"
     k = K_REF + 2 * level.std / s
     s_new = max(0.0, float(chain.s - z - k))
-    shewhart = (x - level.log_ratio) / np.hypot(s, level.std) < -SHEWHART_H
+    shewhart = (x - level.log_ratio) / np.hypot(s, level.std) < -h_shewhart
     if s_new == 0.0 and not shewhart:
         return Chain(), None, None
     start = chain.run_start_s if chain.run_start_s is not None else result.start_s
     run = dataclasses.replace(_with_window(chain, w, x, restart_size=shewhart), s=s_new, run_start_s=start,
                               trace=(chain.trace + (s_new,))[-TRACE_WINDOWS:])
-    if s_new <= THRESHOLD_H and not shewhart:
+    if s_new <= h and not shewhart:
         return run, None, None
     mean, sum_w = _size(run)
     d_std = float(np.hypot(1 / np.sqrt(sum_w), level.std))

@@ -8,36 +8,42 @@ Frequency-domain maximum likelihood (Whittle). At a corner i the two channels
 with ``H`` (2, 4) the 7-DOF model's response of ``[body_acceleration_i, tyre_deflection_i]`` to
 the four road inputs (model.frf) and ``S_rr`` the road's 4x4 spectral matrix at speed v: the
 ISO 8608 PSD in ``n = f / v`` divided by v, filtered by the tyre's contact patch
-(``sinc^2(n L_p)``, model.sensors), left/right coherency ``gamma(n)`` (model.roads), the rear
-wheels delayed by ``L / v`` (``e^{-j 2 pi f L / v}``). Within a window the speed varies: S_rr is
-averaged over the speed's quintiles. With the left (right) track driving corners 1, 3 (2, 4)
-and ``h_L = H_1 + e^{-j w L/v} H_3``, ``h_R = H_2 + e^{-j w L/v} H_4``:
+(``sinc^2(n L_p)``, model.sensors), left/right coherency ``gamma(n)`` (fitted, below), the
+rear wheels delayed by ``L / v`` (``e^{-j 2 pi f L / v}``). Within a window the speed varies:
+S_rr is averaged over the speed quantiles of the segments used. With the left (right) track
+driving corners 1, 3 (2, 4) and ``h_L = H_1 + e^{-j w L/v} H_3``, ``h_R = H_2 + e^{-j w L/v} H_4``:
 
     H S_rr H^H = sum_q w_q G_q(f) [h_L h_L^H + h_R h_R^H + gamma (h_L h_R^H + h_R h_L^H)]
 
-The measured matrix ``S_hat`` is Welch's estimate (Hann, ``SEGMENT_S`` segments, 50 % overlap;
-every second bin, so that the bins used are nearly independent) with ``K`` equivalent
-independent segments; its negative log-likelihood (complex Wishart) is
+The measured matrix ``S_hat`` is Welch's estimate over the window's usable segments
+(detectors.windows: Hann, 8 s; every second bin, so that the bins used are nearly independent)
+with ``K`` equivalent independent segments (:func:`segments_dof`); its negative log-likelihood
+(complex Wishart) is
 
     L(theta) = K sum_f [log det S(f) + tr(S(f)^-1 S_hat(f))]
 
     dL/dtheta_k = K sum_f tr(S^-1 dS_k S^-1 (S - S_hat)),   F_kl = K sum_f tr(S^-1 dS_k S^-1 dS_l)
 
-``theta`` (:data:`THETA_NAMES`): log ratios of the corner's tyre stiffness ``k_t``, damper ``c``
-and spring ``k`` to the profile, log of the sprung-mass ratio (payload, at the CG), and the
-nuisance parameters log road level ``G_d(n0)`` (m^3), waviness ``w`` and log DTPS gain
-``g_p`` (kPa/m): the detection does not hinge on knowing the road or ``g_p``. Sensor noise
-densities are the sensor specification's (model.sensors.SensorNoise). ``L`` is minimised by a
-trust-region Newton method with the Fisher information as Hessian (Fisher scoring), dS from
-central differences of the batched FRF; the covariance of theta is ``F^-1`` at the optimum.
-Modal peaks (frequency, damping ratio, FRF amplitude) of the fitted corner follow by the
-delta method.
+``theta`` (:class:`Theta`): log ratios of the corner's tyre stiffness ``k_t``, damper ``c`` and
+spring ``k`` to the profile, log of the sprung-mass ratio (payload, at the CG), and the
+nuisance parameters log road level ``G_d(n0)`` (m^3), waviness ``w``, log DTPS gain ``g_p``
+(kPa/m) and the two parameters of the left/right coherency ``gamma(n)`` (:func:`coherence`):
+the detection hinges neither on the road, nor on ``g_p``, nor on how alike the two tracks are
+(a coherency fixed at model.roads' would read tracks more alike than assumed as a stiffer tyre,
+by 30 % at a tenfold cutoff). Sensor noise densities are the sensor specification's
+(model.sensors.SensorNoise). ``L`` plus a weak prior on the coherency (:data:`COHERENCE_PRIOR`)
+is minimised by a trust-region Newton method with the Fisher information as Hessian (Fisher
+scoring) until the Newton decrement is below :data:`NEWTON_DECREMENT_TOL`; dS from central
+differences of the batched FRF; the covariance of theta is ``F^-1`` at the optimum. Modal
+peaks (frequency, damping ratio, FRF amplitude) of the fitted corner follow by the delta
+method.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from enum import IntEnum
 from typing import Mapping
 
 import numpy as np
@@ -47,24 +53,42 @@ import scipy.signal
 from model.frf import frequency_response
 from model.modal import modes
 from model.parameters import CORNERS, VehicleParameters
-from model.roads import ISO8608_N0_CPM, KMH_TO_MS, track_coherence
+from model.roads import ISO8608_N0_CPM, KMH_TO_MS
 from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
 from model.system import state_space
 
-from .windows import Window
+from .windows import SEGMENT_S, Window
 
-THETA_NAMES = ("log_tyre_stiffness_ratio", "log_damper_ratio", "log_spring_ratio",
-               "log_sprung_mass_ratio", "log_road_gd_n0_m3", "waviness", "log_dtps_gain_kpa_per_m")
-N_PHYSICAL = 4
+class Theta(IntEnum):
+    """Index of each fitted quantity in theta (module docstring)."""
+
+    LOG_TYRE_STIFFNESS_RATIO = 0
+    LOG_DAMPER_RATIO = 1
+    LOG_SPRING_RATIO = 2
+    LOG_SPRUNG_MASS_RATIO = 3
+    LOG_ROAD_GD_N0_M3 = 4
+    WAVINESS = 5
+    LOG_DTPS_GAIN_KPA_PER_M = 6
+    COHERENCE_ETA_N0 = 7
+    COHERENCE_SLOPE = 8
+
+
+THETA_NAMES = tuple(name.lower() for name in Theta.__members__)
+#: The vehicle's own quantities come first: theta[:N_PHYSICAL] scales the profile.
+N_PHYSICAL = int(Theta.LOG_ROAD_GD_N0_M3)
+#: Weak Gaussian prior (mean, std) on the coherency's parameters (:func:`coherence`): centred
+#: on model.roads' default ``exp(-n / 0.1 cpm)`` (eta 0, slope 1), wide enough (std 2: gamma at
+#: n0 from 0.001 to 0.9992 within one std) to let the data decide, and keeping the Fisher
+#: matrix invertible on a window that barely sees the coherency.
+COHERENCE_PRIOR = {Theta.COHERENCE_ETA_N0: (0.0, 2.0), Theta.COHERENCE_SLOPE: (1.0, 2.0)}
 #: Band of the fit, Hz: above the accelerometer's low-frequency noise, through the wheel hop.
 BAND_HZ = (0.5, 20.0)
-#: Welch segment length, s (bin spacing 1/8 Hz; bins used every 1/4 Hz; 6 segments a window).
-SEGMENT_S = 8.0
-#: Coherency cutoff of left/right tracks assumed by the fit (model.roads' default), cycles/m.
-COHERENCE_CUTOFF_CPM = 0.1
 #: Speed quantiles over which S_rr is averaged.
 SPEED_QUANTILES = (0.1, 0.3, 0.5, 0.7, 0.9)
 Z95 = 1.959963984540054
+#: The fit stops, converged, once the Newton decrement g^T F^-1 g is below this: the optimum is
+#: then within about its square root, 0.03 standard deviations, of the estimate.
+NEWTON_DECREMENT_TOL = 1e-3
 _FD_STEP = 1e-4
 _MAX_LOG_RATIO = np.log(3.0)
 
@@ -84,32 +108,49 @@ class Spectra:
     duration_s: float
 
 
-def welch_dof(n_segments: int, window: np.ndarray, step: int) -> float:
-    """Equivalent independent segments of Welch's average (Welch 1967):
+def segments_dof(starts: np.ndarray, window: np.ndarray) -> float:
+    """Equivalent independent segments of an average of periodograms of segments starting at
+    ``starts`` (samples) with taper ``window`` (Welch 1967, for any set of segments):
 
-    K_eff = K / (1 + 2 sum_{j>=1} (1 - j/K) rho_j),  rho_j = (sum w[n] w[n + j s])^2 / (sum w^2)^2.
+    K_eff = K^2 / sum_{i,j} rho(|s_i - s_j|),  rho(l) = (sum_n w[n] w[n + l])^2 / (sum w^2)^2
+
+    (rho(0) = 1; 0 for segments that do not overlap). K contiguous segments at hop s give
+    Welch's ``K / (1 + 2 sum_j (1 - j/K) rho(j s))``.
     """
-    rho = [(window[: window.size - j * step] @ window[j * step:]) ** 2 / (window @ window) ** 2
-           for j in range(1, n_segments) if j * step < window.size]
-    return n_segments / (1 + 2 * sum((1 - (j + 1) / n_segments) * r for j, r in enumerate(rho)))
+    lags = np.abs(np.subtract.outer(starts, starts)).ravel()
+    overlap = np.array([window[: window.size - lag] @ window[lag:] if lag < window.size else 0.0
+                        for lag in lags])
+    return float(starts.size**2 / np.sum(overlap**2 / (window @ window) ** 2))
 
 
 def measured_spectra(acceleration_ms2: np.ndarray, pressure_kpa: np.ndarray, rate_hz: float,
-                     speed_kmh: np.ndarray, segment_s: float = SEGMENT_S,
-                     band_hz: tuple[float, float] = BAND_HZ) -> Spectra:
-    """Welch cross-spectra of the two channels (n,) at ``rate_hz``, every second bin in the band."""
+                     speed_kmh: np.ndarray, segment_starts, band_hz: tuple[float, float] = BAND_HZ
+                     ) -> Spectra:
+    """Cross-spectra of the two channels (n,) at ``rate_hz``: the mean of the Hann-tapered
+    periodograms of the ``SEGMENT_S`` segments that start at ``segment_starts`` (Welch's
+    estimate over the segments the window uses), every second bin in the band.
+
+    ``speed_kmh`` (n,): the speed at ``rate_hz``; the speed quantiles of the segments' samples,
+    each weighted by its taper's w^2 (its share of the periodogram's expectation), stand for
+    the speeds at which the road excited them.
+    """
     y = np.stack([acceleration_ms2, pressure_kpa])
-    nperseg = int(round(segment_s * rate_hz))
-    f, P = scipy.signal.csd(y[None, :, :], y[:, None, :], fs=rate_hz, window="hann",
-                            nperseg=nperseg, noverlap=nperseg // 2, detrend="constant", axis=-1)
+    starts = np.asarray(segment_starts, int)
+    n_seg = int(round(SEGMENT_S * rate_hz))
+    pieces = np.stack([y[:, i:i + n_seg] for i in starts], axis=1)  # (2, K, n_seg)
+    f, P = scipy.signal.csd(pieces[None], pieces[:, None], fs=rate_hz, window="hann",
+                            nperseg=n_seg, noverlap=0, detrend="constant", axis=-1)
+    P = P.mean(axis=2)  # (2, 2, n_f): one periodogram per segment, averaged over the K segments
     # P[i, j] = E[conj(Y_j) Y_i] = E[Y_i Y_j^*]
     pick = (f >= band_hz[0]) & (f <= band_hz[1])
     pick &= (np.arange(f.size) % 2) == 0
-    n_seg = (y.shape[1] - nperseg) // (nperseg // 2) + 1
-    dof = welch_dof(n_seg, scipy.signal.get_window("hann", nperseg), nperseg // 2)
-    speeds = np.quantile(np.asarray(speed_kmh, float), SPEED_QUANTILES)
-    return Spectra(f_hz=f[pick], S_hat=np.moveaxis(P[:, :, pick], -1, 0), dof=float(dof),
-                   speeds_kmh=speeds, duration_s=y.shape[1] / rate_hz)
+    taper = scipy.signal.get_window("hann", n_seg)
+    v = np.stack([speed_kmh[i:i + n_seg] for i in starts])
+    speeds = np.quantile(v.ravel(), SPEED_QUANTILES, weights=np.tile(taper**2, starts.size),
+                         method="inverted_cdf")
+    return Spectra(f_hz=f[pick], S_hat=np.moveaxis(P[:, :, pick], -1, 0),
+                   dof=segments_dof(starts, taper), speeds_kmh=speeds,
+                   duration_s=starts.size * SEGMENT_S)
 
 
 def corner_parameters(params: VehicleParameters, position: str, theta_physical) -> VehicleParameters:
@@ -128,13 +169,12 @@ def corner_parameters(params: VehicleParameters, position: str, theta_physical) 
 
 @dataclass(frozen=True)
 class CornerModel:
-    """What the fit assumes about a corner: vehicle profile, position, sensors, road geometry."""
+    """What the fit assumes about a corner: vehicle profile, position, sensors, contact patch."""
 
     params: VehicleParameters
     position: str
     noise: SensorNoise = SensorNoise()
     contact_patch_m: float = CONTACT_PATCH_M
-    coherence_cutoff_cpm: float = COHERENCE_CUTOFF_CPM
 
     @property
     def outputs(self) -> tuple[str, str]:
@@ -149,11 +189,10 @@ def _responses(model: CornerModel, theta_physical: np.ndarray, f_hz: np.ndarray)
 
 @dataclass(frozen=True, eq=False)
 class _RoadTerms:
-    """Per speed quantile q: a_q(f) = w_q G_q(f)/G_d(n0) (unit road, w = 0), log(n/n0), gamma, delay."""
+    """Per speed quantile q: a_q(f) = w_q G_q(f)/G_d(n0) (unit road, w = 0), log(n/n0), delay."""
 
     unit_psd: np.ndarray  #: (n_q, n_f) s/m * sinc^2 / n_q, for G_d(n0) = 1 and w = 0
     log_n: np.ndarray  #: (n_q, n_f) log(n / n0)
-    gamma: np.ndarray  #: (n_q, n_f)
     delay: np.ndarray  #: (n_q, n_f) complex e^{-j 2 pi f L / v}
 
 
@@ -162,43 +201,68 @@ def _road_terms(model: CornerModel, spectra: Spectra) -> _RoadTerms:
     n = spectra.f_hz[None, :] / v
     unit = envelopment_gain(n, model.contact_patch_m) ** 2 / v / v.size
     return _RoadTerms(unit_psd=unit, log_n=np.log(n / ISO8608_N0_CPM),
-                      gamma=track_coherence(n, model.coherence_cutoff_cpm),
                       delay=np.exp(-2j * np.pi * spectra.f_hz[None, :] * model.params.wheelbase_m / v))
 
 
-def _road_spectrum(H: np.ndarray, terms: _RoadTerms, waviness: float, log_n_weight: bool = False):
-    """sum_q a_q [h_L h_L^H + h_R h_R^H + gamma (h_L h_R^H + h_R h_L^H)] for H (..., n_f, 2, 4).
+def coherence(log_n: np.ndarray, eta_n0: float, slope: float) -> np.ndarray:
+    """Left/right coherency gamma(n) = exp(-exp(eta_n0 + slope log(n/n0))) in (0, 1).
 
-    a_q = unit_psd exp(-w log(n/n0)) (times -log(n/n0) for the waviness derivative).
+    A stretched exponential ``exp(-(n/n_c)^slope)``, ``eta_n0 = slope log(n0/n_c)``: model.roads'
+    ``exp(-n/n_c)`` is slope 1; slope -> 0 tends to a constant coherency (tracks that share a
+    fraction of their profile at every wavelength); eta -> -inf identical, +inf independent
+    tracks. ``dgamma/deta = -gamma exp(eta)``, eta = eta_n0 + slope log(n/n0).
     """
-    a = terms.unit_psd * np.exp(-waviness * terms.log_n)
-    if log_n_weight:
-        a = -a * terms.log_n
+    return np.exp(-_coherence_exponent(log_n, eta_n0, slope))
+
+
+def _coherence_exponent(log_n: np.ndarray, eta_n0: float, slope: float) -> np.ndarray:
+    """exp(eta) = -log(gamma), eta capped at 50 (gamma = exp(-e^50) is 0 in float64)."""
+    return np.exp(np.minimum(eta_n0 + slope * log_n, 50.0))
+
+
+def _track_outer_products(H: np.ndarray, terms: _RoadTerms) -> tuple[np.ndarray, np.ndarray]:
+    """(h_L h_L^H + h_R h_R^H, h_L h_R^H + h_R h_L^H), each (..., n_q, n_f, 2, 2), for H (..., n_f, 2, 4)."""
     d = terms.delay[..., None]  # (n_q, n_f, 1)
     hL = H[..., None, :, :, 0] + d * H[..., None, :, :, 2]  # (..., n_q, n_f, 2)
     hR = H[..., None, :, :, 1] + d * H[..., None, :, :, 3]
     outer = lambda x, y: x[..., :, None] * np.conj(y[..., None, :])  # noqa: E731
-    g = terms.gamma[..., None, None]
-    per_q = outer(hL, hL) + outer(hR, hR) + g * (outer(hL, hR) + outer(hR, hL))
-    return np.einsum("qf,...qfij->...fij", a, per_q)
+    return outer(hL, hL) + outer(hR, hR), outer(hL, hR) + outer(hR, hL)
+
+
+def _road_spectrum(same: np.ndarray, cross: np.ndarray, a: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+    """sum_q a_q [same_q + gamma_q cross_q] -> (..., n_f, 2, 2); a, gamma (n_q, n_f)."""
+    return (np.einsum("qf,...qfij->...fij", a, same)
+            + np.einsum("qf,...qfij->...fij", a * gamma, cross))
 
 
 def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spectra,
                              terms: _RoadTerms) -> tuple[np.ndarray, np.ndarray]:
-    """S (n_f, 2, 2) and dS/dtheta (7, n_f, 2, 2) at theta (7,)."""
+    """S (n_f, 2, 2) and dS/dtheta (n_theta, n_f, 2, 2) at theta (n_theta,).
+
+    With a_q = unit_psd_q (n/n0)^-w: dS/dlog G_d = R, dS/dw = R with a_q -> -a_q log(n/n0),
+    dS/dlog g_p = P R + R P (P = diag(0, 1)), dS/deta_n0 = -sum_q a_q gamma e^eta cross_q
+    and dS/d slope the same times log(n/n0); the physical ones by central differences.
+    """
     steps = np.vstack([np.zeros(N_PHYSICAL), _FD_STEP * np.eye(N_PHYSICAL), -_FD_STEP * np.eye(N_PHYSICAL)])
     H = _responses(model, theta[:N_PHYSICAL] + steps, spectra.f_hz)  # (9, n_f, 2, 4)
-    gd, w, g = np.exp(theta[4]), theta[5], np.exp(theta[6])
+    same, cross = _track_outer_products(H, terms)
+    g = np.exp(theta[Theta.LOG_DTPS_GAIN_KPA_PER_M])
     Dg = np.array([1.0, -g])
-    scale = gd * Dg[:, None] * Dg[None, :]
-    R = _road_spectrum(H, terms, w) * scale  # (9, n_f, 2, 2)
+    scale = np.exp(theta[Theta.LOG_ROAD_GD_N0_M3]) * Dg[:, None] * Dg[None, :]
+    a = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
+    gamma = coherence(terms.log_n, theta[Theta.COHERENCE_ETA_N0], theta[Theta.COHERENCE_SLOPE])
+    R = _road_spectrum(same, cross, a, gamma) * scale  # (9, n_f, 2, 2)
     S = R[0] + np.diag([model.noise.accelerometer_ms2_rthz ** 2, model.noise.dtps_kpa_rthz ** 2])
-    dS = np.empty((len(THETA_NAMES),) + S.shape, dtype=complex)
+    dS = np.empty((len(Theta),) + S.shape, dtype=complex)
     dS[:N_PHYSICAL] = (R[1:1 + N_PHYSICAL] - R[1 + N_PHYSICAL:]) / (2 * _FD_STEP)
-    dS[4] = R[0]
-    dS[5] = _road_spectrum(H[0], terms, w, log_n_weight=True) * scale
+    dS[Theta.LOG_ROAD_GD_N0_M3] = R[0]
+    dS[Theta.WAVINESS] = _road_spectrum(same[0], cross[0], -a * terms.log_n, gamma) * scale
     P = np.diag([0.0, 1.0])
-    dS[6] = P @ R[0] + R[0] @ P
+    dS[Theta.LOG_DTPS_GAIN_KPA_PER_M] = P @ R[0] + R[0] @ P
+    d_gamma = -a * gamma * _coherence_exponent(terms.log_n, theta[Theta.COHERENCE_ETA_N0],
+                                               theta[Theta.COHERENCE_SLOPE])
+    dS[Theta.COHERENCE_ETA_N0] = np.einsum("qf,qfij->fij", d_gamma, cross[0]) * scale
+    dS[Theta.COHERENCE_SLOPE] = np.einsum("qf,qfij->fij", d_gamma * terms.log_n, cross[0]) * scale
     return S, dS
 
 
@@ -300,15 +364,22 @@ class CornerIdentification:
     road_gd_n0_m3: Estimate | None = None
     waviness: Estimate | None = None
     dtps_gain_kpa_per_mm: Estimate | None = None
+    track_coherence_n0: Estimate | None = None  #: left/right coherency at n0 = 0.1 cycles/m
     body: Peak | None = None
     wheel_hop: Peak | None = None
     neg_log_likelihood: float | None = None
     iterations: int = 0
     ride: Mapping[str, float] | None = None  #: ride metrics from the Kalman filter (detectors.ride)
 
+    def monitored(self) -> tuple[np.ndarray, np.ndarray]:
+        """(v, its covariance): v = T theta = [log k_t, c, k ratios, u] (:data:`MONITORED`), T C T^T."""
+        T = np.vstack([np.eye(len(Theta))[[Theta.LOG_TYRE_STIFFNESS_RATIO, Theta.LOG_DAMPER_RATIO,
+                                           Theta.LOG_SPRING_RATIO]], GAIN_TO_TYRE])
+        return T @ np.asarray(self.theta), T @ np.asarray(self.covariance) @ T.T
+
     def log_ratio(self, name: str) -> tuple[float, float]:
         """(log ratio, its std) of ``"tyre_stiffness"``, ``"damper"``, ``"spring"`` or ``"sprung_mass"``."""
-        k = {"tyre_stiffness": 0, "damper": 1, "spring": 2, "sprung_mass": 3}[name]
+        k = Theta[f"LOG_{name.upper()}_RATIO"]
         return self.theta[k], float(np.sqrt(self.covariance[k][k]))
 
     def to_dict(self) -> dict:
@@ -318,7 +389,7 @@ class CornerIdentification:
     def from_dict(cls, d: dict) -> "CornerIdentification":
         d = dict(d)
         for k in ("tyre_stiffness_ratio", "damper_ratio", "spring_ratio", "sprung_mass_ratio",
-                  "road_gd_n0_m3", "waviness", "dtps_gain_kpa_per_mm"):
+                  "road_gd_n0_m3", "waviness", "dtps_gain_kpa_per_mm", "track_coherence_n0"):
             if d.get(k) is not None:
                 d[k] = Estimate(**d[k])
         for k in ("body", "wheel_hop"):
@@ -332,27 +403,48 @@ class CornerIdentification:
         return cls(**d)
 
 
+@dataclass(frozen=True, eq=False)
+class CornerFit:
+    """The optimum of :func:`fit_corner`: theta, its covariance (inverse Fisher information at
+    the optimum, prior included), the objective there, iterations, and whether it converged."""
+
+    theta: np.ndarray
+    covariance: np.ndarray
+    neg_log_likelihood: float
+    iterations: int
+    converged: bool
+
+
 def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
                    start: np.ndarray | None) -> np.ndarray:
-    """Start from ``start`` (or the profile, w = 2); road level and g_p matched to the data."""
-    theta = np.zeros(len(THETA_NAMES))
-    theta[5] = 2.0
+    """Start from ``start`` (or the profile, w = 2, the coherency prior's centre); road level
+    and g_p matched to the data."""
+    theta = np.zeros(len(Theta))
+    theta[Theta.WAVINESS] = 2.0
+    for k, (mean, _) in COHERENCE_PRIOR.items():
+        theta[k] = mean
     if start is not None:
-        theta[:N_PHYSICAL] = start[:N_PHYSICAL]
-        theta[5] = start[5]
+        keep = [*range(N_PHYSICAL), Theta.WAVINESS, *COHERENCE_PRIOR]
+        theta[keep] = start[keep]
     H = _responses(model, theta[None, :N_PHYSICAL], spectra.f_hz)[0]
-    unit = np.real(np.diagonal(_road_spectrum(H, terms, theta[5]), axis1=-2, axis2=-1))  # (n_f, 2)
+    a = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
+    gamma = coherence(terms.log_n, theta[Theta.COHERENCE_ETA_N0], theta[Theta.COHERENCE_SLOPE])
+    unit = np.real(np.diagonal(_road_spectrum(*_track_outer_products(H, terms), a, gamma),
+                               axis1=-2, axis2=-1))  # (n_f, 2)
     meas = np.real(np.diagonal(spectra.S_hat, axis1=-2, axis2=-1))
     noise = np.array([model.noise.accelerometer_ms2_rthz, model.noise.dtps_kpa_rthz]) ** 2
     ratio = np.median(np.maximum(meas - noise, 1e-3 * meas) / unit, axis=0)
-    theta[4] = np.log(ratio[0])
-    theta[6] = 0.5 * np.log(ratio[1] / ratio[0])
+    theta[Theta.LOG_ROAD_GD_N0_M3] = np.log(ratio[0])
+    theta[Theta.LOG_DTPS_GAIN_KPA_PER_M] = 0.5 * np.log(ratio[1] / ratio[0])
     return theta
 
 
-def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = None):
-    """Minimise the Whittle negative log-likelihood. Returns (theta, covariance, nll, iterations)."""
+def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = None) -> CornerFit:
+    """Minimise the Whittle negative log-likelihood plus the coherency prior's
+    ``sum_k (theta_k - mu_k)^2 / (2 s_k^2)`` (a MAP estimate; its Hessian adds 1 / s_k^2)."""
     terms = _road_terms(model, spectra)
+    prior_index = np.array(list(COHERENCE_PRIOR), int)
+    prior_mean, prior_std = np.array(list(COHERENCE_PRIOR.values())).T
     cache: dict[bytes, tuple] = {}
 
     def evaluate(theta):
@@ -361,19 +453,35 @@ def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = 
             cache.clear()
             S, dS = _spectra_and_derivatives(model, theta, spectra, terms)
             Sinv = np.linalg.inv(S)
-            A = Sinv @ dS  # (7, n_f, 2, 2): S^-1 dS_k
+            A = Sinv @ dS  # (n_theta, n_f, 2, 2): S^-1 dS_k
             resid = Sinv @ (S - spectra.S_hat)
             grad = spectra.dof * np.real(np.einsum("kfij,fji->k", A, resid))
             fisher = spectra.dof * np.real(np.einsum("kfij,lfji->kl", A, A))
-            cache[key] = (float(whittle_nll(S, spectra.S_hat, spectra.dof)), grad, fisher)
+            u = (theta[prior_index] - prior_mean) / prior_std
+            grad[prior_index] += u / prior_std
+            fisher[prior_index, prior_index] += 1.0 / prior_std**2
+            nll = float(whittle_nll(S, spectra.S_hat, spectra.dof)) + 0.5 * float(u @ u)
+            cache[key] = (nll, grad, fisher)
         return cache[key]
+
+    def newton_decrement(theta) -> float:
+        """g^T F^-1 g: twice what a last Newton step would still gain; the distance to the
+        optimum in standard deviations is about its square root."""
+        _, grad, fisher = evaluate(theta)
+        return float(grad @ np.linalg.solve(fisher, grad))
+
+    def stop_when_close(intermediate_result):
+        if newton_decrement(intermediate_result.x) < NEWTON_DECREMENT_TOL:
+            raise StopIteration
 
     x0 = _initial_theta(model, spectra, terms, start)
     res = scipy.optimize.minimize(lambda th: evaluate(th)[0], x0, jac=lambda th: evaluate(th)[1],
                                   hess=lambda th: evaluate(th)[2], method="trust-exact",
-                                  options={"gtol": 1e-3, "maxiter": 60})
+                                  callback=stop_when_close, options={"maxiter": 60})
     nll, _, fisher = evaluate(res.x)
-    return res.x, np.linalg.inv(fisher), nll, int(res.nit), bool(res.success)
+    return CornerFit(theta=res.x, covariance=np.linalg.inv(fisher), neg_log_likelihood=nll,
+                     iterations=int(res.nit),
+                     converged=newton_decrement(res.x) < NEWTON_DECREMENT_TOL)
 
 
 def _peak_estimates(params: VehicleParameters, position: str, theta: np.ndarray,
@@ -392,6 +500,32 @@ def _peak_estimates(params: VehicleParameters, position: str, theta: np.ndarray,
     return out
 
 
+def _identification(base: dict, speed_kmh: float, theta: np.ndarray, cov: np.ndarray, nll: float,
+                    iterations: int, params: VehicleParameters) -> CornerIdentification:
+    """The usable result of theta and its covariance: named estimates and peaks derive from them."""
+    sd = np.sqrt(np.maximum(np.diag(cov), 0))
+    peaks = _peak_estimates(params, base["position"], theta, cov)
+    ratio = lambda k: Estimate.log_normal(theta[k], sd[k])  # noqa: E731
+    g_p = ratio(Theta.LOG_DTPS_GAIN_KPA_PER_M)
+    eta = Estimate.normal(theta[Theta.COHERENCE_ETA_N0], sd[Theta.COHERENCE_ETA_N0])
+    gamma_n0 = float(coherence(0.0, eta.value, 0.0))
+    return CornerIdentification(
+        usable=True, reason="ok", mean_speed_kmh=speed_kmh,
+        theta=tuple(map(float, theta)), covariance=tuple(tuple(map(float, r)) for r in cov),
+        tyre_stiffness_ratio=ratio(Theta.LOG_TYRE_STIFFNESS_RATIO),
+        damper_ratio=ratio(Theta.LOG_DAMPER_RATIO),
+        spring_ratio=ratio(Theta.LOG_SPRING_RATIO),
+        sprung_mass_ratio=ratio(Theta.LOG_SPRUNG_MASS_RATIO),
+        road_gd_n0_m3=ratio(Theta.LOG_ROAD_GD_N0_M3),
+        waviness=Estimate.normal(theta[Theta.WAVINESS], sd[Theta.WAVINESS]),
+        dtps_gain_kpa_per_mm=Estimate(*(1e-3 * x for x in dataclasses.astuple(g_p))),
+        track_coherence_n0=Estimate(gamma_n0, float(abs(gamma_n0 * np.log(gamma_n0)) * eta.std),
+                                    float(coherence(0.0, eta.ci_high, 0.0)),
+                                    float(coherence(0.0, eta.ci_low, 0.0))),
+        body=peaks["body"], wheel_hop=peaks["wheel_hop"], neg_log_likelihood=nll,
+        iterations=iterations, **base)
+
+
 def identify_corner(window: Window, params: VehicleParameters, position: str,
                     warm_start: CornerIdentification | None = None,
                     noise: SensorNoise = SensorNoise()) -> CornerIdentification:
@@ -404,29 +538,71 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
     if not window.usable:
         return CornerIdentification(usable=False, reason=window.reason, **base)
     spectra = measured_spectra(window.acceleration_ms2[position], window.pressure_kpa[position],
-                               window.rate_hz, window.speed_kmh)
+                               window.rate_hz, window.analysis_speed_kmh, window.segment_starts)
     model = CornerModel(params=params, position=position, noise=noise)
     start = np.asarray(warm_start.theta) if warm_start is not None and warm_start.usable else None
-    theta, cov, nll, nit, ok = fit_corner(model, spectra, start)
-    sd = np.sqrt(np.maximum(np.diag(cov), 0))
+    fit = fit_corner(model, spectra, start)
+    sd = np.sqrt(np.maximum(np.diag(fit.covariance), 0))
     speed = float(np.mean(window.speed_kmh))
-    if not ok or not np.all(np.isfinite(sd)) or np.any(np.abs(theta[:N_PHYSICAL]) > _MAX_LOG_RATIO):
+    if (not fit.converged or not np.all(np.isfinite(sd))
+            or np.any(np.abs(fit.theta[:N_PHYSICAL]) > _MAX_LOG_RATIO)):
         return CornerIdentification(usable=False, reason="fit_failed", mean_speed_kmh=speed,
-                                    iterations=nit, **base)
-    peaks = _peak_estimates(params, position, theta, cov)
-    g_p = Estimate.log_normal(theta[6], sd[6])
-    return CornerIdentification(
-        usable=True, reason="ok", mean_speed_kmh=speed,
-        theta=tuple(map(float, theta)), covariance=tuple(tuple(map(float, r)) for r in cov),
-        tyre_stiffness_ratio=Estimate.log_normal(theta[0], sd[0]),
-        damper_ratio=Estimate.log_normal(theta[1], sd[1]),
-        spring_ratio=Estimate.log_normal(theta[2], sd[2]),
-        sprung_mass_ratio=Estimate.log_normal(theta[3], sd[3]),
-        road_gd_n0_m3=Estimate.log_normal(theta[4], sd[4]),
-        waviness=Estimate.normal(theta[5], sd[5]),
-        dtps_gain_kpa_per_mm=Estimate(*(1e-3 * x for x in dataclasses.astuple(g_p))),
-        body=peaks["body"], wheel_hop=peaks["wheel_hop"], neg_log_likelihood=nll, iterations=nit,
-        **base)
+                                    iterations=fit.iterations, **base)
+    return _identification(base, speed, fit.theta, fit.covariance, fit.neg_log_likelihood,
+                           fit.iterations, params)
+
+
+def conditioned(theta: np.ndarray, cov: np.ndarray, a: np.ndarray, mean: float,
+                var: float) -> tuple[np.ndarray, np.ndarray]:
+    """N(theta, cov) conditioned on the pseudo-measurement ``a^T theta = mean +- sqrt(var)``
+    (a Kalman update; exact for the quadratic approximation of the likelihood at its optimum):
+
+        g = cov a / (a^T cov a + var),   theta' = theta - g (a^T theta - mean),   cov' = cov - g a^T cov
+    """
+    g = cov @ a / (a @ cov @ a + var)
+    return theta - g * (a @ theta - mean), cov - np.outer(g, a @ cov)
+
+
+@dataclass(frozen=True)
+class GainPrior:
+    """What the baseline knows of a corner's DTPS gain relative to its tyre stiffness,
+    ``u = log g_p - log(k_t ratio)`` (:data:`GAIN_TO_TYRE`): normal, ``mean`` and ``std``.
+
+    Both fall alike with pressure: ``k_t`` as ``alpha + (1 - alpha) p / p0`` and ``g_p`` as the
+    absolute pressure ``(p + 101 kPa) / (p0 + 101 kPa)``, so that ``du/dp`` is 0.007 of
+    ``dlog(k_t)/dp`` at 230 kPa and u moves by 0.3 % of a 35 % under-inflation: u is a constant
+    of the corner's sensor and tyre, learned with the baseline, that no fault moves. Within
+    a window u and k_t are correlated (0.7-0.95: the DTPS level is explained by either), so
+    knowing u sharpens k_t two to four times. ``std`` holds the baseline's uncertainty of u, its
+    scatter and :data:`GAIN_DRIFT`.
+    """
+
+    mean: float
+    std: float
+
+
+#: What the baseline and the decisions follow of each corner, in this order: the log ratios of
+#: the three fault parameters and u (:class:`GainPrior`), v = T theta (CornerIdentification.monitored).
+MONITORED = ("tyre_stiffness", "damper", "spring", "dtps_gain_to_tyre")
+#: u = a^T theta with a = e(log g_p) - e(log k_t ratio) (:class:`GainPrior`).
+GAIN_TO_TYRE = np.zeros(len(Theta))
+GAIN_TO_TYRE[Theta.LOG_DTPS_GAIN_KPA_PER_M] = 1.0
+GAIN_TO_TYRE[Theta.LOG_TYRE_STIFFNESS_RATIO] = -1.0
+#: Allowance for the DTPS gain to drift from its baseline (sensor temperature and ageing, a gain
+#: only roughly proportional to absolute pressure), as a std of u.
+GAIN_DRIFT = 0.03
+
+
+def with_gain_prior(result: CornerIdentification, prior: GainPrior,
+                    params: VehicleParameters) -> CornerIdentification:
+    """``result`` conditioned on ``u ~ N(prior.mean, prior.std^2)`` (:func:`conditioned`)."""
+    if not result.usable:
+        return result
+    theta, cov = conditioned(np.asarray(result.theta), np.asarray(result.covariance),
+                             GAIN_TO_TYRE, prior.mean, prior.std**2)
+    base = dict(position=result.position, start_s=result.start_s, end_s=result.end_s)
+    return _identification(base, result.mean_speed_kmh, theta, cov, result.neg_log_likelihood,
+                           result.iterations, params)
 
 
 def identify_window(window: Window, params: VehicleParameters,

@@ -2,7 +2,9 @@
 
 The worker's loop as one pure function, for batch re-analysis, scenarios and benchmarks: the
 state goes in and comes out, each window's identification warm-starts the next one's. Each
-usable identification carries the window's ride metrics from the Kalman filter run with the
+usable identification is conditioned on its corner's DTPS gain prior once the baseline is ready
+(:func:`detectors.baseline.conditioned_on_baseline`) and carries the window's ride metrics from the
+Kalman filter run with the
 identified parameters (:mod:`detectors.ride`; ``ride=False`` skips them).
 """
 
@@ -14,6 +16,7 @@ from dataclasses import dataclass
 from model.parameters import VehicleParameters
 from model.sensors import SensorNoise
 
+from .baseline import conditioned_on_baseline
 from .decision import DetectorState, Step, step
 from .identification import CornerIdentification, identify_window
 from .ride import corner_ride_metrics
@@ -27,18 +30,13 @@ class StreamAnalysis:
     windows: tuple[Window, ...]
     results: tuple[dict[str, CornerIdentification], ...]
     steps: tuple[Step, ...]
+    #: The latest usable identification per position before conditioning (the next stream's
+    #: warm start: a stream analysed in pieces then starts each fit where one pass would).
+    warm_start: dict[str, CornerIdentification]
 
     @property
     def state(self) -> DetectorState:
         return self.steps[-1].state
-
-    @property
-    def last_results(self) -> dict[str, CornerIdentification]:
-        """The latest usable identification per position (warm start of the next stream)."""
-        out: dict[str, CornerIdentification] = {}
-        for res in self.results:
-            out.update({p: r for p, r in res.items() if r.usable})
-        return out
 
 
 def analyse_stream(stream, params: VehicleParameters, state: DetectorState | None = None,
@@ -52,13 +50,14 @@ def analyse_stream(stream, params: VehicleParameters, state: DetectorState | Non
         if window.reason == "too_short":
             break
         res = identify_window(window, params, warm, noise)
+        warm.update({p: r for p, r in res.items() if r.usable})
+        res = conditioned_on_baseline(state.baseline, res, params)
         if ride:
             res = {p: dataclasses.replace(r, ride=corner_ride_metrics(window, params, r))
                    for p, r in res.items()}
-        warm.update({p: r for p, r in res.items() if r.usable})
         out = step(state, res, window.moving_s, params)
         state = out.state
         windows.append(window)
         results.append(res)
         steps.append(out)
-    return StreamAnalysis(tuple(windows), tuple(results), tuple(steps))
+    return StreamAnalysis(tuple(windows), tuple(results), tuple(steps), warm)

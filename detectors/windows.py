@@ -9,6 +9,18 @@ its onset (the window that straddles the onset, then one whole window). Each cha
 to ``ANALYSIS_RATE_HZ`` = 200 Hz (polyphase FIR, ``scipy.signal.resample_poly``): the fit uses
 0.5-20 Hz only.
 
+**Segments.** The identification averages Welch segments of ``SEGMENT_S`` = 8 s (hop 4 s:
+six in a window). Stop-and-go driving is the rule in town, so a window is not refused for its
+stops or its speed changes: each segment is used or not on its own,
+
+* *moving*: its lowest speed is at least ``MIN_SPEED_KMH`` = 12 km/h (below, the tyre's
+  contact patch swallows the short road waves that excite the wheel hop, model.sensors);
+* *steady*: no channel's kurtosis above ``MAX_KURTOSIS`` (Gaussian road response: 3) nor
+  crest factor above ``MAX_CREST`` within it (a single bump or pothole dominates it).
+
+The speed may change within and between the segments used: the identification's road
+spectrum follows the speeds of the samples used, weighted as Welch's window weights them.
+
 A window is usable, or not with one reason, checked in this order on the raw samples:
 
 * ``too_short``: less than the full window of every channel;
@@ -16,12 +28,9 @@ A window is usable, or not with one reason, checked in this order on the raw sam
 * ``flatline``: a channel constant for ``FLATLINE_S`` or longer (a dead node);
 * ``clipped``: a channel at its extreme value ``CLIP_SAMPLES`` times or more (a random
   signal reaches its exact maximum once; a saturated one sits on it);
-* ``standstill``: median speed at or below ``MOVING_SPEED_KMH`` = 5 km/h;
-* ``too_slow``: 5th-percentile speed below ``MIN_SPEED_KMH`` = 15 km/h: the tyre's contact
-  patch swallows the short road waves that excite the wheel hop (model.sensors);
-* ``speed_varying``: speed spread (max - min) over the mean above ``MAX_SPEED_SPREAD``;
-* ``transient``: kurtosis of a decimated channel above ``MAX_KURTOSIS`` (Gaussian road
-  response: 3) or crest factor above ``MAX_CREST``: a single bump or pothole dominates.
+* ``standstill``: less than one segment's time (8 s) above ``MOVING_SPEED_KMH`` = 5 km/h;
+* ``too_slow``: fewer than ``MIN_SEGMENTS`` = 2 moving segments;
+* ``transient``: fewer than ``MIN_SEGMENTS`` segments both moving and steady.
 """
 
 from __future__ import annotations
@@ -36,9 +45,12 @@ import scipy.stats
 
 WINDOW_S = 30.0
 ANALYSIS_RATE_HZ = 200.0
+#: Welch segment length, s (bin spacing 1/8 Hz), and the hop between segment starts (50 %).
+SEGMENT_S = 8.0
+SEGMENT_HOP_S = SEGMENT_S / 2
+MIN_SEGMENTS = 2
 MOVING_SPEED_KMH = 5.0
-MIN_SPEED_KMH = 15.0
-MAX_SPEED_SPREAD = 0.6
+MIN_SPEED_KMH = 12.0
 MAX_KURTOSIS = 6.0
 MAX_CREST = 7.0
 FLATLINE_S = 0.5
@@ -50,8 +62,10 @@ class Window:
     """One analysis window of a vehicle: data times [start_s, end_s), decimated channels.
 
     ``acceleration_ms2`` / ``pressure_kpa``: position -> (n,) at ``rate_hz``;
-    ``speed_kmh``: the speed samples inside the window (10 Hz). ``moving_s``: seconds with
-    speed above 5 km/h.
+    ``speed_kmh``: the speed samples inside the window (as sent, e.g. 10 Hz);
+    ``analysis_speed_kmh``: (n,) the speed interpolated to ``rate_hz``; ``segment_starts``:
+    first sample (at ``rate_hz``) of each segment the identification uses (module docstring),
+    empty when unusable. ``moving_s``: seconds with speed above 5 km/h.
     """
 
     start_s: float
@@ -60,6 +74,8 @@ class Window:
     acceleration_ms2: Mapping[str, np.ndarray]
     pressure_kpa: Mapping[str, np.ndarray]
     speed_kmh: np.ndarray
+    analysis_speed_kmh: np.ndarray
+    segment_starts: tuple[int, ...]
     usable: bool
     reason: str  #: "ok" or the first failed check (module docstring)
     moving_s: float
@@ -74,7 +90,7 @@ class Window:
         return {"start_s": self.start_s, "end_s": self.end_s, "usable": self.usable,
                 "reason": self.reason, "moving_s": self.moving_s,
                 "mean_speed_kmh": float(v.mean()) if v.size else None,
-                "positions": list(self.positions)}
+                "segments": len(self.segment_starts), "positions": list(self.positions)}
 
 
 def _blocks(samples: np.ndarray, rate_hz: float, n_windows: int, window_s: float) -> np.ndarray:
@@ -95,9 +111,23 @@ def _longest_constant_run(x: np.ndarray) -> np.ndarray:
     return (idx - last_change).max(axis=1, initial=0) + 1
 
 
+def segment_grid(n_per_window: int, rate_hz: float) -> tuple[np.ndarray, int]:
+    """(starts, n_per_segment): the first sample of every segment that fits the window."""
+    n_seg = int(round(SEGMENT_S * rate_hz))
+    hop = int(round(SEGMENT_HOP_S * rate_hz))
+    return np.arange(0, n_per_window - n_seg + 1, hop), n_seg
+
+
+def _segments(x: np.ndarray, starts: np.ndarray, n_seg: int) -> np.ndarray:
+    """(n_windows, n_segments, n_seg) views of x (n_windows, n)."""
+    return np.lib.stride_tricks.sliding_window_view(x, n_seg, axis=1)[:, starts]
+
+
 def _reasons(raw: list[tuple[np.ndarray, float]], decimated: list[np.ndarray],
-             speed: np.ndarray) -> np.ndarray:
-    """The reason string per window (module docstring), (n_windows,)."""
+             speed: np.ndarray, speed_rate_hz: float, analysis_speed: np.ndarray,
+             analysis_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """The reason string per window (module docstring), (n_windows,), and which segments the
+    identification uses, (n_windows, n_segments) bool."""
     n_w = speed.shape[0]
     reason = np.full(n_w, "ok", dtype=object)
 
@@ -116,17 +146,28 @@ def _reasons(raw: list[tuple[np.ndarray, float]], decimated: list[np.ndarray],
     for x, _ in raw:
         peak = np.nanmax(np.abs(x), axis=1, keepdims=True)
         mark((np.abs(x) >= peak * (1 - 1e-9)).sum(axis=1) >= CLIP_SAMPLES, "clipped")
-    v = np.nan_to_num(speed)
-    mark(np.median(v, axis=1) <= MOVING_SPEED_KMH, "standstill")
-    mark(np.percentile(v, 5, axis=1) < MIN_SPEED_KMH, "too_slow")
-    mark((v.max(axis=1) - v.min(axis=1)) > MAX_SPEED_SPREAD * np.maximum(v.mean(axis=1), 1e-9),
-         "speed_varying")
+    moving_s = (np.nan_to_num(speed) > MOVING_SPEED_KMH).mean(axis=1) * speed.shape[1] / speed_rate_hz
+    mark(moving_s < SEGMENT_S, "standstill")
+    starts, n_seg = segment_grid(analysis_speed.shape[1], analysis_rate_hz)
+    moving = _segments(analysis_speed, starts, n_seg).min(axis=-1) >= MIN_SPEED_KMH
+    steady = np.ones_like(moving)
     for y in decimated:
-        y = np.nan_to_num(y - y.mean(axis=1, keepdims=True))
-        rms = np.sqrt((y**2).mean(axis=1)) + 1e-300
-        kurt = scipy.stats.kurtosis(y, axis=1, fisher=False)
-        mark((kurt > MAX_KURTOSIS) | (np.abs(y).max(axis=1) / rms > MAX_CREST), "transient")
-    return reason
+        y = _segments(np.nan_to_num(y), starts, n_seg)
+        y = y - y.mean(axis=-1, keepdims=True)
+        rms = np.sqrt((y**2).mean(axis=-1)) + 1e-300
+        kurt = scipy.stats.kurtosis(y, axis=-1, fisher=False)
+        steady &= (kurt <= MAX_KURTOSIS) & (np.abs(y).max(axis=-1) / rms <= MAX_CREST)
+    mark(moving.sum(axis=1) < MIN_SEGMENTS, "too_slow")
+    used = moving & steady
+    mark(used.sum(axis=1) < MIN_SEGMENTS, "transient")
+    return reason, used & (reason == "ok")[:, None]
+
+
+def _analysis_speed(speed: np.ndarray, speed_rate_hz: float, n: int, rate_hz: float) -> np.ndarray:
+    """(n_windows, n) the speed blocks (n_windows, m) interpolated linearly to ``rate_hz``."""
+    t_speed = np.arange(speed.shape[1]) / speed_rate_hz
+    t = np.arange(n) / rate_hz
+    return np.stack([np.interp(t, t_speed, np.nan_to_num(v)) for v in speed])
 
 
 def analysis_windows(stream, window_s: float = WINDOW_S,
@@ -152,7 +193,11 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
             ratio = Fraction(analysis_rate_hz / ch.sample_rate_hz).limit_denominator(1000)
             decimated[sensor, p] = scipy.signal.resample_poly(np.nan_to_num(x), ratio.numerator,
                                                               ratio.denominator, axis=1)
-    reason = _reasons(raw, list(decimated.values()), speed)
+    n_analysis = int(round(window_s * analysis_rate_hz))
+    analysis_speed = _analysis_speed(speed, speed_ch.sample_rate_hz, n_analysis, analysis_rate_hz)
+    reason, used = _reasons(raw, list(decimated.values()), speed, speed_ch.sample_rate_hz,
+                            analysis_speed, analysis_rate_hz)
+    starts, _ = segment_grid(n_analysis, analysis_rate_hz)
     moving_s = (np.nan_to_num(speed) > MOVING_SPEED_KMH).sum(axis=1) / speed_ch.sample_rate_hz
     out = []
     for w in range(n_windows):
@@ -161,6 +206,7 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
             start_s=start, end_s=start + window_s, rate_hz=analysis_rate_hz,
             acceleration_ms2={p: decimated["accelerometer", p][w] for p in positions},
             pressure_kpa={p: decimated["tyre_pressure", p][w] for p in positions},
-            speed_kmh=speed[w][np.isfinite(speed[w])], usable=reason[w] == "ok",
+            speed_kmh=speed[w][np.isfinite(speed[w])], analysis_speed_kmh=analysis_speed[w],
+            segment_starts=tuple(int(i) for i in starts[used[w]]), usable=reason[w] == "ok",
             reason=str(reason[w]), moving_s=float(moving_s[w])))
     return out

@@ -66,12 +66,14 @@ class SensorNoise:
 
 @dataclass(frozen=True)
 class RoadSegment:
-    """From ``start_s`` of the drive on, an ISO 8608 road of ``road_class`` (A-H or G_d(n0) in m^3)."""
+    """From ``start_s`` of the drive on, an ISO 8608 road of ``road_class`` (A-H or G_d(n0) in m^3),
+    left and right tracks of coherency ``exp(-n / coherence_cutoff_cpm)`` (model.roads)."""
 
     start_s: float
     road_class: str | float = "C"
     waviness: float = 2.0
     seed: int = 0
+    coherence_cutoff_cpm: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -170,7 +172,8 @@ def drive_road(t_s, x_m, roads: Sequence[RoadSegment], wheelbase_m: float, conta
     for road, x0, x1 in zip(roads, [-np.inf] + bounds, bounds + [np.inf]):
         lo, hi = max(x0 - blend_m, lo_all), min(x1 + blend_m, hi_all)
         if hi > lo:
-            tracks = synthesize_tracks(hi - lo + 1.0, road.road_class, road.waviness, seed=road.seed)
+            tracks = synthesize_tracks(hi - lo + 1.0, road.road_class, road.waviness, seed=road.seed,
+                                       coherence_cutoff_cpm=road.coherence_cutoff_cpm)
             segments.append((enveloped_tracks(tracks, contact_patch_m), lo, x0, x1))
     return DriveRoad(tuple(segments), blend_m)
 

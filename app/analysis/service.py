@@ -182,7 +182,7 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
                 for f in step.updated + step.resolved:
                     faults[f.key] = (f, faults.get(f.key, (f, False))[1])
                 state = step.state
-            warm.update(analysis.last_results)
+            warm.update(analysis.warm_start)
             k += len(analysis.windows)
             if k < run.n_windows:  # a window the detectors could not judge (data missing at its end)
                 windows += _unjudged_rows(vehicle_id, corners, run.start, k, "dropout", worker_id,

@@ -8,9 +8,9 @@ import pytest
 import scipy.stats
 
 from detectors.baseline import robust_level
-from detectors.decision import (CHAINS_PER_VEHICLE, K_REF, SHEWHART_H, SHEWHART_SHARE,
-                                SHEWHART_TAIL_MARGIN, THRESHOLD_H, DetectorState,
-                                cusum_threshold, shewhart_tail_probability, siegmund_arl, step)
+from detectors.decision import (CHAINS_PER_CORNER, K_REF, SHEWHART_SHARE,
+                                SHEWHART_TAIL_MARGIN, DetectorState, cusum_threshold,
+                                shewhart_tail_probability, siegmund_arl, step, thresholds)
 from detectors.identification import CornerIdentification
 from detectors.windows import WINDOW_S
 
@@ -36,26 +36,31 @@ def test_siegmund_arl_matches_monte_carlo(h):
     assert siegmund_arl(h) == pytest.approx(arl, rel=0.08)
 
 
-def test_threshold_spends_one_false_alarm_per_1000_vehicle_hours():
+@pytest.mark.parametrize("corners", [1, 4])
+def test_threshold_spends_one_false_alarm_per_1000_vehicle_hours(corners):
+    """Per vehicle: its chains (3 per monitored corner) share the budget, whatever the layout."""
     windows_per_hour = 3600 / WINDOW_S
-    arl0 = siegmund_arl(THRESHOLD_H)
-    assert arl0 == pytest.approx(CHAINS_PER_VEHICLE * 1000 / (1 - SHEWHART_SHARE) * windows_per_hour,
-                                 rel=1e-6)
+    chains = CHAINS_PER_CORNER * corners
+    h, h_shewhart = thresholds(corners)
+    arl0 = siegmund_arl(h)
+    assert arl0 == pytest.approx(chains * 1000 / (1 - SHEWHART_SHARE) * windows_per_hour, rel=1e-6)
     # the two rules' shares add up to the budget (union bound), per vehicle-hour
-    per_hour = CHAINS_PER_VEHICLE * windows_per_hour * (1 / arl0 + shewhart_tail_probability())
+    tail = scipy.stats.norm.cdf(-h_shewhart) * SHEWHART_TAIL_MARGIN
+    per_hour = chains * windows_per_hour * (1 / arl0 + tail)
     assert per_hour == pytest.approx(1e-3, rel=1e-6)
     # a larger budget or fewer chains means a lower threshold
-    assert cusum_threshold(10.0) < THRESHOLD_H
-    assert cusum_threshold(chains=3) < THRESHOLD_H
+    assert cusum_threshold(10.0, chains=chains) < h
+    assert thresholds(1)[0] < thresholds(4)[0] and thresholds(1)[1] < thresholds(4)[1]
 
 
 def test_shewhart_threshold_matches_its_tail_by_monte_carlo():
     """P(z < -h_S) for z ~ N(0, 1) by importance sampling (z ~ N(-h_S, 1), weights
     exp(h_S^2 / 2 + h_S z)) against p / margin: a second method for Phi^-1."""
     rng = np.random.default_rng(3)
-    z = rng.standard_normal(200_000) - SHEWHART_H
-    weights = np.exp(SHEWHART_H**2 / 2 + SHEWHART_H * z)
-    p_hat = np.mean(weights * (z < -SHEWHART_H))
+    h_shewhart = thresholds(4)[1]
+    z = rng.standard_normal(200_000) - h_shewhart
+    weights = np.exp(h_shewhart**2 / 2 + h_shewhart * z)
+    p_hat = np.mean(weights * (z < -h_shewhart))
     assert p_hat == pytest.approx(shewhart_tail_probability() / SHEWHART_TAIL_MARGIN, rel=0.02)
     # plain Monte Carlo at the Gaussian threshold of a 1000 x larger budget (p ~ 3.5e-4)
     x = rng.standard_normal(2_000_000)

@@ -8,9 +8,11 @@ import json
 
 import numpy as np
 import pytest
+import scipy.signal
 
-from detectors.identification import CornerIdentification, corner_peaks, identify_corner
-from detectors.windows import WINDOW_S, analysis_windows
+from detectors.identification import (CornerIdentification, corner_peaks, identify_corner,
+                                      measured_spectra, segments_dof)
+from detectors.windows import SEGMENT_S, WINDOW_S, analysis_windows
 from model.parameters import ZAFIRA_2001, Faults, apply_faults, tyre_stiffness_ratio
 from model.sensors import Phase, RoadSegment, simulate_drive
 
@@ -101,3 +103,38 @@ def test_result_round_trips_through_json(class_c):
     f = class_c[0]
     back = CornerIdentification.from_dict(json.loads(json.dumps(f.to_dict())))
     assert back == f
+
+
+def test_spectra_of_all_segments_are_welchs_and_their_dof_welchs_formula():
+    """Second method: the mean of the segments' periodograms is scipy's Welch estimate (Hann,
+    50 % overlap) when every segment is used; segments_dof gives Welch's K_eff for contiguous
+    segments (K / (1 + 2 (1 - 1/K) rho_1), rho_1 = 1/36 for Hann at 50 %) and K for disjoint ones."""
+    rng = np.random.default_rng(0)
+    rate, n = 200.0, 6000
+    y = rng.standard_normal((2, n))
+    n_seg = int(SEGMENT_S * rate)
+    starts = np.arange(0, n - n_seg + 1, n_seg // 2)
+    spectra = measured_spectra(y[0], y[1], rate, np.full(n, 50.0), starts, band_hz=(0.0, 100.0))
+    f, P = scipy.signal.csd(y[None], y[:, None], fs=rate, window="hann", nperseg=n_seg,
+                            noverlap=n_seg // 2, detrend="constant")
+    every_second = np.arange(f.size) % 2 == 0
+    np.testing.assert_allclose(spectra.S_hat, np.moveaxis(P[:, :, every_second], -1, 0),
+                               rtol=1e-12, atol=1e-15)
+    taper = scipy.signal.get_window("hann", n_seg)
+    k = starts.size
+    assert segments_dof(starts, taper) == pytest.approx(k / (1 + 2 * (1 - 1 / k) / 36), rel=1e-3)
+    assert segments_dof(starts[::2], taper) == pytest.approx(starts[::2].size)
+
+
+@pytest.mark.parametrize("cutoff_cpm", [0.02, 1.0, np.inf])
+def test_tracks_more_or_less_alike_than_assumed_do_not_bias_the_ratios(cutoff_cpm):
+    """The coherency is fitted: tracks that decorrelate 5x sooner or 10x later than model.roads'
+    default, or are identical, leave every ratio unbiased (mean of 10 windows within 3 standard
+    errors plus 1.5 % for the Whittle estimator's own small-sample bias, seen on the default)."""
+    s = simulate_drive(ZAFIRA_2001, 300.0, 60.0, rate_hz=200.0, seed=4,
+                       roads=[RoadSegment(0.0, "C", 2.0, 7, coherence_cutoff_cpm=cutoff_cpm)])
+    fits = [identify_corner(w, ZAFIRA_2001, "front_left") for w in analysis_windows(s)]
+    assert all(f.usable for f in fits)
+    th = np.array([f.theta[:3] for f in fits])
+    se = th.std(axis=0, ddof=1) / np.sqrt(len(th))
+    assert np.all(np.abs(th.mean(axis=0)) < 3 * se + 0.015)

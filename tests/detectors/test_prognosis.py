@@ -170,7 +170,7 @@ def test_a_slow_leak_over_days_is_measured_from_the_drives():
                                     "front_left": drop_pct})),),
                                 seed=10 + day, start_s=day * 86400.0)
         a = analyse_stream(stream, params, state, warm, ride=False)
-        state, warm = a.state, a.last_results
+        state, warm = a.state, a.warm_start
         for window, result in zip(a.windows, a.results):
             r = result["front_left"]
             if r.usable and state.baseline.ready and window.start_s >= state.baseline.ready_s:

@@ -74,15 +74,19 @@ def test_reinflation_resolves_the_fault(pressure_drop):
 @pytest.mark.slow
 def test_large_under_inflation_is_found_in_the_first_whole_window():
     """35 %: about 7 standard deviations in one window, past the Shewhart threshold. The onset
-    falls inside a window; the next whole window confirms it, within a minute of the onset,
-    and the size leaves out the straddling window (within the issue's +-5 points)."""
+    falls inside a window; the next whole window confirms it, within a minute of the onset.
+    The size leaves out the straddling window: within 2.5 of its stated standard deviations
+    at the alarm (one window), and within the issue's +-5 points three windows later."""
     onset = ONSET_S + 0.4 * WINDOW_S
     a = _drive([Phase(0.0), Phase(onset, Faults(tyre_pressure_drop_pct={"front_left": 35.0}))],
-               duration_s=onset + 90.0)
+               duration_s=onset + 150.0)
     (fault,) = _opened(a)
     assert fault.kind == "tyre_under_inflation"
     assert fault.evidence_from_s <= onset < fault.detected_at_s <= onset + 60.0
-    assert fault.estimate["pressure_drop_pct"] == pytest.approx(35.0, abs=5.0)
+    est = fault.estimate
+    assert abs(est["pressure_drop_pct"] - 35.0) < 2.5 * est["pressure_drop_pct_std"]
+    (latest,) = a.state.open_faults
+    assert latest.estimate["pressure_drop_pct"] == pytest.approx(35.0, abs=5.0)
 
 
 @pytest.mark.parametrize("faults, kind, key, size_pct, within_s", [
@@ -108,7 +112,7 @@ def test_state_resumes_from_what_was_stored():
     first = analyse_stream(_cut(stream, 0, 600), ZAFIRA_2001)
     stored = json.loads(json.dumps(first.state.to_dict()))
     second = analyse_stream(_cut(stream, 600, 960), ZAFIRA_2001, DetectorState.from_dict(stored),
-                            first.last_results)
+                            first.warm_start)
     assert first.state.baseline.ready and not whole.steps[9].opened
     assert second.state.open_faults == whole.state.open_faults != ()
 

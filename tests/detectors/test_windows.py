@@ -1,6 +1,7 @@
 """Window usability: each fault of the data is named, clean driving passes, decimation keeps
-the analysis band. The checks are exercised on 60 s windows (a corruption in the second one
-leaves the first untouched); the default length cuts the same drive into WINDOW_S pieces."""
+the analysis band, stops and single bumps cost only the segments they touch. The checks are
+exercised on 60 s windows (a corruption in the second one leaves the first untouched); the
+default length cuts the same drive into WINDOW_S pieces."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from detectors.windows import WINDOW_S, analysis_windows
+from detectors.windows import MIN_SPEED_KMH, SEGMENT_HOP_S, SEGMENT_S, WINDOW_S, analysis_windows
 from model.parameters import ZAFIRA_2001
 from model.sensors import Channel, SensorNoise, SensorStream, simulate_drive
 
@@ -59,19 +60,46 @@ def _set(i0, i1, value):
     ("accelerometer", _set(70000, 70100, np.nan), "dropout"),
     ("tyre_pressure", _set(70000, 71000, 0.25), "flatline"),
     ("accelerometer", lambda x: np.concatenate([x[:60000], np.clip(x[60000:], -2.5, 2.5)]), "clipped"),
-    ("accelerometer", lambda x: x + 40 * np.exp(-((np.arange(x.size) - 90000) / 30.0) ** 2), "transient"),
-    ("speed", lambda v: np.where(np.arange(v.size) > 900, 10.0, v), "too_slow"),
-    ("speed", lambda v: np.where(np.arange(v.size) > 700, 3.0, v), "standstill"),
-    ("speed", lambda v: np.linspace(20, 90, v.size), "speed_varying"),
+    # a bump every 3 s from 60 s on: no 8 s segment of the second window is free of one
+    ("accelerometer", lambda x: x + 40 * np.exp(-((np.arange(x.size) % 3000 - 1500) / 30.0) ** 2)
+     * (np.arange(x.size) >= 60000), "transient"),
+    ("speed", lambda v: np.where(np.arange(v.size) > 650, 10.0, v), "too_slow"),
+    ("speed", lambda v: np.where(np.arange(v.size) > 650, 3.0, v), "standstill"),
 ])
 def test_each_defect_is_named(drive, sensor, change, reason):
     """Second window corrupted, first one untouched."""
-    stream = _with(drive, sensor, change)
-    got = _reasons(stream)
-    if sensor == "speed" and reason == "speed_varying":
-        assert got == ["speed_varying", "ok"]  # 20->55 km/h in the first minute: too much
-    else:
-        assert got == ["ok", reason]
+    assert _reasons(_with(drive, sensor, change)) == ["ok", reason]
+
+
+def _segments_covering(t_s: float) -> set[float]:
+    """Starts (s from the window's start) of the segments that contain t_s."""
+    starts = np.arange(0.0, 60.0 - SEGMENT_S + 1e-9, SEGMENT_HOP_S)
+    return {float(s) for s in starts if s <= t_s < s + SEGMENT_S}
+
+
+def test_a_single_bump_costs_only_the_segments_it_touches(drive):
+    stream = _with(drive, "accelerometer",
+                   lambda x: x + 40 * np.exp(-((np.arange(x.size) - 90000) / 30.0) ** 2))
+    first, second = analysis_windows(stream, window_s=60.0)
+    assert (first.reason, second.reason) == ("ok", "ok")
+    used = {i / second.rate_hz for i in second.segment_starts}
+    every = {i / first.rate_hz for i in first.segment_starts}
+    assert every == set(np.arange(0.0, 60.0 - SEGMENT_S + 1e-9, SEGMENT_HOP_S))
+    assert used == every - _segments_covering(30.0)
+
+
+def test_stops_and_ramps_leave_the_moving_segments_usable():
+    """Stop-and-go: 0 -> 40 km/h in 5 s, 20 s at 40, back to 0 in 5 s, 30 s stopped. The
+    window keeps exactly the segments whose lowest speed is at least MIN_SPEED_KMH."""
+    knots = ([0, 5, 25, 30, 60], [0, 40, 40, 0, 0])
+    stream = simulate_drive(ZAFIRA_2001, 60.0, knots, rate_hz=500.0, seed=2)
+    (w,) = analysis_windows(stream, window_s=60.0)
+    assert w.usable
+    starts = np.arange(0.0, 60.0 - SEGMENT_S + 1e-9, SEGMENT_HOP_S)
+    t = np.linspace(0.0, 60.0, 60001)
+    v = np.interp(t, *knots)
+    moving = [s for s in starts if v[(t >= s) & (t < s + SEGMENT_S)].min() >= MIN_SPEED_KMH]
+    assert [i / w.rate_hz for i in w.segment_starts] == moving == [4.0, 8.0, 12.0, 16.0, 20.0]
 
 
 def test_short_stream_marks_its_last_window(drive):
