@@ -215,9 +215,11 @@ def simulate_drive(params: VehicleParameters, duration_s: float,
     dtps = np.empty((len(idx), n))
     outputs = [f"body_acceleration_{p}" for p in positions] + [f"tyre_deflection_{p}" for p in positions]
     phases = sorted(phases, key=lambda ph: ph.start_s)
-    cuts = [0] + [int(round(ph.start_s * rate_hz)) for ph in phases[1:]] + [n]
+    cuts = [0] + [min(n, int(round(ph.start_s * rate_hz))) for ph in phases[1:]] + [n]
     state = None  # set at the first sample: at rest on the road (q = K^-1 K_r z_r(0)), no step
     for ph, a, b in zip(phases, cuts[:-1], cuts[1:]):
+        if a >= b:  # a phase that starts at or after the end of the drive
+            continue
         vehicle = apply_faults(params, ph.faults)
         drop = np.array([ph.faults.tyre_pressure_drop_pct.get(p, 0.0) for p in positions])
         g_p = np.array([params.dtps_gain_kpa_per_m(params.tyre_pressure_bar * (1 - d / 100))

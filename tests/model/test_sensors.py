@@ -99,3 +99,14 @@ def test_noise_level_and_clipping():
     assert a.std() == pytest.approx(0.01 * np.sqrt(400.0), rel=0.03)
     loud = simulate_drive(ZAFIRA_2001, 10.0, 80.0, rate_hz=800.0, roads=[RoadSegment(0, "E")], noise=noise)
     assert np.abs(loud.channel("accelerometer", "front_left").samples).max() == 1.5
+
+
+def test_phases_after_the_end_of_the_drive_change_nothing():
+    """A payload or fault scheduled past the drive's end (a drive cut short) is ignored, the
+    stream is the same sample for sample."""
+    plain = simulate_drive(ZAFIRA_2001, 20.0, 50.0, rate_hz=200.0, seed=3)
+    late = simulate_drive(ZAFIRA_2001, 20.0, 50.0, rate_hz=200.0, seed=3,
+                          phases=[Phase(0.0), Phase(20.0, Faults(payload_kg=200.0)),
+                                  Phase(35.0, Faults(tyre_pressure_drop_pct={"front_left": 30.0}))])
+    for a, b in zip(plain.channels, late.channels):
+        np.testing.assert_array_equal(a.samples, b.samples)
