@@ -237,6 +237,8 @@ def cmd_validate_bump(args) -> int:
 #: Size options of benchmarks; each is passed on to the benchmarks whose run() takes it.
 BENCH_SIZES = {"vehicles": (int, "scenarios: vehicles per fault kind and size"),
                "hours": (float, "scenarios: healthy vehicle-hours"),
+               "runs": (int, "scenarios --statistical: runs per fault case"),
+               "simulators": (str, "scenarios --statistical: second,project (both by default)"),
                "minutes": (float, "load: minutes of sustained uploads"),
                "gateways": (int, "load: simulated gateways")}
 
@@ -244,6 +246,8 @@ BENCH_SIZES = {"vehicles": (int, "scenarios: vehicles per fault kind and size"),
 def cmd_bench(args) -> int:
     from app.bench import run
     sizes = {k: getattr(args, k) for k in BENCH_SIZES if getattr(args, k) is not None}
+    if args.statistical:
+        sizes["statistical"] = True
     run(args.name, json_output=args.json, **sizes)
     return 0
 
@@ -313,4 +317,6 @@ def register(subparsers) -> None:
     bench.add_argument("--json", action="store_true")
     for size, (kind, text) in BENCH_SIZES.items():
         bench.add_argument(f"--{size}", type=kind, help=text)
+    bench.add_argument("--statistical", action="store_true",
+                       help="scenarios: rates with confidence intervals on both simulators, in process")
     bench.set_defaults(func=cmd_bench)

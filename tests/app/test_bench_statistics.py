@@ -1,0 +1,44 @@
+"""The statistical scenario benchmark's arithmetic: Wilson and Garwood intervals against their
+closed forms, and the table's counts, percentiles and rates from known outcomes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.stats
+
+from app.bench.statistics import CASES, Outcome, garwood_upper, table, wilson
+
+
+def test_wilson_interval_matches_its_closed_form():
+    """(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n); at k = 0 the upper end is
+    z^2 / (n + z^2) (0.161 for 20 runs)."""
+    z = scipy.stats.norm.ppf(0.975)
+    for k, n in [(0, 20), (19, 20), (20, 20), (7, 13)]:
+        p = k / n
+        centre = (p + z**2 / (2 * n)) / (1 + z**2 / n)
+        half = z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / (1 + z**2 / n)
+        assert wilson(k, n) == pytest.approx((centre - half, centre + half), abs=1e-12)
+    assert wilson(0, 20)[1] == pytest.approx(z**2 / (20 + z**2))
+
+
+def test_garwood_upper_bound_is_the_exact_poisson_one():
+    """No event in T hours: -ln(0.025) / T = 3.689 / T; and P(N <= k | upper bound) = 0.025."""
+    assert garwood_upper(0, 100.0) == pytest.approx(-np.log(0.025) / 100.0)
+    upper = garwood_upper(3, 50.0)
+    assert scipy.stats.poisson.cdf(3, upper * 50.0) == pytest.approx(0.025)
+
+
+def test_table_counts_rates_and_percentiles():
+    case = CASES[1]  # tyre -20 %, target 3 min
+    minutes = [1.0, 2.0, 2.5, 4.0, None]
+    outcomes = [Outcome("second", case.name, m, None if m is None else 1.5, 0, 0.2) for m in minutes]
+    outcomes += [Outcome("second", None, None, None, 1, 1.0), Outcome("second", None, None, None, 0, 1.0)]
+    row = table(outcomes)["second"]
+    r = row["faults"][case.name]
+    assert (r["runs"], r["detected"], r["within_target"]) == (5, 4, 3)
+    assert r["rate_within_ci95"] == wilson(3, 5)
+    assert r["median_min"] == pytest.approx(2.25) and r["p95_min"] == pytest.approx(np.percentile([1, 2, 2.5, 4], 95))
+    assert (row["false_alarms"], row["healthy_false_alarms"]) == (1, 1)
+    assert row["monitored_vehicle_hours"] == pytest.approx(3.0)
+    assert row["false_alarms_per_1000_h"] == pytest.approx(1000 / 3.0)
