@@ -30,9 +30,9 @@ nuisance parameters log road level ``G_d(n0)`` (m^3), waviness ``w``, log DTPS g
 (kPa/m) and the two parameters of the left/right coherency ``gamma(n)`` (:func:`coherence`):
 the detection hinges neither on the road, nor on ``g_p``, nor on how alike the two tracks are
 (a coherency fixed at model.roads' would read tracks more alike than assumed as a stiffer tyre,
-by 30 % at a tenfold cutoff). Sensor noise densities are the sensor specification's
-(model.sensors.SensorNoise). ``L`` plus a weak prior on the coherency (:data:`COHERENCE_PRIOR`)
-is minimised by a trust-region Newton method with the Fisher information as Hessian (Fisher
+by 30 % at a tenfold cutoff), nor on the sensors' noise: the two white-noise densities are fitted
+as ratios to the specification's (model.sensors.SensorNoise). ``L`` plus weak priors on the
+coherency and the noise (:data:`NUISANCE_PRIOR`) is minimised by a trust-region Newton method with the Fisher information as Hessian (Fisher
 scoring) until the Newton decrement is below :data:`NEWTON_DECREMENT_TOL`; dS from central
 differences of the batched FRF; the covariance of theta is ``F^-1`` at the optimum. Modal
 peaks (frequency, damping ratio, FRF amplitude) of the fitted corner follow by the delta
@@ -71,16 +71,23 @@ class Theta(IntEnum):
     LOG_DTPS_GAIN_KPA_PER_M = 6
     COHERENCE_ETA_N0 = 7
     COHERENCE_SLOPE = 8
+    LOG_ACCELEROMETER_NOISE_RATIO = 9
+    LOG_DTPS_NOISE_RATIO = 10
 
 
 THETA_NAMES = tuple(name.lower() for name in Theta.__members__)
 #: The vehicle's own quantities come first: theta[:N_PHYSICAL] scales the profile.
 N_PHYSICAL = int(Theta.LOG_ROAD_GD_N0_M3)
-#: Weak Gaussian prior (mean, std) on the coherency's parameters (:func:`coherence`): centred
-#: on model.roads' default ``exp(-n / 0.1 cpm)`` (eta 0, slope 1), wide enough (std 2: gamma at
-#: n0 from 0.001 to 0.9992 within one std) to let the data decide, and keeping the Fisher
-#: matrix invertible on a window that barely sees the coherency.
-COHERENCE_PRIOR = {Theta.COHERENCE_ETA_N0: (0.0, 2.0), Theta.COHERENCE_SLOPE: (1.0, 2.0)}
+#: Weak Gaussian priors (mean, std), wide enough to let the data decide and keeping the Fisher
+#: matrix invertible on a window that barely sees a parameter: on the coherency's parameters
+#: (:func:`coherence`) centred on model.roads' default ``exp(-n / 0.1 cpm)`` (eta 0, slope 1;
+#: std 2: gamma at n0 from 0.001 to 0.9992 within one std), and on the log ratios of the
+#: sensors' noise densities to the specification's (std 1.5: a factor 4.5 either way). Noise
+#: held at the specification's read a node 2x noisier on a smooth road at 30 km/h as a tyre
+#: 20 % softer (the extra white noise flattens the wheel-hop peak).
+NUISANCE_PRIOR = {Theta.COHERENCE_ETA_N0: (0.0, 2.0), Theta.COHERENCE_SLOPE: (1.0, 2.0),
+                  Theta.LOG_ACCELEROMETER_NOISE_RATIO: (0.0, 1.5),
+                  Theta.LOG_DTPS_NOISE_RATIO: (0.0, 1.5)}
 #: Band of the fit, Hz: above the accelerometer's low-frequency noise, through the wheel hop.
 BAND_HZ = (0.5, 20.0)
 #: Speed quantiles over which S_rr is averaged.
@@ -240,7 +247,8 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
     """S (n_f, 2, 2) and dS/dtheta (n_theta, n_f, 2, 2) at theta (n_theta,).
 
     With a_q = unit_psd_q (n/n0)^-w: dS/dlog G_d = R, dS/dw = R with a_q -> -a_q log(n/n0),
-    dS/dlog g_p = P R + R P (P = diag(0, 1)), dS/deta_n0 = -sum_q a_q gamma e^eta cross_q
+    dS/dlog g_p = P R + R P (P = diag(0, 1)), dS/dlog noise ratio = 2 n^2 on its channel,
+    dS/deta_n0 = -sum_q a_q gamma e^eta cross_q
     and dS/d slope the same times log(n/n0); the physical ones by central differences.
     """
     steps = np.vstack([np.zeros(N_PHYSICAL), _FD_STEP * np.eye(N_PHYSICAL), -_FD_STEP * np.eye(N_PHYSICAL)])
@@ -252,7 +260,8 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
     a = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
     gamma = coherence(terms.log_n, theta[Theta.COHERENCE_ETA_N0], theta[Theta.COHERENCE_SLOPE])
     R = _road_spectrum(same, cross, a, gamma) * scale  # (9, n_f, 2, 2)
-    S = R[0] + np.diag([model.noise.accelerometer_ms2_rthz ** 2, model.noise.dtps_kpa_rthz ** 2])
+    noise = _noise_psd(model, theta)
+    S = R[0] + np.diag(noise)
     dS = np.empty((len(Theta),) + S.shape, dtype=complex)
     dS[:N_PHYSICAL] = (R[1:1 + N_PHYSICAL] - R[1 + N_PHYSICAL:]) / (2 * _FD_STEP)
     dS[Theta.LOG_ROAD_GD_N0_M3] = R[0]
@@ -263,7 +272,18 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
                                                theta[Theta.COHERENCE_SLOPE])
     dS[Theta.COHERENCE_ETA_N0] = np.einsum("qf,qfij->fij", d_gamma, cross[0]) * scale
     dS[Theta.COHERENCE_SLOPE] = np.einsum("qf,qfij->fij", d_gamma * terms.log_n, cross[0]) * scale
+    for k, channel in ((Theta.LOG_ACCELEROMETER_NOISE_RATIO, 0), (Theta.LOG_DTPS_NOISE_RATIO, 1)):
+        dS[k] = 0.0
+        dS[k, :, channel, channel] = 2.0 * noise[channel]
     return S, dS
+
+
+def _noise_psd(model: CornerModel, theta: np.ndarray) -> np.ndarray:
+    """(2,) noise PSDs, (m/s^2)^2/Hz and kPa^2/Hz: the specification's densities times the fitted
+    ratios, n^2 = (ratio n_spec)^2, so that dS/dlog ratio = 2 n^2 on its channel."""
+    spec = np.array([model.noise.accelerometer_ms2_rthz, model.noise.dtps_kpa_rthz])
+    ratio = np.exp(theta[[Theta.LOG_ACCELEROMETER_NOISE_RATIO, Theta.LOG_DTPS_NOISE_RATIO]])
+    return (ratio * spec) ** 2
 
 
 def whittle_nll(S: np.ndarray, S_hat: np.ndarray, dof: float) -> np.ndarray:
@@ -417,14 +437,14 @@ class CornerFit:
 
 def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
                    start: np.ndarray | None) -> np.ndarray:
-    """Start from ``start`` (or the profile, w = 2, the coherency prior's centre); road level
+    """Start from ``start`` (or the profile, w = 2, the nuisance priors' centres); road level
     and g_p matched to the data."""
     theta = np.zeros(len(Theta))
     theta[Theta.WAVINESS] = 2.0
-    for k, (mean, _) in COHERENCE_PRIOR.items():
+    for k, (mean, _) in NUISANCE_PRIOR.items():
         theta[k] = mean
     if start is not None:
-        keep = [*range(N_PHYSICAL), Theta.WAVINESS, *COHERENCE_PRIOR]
+        keep = [*range(N_PHYSICAL), Theta.WAVINESS, *NUISANCE_PRIOR]
         theta[keep] = start[keep]
     H = _responses(model, theta[None, :N_PHYSICAL], spectra.f_hz)[0]
     a = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
@@ -432,7 +452,7 @@ def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
     unit = np.real(np.diagonal(_road_spectrum(*_track_outer_products(H, terms), a, gamma),
                                axis1=-2, axis2=-1))  # (n_f, 2)
     meas = np.real(np.diagonal(spectra.S_hat, axis1=-2, axis2=-1))
-    noise = np.array([model.noise.accelerometer_ms2_rthz, model.noise.dtps_kpa_rthz]) ** 2
+    noise = _noise_psd(model, theta)
     ratio = np.median(np.maximum(meas - noise, 1e-3 * meas) / unit, axis=0)
     theta[Theta.LOG_ROAD_GD_N0_M3] = np.log(ratio[0])
     theta[Theta.LOG_DTPS_GAIN_KPA_PER_M] = 0.5 * np.log(ratio[1] / ratio[0])
@@ -440,11 +460,11 @@ def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
 
 
 def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = None) -> CornerFit:
-    """Minimise the Whittle negative log-likelihood plus the coherency prior's
+    """Minimise the Whittle negative log-likelihood plus the nuisance priors'
     ``sum_k (theta_k - mu_k)^2 / (2 s_k^2)`` (a MAP estimate; its Hessian adds 1 / s_k^2)."""
     terms = _road_terms(model, spectra)
-    prior_index = np.array(list(COHERENCE_PRIOR), int)
-    prior_mean, prior_std = np.array(list(COHERENCE_PRIOR.values())).T
+    prior_index = np.array(list(NUISANCE_PRIOR), int)
+    prior_mean, prior_std = np.array(list(NUISANCE_PRIOR.values())).T
     cache: dict[bytes, tuple] = {}
 
     def evaluate(theta):
