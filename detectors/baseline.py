@@ -2,7 +2,7 @@
 
 After registration or a reset the baseline is ``learning``: each usable window (the vehicle
 moving, above 12 km/h for the identification) adds per corner its monitored quantities
-``v_i`` (log ratios of k_t, c and k, and the DTPS gain relative to the tyre, u: 
+``v_i`` (log ratios of k_t, c and k, and the DTPS gain relative to the tyre, u:
 detectors.identification.MONITORED) with their covariance ``C_i``, and its seconds of moving
 data (speed above 5 km/h) to ``progress_s``. Once ``progress_s`` reaches ``BASELINE_MOVING_S``
 = 600 s the baseline is ``ready`` and frozen. First u's level (below) gives the corner's
@@ -27,10 +27,7 @@ from typing import Mapping
 
 import numpy as np
 
-from model.parameters import VehicleParameters
-
-from .identification import (GAIN_DRIFT, MONITORED, CornerIdentification, GainPrior, conditioned,
-                             with_gain_prior)
+from .identification import GAIN_DRIFT, MONITORED, CornerIdentification, GainPrior, conditioned
 
 #: Moving data that makes a baseline, s (gateway protocol: 10 minutes).
 BASELINE_MOVING_S = 600.0
@@ -90,10 +87,12 @@ class Baseline:
 
     def gain_prior(self, position: str) -> GainPrior | None:
         """The corner's prior on u once ready (module docstring), else None."""
-        level = self.gain_levels.get(position)
-        if level is None:
-            return None
-        return GainPrior(level.log_ratio, float(np.sqrt(level.std**2 + level.tau**2 + GAIN_DRIFT**2)))
+        return self.gain_priors().get(position)
+
+    def gain_priors(self) -> dict[str, GainPrior]:
+        """Position -> the corner's prior on u, for the corners a ready baseline monitors."""
+        return {p: GainPrior(level.log_ratio, float(np.sqrt(level.std**2 + level.tau**2 + GAIN_DRIFT**2)))
+                for p, level in self.gain_levels.items()}
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -167,14 +166,3 @@ def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentificati
                     ready_s=max(r.end_s for r in usable.values()), samples=samples,
                     peak_samples=peak_samples, levels={p: lv for p, (_, lv) in corners.items()},
                     gain_levels={p: g for p, (g, _) in corners.items()}, peaks=peaks)
-
-
-def conditioned_on_baseline(baseline: Baseline, results: Mapping[str, CornerIdentification],
-                            params: VehicleParameters) -> dict[str, CornerIdentification]:
-    """Each corner's result conditioned on its :class:`GainPrior` once the baseline is ready
-    (identification.with_gain_prior); unchanged while it learns or where it has no prior."""
-    out = {}
-    for position, result in results.items():
-        prior = baseline.gain_prior(position)
-        out[position] = result if prior is None else with_gain_prior(result, prior, params)
-    return out

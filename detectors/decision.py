@@ -258,8 +258,8 @@ def _size(chain: Chain) -> tuple[float, float]:
 
 def _advance(chain: Chain, name: str, position: str, result: CornerIdentification,
              baseline: Baseline, params: VehicleParameters):
-    h, h_shewhart = thresholds(len(baseline.levels))
     """One window through one chain -> (chain, event) with event None/"opened"/"updated"/"resolved"."""
+    h, h_shewhart = thresholds(len(baseline.levels))
     level = baseline.levels[position][name]
     x, sigma = result.log_ratio(name)
     s = np.hypot(sigma, level.tau)

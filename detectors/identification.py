@@ -32,8 +32,8 @@ the detection hinges neither on the road, nor on ``g_p``, nor on how alike the t
 (a coherency fixed at model.roads' would read tracks more alike than assumed as a stiffer tyre,
 by 30 % at a tenfold cutoff), nor on the sensors' noise: the two white-noise densities are fitted
 as ratios to the specification's (model.sensors.SensorNoise). ``L`` plus weak priors on the
-coherency and the noise (:data:`NUISANCE_PRIOR`) is minimised by a trust-region Newton method with the Fisher information as Hessian (Fisher
-scoring) until the Newton decrement is below :data:`NEWTON_DECREMENT_TOL`; dS from central
+coherency and the noise (:data:`NUISANCE_PRIOR`) is minimised by a trust-region Newton method
+with the Fisher information as Hessian (Fisher scoring) until the Newton decrement is below :data:`NEWTON_DECREMENT_TOL`; dS from central
 differences of the batched FRF; the covariance of theta is ``F^-1`` at the optimum. Modal
 peaks (frequency, damping ratio, FRF amplitude) of the fitted corner follow by the delta
 method.
@@ -58,6 +58,7 @@ from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
 from model.system import state_space
 
 from .windows import SEGMENT_S, Window
+
 
 class Theta(IntEnum):
     """Index of each fitted quantity in theta (module docstring)."""
@@ -390,6 +391,14 @@ class CornerIdentification:
     neg_log_likelihood: float | None = None
     iterations: int = 0
     ride: Mapping[str, float] | None = None  #: ride metrics from the Kalman filter (detectors.ride)
+    #: The fit's optimum before conditioning on a gain prior (None when there was none): where the
+    #: next window's fit starts, so that a stream analysed in pieces fits as one pass does.
+    fit_theta: tuple[float, ...] | None = None
+
+    @property
+    def warm_theta(self) -> np.ndarray:
+        """Where the next window's fit starts: the unconditioned optimum."""
+        return np.asarray(self.fit_theta if self.fit_theta is not None else self.theta)
 
     def monitored(self) -> tuple[np.ndarray, np.ndarray]:
         """(v, its covariance): v = T theta = [log k_t, c, k ratios, u] (:data:`MONITORED`), T C T^T."""
@@ -415,7 +424,7 @@ class CornerIdentification:
         for k in ("body", "wheel_hop"):
             if d.get(k) is not None:
                 d[k] = Peak(**{q: Estimate(**e) for q, e in d[k].items()})
-        for k in ("theta",):
+        for k in ("theta", "fit_theta"):
             if d.get(k) is not None:
                 d[k] = tuple(d[k])
         if d.get("covariance") is not None:
@@ -521,7 +530,8 @@ def _peak_estimates(params: VehicleParameters, position: str, theta: np.ndarray,
 
 
 def _identification(base: dict, speed_kmh: float, theta: np.ndarray, cov: np.ndarray, nll: float,
-                    iterations: int, params: VehicleParameters) -> CornerIdentification:
+                    iterations: int, params: VehicleParameters,
+                    fit_theta: np.ndarray | None) -> CornerIdentification:
     """The usable result of theta and its covariance: named estimates and peaks derive from them."""
     sd = np.sqrt(np.maximum(np.diag(cov), 0))
     peaks = _peak_estimates(params, base["position"], theta, cov)
@@ -543,16 +553,20 @@ def _identification(base: dict, speed_kmh: float, theta: np.ndarray, cov: np.nda
                                     float(coherence(0.0, eta.ci_high, 0.0)),
                                     float(coherence(0.0, eta.ci_low, 0.0))),
         body=peaks["body"], wheel_hop=peaks["wheel_hop"], neg_log_likelihood=nll,
-        iterations=iterations, **base)
+        iterations=iterations,
+        fit_theta=None if fit_theta is None else tuple(map(float, fit_theta)), **base)
 
 
 def identify_corner(window: Window, params: VehicleParameters, position: str,
                     warm_start: CornerIdentification | None = None,
-                    noise: SensorNoise = SensorNoise()) -> CornerIdentification:
+                    noise: SensorNoise = SensorNoise(),
+                    gain_prior: GainPrior | None = None) -> CornerIdentification:
     """Identify ``position``'s parameters and peaks from one window (module docstring).
 
     ``params``: the vehicle's profile (the ratios are to it). ``warm_start``: the previous
-    usable result at this corner (its physical parameters and waviness seed the search).
+    usable result at this corner (its unconditioned optimum seeds the search). ``gain_prior``:
+    the baseline's, once ready; the fit's optimum is conditioned on it (:func:`conditioned`)
+    before the estimates and peaks are derived.
     """
     base = dict(position=position, start_s=window.start_s, end_s=window.end_s)
     if not window.usable:
@@ -560,7 +574,7 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
     spectra = measured_spectra(window.acceleration_ms2[position], window.pressure_kpa[position],
                                window.rate_hz, window.analysis_speed_kmh, window.segment_starts)
     model = CornerModel(params=params, position=position, noise=noise)
-    start = np.asarray(warm_start.theta) if warm_start is not None and warm_start.usable else None
+    start = warm_start.warm_theta if warm_start is not None and warm_start.usable else None
     fit = fit_corner(model, spectra, start)
     sd = np.sqrt(np.maximum(np.diag(fit.covariance), 0))
     speed = float(np.mean(window.speed_kmh))
@@ -568,8 +582,13 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
             or np.any(np.abs(fit.theta[:N_PHYSICAL]) > _MAX_LOG_RATIO)):
         return CornerIdentification(usable=False, reason="fit_failed", mean_speed_kmh=speed,
                                     iterations=fit.iterations, **base)
-    return _identification(base, speed, fit.theta, fit.covariance, fit.neg_log_likelihood,
-                           fit.iterations, params)
+    if gain_prior is None:
+        return _identification(base, speed, fit.theta, fit.covariance, fit.neg_log_likelihood,
+                               fit.iterations, params, fit_theta=None)
+    theta, cov = conditioned(fit.theta, fit.covariance, GAIN_TO_TYRE, gain_prior.mean,
+                             gain_prior.std**2)
+    return _identification(base, speed, theta, cov, fit.neg_log_likelihood, fit.iterations, params,
+                           fit_theta=fit.theta)
 
 
 def conditioned(theta: np.ndarray, cov: np.ndarray, a: np.ndarray, mean: float,
@@ -613,21 +632,13 @@ GAIN_TO_TYRE[Theta.LOG_TYRE_STIFFNESS_RATIO] = -1.0
 GAIN_DRIFT = 0.03
 
 
-def with_gain_prior(result: CornerIdentification, prior: GainPrior,
-                    params: VehicleParameters) -> CornerIdentification:
-    """``result`` conditioned on ``u ~ N(prior.mean, prior.std^2)`` (:func:`conditioned`)."""
-    if not result.usable:
-        return result
-    theta, cov = conditioned(np.asarray(result.theta), np.asarray(result.covariance),
-                             GAIN_TO_TYRE, prior.mean, prior.std**2)
-    base = dict(position=result.position, start_s=result.start_s, end_s=result.end_s)
-    return _identification(base, result.mean_speed_kmh, theta, cov, result.neg_log_likelihood,
-                           result.iterations, params)
-
-
 def identify_window(window: Window, params: VehicleParameters,
                     warm_start: dict[str, CornerIdentification] | None = None,
-                    noise: SensorNoise = SensorNoise()) -> dict[str, CornerIdentification]:
-    """:func:`identify_corner` at every instrumented corner of the window, keyed by position."""
-    warm_start = warm_start or {}
-    return {p: identify_corner(window, params, p, warm_start.get(p), noise) for p in window.positions}
+                    noise: SensorNoise = SensorNoise(),
+                    gain_priors: Mapping[str, GainPrior] | None = None
+                    ) -> dict[str, CornerIdentification]:
+    """:func:`identify_corner` at every instrumented corner of the window, keyed by position;
+    ``gain_priors``: position -> the baseline's prior, where it has one."""
+    warm_start, gain_priors = warm_start or {}, gain_priors or {}
+    return {p: identify_corner(window, params, p, warm_start.get(p), noise, gain_priors.get(p))
+            for p in window.positions}

@@ -3,9 +3,9 @@
 The worker's loop as one pure function, for batch re-analysis, scenarios and benchmarks: the
 state goes in and comes out, each window's identification warm-starts the next one's. Each
 usable identification is conditioned on its corner's DTPS gain prior once the baseline is ready
-(:func:`detectors.baseline.conditioned_on_baseline`) and carries the window's ride metrics from the
-Kalman filter run with the
-identified parameters (:mod:`detectors.ride`; ``ride=False`` skips them).
+(:meth:`detectors.baseline.Baseline.gain_priors`) and carries the window's ride metrics from the
+Kalman filter run with the identified parameters (:mod:`detectors.ride`; ``ride=False`` skips
+them).
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from model.parameters import VehicleParameters
 from model.sensors import SensorNoise
 
-from .baseline import conditioned_on_baseline
 from .decision import DetectorState, Step, step
 from .identification import CornerIdentification, identify_window
 from .ride import corner_ride_metrics
@@ -30,8 +29,7 @@ class StreamAnalysis:
     windows: tuple[Window, ...]
     results: tuple[dict[str, CornerIdentification], ...]
     steps: tuple[Step, ...]
-    #: The latest usable identification per position before conditioning (the next stream's
-    #: warm start: a stream analysed in pieces then starts each fit where one pass would).
+    #: The latest usable identification per position (the next stream's warm start).
     warm_start: dict[str, CornerIdentification]
 
     @property
@@ -49,9 +47,8 @@ def analyse_stream(stream, params: VehicleParameters, state: DetectorState | Non
     for window in analysis_windows(stream):
         if window.reason == "too_short":
             break
-        res = identify_window(window, params, warm, noise)
+        res = identify_window(window, params, warm, noise, state.baseline.gain_priors())
         warm.update({p: r for p, r in res.items() if r.usable})
-        res = conditioned_on_baseline(state.baseline, res, params)
         if ride:
             res = {p: dataclasses.replace(r, ride=corner_ride_metrics(window, params, r))
                    for p, r in res.items()}

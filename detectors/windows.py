@@ -124,7 +124,7 @@ def _segments(x: np.ndarray, starts: np.ndarray, n_seg: int) -> np.ndarray:
 
 
 def _reasons(raw: list[tuple[np.ndarray, float]], decimated: list[np.ndarray],
-             speed: np.ndarray, speed_rate_hz: float, analysis_speed: np.ndarray,
+             speed: np.ndarray, moving_s: np.ndarray, analysis_speed: np.ndarray,
              analysis_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
     """The reason string per window (module docstring), (n_windows,), and which segments the
     identification uses, (n_windows, n_segments) bool."""
@@ -146,7 +146,6 @@ def _reasons(raw: list[tuple[np.ndarray, float]], decimated: list[np.ndarray],
     for x, _ in raw:
         peak = np.nanmax(np.abs(x), axis=1, keepdims=True)
         mark((np.abs(x) >= peak * (1 - 1e-9)).sum(axis=1) >= CLIP_SAMPLES, "clipped")
-    moving_s = (np.nan_to_num(speed) > MOVING_SPEED_KMH).mean(axis=1) * speed.shape[1] / speed_rate_hz
     mark(moving_s < SEGMENT_S, "standstill")
     starts, n_seg = segment_grid(analysis_speed.shape[1], analysis_rate_hz)
     moving = _segments(analysis_speed, starts, n_seg).min(axis=-1) >= MIN_SPEED_KMH
@@ -195,10 +194,10 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
                                                               ratio.denominator, axis=1)
     n_analysis = int(round(window_s * analysis_rate_hz))
     analysis_speed = _analysis_speed(speed, speed_ch.sample_rate_hz, n_analysis, analysis_rate_hz)
-    reason, used = _reasons(raw, list(decimated.values()), speed, speed_ch.sample_rate_hz,
-                            analysis_speed, analysis_rate_hz)
-    starts, _ = segment_grid(n_analysis, analysis_rate_hz)
     moving_s = (np.nan_to_num(speed) > MOVING_SPEED_KMH).sum(axis=1) / speed_ch.sample_rate_hz
+    reason, used = _reasons(raw, list(decimated.values()), speed, moving_s, analysis_speed,
+                            analysis_rate_hz)
+    starts, _ = segment_grid(n_analysis, analysis_rate_hz)
     out = []
     for w in range(n_windows):
         start = stream.start_s + w * window_s

@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from detectors.baseline import Baseline, update_baseline
-from detectors.identification import (GAIN_TO_TYRE, GainPrior, conditioned, identify_corner,
-                                      with_gain_prior)
+from detectors.identification import GAIN_TO_TYRE, GainPrior, conditioned, identify_corner
 from detectors.windows import analysis_windows
 from model.parameters import ZAFIRA_2001, Faults, tyre_stiffness_ratio
 from model.sensors import Phase, RoadSegment, simulate_drive
@@ -42,20 +41,29 @@ def test_conditioning_is_the_gaussian_posterior():
     np.testing.assert_allclose(P, np.linalg.inv(info), rtol=1e-9, atol=1e-12)
 
 
-def _fits(faults: Faults, seed: int, duration_s: float):
+def _windows(faults: Faults, seed: int, duration_s: float):
     s = simulate_drive(ZAFIRA_2001, duration_s, 60.0, rate_hz=200.0, seed=seed,
                        roads=[RoadSegment(0.0, "C", 2.0, 40 + seed)], phases=[Phase(0.0, faults)])
-    return [identify_corner(w, ZAFIRA_2001, "front_left") for w in analysis_windows(s)]
+    return analysis_windows(s)
+
+
+def _fits(windows, gain_prior=None):
+    return [identify_corner(w, ZAFIRA_2001, "front_left", gain_prior=gain_prior) for w in windows]
 
 
 @pytest.fixture(scope="module")
 def healthy():
-    return _fits(Faults(), 1, 600.0)  # a whole baseline
+    return _fits(_windows(Faults(), 1, 600.0))  # a whole baseline
 
 
 @pytest.fixture(scope="module")
-def low_tyre():
-    return _fits(Faults(tyre_pressure_drop_pct={"front_left": 35.0}), 2, 300.0)
+def low_tyre_windows():
+    return _windows(Faults(tyre_pressure_drop_pct={"front_left": 35.0}), 2, 300.0)
+
+
+@pytest.fixture(scope="module")
+def low_tyre(low_tyre_windows):
+    return _fits(low_tyre_windows)
 
 
 def _u(fits):
@@ -63,7 +71,7 @@ def _u(fits):
     return v[:, 3], v[:, 0]
 
 
-def test_no_fault_moves_u_and_the_prior_sharpens_k_t(healthy, low_tyre):
+def test_no_fault_moves_u_and_the_prior_sharpens_k_t(healthy, low_tyre, low_tyre_windows):
     """Measured: u of a 35 % low tyre equals the healthy one's within 3 standard errors while
     k_t falls by 0.28 in log; conditioned on the healthy baseline's u, the k_t stds shrink and
     the low tyre's k_t estimate stays where the data put it (within its std)."""
@@ -78,8 +86,8 @@ def test_no_fault_moves_u_and_the_prior_sharpens_k_t(healthy, low_tyre):
     assert baseline.ready
     prior = baseline.gain_prior("front_left")
     assert isinstance(prior, GainPrior) and prior.mean == pytest.approx(u_h.mean(), abs=3 * se)
-    for f in low_tyre:
-        c = with_gain_prior(f, prior, ZAFIRA_2001)
+    for f, c in zip(low_tyre, _fits(low_tyre_windows, prior)):
+        assert np.array_equal(c.warm_theta, f.theta)  # the next fit starts where it would without
         assert c.tyre_stiffness_ratio.std < f.tyre_stiffness_ratio.std
         assert abs(c.theta[0] - f.theta[0]) < 1.5 * np.sqrt(f.covariance[0][0])
 
