@@ -24,6 +24,14 @@ with ``K`` equivalent independent segments (:func:`segments_dof`); its negative 
 
     dL/dtheta_k = K sum_f tr(S^-1 dS_k S^-1 (S - S_hat)),   F_kl = K sum_f tr(S^-1 dS_k S^-1 dS_l)
 
+Each segment is then tested against the window's fit by Rao's score statistic
+(:func:`segment_scores`, about chi^2 with up to 11 degrees of freedom for a segment the model
+explains); while one exceeds :data:`MAX_SEGMENT_SCORE` the worst is left out and the rest
+refitted. Potholes on the far track, joints and rattles that pass the windows' kurtosis and
+crest checks otherwise pulled the tyre's stiffness of a healthy car 30-40 % low in one window
+(on the second simulator, tests/support: a false alarm in 16 healthy hours, and the fattest
+tails of k_t's scatter).
+
 ``theta`` (:class:`Theta`): log ratios of the corner's tyre stiffness ``k_t``, damper ``c`` and
 spring ``k`` to the profile, log of the sprung-mass ratio (payload, at the CG), and the
 nuisance parameters log road level ``G_d(n0)`` (m^3), waviness ``w``, log DTPS gain ``g_p``
@@ -49,6 +57,7 @@ from typing import Mapping
 import numpy as np
 import scipy.optimize
 import scipy.signal
+import scipy.stats
 
 from model.frf import frequency_response
 from model.modal import modes
@@ -57,7 +66,7 @@ from model.roads import ISO8608_N0_CPM, KMH_TO_MS
 from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
 from model.system import state_space
 
-from .windows import SEGMENT_S, Window
+from .windows import MIN_SEGMENTS, SEGMENT_S, Window
 
 
 class Theta(IntEnum):
@@ -89,6 +98,10 @@ N_PHYSICAL = int(Theta.LOG_ROAD_GD_N0_M3)
 NUISANCE_PRIOR = {Theta.COHERENCE_ETA_N0: (0.0, 2.0), Theta.COHERENCE_SLOPE: (1.0, 2.0),
                   Theta.LOG_ACCELEROMETER_NOISE_RATIO: (0.0, 1.5),
                   Theta.LOG_DTPS_NOISE_RATIO: (0.0, 1.5)}
+#: A segment whose score statistic against its window's fit exceeds this is left out and the
+#: window refitted (:func:`segment_scores`): the chi^2 quantile of 1e-6 at 11 degrees of freedom,
+#: which a segment that follows the model passes but for one in a million.
+MAX_SEGMENT_SCORE = float(scipy.stats.chi2.isf(1e-6, len(Theta)))
 #: Band of the fit, Hz: above the accelerometer's low-frequency noise, through the wheel hop.
 BAND_HZ = (0.5, 20.0)
 #: Speed quantiles over which S_rr is averaged.
@@ -114,6 +127,8 @@ class Spectra:
     dof: float
     speeds_kmh: np.ndarray  #: (n_q,) speed quantiles of the window
     duration_s: float
+    #: (K, n_f, 2, 2) each segment's periodogram (S_hat is their mean).
+    S_segments: np.ndarray
 
 
 def segments_dof(starts: np.ndarray, window: np.ndarray) -> float:
@@ -148,15 +163,15 @@ def measured_spectra(acceleration_ms2: np.ndarray, pressure_kpa: np.ndarray, rat
     pieces = np.stack([y[:, i:i + n_seg] for i in starts], axis=1)  # (2, K, n_seg)
     f, P = scipy.signal.csd(pieces[None], pieces[:, None], fs=rate_hz, window="hann",
                             nperseg=n_seg, noverlap=0, detrend="constant", axis=-1)
-    P = P.mean(axis=2)  # (2, 2, n_f): one periodogram per segment, averaged over the K segments
-    # P[i, j] = E[conj(Y_j) Y_i] = E[Y_i Y_j^*]
+    # P[i, j, k] = conj(Y_j) Y_i of segment k: E[P[i, j]] = E[Y_i Y_j^*]
     pick = (f >= band_hz[0]) & (f <= band_hz[1])
     pick &= (np.arange(f.size) % 2) == 0
     taper = scipy.signal.get_window("hann", n_seg)
     v = np.stack([speed_kmh[i:i + n_seg] for i in starts])
     speeds = np.quantile(v.ravel(), SPEED_QUANTILES, weights=np.tile(taper**2, starts.size),
                          method="inverted_cdf")
-    return Spectra(f_hz=f[pick], S_hat=np.moveaxis(P[:, :, pick], -1, 0),
+    segments = np.moveaxis(P[..., pick], (2, 3), (0, 1))  # (K, n_f, 2, 2)
+    return Spectra(f_hz=f[pick], S_hat=segments.mean(axis=0), S_segments=segments,
                    dof=segments_dof(starts, taper), speeds_kmh=speeds,
                    duration_s=starts.size * SEGMENT_S)
 
@@ -292,6 +307,28 @@ def whittle_nll(S: np.ndarray, S_hat: np.ndarray, dof: float) -> np.ndarray:
     _, logdet = np.linalg.slogdet(S)
     tr = np.real(np.trace(np.linalg.solve(S, S_hat), axis1=-2, axis2=-1))
     return dof * np.sum(logdet + tr, axis=-1)
+
+
+def segment_scores(S: np.ndarray, A: np.ndarray, S_segments: np.ndarray, dof: float,
+                   covariance: np.ndarray) -> np.ndarray:
+    """Rao's score statistic of each segment against the window's fit, (K,):
+
+        g_j = sum_f Re tr(S^-1 dS S^-1 (S - I_j(f))),   T_j = K_eff g_j^T F^-1 g_j
+
+    with ``I_j`` (n_f, 2, 2) segment j's periodogram, ``F^-1`` the fit's ``covariance`` and
+    K_eff = ``spectra.dof``. A segment that follows the fitted spectrum has score covariance
+    F_1 = F / K_eff (one periodogram's information) and T_j about chi^2 with one degree of
+    freedom per parameter the data determine (at most ``len(Theta)``). A pothole, a joint or a
+    burst of noise that the kurtosis and crest checks let through lifts one or two segments' T_j
+    many times over (the fitted spectrum cannot explain them) while their periodograms pull the
+    window's k_t by several of its standard deviations.
+
+    ``S`` (n_f, 2, 2) the fitted spectrum, ``A`` (n_theta, n_f, 2, 2) = S^-1 dS/dtheta_k,
+    ``S_segments`` (K, n_f, 2, 2) the periodograms I_j, ``covariance`` (n_theta, n_theta).
+    """
+    resid = np.linalg.solve(S, S - S_segments)  # (K, n_f, 2, 2): S^-1 (S - I_j)
+    g = np.real(np.einsum("kfij,sfji->sk", A, resid))  # (K, n_theta)
+    return dof * np.einsum("sk,kl,sl->s", g, covariance, g)
 
 
 @dataclass(frozen=True)
@@ -435,13 +472,15 @@ class CornerIdentification:
 @dataclass(frozen=True, eq=False)
 class CornerFit:
     """The optimum of :func:`fit_corner`: theta, its covariance (inverse Fisher information at
-    the optimum, prior included), the objective there, iterations, and whether it converged."""
+    the optimum, prior included), the objective there, iterations, whether it converged, and
+    each segment's score statistic against it (:func:`segment_scores`)."""
 
     theta: np.ndarray
     covariance: np.ndarray
     neg_log_likelihood: float
     iterations: int
     converged: bool
+    segment_scores: np.ndarray
 
 
 def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
@@ -490,13 +529,13 @@ def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = 
             grad[prior_index] += u / prior_std
             fisher[prior_index, prior_index] += 1.0 / prior_std**2
             nll = float(whittle_nll(S, spectra.S_hat, spectra.dof)) + 0.5 * float(u @ u)
-            cache[key] = (nll, grad, fisher)
+            cache[key] = (nll, grad, fisher, S, A)
         return cache[key]
 
     def newton_decrement(theta) -> float:
         """g^T F^-1 g: twice what a last Newton step would still gain; the distance to the
         optimum in standard deviations is about its square root."""
-        _, grad, fisher = evaluate(theta)
+        _, grad, fisher, _, _ = evaluate(theta)
         return float(grad @ np.linalg.solve(fisher, grad))
 
     def stop_when_close(intermediate_result):
@@ -507,10 +546,13 @@ def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = 
     res = scipy.optimize.minimize(lambda th: evaluate(th)[0], x0, jac=lambda th: evaluate(th)[1],
                                   hess=lambda th: evaluate(th)[2], method="trust-exact",
                                   callback=stop_when_close, options={"maxiter": 60})
-    nll, _, fisher = evaluate(res.x)
-    return CornerFit(theta=res.x, covariance=np.linalg.inv(fisher), neg_log_likelihood=nll,
+    nll, _, fisher, S, A = evaluate(res.x)
+    covariance = np.linalg.inv(fisher)
+    return CornerFit(theta=res.x, covariance=covariance, neg_log_likelihood=nll,
                      iterations=int(res.nit),
-                     converged=newton_decrement(res.x) < NEWTON_DECREMENT_TOL)
+                     converged=newton_decrement(res.x) < NEWTON_DECREMENT_TOL,
+                     segment_scores=segment_scores(S, A, spectra.S_segments, spectra.dof,
+                                                   covariance))
 
 
 def _peak_estimates(params: VehicleParameters, position: str, theta: np.ndarray,
@@ -557,6 +599,24 @@ def _identification(base: dict, speed_kmh: float, theta: np.ndarray, cov: np.nda
         fit_theta=None if fit_theta is None else tuple(map(float, fit_theta)), **base)
 
 
+def _consistent_fit(model: CornerModel, window: Window, start: np.ndarray | None) -> CornerFit | None:
+    """The fit on the window's segments; while a segment's score statistic
+    (:func:`segment_scores`) exceeds :data:`MAX_SEGMENT_SCORE`, the worst one is left out and
+    the rest refitted (one odd segment lifts the others' statistics too, through the fit it
+    distorts). None when the segments left would be fewer than ``MIN_SEGMENTS`` (the window is
+    then a ``transient``)."""
+    channels = (window.acceleration_ms2[model.position], window.pressure_kpa[model.position],
+                window.rate_hz, window.analysis_speed_kmh)
+    starts = np.asarray(window.segment_starts, int)
+    fit = fit_corner(model, measured_spectra(*channels, starts), start)
+    while fit.converged and fit.segment_scores.max() > MAX_SEGMENT_SCORE:
+        if starts.size <= MIN_SEGMENTS:
+            return None
+        starts = np.delete(starts, np.argmax(fit.segment_scores))
+        fit = fit_corner(model, measured_spectra(*channels, starts), fit.theta)
+    return fit
+
+
 def identify_corner(window: Window, params: VehicleParameters, position: str,
                     warm_start: CornerIdentification | None = None,
                     noise: SensorNoise = SensorNoise(),
@@ -571,13 +631,13 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
     base = dict(position=position, start_s=window.start_s, end_s=window.end_s)
     if not window.usable:
         return CornerIdentification(usable=False, reason=window.reason, **base)
-    spectra = measured_spectra(window.acceleration_ms2[position], window.pressure_kpa[position],
-                               window.rate_hz, window.analysis_speed_kmh, window.segment_starts)
     model = CornerModel(params=params, position=position, noise=noise)
     start = warm_start.warm_theta if warm_start is not None and warm_start.usable else None
-    fit = fit_corner(model, spectra, start)
-    sd = np.sqrt(np.maximum(np.diag(fit.covariance), 0))
     speed = float(np.mean(window.speed_kmh))
+    fit = _consistent_fit(model, window, start)
+    if fit is None:
+        return CornerIdentification(usable=False, reason="transient", mean_speed_kmh=speed, **base)
+    sd = np.sqrt(np.maximum(np.diag(fit.covariance), 0))
     if (not fit.converged or not np.all(np.isfinite(sd))
             or np.any(np.abs(fit.theta[:N_PHYSICAL]) > _MAX_LOG_RATIO)):
         return CornerIdentification(usable=False, reason="fit_failed", mean_speed_kmh=speed,

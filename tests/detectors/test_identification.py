@@ -4,13 +4,15 @@ windows refused, results round-trip through JSON."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 import scipy.signal
 
-from detectors.identification import (CornerIdentification, corner_peaks, identify_corner,
+from detectors.identification import (MAX_SEGMENT_SCORE, CornerIdentification, CornerModel,
+                                      Theta, corner_peaks, fit_corner, identify_corner,
                                       measured_spectra, segments_dof)
 from detectors.windows import SEGMENT_S, WINDOW_S, analysis_windows
 from model.parameters import ZAFIRA_2001, Faults, apply_faults, tyre_stiffness_ratio
@@ -138,3 +140,52 @@ def test_tracks_more_or_less_alike_than_assumed_do_not_bias_the_ratios(cutoff_cp
     th = np.array([f.theta[:3] for f in fits])
     se = th.std(axis=0, ddof=1) / np.sqrt(len(th))
     assert np.all(np.abs(th.mean(axis=0)) < 3 * se + 0.015)
+
+
+def _corner_fit(window, starts=None):
+    spectra = measured_spectra(window.acceleration_ms2["front_left"],
+                               window.pressure_kpa["front_left"], window.rate_hz,
+                               window.analysis_speed_kmh,
+                               window.segment_starts if starts is None else starts)
+    return fit_corner(CornerModel(params=ZAFIRA_2001, position="front_left"), spectra)
+
+
+@pytest.fixture(scope="module")
+def model_windows():
+    """Usable windows of drives that follow the identification's model (class C, 50 km/h)."""
+    out = []
+    for seed in range(2):
+        s = simulate_drive(ZAFIRA_2001, 120.0, 50.0, rate_hz=200.0, seed=seed,
+                           roads=[RoadSegment(0.0, "C", 2.0, 200 + seed)])
+        out += [w for w in analysis_windows(s) if w.usable]
+    return out
+
+
+def test_segment_scores_are_chi2_sized_on_data_that_follow_the_model(model_windows):
+    """Rao's score statistic of a segment that follows the fitted model is about chi^2 with one
+    degree of freedom per parameter the data determine (at most len(Theta) = 11; the priors
+    shrink the weakly seen ones): its mean lies between 2 and 11 and no segment of 8 windows
+    (48) comes near the 1e-6 quantile that leaves a segment out."""
+    scores = np.concatenate([_corner_fit(w).segment_scores for w in model_windows])
+    assert scores.size >= 40
+    assert 2.0 < scores.mean() < len(Theta)
+    assert scores.max() < MAX_SEGMENT_SCORE
+
+
+def test_a_segment_the_model_cannot_explain_is_left_out(model_windows):
+    """A 2 s burst of accelerometer noise (10^3 times the node's floor, as a loose strut-top
+    mount rattling) inside the first segment only (0-4 s is covered by no other): that segment's
+    score exceeds the limit, and the window's result is the fit of the other segments (to the
+    optimiser's tolerance, 0.03 standard deviations, twice)."""
+    window = model_windows[0]
+    t_s = np.arange(window.acceleration_ms2["front_left"].size) / window.rate_hz
+    burst = ((t_s > 1.0) & (t_s < 3.0)) * np.random.default_rng(0).normal(0.0, 3.0, t_s.size)
+    rattled = dataclasses.replace(
+        window, acceleration_ms2={"front_left": window.acceleration_ms2["front_left"] + burst})
+    plain = _corner_fit(rattled)
+    assert plain.segment_scores[0] > MAX_SEGMENT_SCORE
+    assert np.all(plain.segment_scores[1:] < plain.segment_scores[0] / 4)
+    rest = _corner_fit(rattled, rattled.segment_starts[1:])
+    result = identify_corner(rattled, ZAFIRA_2001, "front_left")
+    sd = np.sqrt(np.diag(rest.covariance))
+    np.testing.assert_array_less(np.abs(np.array(result.theta) - rest.theta), 0.06 * sd)
