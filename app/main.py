@@ -13,6 +13,7 @@ from fastapi.openapi.utils import get_openapi
 
 from app.analysis.endpoints import router as analysis_router
 from app import web
+from app.api.body import DOCUMENTED_MODELS
 from app.api.errors import install_error_handlers
 from app.dashboard.endpoints import router as dashboard_router
 from app.auth.service import hash_token
@@ -22,7 +23,6 @@ from app.core.db import Database
 from app.core.ratelimit import TokenBucket
 from app.health.endpoints import router as health_router
 from app.ingest.endpoints import router as ingest_router
-from app.ingest.schemas import BatchIn
 from app.jobs.endpoints import router as jobs_router
 from app.ops import metrics as ops_metrics
 from app.ops.middleware import RequestMiddleware
@@ -54,7 +54,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(router)
     web.install(app)
     app.state.metrics = ops_metrics.Metrics(database)
-    app.add_middleware(RequestMiddleware, metrics=app.state.metrics)
+    app.add_middleware(RequestMiddleware, metrics=app.state.metrics,
+                       admin_token=settings.admin_token)
     app.openapi = lambda: _openapi(app)
     return app
 
@@ -65,7 +66,7 @@ def _openapi(app: FastAPI) -> dict:
         schema = get_openapi(title=app.title, version=app.version, summary=app.summary,
                              routes=app.routes)
         components = schema.setdefault("components", {}).setdefault("schemas", {})
-        for model in (BatchIn, ErrorBody):
+        for model in (*DOCUMENTED_MODELS.values(), ErrorBody):
             model_schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
             components.update(model_schema.pop("$defs", {}))
             components[model.__name__] = model_schema

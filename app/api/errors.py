@@ -22,7 +22,7 @@ from app.core.errors import InvalidInput, RidewatchError, Unavailable, Unsupport
 from app.schemas import ErrorBody
 
 _STATUS_CODES = {401: "unauthorized", 403: "forbidden", 404: "not_found",
-                 405: "method_not_allowed", 413: "payload_too_large",
+                 405: "method_not_allowed", 408: "request_timeout", 413: "payload_too_large",
                  415: "unsupported_media_type"}
 
 #: OpenAPI ``responses`` entries for the error statuses a route can answer.
@@ -30,6 +30,7 @@ ERROR_DESCRIPTIONS = {
     401: "Missing or unknown token.",
     403: "A valid token without the right to this action.",
     404: "No such resource.",
+    408: "The body did not arrive within the body timeout.",
     409: "Exists with different content.",
     413: "Body over the limit, compressed or not.",
     415: "Not JSON, or an encoding other than gzip/identity.",

@@ -31,6 +31,15 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(
         CONTRACT_MAX_BODY_BYTES, gt=0,
         description="Upload limit in bytes, applied to the body as sent and after decompression.")
+    body_timeout_s: float = Field(
+        60.0, gt=0, description="Longest time a request body may take to arrive (and be "
+                                "inflated) before 408: a client stalled in its body is cut off.")
+    header_timeout_s: float = Field(
+        10.0, gt=0, description="Longest time from a connection's open (or its previous "
+                                "answer) to a complete request head before 408 and close.")
+    max_header_bytes: int = Field(
+        16 * 1024, ge=1024, description="Largest request head (request line and headers), "
+                                        "in bytes, before 431 and close.")
     rate_limit_per_s: float = Field(
         20.0, gt=0, description="Sustained uploads per second allowed per device (per worker).")
     rate_limit_burst: int = Field(

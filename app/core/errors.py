@@ -45,6 +45,12 @@ class Conflict(RidewatchError):
     status_code, code = 409, "conflict"
 
 
+class RequestTimeout(RidewatchError):
+    """The request's body did not arrive (or could not be decoded) in time (408)."""
+
+    status_code, code = 408, "request_timeout"
+
+
 class PayloadTooLarge(RidewatchError):
     status_code, code = 413, "payload_too_large"
 
@@ -59,6 +65,12 @@ class InvalidInput(RidewatchError):
     """Anything else invalid; ``field`` names where (422)."""
 
     status_code, code = 422, "invalid"
+
+
+class HeadersTooLarge(RidewatchError):
+    """A request head (request line and headers) over the server's limit (431)."""
+
+    status_code, code = 431, "headers_too_large"
 
 
 class RateLimited(RidewatchError):

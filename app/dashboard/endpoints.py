@@ -6,10 +6,11 @@ import datetime as dt
 import uuid
 from typing import Annotated
 
-from fastapi import APIRouter, Body, Query
+from fastapi import APIRouter, Query
 
 from app.analysis.schemas import FaultKind, FaultStatus
-from app.api.deps import Admin, ReadSession, Reader, WriteSession
+from app.api.body import json_body, request_body
+from app.api.deps import Admin, ReadSession, Reader, WriteSession, admin
 from app.api.errors import error_responses
 from app.dashboard import service
 from app.dashboard.schemas import (Coverage, FaultActionIn, FaultDetail, FleetFaultPage,
@@ -18,7 +19,13 @@ from app.schemas import Position
 
 router = APIRouter(prefix="/api/v1", tags=["dashboard"])
 READ_ERRORS = error_responses(401, 403, 404, 422, 503)
-ACTION_ERRORS = error_responses(401, 403, 404, 409, 422, 503)
+ACTION_ERRORS = error_responses(401, 403, 404, 408, 409, 413, 415, 422, 503)
+#: An action's body holds a note of at most 2000 characters (12 kB even if all escaped).
+ACTION_MAX_BODY_BYTES = 16 * 1024
+#: The optional body of a fault action, read after the admin key is checked.
+ActionBody = Annotated[FaultActionIn | None,
+                       json_body(FaultActionIn, ACTION_MAX_BODY_BYTES, admin, required=False)]
+ACTION_BODY_DOC = request_body(FaultActionIn, ACTION_MAX_BODY_BYTES, required=False)
 
 
 @router.get("/fleet", response_model=FleetPage, summary="Fleet overview", responses=READ_ERRORS)
@@ -63,17 +70,19 @@ def get_fault(fault_id: uuid.UUID, _: Reader, session: ReadSession) -> FaultDeta
 
 
 @router.post("/faults/{fault_id}/acknowledge", response_model=FaultDetail,
-             summary="Acknowledge a fault", responses=ACTION_ERRORS)
-def acknowledge(fault_id: uuid.UUID, caller: Admin, session: WriteSession,
-                body: Annotated[FaultActionIn | None, Body()] = None) -> FaultDetail:
+             summary="Acknowledge a fault", responses=ACTION_ERRORS,
+             openapi_extra=ACTION_BODY_DOC)
+def acknowledge(fault_id: uuid.UUID, caller: Admin, body: ActionBody,
+                session: WriteSession) -> FaultDetail:
     """An open fault becomes `acknowledged`; `acknowledged_by`/`_at` record who and when."""
     return service.acknowledge(session, fault_id, caller, body.note if body else None)
 
 
 @router.post("/faults/{fault_id}/resolve", response_model=FaultDetail,
-             summary="Resolve a fault", responses=ACTION_ERRORS)
-def resolve(fault_id: uuid.UUID, caller: Admin, session: WriteSession,
-            body: Annotated[FaultActionIn | None, Body()] = None) -> FaultDetail:
+             summary="Resolve a fault", responses=ACTION_ERRORS,
+             openapi_extra=ACTION_BODY_DOC)
+def resolve(fault_id: uuid.UUID, caller: Admin, body: ActionBody,
+            session: WriteSession) -> FaultDetail:
     """An open or acknowledged fault becomes `resolved` (by an operator: `resolution` null);
     the action (who, when, note) is listed in `actions`."""
     return service.resolve(session, fault_id, caller, body.note if body else None)

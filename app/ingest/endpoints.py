@@ -4,8 +4,9 @@ One worker-thread hop authenticates the device and reads its vehicle's nodes;
 what it found is cached for :data:`UPLOADER_TTL_S` (:class:`TokenCache`, whose
 docstring gives the staleness bound), so a device's next uploads within that
 time take no database read. The role and upload rate are checked on every
-upload (as :func:`app.api.deps.device`). The body is read
-(async, within the limit), parsed, validated and prepared on the event loop
+upload (as :func:`app.api.deps.device`). The body is read only then
+(async, within the limit and the body timeout; gzip inflated in a worker
+thread), parsed, validated and prepared on the event loop
 (CPU only, no I/O), then handed to the process's :class:`BatchWriter`, which
 commits it together with the batches of concurrent uploads; the answer is
 written after that commit.
@@ -24,10 +25,11 @@ from pydantic import ValidationError
 from sqlalchemy import Row
 from starlette.datastructures import State
 
-from app.api.body import read_body
+from app.api.body import read_body, request_body
 from app.api.deps import bearer, device, get_database, get_settings
 from app.api.errors import error_responses, invalid_input
 from app.auth.service import Principal, TokenCache, authenticate, require_role
+from app.core.config import CONTRACT_MAX_BODY_BYTES
 from app.ingest import repository, service
 from app.ingest.parsing import parse_batch
 from app.ingest.schemas import BatchDuplicate, BatchIn, BatchStored
@@ -37,12 +39,6 @@ router = APIRouter(prefix="/api/v1/ingest", tags=["ingest"])
 #: How long an uploader's credential and nodes are reused without a database read, s.
 UPLOADER_TTL_S = 5.0
 
-#: The request body, documented from the model (it is read and parsed by the route itself).
-BATCH_REQUEST_BODY = {"requestBody": {
-    "required": True,
-    "content": {"application/json": {"schema": {"$ref": "#/components/schemas/BatchIn"}}},
-    "description": "Optionally `Content-Encoding: gzip`; at most 8 MiB, compressed or not.",
-}}
 
 
 @dataclass(frozen=True)
@@ -99,8 +95,10 @@ def batch_writer(state: State) -> BatchWriter:
     summary="Upload a batch of samples",
     responses={201: {"model": BatchStored, "description": "Stored (committed)."},
                200: {"model": BatchDuplicate, "description": "Already stored, same content."},
-               **error_responses(401, 403, 409, 413, 415, 422, 429, 503)},
-    openapi_extra=BATCH_REQUEST_BODY,
+               **error_responses(401, 403, 408, 409, 413, 415, 422, 429, 503)},
+    openapi_extra=request_body(BatchIn, CONTRACT_MAX_BODY_BYTES,
+                               note="The limit is RIDEWATCH_MAX_BODY_BYTES (the contract's "
+                                    "8 MiB by default). "),
 )
 async def upload_batch(request: Request, caller: Annotated[Uploader, Depends(uploader)]
                        ) -> Response:

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import logging
 import threading
+from typing import Annotated
 
 from fastapi import APIRouter, BackgroundTasks
 
-from app.api.deps import Admin, ReadSession, SettingsDep, WriteSession
+from app.api.body import json_body, request_body
+from app.api.deps import Admin, ReadSession, SettingsDep, WriteSession, admin
 from app.api.errors import error_responses
 from app.jobs import service
 from app.jobs.config import ReanalysisSettings
@@ -15,11 +17,16 @@ from app.jobs.schemas import JobAccepted, JobOut, ReanalysisIn
 
 router = APIRouter(prefix="/api/v1/reanalysis", tags=["reanalysis"])
 log = logging.getLogger(__name__)
+#: A job names at most every vehicle: 1 MiB holds some 15 000 vehicle ids.
+REANALYSIS_MAX_BODY_BYTES = 1024 * 1024
 
 
 @router.post("", status_code=202, response_model=JobAccepted, summary="Start a re-analysis",
-             responses=error_responses(401, 403, 422, 503))
-def start_reanalysis(body: ReanalysisIn, caller: Admin, session: WriteSession,
+             responses=error_responses(401, 403, 408, 413, 415, 422, 503),
+             openapi_extra=request_body(ReanalysisIn, REANALYSIS_MAX_BODY_BYTES))
+def start_reanalysis(body: Annotated[ReanalysisIn, json_body(ReanalysisIn,
+                                                             REANALYSIS_MAX_BODY_BYTES, admin)],
+                     caller: Admin, session: WriteSession,
                      settings: SettingsDep, background: BackgroundTasks) -> JobAccepted:
     """Queue a job re-analysing the vehicles' stored data under a new version; the vehicles
     switch to it when it is done. It runs in the service (unless

@@ -1,61 +1,34 @@
 """POST /api/v1/vehicles (admin), GET /api/v1/vehicles/{vehicle_id} (reader).
 
-Registration bodies are read as uploads are (:mod:`app.api.body`): a body that is not
-``application/json`` is 415, and JSON is parsed with the same parser, so a body nested past its
-depth is 415 (not JSON this service can read) rather than FastAPI's undocumented 400.
+The registration body is read as uploads are (:mod:`app.api.body`), after the admin key is
+checked and within :data:`REGISTRATION_MAX_BODY_BYTES`: not ``application/json`` is 415, and a
+body nested past the parser's depth is 415 (not JSON this service can read).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Coroutine
-from typing import Any
+from typing import Annotated
 
-from fastapi import APIRouter, Request, Response
-from fastapi.routing import APIRoute
-from starlette.exceptions import HTTPException
+from fastapi import APIRouter
 
-from app.api.body import parse_json
-from app.api.deps import Admin, ReadSession, Reader, WriteSession
+from app.api.body import json_body, request_body
+from app.api.deps import ReadSession, Reader, WriteSession, admin
 from app.api.errors import error_responses
-from app.core.errors import UnsupportedMediaType
 from app.vehicles import service
 from app.vehicles.schemas import VehicleCreated, VehicleIn, VehicleOut
 
+#: A registration is a few hundred bytes; 16 nodes with long ids and overrides stay far below.
+REGISTRATION_MAX_BODY_BYTES = 64 * 1024
 
-class _JsonRequest(Request):
-    async def json(self) -> Any:
-        """The body parsed as uploads are; not JSON (or too deep) is 415."""
-        if not hasattr(self, "_json"):
-            try:
-                self._json = parse_json(await self.body())
-            except UnsupportedMediaType as exc:  # FastAPI turns any other error here into 400
-                raise HTTPException(415, exc.message) from None
-        return self._json
-
-
-class JsonBodyRoute(APIRoute):
-    """A route whose request body, if it has one, must be ``application/json`` (else 415)."""
-
-    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
-        handler = super().get_route_handler()
-
-        async def json_only(request: Request) -> Response:
-            if self.body_field is not None:
-                media_type = request.headers.get("content-type", "").split(";")[0].strip()
-                if media_type.lower() != "application/json":
-                    raise UnsupportedMediaType(f"Content-Type must be application/json, not "
-                                               f"{media_type or 'missing'!r}")
-            return await handler(_JsonRequest(request.scope, request.receive))
-
-        return json_only
-
-
-router = APIRouter(prefix="/api/v1/vehicles", tags=["vehicles"], route_class=JsonBodyRoute)
+router = APIRouter(prefix="/api/v1/vehicles", tags=["vehicles"])
 
 
 @router.post("", status_code=201, response_model=VehicleCreated, summary="Register a vehicle",
-             responses=error_responses(401, 403, 409, 415, 422, 503))
-def register_vehicle(vehicle: VehicleIn, _: Admin, session: WriteSession) -> VehicleCreated:
+             responses=error_responses(401, 403, 408, 409, 413, 415, 422, 503),
+             openapi_extra=request_body(VehicleIn, REGISTRATION_MAX_BODY_BYTES))
+def register_vehicle(vehicle: Annotated[VehicleIn, json_body(VehicleIn,
+                                                             REGISTRATION_MAX_BODY_BYTES, admin)],
+                     session: WriteSession) -> VehicleCreated:
     """Register a vehicle with its nodes; the answer holds its device token, shown only once."""
     return service.register(session, vehicle)
 

@@ -18,9 +18,10 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
 from app.analysis import service as analysis
+from app.api.body import FORM, has_body, read_body
 from app.api.deps import DatabaseDep
 from app.auth import service as auth
-from app.core.errors import Conflict, Forbidden, RidewatchError
+from app.core.errors import Conflict, Forbidden, InvalidInput, RidewatchError
 from app.dashboard import service
 from app.dashboard.schemas import RESOLUTIONS_S
 from app.models import utcnow
@@ -33,6 +34,11 @@ templates = Jinja2Templates(directory=Path(__file__).parent / "templates")
 #: Data time shown per trend resolution.
 TREND_SPAN = {"10min": dt.timedelta(days=2), "hour": dt.timedelta(days=14),
               "day": dt.timedelta(days=365), "week": dt.timedelta(days=365)}
+#: The largest form: a fault action's note (2000 characters, up to 9 bytes each urlencoded),
+#: its CSRF token and the page to go back to.
+FORM_MAX_BODY_BYTES = 24 * 1024
+#: The most fields a form holds (ours hold at most three: csrf_token, note, back).
+FORM_MAX_FIELDS = 20
 
 
 def _when(value: dt.datetime | None) -> str:
@@ -73,8 +79,16 @@ WebSessionDep = Annotated[WebSession | None, Depends(_web_session)]
 
 
 async def _form(request: Request) -> dict[str, str]:
-    body = (await request.body()).decode("utf-8", "replace")
-    return {k: v[0] for k, v in urllib.parse.parse_qs(body, max_num_fields=20).items()}
+    """The urlencoded form of a POST, read within :data:`FORM_MAX_BODY_BYTES` (413) and at most
+    :data:`FORM_MAX_FIELDS` fields (422); an empty body is an empty form."""
+    if not has_body(request.headers):
+        return {}
+    body = (await read_body(request, FORM_MAX_BODY_BYTES, FORM)).decode("utf-8", "replace")
+    try:
+        fields = urllib.parse.parse_qs(body, max_num_fields=FORM_MAX_FIELDS)
+    except ValueError:
+        raise InvalidInput(f"a form holds at most {FORM_MAX_FIELDS} fields") from None
+    return {k: v[0] for k, v in fields.items()}
 
 
 FormDep = Annotated[dict[str, str], Depends(_form)]

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import gzip
+import time
 import tracemalloc
 import zlib
 
 import pytest
 
-from app.api.body import gunzip_limited, parse_json
+from app.api import body as body_module
+from app.api.body import MAX_GZIP_MEMBERS, gunzip_limited, parse_json
 from app.api.errors import json_path
-from app.core.errors import PayloadTooLarge, UnsupportedMediaType
+from app.core.errors import PayloadTooLarge, RequestTimeout, UnsupportedMediaType
 from app.core.ratelimit import TokenBucket
 
 MIB = 1024 * 1024
@@ -27,6 +29,78 @@ def test_gzip_bomb_is_refused_within_the_limit_of_memory():
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     assert peak < 3 * 8 * MIB  # O(limit), against the 1 GiB it inflates to
+
+
+class CountingInflater:
+    """zlib's inflater, counting the compressed bytes it is handed (the work of inflation)."""
+
+    fed_bytes = 0
+    make = zlib.decompressobj
+
+    def __init__(self, wbits):
+        self._inflater = CountingInflater.make(wbits)
+
+    def decompress(self, data, max_length=0):
+        CountingInflater.fed_bytes += len(data)
+        return self._inflater.decompress(data, max_length)
+
+    def __getattr__(self, name):
+        return getattr(self._inflater, name)
+
+
+@pytest.fixture
+def counting_inflater(monkeypatch):
+    CountingInflater.fed_bytes = 0
+    monkeypatch.setattr(body_module.zlib, "decompressobj", CountingInflater)
+    return CountingInflater
+
+
+@pytest.mark.parametrize("members", [8, MAX_GZIP_MEMBERS])
+def test_inflation_work_is_linear_in_the_input(counting_inflater, members):
+    """Each member's input is handed to zlib once, plus at most one input chunk of leftover
+    per member: the bytes zlib is fed stay within a constant of the body's size (a body of
+    many members once cost its size squared)."""
+    part = gzip.compress(bytes(range(256)) * 2000)  # 512 kB of data per member
+    data = part * members
+    assert gunzip_limited(data, 2**30) == bytes(range(256)) * 2000 * members
+    assert counting_inflater.fed_bytes <= len(data) + members * body_module.INFLATE_INPUT_BYTES
+
+
+def test_many_empty_members_are_refused_after_the_member_limit(counting_inflater):
+    """2 MB of empty gzip members (100 000 of them): refused once the limit is passed, having
+    handed zlib at most that many members' worth of input."""
+    empty = gzip.compress(b"")
+    data = empty * (2_000_000 // len(empty))
+    with pytest.raises(PayloadTooLarge, match=f"more than {MAX_GZIP_MEMBERS} members"):
+        gunzip_limited(data, 8 * MIB)
+    assert counting_inflater.fed_bytes <= (MAX_GZIP_MEMBERS + 1) * body_module.INFLATE_INPUT_BYTES
+
+
+def test_many_empty_members_cost_less_than_inflating_one_real_body():
+    """The same 2 MB of empty members against a baseline measured here: inflating one 1 MiB
+    body. The refusal must not cost more (it cost 6 s, some 3000 times the baseline, before
+    inflation was linear and bounded in members). Best of 5 each, so that a preemption on a
+    loaded machine does not decide."""
+    real, empty_members = gzip.compress(bytes(range(256)) * 4096), gzip.compress(b"") * 100_000
+
+    def best_s(data: bytes) -> float:
+        times = []
+        for _ in range(5):
+            started = time.perf_counter()
+            try:
+                gunzip_limited(data, 8 * MIB)
+            except PayloadTooLarge:
+                pass
+            times.append(time.perf_counter() - started)
+        return min(times)
+
+    assert best_s(empty_members) < best_s(real)
+
+
+def test_inflation_stops_at_its_deadline():
+    data = gzip.compress(b"x" * 1000)
+    with pytest.raises(RequestTimeout):
+        gunzip_limited(data, 8 * MIB, deadline=time.monotonic() - 1.0)
 
 
 def test_gzip_members_and_exact_limit():

@@ -4,9 +4,11 @@ types, path traversal, SQL metacharacters and NUL in ids, slow clients, token ha
 from __future__ import annotations
 
 import copy
+import gzip
 import hmac
 import json
 import socket
+import threading
 import time
 import tracemalloc
 import zlib
@@ -16,6 +18,7 @@ import pytest
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, error_of, make_batch, post_batch, register
 from sqlalchemy import select, text
 
+from app.api import body as body_module
 from app.auth import service as auth_service
 from app.auth.service import hash_token
 from app.core.config import CONTRACT_MAX_BODY_BYTES
@@ -222,3 +225,33 @@ def test_slow_clients_neither_block_others_nor_keep_idle_connections(database_ur
         assert 0.5 < time.perf_counter() - started < 3.0
         for s in slow + [idle]:
             s.close()
+
+
+@SQLITE_ONLY
+def test_many_empty_gzip_members_are_413_inflated_off_the_event_loop(client, device_token,
+                                                                     monkeypatch):
+    """2 MB of empty gzip members (they once cost the square of the body, on the event loop):
+    refused after the member limit, inflated in a worker thread while the loop serves on."""
+    threads, inflate = [], body_module.gunzip_limited
+
+    def spy(*args, **kwargs):
+        threads.append(threading.get_ident())
+        return inflate(*args, **kwargs)
+
+    monkeypatch.setattr(body_module, "gunzip_limited", spy)
+    members = gzip.compress(b"") * 100_000
+    response = post_batch(client, device_token, members, headers={"Content-Encoding": "gzip"})
+    assert response.status_code == 413 and "members" in error_of(response)["message"]
+    assert threads and threads[0] != client.portal.call(threading.get_ident)
+
+
+@SQLITE_ONLY
+@pytest.mark.parametrize("form, status", [
+    ("&".join(f"f{i}=x" for i in range(21)), 422),    # more fields than any form holds
+    ("api_key=" + "x" * 30_000, 413),                   # over the forms' limit
+])
+def test_sign_in_forms_over_their_bounds_are_a_clear_4xx(client, form, status):
+    response = client.post("/dashboard/login", content=form, follow_redirects=False,
+                           headers={"Content-Type": "application/x-www-form-urlencoded"})
+    assert response.status_code == status, response.text
+    assert error_of(response)["code"] in ("invalid", "payload_too_large")

@@ -80,7 +80,7 @@ def test_unknown_vehicle_is_404(client):
     (None, json.dumps(ZAFIRA)),
     ("application/x-www-form-urlencoded", "vehicle_id=zafira-001"),
     ("application/json", "{\"vehicle_id\": "),
-    ("application/json", "[" * 100_000 + "]" * 100_000),  # nested past the parser's depth
+    ("application/json", "[" * 20_000 + "]" * 20_000),  # nested past the parser's depth
 ], ids=["text", "missing", "form", "truncated", "deep"])
 def test_registration_body_not_json_is_415(client, content_type, content):
     headers = {**ADMIN, **({"Content-Type": content_type} if content_type else {})}
