@@ -175,7 +175,8 @@ def _free_port() -> int:
 def _serve(url: str, admin: str, workers: int, log_path: Path) -> tuple[subprocess.Popen, str]:
     port = _free_port()
     env = {**os.environ, "RIDEWATCH_DATABASE_URL": url, "RIDEWATCH_ADMIN_TOKEN": admin,
-           "RIDEWATCH_WORKER_IN_PROCESS": "false"}
+           "RIDEWATCH_WORKER_IN_PROCESS": "false",
+           "RIDEWATCH_SESSION_SECRET": secrets.token_hex(32)}  # shared by the workers
     env.pop("PROMETHEUS_MULTIPROC_DIR", None)
     with open(log_path, "wb") as log:
         process = subprocess.Popen(

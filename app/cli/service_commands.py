@@ -9,19 +9,24 @@ import sys
 from app.cli import CLIError
 from app.core.config import get_settings
 
-#: uvicorn's C HTTP parser and event loop (uvicorn[standard]), named so that a missing one fails.
+#: uvicorn's C HTTP parser and event loop (uvicorn[standard]), named so that a missing one fails;
+#: `serve` runs the parser through app.ops.http_protocol (request-head limits).
 UVICORN_HTTP, UVICORN_LOOP = "httptools", "uvloop"
 
 
 def cmd_serve(args) -> int:
-    """uvicorn, and an analysis worker thread unless RIDEWATCH_WORKER_IN_PROCESS=false."""
+    """uvicorn, and an analysis worker thread unless RIDEWATCH_WORKER_IN_PROCESS=false; several
+    workers only with a session secret they share (each would draw its own)."""
     import uvicorn
 
     from app.analysis.config import WorkerSettings
     from app.analysis.worker import start_thread
+    from app.ops.http_protocol import PROTOCOL_PATH
     from app.ops.logging import log_config
     from app.ops.metrics import prepare_multiprocess
+    from app.web.session import require_shared_secret
 
+    require_shared_secret(args.workers)
     _database().dispose()  # refuse to start on a schema behind head
     worker_settings = WorkerSettings()
     worker = (start_thread(get_settings().database_url, worker_settings)
@@ -32,7 +37,7 @@ def cmd_serve(args) -> int:
                     workers=args.workers, log_level=args.log_level,
                     log_config=log_config(args.log_level),
                     timeout_keep_alive=args.timeout_keep_alive,
-                    limit_concurrency=args.limit_concurrency, http=UVICORN_HTTP,
+                    limit_concurrency=args.limit_concurrency, http=PROTOCOL_PATH,
                     loop=UVICORN_LOOP)
     finally:
         if worker is not None:

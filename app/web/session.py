@@ -7,9 +7,9 @@ sessions at once. The cookie is ``HttpOnly``, ``SameSite=Strict`` and ``Secure``
 https. Every form carries ``csrf_token`` = HMAC(secret, "csrf:" + nonce), checked on POST; the
 sign-in form, before any session, pairs its token with a short-lived cookie of its own.
 
-The secret comes from ``RIDEWATCH_SESSION_SECRET`` (set it when several workers serve the page,
-so that they share sessions); without it each process draws a random one, and sessions end when
-it restarts.
+The secret comes from ``RIDEWATCH_SESSION_SECRET``, required when several workers serve the page
+(:func:`require_shared_secret`), so that they share sessions; without it a single process draws
+a random one, and sessions end when it restarts.
 """
 
 from __future__ import annotations
@@ -50,6 +50,17 @@ def session_secret(settings: WebSettings | None = None) -> bytes:
     if settings.session_secret is not None:
         return settings.session_secret.get_secret_value().encode()
     return secrets.token_bytes(32)
+
+
+def require_shared_secret(workers: int, settings: WebSettings | None = None) -> None:
+    """Refuse (:class:`ValueError`, one line) several worker processes without
+    ``RIDEWATCH_SESSION_SECRET``: each would draw its own secret, and a session signed by one
+    would be refused by the others (most sign-ins would fail)."""
+    settings = settings or WebSettings()
+    if workers > 1 and settings.session_secret is None:
+        raise ValueError(f"set RIDEWATCH_SESSION_SECRET (32+ characters) to serve with "
+                         f"{workers} workers: each would otherwise sign sessions with its own "
+                         f"random secret")
 
 
 def _mac(secret: bytes, message: str) -> str:

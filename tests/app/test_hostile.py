@@ -203,8 +203,8 @@ def test_tokens_are_stored_only_as_hashes_and_compared_in_constant_time(client, 
 def test_slow_clients_neither_block_others_nor_keep_idle_connections(database_url, tmp_path):
     """uvicorn under `ridewatch serve --timeout-keep-alive 1`: connections stuck in their
     headers do not hold up other requests (one event loop, no thread per connection), and an
-    idle keep-alive connection is closed after the timeout. (uvicorn has no timeout for a
-    request that never completes: a reverse proxy's header/body timeouts cover that.)"""
+    idle keep-alive connection is closed after the timeout. (Requests that never complete are
+    cut off by the header and body timeouts: test_http_edge.py.)"""
     with serving(database_url, "--timeout-keep-alive", "1",
                  log_path=tmp_path / "serve.log") as base:
         port = int(base.rsplit(":", 1)[1])

@@ -140,3 +140,79 @@ def test_an_unauthenticated_100_mb_body_costs_the_server_no_memory(served):
             pass  # closed by the server after its answer
     assert httpx.get(f"{base}/livez").status_code == 200
     assert _server_peak_rss_bytes(base) - before < 20 * 2**20
+
+
+@pytest.mark.slow
+@SQLITE_ONLY
+def test_a_token_sent_as_request_id_never_reaches_the_log(served):
+    """A gateway that puts its token (whole, or without its prefix) or the admin token in
+    X-Request-ID gets a fresh id; so do ids with a token prefix, too long, or with characters
+    outside letters, digits and ``._:-``; a plain one is kept. The log holds no token."""
+    base, device_token, log_path = served
+    refused = [device_token, ADMIN_TOKEN, f"trace-{ADMIN_TOKEN}", device_token[4:],
+               "x.rwk_abc", "a" * 65, "id with spaces", "id/slash"]
+    for request_id in refused + ["gw-0007:upload.42"]:
+        response = httpx.post(f"{base}/api/v1/ingest/batches", content=json.dumps(make_batch()),
+                              headers={"Authorization": f"Bearer {device_token}",
+                                       "Content-Type": "application/json",
+                                       "X-Request-ID": request_id})
+        assert response.status_code in (200, 201)
+        answered = response.headers["X-Request-ID"]
+        if request_id in refused:
+            assert answered != request_id and len(answered) == 32 and int(answered, 16) >= 0
+        else:
+            assert answered == request_id
+    while log_path.read_text().count("/api/v1/ingest/batches") < len(refused) + 1:
+        time.sleep(0.05)  # the request lines reach the log (pytest-timeout bounds the wait)
+    text = log_path.read_text()
+    assert device_token not in text and device_token[4:] not in text and ADMIN_TOKEN not in text
+    assert '"request_id": "gw-0007:upload.42"' in text
+
+
+def _stall(base: str, data: bytes) -> tuple[socket.socket, float]:
+    sock = _connect(base)
+    sock.sendall(data)
+    return sock, time.monotonic()
+
+
+@pytest.mark.slow
+@SQLITE_ONLY
+def test_stalled_clients_are_cut_off_after_the_timeouts_and_the_service_goes_on(database_url):
+    """`serve --limit-concurrency 20` with 1 s header and body timeouts: 20 clients that stall
+    (half a header, a header dribbled a byte at a time, half an upload's body) once held every
+    connection slot for good, so everyone else got 503. Each is now answered 408 and
+    disconnected no sooner than its timeout, and then others are served. Heads over the size
+    limit, complete or not, are 431 and closed."""
+    timeout_s = 1.0
+    env = {"RIDEWATCH_HEADER_TIMEOUT_S": str(timeout_s), "RIDEWATCH_BODY_TIMEOUT_S": str(timeout_s),
+           "RIDEWATCH_MAX_HEADER_BYTES": "4096"}
+    with serving(database_url, "--limit-concurrency", "20", extra_env=env) as base:
+        token = httpx.post(f"{base}/api/v1/vehicles", json=ZAFIRA, headers=ADMIN
+                           ).json()["device_token"]
+        body = json.dumps(make_batch()).encode()
+        upload_head = _head("POST", "/api/v1/ingest/batches", {
+            "Authorization": f"Bearer {token}", "Content-Type": "application/json",
+            "Content-Length": str(len(body))})
+        stalled = [_stall(base, b"POST /api/v1/ingest/batches HTTP/1.1\r\nHost: x\r\nContent-Le")
+                   for _ in range(17)]
+        stalled += [_stall(base, upload_head + body[:len(body) // 2]) for _ in range(2)]
+        dribbler, dribble_started = _stall(base, b"G")
+        for byte in b"ET /livez HTTP/1.1\r\nHost: x\r\n":  # never ends its head
+            try:
+                dribbler.sendall(bytes([byte]))
+            except (BrokenPipeError, ConnectionResetError):
+                break  # cut off by the server
+            time.sleep(timeout_s / 10)
+        for sock, started in stalled + [(dribbler, dribble_started)]:
+            status, _, answer = _answer_then_close(sock)
+            assert status == 408 and json.loads(answer)["error"]["code"] == "request_timeout"
+            assert time.monotonic() - started >= timeout_s
+            sock.close()
+        assert httpx.get(f"{base}/livez").status_code == 200
+        for head in (_head("GET", "/livez", {"X-Filler": "x" * 5000}),  # complete, too large
+                     b"GET /livez HTTP/1.1\r\nX-Filler: " + b"x" * 5000):  # never ends
+            with _connect(base) as sock:
+                sock.sendall(head)
+                status, _, answer = _answer_then_close(sock)
+                assert status == 431 and json.loads(answer)["error"]["code"] == "headers_too_large"
+        assert httpx.get(f"{base}/livez").status_code == 200

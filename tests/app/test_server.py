@@ -25,6 +25,8 @@ from app.ingest.repository import read_channel
 from app.models import AnalysisWork, Batch, Chunk
 
 RIDEWATCH = str(Path(sys.executable).with_name("ridewatch"))
+#: Shared by the workers of a `serve --workers N` (required for N > 1).
+SESSION_SECRET = "session-secret-for-tests-0123456789abcdef"
 
 
 def free_port() -> int:
@@ -44,7 +46,7 @@ def serving(database_url: str, *args: str, log_path: Path | None = None,
     port = free_port()
     env = {**os.environ, "RIDEWATCH_DATABASE_URL": database_url,
            "RIDEWATCH_ADMIN_TOKEN": ADMIN_TOKEN, "RIDEWATCH_WORKER_IN_PROCESS": "false",
-           **(extra_env or {})}
+           "RIDEWATCH_SESSION_SECRET": SESSION_SECRET, **(extra_env or {})}
     env.pop("PROMETHEUS_MULTIPROC_DIR", None)
     with contextlib.ExitStack() as stack:
         if log_path is None:
