@@ -21,5 +21,6 @@ VOLUME /var/lib/ridewatch
 EXPOSE 8000
 HEALTHCHECK --interval=30s --timeout=3s CMD python -c \
     "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/readyz')"
-# Migrate, then serve (the service refuses to start on a schema behind head).
-CMD ["sh", "-c", "ridewatch db upgrade && exec ridewatch serve --host 0.0.0.0 --port 8000 --workers ${RIDEWATCH_WORKERS:-2}"]
+# Migrate, then serve (the service refuses to start on a schema behind head). More than one
+# worker (RIDEWATCH_WORKERS) needs RIDEWATCH_SESSION_SECRET, shared by them.
+CMD ["sh", "-c", "ridewatch db upgrade && exec ridewatch serve --host 0.0.0.0 --port 8000 --workers ${RIDEWATCH_WORKERS:-1}"]

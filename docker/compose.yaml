@@ -1,20 +1,25 @@
-# ridewatch with PostgreSQL:  RIDEWATCH_ADMIN_TOKEN=$(openssl rand -hex 24) docker compose -f docker/compose.yaml up
+# ridewatch with PostgreSQL; secrets come from the environment, none is in this file:
+#   export RIDEWATCH_ADMIN_TOKEN=$(openssl rand -hex 24) RIDEWATCH_DB_PASSWORD=$(openssl rand -hex 24)
+#   export RIDEWATCH_SESSION_SECRET=$(openssl rand -hex 32)
+#   docker compose -f docker/compose.yaml up
 # db -> migrate (one shot: `ridewatch db upgrade`) -> api (HTTP) and worker (analysis), each
 # with a healthcheck. The api and workers refuse a schema behind head, so they start only after
-# the migration has completed.
+# the migration has completed. The api's two workers share RIDEWATCH_SESSION_SECRET (serve
+# refuses several workers without it: each would sign dashboard sessions with its own).
 x-ridewatch: &ridewatch
   build:
     context: ..
     dockerfile: docker/Dockerfile
   environment: &ridewatch-env
-    RIDEWATCH_DATABASE_URL: postgresql+psycopg://ridewatch:ridewatch@db/ridewatch
+    RIDEWATCH_DATABASE_URL: postgresql+psycopg://ridewatch@db/ridewatch
+    PGPASSWORD: ${RIDEWATCH_DB_PASSWORD:?set RIDEWATCH_DB_PASSWORD, the database password}
 
 services:
   db:
     image: postgres:15
     environment:
       POSTGRES_USER: ridewatch
-      POSTGRES_PASSWORD: ridewatch
+      POSTGRES_PASSWORD: ${RIDEWATCH_DB_PASSWORD:?set RIDEWATCH_DB_PASSWORD, the database password}
       POSTGRES_DB: ridewatch
     volumes:
       - pgdata:/var/lib/postgresql/data
@@ -43,6 +48,7 @@ services:
     environment:
       <<: *ridewatch-env
       RIDEWATCH_ADMIN_TOKEN: ${RIDEWATCH_ADMIN_TOKEN:?set an admin token of 24+ characters}
+      RIDEWATCH_SESSION_SECRET: ${RIDEWATCH_SESSION_SECRET:?set a session secret of 32+ characters}
       RIDEWATCH_WORKER_IN_PROCESS: "false"  # analysis runs in the worker service below
     healthcheck:  # ready: the database answers and its schema is at head
       test: ["CMD", "python", "-c",
