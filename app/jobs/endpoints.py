@@ -6,7 +6,7 @@ import logging
 import threading
 from typing import Annotated
 
-from fastapi import APIRouter, BackgroundTasks
+from fastapi import APIRouter, BackgroundTasks, Path
 
 from app.api.body import json_body, request_body
 from app.api.deps import Admin, ReadSession, SettingsDep, WriteSession, admin
@@ -41,7 +41,8 @@ def start_reanalysis(body: Annotated[ReanalysisIn, json_body(ReanalysisIn,
 
 @router.get("/{job_id}", response_model=JobOut, summary="A re-analysis job's status",
             responses=error_responses(401, 403, 404, 422, 503))
-def get_reanalysis(job_id: int, _: Admin, session: ReadSession) -> JobOut:
+def get_reanalysis(job_id: Annotated[int, Path(ge=1, le=2**63 - 1)], _: Admin,
+                   session: ReadSession) -> JobOut:
     """`queued`, `running` with progress, `done` with the summary, or `failed` with the reason."""
     return service.job_status(session, job_id)
 

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import uuid
+
+import pytest
 from fastapi.testclient import TestClient
+from ingest_helpers import ADMIN_TOKEN
 
 from app.core.config import Settings
 from app.ingest.schemas import BatchIn
@@ -15,8 +19,8 @@ def test_openapi_documents_upload_and_errors(tmp_path):
     upload = schema["paths"]["/api/v1/ingest/batches"]["post"]
     assert (upload["requestBody"]["content"]["application/json"]["schema"]["$ref"]
             == "#/components/schemas/BatchIn")
-    assert set(upload["responses"]) == {"200", "201", "401", "403", "409", "413", "415", "422",
-                                        "429", "503"}
+    assert set(upload["responses"]) == {"200", "201", "401", "403", "408", "409", "413", "415",
+                                        "422", "429", "503"}
     for status in ("409", "413", "422", "503"):
         ref = upload["responses"][status]["content"]["application/json"]["schema"]["$ref"]
         assert ref == "#/components/schemas/ErrorBody"
@@ -30,3 +34,42 @@ def test_openapi_documents_upload_and_errors(tmp_path):
     register = schema["paths"]["/api/v1/vehicles"]["post"]
     assert register["requestBody"]["content"]["application/json"]["schema"]["$ref"].endswith(
         "/VehicleIn")
+
+
+def _body_operations(schema: dict) -> list[tuple[str, str, dict]]:
+    return [(method, path.replace("{fault_id}", str(uuid.uuid4())), operation)
+            for path, operations in schema["paths"].items()
+            for method, operation in operations.items() if "requestBody" in operation]
+
+
+@pytest.mark.parametrize("database_url", ["sqlite"], indirect=True)
+def test_every_answer_to_a_bad_body_is_documented_with_the_routes_limit(client, device_token):
+    """On every operation with a body: the limit is documented (``x-max-body-bytes``, in the
+    description too), and what the real app answers to no credential, a malformed body, a
+    wrong media type, an unknown encoding and a declared length over the limit is among the
+    operation's documented statuses (413 for the last). A malformed fault-action body once
+    answered an undocumented 400, a re-analysis one an undocumented 415."""
+    schema = client.get("/openapi.json").json()
+    operations = _body_operations(schema)
+    assert len(operations) >= 5
+    for method, path, operation in operations:
+        limit = operation["requestBody"]["x-max-body-bytes"]
+        assert f"at most {limit} bytes" in operation["requestBody"]["description"]
+        documented = {int(status) for status in operation["responses"]}
+        assert {401, 403, 408, 413, 415, 422, 503} <= documented, path
+        token = device_token if path.startswith("/api/v1/ingest") else ADMIN_TOKEN
+        credential = {"Authorization": f"Bearer {token}"}
+        json_type = {"Content-Type": "application/json"}
+        for headers, content in [
+            ({}, b"{}"),
+            ({**credential, **json_type}, b'{"note": '),
+            ({**credential, **json_type}, b"\xff\xfe not json"),
+            ({**credential, "Content-Type": "text/plain"}, b"{}"),
+            ({**credential, **json_type, "Content-Encoding": "br"}, b"{}"),
+        ]:
+            response = client.request(method, path, content=content, headers=headers)
+            assert response.status_code in documented, (path, headers, response.text)
+            assert response.status_code < 500
+        over = {**credential, **json_type, "Content-Length": str(limit + 1)}
+        response = client.request(method, path, content=b"x" * (limit + 1), headers=over)
+        assert response.status_code == 413, (path, response.text)
