@@ -23,11 +23,6 @@ REQUEST_ID: contextvars.ContextVar[str | None] = contextvars.ContextVar("request
 _SECRET = re.compile(r"(?i)(bearer\s+|\brw[dk]_)[A-Za-z0-9._~+/=-]+")
 
 
-def looks_like_token(text: str) -> bool:
-    """Whether ``text`` holds something :func:`redact` would mask."""
-    return _SECRET.search(text) is not None
-
-
 def redact(text: str) -> str:
     """``text`` with bearer credentials and ``rwd_``/``rwk_`` tokens masked."""
     return _SECRET.sub(lambda m: m.group(1) + "***", text)

@@ -1,13 +1,14 @@
 """The request middleware: a request id in and out, one JSON log line and the metrics per request.
 
 A pure ASGI middleware (no body buffering). The id is the caller's ``X-Request-ID`` if it is a
-short, plain token (letters, digits, ``._:-``, at most :data:`MAX_REQUEST_ID_CHARS`) that does
-not look like a credential (one of our token prefixes, or the environment's admin token within
-it), else a new random one: a gateway that sends its token there by mistake must not have it
-written to the log. The id is sent back in ``X-Request-ID`` and set in
-:data:`app.ops.logging.REQUEST_ID` for every line logged while the request is served. The request
-line holds the method, the route's path template (never the raw path, which may hold ids, nor
-the query string or headers, which may hold credentials), the status and ``duration_ms``.
+short, plain token (letters, digits, ``._:-``, at most :data:`MAX_REQUEST_ID_CHARS`) that holds
+no credential (neither one of our token prefixes, nor the environment's admin token, nor the
+random part of the request's own bearer token), else a new random one: a gateway that sends its
+token there by mistake must not have it written to the log. The id is sent back in
+``X-Request-ID`` and set in :data:`app.ops.logging.REQUEST_ID` for every line logged while the
+request is served. The request line holds the method, the route's path template (never the raw
+path, which may hold ids, nor the query string or headers, which may hold credentials), the
+status and ``duration_ms``.
 
 An answer sent before the request's body has fully arrived (401 before reading, 413 on a
 declared length, 408) carries ``Connection: close``, so that uvicorn closes the connection
@@ -26,7 +27,7 @@ from starlette.datastructures import Headers, MutableHeaders
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.api.body import has_body
-from app.ops.logging import REQUEST_ID, looks_like_token
+from app.ops.logging import REQUEST_ID
 from app.ops.metrics import Metrics
 
 log = logging.getLogger("ridewatch.request")
@@ -34,15 +35,26 @@ REQUEST_ID_HEADER = "x-request-id"
 #: Longest caller-chosen request id kept (a UUID is 36).
 MAX_REQUEST_ID_CHARS = 64
 _PLAIN_ID = re.compile(rf"[A-Za-z0-9._:-]{{1,{MAX_REQUEST_ID_CHARS}}}")
+#: How every token the service issues begins (``rwd_`` device, ``rwk_`` API key).
+_TOKEN_PREFIX = re.compile(r"(?i)rw[dk]_")
 
 
 def request_id_of(scope: Scope, admin_token: SecretStr | None = None) -> str:
     """The caller's request id if plain and not credential-shaped, else a new one (32 hex)."""
-    text = Headers(scope=scope).get(REQUEST_ID_HEADER, "")
-    if (_PLAIN_ID.fullmatch(text) and not looks_like_token(text)
-            and not (admin_token and admin_token.get_secret_value() in text)):
+    headers = Headers(scope=scope)
+    text = headers.get(REQUEST_ID_HEADER, "")
+    if _PLAIN_ID.fullmatch(text) and not _TOKEN_PREFIX.search(text) and not any(
+            secret in text for secret in _secrets_of(headers, admin_token)):
         return text
     return uuid.uuid4().hex
+
+
+def _secrets_of(headers: Headers, admin_token: SecretStr | None) -> list[str]:
+    """The admin token and the request's own bearer credential (its random part)."""
+    scheme, _, presented = headers.get("authorization", "").partition(" ")
+    presented = presented.strip() if scheme.lower() == "bearer" else ""
+    random_part = presented[4:] if _TOKEN_PREFIX.match(presented) else presented
+    return [s for s in (admin_token.get_secret_value() if admin_token else "", random_part) if s]
 
 
 def route_template(scope: Scope) -> str:
