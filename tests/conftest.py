@@ -19,6 +19,13 @@ from app.bench.postgres import ThrowawayPostgres, find_bindir
 from app.core import migrations
 
 DATABASES = ("sqlite", "postgresql")
+#: The suite's batches carry fixed data times (December 2026), which the service's data-time
+#: window (RIDEWATCH_MAX_CLOCK_AHEAD_S, _MAX_DATA_AGE_DAYS: minutes ahead of its clock to 30
+#: days behind) refuses as the real clock moves on. The suite widens it to a century each way
+#: for every app and server process it starts; the window's own tests set it explicitly.
+CENTURY_DAYS = 36525
+os.environ.setdefault("RIDEWATCH_MAX_CLOCK_AHEAD_S", str(CENTURY_DAYS * 86400))
+os.environ.setdefault("RIDEWATCH_MAX_DATA_AGE_DAYS", str(CENTURY_DAYS))
 _counter = itertools.count()
 
 

@@ -63,10 +63,16 @@ def corner_channels(session: Session, vehicle_id: str) -> list[tuple[str, str | 
     return [tuple(r) for r in rows]
 
 
-def batch_spans_after(session: Session, vehicle_id: str,
-                      cursor: dt.datetime | None) -> list[BatchSpan]:
-    """The vehicle's batches ending after ``cursor`` (all if None), by data start."""
-    where = [Batch.vehicle_id == vehicle_id]
+def batch_spans_after(session: Session, vehicle_id: str, cursor: dt.datetime | None,
+                      horizon: dt.datetime) -> list[BatchSpan]:
+    """The vehicle's batches ending after ``cursor`` (all if None) and starting by ``horizon``,
+    by data start.
+
+    ``horizon`` is the server's clock: a batch stamped ahead of it (a gateway clock gone wrong,
+    stored before uploads were checked against the clock) waits until the clock reaches it,
+    so it can neither end the runs of real data as a final gap nor carry the cursor past them.
+    """
+    where = [Batch.vehicle_id == vehicle_id, Batch.started_at <= horizon]
     if cursor is not None:
         where += [Batch.started_at >= cursor - dt.timedelta(seconds=MAX_CHUNK_S),
                   Batch.ended_at > cursor]

@@ -94,7 +94,7 @@ def analyse_next(database: Database, worker_id: str, stale_after_s: float,
     with database.read() as session:
         snapshot = _snapshot(session, vehicle_id)
         params = vehicle_parameters(session, vehicle_id)
-        spans = repository.batch_spans_after(session, vehicle_id, snapshot.cursor)
+        spans = repository.batch_spans_after(session, vehicle_id, snapshot.cursor, utcnow())
         runs, more = plan_runs(snapshot.cursor, spans, max_windows)
         channels = repository.corner_channels(session, vehicle_id)
         streams = [read_run(session, vehicle_id, channels, run) for run in runs]

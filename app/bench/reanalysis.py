@@ -68,7 +68,7 @@ def store_stream(database: Database, vehicle_id: str, stream: SensorStream,
     the number of batches."""
     from app.ingest import repository
     from app.ingest.schemas import BatchIn
-    from app.ingest.service import prepare, store_group
+    from app.ingest.service import ANY_DATA_TIME, prepare, store_group
 
     node_of = {(n["sensor"], n.get("position")): n["node_id"] for n in nodes}
     n_batches = int(np.ceil(max(c.duration_s for c in stream.channels) / BATCH_S - 1e-9))
@@ -89,7 +89,7 @@ def store_stream(database: Database, vehicle_id: str, stream: SensorStream,
                     for c in stream.channels]}))
         with database.write() as session:
             known = repository.nodes_by_id(session, vehicle_id)
-            store_group(session, [prepare(batch, known) for batch in group])
+            store_group(session, [prepare(batch, known, ANY_DATA_TIME) for batch in group])
     return n_batches
 
 

@@ -40,6 +40,14 @@ class Settings(BaseSettings):
         description="Longest wait for a database lock or connection before answering 503.")
     retry_after_s: int = Field(
         5, ge=1, description="Retry-After seconds sent with 503 (database unavailable).")
+    max_clock_ahead_s: float = Field(
+        300.0, ge=0,
+        description="Latest data end accepted, s ahead of the server's clock (a gateway clock "
+                    "a few minutes fast is tolerated; one years ahead is refused with 422).")
+    max_data_age_days: float = Field(
+        30.0, gt=0,
+        description="Oldest data start accepted, days behind the server's clock (gateways "
+                    "buffer data while offline; older data, or a clock reset to 1970, is 422).")
 
     @field_validator("admin_token")
     @classmethod

@@ -32,6 +32,7 @@ from app.ingest import repository, service
 from app.ingest.parsing import parse_batch
 from app.ingest.schemas import BatchDuplicate, BatchIn, BatchStored
 from app.ingest.writer import BatchWriter
+from app.models import utcnow
 
 router = APIRouter(prefix="/api/v1/ingest", tags=["ingest"])
 #: How long an uploader's credential and nodes are reused without a database read, s.
@@ -112,7 +113,11 @@ async def upload_batch(request: Request, caller: Annotated[Uploader, Depends(upl
         raise invalid_input(exc.errors()) from None
     if batch.vehicle_id != caller.device.vehicle_id:
         raise await run_in_threadpool(_other_vehicle_error, request, caller.device, batch)
-    result = await batch_writer(request.app.state).store(service.prepare(batch, caller.nodes))
+    settings = get_settings(request)
+    window = service.DataTimeWindow.around(utcnow(), settings.max_clock_ahead_s,
+                                           settings.max_data_age_days)
+    result = await batch_writer(request.app.state).store(service.prepare(batch, caller.nodes,
+                                                                         window))
     if result.status == "duplicate":
         answer, status = {"batch_id": str(result.batch_id), "status": "duplicate"}, 200
     else:

@@ -4,7 +4,10 @@ A batch is checked against the vehicle's registered nodes (node, sensor,
 position), its units converted to the stored units (:mod:`app.ingest.units`),
 its samples range-checked, and its channels' durations checked: every
 channel i lasts d_i = n_i / r_i, the batch 0.5-60 s, and two channels differ
-by at most one sample period, |d_i - d_j| <= max(1/r_i, 1/r_j).
+by at most one sample period, |d_i - d_j| <= max(1/r_i, 1/r_j). Its data time
+must lie in the :class:`DataTimeWindow` around the server's clock: a gateway
+whose clock jumped to 2100 or back to 1970 would otherwise store data that the
+analysis, which runs in data time, cannot place among the car's real data.
 
 The content fingerprint is the SHA-256 of the parsed, converted batch
 (ids, sequence, start time in microseconds, and per channel in node order
@@ -85,6 +88,25 @@ class PreparedBatch:
 
 
 @dataclass(frozen=True)
+class DataTimeWindow:
+    """The data times accepted: a batch starts at or after ``earliest`` and ends by ``latest``."""
+
+    earliest: dt.datetime
+    latest: dt.datetime
+
+    @classmethod
+    def around(cls, now: dt.datetime, max_ahead_s: float, max_age_days: float
+               ) -> "DataTimeWindow":
+        """``max_age_days`` behind ``now`` (buffered data) to ``max_ahead_s`` ahead (clock skew)."""
+        return cls(now - dt.timedelta(days=max_age_days), now + dt.timedelta(seconds=max_ahead_s))
+
+
+#: No bound on data time: for loaders of recorded data that bypass the upload endpoint.
+ANY_DATA_TIME = DataTimeWindow(dt.datetime.min.replace(tzinfo=dt.timezone.utc),
+                               dt.datetime.max.replace(tzinfo=dt.timezone.utc))
+
+
+@dataclass(frozen=True)
 class IngestResult:
     batch_id: uuid.UUID
     status: Literal["stored", "duplicate"]
@@ -100,8 +122,9 @@ def other_vehicle_error(session: Session, device: Principal, batch: BatchIn) -> 
                         f"({device.vehicle_id!r})", field="vehicle_id")
 
 
-def prepare(batch: BatchIn, nodes: dict[str, Row]) -> PreparedBatch:
-    """Check a batch against the vehicle's nodes and convert it; pure, raises InvalidInput."""
+def prepare(batch: BatchIn, nodes: dict[str, Row], window: DataTimeWindow) -> PreparedBatch:
+    """Check a batch against the vehicle's nodes and the data-time window and convert it; pure,
+    raises InvalidInput."""
     total = sum(c.samples.size for c in batch.channels)
     if total > MAX_SAMPLES:
         raise InvalidInput(f"{total} samples in all; at most {MAX_SAMPLES}", field="channels")
@@ -114,7 +137,9 @@ def prepare(batch: BatchIn, nodes: dict[str, Row]) -> PreparedBatch:
     chunks = tuple(_prepare_channel(i, channel, nodes) for i, channel in
                    enumerate(batch.channels))
     _check_durations(chunks)
-    return PreparedBatch(batch, chunks, _fingerprint(batch, chunks))
+    prepared = PreparedBatch(batch, chunks, _fingerprint(batch, chunks))
+    _check_data_time(prepared, window)
+    return prepared
 
 
 def store_group(session: Session, group: Sequence[PreparedBatch]
@@ -267,6 +292,21 @@ def _check_durations(chunks: tuple[PreparedChunk, ...]) -> None:
             f"channel {short} lasts {duration_s[short]:g} s and channel {long_} "
             f"{duration_s[long_]:g} s; channels may differ by one sample period at most",
             field=f"channels[{short}].samples")
+
+
+def _check_data_time(prepared: PreparedBatch, window: DataTimeWindow) -> None:
+    if prepared.started_at < window.earliest:
+        raise InvalidInput(f"the batch starts at {_rfc3339(prepared.started_at)}, before the "
+                           f"oldest data accepted ({_rfc3339(window.earliest)}, by the "
+                           "server's clock)", field="started_at")
+    if prepared.ended_at > window.latest:
+        raise InvalidInput(f"the batch's data ends at {_rfc3339(prepared.ended_at)}, after the "
+                           f"latest data time accepted ({_rfc3339(window.latest)}, by the "
+                           "server's clock): is the gateway's clock ahead?", field="started_at")
+
+
+def _rfc3339(t: dt.datetime) -> str:
+    return t.isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
 def _fingerprint(batch: BatchIn, chunks: tuple[PreparedChunk, ...]) -> str:

@@ -158,7 +158,7 @@ def _start(session: Session, job_id: int) -> list[str]:
 
 
 def _spans(session: Session, job: ReanalysisJob, vehicle_id: str, cursor: dt.datetime | None):
-    spans = analysis.batch_spans_after(session, vehicle_id, cursor)
+    spans = analysis.batch_spans_after(session, vehicle_id, cursor, utcnow())
     return [s for s in spans if job.until is None or s.ended_at <= job.until]
 
 

@@ -25,7 +25,7 @@ from app.models import AnalysisWork, Batch, Chunk
 def prepared(database: Database, body: dict) -> service.PreparedBatch:
     with database.read() as session:
         nodes = repository.nodes_by_id(session, body["vehicle_id"])
-    return service.prepare(BatchIn.model_validate(body), nodes)
+    return service.prepare(BatchIn.model_validate(body), nodes, service.ANY_DATA_TIME)
 
 
 def counts(database: Database) -> tuple[int, int]:

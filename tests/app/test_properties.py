@@ -57,7 +57,7 @@ def test_chunks_decode_to_the_converted_samples(samples, unit, sensitivity):
                          "position": "front_left", "sample_rate_hz": 1000.0, "unit": unit,
                          "samples": samples.tolist()}]
     nodes = {"vib-fl": Node("vib-fl", "accelerometer", "front_left", sensitivity)}
-    prepared = service.prepare(BatchIn.model_validate(body), nodes)
+    prepared = service.prepare(BatchIn.model_validate(body), nodes, service.ANY_DATA_TIME)
     decoded = np.frombuffer(service._chunk_row(prepared, prepared.chunks[0])["samples"],
                             dtype=SAMPLE_DTYPE)
     expected = (samples * factor_to_stored("accelerometer", unit, sensitivity)).astype(np.float32)
@@ -81,7 +81,8 @@ def test_any_interleaving_and_duplication_stores_each_batch_once(device_token, d
         nodes = repository.nodes_by_id(session, "zafira-001")
     outcomes = collections.defaultdict(list)
     for group in groups:
-        results = commit_group(database, [service.prepare(bodies[i], nodes) for i in group])
+        results = commit_group(database, [service.prepare(bodies[i], nodes, service.ANY_DATA_TIME)
+                                             for i in group])
         for i, result in zip(group, results):
             outcomes[i].append(result.status)
     for i, statuses in outcomes.items():
