@@ -14,7 +14,8 @@ from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from sqlalchemy import Row, bindparam, func, insert, literal, select, union_all, update
+from sqlalchemy import (Row, bindparam, delete, func, insert, literal, select, union_all,
+                        update)
 from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert
@@ -98,6 +99,63 @@ def highest_sequences(session: Session, gateways: Sequence[tuple[str, str]],
 def record_sequences(session: Session, rows: list[dict]) -> None:
     """Mark batches late or after a gap: rows of b_batch_id, late, gap_before (executemany)."""
     session.execute(_RECORD_SEQUENCE, rows)
+
+
+@dataclass(frozen=True)
+class ChannelSpan:
+    """A channel's data time [started_at, ended_at) in an upload (``position`` None: speed)."""
+
+    vehicle_id: str
+    sensor: str
+    position: str | None
+    started_at: dt.datetime
+    ended_at: dt.datetime
+
+
+@functools.lru_cache(maxsize=256)
+def _overlaps_statement(speed: tuple[bool, ...]):
+    """``SELECT i, batch_id, started_at, ended_at ... UNION ALL ...``: the stored chunks of each
+    probe's channel overlapping its span by more than the jitter (the bounds come as
+    parameters), each by the chunks' (vehicle, sensor, position, started_at) index. Built once
+    per pattern of speed probes (``position IS NULL``)."""
+    chunks = Chunk.__table__.c
+
+    def probe(i: int, is_speed: bool):
+        position = (chunks.position.is_(None) if is_speed
+                    else chunks.position == bindparam(f"position_{i}"))
+        return (select(literal(i).label("i"), chunks.batch_id, chunks.started_at,
+                       chunks.ended_at)
+                .where(chunks.vehicle_id == bindparam(f"vehicle_{i}"),
+                       chunks.sensor == bindparam(f"sensor_{i}"), position,
+                       chunks.started_at >= bindparam(f"index_from_{i}"),
+                       chunks.started_at < bindparam(f"before_{i}"),
+                       chunks.ended_at > bindparam(f"after_{i}")))
+
+    return union_all(*(probe(i, is_speed) for i, is_speed in enumerate(speed)))
+
+
+def overlapping_chunks(session: Session, spans: Sequence[ChannelSpan], jitter_s: float
+                       ) -> list[tuple[int, uuid.UUID, dt.datetime, dt.datetime]]:
+    """Stored chunks of the spans' channels that overlap them by more than ``jitter_s``: rows of
+    (index of the span, batch_id, started_at, ended_at), in one statement."""
+    if not spans:
+        return []
+    jitter = dt.timedelta(seconds=jitter_s)
+    parameters = {}
+    for i, span in enumerate(spans):
+        parameters |= {f"vehicle_{i}": span.vehicle_id, f"sensor_{i}": span.sensor,
+                       f"index_from_{i}": span.started_at - dt.timedelta(seconds=MAX_CHUNK_S),
+                       f"before_{i}": span.ended_at - jitter,
+                       f"after_{i}": span.started_at + jitter}
+        if span.position is not None:
+            parameters[f"position_{i}"] = span.position
+    statement = _overlaps_statement(tuple(span.position is None for span in spans))
+    return [tuple(row) for row in session.execute(statement, parameters)]
+
+
+def delete_batches(session: Session, batch_ids: Collection[uuid.UUID]) -> None:
+    """Delete batch rows inserted in this transaction (refused before their chunks went in)."""
+    session.execute(delete(Batch.__table__).where(Batch.__table__.c.batch_id.in_(list(batch_ids))))
 
 
 def insert_chunks(session: Session, rows: list[dict]) -> None:

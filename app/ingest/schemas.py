@@ -28,6 +28,9 @@ DURATION_RANGE_S = (0.5, 60.0)
 #: Sample-rate ranges by sensor, Hz.
 RATE_RANGE_HZ = {"accelerometer": (100.0, 10_000.0), "tyre_pressure": (100.0, 10_000.0),
                  "speed": (1.0, 100.0)}
+#: Jitter of the gateways' clocks between consecutive batches, s: a batch may start this much
+#: after the previous one's end (spliced back to back) or before it (not an overlap).
+CLOCK_JITTER_S = 0.1
 _NUMBER_TYPES = frozenset((float, int))
 _FLOAT_MAX = sys.float_info.max
 

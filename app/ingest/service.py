@@ -19,8 +19,10 @@ caller's one transaction (group commit: one commit for all), as if stored
 one after another: insert each batch unless its ``batch_id`` exists (the
 database decides). If it existed: the same fingerprint is a duplicate (200),
 another is a conflict (409), and nothing of it is written. If new: enqueue
-analysis work for the vehicle, record whether the batch is late or follows
-a sequence gap, and insert its chunks.
+analysis work for the vehicle; refuse it (409, nothing kept) if a channel's
+samples overlap samples of that channel stored before (a node's data time is
+stored once, whatever the batch_id); record whether the batch is late or
+follows a sequence gap, and insert its chunks.
 """
 
 from __future__ import annotations
@@ -41,7 +43,8 @@ from app.auth.service import Principal
 from app.core.errors import Conflict, Forbidden, InvalidInput, RidewatchError
 from app.ingest import repository
 from app.ingest.repository import SAMPLE_DTYPE
-from app.ingest.schemas import DURATION_RANGE_S, MAX_SAMPLES, RATE_RANGE_HZ, BatchIn
+from app.ingest.schemas import (CLOCK_JITTER_S, DURATION_RANGE_S, MAX_SAMPLES, RATE_RANGE_HZ,
+                                BatchIn)
 from app.ingest.units import STORED_UNIT, UnitError, factor_to_stored
 from app.vehicles.repository import vehicle_exists
 from app.work import repository as work
@@ -152,10 +155,12 @@ def store_group(session: Session, group: Sequence[PreparedBatch]
     vehicle's work-queue row in vehicle order, then the sequence records and
     chunks, which touch only the group's own new rows. Groups committed
     concurrently, by one process or several, therefore cannot deadlock. The
-    work upsert (a row lock on PostgreSQL) comes before the sequence reads, so
-    concurrent groups with batches of one vehicle see each other's sequences.
-    Six statements per group at most (five without a duplicate), whatever its
-    batches, vehicles and gateways: each is a round trip to PostgreSQL.
+    work upsert (a row lock on PostgreSQL) comes before the overlap and
+    sequence reads, so concurrent groups with batches of one vehicle see each
+    other's chunks and sequences. Seven statements per group at most (six
+    without a duplicate), whatever its batches, vehicles and gateways: each is
+    a round trip to PostgreSQL; a group with an overlapping batch takes two
+    more (its row deleted, its count taken back from the work row).
     """
     ordered = sorted(group, key=lambda p: (p.batch.vehicle_id, p.batch.gateway_id,
                                            p.batch.sequence, p.batch.batch_id))
@@ -174,10 +179,17 @@ def store_group(session: Session, group: Sequence[PreparedBatch]
                 for p in ordered}
     if not stored:
         return [outcomes[id(p)] for p in group]
-    by_vehicle = [list(b) for _, b in itertools.groupby(stored, key=lambda p: p.batch.vehicle_id)]
-    work.enqueue_all(session, [work.NewData(
-        batches[0].batch.vehicle_id, min(p.started_at for p in batches),
-        max(p.ended_at for p in batches), len(batches)) for batches in by_vehicle])
+    work.enqueue_all(session, _new_data(stored))
+    refused = _overlap_conflicts(session, stored)
+    if refused:
+        repository.delete_batches(session, refused)
+        work.enqueue_all(session, _new_data([p for p in stored if p.batch.batch_id in refused],
+                                            sign=-1))
+        stored = [p for p in stored if p.batch.batch_id not in refused]
+        outcomes |= {id(p): refused[p.batch.batch_id] for p in ordered
+                     if p.batch.batch_id in refused}
+        if not stored:
+            return [outcomes[id(p)] for p in group]
     by_gateway = [list(b) for _, b in itertools.groupby(
         stored, key=lambda p: (p.batch.vehicle_id, p.batch.gateway_id))]
     highest = repository.highest_sequences(
@@ -189,6 +201,61 @@ def store_group(session: Session, group: Sequence[PreparedBatch]
         repository.record_sequences(session, sequence_rows)
     repository.insert_chunks(session, [_chunk_row(p, c) for p in stored for c in p.chunks])
     return [outcomes[id(p)] for p in group]
+
+
+def _new_data(batches: list[PreparedBatch], sign: int = 1) -> list[work.NewData]:
+    """Each vehicle's data time and count of ``batches`` (in vehicle order) for its work row;
+    ``sign`` -1 takes back batches counted and then refused."""
+    by_vehicle = [list(b) for _, b in itertools.groupby(batches, key=lambda p: p.batch.vehicle_id)]
+    return [work.NewData(b[0].batch.vehicle_id, min(p.started_at for p in b),
+                         max(p.ended_at for p in b), sign * len(b)) for b in by_vehicle]
+
+
+def _overlap_conflicts(session: Session, stored: list[PreparedBatch]) -> dict[uuid.UUID, Conflict]:
+    """The new batches (in store order) with a channel whose samples overlap samples of that
+    channel already stored, or stored by an earlier batch of the group: the conflict of each.
+
+    A node's data time is stored once: a batch re-sent under a new batch_id (a gateway that lost
+    its record of the first) would otherwise be stored and analysed twice. Batches carrying
+    other nodes for the same seconds (a car with more channels than a batch holds) do not
+    overlap; neither do consecutive batches within the clocks' jitter.
+    """
+    probes = [(p, i, repository.ChannelSpan(p.batch.vehicle_id, c.sensor, c.position,
+                                            p.started_at, _chunk_end(p, c)))
+              for p in stored for i, c in enumerate(p.chunks)]
+    refused: dict[uuid.UUID, Conflict] = {}
+    for k, batch_id, started_at, ended_at in repository.overlapping_chunks(
+            session, [span for _, _, span in probes], CLOCK_JITTER_S):
+        prepared, i, span = probes[k]
+        refused.setdefault(prepared.batch.batch_id,
+                           _overlap_conflict(prepared, i, span, batch_id, started_at, ended_at))
+    jitter = dt.timedelta(seconds=CLOCK_JITTER_S)
+    taken: dict[tuple, list[tuple[uuid.UUID, dt.datetime, dt.datetime]]] = {}
+    for prepared, i, span in probes:
+        if prepared.batch.batch_id in refused:
+            continue
+        channel = (span.vehicle_id, span.sensor, span.position)
+        for batch_id, started_at, ended_at in taken.get(channel, ()):
+            if started_at < span.ended_at - jitter and ended_at > span.started_at + jitter:
+                refused[prepared.batch.batch_id] = _overlap_conflict(
+                    prepared, i, span, batch_id, started_at, ended_at)
+                break
+        else:
+            taken.setdefault(channel, []).append((prepared.batch.batch_id, span.started_at,
+                                                  span.ended_at))
+    return refused
+
+
+def _overlap_conflict(prepared: PreparedBatch, i: int, span, batch_id: uuid.UUID,
+                      started_at: dt.datetime, ended_at: dt.datetime) -> Conflict:
+    node = prepared.chunks[i].node_id
+    return Conflict(f"node {node!r} has samples for {_rfc3339(max(span.started_at, started_at))} "
+                    f"to {_rfc3339(min(span.ended_at, ended_at))} stored already (batch "
+                    f"{batch_id}); a node's data time is stored once", field=f"channels[{i}].samples")
+
+
+def _chunk_end(prepared: PreparedBatch, chunk: PreparedChunk) -> dt.datetime:
+    return prepared.started_at + dt.timedelta(seconds=chunk.duration_s)
 
 
 def _outcome(prepared: PreparedBatch, stored: bool, stored_fingerprint: str | None
@@ -230,8 +297,7 @@ def _chunk_row(prepared: PreparedBatch, chunk: PreparedChunk) -> dict:
     return {"batch_id": prepared.batch.batch_id, "vehicle_id": prepared.batch.vehicle_id,
             "node_id": chunk.node_id, "sensor": chunk.sensor, "position": chunk.position,
             "sample_rate_hz": chunk.sample_rate_hz, "unit": STORED_UNIT[chunk.sensor],
-            "started_at": prepared.started_at,
-            "ended_at": prepared.started_at + dt.timedelta(seconds=chunk.duration_s),
+            "started_at": prepared.started_at, "ended_at": _chunk_end(prepared, chunk),
             "n_samples": chunk.samples.size, "samples": chunk.samples.tobytes()}
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime as dt
 import gzip
 import json
 import uuid
@@ -9,6 +10,7 @@ import uuid
 import numpy as np
 
 ADMIN_TOKEN = "admin-token-for-tests-0123456789"
+FIRST_STARTED_AT = dt.datetime(2026, 12, 12, 10, 15, 30, tzinfo=dt.timezone.utc)
 ADMIN = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
 #: The contract's example registration (sensitivities in pC/(m/s^2) and pC per 0.1 MPa).
 ZAFIRA = {
@@ -30,9 +32,16 @@ def register(client, body: dict) -> str:
     return response.json()["device_token"]
 
 
-def make_batch(sequence: int = 1, duration_s: float = 1.0, started_at="2026-12-12T10:15:30.000Z",
+def make_batch(sequence: int = 1, duration_s: float = 1.0, started_at: str | None = None,
                vehicle_id: str = "zafira-001", seed: int = 0) -> dict:
-    """A valid batch of the contract's shape: accelerometer and pressure at 1 kHz, speed at 10 Hz."""
+    """A valid batch of the contract's shape: accelerometer and pressure at 1 kHz, speed at 10 Hz.
+
+    By default the batches of a gateway follow each other: sequence s starts (s - 1) durations
+    after FIRST_STARTED_AT (the service stores a node's data time once).
+    """
+    if started_at is None:
+        started_at = (FIRST_STARTED_AT + dt.timedelta(seconds=(sequence - 1) * duration_s)
+                      ).isoformat(timespec="milliseconds").replace("+00:00", "Z")
     rng = np.random.default_rng(seed)
     n_fast, n_speed = round(1000 * duration_s), round(10 * duration_s)
     return {

@@ -116,8 +116,8 @@ def test_concurrent_uploads_answer_each_and_store_once(client, device_token, dat
 def test_a_group_costs_a_few_statements_whatever_its_size(client, device_token, database,
                                                           monkeypatch):
     """Round trips to PostgreSQL are the cost of a group: its statements (insert, stored
-    fingerprints if a duplicate, work upsert, sequence read, sequence records, chunks) are per
-    group, not per batch, vehicle or gateway; each gateway's gaps and late batches (a sequence
+    fingerprints if a duplicate, work upsert, overlap read, sequence read, sequence records,
+    chunks) are per group, not per batch, vehicle or gateway; each gateway's gaps and late batches (a sequence
     stored before, under another batch_id, too) and each vehicle's pending batches come out as
     if stored one by one; and the batch rows, whose locks come first, go in batch_id order
     (one global lock order for concurrent groups)."""
@@ -134,7 +134,11 @@ def test_a_group_costs_a_few_statements_whatever_its_size(client, device_token, 
         return insert_batches(session, rows)
 
     def batch(vehicle: str, gateway: str, sequence: int, resent: int = 0) -> dict:
-        return {**body(sequence), "vehicle_id": vehicle, "gateway_id": gateway,
+        """Another gateway of the vehicle, or a sequence resent, carries other seconds (the
+        same node for the same seconds twice is a 409)."""
+        seconds = sequence + 10 * resent + 20 * (gateway == "gw-b")
+        return {**body(seconds), "vehicle_id": vehicle, "gateway_id": gateway,
+                "sequence": sequence,
                 "batch_id": str(uuid.uuid5(uuid.NAMESPACE_URL,
                                            f"{vehicle}/{gateway}/{sequence}/{resent}"))}
 
@@ -154,7 +158,7 @@ def test_a_group_costs_a_few_statements_whatever_its_size(client, device_token, 
             assert [o.status for o in outcomes] == [
                 "duplicate" if b in seen else "stored" for b in group]
             seen |= set(group)
-            assert len([s for s in executed if not s.startswith(("BEGIN", "SELECT node"))]) <= 6
+            assert len([s for s in executed if not s.startswith(("BEGIN", "SELECT node"))]) <= 7
     finally:
         event.remove(database.engine, "before_cursor_execute", count)
     assert all(order == sorted(order) and len(order) > 1 for order in inserted_orders)

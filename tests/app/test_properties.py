@@ -4,13 +4,15 @@ interleaving and duplication of the same batches stores each exactly once (SQLit
 from __future__ import annotations
 
 import collections
+import datetime as dt
+import itertools
 import uuid
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
-from ingest_helpers import make_batch
+from ingest_helpers import FIRST_STARTED_AT, make_batch
 from sqlalchemy import func, select
 
 from app.ingest import repository, service
@@ -22,6 +24,8 @@ from app.models import Batch, Chunk
 from model.parameters import G_MS2
 
 Node = collections.namedtuple("Node", "node_id sensor position sensitivity")
+#: Examples of the interleaving test, each given data times of its own (stored once per node).
+_EXAMPLES = itertools.count()
 FEW = settings(max_examples=15, deadline=None, database=None,
                suppress_health_check=[HealthCheck.function_scoped_fixture])
 sensitivities = st.floats(0.1, 100.0)
@@ -70,11 +74,12 @@ def test_any_interleaving_and_duplication_stores_each_batch_once(device_token, d
     """Groups of uploads (each group one transaction, as the writer commits them) naming five
     batches in any order, any number of times: each batch is answered `stored` exactly once,
     `duplicate` every other time, and the database holds it once with all its chunks."""
-    run = uuid.uuid4().int >> 72  # fresh batch ids and times per example
+    run = uuid.uuid4().int >> 72  # fresh batch ids per example, and fresh data times
+    first = FIRST_STARTED_AT + dt.timedelta(minutes=next(_EXAMPLES))
     bodies = []
     for i in range(5):
         body = make_batch(sequence=run * 10 + i, seed=i,
-                          started_at=f"2026-12-12T10:{i:02d}:{run % 60:02d}Z")
+                          started_at=(first + dt.timedelta(seconds=i)).isoformat())
         body["batch_id"] = str(uuid.UUID(int=(run << 8) + i))
         bodies.append(BatchIn.model_validate(body))
     with database.read() as session:
