@@ -318,10 +318,11 @@ class Fault(Base):
 
 
 class AnalysedBatch(Base):
-    """The worker's ledger: a stored batch it has accounted for.
+    """The ledger of the analysis: a stored batch whose data an analysis has used (the online
+    worker, or a re-analysis switched over). Retention deletes only samples of batches in it.
 
-    ``analysed``: its data lies in analysed windows; ``late``: it arrived after the data time
-    it covers had been analysed, and is left for re-analysis.
+    ``analysed``: its data lies in analysed windows, in data order; ``late``: it arrived after
+    the data time it covers had been analysed, and was analysed then in a run of its own.
     """
 
     __tablename__ = "analysed_batches"
@@ -346,7 +347,9 @@ class ReanalysisJob(Base):
     when every task is done the job's vehicles switch to it in one transaction (their state rows'
     ``detector_version`` is the active version). ``vehicles``: the vehicle ids asked for (null:
     all); ``since``/``until`` bound the data time re-analysed; ``rebaseline``: learn the baseline
-    again from ``since``. ``summary`` once done, ``error`` once failed.
+    again from ``since``. ``summary`` once done, ``error`` once failed. ``runner`` holds the
+    job while it runs and renews ``heartbeat_at``; a lease older than the stale limit is the
+    runner's death (:mod:`app.jobs.service`).
     """
 
     __tablename__ = "reanalysis_jobs"
@@ -367,6 +370,8 @@ class ReanalysisJob(Base):
     finished_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
     error: Mapped[str | None] = mapped_column(String(2000))
     summary: Mapped[dict | None] = mapped_column(JSON)
+    runner: Mapped[str | None] = mapped_column(String(200))
+    heartbeat_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
 
 
 class ReanalysisTask(Base):

@@ -13,7 +13,10 @@ Data time in the detectors is seconds since the Unix epoch (float64 keeps micros
   judged ``too_short`` and the next run starts at the first batch after the gap. Until then the
   worker waits, so a batch arriving late within that margin fills the gap.
 * **Late batches.** A batch that arrives after the data time it covers was analysed (or judged)
-  is recorded as ``late`` and left for re-analysis; ``analyzed_through`` does not move back.
+  is *late*: contiguous late batches form runs of their own (:func:`plan_late_runs`), closed
+  (nothing later can join them), at the corners whose nodes they carry (all corners for a
+  speed channel), analysed when they arrive with the state carried on, so the detectors see
+  them after the data analysed before; ``analyzed_through`` does not move back.
 
 Channels are placed on the run's sample grid by their start times (no drift from splicing);
 holes up to ``SPLICE_TOLERANCE_S`` are bridged by linear interpolation, longer ones (a node
@@ -30,12 +33,13 @@ from typing import Sequence
 import numpy as np
 
 from app.ingest.repository import ChannelSegment
+from app.ingest.schemas import CLOCK_JITTER_S
 from detectors.windows import WINDOW_S
 from model.sensors import SPEED_RATE_HZ, Channel, SensorStream
 
 EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)
 #: Largest step between one batch's data end and the next one's start spliced back to back, s.
-SPLICE_TOLERANCE_S = 0.1
+SPLICE_TOLERANCE_S = CLOCK_JITTER_S
 #: Data time beyond a gap after which the gap is taken as final, s.
 GAP_FINAL_S = 300.0
 
@@ -64,6 +68,7 @@ class Run:
     """Contiguous data [start, end) of which the first ``n_windows`` whole windows are analysed.
 
     ``closed``: a final gap follows, so the tail [analysed_until, end) is judged too short.
+    ``positions``: of a late run, the corners it analyses (None: every corner of the vehicle).
     """
 
     start: dt.datetime
@@ -71,6 +76,11 @@ class Run:
     n_windows: int
     closed: bool
     batches: tuple[BatchSpan, ...]
+    positions: tuple[str, ...] | None = None
+
+    @property
+    def late(self) -> bool:
+        return self.positions is not None
 
     @property
     def analysed_until(self) -> dt.datetime:
@@ -116,6 +126,24 @@ def plan_runs(cursor: dt.datetime | None, spans: Sequence[BatchSpan],
             break
         i, start = j, spans[j].started_at
     return [r for r in runs if r.n_windows or r.closed], False
+
+
+def plan_late_runs(spans: Sequence[BatchSpan], positions: Sequence[str], max_windows: int
+                   ) -> tuple[list[Run], list[BatchSpan]]:
+    """Late batches (by start) as closed runs of contiguous data at ``positions``, whole runs
+    while ``max_windows`` lasts (the first always); returns (runs, the spans left for later)."""
+    tolerance = dt.timedelta(seconds=SPLICE_TOLERANCE_S)
+    runs: list[Run] = []
+    i, budget = 0, max_windows
+    while i < len(spans) and (budget > 0 or not runs):
+        start, end, j = spans[i].started_at, spans[i].ended_at, i + 1
+        while j < len(spans) and spans[j].started_at <= end + tolerance:
+            end, j = max(end, spans[j].ended_at), j + 1
+        n_windows = int((end - start) / dt.timedelta(seconds=WINDOW_S) + 1e-9)
+        runs.append(Run(start, end, n_windows, True, tuple(spans[i:j]), tuple(positions)))
+        budget -= n_windows
+        i = j
+    return runs, list(spans[i:])
 
 
 def channel_on_grid(segments: Sequence[ChannelSegment], start: dt.datetime, duration_s: float,

@@ -12,8 +12,8 @@ from sqlalchemy.orm import Session
 from app.analysis.assembly import BatchSpan
 from app.core.db import dialect_insert
 from app.ingest.repository import MAX_CHUNK_S
-from app.models import (AnalysedBatch, AnalysisWindow, Batch, DetectorStateRecord, Fault, Node,
-                        utcnow)
+from app.models import (AnalysedBatch, AnalysisWindow, Batch, Chunk, DetectorStateRecord, Fault,
+                        Node, utcnow)
 
 OPEN_STATUSES = ("open", "acknowledged")
 
@@ -82,15 +82,22 @@ def batch_spans_after(session: Session, vehicle_id: str, cursor: dt.datetime | N
 
 
 def unaccounted_batches_before(session: Session, vehicle_id: str, cursor: dt.datetime,
-                               since: dt.datetime) -> list[uuid.UUID]:
+                               since: dt.datetime) -> list[BatchSpan]:
     """Batches of the claim's range (data from ``since``) ending by ``cursor`` and not in the
-    ledger: they arrived after that data time was analysed (late)."""
+    ledger, by data start: they arrived after that data time was analysed (late)."""
     rows = session.execute(
-        select(Batch.batch_id)
+        select(Batch.batch_id, Batch.started_at, Batch.ended_at)
         .outerjoin(AnalysedBatch, AnalysedBatch.batch_id == Batch.batch_id)
         .where(Batch.vehicle_id == vehicle_id, Batch.started_at >= since,
-               Batch.ended_at <= cursor, AnalysedBatch.batch_id.is_(None)))
-    return [r[0] for r in rows]
+               Batch.ended_at <= cursor, AnalysedBatch.batch_id.is_(None))
+        .order_by(Batch.started_at, Batch.batch_id))
+    return [BatchSpan(*r) for r in rows]
+
+
+def chunk_positions(session: Session, batch_ids: Sequence[uuid.UUID]) -> set[str | None]:
+    """The positions the batches' chunks carry (None: a speed channel)."""
+    return set(session.scalars(select(Chunk.position).distinct()
+                               .where(Chunk.batch_id.in_(list(batch_ids)))))
 
 
 def record_batches(session: Session, vehicle_id: str, batch_ids: Sequence[uuid.UUID],

@@ -3,13 +3,17 @@
 **Worker step** (:func:`analyse_next`), for the vehicle waiting longest:
 
 1. claim its work row (a short write transaction; one worker per vehicle at a time);
-2. read, in a read transaction, its detector state, the batches from ``analyzed_through`` on,
-   and their chunks; plan runs of contiguous data (:mod:`app.analysis.assembly`);
+2. read, in a read transaction, its detector state, the batches from ``analyzed_through`` on
+   (none stamped ahead of the server's clock) and the claim's late batches (behind it, in no
+   analysis yet), and their chunks; plan runs of contiguous data, the late ones first
+   (:mod:`app.analysis.assembly`);
 3. run :func:`detectors.pipeline.analyse_stream` on each run, the state carried through;
 4. in ONE write transaction: store the state (only if its revision is still the one read in 2,
    so a claim taken over or a baseline reset in the meantime makes this result stale and
    nothing is written), the windows, the faults opened, updated and resolved, the batches
-   accounted for, and complete the claim.
+   accounted for in the ledger (``analysed``, or ``late``: analysed in a late run), and complete
+   the claim. A batch leaves the ledger's view only by retention, which deletes only the
+   samples of batches in it.
 
 A window is analysed once: the state's revision guards its cursor, and the windows' unique key
 (vehicle, position, start, detector_version) backs it up. A crash before step 4 loses nothing:
@@ -29,7 +33,8 @@ import numpy as np
 from sqlalchemy.orm import Session
 
 from app.analysis import repository
-from app.analysis.assembly import (Run, from_data_s, plan_runs, run_stream, to_data_s)
+from app.analysis.assembly import (Run, from_data_s, plan_late_runs, plan_runs, run_stream,
+                                   to_data_s)
 from app.analysis.schemas import (BaselineOut, CornerHealth, EstimateOut, FaultOut, FaultPage,
                                   PeakOut, PrognosisOut, VehicleHealth, WindowOut)
 from app.core.db import Database
@@ -97,10 +102,11 @@ def analyse_next(database: Database, worker_id: str, stale_after_s: float,
         spans = repository.batch_spans_after(session, vehicle_id, snapshot.cursor, utcnow())
         runs, more = plan_runs(snapshot.cursor, spans, max_windows)
         channels = repository.corner_channels(session, vehicle_id)
-        streams = [read_run(session, vehicle_id, channels, run) for run in runs]
-        late = (repository.unaccounted_batches_before(session, vehicle_id, snapshot.cursor,
-                                                      claim.pending_from)
-                if snapshot.cursor is not None else [])
+        late_runs, left = _late_runs(session, vehicle_id, snapshot.cursor, claim.pending_from,
+                                     channels, max_windows - sum(r.n_windows for r in runs))
+        runs = late_runs + runs
+        streams = [read_run(session, vehicle_id, run_channels(channels, run), run)
+                   for run in runs]
     corners = sorted({p for s, p in channels if p is not None})
     result = analyse_runs(vehicle_id, runs, streams, corners, snapshot, params, worker_id)
     with database.write() as session:
@@ -112,12 +118,37 @@ def analyse_next(database: Database, worker_id: str, stale_after_s: float,
         repository.upsert_windows(session, result.windows)
         repository.upsert_faults(session, result.faults)
         repository.record_batches(session, vehicle_id, result.analysed_batches, "analysed")
-        repository.record_batches(session, vehicle_id, late, "late")
+        repository.record_batches(session, vehicle_id, result.late_batches, "late")
         if more:
             work.enqueue(session, vehicle_id, result.cursor, max(s.ended_at for s in spans))
+        if left:
+            work.enqueue(session, vehicle_id, min(s.started_at for s in left),
+                         max(s.ended_at for s in left))
         work.complete(session, claim)
     return StepOutcome(vehicle_id, True, len(result.windows), result.cursor, result.opened,
-                       result.resolved, len(late), more)
+                       result.resolved, len(result.late_batches), more or bool(left))
+
+
+def _late_runs(session: Session, vehicle_id: str, cursor: dt.datetime | None,
+               since: dt.datetime, channels, max_windows: int) -> tuple[list[Run], list]:
+    """The claim's late batches (data from ``since``, ending by the cursor, in no analysis yet)
+    as runs at the corners they carry (all for a speed channel), and the ones left for later."""
+    if cursor is None:
+        return [], []
+    late = repository.unaccounted_batches_before(session, vehicle_id, cursor, since)
+    if not late:
+        return [], []
+    corners = {p for _, p in channels if p is not None}
+    carried = repository.chunk_positions(session, [b.batch_id for b in late])
+    positions = sorted(corners if None in carried else corners & carried)
+    return plan_late_runs(late, positions, max_windows)
+
+
+def run_channels(channels, run: Run):
+    """The (sensor, position) channels a run reads: all, or a late run's corners and speed."""
+    if not run.late:
+        return channels
+    return [(sensor, p) for sensor, p in channels if p is None or p in run.positions]
 
 
 def _snapshot(session: Session, vehicle_id: str) -> Snapshot:
@@ -158,6 +189,7 @@ class AnalysisResult:
     windows: list[dict]
     faults: list[dict]
     analysed_batches: list
+    late_batches: list  #: analysed in late runs (they arrived after their data time was)
     opened: int
     resolved: int
 
@@ -169,8 +201,9 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
     version = snapshot.version
     windows: list[dict] = []
     faults: dict[str, tuple[DetectedFault, bool]] = {}  # key -> (latest, opened in this step)
-    analysed_batches = []
+    analysed_batches, late_batches = [], []
     for run, stream in zip(runs, streams):
+        run_corners = list(run.positions) if run.late else corners
         k = 0
         while k < run.n_windows:
             analysis = analyse_stream(_from_window(stream, k), params, state, warm)
@@ -185,12 +218,15 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
             warm.update(analysis.warm_start)
             k += len(analysis.windows)
             if k < run.n_windows:  # a window the detectors could not judge (data missing at its end)
-                windows += _unjudged_rows(vehicle_id, corners, run.start, k, "dropout", worker_id,
-                                          version)
+                windows += _unjudged_rows(vehicle_id, run_corners, run.start, k, "dropout",
+                                          worker_id, version)
                 k += 1
         if run.closed and run.end > run.analysed_until:
             windows += [_bare_row(vehicle_id, p, run.analysed_until, run.end, "too_short",
-                                  worker_id, version) for p in corners]
+                                  worker_id, version) for p in run_corners]
+        if run.late:  # behind the cursor, which stays where it is
+            late_batches += [b.batch_id for b in run.batches]
+            continue
         cursor = run.judged_until
         analysed_batches += [b.batch_id for b in run.batches if b.ended_at <= cursor]
     state = dataclasses.replace(state, analyzed_through_s=to_data_s(cursor) if cursor else None)
@@ -199,9 +235,9 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
               "analyzed_through": cursor, "baseline_status": state.baseline.status,
               "baseline_progress_s": state.baseline.progress_s}
     fault_rows = [_fault_row(vehicle_id, f, version) for f, _ in faults.values()]
-    return AnalysisResult(values, cursor, windows, fault_rows, analysed_batches,
-                   opened=sum(o for _, o in faults.values()),
-                   resolved=sum(f.status == "resolved" for f, _ in faults.values()))
+    return AnalysisResult(values, cursor, windows, fault_rows, analysed_batches, late_batches,
+                          opened=sum(o for _, o in faults.values()),
+                          resolved=sum(f.status == "resolved" for f, _ in faults.values()))
 
 
 def _from_window(stream, k: int):

@@ -1,8 +1,10 @@
 """Raw-data retention: delete stored samples (chunks) older than ``RIDEWATCH_RETENTION_DAYS``.
 
-A chunk is deleted when its data ends before both the cutoff (now - retention days) and its
-vehicle's ``analyzed_through``: data the analysis has not reached yet is kept however old it
-is. The analysis results (windows, faults, detector state) and the batch rows (ids,
+A chunk is deleted when its data ends before the cutoff (now - retention days) and the analysis
+has used it: its batch is in the analysis ledger (``analysed_batches``, written in the same
+transaction as the windows its data gave, late batches included). Data no analysis has used
+(not reached yet, a batch that arrived late and waits for its step, one stamped ahead of the
+clock) is kept however old it is. The analysis results (windows, faults, detector state) and the batch rows (ids,
 fingerprints, sequence records: what makes a late retry of a deleted batch still a duplicate,
 and what the coverage queries count) are kept; only the samples go. Deletes run in
 transactions of at most ``chunk_limit`` rows, so uploads are never held up for long.
@@ -23,7 +25,7 @@ from sqlalchemy import delete, func, select
 
 from app.core.db import Database
 from app.ingest.repository import SAMPLE_DTYPE
-from app.models import Chunk, DetectorStateRecord, utcnow
+from app.models import AnalysedBatch, Chunk, utcnow
 
 #: Rows deleted per transaction.
 CHUNK_LIMIT = 5000
@@ -52,11 +54,9 @@ class RetentionReport:
 
 
 def _expired(cutoff: dt.datetime):
-    """WHERE clause: the chunk ends before the cutoff and before its vehicle's analysed time."""
-    analyzed_through = (select(DetectorStateRecord.analyzed_through)
-                        .where(DetectorStateRecord.vehicle_id == Chunk.vehicle_id)
-                        .scalar_subquery())
-    return (Chunk.ended_at <= cutoff, Chunk.ended_at <= analyzed_through)
+    """WHERE clause: the chunk ends before the cutoff and an analysis has used its batch."""
+    used = select(AnalysedBatch.batch_id).where(AnalysedBatch.batch_id == Chunk.batch_id)
+    return (Chunk.ended_at <= cutoff, used.exists())
 
 
 def apply_retention(database: Database, days: float, *, dry_run: bool = False,

@@ -31,6 +31,7 @@ from app.analysis.worker import AnalysisWorker
 from app.auth.service import issue_token
 from app.core.config import Settings
 from app.core.db import Database
+from app.ops.retention import apply_retention
 from detectors.pipeline import analyse_stream
 from detectors.windows import WINDOW_S
 from model.parameters import load_profile
@@ -302,7 +303,49 @@ def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_toke
     h = _health(client)
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(seconds=20 + n * WINDOW_S)
     assert h["late_batches"] == 1
+    with worker.database.read() as session:  # 10 s on its own: judged, too short for a window
+        late = [w for w in window_starts(session, VEHICLE) if w not in stored]
+    assert [(p, (s - T0).total_seconds()) for p, s, _ in late] == [("front_left", 10.0)]
     worker.database.dispose()
+
+
+@pytest.mark.slow
+def test_late_batches_are_analysed_when_they_arrive_and_kept_until_then(
+        client, device_token, settings, short_stream):
+    """Minute 1-2 of the drive arrives after the rest was analysed: the worker analyses it as a
+    run of its own (two usable windows, the cursor stays at the drive's end); until then
+    retention keeps its samples, afterwards it may delete every chunk."""
+    batches = list(stream_batches(short_stream, VEHICLE, T0))
+    worker = _worker(settings.database_url, "w")
+    _upload(client, device_token, batches[:6] + batches[12:])
+    worker.run_until_idle()
+    grid = [T0 + dt.timedelta(seconds=k * WINDOW_S) for k in range(int(420 / WINDOW_S))]
+    with worker.database.read() as session:
+        before = {s for _, s, _ in window_starts(session, VEHICLE)}
+    assert before == set(grid[:2] + grid[4:])
+    _upload(client, device_token, batches[6:12])
+    far_future = dt.datetime.now(dt.timezone.utc) + dt.timedelta(days=10_000)
+    assert apply_retention(worker.database, 1, now=far_future).chunks == 3 * (len(batches) - 6)
+    outcomes = worker.run_until_idle()
+    assert sum(o.late_batches for o in outcomes) == 6
+    h = _health(client)
+    assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=7)
+    assert h["late_batches"] == 6
+    with worker.database.read() as session:
+        rows = session.execute(text(
+            "SELECT started_at, usable FROM analysis_windows ORDER BY started_at")).all()
+        ledger = session.scalar(text("SELECT count(*) FROM analysed_batches"))
+    assert [_as_utc(t) for t, _ in rows] == grid
+    assert [usable for t, usable in rows if _as_utc(t) in grid[2:4]] == [True, True]
+    assert ledger == len(batches)
+    assert apply_retention(worker.database, 1, now=far_future).chunks == 3 * 6
+    worker.database.dispose()
+
+
+def _as_utc(t) -> dt.datetime:
+    """A timestamp read by raw SQL (a string on SQLite, naive or aware) as aware UTC."""
+    t = dt.datetime.fromisoformat(t) if isinstance(t, str) else t
+    return t.replace(tzinfo=dt.timezone.utc) if t.tzinfo is None else t
 
 
 def test_faults_page_newest_first_with_a_cursor(client, device_token, database):

@@ -2,20 +2,23 @@
 
 from __future__ import annotations
 
+import datetime as dt
+import uuid
+
 import pytest
 from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from fastapi.testclient import TestClient
 from ingest_helpers import ADMIN_TOKEN
-from sqlalchemy import text
+from sqlalchemy import insert, select, text
 
 from app.core import migrations
 from app.core.config import Settings
 from app.core.db import make_engine
 from app.core.errors import SchemaOutOfDate
 from app.main import create_app
-from app.models import Base
+from app.models import AnalysedBatch, AnalysisWork, Base, Batch, Vehicle
 
 
 def test_models_and_migrations_agree(empty_database_url):
@@ -72,3 +75,38 @@ def test_postgresql_stores_samples_out_of_line_without_compressing(database_url)
     command.downgrade(migrations.alembic_config(database_url), "0004")
     assert storage() == "x"
     engine.dispose()
+
+
+def test_late_batches_left_unanalysed_are_queued_for_the_worker(database_url):
+    """Revision 0006: a ledger row ``late`` of the old meaning (left unanalysed) leaves the
+    ledger, and its vehicle's work row is widened back to its data, so the worker analyses it."""
+    command.downgrade(migrations.alembic_config(database_url), "0005")
+    engine = make_engine(database_url)
+    t0 = dt.datetime(2026, 12, 12, 10, tzinfo=dt.timezone.utc)
+    late_id, analysed_id = uuid.uuid4(), uuid.uuid4()
+    with engine.begin() as connection:
+        connection.execute(insert(Vehicle.__table__), [{"vehicle_id": "v", "profile": "p",
+                                                        "parameters": {}, "registered_at": t0}])
+        connection.execute(insert(Batch.__table__), [
+            {"batch_id": batch_id, "vehicle_id": "v", "gateway_id": "g", "sequence": k,
+             "started_at": t0 + dt.timedelta(minutes=k),
+             "ended_at": t0 + dt.timedelta(minutes=k, seconds=10), "n_samples": 1,
+             "fingerprint": "f", "late": False, "gap_before": 0, "received_at": t0}
+            for k, batch_id in ((1, late_id), (2, analysed_id))])
+        connection.execute(insert(AnalysedBatch.__table__), [
+            {"batch_id": late_id, "vehicle_id": "v", "status": "late", "recorded_at": t0},
+            {"batch_id": analysed_id, "vehicle_id": "v", "status": "analysed",
+             "recorded_at": t0}])
+        connection.execute(insert(AnalysisWork.__table__), [
+            {"vehicle_id": "v", "pending_from": t0 + dt.timedelta(minutes=5),
+             "pending_until": t0 + dt.timedelta(minutes=6), "pending_batches": 1,
+             "version": 3, "enqueued_at": t0}])
+    migrations.upgrade(database_url)
+    with engine.connect() as connection:
+        ledger = connection.execute(select(AnalysedBatch.__table__.c.batch_id)).scalars().all()
+        work = connection.execute(select(AnalysisWork.__table__)).one()
+    engine.dispose()
+    assert ledger == [analysed_id]
+    assert (work.pending_from, work.pending_until) == (t0 + dt.timedelta(minutes=1),
+                                                      t0 + dt.timedelta(minutes=6))
+    assert (work.pending_batches, work.version) == (2, 4)

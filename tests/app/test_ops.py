@@ -14,7 +14,7 @@ from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, make_batch, post_batch
 from prometheus_client.parser import text_string_to_metric_families
 from sqlalchemy import func, select
 
-from app.analysis.repository import save_state
+from app.analysis.repository import record_batches, save_state
 from app.auth.service import issue_token
 from app.cli import main as cli_main
 from app.models import AnalysisWindow, Batch, Chunk, Fault
@@ -125,17 +125,20 @@ def test_metrics_count_uploads_and_report_analysis_lag(client, device_token, dat
     assert "unmatched" in routes and not any(".." in r for r in routes)
 
 
-def _state(session, vehicle_id: str, analyzed_through: dt.datetime) -> None:
+def _state(session, vehicle_id: str, analyzed_through: dt.datetime, used: list[dict]) -> None:
+    """The vehicle analysed through ``analyzed_through``, the ``used`` batches in the ledger."""
     assert save_state(session, vehicle_id, None, {
         "detector_version": "test", "state": {}, "warm_start": {},
         "analyzed_through": analyzed_through, "baseline_status": "ready",
         "baseline_progress_s": 600.0})
+    record_batches(session, vehicle_id, [uuid.UUID(b["batch_id"]) for b in used], "analysed")
 
 
 def test_retention_deletes_old_analysed_samples_only(client, device_token, database, capsys,
                                                      monkeypatch):
-    """Three batches: 40 days old (analysed), 40 days old but past analyzed_through (kept: not
-    yet analysed), and 1 day old (kept: within 30 days). Windows, faults and batch rows stay."""
+    """Three batches: 40 days old (analysed), 39 days old but in no analysis (kept: a batch
+    that arrived late, say, and waits for the worker), and 1 day old (kept: within 30 days).
+    Windows, faults and batch rows stay."""
     now = dt.datetime.now(dt.timezone.utc).replace(microsecond=0)
     old, old_unanalysed, recent = (now - dt.timedelta(days=40), now - dt.timedelta(days=39),
                                    now - dt.timedelta(days=1))
@@ -144,7 +147,7 @@ def test_retention_deletes_old_analysed_samples_only(client, device_token, datab
     for body in bodies:
         assert post_batch(client, device_token, body).status_code == 201
     with database.write() as session:
-        _state(session, "zafira-001", old + dt.timedelta(seconds=2))
+        _state(session, "zafira-001", recent + dt.timedelta(seconds=1), [bodies[0], bodies[2]])
         session.add(AnalysisWindow(vehicle_id="zafira-001", position="front_left",
                                    started_at=old, ended_at=old + dt.timedelta(seconds=60),
                                    detector_version="test", usable=True, reason="ok",
@@ -182,12 +185,13 @@ def test_retention_deletes_old_analysed_samples_only(client, device_token, datab
 def test_retention_deletes_in_bounded_transactions(client, device_token, database):
     now = dt.datetime.now(dt.timezone.utc)
     old = now - dt.timedelta(days=10)
-    for i in range(3):
-        body = make_batch(sequence=i + 1, seed=i,
-                          started_at=(old + dt.timedelta(seconds=2 * i)).isoformat())
+    bodies = [make_batch(sequence=i + 1, seed=i,
+                         started_at=(old + dt.timedelta(seconds=2 * i)).isoformat())
+              for i in range(3)]
+    for body in bodies:
         assert post_batch(client, device_token, body).status_code == 201
     with database.write() as session:
-        _state(session, "zafira-001", now)
+        _state(session, "zafira-001", now, bodies)
     report = apply_retention(database, 5, chunk_limit=2)  # 9 chunks in 5 transactions
     assert (report.chunks, report.samples) == (9, 3 * 2010)
     with database.read() as session:
