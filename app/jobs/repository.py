@@ -9,8 +9,8 @@ from sqlalchemy import delete, func, literal, select, union_all, update
 from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert
-from app.models import (AnalysedBatch, AnalysisWindow, Batch, DetectorStateRecord, Fault,
-                        ReanalysisJob, ReanalysisTask, utcnow)
+from app.models import (AnalysedBatch, AnalysisWindow, Batch, Chunk, DetectorStateRecord,
+                        Fault, ReanalysisJob, ReanalysisTask, utcnow)
 
 UNFINISHED = ("queued", "running", "failed")
 
@@ -114,6 +114,19 @@ def carry_acknowledgements(session: Session, vehicle_id: str, old_version: str,
         new.c.vehicle_id == vehicle_id, new.c.detector_version == new_version,
         new.c.status == "open", at.is_not(None))
         .values(status="acknowledged", acknowledged_by=by, acknowledged_at=at))
+
+
+def expired_through(session: Session, vehicle_id: str, since: dt.datetime | None,
+                    until: dt.datetime | None) -> dt.datetime | None:
+    """The latest data end of the vehicle's batches in [since, until) whose samples retention
+    deleted (a batch row without a chunk; every stored batch has one), None if there is none."""
+    where = [Batch.vehicle_id == vehicle_id,
+             ~select(Chunk.id).where(Chunk.batch_id == Batch.batch_id).exists()]
+    if since is not None:
+        where.append(Batch.ended_at > since)
+    if until is not None:
+        where.append(Batch.started_at < until)
+    return session.execute(select(func.max(Batch.ended_at)).where(*where)).scalar_one()
 
 
 def data_end(session: Session, vehicle_id: str) -> dt.datetime | None:

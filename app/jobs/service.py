@@ -20,6 +20,10 @@ a fresh state (the baseline is learned from the first 10 minutes of moving data,
 From ``since`` on, the baseline in use is kept (if it is ready) with fresh CUSUM chains;
 ``rebaseline`` learns it again from ``since``.
 
+**Expired periods.** A period whose raw samples retention deleted is refused (``since`` named,
+when creating the job and again when it starts): re-analysed, it would read as missing data and
+erase the windows and faults in use. The results of that period stay as they are.
+
 **Switch-over.** When every task is done, ONE write transaction makes each vehicle's task state
 its detector state under the job's version (revision raised, so an online step computed on the
 old state is dropped and redone), keeps acknowledged the open faults acknowledged under the old
@@ -75,6 +79,8 @@ def create_job(session: Session, request: ReanalysisIn, requested_by: str | None
     for i, vehicle_id in enumerate(request.vehicles or ()):
         if not vehicle_exists(session, vehicle_id):
             raise InvalidInput(f"no vehicle {vehicle_id!r}", field=f"vehicles[{i}]")
+    _refuse_expired(session, vehicles or repository.vehicles_with_data(session), request.since,
+                    request.until)
     values = {"vehicles": vehicles, "since": request.since, "until": request.until,
               "rebaseline": request.rebaseline}
     if resume:
@@ -82,6 +88,23 @@ def create_job(session: Session, request: ReanalysisIn, requested_by: str | None
             if {k: getattr(job, k) for k in values} == values:
                 return job
     return repository.insert_job(session, job_version, requested_by=requested_by, **values)
+
+
+def _refuse_expired(session: Session, vehicles: Sequence[str], since: dt.datetime | None,
+                    until: dt.datetime | None) -> None:
+    """InvalidInput on ``since`` if retention deleted raw data of the period for a vehicle.
+
+    Re-analysed, such a period would read as missing data (dropout windows) and its faults
+    would vanish under the new version; its results in use are kept instead, and the error
+    says from when the data is whole again.
+    """
+    for vehicle_id in vehicles:
+        expired = repository.expired_through(session, vehicle_id, since, until)
+        if expired is not None:
+            raise InvalidInput(
+                f"raw data of {vehicle_id!r} through {expired.isoformat()} was deleted by "
+                f"retention (its results are kept); re-analyse from since={expired.isoformat()} "
+                "on", field="since")
 
 
 def job_status(session: Session, job_id: int) -> JobOut:
@@ -147,6 +170,7 @@ def _start(session: Session, job_id: int) -> list[str]:
     if job.status == "done":
         raise InvalidInput(f"job {job_id} is done already", field="job_id")
     vehicles = job.vehicles or repository.vehicles_with_data(session)
+    _refuse_expired(session, vehicles, job.since, job.until)  # retention may have run since
     known = {t.vehicle_id for t in repository.tasks(session, job_id)}
     repository.insert_tasks(session, [
         {"job_id": job_id, "vehicle_id": v, "status": "pending", "chunks": 0,

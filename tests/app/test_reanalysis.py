@@ -401,3 +401,37 @@ def test_the_online_worker_moves_on_to_new_detectors_and_keeps_a_reanalysis_of_t
     assert _health(database, "car-a").detector_version == DETECTOR_VERSION
     assert _windows(database, "car-a", DETECTOR_VERSION)[-1][1] == later + dt.timedelta(
         minutes=SHORT_MIN) - dt.timedelta(seconds=WINDOW_S)
+
+
+@pytest.mark.slow
+def test_a_period_retention_deleted_is_refused_and_its_results_kept(
+        client, database, database_url, short_drive):
+    """Retention deletes the drive's first 3 minutes (analysed): a job over them is 422 naming
+    since, over the API and the service, and a job queued before retention ran fails when it
+    starts; the windows in use are untouched. From the end of the expired data on, a job runs."""
+    from ingest_helpers import ADMIN
+
+    from app.core.errors import InvalidInput
+    from app.ops.retention import apply_retention
+
+    _store(database, short_drive, "car-a")
+    _analyse_online(database)
+    before = _windows(database, "car-a", DETECTOR_VERSION)
+    queued = _job(database)
+    expired_end = T0 + dt.timedelta(minutes=3)
+    now = expired_end + dt.timedelta(days=1)
+    assert apply_retention(database, 1, now=now).chunks > 0
+    response = client.post("/api/v1/reanalysis", json={"vehicles": ["car-a"]}, headers=ADMIN)
+    assert response.status_code == 422 and response.json()["error"]["field"] == "since"
+    assert expired_end.isoformat() in response.json()["error"]["message"]
+    with pytest.raises(InvalidInput) as refused:
+        _job(database, since=(T0 + dt.timedelta(minutes=1)).isoformat())
+    assert refused.value.field == "since"
+    with pytest.raises(InvalidInput):
+        service.run_job(database_url, queued, workers=0)
+    with database.read() as session:
+        failed = service.job_status(session, queued)
+    assert failed.status == "failed" and "since=" in failed.error
+    _assert_same_windows(_windows(database, "car-a", DETECTOR_VERSION), before)
+    job = service.run_job(database_url, _job(database, since=expired_end.isoformat()), workers=0)
+    assert job.status == "done" and job.summary.windows == (SHORT_MIN - 3) * PER_MIN
