@@ -2,27 +2,27 @@
 
 It runs as a thread inside ``ridewatch serve`` (unless RIDEWATCH_WORKER_IN_PROCESS=false) and as
 ``ridewatch worker`` processes; any number may run against one database, the claims keep them
-off each other's vehicles (:mod:`app.analysis.service`).
+off each other's vehicles (:mod:`app.analysis.service`). The thread inside ``serve`` also takes
+over re-analysis jobs whose runner died (a killed ``serve``), when jobs run in the service
+(RIDEWATCH_REANALYSIS_IN_PROCESS), as the claims of dead workers are taken over.
 """
 
 from __future__ import annotations
 
 import logging
-import os
-import socket
 import threading
-import uuid
+import time
 
 from app.analysis.config import WorkerSettings
 from app.analysis.service import StepOutcome, analyse_next
 from app.core.db import Database
+from app.jobs import service as jobs
+from app.jobs.config import ReanalysisSettings
+from app.work.repository import runner_id as new_worker_id
 
 log = logging.getLogger(__name__)
 
 
-def new_worker_id() -> str:
-    """host:pid:random, unique per worker."""
-    return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
 
 
 class AnalysisWorker:
@@ -46,11 +46,23 @@ class AnalysisWorker:
             outcomes.append(outcome)
         return outcomes
 
-    def run_forever(self, stop: threading.Event) -> None:
+    def run_forever(self, stop: threading.Event,
+                    reanalysis: ReanalysisSettings | None = None) -> None:
         """Steps until ``stop`` is set, sleeping ``poll_interval_s`` when idle. A step that fails
-        is logged; its claim goes stale and is retried."""
+        is logged; its claim goes stale and is retried. With ``reanalysis`` (jobs run in this
+        process), re-analysis jobs whose runner died are taken over every quarter of their
+        stale limit."""
         log.info("analysis worker %s started", self.worker_id)
+        swept = -float("inf")
         while not stop.is_set():
+            if reanalysis is not None and (
+                    time.monotonic() - swept >= reanalysis.stale_after_s / 4):
+                swept = time.monotonic()
+                try:
+                    for job_id in jobs.take_over_orphaned_jobs(self.database, reanalysis):
+                        log.info("taking over re-analysis job %d (its runner died)", job_id)
+                except Exception:  # noqa: BLE001 - keep the worker alive; swept again later
+                    log.exception("taking over re-analysis jobs failed")
             try:
                 outcome = self.run_once()
             except Exception:  # noqa: BLE001 - keep the worker alive; the claim is retried
@@ -69,9 +81,11 @@ def start_thread(database_url: str, settings: WorkerSettings | None = None
     stop = threading.Event()
     worker = AnalysisWorker(Database.from_url(database_url), settings)
 
+    reanalysis = ReanalysisSettings()
+
     def run() -> None:
         try:
-            worker.run_forever(stop)
+            worker.run_forever(stop, reanalysis if reanalysis.in_process else None)
         finally:
             worker.database.dispose()
 

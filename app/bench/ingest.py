@@ -56,6 +56,9 @@ SAMPLES_PER_BATCH = 2 * int(DURATION_S * RATE_HZ)
 CONNECTION_LEVELS = (4, 16, 32)
 WARMUP_S = 1.0
 MEASURE_S = 8.0
+#: Data time of every gateway's first batch, s since the epoch: a week ago (ten-second batches
+#: follow it for at most a few hours), within the service's data-time window.
+_FIRST_S = time.time() - 7 * 86400
 TARGET_SAMPLES_PER_S = 1.5e6
 TARGET_RATIO = 0.6
 ADMIN_TOKEN = "bench-admin-token-" + "0" * 16
@@ -94,7 +97,7 @@ class _Fleet:
         """The gateway's next batch (called by its one client thread)."""
         self._sequences[gateway] += 1
         sequence = self._sequences[gateway]
-        started = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(1.8e9 + DURATION_S * sequence))
+        started = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(_FIRST_S + DURATION_S * sequence))
         head = (f'{{"batch_id": "{uuid.uuid4()}", "vehicle_id": "{self.vehicle_ids[gateway]}", '
                 f'"gateway_id": "gw-{gateway:03d}", "sequence": {sequence}, '
                 f'"started_at": "{started}.000Z", "channels": ').encode()

@@ -53,7 +53,8 @@ DRAIN_S = 120.0
 FAST_RATE_HZ, SPEED_RATE_HZ = 1000.0, 10.0
 SAMPLES_PER_BATCH = int(2 * FAST_RATE_HZ + SPEED_RATE_HZ)
 CHANNELS_PER_BATCH = 3
-T0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.timezone.utc)
+#: Data time of the first batches: a day ago, within the service's data-time window.
+T0 = dt.datetime.now(dt.timezone.utc).replace(microsecond=0) - dt.timedelta(days=1)
 _NAMESPACE = uuid.UUID("3c2f7d1e-0b9a-4a51-8e6d-5f0a9c7b2e41")
 _NODES = [{"node_id": "vib-fl", "sensor": "accelerometer", "position": "front_left",
            "sensitivity": 3.770},

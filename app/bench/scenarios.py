@@ -44,7 +44,9 @@ FAULT_DRIVE_MIN = 12.0
 ESTIMATE_KEY = {"tyre": "pressure_drop_pct", "damper": "damping_change_pct",
                 "spring": "stiffness_change_pct"}
 KIND = {"tyre": "tyre_under_inflation", "damper": "damper_wear", "spring": "spring_weakening"}
-T0 = dt.datetime(2026, 12, 1, 6, 0, tzinfo=dt.timezone.utc)
+#: Case n's drive starts n days before yesterday 06:00 UTC (each case is a vehicle of its own).
+T0 = (dt.datetime.now(dt.timezone.utc) - dt.timedelta(days=1)).replace(hour=6, minute=0, second=0,
+                                                                        microsecond=0)
 
 
 @dataclass(frozen=True)
@@ -93,13 +95,13 @@ def cases(vehicles: int, hours: float, seed: int) -> list[Case]:
             spec = random_spec(onset + FAULT_DRIVE_MIN, rng, (1000.0, 500.0)[n % 2], seed + n,
                                [FaultEvent(kind, size, onset)])
             out.append(Case(f"bench-{kind}{size:g}-{k:02d}", spec, (kind, size), onset,
-                            T0 + dt.timedelta(days=n)))
+                            T0 - dt.timedelta(days=n)))
     for k in range(int(np.ceil(hours))):
         n = len(out)
         minutes = 60.0 * min(1.0, hours - k)
         out.append(Case(f"bench-healthy-{k:02d}", random_spec(minutes, rng, (1000.0, 500.0)[n % 2],
                                                               seed + n), None, None,
-                        T0 + dt.timedelta(days=n)))
+                        T0 - dt.timedelta(days=n)))
     return out
 
 
@@ -194,7 +196,7 @@ def run(json_output: bool = False, vehicles: int = 3, hours: float | None = None
         migrations.upgrade(url)
         admin = secrets.token_urlsafe(32)
         settings = Settings(database_url=url, admin_token=admin, rate_limit_per_s=1e4,
-                            rate_limit_burst=10_000)
+                            rate_limit_burst=10_000, max_data_age_days=len(all_cases) + 2)
         worker = subprocess.Popen([str(Path(sys.executable).with_name("ridewatch")), "worker",
                                    "--log-level", "warning"],
                                   env={**os.environ, "RIDEWATCH_DATABASE_URL": url,

@@ -19,3 +19,7 @@ class ReanalysisSettings(BaseSettings):
                                 "service's own process).")
     dask_address: str | None = Field(
         None, description="A Dask scheduler (tcp://host:8786) to run the tasks on instead.")
+    stale_after_s: float = Field(
+        60.0, gt=0, description="A running job whose runner has not renewed its lease for this "
+                                "long is taken as dead (its runner renews every quarter of it): "
+                                "reported failed, and taken over by a service's analysis worker.")

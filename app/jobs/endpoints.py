@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import logging
-import threading
-
 from fastapi import APIRouter, BackgroundTasks
 
 from app.api.deps import Admin, ReadSession, SettingsDep, WriteSession
@@ -14,7 +11,6 @@ from app.jobs.config import ReanalysisSettings
 from app.jobs.schemas import JobAccepted, JobOut, ReanalysisIn
 
 router = APIRouter(prefix="/api/v1/reanalysis", tags=["reanalysis"])
-log = logging.getLogger(__name__)
 
 
 @router.post("", status_code=202, response_model=JobAccepted, summary="Start a re-analysis",
@@ -27,7 +23,8 @@ def start_reanalysis(body: ReanalysisIn, caller: Admin, session: WriteSession,
     job = service.create_job(session, body, requested_by=caller.key)
     job_settings = ReanalysisSettings()
     if job_settings.in_process:  # after the response, so after the job's row is committed
-        background.add_task(_start_thread, settings.database_url, job.job_id, job_settings)
+        background.add_task(service.start_in_thread, settings.database_url, job.job_id,
+                            job_settings)
     return JobAccepted(job_id=job.job_id, status="queued",
                        location=f"/api/v1/reanalysis/{job.job_id}")
 
@@ -38,12 +35,3 @@ def get_reanalysis(job_id: int, _: Admin, session: ReadSession) -> JobOut:
     """`queued`, `running` with progress, `done` with the summary, or `failed` with the reason."""
     return service.job_status(session, job_id)
 
-
-def _start_thread(database_url: str, job_id: int, settings: ReanalysisSettings) -> None:
-    def run() -> None:
-        try:
-            service.run_job(database_url, job_id, settings.workers, settings.dask_address)
-        except Exception:  # noqa: BLE001 - recorded on the job as failed; logged here
-            log.exception("re-analysis job %d failed", job_id)
-
-    threading.Thread(target=run, name=f"ridewatch-reanalysis-{job_id}", daemon=True).start()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import datetime as dt
 from collections.abc import Sequence
 
-from sqlalchemy import delete, func, literal, select, union_all, update
+from sqlalchemy import and_, delete, func, literal, or_, select, union_all, update
 from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert
@@ -36,6 +36,39 @@ def unfinished_jobs(session: Session) -> list[ReanalysisJob]:
 
 def update_job(session: Session, job_id: int, **values) -> None:
     session.execute(update(ReanalysisJob).where(ReanalysisJob.job_id == job_id).values(**values))
+
+
+def _lease_expired(stale_before: dt.datetime):
+    """The job is running under a lease not renewed since ``stale_before`` (or never)."""
+    return and_(ReanalysisJob.status == "running",
+                or_(ReanalysisJob.heartbeat_at.is_(None),
+                    ReanalysisJob.heartbeat_at < stale_before))
+
+
+def claim_job(session: Session, job_id: int, runner: str, stale_before: dt.datetime) -> bool:
+    """Take the job to run it: queued, failed, or running under an expired lease (its runner
+    died). One guarded UPDATE, so two runners never both hold it; False: held by another."""
+    now = utcnow()
+    j = ReanalysisJob
+    row = session.execute(
+        update(j).where(j.job_id == job_id,
+                        or_(j.status.in_(("queued", "failed")), _lease_expired(stale_before)))
+        .values(status="running", runner=runner, heartbeat_at=now, error=None, finished_at=None,
+                started_at=func.coalesce(j.started_at, now))
+        .returning(j.job_id)).first()
+    return row is not None
+
+
+def renew_lease(session: Session, job_id: int, runner: str) -> None:
+    session.execute(update(ReanalysisJob).where(
+        ReanalysisJob.job_id == job_id, ReanalysisJob.runner == runner,
+        ReanalysisJob.status == "running").values(heartbeat_at=utcnow()))
+
+
+def orphaned_jobs(session: Session, stale_before: dt.datetime) -> list[int]:
+    """Running jobs whose lease expired: their runner died."""
+    return list(session.scalars(select(ReanalysisJob.job_id).where(_lease_expired(stale_before))
+                                .order_by(ReanalysisJob.job_id)))
 
 
 def vehicles_with_data(session: Session) -> list[str]:

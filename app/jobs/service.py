@@ -20,6 +20,11 @@ a fresh state (the baseline is learned from the first 10 minutes of moving data,
 From ``since`` on, the baseline in use is kept (if it is ready) with fresh CUSUM chains;
 ``rebaseline`` learns it again from ``since``.
 
+**Lease.** A running job is held by one runner (``runner``), which renews ``heartbeat_at`` every
+quarter of RIDEWATCH_REANALYSIS_STALE_AFTER_S; a lease older than that is its runner's death:
+the job reads ``failed`` and any runner may take it over (one guarded UPDATE decides), and the
+in-process analysis worker of ``serve`` does (:func:`take_over_orphaned_jobs`).
+
 **Expired periods.** A period whose raw samples retention deleted is refused (``since`` named,
 when creating the job and again when it starts): re-analysed, it would read as missing data and
 erase the windows and faults in use. The results of that period stay as they are.
@@ -35,6 +40,7 @@ reads the old version; after it, the new one. Old versions stay until :func:`pru
 from __future__ import annotations
 
 import datetime as dt
+import logging
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -46,17 +52,20 @@ from app.analysis import repository as analysis
 from app.analysis.assembly import plan_runs
 from app.analysis.service import analyse_runs, read_run, Snapshot, vehicle_parameters
 from app.core.db import Database
-from app.core.errors import InvalidInput, NotFound
+from app.core.errors import Conflict, InvalidInput, NotFound
 from app.jobs import executors, repository
+from app.jobs.config import ReanalysisSettings
 from app.jobs.schemas import JobOut, JobProgress, JobSummary, ReanalysisIn
 from app.models import ReanalysisJob, ReanalysisTask, utcnow
 from app.vehicles.repository import vehicle_exists
 from app.work import repository as work
+from app.work.repository import runner_id
 from detectors.baseline import Baseline
 from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
 from detectors.version import DETECTOR_VERSION
 
+log = logging.getLogger(__name__)
 #: Windows (60 s) analysed per chunk of a task: bounds memory (a 1 kHz corner is 1 MB a
 #: window) and the work lost to a crash; the state is handed on between chunks.
 CHUNK_WINDOWS = 20
@@ -107,38 +116,64 @@ def _refuse_expired(session: Session, vehicles: Sequence[str], since: dt.datetim
                 "on", field="since")
 
 
-def job_status(session: Session, job_id: int) -> JobOut:
+def job_status(session: Session, job_id: int, stale_after_s: float | None = None) -> JobOut:
+    """The job as stored; a running job whose lease expired (``stale_after_s``, by default
+    RIDEWATCH_REANALYSIS_STALE_AFTER_S) is reported failed: its runner died."""
     job = repository.get_job(session, job_id)
     if job is None:
         raise NotFound(f"no re-analysis job {job_id}", field="job_id")
+    status, error = job.status, job.error
+    stale_before = _stale_before(stale_after_s)
+    if status == "running" and (job.heartbeat_at is None or job.heartbeat_at < stale_before):
+        status = "failed"
+        error = (f"interrupted: its runner {job.runner} stopped renewing its lease (last at "
+                 f"{job.heartbeat_at}); a service's analysis worker takes it over, or "
+                 f"`ridewatch reanalyze --job {job_id}` resumes it")
     progress = None
-    if job.status == "running":
+    if status == "running":
         done, total, windows_done, windows_total, _ = repository.progress(session, job_id)
         progress = JobProgress(vehicles_done=done, vehicles_total=total,
                                windows_done=windows_done, windows_total=windows_total)
-    return JobOut(job_id=job.job_id, status=job.status, version=job.version,
+    return JobOut(job_id=job.job_id, status=status, version=job.version,
                   vehicles=job.vehicles, since=job.since, until=job.until,
                   rebaseline=job.rebaseline, created_at=job.created_at,
                   started_at=job.started_at, finished_at=job.finished_at, progress=progress,
-                  summary=JobSummary(**job.summary) if job.summary else None, error=job.error)
+                  summary=JobSummary(**job.summary) if job.summary else None, error=error)
+
+
+def _stale_before(stale_after_s: float | None) -> dt.datetime:
+    """Leases renewed before this time have expired."""
+    if stale_after_s is None:
+        stale_after_s = ReanalysisSettings().stale_after_s
+    return utcnow() - dt.timedelta(seconds=stale_after_s)
 
 
 def run_job(database_url: str, job_id: int, workers: int | None = None,
             dask_address: str | None = None,
-            on_progress: Callable[[JobProgress], None] | None = None) -> JobOut:
+            on_progress: Callable[[JobProgress], None] | None = None,
+            stale_after_s: float | None = None) -> JobOut:
     """Run (or resume) a job to the end: plan its tasks, run the pending ones on ``workers``
     processes (0: in this process) or the Dask scheduler at ``dask_address``, switch over.
 
+    The job is held under a lease (``runner``, ``heartbeat_at``) renewed every quarter of
+    ``stale_after_s`` while it runs; a job running under a live lease elsewhere is Conflict.
     A failing task fails the job (``error`` says why) and is raised; running the job again
     resumes it. ``on_progress`` is called about five times a second with the progress.
     """
     database = Database.from_url(database_url)
     started = time.monotonic()
+    runner = runner_id()
+    stale_after_s = stale_after_s or ReanalysisSettings().stale_after_s
+    renewed = [started]
     try:
         with database.write() as session:
-            pending = _start(session, job_id)
+            pending = _start(session, job_id, runner, _stale_before(stale_after_s))
 
         def tick() -> None:
+            if time.monotonic() - renewed[0] >= stale_after_s / 4:
+                with database.write() as session:
+                    repository.renew_lease(session, job_id, runner)
+                renewed[0] = time.monotonic()
             if on_progress is not None:
                 with database.read() as session:
                     done, total, windows_done, windows_total, _ = repository.progress(session, job_id)
@@ -151,7 +186,9 @@ def run_job(database_url: str, job_id: int, workers: int | None = None,
         with database.write() as session:
             _switch_over(session, job_id, wall_s=time.monotonic() - started)
         with database.read() as session:
-            return job_status(session, job_id)
+            return job_status(session, job_id, stale_after_s)
+    except Conflict:
+        raise  # held by a live runner: the job is its
     except BaseException as exc:
         with database.write() as session:
             repository.update_job(session, job_id, status="failed", finished_at=utcnow(),
@@ -162,13 +199,16 @@ def run_job(database_url: str, job_id: int, workers: int | None = None,
         database.dispose()
 
 
-def _start(session: Session, job_id: int) -> list[str]:
-    """Mark the job running, create its tasks (windows planned) if new; the pending vehicles."""
+def _start(session: Session, job_id: int, runner: str, stale_before: dt.datetime) -> list[str]:
+    """Take the job's lease, create its tasks (windows planned) if new; the pending vehicles."""
     job = repository.get_job(session, job_id)
     if job is None:
         raise NotFound(f"no re-analysis job {job_id}", field="job_id")
     if job.status == "done":
         raise InvalidInput(f"job {job_id} is done already", field="job_id")
+    if not repository.claim_job(session, job_id, runner, stale_before):
+        raise Conflict(f"job {job_id} is running in {job.runner} (lease renewed at "
+                       f"{job.heartbeat_at})", field="job_id")
     vehicles = job.vehicles or repository.vehicles_with_data(session)
     _refuse_expired(session, vehicles, job.since, job.until)  # retention may have run since
     known = {t.vehicle_id for t in repository.tasks(session, job_id)}
@@ -176,9 +216,30 @@ def _start(session: Session, job_id: int) -> list[str]:
         {"job_id": job_id, "vehicle_id": v, "status": "pending", "chunks": 0,
          "windows_total": _planned_windows(session, job, v), "windows": 0, "opened": 0,
          "resolved": 0, "cpu_s": 0.0, "updated_at": utcnow()} for v in vehicles if v not in known])
-    repository.update_job(session, job_id, status="running", error=None, finished_at=None,
-                          started_at=job.started_at or utcnow())
     return [t.vehicle_id for t in repository.tasks(session, job_id) if t.status == "pending"]
+
+
+def start_in_thread(database_url: str, job_id: int, settings: ReanalysisSettings) -> None:
+    """Run the job in a daemon thread of this process (a failure is recorded on the job)."""
+    def run() -> None:
+        try:
+            run_job(database_url, job_id, settings.workers, settings.dask_address,
+                    stale_after_s=settings.stale_after_s)
+        except Exception:  # noqa: BLE001 - recorded on the job (or held by another runner)
+            log.exception("re-analysis job %d did not finish here", job_id)
+
+    threading.Thread(target=run, name=f"ridewatch-reanalysis-{job_id}", daemon=True).start()
+
+
+def take_over_orphaned_jobs(database: Database, settings: ReanalysisSettings) -> list[int]:
+    """Resume, in threads of this process, the running jobs whose runner died (lease expired);
+    the lease decides between processes that try at once. The jobs started."""
+    with database.read() as session:
+        orphaned = repository.orphaned_jobs(session, _stale_before(settings.stale_after_s))
+    url = database.engine.url.render_as_string(hide_password=False)
+    for job_id in orphaned:
+        start_in_thread(url, job_id, settings)
+    return orphaned
 
 
 def _spans(session: Session, job: ReanalysisJob, vehicle_id: str, cursor: dt.datetime | None):

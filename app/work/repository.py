@@ -16,6 +16,9 @@ from __future__ import annotations
 
 import datetime as dt
 import functools
+import os
+import socket
+import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -24,6 +27,11 @@ from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert
 from app.models import AnalysisWork, utcnow
+
+
+def runner_id() -> str:
+    """host:pid:random, unique per holder of a claim or lease (a worker, a job's runner)."""
+    return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
 
 
 @dataclass(frozen=True)

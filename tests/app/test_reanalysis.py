@@ -23,7 +23,7 @@ from app.bench.reanalysis import register_vehicle, store_stream
 from app.core.db import Database
 from app.jobs import service
 from app.jobs.schemas import ReanalysisIn
-from app.models import AnalysisWindow, DetectorStateRecord, Fault
+from app.models import AnalysisWindow, DetectorStateRecord, Fault, utcnow
 from detectors.version import DETECTOR_VERSION
 from detectors.windows import WINDOW_S
 from model.sensors import SensorStream
@@ -435,3 +435,53 @@ def test_a_period_retention_deleted_is_refused_and_its_results_kept(
     _assert_same_windows(_windows(database, "car-a", DETECTOR_VERSION), before)
     job = service.run_job(database_url, _job(database, since=expired_end.isoformat()), workers=0)
     assert job.status == "done" and job.summary.windows == (SHORT_MIN - 3) * PER_MIN
+
+
+@pytest.mark.slow
+def test_a_job_of_a_killed_serve_is_reported_failed_then_taken_over(database, database_url,
+                                                                    tyre_drive):
+    """`ridewatch serve` runs a job started over the API and is SIGKILLed while the job runs:
+    the job, left `running`, is reported failed once its lease expires, and the next `serve`
+    (its analysis worker) takes it over and finishes it, every window once."""
+    import httpx
+    from ingest_helpers import ADMIN
+    from test_server import serving
+
+    stale_after_s = "2"  # the lease: renewed every 0.5 s while the job runs
+    jobs_env = {"RIDEWATCH_REANALYSIS_WORKERS": "0",
+                "RIDEWATCH_REANALYSIS_STALE_AFTER_S": stale_after_s}
+    _store(database, tyre_drive, "car-a")
+    with serving(database_url, extra_env=jobs_env) as base:
+        started = httpx.post(f"{base}/api/v1/reanalysis", json={"vehicles": ["car-a"]},
+                             headers=ADMIN)
+        assert started.status_code == 202, started.text
+        job_id = started.json()["job_id"]
+        while (job := _job_row(database, job_id)).heartbeat_at is None:
+            time.sleep(0.05)  # until the job runs; pytest-timeout bounds a job that never starts
+    # serving() SIGKILLed the server's process group on leaving the block
+    assert job.status == "running"
+    while (job := _job_row(database, job_id)).heartbeat_at > utcnow() - dt.timedelta(
+            seconds=float(stale_after_s)):
+        time.sleep(0.1)  # the dead runner's lease runs out
+    with database.read() as session:
+        reported = service.job_status(session, job_id, float(stale_after_s))
+    assert job.status == "running" and reported.status == "failed"
+    assert "interrupted" in reported.error and f"--job {job_id}" in reported.error
+    with serving(database_url, extra_env={**jobs_env, "RIDEWATCH_WORKER_IN_PROCESS": "true",
+                                          "RIDEWATCH_WORKER_POLL_INTERVAL_S": "0.1"}) as base:
+        while (status := httpx.get(f"{base}/api/v1/reanalysis/{job_id}", headers=ADMIN
+                                   ).json())["status"] != "done":
+            time.sleep(0.2)  # taken over by the new serve; pytest-timeout bounds a hang
+    assert status["summary"]["windows"] == N and status["summary"]["switched"] == 1
+    assert _job_row(database, job_id).runner != job.runner
+    windows = _windows(database, "car-a", service.job_version(job_id))
+    assert [w[1] for w in windows] == _grid(T0, N)
+
+
+def _job_row(database: Database, job_id: int):
+    from app.models import ReanalysisJob
+
+    with database.read() as session:
+        job = session.get(ReanalysisJob, job_id)
+        session.expunge(job)
+        return job
