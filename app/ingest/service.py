@@ -251,7 +251,8 @@ def _overlap_conflict(prepared: PreparedBatch, i: int, span, batch_id: uuid.UUID
     node = prepared.chunks[i].node_id
     return Conflict(f"node {node!r} has samples for {_rfc3339(max(span.started_at, started_at))} "
                     f"to {_rfc3339(min(span.ended_at, ended_at))} stored already (batch "
-                    f"{batch_id}); a node's data time is stored once", field=f"channels[{i}].samples")
+                    f"{batch_id}); a node's data time is stored once",
+                    field=f"channels[{i}].samples")
 
 
 def _chunk_end(prepared: PreparedBatch, chunk: PreparedChunk) -> dt.datetime:

@@ -4,10 +4,10 @@ A chunk is deleted when its data ends before the cutoff (now - retention days) a
 has used it: its batch is in the analysis ledger (``analysed_batches``, written in the same
 transaction as the windows its data gave, late batches included). Data no analysis has used
 (not reached yet, a batch that arrived late and waits for its step, one stamped ahead of the
-clock) is kept however old it is. The analysis results (windows, faults, detector state) and the batch rows (ids,
-fingerprints, sequence records: what makes a late retry of a deleted batch still a duplicate,
-and what the coverage queries count) are kept; only the samples go. Deletes run in
-transactions of at most ``chunk_limit`` rows, so uploads are never held up for long.
+clock) is kept however old it is. The analysis results (windows, faults, detector state) and
+the batch rows (ids, fingerprints, sequence records: what makes a late retry of a deleted batch
+still a duplicate, and what the coverage queries count) are kept; only the samples go. Deletes
+run in transactions of at most ``chunk_limit`` rows, so uploads are never held up for long.
 
 The database gives the space back lazily: PostgreSQL's autovacuum makes it reusable (``VACUUM
 FULL`` returns it to the OS, under an exclusive lock); SQLite reuses the freed pages and

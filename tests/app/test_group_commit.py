@@ -117,10 +117,10 @@ def test_a_group_costs_a_few_statements_whatever_its_size(client, device_token, 
                                                           monkeypatch):
     """Round trips to PostgreSQL are the cost of a group: its statements (insert, stored
     fingerprints if a duplicate, work upsert, overlap read, sequence read, sequence records,
-    chunks) are per group, not per batch, vehicle or gateway; each gateway's gaps and late batches (a sequence
-    stored before, under another batch_id, too) and each vehicle's pending batches come out as
-    if stored one by one; and the batch rows, whose locks come first, go in batch_id order
-    (one global lock order for concurrent groups)."""
+    chunks) are per group, not per batch, vehicle or gateway; each gateway's gaps and late
+    batches (a sequence stored before, under another batch_id, too) and each vehicle's pending
+    batches come out as if stored one by one; and the batch rows, whose locks come first, go in
+    batch_id order (one global lock order for concurrent groups)."""
     register(client, {**ZAFIRA, "vehicle_id": "zafira-002"})
     executed: list[str] = []
     inserted_orders: list[list[uuid.UUID]] = []
