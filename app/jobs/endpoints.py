@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import logging
-import threading
 from typing import Annotated
 
 from fastapi import APIRouter, BackgroundTasks, Path
@@ -16,7 +14,6 @@ from app.jobs.config import ReanalysisSettings
 from app.jobs.schemas import JobAccepted, JobOut, ReanalysisIn
 
 router = APIRouter(prefix="/api/v1/reanalysis", tags=["reanalysis"])
-log = logging.getLogger(__name__)
 #: A job names at most every vehicle: 1 MiB holds some 15 000 vehicle ids.
 REANALYSIS_MAX_BODY_BYTES = 1024 * 1024
 
@@ -34,7 +31,8 @@ def start_reanalysis(body: Annotated[ReanalysisIn, json_body(ReanalysisIn,
     job = service.create_job(session, body, requested_by=caller.key)
     job_settings = ReanalysisSettings()
     if job_settings.in_process:  # after the response, so after the job's row is committed
-        background.add_task(_start_thread, settings.database_url, job.job_id, job_settings)
+        background.add_task(service.start_in_thread, settings.database_url, job.job_id,
+                            job_settings)
     return JobAccepted(job_id=job.job_id, status="queued",
                        location=f"/api/v1/reanalysis/{job.job_id}")
 
@@ -46,12 +44,3 @@ def get_reanalysis(job_id: Annotated[int, Path(ge=1, le=2**63 - 1)], _: Admin,
     """`queued`, `running` with progress, `done` with the summary, or `failed` with the reason."""
     return service.job_status(session, job_id)
 
-
-def _start_thread(database_url: str, job_id: int, settings: ReanalysisSettings) -> None:
-    def run() -> None:
-        try:
-            service.run_job(database_url, job_id, settings.workers, settings.dask_address)
-        except Exception:  # noqa: BLE001 - recorded on the job as failed; logged here
-            log.exception("re-analysis job %d failed", job_id)
-
-    threading.Thread(target=run, name=f"ridewatch-reanalysis-{job_id}", daemon=True).start()
