@@ -4,7 +4,8 @@ The metadata carries a naming convention so that constraint and index names
 are the same on SQLite and PostgreSQL and migrations can address them.
 
 Tables of the ingestion path: ``vehicles``, ``nodes`` (sensor calibration),
-``credentials`` (hashed device tokens and API keys), ``batches`` (one row per
+``credentials`` (hashed device tokens and API keys; a revoked one is deleted),
+``auth_generation`` (raised by every change to an upload right), ``batches`` (one row per
 uploaded batch, unique ``batch_id``), ``chunks`` (one row per channel per
 batch, samples as little-endian float32 bytes in SI-ish stored units) and
 ``analysis_work`` (one row per vehicle with data not yet analysed). The
@@ -74,6 +75,8 @@ class Vehicle(Base):
     profile: Mapped[str] = mapped_column(String(ID_LENGTH))
     parameters: Mapped[dict] = mapped_column(JSON, default=dict)
     registered_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    #: Set once the car is out of service: its uploads are refused, its data kept and readable.
+    decommissioned_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
 
 
 class Node(Base):
@@ -103,13 +106,16 @@ class Credential(Base):
     """A device token (bound to one vehicle) or an API key (reader/admin), stored as a hash.
 
     ``token_hash`` is the SHA-256 hex digest of the token; tokens are 256-bit
-    random strings, so a fast hash cannot be inverted by guessing.
+    random strings, so a fast hash cannot be inverted by guessing. Ids are never
+    reused (AUTOINCREMENT on SQLite, a sequence on PostgreSQL): a revoked key's id
+    in a script or an audit line cannot come to mean another key.
     """
 
     __tablename__ = "credentials"
     __table_args__ = (
         CheckConstraint("role IN ('device', 'reader', 'admin')", name="role"),
         CheckConstraint("(role = 'device') = (vehicle_id IS NOT NULL)", name="device_vehicle"),
+        {"sqlite_autoincrement": True},
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
@@ -119,6 +125,23 @@ class Credential(Base):
         ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), index=True)
     label: Mapped[str | None] = mapped_column(String(200))
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class AuthGeneration(Base):
+    """One row: a counter raised in the transaction of every change that withdraws or alters an
+    upload right (a credential revoked or rotated, a vehicle decommissioned or its nodes changed).
+
+    Each process caches what device tokens were found to be (:class:`app.auth.service.TokenCache`);
+    it reads this counter at most every ``RIDEWATCH_CREDENTIAL_CHECK_INTERVAL_S`` and drops its
+    cache when the counter moved, so such a change reaches every worker within that interval.
+    """
+
+    __tablename__ = "auth_generation"
+    __table_args__ = (CheckConstraint("id = 1", name="single_row"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
+    generation: Mapped[int] = mapped_column(BigInteger, default=0)
+    changed_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
 
 
 class Batch(Base):

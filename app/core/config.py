@@ -40,6 +40,11 @@ class Settings(BaseSettings):
         description="Longest wait for a database lock or connection before answering 503.")
     retry_after_s: int = Field(
         5, ge=1, description="Retry-After seconds sent with 503 (database unavailable).")
+    credential_check_interval_s: float = Field(
+        0.5, gt=0, le=1.0,
+        description="Longest time a worker acts on a revoked credential, a rotated token or a "
+                    "decommissioned vehicle: how often its cache of device tokens asks the "
+                    "database whether a right was withdrawn.")
 
     @field_validator("admin_token")
     @classmethod

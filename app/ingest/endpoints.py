@@ -3,7 +3,9 @@
 One worker-thread hop authenticates the device and reads its vehicle's nodes;
 what it found is cached for :data:`UPLOADER_TTL_S` (:class:`TokenCache`, whose
 docstring gives the staleness bound), so a device's next uploads within that
-time take no database read. The role and upload rate are checked on every
+time take no database read, and one read of the auth generation per
+``RIDEWATCH_CREDENTIAL_CHECK_INTERVAL_S`` (per process, not per device) drops
+the cache when a right was withdrawn. The role and upload rate are checked on every
 upload (as :func:`app.api.deps.device`). The body is read
 (async, within the limit), parsed, validated and prepared on the event loop
 (CPU only, no I/O), then handed to the process's :class:`BatchWriter`, which
@@ -27,7 +29,8 @@ from starlette.datastructures import State
 from app.api.body import read_body
 from app.api.deps import bearer, device, get_database, get_settings
 from app.api.errors import error_responses, invalid_input
-from app.auth.service import Principal, TokenCache, authenticate, require_role
+from app.auth.service import (Principal, TokenCache, authenticate, read_generation,
+                              require_role)
 from app.ingest import repository, service
 from app.ingest.parsing import parse_batch
 from app.ingest.schemas import BatchDuplicate, BatchIn, BatchStored
@@ -53,11 +56,18 @@ class Uploader:
     nodes: dict[str, Row]
 
 
-def _look_up(request: Request, token: str | None) -> Uploader:
+def _look_up(request: Request, token: str | None) -> tuple[int, Uploader]:
+    """The auth generation (read first) and the uploader, in one read transaction."""
     with get_database(request).read() as session:
+        generation = read_generation(session)
         caller = require_role(authenticate(session, token, request.app.state.admin_token_hash),
                               "device")
-        return Uploader(caller, repository.nodes_by_id(session, caller.vehicle_id))
+        return generation, Uploader(caller, repository.nodes_by_id(session, caller.vehicle_id))
+
+
+def _generation(request: Request) -> int:
+    with get_database(request).read() as session:
+        return read_generation(session)
 
 
 async def uploader(request: Request,
@@ -65,10 +75,13 @@ async def uploader(request: Request,
                    ) -> Uploader:
     token = credentials.credentials if credentials else None
     cache = uploader_cache(request.app.state)
+    if cache.check_due():
+        started_s = cache.clock()
+        cache.observe(await run_in_threadpool(_generation, request), started_s)
     found = cache.get(token) if token else None
     if found is None:
-        found = await run_in_threadpool(_look_up, request, token)
-        cache.put(token, found)
+        generation, found = await run_in_threadpool(_look_up, request, token)
+        cache.put(token, found, generation)
     device(request, found.device)
     return found
 
@@ -82,7 +95,8 @@ def uploader_cache(state: State) -> TokenCache[Uploader]:
     """The app's cache of uploaders, created on the first upload (on the event loop: no race)."""
     cache = getattr(state, "uploader_cache", None)
     if cache is None:
-        cache = state.uploader_cache = TokenCache(UPLOADER_TTL_S)
+        cache = state.uploader_cache = TokenCache(
+            UPLOADER_TTL_S, check_interval_s=state.settings.credential_check_interval_s)
     return cache
 
 

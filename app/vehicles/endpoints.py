@@ -1,4 +1,8 @@
-"""POST /api/v1/vehicles (admin), GET /api/v1/vehicles/{vehicle_id} (reader).
+"""Vehicles: registration and its lifecycle.
+
+``POST /api/v1/vehicles`` registers (admin); ``GET /api/v1/vehicles/{vehicle_id}`` reads
+(reader); listing, ``PATCH`` (profile, overrides, calibration), decommissioning and issuing a
+further device token are admin's.
 
 Registration bodies are read as uploads are (:mod:`app.api.body`): a body that is not
 ``application/json`` is 415, and JSON is parsed with the same parser, so a body nested past its
@@ -18,8 +22,9 @@ from app.api.body import parse_json
 from app.api.deps import Admin, ReadSession, Reader, WriteSession
 from app.api.errors import error_responses
 from app.core.errors import UnsupportedMediaType
+from app.auth.schemas import CredentialIssued
 from app.vehicles import service
-from app.vehicles.schemas import VehicleCreated, VehicleIn, VehicleOut
+from app.vehicles.schemas import VehicleCreated, VehicleIn, VehicleList, VehicleOut, VehicleUpdate
 
 
 class _JsonRequest(Request):
@@ -65,3 +70,36 @@ def register_vehicle(vehicle: VehicleIn, _: Admin, session: WriteSession) -> Veh
 def get_vehicle(vehicle_id: str, _: Reader, session: ReadSession) -> VehicleOut:
     """Profile, overrides, nodes and a summary of the stored batches."""
     return service.describe(session, vehicle_id)
+
+
+@router.get("", response_model=VehicleList, summary="Registered vehicles",
+            responses=error_responses(401, 403, 503))
+def list_vehicles(_: Admin, session: ReadSession) -> VehicleList:
+    """Every vehicle by id, decommissioned ones included."""
+    return service.list_vehicles(session)
+
+
+@router.patch("/{vehicle_id}", response_model=VehicleOut, summary="Change a vehicle",
+              responses=error_responses(401, 403, 404, 409, 415, 422, 503))
+def update_vehicle(vehicle_id: str, changes: VehicleUpdate, _: Admin,
+                   session: WriteSession) -> VehicleOut:
+    """Profile, overrides (replaced whole) or nodes' sensitivity; 409 once decommissioned."""
+    return service.update(session, vehicle_id, changes)
+
+
+@router.post("/{vehicle_id}/decommission", response_model=VehicleOut,
+             summary="Take a vehicle out of service",
+             responses=error_responses(401, 403, 404, 503))
+def decommission_vehicle(vehicle_id: str, _: Admin, session: WriteSession) -> VehicleOut:
+    """Its uploads are refused with 403 from then on (within the credential check interval on
+    every worker); its data and analysis stay readable."""
+    return service.decommission(session, vehicle_id)
+
+
+@router.post("/{vehicle_id}/device-tokens", status_code=201, response_model=CredentialIssued,
+             summary="Issue a further device token",
+             responses=error_responses(401, 403, 404, 409, 503))
+def issue_device_token(vehicle_id: str, _: Admin, session: WriteSession) -> CredentialIssued:
+    """A new token for the vehicle, shown only once; its other tokens keep working until
+    revoked (``DELETE /api/v1/credentials/{credential_id}``)."""
+    return service.issue_device_token(session, vehicle_id)

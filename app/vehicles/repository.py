@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from sqlalchemy import func, insert, select
+import datetime as dt
+
+from sqlalchemy import func, insert, select, update
 from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert
@@ -24,6 +26,27 @@ def insert_nodes(session: Session, vehicle_id: str, nodes: list[dict]) -> None:
 
 def get_vehicle(session: Session, vehicle_id: str) -> Vehicle | None:
     return session.get(Vehicle, vehicle_id)
+
+
+def list_vehicles(session: Session) -> list[Vehicle]:
+    return list(session.scalars(select(Vehicle).order_by(Vehicle.vehicle_id)))
+
+
+def update_vehicle(session: Session, vehicle_id: str, **values) -> None:
+    session.execute(update(Vehicle).where(Vehicle.vehicle_id == vehicle_id).values(**values))
+
+
+def set_sensitivity(session: Session, vehicle_id: str, node_id: str,
+                    sensitivity: float | None) -> None:
+    session.execute(update(Node).where(Node.vehicle_id == vehicle_id, Node.node_id == node_id)
+                    .values(sensitivity=sensitivity))
+
+
+def decommission(session: Session, vehicle_id: str, at: dt.datetime) -> None:
+    """Mark the vehicle out of service at ``at`` unless it already is (the first time stays)."""
+    session.execute(update(Vehicle).where(Vehicle.vehicle_id == vehicle_id,
+                                          Vehicle.decommissioned_at.is_(None))
+                    .values(decommissioned_at=at))
 
 
 def vehicle_exists(session: Session, vehicle_id: str) -> bool:

@@ -35,6 +35,22 @@ class VehicleIn(StrictModel):
     nodes: list[NodeIn] = Field(min_length=1, max_length=16)
 
 
+class NodeCalibration(StrictModel):
+    node_id: Identifier
+    sensitivity: Sensitivity = Field(
+        description="The node's new calibration, in the unit of registration.")
+
+
+class VehicleUpdate(StrictModel):
+    """A change to a registered vehicle; absent fields are kept. Nodes cannot be added or
+    removed (stored samples reference them), only recalibrated."""
+
+    profile: str | None = Field(None, description="Built-in model parameter set.")
+    parameters: dict[str, Annotated[float, Field(strict=True)]] | None = Field(
+        None, description="All overrides (replacing the stored ones).")
+    nodes: list[NodeCalibration] | None = Field(None, min_length=1, max_length=16)
+
+
 class VehicleCreated(BaseModel):
     vehicle_id: str
     device_token: str = Field(description="The vehicle's upload token; shown only this once.")
@@ -54,10 +70,19 @@ class BatchStats(BaseModel):
     data_until: dt.datetime | None = Field(description="Data time just after the latest one.")
 
 
-class VehicleOut(BaseModel):
+class VehicleSummary(BaseModel):
     vehicle_id: str
     profile: str
-    parameters: dict[str, float]
     registered_at: dt.datetime
+    decommissioned_at: dt.datetime | None = Field(
+        description="When the vehicle went out of service (its uploads are refused since).")
+
+
+class VehicleList(BaseModel):
+    items: list[VehicleSummary]
+
+
+class VehicleOut(VehicleSummary):
+    parameters: dict[str, float]
     nodes: list[NodeOut]
     batches: BatchStats

@@ -5,6 +5,13 @@ The profile and overrides are validated by the physics package
 ``parameters.<name>``. Nodes: ids unique within the vehicle, one node per
 sensor and corner, a corner for accelerometer and tyre-pressure nodes and
 none for the speed node.
+
+A vehicle is never deleted through the service: :func:`decommission` marks it out
+of service, after which its device tokens are refused with 403 (see
+:mod:`app.auth.service`) and its data stays readable. Changes that alter what a
+device may upload (decommissioning, recalibrated nodes) raise the auth generation
+in their transaction, so every worker's cache of device tokens drops them within
+``RIDEWATCH_CREDENTIAL_CHECK_INTERVAL_S``.
 """
 
 from __future__ import annotations
@@ -12,10 +19,16 @@ from __future__ import annotations
 from sqlalchemy.orm import Session
 
 from app.auth import service as auth
+from app.auth.schemas import CredentialIssued
 from app.core.errors import Conflict, InvalidInput, NotFound
+from app.models import Vehicle, utcnow
 from app.vehicles import repository
-from app.vehicles.schemas import BatchStats, NodeOut, VehicleCreated, VehicleIn, VehicleOut
+from app.vehicles.schemas import (BatchStats, NodeOut, VehicleCreated, VehicleIn, VehicleList,
+                                  VehicleOut, VehicleSummary, VehicleUpdate)
 from model.parameters import ParameterError, load_profile
+
+#: The label of a vehicle's device tokens.
+_DEVICE_LABEL = "device token of {}"
 
 
 def register(session: Session, vehicle: VehicleIn) -> VehicleCreated:
@@ -29,24 +42,87 @@ def register(session: Session, vehicle: VehicleIn) -> VehicleCreated:
     repository.insert_nodes(session, vehicle.vehicle_id,
                             [n.model_dump() for n in vehicle.nodes])
     token = auth.issue_token(session, "device", vehicle_id=vehicle.vehicle_id,
-                             label=f"device token of {vehicle.vehicle_id}")
+                             label=_DEVICE_LABEL.format(vehicle.vehicle_id))
     return VehicleCreated(vehicle_id=vehicle.vehicle_id, device_token=token)
 
 
 def describe(session: Session, vehicle_id: str) -> VehicleOut:
     """A vehicle's registration and a summary of its stored batches."""
-    found = repository.get_vehicle(session, vehicle_id)
-    if found is None:
-        raise NotFound(f"no vehicle {vehicle_id!r}", field="vehicle_id")
+    found = _existing(session, vehicle_id)
     count, samples, data_from, data_until = repository.batch_stats(session, vehicle_id)
     return VehicleOut(
-        vehicle_id=found.vehicle_id, profile=found.profile, parameters=found.parameters,
-        registered_at=found.registered_at,
+        **_summary(found).model_dump(), parameters=found.parameters,
         nodes=[NodeOut(node_id=n.node_id, sensor=n.sensor, position=n.position,
                        sensitivity=n.sensitivity)
                for n in repository.list_nodes(session, vehicle_id)],
         batches=BatchStats(count=count, samples=samples, data_from=data_from,
                            data_until=data_until))
+
+
+def list_vehicles(session: Session) -> VehicleList:
+    """Every registered vehicle, decommissioned ones included, by id."""
+    return VehicleList(items=[_summary(v) for v in repository.list_vehicles(session)])
+
+
+def update(session: Session, vehicle_id: str, changes: VehicleUpdate) -> VehicleOut:
+    """Change the profile, the overrides (all of them) or nodes' calibration; checked as at
+    registration. 409 for a decommissioned vehicle (it no longer changes)."""
+    found = _in_service(session, vehicle_id)
+    profile = found.profile if changes.profile is None else changes.profile
+    parameters = found.parameters if changes.parameters is None else changes.parameters
+    _check_parameters(profile, parameters)
+    nodes = {n.node_id: n for n in repository.list_nodes(session, vehicle_id)}
+    for i, node in enumerate(changes.nodes or ()):
+        where = f"nodes[{i}]"
+        if node.node_id not in nodes:
+            raise InvalidInput(f"vehicle {vehicle_id!r} has no node {node.node_id!r} (nodes are "
+                               "not added after registration)", field=f"{where}.node_id")
+        if nodes[node.node_id].sensor == "speed":
+            raise InvalidInput("speed nodes have no sensitivity", field=f"{where}.sensitivity")
+    repository.update_vehicle(session, vehicle_id, profile=profile, parameters=parameters)
+    for node in changes.nodes or ():
+        repository.set_sensitivity(session, vehicle_id, node.node_id, node.sensitivity)
+    auth.withdraw_cached_rights(session)
+    session.expire_all()
+    return describe(session, vehicle_id)
+
+
+def decommission(session: Session, vehicle_id: str) -> VehicleOut:
+    """Take a vehicle out of service: its uploads are refused (403), its data kept. Idempotent:
+    a second call keeps the first time."""
+    _existing(session, vehicle_id)
+    repository.decommission(session, vehicle_id, utcnow())
+    auth.withdraw_cached_rights(session)
+    session.expire_all()
+    return describe(session, vehicle_id)
+
+
+def issue_device_token(session: Session, vehicle_id: str) -> CredentialIssued:
+    """A further device token for an in-service vehicle (its other tokens keep working)."""
+    _in_service(session, vehicle_id)
+    return auth.issue(session, "device", vehicle_id=vehicle_id,
+                      label=_DEVICE_LABEL.format(vehicle_id))
+
+
+def _existing(session: Session, vehicle_id: str) -> Vehicle:
+    found = repository.get_vehicle(session, vehicle_id)
+    if found is None:
+        raise NotFound(f"no vehicle {vehicle_id!r}", field="vehicle_id")
+    return found
+
+
+def _in_service(session: Session, vehicle_id: str) -> Vehicle:
+    found = _existing(session, vehicle_id)
+    if found.decommissioned_at is not None:
+        raise Conflict(f"vehicle {vehicle_id!r} was decommissioned at "
+                       f"{found.decommissioned_at.isoformat()}", field="vehicle_id")
+    return found
+
+
+def _summary(vehicle: Vehicle) -> VehicleSummary:
+    return VehicleSummary(vehicle_id=vehicle.vehicle_id, profile=vehicle.profile,
+                          registered_at=vehicle.registered_at,
+                          decommissioned_at=vehicle.decommissioned_at)
 
 
 def _check_parameters(profile: str, overrides: dict[str, float]) -> None:

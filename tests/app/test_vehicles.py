@@ -1,13 +1,17 @@
-"""Vehicle registration (admin API), on SQLite and PostgreSQL."""
+"""Vehicle registration and lifecycle (admin API), on SQLite and PostgreSQL."""
 
 from __future__ import annotations
 
 import copy
+import datetime as dt
 import json
 
+import numpy as np
 import pytest
-from ingest_helpers import ADMIN, ZAFIRA, error_of, make_batch, post_batch
+from ingest_helpers import ADMIN, ZAFIRA, error_of, make_batch, post_batch, register
+from test_ingest_auth_cache import _cached_on_test_clock
 
+from app.ingest.repository import read_channel
 from model.parameters import load_profile
 
 
@@ -118,3 +122,75 @@ def test_printable_unicode_identifiers_are_accepted(client, device_token):
     batch = make_batch()
     batch["gateway_id"] = "gw-München-7"
     assert post_batch(client, device_token, batch).status_code == 201
+
+
+def test_admin_lists_vehicles_decommissioned_ones_included(client, device_token):
+    register(client, {**ZAFIRA, "vehicle_id": "astra-002"})
+    assert client.post("/api/v1/vehicles/astra-002/decommission", headers=ADMIN).status_code == 200
+    items = client.get("/api/v1/vehicles", headers=ADMIN).json()["items"]
+    assert [(v["vehicle_id"], v["decommissioned_at"] is None) for v in items] == [
+        ("astra-002", False), ("zafira-001", True)]
+
+
+def test_recalibration_applies_to_the_next_uploads_after_the_check_interval(
+        client, device_token, database):
+    """The accelerometer's sensitivity doubled: 7.54 pC is 1 m/s^2, no longer 2. The app had the
+    old nodes cached; the change reaches its cache at the next generation check."""
+    cache, clock = _cached_on_test_clock(client, device_token)
+    changed = client.patch("/api/v1/vehicles/zafira-001", headers=ADMIN, json={
+        "parameters": {"k_f": 31000.0}, "nodes": [{"node_id": "vib-fl", "sensitivity": 7.54}]})
+    assert changed.status_code == 200, changed.text
+    vehicle = changed.json()
+    assert vehicle["parameters"] == {"k_f": 31000.0} and vehicle["profile"] == ZAFIRA["profile"]
+    assert {n["node_id"]: n["sensitivity"] for n in vehicle["nodes"]}["vib-fl"] == 7.54
+    clock.now_s += cache.check_interval_s
+    batch = make_batch(sequence=2, started_at="2026-12-12T10:20:00.000Z")
+    batch["channels"][0].update(unit="pC", samples=[7.54] * 1000)
+    assert post_batch(client, device_token, batch).status_code == 201
+    with database.read() as session:
+        (segment,) = read_channel(session, "zafira-001", "accelerometer", "front_left",
+                                  dt.datetime(2026, 12, 12, 10, 20, tzinfo=dt.timezone.utc),
+                                  dt.datetime(2026, 12, 12, 10, 21, tzinfo=dt.timezone.utc))
+    np.testing.assert_allclose(segment.samples, 1.0, rtol=1e-6)
+
+
+@pytest.mark.parametrize("body, field", [
+    ({"nodes": [{"node_id": "vib-rr", "sensitivity": 3.0}]}, "nodes[0].node_id"),
+    ({"nodes": [{"node_id": "can", "sensitivity": 3.0}]}, "nodes[0].sensitivity"),
+    ({"nodes": [{"node_id": "vib-fl", "sensitivity": 0}]}, "nodes[0].sensitivity"),
+    ({"parameters": {"k_f": -5.0}}, "parameters.k_f"),
+    ({"profile": "trabant-601"}, "profile"),
+    ({"vehicle_id": "other"}, "vehicle_id"),
+])
+def test_invalid_update_is_422_naming_the_field_and_changes_nothing(client, device_token,
+                                                                    body, field):
+    before = client.get("/api/v1/vehicles/zafira-001", headers=ADMIN).json()
+    response = client.patch("/api/v1/vehicles/zafira-001", json=body, headers=ADMIN)
+    assert response.status_code == 422, response.text
+    assert error_of(response)["field"] == field
+    assert client.get("/api/v1/vehicles/zafira-001", headers=ADMIN).json() == before
+
+
+def test_a_decommissioned_vehicle_uploads_no_more_and_its_data_stays_readable(
+        client, device_token):
+    """403: a 4xx other than 429, on which the gateway contract says to stop retrying."""
+    cache, clock = _cached_on_test_clock(client, device_token)
+    done = client.post("/api/v1/vehicles/zafira-001/decommission", headers=ADMIN)
+    assert done.status_code == 200 and done.json()["decommissioned_at"] is not None
+    clock.now_s += cache.check_interval_s
+    refused = post_batch(client, device_token, make_batch(sequence=2, seed=2))
+    assert refused.status_code == 403, refused.text
+    assert error_of(refused)["code"] == "forbidden"
+    assert "decommissioned" in error_of(refused)["message"]
+    vehicle = client.get("/api/v1/vehicles/zafira-001", headers=ADMIN).json()
+    assert vehicle["batches"]["count"] == 1
+    assert vehicle["decommissioned_at"] == done.json()["decommissioned_at"]
+    assert client.get("/api/v1/vehicles/zafira-001/health", headers=ADMIN).status_code == 200
+    again = client.post("/api/v1/vehicles/zafira-001/decommission", headers=ADMIN)
+    assert again.json()["decommissioned_at"] == done.json()["decommissioned_at"]
+    for response in (client.patch("/api/v1/vehicles/zafira-001", json={"parameters": {}},
+                                  headers=ADMIN),
+                     client.post("/api/v1/vehicles/zafira-001/device-tokens", headers=ADMIN),
+                     client.post("/api/v1/vehicles", json=ZAFIRA, headers=ADMIN)):
+        assert response.status_code == 409 and error_of(response)["field"] == "vehicle_id"
+    assert client.post("/api/v1/vehicles/nope/decommission", headers=ADMIN).status_code == 404
