@@ -89,7 +89,7 @@ def update_vehicle(vehicle_id: str, changes: VehicleUpdate, _: Admin,
 
 @router.post("/{vehicle_id}/decommission", response_model=VehicleOut,
              summary="Take a vehicle out of service",
-             responses=error_responses(401, 403, 404, 503))
+             responses=error_responses(401, 403, 404, 422, 503))
 def decommission_vehicle(vehicle_id: str, _: Admin, session: WriteSession) -> VehicleOut:
     """Its uploads are refused with 403 from then on (within the credential check interval on
     every worker); its data and analysis stay readable."""
@@ -98,7 +98,7 @@ def decommission_vehicle(vehicle_id: str, _: Admin, session: WriteSession) -> Ve
 
 @router.post("/{vehicle_id}/device-tokens", status_code=201, response_model=CredentialIssued,
              summary="Issue a further device token",
-             responses=error_responses(401, 403, 404, 409, 503))
+             responses=error_responses(401, 403, 404, 409, 422, 503))
 def issue_device_token(vehicle_id: str, _: Admin, session: WriteSession) -> CredentialIssued:
     """A new token for the vehicle, shown only once; its other tokens keep working until
     revoked (``DELETE /api/v1/credentials/{credential_id}``)."""
