@@ -11,6 +11,8 @@ import inspect
 import time
 from typing import Callable
 
+from app.cli import CLIError
+
 #: Benchmark name -> module under app.bench.
 BENCHMARKS: dict[str, str] = {
     "model": "app.bench.model",
@@ -30,10 +32,10 @@ def run(name: str, json_output: bool = False, **sizes) -> dict:
         bench = importlib.import_module(BENCHMARKS[name]).run
         unknown = set(sizes) - set(inspect.signature(bench).parameters)
         if unknown:
-            raise ValueError(f"benchmark {name!r} takes no --{', --'.join(sorted(unknown))}")
+            raise CLIError(f"benchmark {name!r} takes no --{', --'.join(sorted(unknown))}")
         return bench(json_output=json_output, **sizes)
     except ModuleNotFoundError as exc:  # the baselines are dev dependencies (python-control)
-        raise ValueError(f"benchmark {name!r} needs {exc.name!r}: "
+        raise CLIError(f"benchmark {name!r} needs {exc.name!r}: "
                          "pip install -e '.[dev]'") from None
 
 

@@ -389,11 +389,11 @@ def measure(database_url: str, now: dt.datetime) -> dict:
 def run(json_output: bool = False) -> dict:
     now = dt.datetime(2026, 12, 13, tzinfo=dt.timezone.utc)
     results = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        results["sqlite"] = measure(f"sqlite:///{Path(tmp) / 'fleet.db'}", now)
-    if find_bindir() is not None:
+    if find_bindir() is not None:  # first, so that a test can interrupt a run with it up
         with ThrowawayPostgres() as cluster:
             results["postgresql"] = measure(cluster.create_database("fleet"), now)
+    with tempfile.TemporaryDirectory() as tmp:
+        results["sqlite"] = measure(f"sqlite:///{Path(tmp) / 'fleet.db'}", now)
     if json_output:
         print(json.dumps(results, indent=2))
         return results

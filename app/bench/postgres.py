@@ -5,6 +5,11 @@ temporary directory, listening only on a Unix socket inside it (no port to
 collide with). As root, the server runs as the ``postgres`` OS user, which
 PostgreSQL requires. ``durable=False`` turns fsync off (tests);
 benchmarks keep PostgreSQL's durable defaults.
+
+Whatever ends the ``with`` block, an exception or SIGTERM/SIGINT raised as one
+(``ridewatch`` turns SIGTERM into an exception, :func:`app.cli.main`), even one
+arriving while the server is still starting, stops the server and removes its
+directory; a second signal during that cleanup waits until it is done.
 """
 
 from __future__ import annotations
@@ -12,7 +17,9 @@ from __future__ import annotations
 import glob
 import os
 import shutil
+import signal
 import subprocess
+import threading
 import tempfile
 from pathlib import Path
 
@@ -58,13 +65,29 @@ class ThrowawayPostgres:
         return self
 
     def stop(self) -> None:
-        if (self.data / "postmaster.pid").exists():
-            self._run(str(self.bindir / "pg_ctl"), "-D", str(self.data), "-m", "immediate",
-                      "-w", "stop")
-        shutil.rmtree(self.root, ignore_errors=True)
+        """Stop the server (immediate shutdown) and remove its directory, with SIGTERM and
+        SIGINT held back meanwhile so that a second signal cannot cut the cleanup short."""
+        in_main_thread = threading.current_thread() is threading.main_thread()
+        held = {signal.SIGTERM, signal.SIGINT}
+        if in_main_thread:
+            signal.pthread_sigmask(signal.SIG_BLOCK, held)
+        try:
+            if (self.data / "postmaster.pid").exists():
+                # not checked: a server that a terminal's Ctrl-C already stopped is fine
+                subprocess.run([*self._as_postgres, str(self.bindir / "pg_ctl"), "-D",
+                                str(self.data), "-m", "immediate", "-w", "stop"],
+                               capture_output=True, cwd="/")
+            shutil.rmtree(self.root, ignore_errors=True)
+        finally:
+            if in_main_thread:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
 
     def __enter__(self) -> "ThrowawayPostgres":
-        return self.start()
+        try:
+            return self.start()
+        except BaseException:  # interrupted or failed half-way: __exit__ will not run
+            self.stop()
+            raise
 
     def __exit__(self, *exc) -> None:
         self.stop()

@@ -2,7 +2,15 @@
 
 Each command group lives in its own module with a ``register(subparsers)``
 function that adds its sub-commands; a sub-command sets ``func(args) -> int``.
-Errors the user can fix (bad arguments, bad values) print one line and exit 2.
+
+Errors the user can fix print one line and exit 2: argparse's (an option's type or
+range, checked where the option is declared) and :class:`CLIError`, which commands
+raise for bad values, an unusable database URL or setting, a missing directory
+(:mod:`app.cli.database` for the database). Anything else is a bug and keeps its
+traceback (exit 1): a ``ValueError`` from deep inside is not taken for the user's.
+A reader that closes the pipe early (``| head``) ends the command with one line and
+exit 2. SIGTERM ends a command as Ctrl-C does, by an exception, so that what it
+started (a throwaway PostgreSQL server, temporary files) is cleaned up on the way out.
 """
 
 from __future__ import annotations
@@ -10,7 +18,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 
 # The numerics are many small matrices (14 states, 2 channels): BLAS threads only contend
 # with each other and with the service's workers. One thread per process unless set.
@@ -19,16 +29,27 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 #: Modules under app.cli that contribute command groups, in help order.
-COMMAND_MODULES = ("model_commands", "service_commands", "analysis_commands", "ops_commands",
-                   "reanalyze_commands")
+COMMAND_MODULES = ("model_commands", "service_commands", "admin_commands", "analysis_commands",
+                   "ops_commands", "reanalyze_commands")
 
 
 class CLIError(Exception):
     """An error the user can fix; printed as one line, exit status 2."""
 
 
+class UsageError(CLIError):
+    """argparse's complaint about the command line (an unknown option, a value out of range)."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, with its errors raised as :class:`UsageError` (one line, no usage dump)."""
+
+    def error(self, message: str):
+        raise UsageError(f"{message} (see {self.prog} --help)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="ridewatch",
         description="Condition monitoring of suspensions and tyres on a 7-DOF ride model.",
     )
@@ -38,14 +59,43 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that ``with`` blocks and ``finally`` clauses run."""
+
+
+def _terminate(signum, _frame) -> None:
+    raise Terminated(signal.Signals(signum).name)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
-    except (CLIError, ValueError, FileNotFoundError) as exc:
+        args = parser.parse_args(argv)
+    except UsageError as exc:
+        print(f"ridewatch: error: {exc}", file=sys.stderr)
+        return 2
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if in_main_thread else None
+    try:
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not at exit
+        return status
+    except CLIError as exc:
         print(f"ridewatch {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # Python flushes stdout again at exit: point it at /dev/null so that nothing is left
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        print(f"ridewatch {args.command}: error: output closed early (broken pipe)",
+              file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as exc:
+        signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        print(f"ridewatch {args.command}: interrupted ({signum.name})", file=sys.stderr)
+        return 128 + signum
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -8,16 +8,21 @@ import signal
 import threading
 
 from app.cli import CLIError
-from app.core.config import get_settings
+from app.cli.options import bounded, output_file
+
+#: The contract's ranges for a node's rate and a batch's duration; ISO 8608's waviness.
+NODE_RATE_HZ = bounded(100.0, 10_000.0, "Hz", low_open=False)
+BATCH_S = bounded(0.5, 60.0, "s", low_open=False)
+WAVINESS = bounded(1.0, 4.0, low_open=False)
 
 
 def cmd_worker(args) -> int:
     from app.analysis.config import WorkerSettings
     from app.analysis.worker import AnalysisWorker
-    from app.cli.service_commands import _database
+    from app.cli.database import open_database
 
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(message)s")
-    database = _database()
+    database = open_database()
     worker = AnalysisWorker(database, WorkerSettings())
     if args.until_idle:
         outcomes = worker.run_until_idle()
@@ -33,10 +38,11 @@ def cmd_worker(args) -> int:
 
 def cmd_demo(args) -> int:
     from app.analysis.demo import run_demo
+    from app.cli.database import database_url, open_engine
 
-    if args.minutes < 11:
-        raise CLIError("--minutes must be at least 11 (10 minutes of baseline, then the fault)")
-    run_demo(args.database or get_settings().database_url, minutes=args.minutes,
+    url = database_url(args.database)
+    open_engine(url).dispose()  # a bad URL or an unreachable server in one line, before the run
+    run_demo(url, minutes=args.minutes,
              fault=args.fault, size_pct=args.size_pct, onset_min=min(11.0, args.minutes - 1),
              rate_hz=args.rate_hz, seed=args.seed, figure=args.figure)
     return 0
@@ -116,23 +122,29 @@ def register_simulate_drive(simulate_subparsers) -> None:
     p.add_argument("--register", metavar="ADMIN_KEY",
                    help="register new vehicles with this admin key first")
     p.add_argument("--vehicle-id", help="vehicle id (default sim-<start>-<seed>[-NNN])")
-    p.add_argument("--vehicles", type=int, default=1, help="vehicles, one after the other "
-                                                           "(seeds --seed, --seed + 1, ...)")
-    p.add_argument("--minutes", type=float, default=15.0, help="minutes of driving")
+    p.add_argument("--vehicles", type=bounded(0, 100_000, integer=True), default=1,
+                   help="vehicles, one after the other (seeds --seed, --seed + 1, ...)")
+    p.add_argument("--minutes", type=bounded(0.0, 7 * 24 * 60.0, "min"), default=15.0,
+                   help="minutes of driving")
     p.add_argument("--speed-kmh", default="60", help="km/h, or a profile KMH@MIN,... "
                                                       "(linear between; 0 = stopped)")
     p.add_argument("--road-class", default="C", help="ISO 8608 class, or CLASS@MIN,...")
-    p.add_argument("--waviness", type=float, default=2.0)
+    p.add_argument("--waviness", type=WAVINESS, default=2.0, help="ISO 8608 w, [1, 4]")
     p.add_argument("--payload-kg", action="append", default=[],
                    help="KG@MIN: payload carried from that minute (repeatable)")
     p.add_argument("--fault", action="append", default=[],
                    help="KIND:SIZE@MINUTE[:POSITION], KIND tyre (pressure drop %%), damper or "
                         "spring (loss %%); e.g. tyre:35@11 (repeatable)")
-    p.add_argument("--rate-hz", type=float, default=1000.0, help="accelerometer and DTPS rate")
-    p.add_argument("--noise-scale", type=float, default=1.0, help="sensor noise x the spec's")
-    p.add_argument("--batch-s", type=float, default=10.0, help="seconds of data per batch")
-    p.add_argument("--first-sequence", type=int, default=1)
-    p.add_argument("--max-attempts", type=int, default=8, help="attempts per batch")
+    p.add_argument("--rate-hz", type=NODE_RATE_HZ, default=1000.0,
+                   help="accelerometer and DTPS rate, [100, 10000]")
+    p.add_argument("--noise-scale", type=bounded(0.0, 100.0, low_open=False), default=1.0,
+                   help="sensor noise x the spec's, [0, 100]")
+    p.add_argument("--batch-s", type=BATCH_S, default=10.0,
+                   help="seconds of data per batch, [0.5, 60]")
+    p.add_argument("--first-sequence", type=bounded(0, 2**62, low_open=False, integer=True),
+                   default=1)
+    p.add_argument("--max-attempts", type=bounded(0, 1000, integer=True), default=8,
+                   help="attempts per batch")
     p.add_argument("--start", help="data time of the first sample (RFC 3339; default: now "
                                    "minus --minutes)")
     p.add_argument("--seed", type=int, default=0)
@@ -147,14 +159,18 @@ def register(subparsers) -> None:
     p.set_defaults(func=cmd_worker)
 
     p = subparsers.add_parser("demo", help="simulate a car with a fault through the service")
-    p.add_argument("--minutes", type=float, default=18.0, help="minutes of driving simulated")
+    p.add_argument("--minutes", type=bounded(11.0, 24 * 60.0, "min", low_open=False),
+                   default=18.0,
+                   help="minutes of driving simulated, [11, 1440] (10 of baseline, then the fault)")
     p.add_argument("--fault", choices=["tyre", "damper", "spring", "none"], default="tyre",
                    help="front-left fault from minute 11 (after the 10-minute baseline)")
-    p.add_argument("--size-pct", type=float, default=None,
+    p.add_argument("--size-pct", type=bounded(0.0, 99.0, "%"), default=None,
                    help="fault size, %% (default tyre 35, damper 30, spring 25)")
-    p.add_argument("--rate-hz", type=float, default=1000.0, help="accelerometer and DTPS rate")
+    p.add_argument("--rate-hz", type=NODE_RATE_HZ, default=1000.0,
+                   help="accelerometer and DTPS rate, [100, 10000]")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--figure", default="demo_transfer_functions.png", metavar="FILE.png",
+    p.add_argument("--figure", type=output_file, default="demo_transfer_functions.png",
+                   metavar="FILE.png",
                    help="baseline vs current transfer functions (default ./%(default)s)")
     p.add_argument("--database", help="SQLAlchemy URL (default RIDEWATCH_DATABASE_URL, "
                                       "sqlite:///ridewatch.db in the working directory)")

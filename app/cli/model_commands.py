@@ -11,16 +11,24 @@ from pathlib import Path
 import numpy as np
 
 from app.cli import CLIError
+from app.cli.options import (bounded, input_file, number_list, output_directory, output_file)
+
+#: Ranges of the physical options. A bump is a road feature a wheel rolls over: up to 0.3 m
+#: high (about a wheel radius; the study's are 50-100 mm) and 5 cm to 50 m long; speeds up
+#: to 250 km/h. The simulation rate must resolve the wheel hop (8 Hz) and the bump's own
+#: frequency v / (2 L); frequencies of a response are those of a road input to a car body
+#: and wheels (the model holds nothing above a few hundred Hz). A tyre stiffness scale
+#: beyond 0-2 is not a tyre.
+BUMP_HEIGHT_M = bounded(0.0, 0.3, "m")
+BUMP_LENGTH_M = bounded(0.05, 50.0, "m", low_open=False)
+SPEED_KMH = bounded(0.0, 250.0, "km/h")
+SIMULATION_RATE_HZ = bounded(100.0, 100_000.0, "Hz", low_open=False)
+RESPONSE_FREQUENCY_HZ = bounded(0.0, 1000.0, "Hz")
+FREQUENCY_COUNT = bounded(2, 100_000, low_open=False, integer=True)
+TYRE_STIFFNESS_SCALES = number_list(0.0, 2.0)
 
 _SHAPES = {"paper": "paper", "half-sine": "half_sine", "haversine": "haversine",
            "plateau": "plateau"}
-
-
-def _number_list(text: str) -> list[float]:
-    try:
-        return [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}")
 
 
 def _override(text: str) -> tuple[str, float]:
@@ -38,8 +46,19 @@ def _vehicle_options(p: argparse.ArgumentParser) -> None:
 
 
 def _params(args):
-    from model.parameters import load_profile
-    return load_profile(args.profile, dict(args.param))
+    from model.parameters import ParameterError, load_profile
+    try:
+        return load_profile(args.profile, dict(args.param))
+    except ParameterError as exc:
+        raise CLIError(f"--{exc}" if exc.field == "profile" else f"--param {exc}") from None
+
+
+def _output(text: str) -> str:
+    from model.system import output_name
+    try:
+        return output_name(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _emit(args, payload: dict, text: str) -> None:
@@ -65,8 +84,10 @@ def cmd_frf(args) -> int:
     from model.frf import frequency_response
     from model.system import state_space
     params = _params(args)
-    if args.f_min_hz <= 0 or args.f_max_hz <= args.f_min_hz:
-        raise CLIError("--f-min-hz must be > 0 and below --f-max-hz")
+    if args.f_max_hz <= args.f_min_hz:
+        raise CLIError("--f-min-hz must be below --f-max-hz")
+    if args.input == "road" and args.speed_kmh is None:
+        raise CLIError("--input road needs --speed-kmh (the rear axle's delay)")
     f = np.linspace(args.f_min_hz, args.f_max_hz, args.n_freq)
     scales = args.tyre_stiffness_scale
     systems = [state_space(params.replace(k_t=tuple(s * k for k in params.k_t))) for s in scales]
@@ -82,7 +103,7 @@ def cmd_frf(args) -> int:
                "curves": curves}
     if args.plot:
         from app.figures import plot_frf
-        plot_frf(fr, [f"k_t x {s:g}" for s in scales], Path(args.plot),
+        plot_frf(fr, [f"k_t x {s:g}" for s in scales], args.plot,
                  title=f"{fr.outputs[0]} / {args.input}")
     text = "\n".join(f"k_t x {c['tyre_stiffness_scale']:g}: peak {c['peak_magnitude']:.4g} at "
                      f"{c['peak_frequency_hz']:.3f} Hz" for c in curves)
@@ -97,8 +118,6 @@ def cmd_simulate_bump(args) -> int:
     from model.study import bump_metrics, simulate_bump
     params = _params(args)
     bump = Bump(args.height_m, args.length_m, _SHAPES[args.shape])
-    if not args.speed_kmh > 0:
-        raise CLIError("--speed-kmh must be positive")
     sim = simulate_bump(params, bump, args.speed_kmh, fs_hz=args.fs_hz,
                         tyre_contact=args.tyre_contact)
     m = bump_metrics(sim).as_dict()
@@ -107,7 +126,7 @@ def cmd_simulate_bump(args) -> int:
     if args.plot:
         from app.figures import plot_bump_response
         plot_bump_response(sim, f"{bump.length_m} m x {bump.height_m * 1e3:.0f} mm {args.shape} "
-                                f"bump at {args.speed_kmh:g} km/h", Path(args.plot))
+                                f"bump at {args.speed_kmh:g} km/h", args.plot)
     lifted = [c for c, v in m["lift_off"].items() if v]
     text = ("peak wheel deflection [mm]: "
             + ", ".join(f"{c} {1e3 * v:.1f}" for c, v in m["wheel_deflection_peak_m"].items())
@@ -152,7 +171,7 @@ def cmd_study_bumps(args) -> int:
     from app.figures import study_figures
     from model.study import STUDY_TYRE_STIFFNESS_SCALES, bump_grid, tyre_stiffness_frf
     params = _params(args)
-    out = Path(args.out)
+    out = args.out
     print(f"simulating the study grid (3 bumps x 5 speeds, {args.tyre_contact} tyres)...",
           file=sys.stderr)
     grid = bump_grid(params, tyre_contact=args.tyre_contact)
@@ -213,7 +232,7 @@ def cmd_validate_bump(args) -> int:
     from model.study import simulate_bump
     from model.validation import compare
     params = _params(args)
-    t_meas, a_meas = read_record(Path(args.record))
+    t_meas, a_meas = read_record(args.record)
     sim = simulate_bump(params, Bump(args.height_m, args.length_m, _SHAPES[args.shape]),
                         args.speed_kmh, fs_hz=args.fs_hz, tyre_contact=args.tyre_contact,
                         outputs=("body_acceleration_front_left",))
@@ -225,7 +244,7 @@ def cmd_validate_bump(args) -> int:
         from app.figures import plot_validation
         plot_validation(cmp.t_s, cmp.measured, cmp.predicted,
                         f"strut-top acceleration, front left: r = {cmp.correlation:.3f}, "
-                        f"RMS error {cmp.rms_error:.3f} m/s²", Path(args.plot))
+                        f"RMS error {cmp.rms_error:.3f} m/s²", args.plot)
     _emit(args, payload, f"RMS error {cmp.rms_error:.4f} m/s^2, correlation {cmp.correlation:.4f}, "
                          f"peak error {cmp.peak_error:+.4f} m/s^2 (measured {cmp.peak_measured:.3f},"
                          f" predicted {cmp.peak_predicted:.3f}), time shift {cmp.lag_s:+.3f} s")
@@ -235,12 +254,14 @@ def cmd_validate_bump(args) -> int:
 # --- bench ----------------------------------------------------------------------------
 
 #: Size options of benchmarks; each is passed on to the benchmarks whose run() takes it.
-BENCH_SIZES = {"vehicles": (int, "scenarios: vehicles per fault kind and size"),
-               "hours": (float, "scenarios: healthy vehicle-hours"),
-               "runs": (int, "scenarios --statistical: runs per fault case"),
+BENCH_SIZES = {"vehicles": (bounded(0, 100_000, integer=True),
+                            "scenarios: vehicles per fault kind and size"),
+               "hours": (bounded(0.0, 100_000.0, "h"), "scenarios: healthy vehicle-hours"),
+               "runs": (bounded(0, 100_000, integer=True),
+                        "scenarios --statistical: runs per fault case"),
                "simulators": (str, "scenarios --statistical: second,project (both by default)"),
-               "minutes": (float, "load: minutes of sustained uploads"),
-               "gateways": (int, "load: simulated gateways")}
+               "minutes": (bounded(0.0, 10_000.0, "min"), "load: minutes of sustained uploads"),
+               "gateways": (bounded(0, 10_000, integer=True), "load: simulated gateways")}
 
 
 def cmd_bench(args) -> int:
@@ -253,12 +274,15 @@ def cmd_bench(args) -> int:
 
 
 def _bump_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--height-m", type=float, required=True)
-    p.add_argument("--length-m", type=float, required=True)
-    p.add_argument("--speed-kmh", type=float, required=True)
+    p.add_argument("--height-m", type=BUMP_HEIGHT_M, required=True, help="(0, 0.3]")
+    p.add_argument("--length-m", type=BUMP_LENGTH_M, required=True, help="[0.05, 50]")
+    p.add_argument("--speed-kmh", type=SPEED_KMH, required=True, help="(0, 250]")
     p.add_argument("--shape", choices=list(_SHAPES), default="paper")
     p.add_argument("--tyre-contact", choices=["linear", "one-sided"], default="linear")
-    p.add_argument("--fs-hz", type=float, default=1000.0, help="simulation rate")
+    p.add_argument("--fs-hz", type=SIMULATION_RATE_HZ, default=1000.0,
+                   help="simulation rate, [100, 100000]")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", type=output_file, metavar="FILE.png")
 
 
 def register(subparsers) -> None:
@@ -271,15 +295,17 @@ def register(subparsers) -> None:
     from model.frf import INPUTS
     p = msub.add_parser("frf", help="frequency response of a named output to a named input")
     _vehicle_options(p)
-    p.add_argument("--output", required=True, help="e.g. heave, z_s1, tyre_deflection_front_left")
+    p.add_argument("--output", required=True, type=_output,
+                   help="e.g. heave, z_s1, tyre_deflection_front_left")
     p.add_argument("--input", required=True, choices=INPUTS)
-    p.add_argument("--tyre-stiffness-scale", type=_number_list, default=[1.0])
-    p.add_argument("--speed-kmh", type=float, help="speed for the 'road' input's rear delay")
-    p.add_argument("--f-min-hz", type=float, default=0.1)
-    p.add_argument("--f-max-hz", type=float, default=20.0)
-    p.add_argument("--n-freq", type=int, default=800)
+    p.add_argument("--tyre-stiffness-scale", type=TYRE_STIFFNESS_SCALES, default=[1.0],
+                   help="comma-separated, each in (0, 2]")
+    p.add_argument("--speed-kmh", type=SPEED_KMH, help="speed for the 'road' input's rear delay")
+    p.add_argument("--f-min-hz", type=RESPONSE_FREQUENCY_HZ, default=0.1, help="(0, 1000]")
+    p.add_argument("--f-max-hz", type=RESPONSE_FREQUENCY_HZ, default=20.0, help="(0, 1000]")
+    p.add_argument("--n-freq", type=FREQUENCY_COUNT, default=800, help="at least 2")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--plot", metavar="FILE.png")
+    p.add_argument("--plot", type=output_file, metavar="FILE.png")
     p.set_defaults(func=cmd_frf)
 
     sim = subparsers.add_parser("simulate", help="time simulation")
@@ -287,8 +313,6 @@ def register(subparsers) -> None:
     p = ssub.add_parser("bump", help="one crossing of a full-width speed bump")
     _vehicle_options(p)
     _bump_options(p)
-    p.add_argument("--json", action="store_true")
-    p.add_argument("--plot", metavar="FILE.png")
     p.set_defaults(func=cmd_simulate_bump)
     from app.cli.analysis_commands import register_simulate_drive
     register_simulate_drive(ssub)
@@ -297,7 +321,8 @@ def register(subparsers) -> None:
     stsub = study.add_subparsers(dest="study_command", required=True)
     p = stsub.add_parser("bumps", help="bumps 1-3 at 8-32 km/h: table and figures")
     _vehicle_options(p)
-    p.add_argument("--out", default="study", help="output directory")
+    p.add_argument("--out", type=output_directory, default=Path("study"),
+                   help="output directory (created)")
     p.add_argument("--tyre-contact", choices=["linear", "one-sided"], default="linear")
     p.set_defaults(func=cmd_study_bumps)
 
@@ -306,9 +331,7 @@ def register(subparsers) -> None:
     p = vsub.add_parser("bump", help="strut-top acceleration over a bump (CSV time_s,acceleration_ms2)")
     _vehicle_options(p)
     _bump_options(p)
-    p.add_argument("--record", required=True, metavar="FILE.csv")
-    p.add_argument("--json", action="store_true")
-    p.add_argument("--plot", metavar="FILE.png")
+    p.add_argument("--record", type=input_file, required=True, metavar="FILE.csv")
     p.set_defaults(func=cmd_validate_bump)
 
     from app.bench import BENCHMARKS

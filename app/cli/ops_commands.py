@@ -9,13 +9,13 @@ from app.cli import CLIError
 
 
 def cmd_retention_apply(args) -> int:
-    from app.cli.service_commands import _database
+    from app.cli.database import open_database
     from app.ops.retention import RetentionSettings, apply_retention
 
     days = args.days or RetentionSettings().retention_days
     if days is None:
         raise CLIError("no retention set: set RIDEWATCH_RETENTION_DAYS or pass --days")
-    database = _database()
+    database = open_database()
     try:
         report = apply_retention(database, days, dry_run=args.dry_run)
     finally:

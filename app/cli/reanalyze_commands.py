@@ -8,7 +8,6 @@ import sys
 import time
 
 from app.cli import CLIError
-from app.core.config import get_settings
 
 
 class ProgressBar:
@@ -56,13 +55,13 @@ def _time(text: str) -> dt.datetime:
 def cmd_reanalyze(args) -> int:
     from pydantic import ValidationError
 
-    from app.core.db import Database
+    from app.cli.database import database_url, open_database
     from app.core.errors import RidewatchError
     from app.jobs import service
     from app.jobs.schemas import ReanalysisIn
 
-    url = args.database or get_settings().database_url
-    database = Database.from_url(url)
+    url = database_url(args.database)
+    database = open_database(url)
     try:
         if args.versions:
             return _print_versions(database, args.vehicle)

@@ -89,7 +89,8 @@ def test_validate_bump_on_a_model_made_record(tmp_path, capsys):
 @pytest.mark.parametrize("argv, needle", [
     (["model", "modes", "--param", "m_s=-3"], "m_s"),
     (["model", "modes", "--profile", "nope"], "profile"),
-    (["simulate", "bump", "--height-m", "-0.1", "--length-m", "0.5", "--speed-kmh", "8"], "height_m"),
+    (["simulate", "bump", "--height-m", "-0.1", "--length-m", "0.5", "--speed-kmh", "8"],
+     "--height-m"),
     (["simulate", "bump", "--height-m", "0.1", "--length-m", "0.5", "--speed-kmh", "0"], "speed"),
     (["model", "frf", "--output", "nonsense", "--input", "all"], "unknown output"),
     (["validate", "bump", "--record", "/nonexistent.csv", "--height-m", "0.05", "--length-m", "0.5",

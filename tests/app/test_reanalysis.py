@@ -367,9 +367,8 @@ def test_the_command_line_runs_lists_and_prunes(database, database_url, short_dr
     _analyse_online(database)
     n = round(SHORT_MIN * PER_MIN)
     base = ["reanalyze", "--database", database_url, "--workers", "0"]
-    with pytest.raises(SystemExit) as bad_time:
-        main(base + ["--since", "2026-12-12T10:00:00"])
-    assert bad_time.value.code == 2 and "has no time zone" in capsys.readouterr().err
+    assert main(base + ["--since", "2026-12-12T10:00:00"]) == 2
+    assert "has no time zone" in capsys.readouterr().err
     assert main(base + ["--vehicle", "nope"]) == 2
     assert "no vehicle 'nope'" in capsys.readouterr().err
     assert main(base + ["--vehicle", "car-a"]) == 0

@@ -1,0 +1,72 @@
+"""Option types that refuse a value where it is declared, so argparse names the option.
+
+``bounded(low, high, unit)`` takes a number in a physically meaningful range: argparse then
+answers ``argument --height-m: 70 is outside (0, 0.3] m`` and exits 2 before any work.
+``output_file``, ``output_directory`` and ``input_file`` check the directory or the file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+
+def bounded(low: float, high: float, unit: str = "", *, low_open: bool = True,
+            integer: bool = False) -> Callable[[str], float]:
+    """A type for a finite number in ``(low, high]`` (``[low, high]`` if not ``low_open``)."""
+    kind = int if integer else float
+    shown = f"{'(' if low_open else '['}{low:g}, {high:g}]" + (f" {unit}" if unit else "")
+
+    def parse(text: str) -> float:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {'an integer' if integer else 'a number'}") from None
+        inside = (low < value if low_open else low <= value) and value <= high
+        if not (math.isfinite(value) and inside):
+            raise argparse.ArgumentTypeError(f"{text} is outside {shown}")
+        return value
+
+    parse.__name__ = f"number in {shown}"
+    return parse
+
+
+def number_list(low: float, high: float, unit: str = "") -> Callable[[str], list[float]]:
+    """Comma-separated numbers, each in ``(low, high]``."""
+    one = bounded(low, high, unit)
+
+    def parse(text: str) -> list[float]:
+        values = [one(x.strip()) for x in text.split(",") if x.strip()]
+        if not values:
+            raise argparse.ArgumentTypeError("expected comma-separated numbers")
+        return values
+
+    return parse
+
+
+def output_file(text: str) -> Path:
+    """A file to write, in a directory that exists."""
+    path = Path(text)
+    directory = path.expanduser().resolve().parent
+    if not directory.is_dir():
+        raise argparse.ArgumentTypeError(f"directory {directory} does not exist")
+    return path
+
+
+def output_directory(text: str) -> Path:
+    """A directory to write into (created with its parents if missing), not a file."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} exists and is not a directory")
+    return path
+
+
+def input_file(text: str) -> Path:
+    """A file to read, which exists."""
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"no file {path}")
+    return path
