@@ -31,7 +31,8 @@ def cli(database_url, monkeypatch, capsys):
 def _add_zafira(cli) -> str:
     status, token, _ = cli("vehicles", "add", "zafira-001",
                            "--node", "vib-fl:accelerometer:front_left:3.77",
-                           "--node", "dtps-fl:tyre_pressure:front_left:11.43", "--node", "can:speed")
+                           "--node", "dtps-fl:tyre_pressure:front_left:11.43",
+                           "--node", "can:speed")
     assert status == 0
     return token.strip()
 
