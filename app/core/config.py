@@ -57,6 +57,11 @@ class Settings(BaseSettings):
         30.0, gt=0,
         description="Oldest data start accepted, days behind the server's clock (gateways "
                     "buffer data while offline; older data, or a clock reset to 1970, is 422).")
+    credential_check_interval_s: float = Field(
+        0.5, gt=0, le=1.0,
+        description="Longest time a worker acts on a revoked credential, a rotated token or a "
+                    "decommissioned vehicle: how often its cache of device tokens asks the "
+                    "database whether a right was withdrawn.")
 
     @field_validator("admin_token")
     @classmethod
