@@ -66,7 +66,7 @@ from model.roads import ISO8608_N0_CPM, KMH_TO_MS
 from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
 from model.system import state_space
 
-from .windows import MIN_SEGMENTS, SEGMENT_S, Window
+from .windows import MIN_SEGMENTS, SEGMENT_S, SENSORS, Window
 
 
 class Theta(IntEnum):
@@ -102,6 +102,8 @@ NUISANCE_PRIOR = {Theta.COHERENCE_ETA_N0: (0.0, 2.0), Theta.COHERENCE_SLOPE: (1.
 #: window refitted (:func:`segment_scores`): the chi^2 quantile of 1e-6 at 11 degrees of freedom,
 #: which a segment that follows the model passes but for one in a million.
 MAX_SEGMENT_SCORE = float(scipy.stats.chi2.isf(1e-6, len(Theta)))
+#: Prior std that holds a parameter no node of the corner sees at its start (CornerModel.held).
+HELD_STD = 1e-3
 #: Band of the fit, Hz: above the accelerometer's low-frequency noise, through the wheel hop.
 BAND_HZ = (0.5, 20.0)
 #: Speed quantiles over which S_rr is averaged.
@@ -146,21 +148,21 @@ def segments_dof(starts: np.ndarray, window: np.ndarray) -> float:
     return float(starts.size**2 / np.sum(overlap**2 / (window @ window) ** 2))
 
 
-def measured_spectra(acceleration_ms2: np.ndarray, pressure_kpa: np.ndarray, rate_hz: float,
-                     speed_kmh: np.ndarray, segment_starts, band_hz: tuple[float, float] = BAND_HZ
-                     ) -> Spectra:
-    """Cross-spectra of the two channels (n,) at ``rate_hz``: the mean of the Hann-tapered
-    periodograms of the ``SEGMENT_S`` segments that start at ``segment_starts`` (Welch's
-    estimate over the segments the window uses), every second bin in the band.
+def measured_spectra(y: np.ndarray, rate_hz: float, speed_kmh: np.ndarray, segment_starts,
+                     band_hz: tuple[float, float] = BAND_HZ) -> Spectra:
+    """Cross-spectra of a corner's channels ``y`` (r, n) at ``rate_hz`` (its accelerometer and
+    DTPS, in that order, or either alone): the mean of the Hann-tapered periodograms of the
+    ``SEGMENT_S`` segments that start at ``segment_starts`` (Welch's estimate over the segments
+    the window uses), every second bin in the band.
 
     ``speed_kmh`` (n,): the speed at ``rate_hz``; the speed quantiles of the segments' samples,
     each weighted by its taper's w^2 (its share of the periodogram's expectation), stand for
     the speeds at which the road excited them.
     """
-    y = np.stack([acceleration_ms2, pressure_kpa])
+    y = np.atleast_2d(y)
     starts = np.asarray(segment_starts, int)
     n_seg = int(round(SEGMENT_S * rate_hz))
-    pieces = np.stack([y[:, i:i + n_seg] for i in starts], axis=1)  # (2, K, n_seg)
+    pieces = np.stack([y[:, i:i + n_seg] for i in starts], axis=1)  # (r, K, n_seg)
     f, P = scipy.signal.csd(pieces[None], pieces[:, None], fs=rate_hz, window="hann",
                             nperseg=n_seg, noverlap=0, detrend="constant", axis=-1)
     # P[i, j, k] = conj(Y_j) Y_i of segment k: E[P[i, j]] = E[Y_i Y_j^*]
@@ -198,10 +200,29 @@ class CornerModel:
     position: str
     noise: SensorNoise = SensorNoise()
     contact_patch_m: float = CONTACT_PATCH_M
+    #: The corner's nodes (windows.SENSORS, in that order): both, or either alone.
+    sensors: tuple[str, ...] = SENSORS
 
     @property
     def outputs(self) -> tuple[str, str]:
         return (f"body_acceleration_{self.position}", f"tyre_deflection_{self.position}")
+
+    @property
+    def rows(self) -> list[int]:
+        """Rows (and columns) of the two-channel spectral matrix that the corner's nodes see."""
+        return [SENSORS.index(sensor) for sensor in self.sensors]
+
+    @property
+    def held(self) -> tuple[Theta, ...]:
+        """Parameters no node of the corner sees, held at their starting values
+        (:data:`HELD_STD`): without a DTPS its gain and noise; without an accelerometer its
+        noise and the DTPS gain (then one with the road level: the DTPS sees g_p^2 G_d)."""
+        held = []
+        if "accelerometer" not in self.sensors:
+            held += [Theta.LOG_ACCELEROMETER_NOISE_RATIO, Theta.LOG_DTPS_GAIN_KPA_PER_M]
+        if "tyre_pressure" not in self.sensors:
+            held += [Theta.LOG_DTPS_GAIN_KPA_PER_M, Theta.LOG_DTPS_NOISE_RATIO]
+        return tuple(dict.fromkeys(held))
 
 
 def _responses(model: CornerModel, theta_physical: np.ndarray, f_hz: np.ndarray) -> np.ndarray:
@@ -260,7 +281,8 @@ def _road_spectrum(same: np.ndarray, cross: np.ndarray, a: np.ndarray, gamma: np
 
 def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spectra,
                              terms: _RoadTerms) -> tuple[np.ndarray, np.ndarray]:
-    """S (n_f, 2, 2) and dS/dtheta (n_theta, n_f, 2, 2) at theta (n_theta,).
+    """S (n_f, r, r) and dS/dtheta (n_theta, n_f, r, r) at theta (n_theta,), r the corner's
+    channels (model.rows of the two-channel matrix).
 
     With a_q = unit_psd_q (n/n0)^-w: dS/dlog G_d = R, dS/dw = R with a_q -> -a_q log(n/n0),
     dS/dlog g_p = P R + R P (P = diag(0, 1)), dS/dlog noise ratio = 2 n^2 on its channel,
@@ -291,7 +313,8 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
     for k, channel in ((Theta.LOG_ACCELEROMETER_NOISE_RATIO, 0), (Theta.LOG_DTPS_NOISE_RATIO, 1)):
         dS[k] = 0.0
         dS[k, :, channel, channel] = 2.0 * noise[channel]
-    return S, dS
+    rows = model.rows
+    return S[:, rows][:, :, rows], dS[:, :, rows][:, :, :, rows]
 
 
 def _noise_psd(model: CornerModel, theta: np.ndarray) -> np.ndarray:
@@ -498,21 +521,28 @@ def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
     a = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
     gamma = coherence(terms.log_n, theta[Theta.COHERENCE_ETA_N0], theta[Theta.COHERENCE_SLOPE])
     unit = np.real(np.diagonal(_road_spectrum(*_track_outer_products(H, terms), a, gamma),
-                               axis1=-2, axis2=-1))  # (n_f, 2)
+                               axis1=-2, axis2=-1))[:, model.rows]  # (n_f, r)
     meas = np.real(np.diagonal(spectra.S_hat, axis1=-2, axis2=-1))
-    noise = _noise_psd(model, theta)
-    ratio = np.median(np.maximum(meas - noise, 1e-3 * meas) / unit, axis=0)
-    theta[Theta.LOG_ROAD_GD_N0_M3] = np.log(ratio[0])
-    theta[Theta.LOG_DTPS_GAIN_KPA_PER_M] = 0.5 * np.log(ratio[1] / ratio[0])
+    noise = _noise_psd(model, theta)[model.rows]
+    ratio = dict(zip(model.sensors, np.median(np.maximum(meas - noise, 1e-3 * meas) / unit, axis=0)))
+    # the accelerometer sees G_d, the DTPS g_p^2 G_d; without an accelerometer g_p is the profile's
+    log_g = (0.5 * np.log(ratio["tyre_pressure"] / ratio["accelerometer"]) if len(ratio) == 2
+             else np.log(model.params.dtps_gain_kpa_per_m()))
+    theta[Theta.LOG_DTPS_GAIN_KPA_PER_M] = log_g
+    theta[Theta.LOG_ROAD_GD_N0_M3] = (np.log(ratio["accelerometer"]) if "accelerometer" in ratio
+                                      else np.log(ratio["tyre_pressure"]) - 2.0 * log_g)
     return theta
 
 
 def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = None) -> CornerFit:
     """Minimise the Whittle negative log-likelihood plus the nuisance priors'
-    ``sum_k (theta_k - mu_k)^2 / (2 s_k^2)`` (a MAP estimate; its Hessian adds 1 / s_k^2)."""
+    ``sum_k (theta_k - mu_k)^2 / (2 s_k^2)`` (a MAP estimate; its Hessian adds 1 / s_k^2), the
+    parameters no node of the corner sees held (CornerModel.held)."""
     terms = _road_terms(model, spectra)
-    prior_index = np.array(list(NUISANCE_PRIOR), int)
-    prior_mean, prior_std = np.array(list(NUISANCE_PRIOR.values())).T
+    x0 = _initial_theta(model, spectra, terms, start)
+    prior = {**NUISANCE_PRIOR, **{k: (x0[k], HELD_STD) for k in model.held}}
+    prior_index = np.array(list(prior), int)
+    prior_mean, prior_std = np.array(list(prior.values())).T
     cache: dict[bytes, tuple] = {}
 
     def evaluate(theta):
@@ -542,7 +572,6 @@ def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = 
         if newton_decrement(intermediate_result.x) < NEWTON_DECREMENT_TOL:
             raise StopIteration
 
-    x0 = _initial_theta(model, spectra, terms, start)
     res = scipy.optimize.minimize(lambda th: evaluate(th)[0], x0, jac=lambda th: evaluate(th)[1],
                                   hess=lambda th: evaluate(th)[2], method="trust-exact",
                                   callback=stop_when_close, options={"maxiter": 60})
@@ -605,7 +634,7 @@ def _consistent_fit(model: CornerModel, window: Window, start: np.ndarray | None
     the rest refitted (one odd segment lifts the others' statistics too, through the fit it
     distorts). None when the segments left would be fewer than ``MIN_SEGMENTS`` (the window is
     then a ``transient``)."""
-    channels = (window.acceleration_ms2[model.position], window.pressure_kpa[model.position],
+    channels = (np.stack([window.channel(sensor, model.position) for sensor in model.sensors]),
                 window.rate_hz, window.analysis_speed_kmh)
     starts = np.asarray(window.segment_starts, int)
     fit = fit_corner(model, measured_spectra(*channels, starts), start)
@@ -625,13 +654,15 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
 
     ``params``: the vehicle's profile (the ratios are to it). ``warm_start``: the previous
     usable result at this corner (its unconditioned optimum seeds the search). ``gain_prior``:
-    the baseline's, once ready; the fit's optimum is conditioned on it (:func:`conditioned`)
-    before the estimates and peaks are derived.
+    the baseline's, once ready; at a corner with both nodes the fit's optimum is conditioned on
+    it (:func:`conditioned`) before the estimates and peaks are derived. The corner's nodes are
+    the window's (either alone, or both).
     """
     base = dict(position=position, start_s=window.start_s, end_s=window.end_s)
     if not window.usable:
         return CornerIdentification(usable=False, reason=window.reason, **base)
-    model = CornerModel(params=params, position=position, noise=noise)
+    model = CornerModel(params=params, position=position, noise=noise,
+                        sensors=window.sensors_at(position))
     start = warm_start.warm_theta if warm_start is not None and warm_start.usable else None
     speed = float(np.mean(window.speed_kmh))
     fit = _consistent_fit(model, window, start)
@@ -642,7 +673,7 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
             or np.any(np.abs(fit.theta[:N_PHYSICAL]) > _MAX_LOG_RATIO)):
         return CornerIdentification(usable=False, reason="fit_failed", mean_speed_kmh=speed,
                                     iterations=fit.iterations, **base)
-    if gain_prior is None:
+    if gain_prior is None or model.held:  # u is seen only where both nodes are
         return _identification(base, speed, fit.theta, fit.covariance, fit.neg_log_likelihood,
                                fit.iterations, params, fit_theta=None)
     theta, cov = conditioned(fit.theta, fit.covariance, GAIN_TO_TYRE, gain_prior.mean,

@@ -65,11 +65,13 @@ def corner_ride_metrics(window: Window, params: VehicleParameters,
     road = RoadModel(gd_n0_m3=float(np.exp(_rounded(np.log(result.road_gd_n0_m3.value), ROAD_GRID))),
                      waviness=float(np.clip(_rounded(result.waviness.value, WAVINESS_GRID), *_WAVINESS_RANGE)))
     factor = int(round(window.rate_hz / KALMAN_RATE_HZ))
-    y = scipy.signal.decimate(np.stack([window.acceleration_ms2[p], window.pressure_kpa[p]]),
+    sensors = window.sensors_at(p)
+    y = scipy.signal.decimate(np.stack([window.channel(sensor, p) for sensor in sensors]),
                               factor, ftype="fir", axis=1, zero_phase=True)
     speed = float(np.exp(_rounded(np.log(max(np.mean(window.speed_kmh), 1.0)), SPEED_GRID)))
     kf = run_kalman(y, window.rate_hz / factor, speed, vehicle,
-                    Sensors(accelerometers=(p,), dtps=(p,)), road, smooth=False)
+                    Sensors(accelerometers=(p,) if "accelerometer" in sensors else (),
+                            dtps=(p,) if "tyre_pressure" in sensors else ()), road, smooth=False)
     m = ride_metrics(kf)
     comfort = m.comfort[p]
     return {"comfort_wk_rms_ms2": float(comfort.wk_rms_ms2),

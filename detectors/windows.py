@@ -43,12 +43,16 @@ import numpy as np
 import scipy.signal
 import scipy.stats
 
+from model.parameters import CORNERS
+
 WINDOW_S = 30.0
 ANALYSIS_RATE_HZ = 200.0
 #: Welch segment length, s (bin spacing 1/8 Hz), and the hop between segment starts (50 %).
 SEGMENT_S = 8.0
 SEGMENT_HOP_S = SEGMENT_S / 2
 MIN_SEGMENTS = 2
+#: The nodes a corner may carry, in the order of the identification's channels.
+SENSORS = ("accelerometer", "tyre_pressure")
 MOVING_SPEED_KMH = 5.0
 MIN_SPEED_KMH = 12.0
 MAX_KURTOSIS = 6.0
@@ -82,7 +86,18 @@ class Window:
 
     @property
     def positions(self) -> tuple[str, ...]:
-        return tuple(self.acceleration_ms2)
+        """Corners with an accelerometer or a tyre-pressure channel, in CORNERS order."""
+        return tuple(p for p in CORNERS if p in self.acceleration_ms2 or p in self.pressure_kpa)
+
+    def sensors_at(self, position: str) -> tuple[str, ...]:
+        """The corner's channels, in SENSORS order."""
+        return tuple(sensor for sensor, channels in zip(SENSORS, (self.acceleration_ms2,
+                                                                  self.pressure_kpa))
+                     if position in channels)
+
+    def channel(self, sensor: str, position: str) -> np.ndarray:
+        """(n,) the decimated samples of ``sensor`` (one of SENSORS) at ``position``."""
+        return (self.acceleration_ms2, self.pressure_kpa)[SENSORS.index(sensor)][position]
 
     def to_dict(self) -> dict:
         """The window's summary (no samples), JSON-serialisable."""
@@ -175,17 +190,19 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
     consecutive windows of ``window_s`` from its start, decimated to ``analysis_rate_hz``.
 
     The last window is kept even when incomplete (marked ``too_short``), so that the caller
-    knows how far the data was judged. Corners analysed: those with an accelerometer and a
-    tyre-pressure channel. Vectorised over windows.
+    knows how far the data was judged. Corners analysed: those with an accelerometer, a
+    tyre-pressure channel or both. Vectorised over windows.
     """
     speed_ch = stream.channel("speed")
     durations = [ch.duration_s for ch in stream.channels]
     n_windows = max(1, int(np.ceil(max(durations) / window_s - 1e-9)))
     speed = _blocks(np.asarray(speed_ch.samples, float), speed_ch.sample_rate_hz, n_windows, window_s)
-    positions = stream.positions
+    have = {(ch.sensor, ch.position) for ch in stream.channels}
     raw, decimated = [], {}
-    for p in positions:
-        for sensor in ("accelerometer", "tyre_pressure"):
+    for p in stream.positions:
+        for sensor in SENSORS:
+            if (sensor, p) not in have:
+                continue
             ch = stream.channel(sensor, p)
             x = _blocks(np.asarray(ch.samples, float), ch.sample_rate_hz, n_windows, window_s)
             raw.append((x, ch.sample_rate_hz))
@@ -203,8 +220,9 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
         start = stream.start_s + w * window_s
         out.append(Window(
             start_s=start, end_s=start + window_s, rate_hz=analysis_rate_hz,
-            acceleration_ms2={p: decimated["accelerometer", p][w] for p in positions},
-            pressure_kpa={p: decimated["tyre_pressure", p][w] for p in positions},
+            acceleration_ms2={p: y[w] for (sensor, p), y in decimated.items()
+                              if sensor == "accelerometer"},
+            pressure_kpa={p: y[w] for (sensor, p), y in decimated.items() if sensor == "tyre_pressure"},
             speed_kmh=speed[w][np.isfinite(speed[w])], analysis_speed_kmh=analysis_speed[w],
             segment_starts=tuple(int(i) for i in starts[used[w]]), usable=reason[w] == "ok",
             reason=str(reason[w]), moving_s=float(moving_s[w])))

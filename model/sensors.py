@@ -115,10 +115,9 @@ class SensorStream:
 
     @property
     def positions(self) -> tuple[str, ...]:
-        """Corners with both an accelerometer and a tyre-pressure channel, in CORNERS order."""
-        have = {(c.sensor, c.position) for c in self.channels}
-        return tuple(p for p in CORNERS
-                     if ("accelerometer", p) in have and ("tyre_pressure", p) in have)
+        """Corners with an accelerometer or a tyre-pressure channel, in CORNERS order."""
+        have = {c.position for c in self.channels}
+        return tuple(p for p in CORNERS if p in have)
 
 
 def envelopment_gain(n_cpm, contact_patch_m: float = CONTACT_PATCH_M) -> np.ndarray:

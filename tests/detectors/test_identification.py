@@ -16,7 +16,7 @@ from detectors.identification import (MAX_SEGMENT_SCORE, CornerIdentification, C
                                       measured_spectra, segments_dof)
 from detectors.windows import SEGMENT_S, WINDOW_S, analysis_windows
 from model.parameters import ZAFIRA_2001, Faults, apply_faults, tyre_stiffness_ratio
-from model.sensors import Phase, RoadSegment, simulate_drive
+from model.sensors import Phase, RoadSegment, SensorStream, simulate_drive
 
 FAULTS = Faults(tyre_pressure_drop_pct={"front_left": 15.0}, damper_scale={"front_left": 0.8},
                 spring_scale={"front_left": 0.9}, payload_kg=150.0)
@@ -116,7 +116,7 @@ def test_spectra_of_all_segments_are_welchs_and_their_dof_welchs_formula():
     y = rng.standard_normal((2, n))
     n_seg = int(SEGMENT_S * rate)
     starts = np.arange(0, n - n_seg + 1, n_seg // 2)
-    spectra = measured_spectra(y[0], y[1], rate, np.full(n, 50.0), starts, band_hz=(0.0, 100.0))
+    spectra = measured_spectra(y, rate, np.full(n, 50.0), starts, band_hz=(0.0, 100.0))
     f, P = scipy.signal.csd(y[None], y[:, None], fs=rate, window="hann", nperseg=n_seg,
                             noverlap=n_seg // 2, detrend="constant")
     every_second = np.arange(f.size) % 2 == 0
@@ -143,8 +143,8 @@ def test_tracks_more_or_less_alike_than_assumed_do_not_bias_the_ratios(cutoff_cp
 
 
 def _corner_fit(window, starts=None):
-    spectra = measured_spectra(window.acceleration_ms2["front_left"],
-                               window.pressure_kpa["front_left"], window.rate_hz,
+    spectra = measured_spectra(np.stack([window.acceleration_ms2["front_left"],
+                                         window.pressure_kpa["front_left"]]), window.rate_hz,
                                window.analysis_speed_kmh,
                                window.segment_starts if starts is None else starts)
     return fit_corner(CornerModel(params=ZAFIRA_2001, position="front_left"), spectra)
@@ -189,3 +189,39 @@ def test_a_segment_the_model_cannot_explain_is_left_out(model_windows):
     result = identify_corner(rattled, ZAFIRA_2001, "front_left")
     sd = np.sqrt(np.diag(rest.covariance))
     np.testing.assert_array_less(np.abs(np.array(result.theta) - rest.theta), 0.06 * sd)
+
+
+@pytest.fixture(scope="module")
+def drives_for_layouts():
+    return [simulate_drive(ZAFIRA_2001, 300.0, 60.0, rate_hz=500.0, seed=seed,
+                           roads=[RoadSegment(0.0, "C", 2.0, 300 + seed)],
+                           phases=[Phase(0.0, FAULTS)]) for seed in range(2)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("node", ["accelerometer", "tyre_pressure"])
+def test_a_corner_with_one_node_is_fitted_within_its_stated_uncertainty(drives_for_layouts, node):
+    """A corner with only its strut-top accelerometer (or only its DTPS) is identified from that
+    channel alone: at least 18 of the 20 windows are fitted, the three fault parameters' 95 %
+    intervals cover the truth in at least 80 % of them, and each is known less sharply than from
+    both nodes on the same windows (a channel taken away can only lower the Fisher
+    information)."""
+    z, ratio, fitted = [], [], []
+    for drive in drives_for_layouts:
+        alone = SensorStream(drive.start_s, tuple(c for c in drive.channels
+                                                   if c.position is None or c.sensor == node))
+        for single, both in zip(analysis_windows(alone), analysis_windows(drive)):
+            assert single.sensors_at("front_left") == (node,)
+            one = identify_corner(single, ZAFIRA_2001, "front_left")
+            two = identify_corner(both, ZAFIRA_2001, "front_left")
+            assert two.usable
+            fitted.append(one.usable)
+            if not one.usable:  # a ratio beyond 3x either way: refused, not guessed
+                assert one.reason == "fit_failed"
+                continue
+            sd_one = np.sqrt(np.diag(one.covariance))[:3]
+            z.append((np.array(one.theta[:3]) - TRUE_LOG[:3]) / sd_one)
+            ratio.append(sd_one / np.sqrt(np.diag(two.covariance))[:3])
+    assert sum(fitted) >= 18
+    assert (np.abs(np.array(z)) < 1.96).mean() >= 0.80
+    assert np.all(np.median(ratio, axis=0) > 1.0)
