@@ -72,6 +72,13 @@ class PrognosisOut(BaseModel):
 
 class CornerHealth(BaseModel):
     status: Literal["ok", "fault"]
+    sensors: list[Literal["accelerometer", "tyre_pressure"]] = Field(
+        description="The corner's nodes. Either alone still shows all three fault kinds, less "
+                    "sharply (see reduced_sensitivity).")
+    reduced_sensitivity: bool = Field(
+        description="One node only: a window knows the tyre's stiffness several times less "
+                    "sharply than from both (std 0.25-0.31 against 0.04 at 60 km/h on a class C "
+                    "road), so faults need many more minutes of driving to stand out.")
     open_faults: list[FaultKind] = Field(description="Kinds of the corner's open faults.")
     latest_window: WindowOut | None = Field(description="The latest analysed window.")
     current_window: WindowOut | None = Field(description="The latest usable window, which "

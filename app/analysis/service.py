@@ -50,7 +50,7 @@ from detectors.identification import CornerIdentification
 from detectors.pipeline import analyse_stream
 from detectors.prognosis import DAY_S, corner_prognoses
 from detectors.version import DETECTOR_VERSION
-from detectors.windows import WINDOW_S
+from detectors.windows import SENSORS, WINDOW_S
 from model.parameters import VehicleParameters, load_profile
 
 log = logging.getLogger(__name__)
@@ -345,10 +345,12 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
                                       version)
     params = vehicle_parameters(session, vehicle_id)
     corners = {}
-    for position in sorted({p for _, p in repository.corner_channels(session, vehicle_id) if p}):
+    channels = set(repository.corner_channels(session, vehicle_id))
+    for position in sorted({p for _, p in channels if p}):
         corners[position] = _corner(session, vehicle_id, position, state, version,
                                     [f for f in open_faults if f.position == position],
-                                    [f for f in resolved if f.position == position], params)
+                                    [f for f in resolved if f.position == position], params,
+                                    [s for s in SENSORS if (s, position) in channels])
     return VehicleHealth(
         vehicle_id=vehicle_id, analyzed_through=record.analyzed_through if record else None,
         detector_version=version or DETECTOR_VERSION,
@@ -362,7 +364,7 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
 
 def _corner(session: Session, vehicle_id: str, position: str, state: DetectorState,
             version: str | None, faults: list[Fault], resolved: list[Fault],
-            params: VehicleParameters) -> CornerHealth:
+            params: VehicleParameters, sensors: list[str]) -> CornerHealth:
     latest = repository.latest_window(session, vehicle_id, position, version, False)
     usable = (latest if latest is not None and latest.usable else
               repository.latest_window(session, vehicle_id, position, version, True))
@@ -383,7 +385,8 @@ def _corner(session: Session, vehicle_id: str, position: str, state: DetectorSta
         prognoses = _prognoses(session, vehicle_id, position, version, state, faults + resolved,
                                params)
     return CornerHealth(
-        status="fault" if faults else "ok", open_faults=[f.kind for f in faults],
+        status="fault" if faults else "ok", sensors=sensors,
+        reduced_sensitivity=len(sensors) < len(SENSORS), open_faults=[f.kind for f in faults],
         latest_window=_window_out(latest), current_window=_window_out(usable), current=current,
         peaks=peaks, baseline=baseline, prognosis=prognoses)
 

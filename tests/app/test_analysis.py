@@ -382,3 +382,25 @@ def test_serve_runs_a_worker_in_process(database_url, short_stream):
                               ).json())["analyzed_through"] != "2026-12-12T10:01:00Z":
             time.sleep(0.1)  # pytest-timeout bounds a worker that analyses nothing
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=1)
+
+
+def test_a_corner_with_only_an_accelerometer_is_analysed_and_says_so(client, settings,
+                                                                      short_stream):
+    """A car registered with a strut-top accelerometer and a speed channel (no DTPS): its
+    windows are analysed from the accelerometer alone (none stored as dropout) and /health
+    lists the corner's one node with reduced sensitivity."""
+    vehicle = dict(ZAFIRA, vehicle_id="accel-only",
+                   nodes=[n for n in ZAFIRA["nodes"] if n["sensor"] != "tyre_pressure"])
+    token = client.post("/api/v1/vehicles", json=vehicle, headers=ADMIN).json()["device_token"]
+    stream = SensorStream(short_stream.start_s, tuple(c for c in short_stream.channels
+                                                      if c.sensor != "tyre_pressure"))
+    _upload(client, token, list(stream_batches(stream, "accel-only", T0,
+                                               nodes=vehicle["nodes"]))[:12])  # 2 min
+    worker = _worker(settings.database_url, "w")
+    assert sum(o.windows for o in worker.run_until_idle()) == 120 / WINDOW_S
+    worker.database.dispose()
+    response = client.get("/api/v1/vehicles/accel-only/health", headers=ADMIN)
+    corner = response.json()["corners"]["front_left"]
+    assert corner["sensors"] == ["accelerometer"] and corner["reduced_sensitivity"]
+    assert corner["latest_window"]["usable"], corner["latest_window"]
+    assert 0.3 < corner["current"]["tyre_stiffness_ratio"]["value"] < 3.0
