@@ -24,6 +24,8 @@ spectrum follows the speeds of the samples used, weighted as Welch's window weig
 A window is usable, or not with one reason, checked in this order on the raw samples:
 
 * ``too_short``: less than the full window of every channel;
+* ``no_speed``: the car has no speed channel (the road spectrum the fit needs is one of
+  wavenumber, so the speed sets its frequency axis; no window is judged without it);
 * ``dropout``: a non-finite sample (the caller marks lost data with NaN);
 * ``flatline``: a channel constant for ``FLATLINE_S`` or longer (a dead node);
 * ``clipped``: a channel at its extreme value ``CLIP_SAMPLES`` times or more (a random
@@ -44,6 +46,7 @@ import scipy.signal
 import scipy.stats
 
 from model.parameters import CORNERS
+from model.sensors import Channel
 
 WINDOW_S = 30.0
 ANALYSIS_RATE_HZ = 200.0
@@ -51,6 +54,8 @@ ANALYSIS_RATE_HZ = 200.0
 SEGMENT_S = 8.0
 SEGMENT_HOP_S = SEGMENT_S / 2
 MIN_SEGMENTS = 2
+#: Sample rate of the all-NaN speed that stands in for a car without a speed channel, Hz.
+NO_SPEED_RATE_HZ = 1.0
 #: The nodes a corner may carry, in the order of the identification's channels.
 SENSORS = ("accelerometer", "tyre_pressure")
 MOVING_SPEED_KMH = 5.0
@@ -139,10 +144,12 @@ def _segments(x: np.ndarray, starts: np.ndarray, n_seg: int) -> np.ndarray:
 
 
 def _reasons(raw: list[tuple[np.ndarray, float]], decimated: list[np.ndarray],
-             speed: np.ndarray, moving_s: np.ndarray, analysis_speed: np.ndarray,
-             analysis_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+             speed: np.ndarray, speed_known: bool, moving_s: np.ndarray,
+             analysis_speed: np.ndarray, analysis_rate_hz: float
+             ) -> tuple[np.ndarray, np.ndarray]:
     """The reason string per window (module docstring), (n_windows,), and which segments the
-    identification uses, (n_windows, n_segments) bool."""
+    identification uses, (n_windows, n_segments) bool; ``speed_known``: the stream has a speed
+    channel."""
     n_w = speed.shape[0]
     reason = np.full(n_w, "ok", dtype=object)
 
@@ -151,10 +158,11 @@ def _reasons(raw: list[tuple[np.ndarray, float]], decimated: list[np.ndarray],
 
     incomplete = np.zeros(n_w, bool)
     nonfinite = np.zeros(n_w, bool)
-    for x, _ in raw + [(speed, 0.0)]:
+    for x, _ in raw + ([(speed, 0.0)] if speed_known else []):
         incomplete |= np.isnan(x[:, -1])
         nonfinite |= ~np.isfinite(x).all(axis=1)
     mark(incomplete, "too_short")
+    mark(np.full(n_w, not speed_known), "no_speed")
     mark(nonfinite, "dropout")
     for x, rate in raw:
         mark(_longest_constant_run(x) >= FLATLINE_S * rate, "flatline")
@@ -193,9 +201,11 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
     knows how far the data was judged. Corners analysed: those with an accelerometer, a
     tyre-pressure channel or both. Vectorised over windows.
     """
-    speed_ch = stream.channel("speed")
     durations = [ch.duration_s for ch in stream.channels]
     n_windows = max(1, int(np.ceil(max(durations) / window_s - 1e-9)))
+    speed_known = any(ch.sensor == "speed" for ch in stream.channels)
+    speed_ch = (stream.channel("speed") if speed_known
+                else Channel("speed", None, NO_SPEED_RATE_HZ, "km/h", np.array([np.nan])))
     speed = _blocks(np.asarray(speed_ch.samples, float), speed_ch.sample_rate_hz, n_windows, window_s)
     have = {(ch.sensor, ch.position) for ch in stream.channels}
     raw, decimated = [], {}
@@ -212,8 +222,8 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
     n_analysis = int(round(window_s * analysis_rate_hz))
     analysis_speed = _analysis_speed(speed, speed_ch.sample_rate_hz, n_analysis, analysis_rate_hz)
     moving_s = (np.nan_to_num(speed) > MOVING_SPEED_KMH).sum(axis=1) / speed_ch.sample_rate_hz
-    reason, used = _reasons(raw, list(decimated.values()), speed, moving_s, analysis_speed,
-                            analysis_rate_hz)
+    reason, used = _reasons(raw, list(decimated.values()), speed, speed_known, moving_s,
+                            analysis_speed, analysis_rate_hz)
     starts, _ = segment_grid(n_analysis, analysis_rate_hz)
     out = []
     for w in range(n_windows):

@@ -36,8 +36,8 @@ class WindowOut(BaseModel):
     started_at: dt.datetime
     ended_at: dt.datetime
     usable: bool
-    reason: str = Field(description="`ok` or why the window is unusable (standstill, too_slow, "
-                                    "dropout, clipped, transient, too_short, ...).")
+    reason: str = Field(description="`ok` or why the window is unusable (no_speed, standstill, "
+                                    "too_slow, dropout, clipped, transient, too_short, ...).")
     mean_speed_kmh: float | None
     ride: dict[str, float] | None = Field(None, description=(
         "Ride metrics at the corner from the Kalman filter (detectors.ride): comfort_wk_rms_ms2 "

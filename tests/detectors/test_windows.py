@@ -113,3 +113,15 @@ def test_500_hz_nodes_are_resampled():
     s = simulate_drive(ZAFIRA_2001, 60.0, 40.0, rate_hz=500.0, noise=SensorNoise())
     (w,) = analysis_windows(s, window_s=60.0)
     assert w.usable and w.acceleration_ms2["front_left"].size == 12000
+
+
+def test_a_car_without_a_speed_channel_gets_windows_of_their_own_reason(drive):
+    """No speed node: every whole window is ``no_speed`` (never ``dropout``, which means lost
+    samples), with no moving time; the other corners' data keep their own checks' order (an
+    incomplete window is still ``too_short``)."""
+    no_speed = SensorStream(drive.start_s, tuple(c for c in drive.channels if c.sensor != "speed"))
+    cut = SensorStream(drive.start_s, tuple(dataclasses.replace(c, samples=c.samples[:-100])
+                                            for c in no_speed.channels))
+    windows = analysis_windows(cut)
+    assert [w.reason for w in windows] == ["no_speed"] * 3 + ["too_short"]
+    assert all(w.moving_s == 0.0 and not w.usable for w in windows)
