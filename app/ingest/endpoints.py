@@ -33,6 +33,7 @@ from app.api.errors import error_responses, invalid_input
 from app.auth.service import (Principal, TokenCache, authenticate, read_generation,
                               require_role)
 from app.core.config import CONTRACT_MAX_BODY_BYTES
+from app.core.errors import RequestTimeout, Unavailable
 from app.ingest import repository, service
 from app.ingest.parsing import parse_batch
 from app.ingest.schemas import BatchDuplicate, BatchIn, BatchStored
@@ -110,22 +111,27 @@ def batch_writer(state: State) -> BatchWriter:
     summary="Upload a batch of samples",
     responses={201: {"model": BatchStored, "description": "Stored (committed)."},
                200: {"model": BatchDuplicate, "description": "Already stored, same content."},
-               **error_responses(401, 403, 408, 409, 413, 415, 422, 429, 503)},
+               **error_responses(401, 403, 409, 413, 415, 422, 429, 503)},
     openapi_extra=request_body(BatchIn, CONTRACT_MAX_BODY_BYTES,
                                note="The limit is RIDEWATCH_MAX_BODY_BYTES (the contract's "
-                                    "8 MiB by default). "),
+                                    "8 MiB by default). A body slower than "
+                                    "RIDEWATCH_BODY_TIMEOUT_S is 503 with Retry-After (the "
+                                    "gateway retries it), not 408. "),
 )
 async def upload_batch(request: Request, caller: Annotated[Uploader, Depends(uploader)]
                        ) -> Response:
     """Store a batch once; a retry with the same `batch_id` and content is a duplicate."""
-    body = await read_body(request, get_settings(request).max_body_bytes)
+    settings = get_settings(request)
+    try:
+        body = await read_body(request, settings.max_body_bytes)
+    except RequestTimeout as exc:  # a gateway drops a batch on a 4xx other than 429, retries 503
+        raise Unavailable(exc.message, retry_after_s=settings.retry_after_s) from None
     try:
         batch = BatchIn.model_validate(parse_batch(body))
     except ValidationError as exc:
         raise invalid_input(exc.errors()) from None
     if batch.vehicle_id != caller.device.vehicle_id:
         raise await run_in_threadpool(_other_vehicle_error, request, caller.device, batch)
-    settings = get_settings(request)
     window = service.DataTimeWindow.around(utcnow(), settings.max_clock_ahead_s,
                                            settings.max_data_age_days)
     result = await batch_writer(request.app.state).store(service.prepare(batch, caller.nodes,

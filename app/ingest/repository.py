@@ -103,13 +103,17 @@ def record_sequences(session: Session, rows: list[dict]) -> None:
 
 @dataclass(frozen=True)
 class ChannelSpan:
-    """A channel's data time [started_at, ended_at) in an upload (``position`` None: speed)."""
+    """A channel's data time [started_at, ended_at) in an upload (``position`` None: speed) and
+    the overlap it tolerates, s: the clocks' jitter plus one sample period (a batch's channels
+    may each end one sample period apart, so consecutive batches share up to one sample
+    instant of a slow channel, such as a 1 Hz speed)."""
 
     vehicle_id: str
     sensor: str
     position: str | None
     started_at: dt.datetime
     ended_at: dt.datetime
+    tolerance_s: float
 
 
 @functools.lru_cache(maxsize=256)
@@ -134,19 +138,19 @@ def _overlaps_statement(speed: tuple[bool, ...]):
     return union_all(*(probe(i, is_speed) for i, is_speed in enumerate(speed)))
 
 
-def overlapping_chunks(session: Session, spans: Sequence[ChannelSpan], jitter_s: float
+def overlapping_chunks(session: Session, spans: Sequence[ChannelSpan]
                        ) -> list[tuple[int, uuid.UUID, dt.datetime, dt.datetime]]:
-    """Stored chunks of the spans' channels that overlap them by more than ``jitter_s``: rows of
-    (index of the span, batch_id, started_at, ended_at), in one statement."""
+    """Stored chunks of the spans' channels that overlap them by more than each span's
+    tolerance: rows of (index of the span, batch_id, started_at, ended_at), in one statement."""
     if not spans:
         return []
-    jitter = dt.timedelta(seconds=jitter_s)
     parameters = {}
     for i, span in enumerate(spans):
+        tolerance = dt.timedelta(seconds=span.tolerance_s)
         parameters |= {f"vehicle_{i}": span.vehicle_id, f"sensor_{i}": span.sensor,
                        f"index_from_{i}": span.started_at - dt.timedelta(seconds=MAX_CHUNK_S),
-                       f"before_{i}": span.ended_at - jitter,
-                       f"after_{i}": span.started_at + jitter}
+                       f"before_{i}": span.ended_at - tolerance,
+                       f"after_{i}": span.started_at + tolerance}
         if span.position is not None:
             parameters[f"position_{i}"] = span.position
     statement = _overlaps_statement(tuple(span.position is None for span in spans))

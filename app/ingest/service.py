@@ -218,25 +218,27 @@ def _overlap_conflicts(session: Session, stored: list[PreparedBatch]) -> dict[uu
     A node's data time is stored once: a batch re-sent under a new batch_id (a gateway that lost
     its record of the first) would otherwise be stored and analysed twice. Batches carrying
     other nodes for the same seconds (a car with more channels than a batch holds) do not
-    overlap; neither do consecutive batches within the clocks' jitter.
+    overlap; neither do consecutive batches within the clocks' jitter and one sample period
+    (repository.ChannelSpan).
     """
     probes = [(p, i, repository.ChannelSpan(p.batch.vehicle_id, c.sensor, c.position,
-                                            p.started_at, _chunk_end(p, c)))
+                                            p.started_at, _chunk_end(p, c),
+                                            CLOCK_JITTER_S + 1.0 / c.sample_rate_hz))
               for p in stored for i, c in enumerate(p.chunks)]
     refused: dict[uuid.UUID, Conflict] = {}
     for k, batch_id, started_at, ended_at in repository.overlapping_chunks(
-            session, [span for _, _, span in probes], CLOCK_JITTER_S):
+            session, [span for _, _, span in probes]):
         prepared, i, span = probes[k]
         refused.setdefault(prepared.batch.batch_id,
                            _overlap_conflict(prepared, i, span, batch_id, started_at, ended_at))
-    jitter = dt.timedelta(seconds=CLOCK_JITTER_S)
     taken: dict[tuple, list[tuple[uuid.UUID, dt.datetime, dt.datetime]]] = {}
     for prepared, i, span in probes:
         if prepared.batch.batch_id in refused:
             continue
         channel = (span.vehicle_id, span.sensor, span.position)
+        tolerance = dt.timedelta(seconds=span.tolerance_s)
         for batch_id, started_at, ended_at in taken.get(channel, ()):
-            if started_at < span.ended_at - jitter and ended_at > span.started_at + jitter:
+            if started_at < span.ended_at - tolerance and ended_at > span.started_at + tolerance:
                 refused[prepared.batch.batch_id] = _overlap_conflict(
                     prepared, i, span, batch_id, started_at, ended_at)
                 break

@@ -180,8 +180,9 @@ def _stall(base: str, data: bytes) -> tuple[socket.socket, float]:
 def test_stalled_clients_are_cut_off_after_the_timeouts_and_the_service_goes_on(database_url):
     """`serve --limit-concurrency 20` with 1 s header and body timeouts: 20 clients that stall
     (half a header, a header dribbled a byte at a time, half an upload's body) once held every
-    connection slot for good, so everyone else got 503. Each is now answered 408 and
-    disconnected no sooner than its timeout, and then others are served. Heads over the size
+    connection slot for good, so everyone else got 503. Each is now answered (408, or 503 with
+    Retry-After for an upload's body, which a gateway retries) and disconnected no sooner than
+    its timeout, and then others are served. Heads over the size
     limit, complete or not, are 431 and closed."""
     timeout_s = 1.0
     env = {"RIDEWATCH_HEADER_TIMEOUT_S": str(timeout_s), "RIDEWATCH_BODY_TIMEOUT_S": str(timeout_s),
@@ -203,9 +204,13 @@ def test_stalled_clients_are_cut_off_after_the_timeouts_and_the_service_goes_on(
             except (BrokenPipeError, ConnectionResetError):
                 break  # cut off by the server
             time.sleep(timeout_s / 10)
+        slow_bodies = stalled[17:]
         for sock, started in stalled + [(dribbler, dribble_started)]:
             status, _, answer = _answer_then_close(sock)
-            assert status == 408 and json.loads(answer)["error"]["code"] == "request_timeout"
+            # a slow upload body is 503 (the gateway retries it), a slow head 408
+            expected = (503, "unavailable") if (sock, started) in slow_bodies else (
+                408, "request_timeout")
+            assert (status, json.loads(answer)["error"]["code"]) == expected
             assert time.monotonic() - started >= timeout_s
             sock.close()
         assert httpx.get(f"{base}/livez").status_code == 200

@@ -75,6 +75,26 @@ def test_consecutive_batches_within_the_clock_jitter_are_stored(client, device_t
     assert (_stored_batches(client), _chunks(database)) == (2, 6)
 
 
+def test_a_slow_channel_one_sample_longer_than_the_batch_is_no_overlap(client, device_token,
+                                                                         database):
+    """A 1 Hz speed channel of 11 samples beside 10 s of accelerometer and pressure (channels may
+    differ by one sample period): its last sample instant is the next batch's first, which
+    follows exactly 10 s later and is stored, not refused (a 409 would make the gateway drop
+    the whole batch)."""
+    first = make_batch(duration_s=10.0)
+    speed = first["channels"][2]
+    speed["sample_rate_hz"], speed["samples"] = 1.0, [42.0] * 11
+    assert post_batch(client, device_token, first).status_code == 201
+    second = _resent(first, 10.0)
+    assert post_batch(client, device_token, second).status_code == 201
+    # a batch starting 1 s before the previous one ends overlaps its 1 kHz channels: refused
+    third = _resent(second, 10.0)
+    third["started_at"] = (dt.datetime.fromisoformat(second["started_at"])
+                           + dt.timedelta(seconds=9.0)).isoformat()
+    assert post_batch(client, device_token, third).status_code == 409
+    assert _stored_batches(client) == 2
+
+
 def test_other_nodes_for_the_same_seconds_are_stored_and_read_back(client, database):
     token = register(client, TWO_CORNERS)
     front = make_batch(vehicle_id="zafira-4c")

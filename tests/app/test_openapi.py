@@ -19,8 +19,8 @@ def test_openapi_documents_upload_and_errors(tmp_path):
     upload = schema["paths"]["/api/v1/ingest/batches"]["post"]
     assert (upload["requestBody"]["content"]["application/json"]["schema"]["$ref"]
             == "#/components/schemas/BatchIn")
-    assert set(upload["responses"]) == {"200", "201", "401", "403", "408", "409", "413", "415",
-                                        "422", "429", "503"}
+    assert set(upload["responses"]) == {"200", "201", "401", "403", "409", "413", "415", "422",
+                                        "429", "503"}  # a slow upload body is 503: retried
     for status in ("409", "413", "422", "503"):
         ref = upload["responses"][status]["content"]["application/json"]["schema"]["$ref"]
         assert ref == "#/components/schemas/ErrorBody"
@@ -56,7 +56,8 @@ def test_every_answer_to_a_bad_body_is_documented_with_the_routes_limit(client, 
         limit = operation["requestBody"]["x-max-body-bytes"]
         assert f"at most {limit} bytes" in operation["requestBody"]["description"]
         documented = {int(status) for status in operation["responses"]}
-        assert {401, 403, 408, 413, 415, 422, 503} <= documented, path
+        slow_body = 503 if path.startswith("/api/v1/ingest") else 408  # a gateway retries 503
+        assert {401, 403, slow_body, 413, 415, 422, 503} <= documented, path
         token = device_token if path.startswith("/api/v1/ingest") else ADMIN_TOKEN
         credential = {"Authorization": f"Bearer {token}"}
         json_type = {"Content-Type": "application/json"}
