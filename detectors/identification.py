@@ -392,7 +392,7 @@ def corner_peaks(params: VehicleParameters, position: str) -> dict[str, tuple[fl
         f_peak = f[j] + shift * (f[1] - f[0])
         amp = y1 - 0.25 * (y0 - y2) * shift
         cands = [m for m in all_modes if (m.label in labels if labels else m.label not in PEAKS["body"][2])]
-        nearest = min(cands, key=lambda m: abs(m.undamped_frequency_hz - f_peak))
+        nearest = min(cands, key=lambda m: abs(m.natural_frequency_hz - f_peak))
         out[name] = (float(f_peak), nearest.damping_ratio, float(amp))
     return out
 

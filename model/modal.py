@@ -1,11 +1,22 @@
 """Modal analysis of the 7-DOF model: frequencies, damping ratios, shapes, labels.
 
-The damped modes are the eigenpairs of the state matrix A: each under-damped
-mode is a conjugate pair ``lambda = -zeta w_n +/- j w_n sqrt(1 - zeta^2)``, so
+Two different sets of frequencies, easily confused:
 
-    w_n = |lambda|,  zeta = -Re(lambda) / |lambda|,  f_d = Im(lambda) / (2 pi)
+* the **undamped (normal) modes** solve ``K phi = w^2 M phi`` (scipy.linalg.eigh):
+  the car with its dampers removed. For the study's table 0.582, 1.111, 1.507
+  and 7.76-7.88 Hz. :func:`normal_modes`, :func:`undamped_modes`.
+* the **damped modes** are the eigenpairs of the state matrix A: each
+  under-damped mode is a conjugate pair ``lambda = -zeta w_n +/- j w_n sqrt(1 - zeta^2)``::
 
-The undamped modes solve ``K phi = w^2 M phi`` (scipy.linalg.eigh). A mode is
+      w_n = |lambda|,  zeta = -Re(lambda) / |lambda|,  f_d = Im(lambda) / (2 pi)
+
+  ``|lambda| / 2 pi`` is the damped mode's natural frequency. It equals an
+  undamped frequency only when the damping is proportional (C a combination of
+  M and K); the car's dampers are not, and heavy damping (zeta near 0.5) moves
+  ``|lambda|`` well away: 1.664 Hz for the study's heave mode against the undamped
+  1.507 Hz. :func:`modes`.
+
+A mode is
 labelled by where its kinetic energy ``|phi_j|^2 M_jj`` sits: ``heave``,
 ``pitch`` or ``roll`` for the body; ``wheel_hop_<corner>`` for one wheel, or
 ``<axle>_axle_hop`` / ``<axle>_axle_tramp`` when both wheels of an axle move
@@ -31,8 +42,8 @@ class Mode:
     """One vibration mode of the vehicle."""
 
     label: str
-    frequency_hz: float  #: damped natural frequency Im(lambda) / 2 pi (0 if over-damped)
-    undamped_frequency_hz: float  #: |lambda| / 2 pi, the mode's undamped natural frequency
+    frequency_hz: float  #: damped frequency Im(lambda) / 2 pi (0 if over-damped)
+    natural_frequency_hz: float  #: |lambda| / 2 pi (not the undamped frequency: module doc)
     damping_ratio: float  #: -Re(lambda) / |lambda|
     shape: np.ndarray  #: (7,) complex displacement shape, largest entry 1
     energy_share: np.ndarray  #: (7,) share of kinetic energy per coordinate, sums to 1
@@ -54,7 +65,7 @@ def label_mode(shape: np.ndarray, masses: np.ndarray) -> str:
 
 
 def modes(params: VehicleParameters) -> list[Mode]:
-    """The seven damped modes of ``params`` sorted by undamped frequency.
+    """The seven damped modes of ``params`` (eigenvalues of A) sorted by |lambda|.
 
     Over-damped modes (real eigenvalue pairs) are reported once, with
     ``frequency_hz`` 0, w_n = sqrt(lambda_1 lambda_2) and zeta = -(l1 + l2) / (2 w_n).
@@ -69,7 +80,7 @@ def modes(params: VehicleParameters) -> list[Mode]:
     real_idx = np.flatnonzero(np.abs(lam.imag) <= 1e-9)
     if real_idx.size:
         out += _overdamped(lam[real_idx].real, vec[:7, real_idx].real, masses)
-    return sorted(out, key=lambda m: m.undamped_frequency_hz)
+    return sorted(out, key=lambda m: m.natural_frequency_hz)
 
 
 def _mode(shape, masses, f_d_hz, w_n, zeta) -> Mode:
@@ -99,3 +110,22 @@ def undamped_modes(params: VehicleParameters) -> tuple[np.ndarray, np.ndarray]:
     sys2 = second_order(params)
     w2, phi = scipy.linalg.eigh(sys2.K, sys2.M)
     return np.sqrt(w2) / (2 * np.pi), phi
+
+
+@dataclass(frozen=True)
+class NormalMode:
+    """One undamped mode: an eigenpair of (K, M)."""
+
+    label: str
+    frequency_hz: float  #: w / 2 pi with K phi = w^2 M phi
+    shape: np.ndarray  #: (7,) real, mass-normalised (phi' M phi = 1)
+    energy_share: np.ndarray  #: (7,) share of kinetic energy per coordinate, sums to 1
+
+
+def normal_modes(params: VehicleParameters) -> list[NormalMode]:
+    """The seven undamped modes of ``params``, ascending, labelled as the damped ones are."""
+    masses = np.diag(second_order(params).M)
+    f_hz, phi = undamped_modes(params)
+    energy = phi ** 2 * masses[:, None]
+    return [NormalMode(label_mode(phi[:, j], masses), float(f_hz[j]), phi[:, j],
+                       energy[:, j] / energy[:, j].sum()) for j in range(f_hz.size)]

@@ -10,6 +10,10 @@ Tyre stiffness follows inflation pressure as (spec section 7)::
     k_t(p) = k_t0 (alpha + (1 - alpha) p / p0)
 
 with ``alpha`` the share of stiffness the carcass keeps at zero gauge pressure.
+
+Profiles: the study's table (:data:`ZAFIRA_2001`, the default) and the profiles
+designed in :mod:`model.profiles` from public dimensions and rules of thumb,
+all in :data:`PROFILES` with a line each in :data:`PROFILE_DESCRIPTIONS`.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
+
+from .profiles import DESIGNED_PROFILES, DesignTargets, design
 
 #: Corner names in the order of the model's coordinates z_u1..z_u4.
 CORNERS: tuple[str, str, str, str] = ("front_left", "front_right", "rear_left", "rear_right")
@@ -156,7 +162,29 @@ ZAFIRA_2001 = VehicleParameters(
     name="vauxhall-zafira-2001",
 )
 
-PROFILES: Mapping[str, VehicleParameters] = {ZAFIRA_2001.name: ZAFIRA_2001}
+
+
+def designed_parameters(targets: DesignTargets, name: str = "custom") -> VehicleParameters:
+    """The parameters of a car designed to ``targets`` (:func:`model.profiles.design`)."""
+    v = design(targets)
+
+    def axles(stem: str) -> Quad:
+        return (v[f"{stem}f"],) * 2 + (v[f"{stem}r"],) * 2
+
+    return VehicleParameters(
+        m_s=v["m_s"], I_p=v["I_p"], I_r=v["I_r"], l1=v["l1"], l2=v["l2"], w_f=v["w_f"],
+        w_r=v["w_r"], m_u=axles("m_u"), k=axles("k_"), c=axles("c_"), k_t=axles("k_t"),
+        c_t=axles("c_t"), tyre_pressure_bar=v["tyre_pressure_bar"], name=name)
+
+
+PROFILES: Mapping[str, VehicleParameters] = {
+    ZAFIRA_2001.name: ZAFIRA_2001,
+    **{spec.name: designed_parameters(spec.nominal, spec.name) for spec in DESIGNED_PROFILES}}
+PROFILE_DESCRIPTIONS: Mapping[str, str] = {
+    ZAFIRA_2001.name: "the study's parameter table for its 2001 Vauxhall Zafira, as published "
+                      "(wheelbase 4.13 m, pitch/roll radii of gyration 2.2/2.0 m: not a plausible "
+                      "Zafira; the study reproduction's default)",
+    **{spec.name: spec.description for spec in DESIGNED_PROFILES}}
 DEFAULT_PROFILE = ZAFIRA_2001.name
 
 _SCALARS = ("m_s", "I_p", "I_r", "l1", "l2", "w_f", "w_r", "tyre_pressure_bar",

@@ -40,7 +40,8 @@ def _override(text: str) -> tuple[str, float]:
 
 
 def _vehicle_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", default="vauxhall-zafira-2001", help="built-in parameter set")
+    p.add_argument("--profile", default="vauxhall-zafira-2001",
+                   help="built-in parameter set (ridewatch model profiles lists them)")
     p.add_argument("--param", type=_override, action="append", default=[], metavar="NAME=VALUE",
                    help="override a model parameter by its spec name (k_tf=150000), repeatable")
 
@@ -68,15 +69,89 @@ def _emit(args, payload: dict, text: str) -> None:
 # --- model modes / frf ----------------------------------------------------------------
 
 def cmd_modes(args) -> int:
-    from model.modal import modes
-    ms = modes(_params(args))
-    payload = {"modes": [{"label": m.label, "frequency_hz": m.frequency_hz,
-                          "undamped_frequency_hz": m.undamped_frequency_hz,
-                          "damping_ratio": m.damping_ratio} for m in ms]}
-    lines = [f"{'mode':<22} {'f_damped [Hz]':>13} {'f_undamped [Hz]':>15} {'zeta':>6}"]
-    lines += [f"{m.label:<22} {m.frequency_hz:>13.3f} {m.undamped_frequency_hz:>15.3f} "
-              f"{m.damping_ratio:>6.3f}" for m in ms]
+    from model.modal import modes, normal_modes
+    params = _params(args)
+    normal, damped = normal_modes(params), modes(params)
+    payload = {
+        "profile": params.name,
+        "undamped_modes": [{"label": m.label, "frequency_hz": m.frequency_hz} for m in normal],
+        "damped_modes": [{"label": m.label, "damped_frequency_hz": m.frequency_hz,
+                          "natural_frequency_hz": m.natural_frequency_hz,
+                          "damping_ratio": m.damping_ratio} for m in damped],
+        "definitions": {
+            "undamped_modes.frequency_hz": "w / 2 pi with K phi = w^2 M phi (dampers removed)",
+            "damped_modes.damped_frequency_hz": "Im(lambda) / 2 pi, lambda an eigenvalue of A",
+            "damped_modes.natural_frequency_hz": "|lambda| / 2 pi (not an undamped frequency: "
+                                                 "the damping is not proportional)",
+            "damped_modes.damping_ratio": "-Re(lambda) / |lambda|"}}
+    lines = ["undamped modes: eigenvalues of (K, M), the car with its dampers removed",
+             f"  {'mode':<22} {'f [Hz]':>8}"]
+    lines += [f"  {m.label:<22} {m.frequency_hz:>8.3f}" for m in normal]
+    lines += ["damped modes: eigenvalues lambda of the state matrix A",
+              f"  {'mode':<22} {'Im(lambda)/2pi [Hz]':>19} {'|lambda|/2pi [Hz]':>17} "
+              f"{'zeta = -Re(lambda)/|lambda|':>27}"]
+    lines += [f"  {m.label:<22} {m.frequency_hz:>19.3f} {m.natural_frequency_hz:>17.3f} "
+              f"{m.damping_ratio:>27.3f}" for m in damped]
     _emit(args, payload, "\n".join(lines))
+    return 0
+
+
+def profile_summary(name: str) -> dict:
+    """A profile's description, key numbers (undamped modes, static loads) and ranges."""
+    from model.modal import normal_modes
+    from model.parameters import DEFAULT_PROFILE, PROFILE_DESCRIPTIONS, PROFILES
+    from model.profiles import DESIGNED_PROFILES, parameter_ranges
+    p = PROFILES[name]
+    normal = normal_modes(p)
+    loads = p.static_corner_load_n
+    spec = {s.name: s for s in DESIGNED_PROFILES}.get(name)
+    return {
+        "name": name, "default": name == DEFAULT_PROFILE, "description": PROFILE_DESCRIPTIONS[name],
+        "key_numbers": {
+            "kerb_mass_kg": p.m_s + sum(p.m_u), "sprung_mass_kg": p.m_s,
+            "wheelbase_m": p.wheelbase_m, "track_front_m": p.w_f, "track_rear_m": p.w_r,
+            "front_axle_load_share": float(loads[:2].sum() / loads.sum()),
+            "pitch_gyration_radius_m": (p.I_p / p.m_s) ** 0.5,
+            "roll_gyration_radius_m": (p.I_r / p.m_s) ** 0.5,
+            "tyre_stiffness_front_n_per_m": p.k_t[0],
+            "static_tyre_deflection_front_m": float(p.static_tyre_deflection_m[0]),
+            "static_tyre_deflection_rear_m": float(p.static_tyre_deflection_m[2]),
+            "undamped_body_modes_hz": {m.label: m.frequency_hz for m in normal[:3]},
+            "undamped_wheel_modes_hz": [normal[3].frequency_hz, normal[-1].frequency_hz]},
+        "design_ranges": {k: list(v) for k, v in spec.ranges.items()} if spec else {},
+        "parameter_ranges": ({k: list(v) for k, v in parameter_ranges(spec).items()}
+                             if spec else {}),
+    }
+
+
+def _number(value: float) -> str:
+    """Whole units from 100 up, three significant digits below."""
+    return f"{value:.0f}" if abs(value) >= 100 else f"{value:.3g}"
+
+
+def cmd_profiles(args) -> int:
+    from model.parameters import PROFILES
+    summaries = [profile_summary(name) for name in PROFILES]
+    lines = []
+    for s in summaries:
+        k = s["key_numbers"]
+        body = ", ".join(f"{label} {f:.2f}" for label, f in k["undamped_body_modes_hz"].items())
+        lines += [f"{s['name']}{' (default)' if s['default'] else ''}: {s['description']}",
+                  f"  kerb {k['kerb_mass_kg']:.0f} kg, wheelbase {k['wheelbase_m']:.3f} m, track "
+                  f"{k['track_front_m']:.3f}/{k['track_rear_m']:.3f} m, front axle "
+                  f"{100 * k['front_axle_load_share']:.0f} %, radii of gyration pitch "
+                  f"{k['pitch_gyration_radius_m']:.2f} m roll {k['roll_gyration_radius_m']:.2f} m",
+                  f"  undamped body modes [Hz] {body}; wheel modes "
+                  f"{k['undamped_wheel_modes_hz'][0]:.2f}-{k['undamped_wheel_modes_hz'][1]:.2f} Hz;"
+                  f" static tyre deflection {1e3 * k['static_tyre_deflection_front_m']:.1f}/"
+                  f"{1e3 * k['static_tyre_deflection_rear_m']:.1f} mm"]
+        if s["parameter_ranges"]:
+            r = s["parameter_ranges"]
+            lines.append("  ranges: " + ", ".join(
+                f"{n} {_number(r[n][0])}-{_number(r[n][1])}"
+                for n in ("m_s", "I_p", "I_r", "l1", "m_uf", "m_ur", "k_f", "k_r", "c_f", "c_r",
+                          "k_tf")))
+    _emit(args, {"profiles": summaries}, "\n".join(lines))
     return 0
 
 
@@ -292,6 +367,10 @@ def register(subparsers) -> None:
     _vehicle_options(p)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_modes)
+    p = msub.add_parser("profiles", help="built-in vehicle profiles: description, key numbers, "
+                                         "ranges")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_profiles)
     from model.frf import INPUTS
     p = msub.add_parser("frf", help="frequency response of a named output to a named input")
     _vehicle_options(p)

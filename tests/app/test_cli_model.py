@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from model.modal import modes
-from model.parameters import ZAFIRA_2001
+from model.modal import modes, normal_modes
+from model.parameters import PROFILES, ZAFIRA_2001
 
 
 def run_json(capsys, argv):
@@ -16,21 +16,60 @@ def run_json(capsys, argv):
     return json.loads(capsys.readouterr().out)
 
 
-def test_model_modes_json_sorted_and_equal_to_the_library(capsys):
+def test_model_modes_json_labels_each_column_for_what_it_is(capsys):
+    """Undamped = eigenvalues of (K, M) (0.582, 1.111, 1.507, 7.76-7.88 Hz for the study's
+    table); the damped modes' |lambda| / 2 pi is reported apart, under its own name."""
     out = run_json(capsys, ["model", "modes", "--json"])
-    freqs = [m["undamped_frequency_hz"] for m in out["modes"]]
-    assert freqs == sorted(freqs)
-    assert {m["label"] for m in out["modes"]} >= {"heave", "pitch", "roll"}
-    assert freqs == pytest.approx([m.undamped_frequency_hz for m in modes(ZAFIRA_2001)])
+    undamped = [m["frequency_hz"] for m in out["undamped_modes"]]
+    assert [round(f, 3) for f in undamped[:3]] == [0.582, 1.111, 1.507]
+    assert 7.76 < undamped[3] and undamped[-1] < 7.88
+    assert undamped == pytest.approx([m.frequency_hz for m in normal_modes(ZAFIRA_2001)])
+    damped = out["damped_modes"]
+    assert [m["natural_frequency_hz"] for m in damped] == pytest.approx(
+        [m.natural_frequency_hz for m in modes(ZAFIRA_2001)])
+    assert {m["label"] for m in damped} >= {"heave", "pitch", "roll"}
+    assert "K phi = w^2 M phi" in out["definitions"]["undamped_modes.frequency_hz"]
+    assert main(["model", "modes"]) == 0
+    text = capsys.readouterr().out
+    assert "eigenvalues of (K, M)" in text and "|lambda|/2pi [Hz]" in text
 
 
 def test_model_modes_param_override_moves_wheel_hop(capsys):
     base = run_json(capsys, ["model", "modes", "--json"])
     soft = run_json(capsys, ["model", "modes", "--json", "--param", "k_t1=100000"])
-    labels = [m["label"] for m in soft["modes"]]
+    labels = [m["label"] for m in soft["undamped_modes"]]
     assert "wheel_hop_front_left" in labels
-    assert min(m["undamped_frequency_hz"] for m in soft["modes"] if "hop" in m["label"]) < min(
-        m["undamped_frequency_hz"] for m in base["modes"] if "hop" in m["label"])
+    assert min(m["frequency_hz"] for m in soft["undamped_modes"] if "hop" in m["label"]) < min(
+        m["frequency_hz"] for m in base["undamped_modes"] if "hop" in m["label"])
+
+
+def test_model_profiles_lists_every_profile_with_key_numbers_and_ranges(capsys):
+    out = run_json(capsys, ["model", "profiles", "--json"])
+    by_name = {p["name"]: p for p in out["profiles"]}
+    assert set(by_name) == set(PROFILES)
+    assert [n for n, p in by_name.items() if p["default"]] == ["vauxhall-zafira-2001"]
+    zafira_a = by_name["opel-zafira-a-2001"]
+    assert zafira_a["key_numbers"]["wheelbase_m"] == pytest.approx(2.694)
+    assert 1350 <= zafira_a["key_numbers"]["kerb_mass_kg"] <= 1500
+    for name, p in by_name.items():
+        body = p["key_numbers"]["undamped_body_modes_hz"]
+        assert body == pytest.approx({m.label: m.frequency_hz
+                                      for m in normal_modes(PROFILES[name])[:3]})
+        if name != "vauxhall-zafira-2001":
+            low, high = p["parameter_ranges"]["k_f"]
+            assert low < PROFILES[name].k[0] < high
+            assert p["design_ranges"]
+    assert by_name["vauxhall-zafira-2001"]["parameter_ranges"] == {}
+    assert main(["model", "profiles"]) == 0
+    text = capsys.readouterr().out
+    assert all(name in text for name in PROFILES) and "ranges: m_s" in text
+
+
+@pytest.mark.parametrize("profile", ["opel-zafira-a-2001", "generic-light-van"])
+def test_model_commands_take_every_profile(capsys, profile):
+    out = run_json(capsys, ["model", "modes", "--json", "--profile", profile])
+    assert out["profile"] == profile
+    assert out["undamped_modes"][0]["frequency_hz"] > 0.8
 
 
 @pytest.mark.slow
@@ -108,3 +147,24 @@ def test_bad_record_columns(tmp_path, capsys):
     assert main(["validate", "bump", "--record", str(rec), "--height-m", "0.05",
                  "--length-m", "0.5", "--speed-kmh", "8"]) == 2
     assert "time_s" in capsys.readouterr().err
+
+
+def test_vehicles_register_with_every_profile_and_refuse_an_unknown_one(database_url, monkeypatch,
+                                                                        capsys):
+    """Registration checks the profile against the catalogue (SQLite and PostgreSQL)."""
+    from app.core.config import get_settings
+    monkeypatch.setenv("RIDEWATCH_DATABASE_URL", database_url)
+    get_settings.cache_clear()
+    try:
+        for i, profile in enumerate(PROFILES):
+            assert main(["vehicles", "add", f"car-{i}", "--profile", profile,
+                         "--node", "vib-fl:accelerometer:front_left:3.77"]) == 0
+        capsys.readouterr()
+        assert main(["vehicles", "list", "--json"]) == 0
+        listed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+        assert sorted(v["profile"] for v in listed) == sorted(PROFILES)
+        assert main(["vehicles", "add", "car-x", "--profile", "generic-lorry",
+                     "--node", "vib-fl:accelerometer:front_left:3.77"]) == 2
+        assert "profile: unknown profile 'generic-lorry'" in capsys.readouterr().err
+    finally:
+        get_settings.cache_clear()

@@ -110,7 +110,7 @@ def test_modal_frequencies_match_frequency_response_peaks_when_lightly_damped():
     r = frequency_response(state_space(p), f, ["z_u1"], ["front_axle"])
     f_peak = f[np.argmax(np.abs(r("z_u1", "front_axle")))]
     # peak of displacement response: f_d sqrt(1 - 2 zeta^2) / sqrt(1 - zeta^2) for a single mode
-    assert f_peak == pytest.approx(hop.undamped_frequency_hz, rel=5e-3)
+    assert f_peak == pytest.approx(hop.natural_frequency_hz, rel=5e-3)
 
 
 def test_lift_off_reported_against_static_load_and_one_sided_tyre_never_pulls():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from model.frf import frequency_response
-from model.modal import modes, undamped_modes
+from model.modal import modes, normal_modes, undamped_modes
 from model.parameters import (CORNERS, G_MS2, ZAFIRA_2001, Faults, ParameterError, apply_faults,
                               load_profile, pressure_drop_pct, tyre_stiffness_ratio)
 from model.system import OUTPUTS, second_order, state_space
@@ -101,7 +101,7 @@ def test_static_gain_unity_for_heave_input():
 def test_zero_damping_modes_equal_undamped_eigenproblem():
     """Limiting case: without damping |lambda| are the roots of det(K - w^2 M) = 0."""
     p = ZAFIRA_2001.replace(c=(0.0,) * 4)
-    damped = sorted(m.undamped_frequency_hz for m in modes(p))
+    damped = sorted(m.natural_frequency_hz for m in modes(p))
     f_hz, _ = undamped_modes(p)
     assert damped == pytest.approx(np.sort(f_hz), rel=1e-9)
     assert all(abs(m.damping_ratio) < 1e-9 for m in modes(p))
@@ -109,18 +109,39 @@ def test_zero_damping_modes_equal_undamped_eigenproblem():
 
 def test_modes_of_study_vehicle_are_labelled_and_in_expected_bands():
     """Spec: body modes 0.5-1.7 Hz, undamped wheel hop about sqrt((k_f + k_tf) / m_uf) / 2 pi."""
-    ms = modes(ZAFIRA_2001)
+    ms = normal_modes(ZAFIRA_2001)
     assert len(ms) == 7
     body = [m for m in ms if m.label in ("heave", "pitch", "roll")]
-    assert sorted(m.label for m in body) == ["heave", "pitch", "roll"]
-    assert all(0.5 < m.undamped_frequency_hz < 1.7 for m in body)
+    assert [m.label for m in body] == ["roll", "pitch", "heave"]
+    assert all(0.5 < m.frequency_hz < 1.7 for m in body)
     p = ZAFIRA_2001
     f_hop_front = np.sqrt((p.k[0] + p.k_t[0]) / p.m_u[0]) / (2 * np.pi)
     assert 7.8 < f_hop_front < 7.9
     front = [m for m in ms if m.label.startswith("front_axle")]
     assert len(front) == 2
     # the body's inertia lowers the front axle-hop mode below the fixed-body value
-    assert all(0.85 * f_hop_front < m.undamped_frequency_hz < 1.01 * f_hop_front for m in front)
+    assert all(0.85 * f_hop_front < m.frequency_hz < 1.01 * f_hop_front for m in front)
+
+
+def test_undamped_modes_are_the_eigenvalues_of_k_and_m_not_the_damped_modulus():
+    """Undamped: the roots of det(K - w^2 M) = 0, here as the eigenvalues of the unsymmetric
+    M^-1 K by the general solver; the study's 0.582, 1.111, 1.507 and 7.76-7.88 Hz.
+
+    The damped modes' |lambda| / 2 pi is another number: heavy, non-proportional damping
+    moves the heave mode's from 1.507 to 1.664 Hz.
+    """
+    sys2 = second_order(ZAFIRA_2001)
+    normal = normal_modes(ZAFIRA_2001)
+    w2 = np.sort(np.linalg.eigvals(np.linalg.solve(sys2.M, sys2.K)).real)
+    assert [m.frequency_hz for m in normal] == pytest.approx(np.sqrt(w2) / (2 * np.pi), rel=1e-9)
+    for m in normal:
+        assert m.shape @ sys2.M @ m.shape == pytest.approx(1.0)
+    f = [round(m.frequency_hz, 3) for m in normal]
+    assert f[:3] == [0.582, 1.111, 1.507]
+    assert 7.76 < f[3] < f[6] < 7.88
+    damped = {m.label: m.natural_frequency_hz for m in modes(ZAFIRA_2001)}
+    assert damped["heave"] == pytest.approx(1.664, abs=1e-3)
+    assert damped["heave"] > 1.1 * next(m.frequency_hz for m in normal if m.label == "heave")
 
 
 def test_a_single_soft_tyre_localises_wheel_hop_at_its_corner():
@@ -129,7 +150,7 @@ def test_a_single_soft_tyre_localises_wheel_hop_at_its_corner():
     assert "wheel_hop_front_left" in labels and "wheel_hop_front_right" in labels
     fl = next(m for m in modes(p) if m.label == "wheel_hop_front_left")
     fr = next(m for m in modes(p) if m.label == "wheel_hop_front_right")
-    assert fl.undamped_frequency_hz < fr.undamped_frequency_hz
+    assert fl.natural_frequency_hz < fr.natural_frequency_hz
 
 
 def test_pressure_stiffness_relation_of_the_spec():
