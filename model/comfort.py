@@ -25,6 +25,16 @@ good only well above 100 Hz sampling.
 
 The weighted RMS a_w is the comfort measure; ISO 2631-1 Annex C.2.3 names the
 reactions to it in overlapping bands (m/s^2).
+
+The basic method (a_w) is not enough for shocks, and a bump is one. Section 6.2.1
+asks for more where the crest factor exceeds 9; section 6.3.3 where either ratio
+of the additional measures to it exceeds its limit::
+
+    MTVV / a_w > 1.5                  MTVV = max of the 1 s running RMS (6.3.1)
+    VDV / (a_w T^(1/4)) > 1.75        VDV = (integral a_w(t)^4 dt)^(1/4), m/s^1.75 (6.3.2)
+
+with T the duration of the measurement. :class:`ComfortReport` carries all of
+them and the verdict ``additional_methods_required`` with its reasons.
 """
 
 from __future__ import annotations
@@ -139,6 +149,13 @@ def mtvv(x, fs_hz: float, integration_s: float = 1.0) -> np.ndarray:
     return running_rms(x, fs_hz, integration_s).max(axis=-1)
 
 
+def vdv(x, fs_hz: float) -> np.ndarray:
+    """Vibration dose value (ISO 2631-1 6.3.2, eq. 4): (integral x^4 dt)^(1/4), m/s^1.75 for x
+    in m/s^2, the integral over the record as a sum of samples / fs."""
+    x = np.asarray(x, dtype=float)
+    return (np.sum(x ** 4, axis=-1) / fs_hz) ** 0.25
+
+
 def crest_factor(x) -> np.ndarray:
     """Crest factor max|x| / rms(x) along the last axis (ISO 2631-1 6.2.1: of the weighted signal)."""
     x = np.asarray(x, dtype=float)
@@ -180,6 +197,11 @@ def comfort_band(rms_ms2: float) -> ComfortBand:
 
 # --- one report -------------------------------------------------------------------------
 
+#: ISO 2631-1 limits of the basic method: crest factor (6.2.1) and the 6.3.3 ratios.
+CREST_FACTOR_LIMIT = 9.0
+MTVV_RATIO_LIMIT = 1.5
+VDV_RATIO_LIMIT = 1.75
+
 @dataclass(frozen=True)
 class ComfortReport:
     """Comfort figures of one vertical acceleration record over one window.
@@ -188,7 +210,10 @@ class ComfortReport:
     C.2.3 reaction to a_w; ``window_s``: (start, end) in s from the first sample, the
     samples [start, end) the figures are taken over; ``mtvv_ms2``: maximum 1 s running
     RMS of a_w in the window (nan if the window is shorter than 1 s); ``crest_factor``:
-    max|a_w| / a_w in the window.
+    max|a_w| / a_w in the window; ``vdv_ms175``: VDV of a_w over the window;
+    ``mtvv_ratio`` MTVV / a_w and ``vdv_ratio`` VDV / (a_w T^(1/4)), T the window's
+    length; ``additional_methods_required``: whether ISO 2631-1 (6.2.1, 6.3.3) says the
+    basic method a_w is not enough, with ``reasons`` naming each limit exceeded.
     """
 
     rms_ms2: float
@@ -197,6 +222,33 @@ class ComfortReport:
     window_s: tuple[float, float]
     mtvv_ms2: float
     crest_factor: float
+    vdv_ms175: float
+    mtvv_ratio: float
+    vdv_ratio: float
+    reasons: tuple[str, ...]
+
+    @property
+    def additional_methods_required(self) -> bool:
+        """ISO 2631-1's verdict on the basic method: True if any limit is exceeded."""
+        return bool(self.reasons)
+
+    def as_dict(self) -> dict:
+        """A JSON-ready dict with unit-suffixed keys."""
+        return {"rms_ms2": self.rms_ms2, "wk_rms_ms2": self.wk_rms_ms2,
+                "comfort": self.band.label, "wk_mtvv_ms2": self.mtvv_ms2,
+                "crest_factor": self.crest_factor, "wk_vdv_ms175": self.vdv_ms175,
+                "mtvv_ratio": self.mtvv_ratio, "vdv_ratio": self.vdv_ratio,
+                "additional_methods_required": self.additional_methods_required,
+                "reasons": list(self.reasons)}
+
+
+def basic_method_limits(crest: float, mtvv_ratio: float, vdv_ratio: float) -> tuple[str, ...]:
+    """The ISO 2631-1 limits of the basic method that are exceeded, as sentences (nan: not)."""
+    checks = ((crest, CREST_FACTOR_LIMIT, "crest factor", "6.2.1"),
+              (mtvv_ratio, MTVV_RATIO_LIMIT, "MTVV/a_w", "6.3.3"),
+              (vdv_ratio, VDV_RATIO_LIMIT, "VDV/(a_w T^1/4)", "6.3.3"))
+    return tuple(f"{name} {value:.2f} > {limit:g} (ISO 2631-1 {section})"
+                 for value, limit, name, section in checks if value > limit)
 
 
 def comfort_report(acc_ms2, fs_hz: float, window: tuple[float, float] | None = None) -> ComfortReport:
@@ -219,11 +271,21 @@ def comfort_report(acc_ms2, fs_hz: float, window: tuple[float, float] | None = N
     a_w = wk_weight(acc, fs_hz)[i0:i1]
     a_w_rms = float(rms(a_w))
     one_second = int(round(fs_hz))
+    peak_1s = float(mtvv(a_w, fs_hz)) if a_w.size >= one_second else float("nan")
+    dose = float(vdv(a_w, fs_hz))
+    crest = float(crest_factor(a_w))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mtvv_ratio = float(np.divide(peak_1s, a_w_rms))
+        vdv_ratio = float(np.divide(dose, a_w_rms * (a_w.size / fs_hz) ** 0.25))
     return ComfortReport(
         rms_ms2=float(rms(acc[i0:i1])),
         wk_rms_ms2=a_w_rms,
         band=comfort_band(a_w_rms),
         window_s=(i0 / fs_hz, i1 / fs_hz),
-        mtvv_ms2=float(mtvv(a_w, fs_hz)) if a_w.size >= one_second else float("nan"),
-        crest_factor=float(crest_factor(a_w)),
+        mtvv_ms2=peak_1s,
+        crest_factor=crest,
+        vdv_ms175=dose,
+        mtvv_ratio=mtvv_ratio,
+        vdv_ratio=vdv_ratio,
+        reasons=basic_method_limits(crest, mtvv_ratio, vdv_ratio),
     )

@@ -26,6 +26,8 @@ SIMULATION_RATE_HZ = bounded(100.0, 100_000.0, "Hz", low_open=False)
 RESPONSE_FREQUENCY_HZ = bounded(0.0, 1000.0, "Hz")
 FREQUENCY_COUNT = bounded(2, 100_000, low_open=False, integer=True)
 TYRE_STIFFNESS_SCALES = number_list(0.0, 2.0)
+#: A seat lies on the body: within 5 m of its CG either way.
+SEAT_OFFSET_M = bounded(-5.0, 5.0, "m", low_open=False)
 
 _SHAPES = {"paper": "paper", "half-sine": "half_sine", "haversine": "haversine",
            "plateau": "plateau"}
@@ -156,7 +158,9 @@ def cmd_profiles(args) -> int:
 
 
 def cmd_frf(args) -> int:
+    from app.figures import tyre_scale_label
     from model.frf import frequency_response
+    from model.parameters import pressure_drop_pct
     from model.system import state_space
     params = _params(args)
     if args.f_max_hz <= args.f_min_hz:
@@ -171,17 +175,20 @@ def cmd_frf(args) -> int:
     for i, s in enumerate(scales):
         h = fr.H[i, :, 0, 0]
         k = int(np.argmax(np.abs(h)))
-        curves.append({"tyre_stiffness_scale": s, "peak_frequency_hz": float(f[k]),
+        curves.append({"tyre_stiffness_scale": s,
+                       "pressure_drop_pct": float(pressure_drop_pct(s, params.tyre_carcass_share)),
+                       "peak_frequency_hz": float(f[k]),
                        "peak_magnitude": float(abs(h[k])),
                        "magnitude": np.abs(h).tolist(), "phase_rad": np.angle(h).tolist()})
+    note = under_inflation_note(params.tyre_carcass_share)
     payload = {"output": fr.outputs[0], "input": args.input, "frequency_hz": f.tolist(),
-               "curves": curves}
+               "curves": curves, "under_inflation": note}
+    labels = [tyre_scale_label(s, params.tyre_carcass_share) for s in scales]
     if args.plot:
         from app.figures import plot_frf
-        plot_frf(fr, [f"k_t x {s:g}" for s in scales], args.plot,
-                 title=f"{fr.outputs[0]} / {args.input}")
-    text = "\n".join(f"k_t x {c['tyre_stiffness_scale']:g}: peak {c['peak_magnitude']:.4g} at "
-                     f"{c['peak_frequency_hz']:.3f} Hz" for c in curves)
+        plot_frf(fr, labels, args.plot, title=f"{fr.outputs[0]} / {args.input}", note=note)
+    text = "\n".join(f"{label}: peak {c['peak_magnitude']:.4g} at {c['peak_frequency_hz']:.3f} Hz"
+                     for label, c in zip(labels, curves)) + f"\n({note})"
     _emit(args, payload, text)
     return 0
 
@@ -189,13 +196,16 @@ def cmd_frf(args) -> int:
 # --- simulate bump --------------------------------------------------------------------
 
 def cmd_simulate_bump(args) -> int:
+    from model.metrics import Seat
     from model.roads import Bump
     from model.study import bump_metrics, simulate_bump
     params = _params(args)
     bump = Bump(args.height_m, args.length_m, _SHAPES[args.shape])
     sim = simulate_bump(params, bump, args.speed_kmh, fs_hz=args.fs_hz,
                         tyre_contact=args.tyre_contact)
-    m = bump_metrics(sim).as_dict()
+    seat = None if args.seat_x_m is None and args.seat_y_m is None else Seat(
+        args.seat_x_m or 0.0, args.seat_y_m or 0.0, "seat")
+    m = bump_metrics(sim, seat).as_dict()
     payload = {"bump": {"height_m": bump.height_m, "length_m": bump.length_m, "shape": args.shape},
                "speed_kmh": args.speed_kmh, "tyre_contact": args.tyre_contact, **m}
     if args.plot:
@@ -203,6 +213,7 @@ def cmd_simulate_bump(args) -> int:
         plot_bump_response(sim, f"{bump.length_m} m x {bump.height_m * 1e3:.0f} mm {args.shape} "
                                 f"bump at {args.speed_kmh:g} km/h", args.plot)
     lifted = [c for c, v in m["lift_off"].items() if v]
+    seat = m["comfort_seat"]
     text = ("peak wheel deflection [mm]: "
             + ", ".join(f"{c} {1e3 * v:.1f}" for c, v in m["wheel_deflection_peak_m"].items())
             + "\npeak suspension travel [mm]: "
@@ -210,6 +221,14 @@ def cmd_simulate_bump(args) -> int:
             + f"\nRMS body acceleration over {m['rms_window_s']:.1f} s: "
               f"{m['body_acceleration_rms_ms2']:.3f} m/s^2 (W_k {m['body_acceleration_wk_rms_ms2']:.3f}"
               f" m/s^2: {m['comfort']})"
+            + f"\nat the seat ({seat['seat']}, x {seat['x_m']:+.2f} m, y {seat['y_m']:+.2f} m from"
+              f" the CG): W_k RMS {seat['wk_rms_ms2']:.3f} m/s^2 ({seat['comfort']})"
+            + "".join(f"\nISO 2631-1 at the {where}: MTVV {c['wk_mtvv_ms2']:.3f} m/s^2, VDV "
+                      f"{c['wk_vdv_ms175']:.3f} m/s^1.75, MTVV/a_w {c['mtvv_ratio']:.2f} (limit 1.5),"
+                      f" VDV/(a_w T^1/4) {c['vdv_ratio']:.2f} (limit 1.75): "
+                      + ("additional methods are required" if c["additional_methods_required"]
+                         else "the basic method is enough")
+                      for where, c in (("CG", m["comfort_cg"]), ("seat", seat)))
             + f"\nlift-off: {', '.join(lifted) if lifted else 'none'}")
     _emit(args, payload, text)
     return 0
@@ -217,12 +236,16 @@ def cmd_simulate_bump(args) -> int:
 
 # --- study bumps ----------------------------------------------------------------------
 
-STUDY_COLUMNS = ["bump", "height_m", "length_m", "speed_kmh",
+STUDY_COLUMNS = ["bump", "reading", "height_m", "length_m", "shape", "road_peak_m", "speed_kmh",
                  *[f"wheel_deflection_peak_{c}_m" for c in
                    ("front_left", "front_right", "rear_left", "rear_right")],
                  *[f"suspension_travel_peak_{c}_m" for c in
                    ("front_left", "front_right", "rear_left", "rear_right")],
                  "body_acceleration_rms_ms2", "body_acceleration_wk_rms_ms2", "comfort",
+                 *[f"{where}_{q}" for where in ("cg", "seat")
+                   for q in ("wk_mtvv_ms2", "wk_vdv_ms175", "mtvv_ratio", "vdv_ratio",
+                             "additional_methods_required")],
+                 "seat", "seat_x_m", "seat_y_m", "seat_wk_rms_ms2", "seat_comfort",
                  "rms_window_s", "lift_off_corners"]
 
 
@@ -230,25 +253,43 @@ def study_rows(grid) -> list[dict]:
     rows = []
     for g in grid:
         m = g.metrics.as_dict()
-        row = {"bump": g.bump_id, "height_m": g.bump.height_m, "length_m": g.bump.length_m,
-               "speed_kmh": g.speed_kmh}
+        row = {"bump": g.bump_id, "reading": g.reading, "height_m": g.bump.height_m,
+               "length_m": g.bump.length_m, "shape": g.bump.shape,
+               "road_peak_m": float(g.simulation.z_r.max()), "speed_kmh": g.speed_kmh}
         row.update({f"wheel_deflection_peak_{c}_m": v for c, v in m["wheel_deflection_peak_m"].items()})
         row.update({f"suspension_travel_peak_{c}_m": v for c, v in m["suspension_travel_peak_m"].items()})
         row.update(body_acceleration_rms_ms2=m["body_acceleration_rms_ms2"],
                    body_acceleration_wk_rms_ms2=m["body_acceleration_wk_rms_ms2"],
                    comfort=m["comfort"], rms_window_s=m["rms_window_s"],
                    lift_off_corners=" ".join(c for c, v in m["lift_off"].items() if v))
+        for where in ("cg", "seat"):
+            row.update({f"{where}_{q}": m[f"comfort_{where}"][q]
+                        for q in ("wk_mtvv_ms2", "wk_vdv_ms175", "mtvv_ratio", "vdv_ratio",
+                                  "additional_methods_required")})
+        seat = m["comfort_seat"]
+        row.update(seat=seat["seat"], seat_x_m=seat["x_m"], seat_y_m=seat["y_m"],
+                   seat_wk_rms_ms2=seat["wk_rms_ms2"], seat_comfort=seat["comfort"])
         rows.append(row)
     return rows
 
 
+def under_inflation_note(carcass_share: float) -> str:
+    """What "35 % under-inflation" means in the study's figures and in ridewatch."""
+    from model.parameters import tyre_stiffness_ratio
+    from model.study import UNDER_INFLATION_PCT
+    ours = float(tyre_stiffness_ratio(UNDER_INFLATION_PCT, carcass_share))
+    return (f"the study's \"35 % under-inflation\" is k_t x 0.65; ridewatch's is a "
+            f"{UNDER_INFLATION_PCT:g} % drop of gauge pressure, k_t x {ours:.3f} by "
+            f"k_t(p) = k_t0 ({carcass_share:g} + {1 - carcass_share:g} p/p0)")
+
+
 def cmd_study_bumps(args) -> int:
-    from app.figures import study_figures
-    from model.study import STUDY_TYRE_STIFFNESS_SCALES, bump_grid, tyre_stiffness_frf
+    from app.figures import study_figures, tyre_scale_label
+    from model.study import bump_grid, frf_tyre_stiffness_scales, tyre_stiffness_frf
     params = _params(args)
     out = args.out
-    print(f"simulating the study grid (3 bumps x 5 speeds, {args.tyre_contact} tyres)...",
-          file=sys.stderr)
+    print(f"simulating the study grid (3 bumps x 5 speeds x 2 readings of the bump equation, "
+          f"{args.tyre_contact} tyres)...", file=sys.stderr)
     grid = bump_grid(params, tyre_contact=args.tyre_contact)
     rows = study_rows(grid)
     out.mkdir(parents=True, exist_ok=True)
@@ -256,30 +297,53 @@ def cmd_study_bumps(args) -> int:
         writer = csv.DictWriter(fh, fieldnames=STUDY_COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    print(f"{'bump':>4} {'v km/h':>6} {'defl FL mm':>10} {'defl RL mm':>10} {'trav FL mm':>10} "
-          f"{'trav RL mm':>10} {'RMS m/s2':>8} {'Wk m/s2':>8}  lift-off")
-    for r in rows:
-        print(f"{r['bump']:>4} {r['speed_kmh']:>6g} {1e3 * r['wheel_deflection_peak_front_left_m']:>10.1f} "
-              f"{1e3 * r['wheel_deflection_peak_rear_left_m']:>10.1f} "
-              f"{1e3 * r['suspension_travel_peak_front_left_m']:>10.1f} "
-              f"{1e3 * r['suspension_travel_peak_rear_left_m']:>10.1f} "
-              f"{r['body_acceleration_rms_ms2']:>8.3f} {r['body_acceleration_wk_rms_ms2']:>8.3f}  "
-              f"{r['lift_off_corners'] or '-'}")
-    print(f"RMS window: {rows[0]['rms_window_s']:.1f} s from the front wheels reaching the bump",
-          file=sys.stderr)
-    print("computing transfer functions for tyre stiffness at 100, 80 and 65 %...", file=sys.stderr)
-    frf = tyre_stiffness_frf(params)
-    paths = study_figures(grid, frf, [f"k_t x {s:g}" for s in STUDY_TYRE_STIFFNESS_SCALES], out)
+    _print_study_table(rows)
+    print(f"RMS window: {rows[0]['rms_window_s']:.1f} s from the front wheels reaching the bump;"
+          f" seat: {rows[0]['seat']} at x {rows[0]['seat_x_m']:+.2f} m, y "
+          f"{rows[0]['seat_y_m']:+.2f} m from the CG", file=sys.stderr)
+    scales = frf_tyre_stiffness_scales(params)
+    note = under_inflation_note(params.tyre_carcass_share)
+    print(f"computing transfer functions for tyre stiffness x {', '.join(f'{s:.3g}' for s in scales)}"
+          f" ({note})...", file=sys.stderr)
+    frf = tyre_stiffness_frf(params, scales)
+    paths = study_figures(grid, frf, [tyre_scale_label(s, params.tyre_carcass_share)
+                                      for s in scales], out, frf_note=note)
     with open(out / "transfer_functions.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["frequency_hz"] + [f"{o}_kt{s:g}" for s in STUDY_TYRE_STIFFNESS_SCALES
-                                            for o in frf.outputs])
+        writer.writerow(["frequency_hz"] + [f"{o}_kt{s:.3g}" for s in scales for o in frf.outputs])
         mags = np.abs(frf.H[:, :, :, 0])  # (sets, f, outputs)
         for i, f in enumerate(frf.f_hz):
             writer.writerow([f"{f:.5g}"] + [f"{v:.6g}" for v in mags[:, i, :].ravel()])
     print(f"wrote {out / 'bump_study.csv'}, {out / 'transfer_functions.csv'} and "
           f"{len(paths)} figures in {out}/", file=sys.stderr)
     return 0
+
+
+def _print_study_table(rows: list[dict]) -> None:
+    """Both readings of the bump equation side by side: peak a/2 (figures) | peak a (text)."""
+    cells: dict[tuple, dict[str, dict]] = {}
+    for r in rows:
+        cells.setdefault((r["bump"], r["speed_kmh"]), {})[r["reading"]] = r
+    print(f"{'':>11} | {'peak a/2 (the figures)':^44} | {'peak a (the text)':^44}")
+    column = (f"{'defl FL':>7} {'trav FL':>7} {'CG Wk':>6} {'seat Wk':>7} {'VDV':>8} "
+              f"{'lift':>7}")
+    print(f"{'bump':>4} {'km/h':>6} | {column} | {column}")
+    print(f"{'':>11} | {'mm':>7} {'mm':>7} {'m/s2':>6} {'m/s2':>7} {'m/s^1.75':>8} {'':>7} |")
+    for (bump, speed), by_reading in cells.items():
+        parts = []
+        for reading in ("figures", "text"):
+            r = by_reading.get(reading)
+            parts.append("" if r is None else
+                         f"{1e3 * r['wheel_deflection_peak_front_left_m']:>7.1f} "
+                         f"{1e3 * r['suspension_travel_peak_front_left_m']:>7.1f} "
+                         f"{r['body_acceleration_wk_rms_ms2']:>6.3f} {r['seat_wk_rms_ms2']:>7.3f} "
+                         f"{r['seat_wk_vdv_ms175']:>8.2f} "
+                         f"{'front' if 'front_left' in r['lift_off_corners'] else '-':>7}")
+        print(f"{bump:>4} {speed:>6g} | {parts[0]} | {parts[1]}")
+    needing = sum(bool(r["seat_additional_methods_required"]) for r in rows)
+    print(f"ISO 2631-1: the basic method (W_k RMS) is not enough at the seat in {needing} of "
+          f"{len(rows)} cells (MTVV/a_w > 1.5 or VDV/(a_w T^1/4) > 1.75, section 6.3.3): "
+          "additional methods are required; VDV, MTVV and the ratios are in bump_study.csv")
 
 
 # --- validate bump --------------------------------------------------------------------
@@ -392,6 +456,12 @@ def register(subparsers) -> None:
     p = ssub.add_parser("bump", help="one crossing of a full-width speed bump")
     _vehicle_options(p)
     _bump_options(p)
+    p.add_argument("--seat-x-m", type=SEAT_OFFSET_M,
+                   help="comfort seat forward of the CG, m (default: the driver's, 1.4 m behind "
+                        "the front axle)")
+    p.add_argument("--seat-y-m", type=SEAT_OFFSET_M,
+                   help="comfort seat left of the centre line, m (default: the driver's of a "
+                        "right-hand-drive car, -0.37)")
     p.set_defaults(func=cmd_simulate_bump)
     from app.cli.analysis_commands import register_simulate_drive
     register_simulate_drive(ssub)

@@ -83,6 +83,23 @@ def test_simulate_bump_json_keys_and_plot(capsys, tmp_path):
     assert out["rms_window_s"] == pytest.approx(6.0, abs=0.01)
     assert out["lift_off"]["front_left"] is True
     assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+    for where in ("comfort_cg", "comfort_seat"):
+        c = out[where]
+        assert c["additional_methods_required"] is (c["mtvv_ratio"] > 1.5 or c["vdv_ratio"] > 1.75
+                                                    or c["crest_factor"] > 9)
+        assert c["wk_vdv_ms175"] > 0
+    assert out["comfort_seat"]["x_m"] == pytest.approx(ZAFIRA_2001.l1 - 1.4)
+
+
+def test_simulate_bump_says_when_iso2631_wants_more_than_rms_and_where_the_seat_is(capsys):
+    assert main(["simulate", "bump", "--height-m", "0.05", "--length-m", "0.5", "--speed-kmh",
+                 "16", "--seat-x-m", "-0.5", "--seat-y-m", "0.37"]) == 0
+    text = capsys.readouterr().out
+    assert "x -0.50 m, y +0.37 m" in text
+    assert "MTVV/a_w" in text and "additional methods are required" in text
+    assert main(["simulate", "bump", "--height-m", "0.05", "--length-m", "0.5", "--speed-kmh",
+                 "16", "--seat-x-m", "9"]) == 2
+    assert "--seat-x-m" in capsys.readouterr().err
 
 
 def test_frf_json_peaks_fall_with_tyre_stiffness(capsys):
@@ -91,6 +108,8 @@ def test_frf_json_peaks_fall_with_tyre_stiffness(capsys):
                             "--f-max-hz", "15", "--json"])
     peaks = [c["peak_frequency_hz"] for c in out["curves"]]
     assert peaks[0] > peaks[1] > peaks[2]
+    assert [round(c["pressure_drop_pct"], 1) for c in out["curves"]] == [0.0, 28.6, 50.0]
+    assert "k_t x 0.755" in out["under_inflation"] and "k_t x 0.65" in out["under_inflation"]
     assert len(out["curves"][0]["magnitude"]) == len(out["frequency_hz"])
 
 
@@ -98,8 +117,17 @@ def test_frf_json_peaks_fall_with_tyre_stiffness(capsys):
 def test_study_bumps_writes_table_and_figures(tmp_path, capsys):
     assert main(["study", "bumps", "--out", str(tmp_path)]) == 0
     rows = list(csv.DictReader(open(tmp_path / "bump_study.csv")))
-    assert len(rows) == 15
+    assert len(rows) == 30
     assert {r["bump"] for r in rows} == {"1", "2", "3"}
+    by_reading = {(r["bump"], r["speed_kmh"], r["reading"]): r for r in rows}
+    for (bump, speed, reading), r in by_reading.items():
+        if reading == "text":  # peak a against peak a/2, linear tyres: twice the response
+            half = by_reading[(bump, speed, "figures")]
+            assert float(r["road_peak_m"]) == pytest.approx(2 * float(half["road_peak_m"]), 1e-3)
+            assert float(r["seat_wk_rms_ms2"]) == pytest.approx(2 * float(half["seat_wk_rms_ms2"]))
+    assert all(r["seat_additional_methods_required"] == "True" for r in rows)
+    header = capsys.readouterr().out.splitlines()[0]
+    assert "peak a/2 (the figures)" in header and "peak a (the text)" in header
     assert sorted({float(r["speed_kmh"]) for r in rows}) == [8, 11, 16, 24, 32]
     pngs = sorted(p.name for p in tmp_path.glob("*.png"))
     assert {"road_profiles.png", "body_displacement.png", "wheel_displacements.png",

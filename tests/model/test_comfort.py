@@ -6,8 +6,8 @@ import pytest
 from scipy import signal
 
 from model.comfort import (
-    comfort_band, comfort_report, crest_factor, mtvv, rms, running_rms, wk_response, wk_rms, wk_sos,
-    wk_weight,
+    comfort_band, comfort_report, crest_factor, mtvv, rms, running_rms, vdv, wk_response, wk_rms,
+    wk_sos, wk_weight,
 )
 from model.parameters import ParameterError
 
@@ -147,3 +147,34 @@ def test_short_window_has_no_mtvv_and_bad_window_names_the_field():
         with pytest.raises(ParameterError) as err:
             comfort_report(acc, 100.0, window=window)
         assert err.value.field == "window"
+
+
+def test_vdv_of_a_sine_and_the_ratios_of_steady_vibration():
+    """integral of A^4 sin^4 over whole periods is 3 A^4 T / 8: VDV = A (3 T / 8)^(1/4); steady
+    vibration keeps both ISO 2631-1 6.3.3 ratios under their limits (VDV ratio sqrt(2) (3/8)^(1/4)
+    = 1.107, MTVV ratio 1): the basic method is enough."""
+    fs_hz, amplitude, duration_s = 1000.0, 0.8, 20.0
+    t = np.arange(int(duration_s * fs_hz)) / fs_hz
+    x = amplitude * np.sin(2 * np.pi * 4.0 * t)
+    assert vdv(x, fs_hz) == pytest.approx(amplitude * (3 * duration_s / 8) ** 0.25, rel=1e-9)
+    report = comfort_report(x, fs_hz, window=(5.0, 15.0))
+    assert report.vdv_ratio == pytest.approx(np.sqrt(2) * (3 / 8) ** 0.25, rel=2e-3)
+    assert report.mtvv_ratio == pytest.approx(1.0, rel=2e-3)
+    assert not report.additional_methods_required and report.reasons == ()
+
+
+def test_a_single_shock_needs_the_additional_methods():
+    """One 0.2 s half sine in a 20 s window: the running RMS and the fourth power see the shock
+    that a_w averages away; MTVV/a_w > 1.5 and VDV/(a_w T^1/4) > 1.75 (ISO 2631-1 6.3.3)."""
+    fs_hz = 1000.0
+    t = np.arange(int(20 * fs_hz)) / fs_hz
+    x = np.where((t >= 10.0) & (t < 10.2), 3.0 * np.sin(np.pi * (t - 10.0) / 0.2), 0.0)
+    report = comfort_report(x, fs_hz)
+    assert report.mtvv_ratio > 1.5 and report.vdv_ratio > 1.75
+    assert report.additional_methods_required
+    assert any("MTVV/a_w" in r and "6.3.3" in r for r in report.reasons)
+    assert any("VDV/(a_w T^1/4)" in r for r in report.reasons)
+    # the definitions, by hand, on the weighted record over the window
+    a_w = wk_weight(x, fs_hz)
+    assert report.vdv_ms175 == pytest.approx((np.sum(a_w ** 4) / fs_hz) ** 0.25, rel=1e-9)
+    assert report.vdv_ratio == pytest.approx(report.vdv_ms175 / (report.wk_rms_ms2 * 20 ** 0.25))

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from model.metrics import METRIC_OUTPUTS, ride_metrics
+from model.metrics import METRIC_OUTPUTS, Seat, ride_metrics, seat_acceleration
 from model.parameters import CORNERS, ZAFIRA_2001
-from model.roads import STUDY_BUMPS, Bump
+from model.roads import STUDY_BUMPS, Bump, bump_inputs
 from model.simulate import simulate
-from model.study import RMS_WINDOW_S, bump_metrics, simulate_bump, tyre_stiffness_frf
+from model.study import RMS_WINDOW_S, bump_grid, bump_metrics, simulate_bump, tyre_stiffness_frf
 from model.validation import compare
 
 
@@ -108,3 +108,43 @@ def test_validation_recovers_a_time_shift_and_reports_errors():
     assert cmp.correlation > 0.95
     with pytest.raises(ValueError, match="increase"):
         compare(t_rec[::-1], measured, sim.t_s, pred)
+
+
+def test_seat_acceleration_at_a_corner_is_the_corner_output_of_the_state_space():
+    """z'' + x theta'' + y phi'' at (l1, w_f/2) against the state space's own output row for the
+    body above the front-left corner (and (-l2, -w_r/2) for the rear right), on a road that
+    excites roll: a bump under the left wheels only."""
+    p = ZAFIRA_2001
+    t = np.arange(0, 4, 1e-3)
+    z_r, _ = bump_inputs(t, Bump(0.05, 0.5), 16.0, p.wheelbase_m)
+    z_r[[1, 3]] = 0.0  # right wheels on the flat
+    sim = simulate(p, t, z_r, outputs=METRIC_OUTPUTS + ("body_acceleration_front_left",
+                                                         "body_acceleration_rear_right"))
+    for seat, corner in ((Seat(p.l1, p.w_f / 2), "front_left"),
+                         (Seat(-p.l2, -p.w_r / 2), "rear_right")):
+        a = seat_acceleration(sim["heave_acceleration"], sim["pitch_acceleration"],
+                              sim["roll_acceleration"], seat)
+        np.testing.assert_allclose(a, sim[f"body_acceleration_{corner}"], atol=1e-9)
+    assert np.max(np.abs(sim["roll_acceleration"])) > 0.1
+
+
+def test_comfort_where_the_driver_sits_differs_from_the_cg():
+    """The driver sits ahead of the study car's CG: pitch adds to heave there over a bump."""
+    m = bump_metrics(simulate_bump(ZAFIRA_2001, STUDY_BUMPS[1], 16.0))
+    assert m.seat.x_m == pytest.approx(ZAFIRA_2001.l1 - 1.4) and m.seat.y_m == -0.37
+    assert m.seat_comfort.wk_rms_ms2 > 1.05 * m.comfort.wk_rms_ms2
+    assert m.comfort.additional_methods_required and m.seat_comfort.additional_methods_required
+
+
+def test_both_readings_of_the_bump_equation_side_by_side():
+    """Peak a/2 (the figures) and peak a (the text): linear tyres respond exactly twice as much
+    to the second (superposition)."""
+    grid = bump_grid(ZAFIRA_2001, bumps={3: STUDY_BUMPS[3]}, speeds_kmh=(32.0,))
+    figures, text = grid
+    assert (figures.reading, text.reading) == ("figures", "text")
+    assert np.max(figures.simulation.z_r) == pytest.approx(0.05, rel=1e-4)
+    assert np.max(text.simulation.z_r) == pytest.approx(0.10, rel=1e-4)
+    for c in CORNERS:
+        assert text.metrics.wheel_deflection_peak_m[c] == pytest.approx(
+            2 * figures.metrics.wheel_deflection_peak_m[c], rel=1e-9)
+    assert text.metrics.comfort.wk_rms_ms2 == pytest.approx(2 * figures.metrics.comfort.wk_rms_ms2)
