@@ -11,10 +11,27 @@ mode is the scalar recursion ``xi[k+1] = mu xi[k] + g[k]`` that
 ``scipy.signal.lfilter`` runs in compiled code: ten minutes at 1 kHz cost a
 few tens of milliseconds.
 
-One-sided tyres (``tyre_contact="one-sided"``): a tyre pushes but cannot
-pull, so the total contact force ``F_static + F_t`` is clipped at zero. The
-equations become piecewise linear and are integrated by
-``scipy.integrate.solve_ivp`` with the road interpolated linearly.
+Nonlinear options, each off by default (then the result is the linear one, by
+the same code path):
+
+* one-sided tyres (``tyre_contact="one-sided"``): a tyre pushes but cannot
+  pull, so the total contact force ``F_static + F_t`` is clipped at zero;
+* an asymmetric damper (:class:`Nonlinear` ``damper_rebound_ratio`` r): with
+  the suspension's compression rate ``v = d(z_u - z_s,corner)/dt``,
+  ``F_d = c_c v`` in compression (v > 0) and ``c_r v`` in rebound, where
+  ``c_c = 2 c / (1 + r)``, ``c_r = r c_c``: the mean rate stays ``c``, so a cycle
+  of amplitude X at w dissipates ``pi w X^2 (c_c + c_r) / 2 = pi w c X^2``, as the
+  linear damper does, but the rebound half dissipates r times the compression half;
+* bump stops (``bump_stop_clearance_m``, ``bump_stop_stiffness_n_per_m``): a
+  spring ``F_b = k_b max(d - clearance, 0)`` that acts only once the suspension is
+  compressed by ``d = z_u - z_s,corner`` beyond its clearance from static.
+
+Each adds a suspension force ``f`` (positive pushing body up and wheel down, as
+``F_s``) to the linear one, a generalised force ``-S' f`` (:mod:`model.system`).
+The equations become piecewise linear and are integrated by
+``scipy.integrate.solve_ivp`` with the road interpolated linearly; acceleration
+outputs include the extra forces. Tyre damping is a profile setting (``c_t``),
+linear, handled by the exact discretisation.
 
 Every simulation reports lift-off: a corner lifts off when its dynamic tyre
 force ``F_t = k_t (z_r - z_u) + c_t (dz_r - dz_u)`` falls below ``-F_static``.
@@ -31,11 +48,56 @@ import scipy.interpolate
 import scipy.linalg
 import scipy.signal
 
-from .parameters import CORNERS, VehicleParameters
-from .system import StateSpace, output_name, road_input_vector, second_order, state_space
+from .parameters import CORNERS, ParameterError, VehicleParameters
+from .system import (StateSpace, acceleration_map, output_name, road_input_vector, second_order,
+                     state_space, suspension_selector)
 
 TyreContact = Literal["linear", "one-sided"]
-#: Local error tolerances of the one-sided integration (RK45, at most one sample per step).
+
+
+@dataclass(frozen=True)
+class Nonlinear:
+    """Nonlinear suspension options (module docstring); the defaults are the linear model."""
+
+    damper_rebound_ratio: float = 1.0  #: r = c_rebound / c_compression, mean rate c kept
+    bump_stop_clearance_m: float = float("inf")  #: compression from static before the stop
+    bump_stop_stiffness_n_per_m: float = 0.0  #: k_b of each corner's bump stop
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.damper_rebound_ratio) and self.damper_rebound_ratio > 0):
+            raise ParameterError("damper_rebound_ratio",
+                                 f"must be a finite positive number, got {self.damper_rebound_ratio!r}")
+        if not self.bump_stop_clearance_m >= 0:
+            raise ParameterError("bump_stop_clearance_m", "must be >= 0")
+        if not (np.isfinite(self.bump_stop_stiffness_n_per_m)
+                and self.bump_stop_stiffness_n_per_m >= 0):
+            raise ParameterError("bump_stop_stiffness_n_per_m", "must be a finite number >= 0")
+
+    @property
+    def active(self) -> bool:
+        """True if any option departs from the linear model."""
+        return self.damper_rebound_ratio != 1.0 or (
+            np.isfinite(self.bump_stop_clearance_m) and self.bump_stop_stiffness_n_per_m > 0)
+
+
+LINEAR = Nonlinear()
+
+
+def damper_force_n(c_ns_per_m, compression_rate_ms, rebound_ratio: float) -> np.ndarray:
+    """Asymmetric damper force, N: c_c v for v > 0 (compression), r c_c v otherwise, c_c = 2c/(1+r).
+
+    ``c_ns_per_m`` and ``compression_rate_ms`` broadcast; r = 1 is the linear c v.
+    """
+    v = np.asarray(compression_rate_ms, dtype=float)
+    c_compression = 2.0 * np.asarray(c_ns_per_m, dtype=float) / (1.0 + rebound_ratio)
+    return np.where(v > 0, c_compression, rebound_ratio * c_compression) * v
+
+
+def bump_stop_force_n(compression_m, clearance_m: float, stiffness_n_per_m: float) -> np.ndarray:
+    """Bump-stop force, N: k_b max(d - clearance, 0), zero within the clearance."""
+    d = np.asarray(compression_m, dtype=float)
+    return stiffness_n_per_m * np.maximum(d - clearance_m, 0.0)
+#: Local error tolerances of the nonlinear integration (RK45, at most one sample per step).
 ONE_SIDED_RTOL = 1e-8
 ONE_SIDED_ATOL = 1e-10
 
@@ -82,6 +144,7 @@ class Simulation:
     lift_off: Mapping[str, LiftOff]  #: keyed by corner
     tyre_contact: TyreContact
     params: VehicleParameters
+    nonlinear: Nonlinear = LINEAR
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.outputs[output_name(name)]
@@ -89,12 +152,13 @@ class Simulation:
 
 def simulate(params: VehicleParameters, t_s: np.ndarray, z_r: np.ndarray,
              dz_r: np.ndarray | None = None, outputs: tuple[str, ...] | list[str] = (),
-             tyre_contact: TyreContact = "linear", x0: np.ndarray | None = None) -> Simulation:
+             tyre_contact: TyreContact = "linear", x0: np.ndarray | None = None,
+             nonlinear: Nonlinear = LINEAR) -> Simulation:
     """Simulate from equilibrium (or ``x0``) on road ``z_r`` (4, n) sampled at uniform ``t_s``.
 
     ``dz_r`` (4, n) road rates are needed where tyre damping is non-zero.
     ``outputs``: names to compute (aliases allowed); tyre forces are always
-    computed, for lift-off.
+    computed, for lift-off. ``tyre_contact`` and ``nonlinear``: module docstring.
     """
     t_s = np.asarray(t_s, dtype=float)
     z_r = np.asarray(z_r, dtype=float)
@@ -106,16 +170,20 @@ def simulate(params: VehicleParameters, t_s: np.ndarray, z_r: np.ndarray,
     system = state_space(params)
     u = road_input_vector(system, z_r, dz_r)
     x0 = np.zeros(14) if x0 is None else np.asarray(x0, dtype=float)
-    if tyre_contact == "linear":
-        x = _simulate_linear(discretize(system, dt), u, x0)
-    elif tyre_contact == "one-sided":
-        x = _simulate_one_sided(system, t_s, u, x0)
-    else:
+    if tyre_contact not in ("linear", "one-sided"):
         raise ValueError(f"tyre_contact must be 'linear' or 'one-sided', got {tyre_contact!r}")
     names = tuple(dict.fromkeys([output_name(o) for o in outputs]
                                 + [f"tyre_force_{c}" for c in CORNERS]))
     sel = system.select(names)
-    y = sel.C @ x + sel.D @ u
+    if tyre_contact == "linear" and not nonlinear.active:
+        x = _simulate_linear(discretize(system, dt), u, x0)
+        y = sel.C @ x + sel.D @ u
+    else:
+        forces = _ExtraForces(system, tyre_contact == "one-sided", nonlinear)
+        x = _simulate_nonlinear(system, t_s, u, x0, forces)
+        # accelerations see the extra forces: q'' gains M^-1 Q(x, u)
+        y = (sel.C @ x + sel.D @ u
+             + acceleration_map(params, names) @ (forces.generalised(x, u) * forces.m_inv[:, None]))
     out = dict(zip(names, y))
     static = params.static_corner_load_n
     if tyre_contact == "one-sided":  # the force the road really exerts
@@ -123,7 +191,7 @@ def simulate(params: VehicleParameters, t_s: np.ndarray, z_r: np.ndarray,
             out[f"tyre_force_{c}"] = np.maximum(out[f"tyre_force_{c}"], -static[i])
     lift = {c: _lift_off(t_s, out[f"tyre_force_{c}"], static[i], dt) for i, c in enumerate(CORNERS)}
     return Simulation(t_s=t_s, z_r=z_r, x=x, outputs=out, lift_off=lift,
-                      tyre_contact=tyre_contact, params=params)
+                      tyre_contact=tyre_contact, params=params, nonlinear=nonlinear)
 
 
 def _simulate_linear(d: DiscreteSystem, u: np.ndarray, x0: np.ndarray) -> np.ndarray:
@@ -151,38 +219,56 @@ def _simulate_linear(d: DiscreteSystem, u: np.ndarray, x0: np.ndarray) -> np.nda
     return np.hstack([Vw.real, -Vw.imag]) @ np.vstack([xi.real, xi.imag])
 
 
-def _simulate_one_sided(system: StateSpace, t_s: np.ndarray, u: np.ndarray,
-                        x0: np.ndarray) -> np.ndarray:
-    """Integrate M q'' = -K q - C q' + K_r z_r + C_r z_r' + E' f_clip with f_clip = tension removed.
+class _ExtraForces:
+    """The generalised forces the nonlinear options add to the linear model, Q (7, n).
 
-    The linear tyre force F_t is replaced by max(F_t, -F_static): the extra
-    force (max(F_t, -F_static) - F_t) acts on the wheel only.
+    Q = -S' f_s + E' f_t: f_s the suspension's extra force (asymmetric damper minus
+    c v, plus the bump stop), f_t the tension a one-sided tyre cannot carry,
+    max(F_t, -F_static) - F_t, on the wheel only.
     """
-    params = system.params
-    sys2 = second_order(params)
-    Minv = 1.0 / np.diag(sys2.M)
-    static = params.static_corner_load_n
-    k_t, c_t = params.corner_array("k_t"), params.corner_array("c_t")
-    n_in = u.shape[0]
-    z_r_of_t = scipy.interpolate.interp1d(t_s, u, axis=1, assume_sorted=True,
-                                          fill_value="extrapolate")
+
+    def __init__(self, system: StateSpace, one_sided: bool, nonlinear: Nonlinear):
+        params = system.params
+        self.S = suspension_selector(params)  # (4, 7): d = S q, compression z_u - z_s,corner
+        self.m_inv = 1.0 / np.diag(second_order(params).M)
+        self.static = params.static_corner_load_n[:, None]
+        self.k_t, self.c_t = params.corner_array("k_t")[:, None], params.corner_array("c_t")[:, None]
+        self.c = params.corner_array("c")[:, None]
+        self.one_sided, self.nl = one_sided, nonlinear
+        self.with_rates = system.has_rate_inputs
+
+    def generalised(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Q (7, n) for states x (14, n) and inputs u (n_in, n)."""
+        q, dq = x[:7], x[7:]
+        d, v = self.S @ q, self.S @ dq
+        f_s = (damper_force_n(self.c, v, self.nl.damper_rebound_ratio) - self.c * v
+               + bump_stop_force_n(d, self.nl.bump_stop_clearance_m,
+                                   self.nl.bump_stop_stiffness_n_per_m))
+        Q = -self.S.T @ f_s
+        if self.one_sided:
+            dz_r = u[4:] if self.with_rates else 0.0
+            f_t = self.k_t * (u[:4] - q[3:]) + self.c_t * (dz_r - dq[3:])
+            Q[3:] += np.maximum(f_t, -self.static) - f_t
+        return Q
+
+
+def _simulate_nonlinear(system: StateSpace, t_s: np.ndarray, u: np.ndarray, x0: np.ndarray,
+                        forces: _ExtraForces) -> np.ndarray:
+    """Integrate M q'' = -K q - C q' + K_r z_r + C_r z_r' + Q(q, q', z_r) (RK45, solve_ivp)."""
+    u_of_t = scipy.interpolate.interp1d(t_s, u, axis=1, assume_sorted=True,
+                                        fill_value="extrapolate")
 
     def rhs(t, x):
-        ut = z_r_of_t(t)
-        z_rt = ut[:4]
-        dz_rt = ut[4:] if n_in == 8 else np.zeros(4)
-        q, dq = x[:7], x[7:]
-        f_t = k_t * (z_rt - q[3:]) + c_t * (dz_rt - dq[3:])
-        correction = np.maximum(f_t, -static) - f_t
+        ut = u_of_t(t)
         ddq = system.A[7:] @ x + system.B[7:] @ ut
-        ddq[3:] += Minv[3:] * correction
-        return np.concatenate([dq, ddq])
+        ddq += forces.m_inv * forces.generalised(x[:, None], ut[:, None])[:, 0]
+        return np.concatenate([x[7:], ddq])
 
     dt = t_s[1] - t_s[0]
     sol = scipy.integrate.solve_ivp(rhs, (t_s[0], t_s[-1]), x0, t_eval=t_s, method="RK45",
                                     max_step=dt, rtol=ONE_SIDED_RTOL, atol=ONE_SIDED_ATOL)
     if not sol.success:  # pragma: no cover - solver failure is a bug to see
-        raise RuntimeError(f"one-sided tyre integration failed: {sol.message}")
+        raise RuntimeError(f"nonlinear integration failed: {sol.message}")
     return sol.y
 
 

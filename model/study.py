@@ -33,7 +33,7 @@ from .frf import FrequencyResponse, frequency_response
 from .metrics import METRIC_OUTPUTS, RideMetrics, Seat, ride_metrics
 from .parameters import VehicleParameters, tyre_stiffness_ratio
 from .roads import STUDY_BUMPS, STUDY_SPEEDS_KMH, Bump, bump_inputs
-from .simulate import Simulation, TyreContact, simulate
+from .simulate import LINEAR, Nonlinear, Simulation, TyreContact, simulate
 from .system import state_space
 
 #: Ride metrics window from the front wheels reaching the bump, s (covers the rear
@@ -59,7 +59,8 @@ BUMP_READINGS: dict[str, tuple[str, str]] = {
 
 def simulate_bump(params: VehicleParameters, bump: Bump, speed_kmh: float, *, fs_hz: float = 1000.0,
                   tyre_contact: TyreContact = "linear", lead_s: float = 0.5,
-                  settle_s: float = 3.0, outputs=BUMP_OUTPUTS) -> Simulation:
+                  settle_s: float = 3.0, outputs=BUMP_OUTPUTS,
+                  nonlinear: Nonlinear = LINEAR) -> Simulation:
     """One crossing of a full-width bump at constant speed; front wheels reach it at t = 0.
 
     The record runs until ``settle_s`` after the rear wheels leave the bump, and at
@@ -68,7 +69,8 @@ def simulate_bump(params: VehicleParameters, bump: Bump, speed_kmh: float, *, fs
     crossing_s = (bump.length_m + params.wheelbase_m) / (speed_kmh / 3.6)
     t = np.arange(-lead_s, max(RMS_WINDOW_S + 0.1, crossing_s + settle_s), 1.0 / fs_hz)
     z_r, dz_r = bump_inputs(t, bump, speed_kmh, params.wheelbase_m, t_front_s=0.0)
-    return simulate(params, t, z_r, dz_r, outputs=outputs, tyre_contact=tyre_contact)
+    return simulate(params, t, z_r, dz_r, outputs=outputs, tyre_contact=tyre_contact,
+                    nonlinear=nonlinear)
 
 
 def bump_metrics(sim: Simulation, seat: Seat | None = None) -> RideMetrics:

@@ -104,7 +104,7 @@ def corner_geometry(params: VehicleParameters) -> np.ndarray:
 def second_order(params: VehicleParameters) -> SecondOrderSystem:
     """Assemble M, C, K, K_r, C_r from the energy forms (module docstring)."""
     T = corner_geometry(params)
-    S = np.hstack([-T, np.eye(4)])  # suspension deflection z_u - z_s,corner
+    S = suspension_selector(params)  # suspension deflection z_u - z_s,corner
     E = np.hstack([np.zeros((4, 3)), np.eye(4)])  # wheel displacement
     k, c = params.corner_array("k"), params.corner_array("c")
     k_t, c_t = params.corner_array("k_t"), params.corner_array("c_t")
@@ -188,6 +188,20 @@ def _output_maps(params: VehicleParameters, T: np.ndarray):
     for j, M in enumerate((Cq, Cv, Ca)):
         M[_CG_ROW + 3 * j + np.arange(3), np.arange(3)] = 1.0
     return Cq, Cv, Ca, Dz, Dv
+
+
+def suspension_selector(params: VehicleParameters) -> np.ndarray:
+    """S (4, 7): suspension compression z_u - z_s,corner = S q, S = [-T, I4]."""
+    return np.hstack([-corner_geometry(params), np.eye(4)])
+
+
+def acceleration_map(params: VehicleParameters, outputs) -> np.ndarray:
+    """Ca (n_out, 7): how much of q'' each named output holds (acceleration rows; 0 elsewhere).
+
+    An extra generalised force Q adds Ca M^-1 Q to the outputs of :func:`state_space`.
+    """
+    Ca = _output_maps(params, corner_geometry(params))[2]
+    return Ca[[OUTPUTS.index(output_name(o)) for o in outputs]]
 
 
 def state_space(params: VehicleParameters) -> StateSpace:

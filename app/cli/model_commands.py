@@ -28,6 +28,13 @@ FREQUENCY_COUNT = bounded(2, 100_000, low_open=False, integer=True)
 TYRE_STIFFNESS_SCALES = number_list(0.0, 2.0)
 #: A seat lies on the body: within 5 m of its CG either way.
 SEAT_OFFSET_M = bounded(-5.0, 5.0, "m", low_open=False)
+#: Road dampers run 1:1 to about 4:1 rebound to compression; bump stops engage within
+#: a suspension's travel and are a few times to a hundred times its spring; a tyre's
+#: damping is a few hundred N s/m.
+DAMPER_RATIO = bounded(0.2, 5.0, low_open=False)
+BUMP_STOP_CLEARANCE_M = bounded(0.0, 0.3, "m", low_open=False)
+BUMP_STOP_STIFFNESS = bounded(0.0, 1e7, "N/m", low_open=False)
+TYRE_DAMPING = bounded(0.0, 1e4, "N s/m", low_open=False)
 
 _SHAPES = {"paper": "paper", "half-sine": "half_sine", "haversine": "haversine",
            "plateau": "plateau"}
@@ -198,16 +205,27 @@ def cmd_frf(args) -> int:
 def cmd_simulate_bump(args) -> int:
     from model.metrics import Seat
     from model.roads import Bump
+    from model.simulate import Nonlinear
     from model.study import bump_metrics, simulate_bump
     params = _params(args)
+    if args.tyre_damping_ns_per_m is not None:
+        params = params.replace(c_t=(args.tyre_damping_ns_per_m,) * 4)
+    nonlinear = Nonlinear(damper_rebound_ratio=args.damper_rebound_ratio,
+                          bump_stop_clearance_m=args.bump_stop_clearance_m,
+                          bump_stop_stiffness_n_per_m=args.bump_stop_stiffness_n_per_m)
     bump = Bump(args.height_m, args.length_m, _SHAPES[args.shape])
     sim = simulate_bump(params, bump, args.speed_kmh, fs_hz=args.fs_hz,
-                        tyre_contact=args.tyre_contact)
+                        tyre_contact=args.tyre_contact, nonlinear=nonlinear)
     seat = None if args.seat_x_m is None and args.seat_y_m is None else Seat(
         args.seat_x_m or 0.0, args.seat_y_m or 0.0, "seat")
     m = bump_metrics(sim, seat).as_dict()
     payload = {"bump": {"height_m": bump.height_m, "length_m": bump.length_m, "shape": args.shape},
-               "speed_kmh": args.speed_kmh, "tyre_contact": args.tyre_contact, **m}
+               "speed_kmh": args.speed_kmh, "tyre_contact": args.tyre_contact,
+               "tyre_damping_ns_per_m": params.c_t[0],
+               "nonlinear": {"damper_rebound_ratio": nonlinear.damper_rebound_ratio,
+                             "bump_stop_clearance_m": nonlinear.bump_stop_clearance_m,
+                             "bump_stop_stiffness_n_per_m": nonlinear.bump_stop_stiffness_n_per_m,
+                             "active": nonlinear.active}, **m}
     if args.plot:
         from app.figures import plot_bump_response
         plot_bump_response(sim, f"{bump.length_m} m x {bump.height_m * 1e3:.0f} mm {args.shape} "
@@ -456,6 +474,14 @@ def register(subparsers) -> None:
     p = ssub.add_parser("bump", help="one crossing of a full-width speed bump")
     _vehicle_options(p)
     _bump_options(p)
+    p.add_argument("--damper-rebound-ratio", type=DAMPER_RATIO, default=1.0,
+                   help="rebound / compression damping, mean rate kept (1 = linear), [0.2, 5]")
+    p.add_argument("--bump-stop-clearance-m", type=BUMP_STOP_CLEARANCE_M, default=0.05,
+                   help="suspension compression from static before the bump stop, m")
+    p.add_argument("--bump-stop-stiffness-n-per-m", type=BUMP_STOP_STIFFNESS, default=0.0,
+                   help="bump-stop spring rate, N/m (0 = no bump stop)")
+    p.add_argument("--tyre-damping-ns-per-m", type=TYRE_DAMPING,
+                   help="tyre damping c_t at every corner, N s/m (default: the profile's)")
     p.add_argument("--seat-x-m", type=SEAT_OFFSET_M,
                    help="comfort seat forward of the CG, m (default: the driver's, 1.4 m behind "
                         "the front axle)")

@@ -196,3 +196,27 @@ def test_vehicles_register_with_every_profile_and_refuse_an_unknown_one(database
         assert "profile: unknown profile 'generic-lorry'" in capsys.readouterr().err
     finally:
         get_settings.cache_clear()
+
+
+def test_simulate_bump_nonlinear_options_off_equal_the_linear_run_and_on_change_it(capsys):
+    """Each option at its neutral value gives the default run's numbers exactly; each switched
+    on changes them (the physics of each is tested in tests/model/test_simulate.py)."""
+    bump = ["simulate", "bump", "--height-m", "0.1", "--length-m", "0.5", "--speed-kmh", "16",
+            "--json", "--fs-hz", "500"]
+    base = run_json(capsys, bump)
+    assert base["nonlinear"]["active"] is False and base["tyre_damping_ns_per_m"] == 0.0
+    for off in (["--damper-rebound-ratio", "1"], ["--bump-stop-stiffness-n-per-m", "0"],
+                ["--tyre-damping-ns-per-m", "0"]):
+        got = run_json(capsys, bump + off)
+        assert got["suspension_travel_peak_m"] == base["suspension_travel_peak_m"]
+        assert got["comfort_seat"] == base["comfort_seat"]
+    travel = base["suspension_travel_peak_m"]["front_left"]
+    stop = run_json(capsys, bump + ["--bump-stop-clearance-m", f"{travel / 2:.4f}",
+                                    "--bump-stop-stiffness-n-per-m", "200000"])
+    assert stop["nonlinear"]["active"] is True
+    assert stop["suspension_travel_peak_m"]["front_left"] != pytest.approx(travel, rel=1e-3)
+    for on in (["--damper-rebound-ratio", "3"], ["--tyre-damping-ns-per-m", "300"]):
+        got = run_json(capsys, bump + on)
+        assert got["suspension_travel_peak_m"]["front_left"] != pytest.approx(travel, rel=1e-3)
+    assert main(bump + ["--damper-rebound-ratio", "9"]) == 2
+    assert "--damper-rebound-ratio" in capsys.readouterr().err

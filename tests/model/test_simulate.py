@@ -6,9 +6,12 @@ import scipy.integrate
 import scipy.linalg
 
 from model.frf import frequency_response
-from model.parameters import CORNERS, ZAFIRA_2001
-from model.simulate import ONE_SIDED_ATOL, ONE_SIDED_RTOL, simulate
-from model.system import second_order, state_space
+from model.metrics import METRIC_OUTPUTS
+from model.parameters import CORNERS, ZAFIRA_2001, ParameterError
+from model.roads import Bump, bump_inputs
+from model.simulate import (ONE_SIDED_ATOL, ONE_SIDED_RTOL, Nonlinear, bump_stop_force_n,
+                            damper_force_n, simulate)
+from model.system import second_order, state_space, suspension_selector
 
 FS_HZ = 500.0
 
@@ -139,15 +142,22 @@ def test_one_sided_equals_linear_while_tyres_keep_contact():
     lin = simulate(ZAFIRA_2001, t, z * 0.5)
     one = simulate(ZAFIRA_2001, t, z * 0.5, tyre_contact="one-sided")
     assert not any(l.lifted for l in lin.lift_off.values())
-    # Both integrate the same linear ODE (tyres in contact) with the road linear between samples:
-    # the exact discretisation against RK45, whose local error per step is at most
-    # delta = atol + rtol max|x| in each state. Each local error then propagates through
-    # e^{A t}, so after N steps the global error is at most N sup_t ||e^{A t}||_inf delta;
-    # max_step = dt makes N = t.size steps. (2.7e-5 here, states up to 5.7e-2; seen: 5e-7-8e-7.)
-    A = state_space(ZAFIRA_2001).A
-    growth = max(np.abs(scipy.linalg.expm(A * tk)).sum(axis=1).max() for tk in t[::25])
+    # (2.7e-5 here, states up to 5.7e-2; seen: 5e-7-8e-7.)
+    assert np.max(np.abs(lin.x - one.x)) <= rk45_error_bound(lin)
+
+
+def rk45_error_bound(lin) -> float:
+    """Bound on |RK45 - exact| for the same linear ODE with the road linear between samples.
+
+    RK45's local error per step is at most delta = atol + rtol max|x| in each state. Each
+    local error then propagates through e^{A t}, so after N steps the global error is at
+    most N sup_t ||e^{A t}||_inf delta; max_step = dt makes N = t.size steps.
+    """
+    A = state_space(lin.params).A
+    growth = max(np.abs(scipy.linalg.expm(A * (tk - lin.t_s[0]))).sum(axis=1).max()
+                 for tk in lin.t_s[::25])
     delta = ONE_SIDED_ATOL + ONE_SIDED_RTOL * np.max(np.abs(lin.x))
-    assert np.max(np.abs(lin.x - one.x)) <= t.size * growth * delta
+    return lin.t_s.size * growth * delta
 
 
 def test_bad_inputs_are_refused():
@@ -158,3 +168,94 @@ def test_bad_inputs_are_refused():
         simulate(ZAFIRA_2001.replace(c_t=(10.0,) * 4), t, np.zeros((4, t.size)))
     with pytest.raises(ValueError, match="tyre_contact"):
         simulate(ZAFIRA_2001, t, np.zeros((4, t.size)), tyre_contact="sticky")
+
+
+def bump_crossing(height_m=0.05, speed_kmh=16.0):
+    """The study's bump under all four wheels, 3 s at 1 kHz: (t, z_r)."""
+    t = np.arange(-0.2, 3.0, 1e-3)
+    z_r, _ = bump_inputs(t, Bump(height_m, 0.5, "half_sine"), speed_kmh, ZAFIRA_2001.wheelbase_m)
+    return t, z_r
+
+
+def test_each_nonlinear_option_off_is_the_linear_result_exactly():
+    """Neutral options (ratio 1, no bump-stop stiffness, an infinite clearance) are the linear
+    model: the same arrays, bit for bit."""
+    t, z_r = bump_crossing()
+    lin = simulate(ZAFIRA_2001, t, z_r, outputs=METRIC_OUTPUTS)
+    for off in (Nonlinear(), Nonlinear(damper_rebound_ratio=1.0),
+                Nonlinear(bump_stop_clearance_m=0.01, bump_stop_stiffness_n_per_m=0.0),
+                Nonlinear(bump_stop_stiffness_n_per_m=1e6)):
+        assert not off.active
+        sim = simulate(ZAFIRA_2001, t, z_r, outputs=METRIC_OUTPUTS, nonlinear=off)
+        assert np.array_equal(sim.x, lin.x)
+        assert all(np.array_equal(sim[o], lin[o]) for o in METRIC_OUTPUTS)
+
+
+def test_a_bump_stop_that_is_never_reached_leaves_the_integration_at_the_linear_result():
+    """Second method: the nonlinear integrator (RK45) with a stop beyond the largest travel
+    against the exact discretisation, within RK45's error bound."""
+    t, z_r = bump_crossing()
+    lin = simulate(ZAFIRA_2001, t, z_r)
+    travel = np.max(suspension_selector(ZAFIRA_2001) @ lin.x[:7])
+    far = simulate(ZAFIRA_2001, t, z_r, nonlinear=Nonlinear(
+        bump_stop_clearance_m=1.5 * travel, bump_stop_stiffness_n_per_m=1e6))
+    assert np.max(np.abs(far.x - lin.x)) <= rk45_error_bound(lin)
+
+
+def test_bump_stop_force_only_beyond_its_clearance_and_newton_on_the_body():
+    """F_b = k_b max(d - clearance, 0): the car is the linear one until a corner's compression
+    first reaches the clearance, and less compressed after; the body's heave acceleration is
+    (sum of suspension forces, the stop's included) / m_s, by hand from the states."""
+    p = ZAFIRA_2001
+    t, z_r = bump_crossing(height_m=0.10)
+    lin = simulate(p, t, z_r)
+    S = suspension_selector(p)
+    d_lin = S @ lin.x[:7]
+    clearance = 0.5 * d_lin.max()
+    nl = Nonlinear(bump_stop_clearance_m=clearance, bump_stop_stiffness_n_per_m=2e5)
+    sim = simulate(p, t, z_r, outputs=("heave_acceleration",), nonlinear=nl)
+    d, v = S @ sim.x[:7], S @ sim.x[7:]
+    first = np.argmax((d_lin > clearance).any(axis=0))
+    assert np.max(np.abs(sim.x[:, :first] - lin.x[:, :first])) <= rk45_error_bound(lin)
+    assert d.max() < d_lin.max()
+    f_stop = bump_stop_force_n(d, clearance, 2e5)
+    assert np.all(f_stop[d <= clearance] == 0) and np.all(f_stop[d > clearance] > 0)
+    f_s = p.corner_array("k")[:, None] * d + p.corner_array("c")[:, None] * v + f_stop
+    np.testing.assert_allclose(p.m_s * sim["heave_acceleration"], f_s.sum(axis=0),
+                               atol=1e-6 * np.abs(f_s).max())
+
+
+def test_asymmetric_damper_cycle_energy_closed_form():
+    """Over a cycle v = X w cos(w t): E = int F v dt = pi w X^2 (c_c + c_r) / 2 = pi w c X^2 for
+    any ratio (the mean rate is kept), with the rebound half r times the compression half."""
+    c, r, x_m, w = 3000.0, 3.0, 0.02, 2 * np.pi * 1.5
+    t = np.linspace(0, 2 * np.pi / w, 200_001)
+    v = x_m * w * np.cos(w * t)
+    power = damper_force_n(c, v, r) * v
+    energy = scipy.integrate.trapezoid(power, t)
+    assert energy == pytest.approx(np.pi * w * c * x_m ** 2, rel=1e-6)
+    rebound = scipy.integrate.trapezoid(np.where(v < 0, power, 0.0), t)
+    assert rebound / (energy - rebound) == pytest.approx(r, rel=1e-4)
+
+
+def test_asymmetric_damper_in_the_car_follows_its_law():
+    """Rebound 3x compression at the same mean rate: Newton on the body with the damper's law
+    by hand, and a response that differs from the linear car's."""
+    p = ZAFIRA_2001
+    t, z_r = bump_crossing()
+    nl = Nonlinear(damper_rebound_ratio=3.0)
+    sim = simulate(p, t, z_r, outputs=("heave_acceleration",), nonlinear=nl)
+    S = suspension_selector(p)
+    d, v = S @ sim.x[:7], S @ sim.x[7:]
+    f_s = p.corner_array("k")[:, None] * d + damper_force_n(p.corner_array("c")[:, None], v, 3.0)
+    np.testing.assert_allclose(p.m_s * sim["heave_acceleration"], f_s.sum(axis=0),
+                               atol=1e-6 * np.abs(f_s).max())
+    lin = simulate(p, t, z_r)
+    assert np.max(np.abs(sim.x[0] - lin.x[0])) > 0.05 * np.max(np.abs(lin.x[0]))
+
+
+def test_nonlinear_options_refuse_unphysical_values_naming_the_field():
+    with pytest.raises(ParameterError, match="damper_rebound_ratio"):
+        Nonlinear(damper_rebound_ratio=0.0)
+    with pytest.raises(ParameterError, match="bump_stop_stiffness_n_per_m"):
+        Nonlinear(bump_stop_stiffness_n_per_m=-1.0)
