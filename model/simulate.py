@@ -65,8 +65,8 @@ class Nonlinear:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.damper_rebound_ratio) and self.damper_rebound_ratio > 0):
-            raise ParameterError("damper_rebound_ratio",
-                                 f"must be a finite positive number, got {self.damper_rebound_ratio!r}")
+            raise ParameterError("damper_rebound_ratio", "must be a finite positive number, "
+                                 f"got {self.damper_rebound_ratio!r}")
         if not self.bump_stop_clearance_m >= 0:
             raise ParameterError("bump_stop_clearance_m", "must be >= 0")
         if not (np.isfinite(self.bump_stop_stiffness_n_per_m)
@@ -232,7 +232,8 @@ class _ExtraForces:
         self.S = suspension_selector(params)  # (4, 7): d = S q, compression z_u - z_s,corner
         self.m_inv = 1.0 / np.diag(second_order(params).M)
         self.static = params.static_corner_load_n[:, None]
-        self.k_t, self.c_t = params.corner_array("k_t")[:, None], params.corner_array("c_t")[:, None]
+        self.k_t = params.corner_array("k_t")[:, None]
+        self.c_t = params.corner_array("c_t")[:, None]
         self.c = params.corner_array("c")[:, None]
         self.one_sided, self.nl = one_sided, nonlinear
         self.with_rates = system.has_rate_inputs

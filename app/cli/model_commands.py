@@ -242,7 +242,8 @@ def cmd_simulate_bump(args) -> int:
             + f"\nat the seat ({seat['seat']}, x {seat['x_m']:+.2f} m, y {seat['y_m']:+.2f} m from"
               f" the CG): W_k RMS {seat['wk_rms_ms2']:.3f} m/s^2 ({seat['comfort']})"
             + "".join(f"\nISO 2631-1 at the {where}: MTVV {c['wk_mtvv_ms2']:.3f} m/s^2, VDV "
-                      f"{c['wk_vdv_ms175']:.3f} m/s^1.75, MTVV/a_w {c['mtvv_ratio']:.2f} (limit 1.5),"
+                      f"{c['wk_vdv_ms175']:.3f} m/s^1.75, MTVV/a_w {c['mtvv_ratio']:.2f} "
+                      f"(limit 1.5),"
                       f" VDV/(a_w T^1/4) {c['vdv_ratio']:.2f} (limit 1.75): "
                       + ("additional methods are required" if c["additional_methods_required"]
                          else "the basic method is enough")
@@ -321,7 +322,8 @@ def cmd_study_bumps(args) -> int:
           f"{rows[0]['seat_y_m']:+.2f} m from the CG", file=sys.stderr)
     scales = frf_tyre_stiffness_scales(params)
     note = under_inflation_note(params.tyre_carcass_share)
-    print(f"computing transfer functions for tyre stiffness x {', '.join(f'{s:.3g}' for s in scales)}"
+    shown = ", ".join(f"{s:.3g}" for s in scales)
+    print(f"computing transfer functions for tyre stiffness x {shown}"
           f" ({note})...", file=sys.stderr)
     frf = tyre_stiffness_frf(params, scales)
     paths = study_figures(grid, frf, [tyre_scale_label(s, params.tyre_carcass_share)
