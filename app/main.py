@@ -11,8 +11,8 @@ import contextlib
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
-from app.analysis.endpoints import router as analysis_router
 from app import web
+from app.analysis.endpoints import router as analysis_router
 from app.api.body import DOCUMENTED_MODELS
 from app.api.errors import install_error_handlers
 from app.dashboard.endpoints import router as dashboard_router
@@ -29,6 +29,33 @@ from app.ops import metrics as ops_metrics
 from app.ops.middleware import RequestMiddleware
 from app.schemas import ErrorBody
 from app.vehicles.endpoints import router as vehicles_router
+from app.web import docs
+
+#: What the API is, shown at the top of /docs and /redoc.
+DESCRIPTION = """\
+Gateways upload their cars' sensor streams (**ingest**, with a device token); the service
+analyses them against a 7-DOF ride model and keeps each corner's health, faults and trends. Operators read them with a
+**reader** API key and act with an **admin** key (`Authorization: Bearer <key>`).
+
+Errors are `{"error": {"code", "message", "field"}}`, `field` naming the bad input.
+"""
+#: One entry per tag the routes use: /docs groups the operations under these.
+TAGS = [{"name": name, "description": description} for name, description in {
+    "ingest": "Gateways upload batches of samples (device token; the gateway protocol v1, "
+              "fixed).",
+    "vehicles": "Register vehicles and their sensor nodes, change calibrations, issue device "
+                "tokens, decommission (admin).",
+    "analysis": "A vehicle's health (per corner ratios, peaks, prognosis) and faults; baseline "
+                "reset (admin).",
+    "dashboard": "Fleet overview, faults across the fleet with their evidence, acknowledge and "
+                 "resolve (admin), trends and data coverage.",
+    "export": "A vehicle's stored samples, analysis windows and faults over a data-time range, "
+              "streamed as CSV or Parquet.",
+    "reanalysis": "Re-analysis of stored data under a new detector version (admin).",
+    "credentials": "API keys and device tokens: list, create, revoke, rotate (admin).",
+    "operations": "Prometheus metrics (reader).",
+    "health": "Liveness and readiness probes (no credential).",
+}.items()]
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -42,7 +69,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         database.dispose()
 
     app = FastAPI(title="ridewatch", version="1",
-                  summary="Condition monitoring of suspensions and tyres: gateway ingestion.",
+                  summary="Condition monitoring of suspensions and tyres: ingestion, analysis, "
+                          "fleet dashboard, export and administration.",
+                  description=DESCRIPTION, openapi_tags=TAGS, docs_url=None, redoc_url=None,
                   lifespan=lifespan)
     app.state.settings = settings
     app.state.database = database
@@ -54,6 +83,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                    dashboard_router, ops_metrics.router, jobs_router, credentials_router):
         app.include_router(router)
     web.install(app)
+    docs.install(app)
     app.state.metrics = ops_metrics.Metrics(database)
     app.add_middleware(RequestMiddleware, metrics=app.state.metrics,
                        admin_token=settings.admin_token)
@@ -65,6 +95,7 @@ def _openapi(app: FastAPI) -> dict:
     """FastAPI's schema plus the models of bodies that routes read themselves."""
     if app.openapi_schema is None:
         schema = get_openapi(title=app.title, version=app.version, summary=app.summary,
+                             description=app.description, tags=app.openapi_tags,
                              routes=app.routes)
         components = schema.setdefault("components", {}).setdefault("schemas", {})
         for model in (*DOCUMENTED_MODELS.values(), ErrorBody):

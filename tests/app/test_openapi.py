@@ -73,3 +73,23 @@ def test_every_answer_to_a_bad_body_is_documented_with_the_routes_limit(client, 
         over = {**credential, **json_type, "Content-Length": str(limit + 1)}
         response = client.request(method, path, content=b"x" * (limit + 1), headers=over)
         assert response.status_code == 413, (path, response.text)
+
+
+def test_openapi_describes_the_whole_api_and_docs_need_no_cdn(tmp_path):
+    """Every operation is under a tag that says what it is for, every described tag has
+    operations (ingestion is one of nine), and /docs and /redoc reference only this host (the
+    bundles installed with the package)."""
+    app = create_app(Settings(database_url=f"sqlite:///{tmp_path / 'x.db'}"))
+    client = TestClient(app)
+    schema = client.get("/openapi.json").json()
+    described = {t["name"] for t in schema["tags"] if t["description"]}
+    used = {tag for ops in schema["paths"].values() for op in ops.values() for tag in op["tags"]}
+    assert used == described and len(used) >= 9
+    assert "ingestion" in schema["info"]["summary"] and "export" in schema["info"]["summary"]
+    for page in ("/docs", "/redoc"):
+        html = client.get(page)
+        assert html.status_code == 200
+        assert "cdn." not in html.text and "https://" not in html.text, page
+        assert html.headers["content-security-policy"].startswith("default-src 'self'")
+    for asset in ("swagger-ui-bundle.js", "swagger-ui.css", "redoc.standalone.js"):
+        assert client.get(f"/docs/assets/{asset}").status_code == 200

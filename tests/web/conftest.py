@@ -9,6 +9,7 @@ import shutil
 import socket
 import threading
 import time
+import urllib.parse
 from pathlib import Path
 
 import pytest
@@ -84,3 +85,25 @@ def screenshots(tmp_path_factory) -> Path:
     path = Path(target) if target else tmp_path_factory.mktemp("screenshots")
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+@pytest.fixture
+def page(browser, served):
+    """A fresh browser context at 1280x900; records page errors (console errors too) and
+    refuses, recording it, any request to another host or port than the service's."""
+    context = browser.new_context(viewport={"width": 1280, "height": 900})
+    page = context.new_page()
+    page.errors, page.foreign = [], []
+    page.on("console", lambda m: m.type == "error" and page.errors.append(m.text))
+    page.on("pageerror", lambda e: page.errors.append(str(e)))
+    own = urllib.parse.urlsplit(served["base"]).netloc
+
+    def guard(route):
+        if urllib.parse.urlsplit(route.request.url).netloc != own:
+            page.foreign.append(route.request.url)
+            return route.abort()
+        return route.continue_()
+
+    page.route("**/*", guard)
+    yield page
+    context.close()

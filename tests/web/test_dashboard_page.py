@@ -4,7 +4,6 @@ errors and no request leaving the loopback host; cookie, CSRF and security heade
 
 from __future__ import annotations
 
-import urllib.parse
 import uuid
 
 import httpx
@@ -13,27 +12,6 @@ import pytest
 from app.models import Fault
 
 pytestmark = pytest.mark.timeout(120)
-
-
-@pytest.fixture
-def page(browser, served):
-    """A fresh browser context; records console errors and blocks any non-loopback request."""
-    context = browser.new_context(viewport={"width": 1280, "height": 900})
-    page = context.new_page()
-    page.errors, page.foreign = [], []
-    page.on("console", lambda m: m.type == "error" and page.errors.append(m.text))
-    page.on("pageerror", lambda e: page.errors.append(str(e)))
-
-    def guard(route):
-        host = urllib.parse.urlsplit(route.request.url).hostname
-        if host != "127.0.0.1":
-            page.foreign.append(route.request.url)
-            return route.abort()
-        return route.continue_()
-
-    page.route("**/*", guard)
-    yield page
-    context.close()
 
 
 def sign_in(page, served, key: str) -> None:
