@@ -34,6 +34,14 @@ What the line is good for (``status``):
   for weak trends where the delta method's falls short on the far side;
 * ``no_trend``: otherwise.
 
+Without a prediction, what the windows do support is said instead: ``detectable_rate_per_day``
+``= Z_TREND sd(b)``, the slowest steady change towards the limit that would have shown as a
+trend (any change there is, is slower), and with it ``limit_beyond_days`` ``= (q_h - a) /``
+that rate: a steady change reaching the limit sooner would have shown. With windows at a
+steady rate over a span D, ``sd(b)`` falls as ``D^(-3/2)`` (n grows as D, the spread of t as
+D), so twice the span of driving shows a 2.8 times slower change. ``too_short`` also says
+``more_span_days``: how much longer the windows must span.
+
 The time axis is data time, so a slow leak shows as kPa per calendar day, observed while
 driving. Errors shared by the windows of one drive (tyre temperature, say) are not modelled:
 the reduced chi-square takes them in only on average.
@@ -92,7 +100,9 @@ class Prognosis:
     ``now``/``now_std`` its value at the latest window, ``rate_per_day``/``_std`` its rate;
     ``limit`` the value the service calls a fault; ``status`` (see the module); with status
     ``trend``, ``days_to_limit``, its std and 95 % interval (0 days when ``reached``, else
-    None); ``leak_kpa_per_day`` for tyres (pressure lost a day).
+    None); ``leak_kpa_per_day`` for tyres (pressure lost a day). Without a prediction
+    (``no_trend``, ``too_short``, ``not_steady``): ``detectable_rate_per_day`` (towards the
+    limit's side) and ``limit_beyond_days``; ``too_short``: ``more_span_days`` (the module).
     """
 
     quantity: str
@@ -109,6 +119,9 @@ class Prognosis:
     span_days: float
     leak_kpa_per_day: float | None = None
     leak_kpa_per_day_std: float | None = None
+    detectable_rate_per_day: float | None = None
+    limit_beyond_days: float | None = None
+    more_span_days: float | None = None
 
 
 def _wls(x: np.ndarray, q: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -200,6 +213,13 @@ def prognosis(name: str, t_days: np.ndarray, log_ratio: np.ndarray, log_std: np.
         found = days_to_limit(trend, limit, now_var)
         status = "no_trend" if found is None else "trend"
     days, days_std, days_ci = found if found is not None else (None, None, None)
+    support = {}
+    if status in ("no_trend", "too_short", "not_steady"):
+        detectable = float(np.sign(limit) * Z_TREND * np.sqrt(var_b))
+        support = {"detectable_rate_per_day": detectable,
+                   "limit_beyond_days": float((limit - now) / detectable)}
+        if status == "too_short":
+            support["more_span_days"] = MIN_SPAN_DAYS - trend.span_days
     leak = {}
     if name == "tyre_stiffness":
         kpa_per_pct = params.tyre_pressure_bar  # 100 kPa/bar x p0 / 100 %
@@ -209,7 +229,8 @@ def prognosis(name: str, t_days: np.ndarray, log_ratio: np.ndarray, log_std: np.
         quantity=QUANTITIES[name], status=status, now=float(now),
         now_std=float(np.sqrt(now_var)), rate_per_day=trend.rate_per_day,
         rate_per_day_std=float(np.sqrt(var_b)), limit=limit, days_to_limit=days,
-        days_to_limit_std=days_std, days_to_limit_ci=days_ci, windows=trend.windows, span_days=trend.span_days, **leak)
+        days_to_limit_std=days_std, days_to_limit_ci=days_ci, windows=trend.windows,
+        span_days=trend.span_days, **leak, **support)
 
 
 def corner_prognoses(end_s: np.ndarray, log_ratios: Mapping[str, tuple[np.ndarray, np.ndarray]],

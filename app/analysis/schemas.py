@@ -68,6 +68,15 @@ class PrognosisOut(BaseModel):
     days_to_limit_ci: tuple[float, float] | None = Field(description="95 % interval, days.")
     windows: int = Field(description="Usable windows the trend is fitted to.")
     span_days: float
+    detectable_rate_per_day: float | None = Field(None, description=(
+        "Without a prediction (no_trend, too_short, not_steady): the slowest steady change "
+        "towards the limit, % per day, that these windows would show as a trend; a span of "
+        "driving twice as long shows a change 2.8 times slower."))
+    limit_beyond_days: float | None = Field(None, description=(
+        "With detectable_rate_per_day: a steady change reaching the limit within this many "
+        "days would have shown."))
+    more_span_days: float | None = Field(None, description=(
+        "too_short: how many more days of data time the windows must span for a rate."))
 
 
 class CornerHealth(BaseModel):

@@ -14,7 +14,8 @@ from app.api.deps import Admin, ReadSession, Reader, WriteSession, admin
 from app.api.errors import error_responses
 from app.dashboard import service
 from app.dashboard.schemas import (Coverage, FaultActionIn, FaultDetail, FleetFaultPage,
-                                   FleetPage, FleetSort, Resolution, Trend, VehicleStatus)
+                                   FleetPage, FleetSort, Resolution, Trend, VehicleStatus,
+                                   WindowSpectrum)
 from app.schemas import Position
 
 router = APIRouter(prefix="/api/v1", tags=["dashboard"])
@@ -109,3 +110,15 @@ def get_coverage(vehicle_id: str, _: Reader, session: ReadSession,
     """Batches received per UTC day of data (default: the last 30 days), with sequence gaps and
     late batches."""
     return service.coverage(session, vehicle_id, since, until)
+
+
+@router.get("/vehicles/{vehicle_id}/windows/{position}/{started_at}/spectrum",
+            response_model=WindowSpectrum, summary="A window's spectra against its fit",
+            responses=READ_ERRORS)
+def get_window_spectrum(vehicle_id: str, position: Position, started_at: dt.datetime,
+                        _: Reader, session: ReadSession) -> WindowSpectrum:
+    """The power spectral densities of the corner's strut-top acceleration and tyre pressure
+    in the window starting at `started_at` (data time): Welch's estimate from the stored
+    samples against the identification's model S(f; theta) at the window's fit and at the
+    baseline's ratios. 404 once retention has deleted the window's samples."""
+    return service.window_spectrum(session, vehicle_id, position, started_at)

@@ -77,8 +77,11 @@ def _fleet_subquery(now: dt.datetime, stale_after_s: float):
                    .subquery("open_counts"))
     last_data = (select(func.max(Batch.ended_at)).where(Batch.vehicle_id == Vehicle.vehicle_id)
                  .correlate(Vehicle).scalar_subquery())
+    last_received = (select(Batch.received_at).where(Batch.vehicle_id == Vehicle.vehicle_id)
+                     .order_by(Batch.ended_at.desc()).limit(1)
+                     .correlate(Vehicle).scalar_subquery())
     inner = (select(Vehicle.vehicle_id, Vehicle.profile,
-                    last_data.label("last_data_at"),
+                    last_data.label("last_data_at"), last_received.label("last_received_at"),
                     DetectorStateRecord.analyzed_through,
                     func.coalesce(DetectorStateRecord.baseline_status, "learning")
                     .label("baseline_status"),
@@ -138,17 +141,21 @@ def fleet_status_counts(session: Session, now: dt.datetime, stale_after_s: float
 
 # --- faults across the fleet -----------------------------------------------------------------
 
-def faults_statement(*, vehicle_id: str | None, status: str | None, kind: str | None,
+def faults_statement(*, vehicle_id: str | None, status: str | Sequence[str] | None,
+                     kind: str | None,
                      position: str | None, detected_from: dt.datetime | None,
                      detected_to: dt.datetime | None, limit: int,
                      after: tuple[dt.datetime, uuid.UUID] | None) -> Select:
-    """Newest first by (detected_at, fault_id); ``detected_from`` inclusive, ``detected_to`` not.
+    """Newest first by (detected_at, fault_id); ``detected_from`` inclusive, ``detected_to`` not;
+    ``status`` one or several.
 
     Only each vehicle's active version: a re-analysis's new faults replace the old ones at its
     switch-over (older versions stay in the table until pruned)."""
     where = [_of_active_version(Fault.detector_version, Fault.vehicle_id)]
-    for column, value in ((Fault.vehicle_id, vehicle_id), (Fault.status, status),
-                          (Fault.kind, kind), (Fault.position, position)):
+    if status is not None:
+        where.append(Fault.status.in_([status] if isinstance(status, str) else status))
+    for column, value in ((Fault.vehicle_id, vehicle_id), (Fault.kind, kind),
+                          (Fault.position, position)):
         if value is not None:
             where.append(column == value)
     if detected_from is not None:
@@ -225,3 +232,33 @@ def coverage_statement(vehicle_id: str, since: dt.datetime, until: dt.datetime) 
                Batch.started_at < until)
             .group_by(day).order_by(day))
 
+
+
+# --- windows ---------------------------------------------------------------------------------
+
+def corner_windows_statement(vehicle_id: str, position: str, detector_version: str,
+                             since: dt.datetime, until: dt.datetime, limit: int) -> Select:
+    """A corner's windows of the version starting in [since, until), newest first (the
+    windows' unique key)."""
+    w = AnalysisWindow
+    return (select(w).where(w.vehicle_id == vehicle_id, w.position == position,
+                            w.detector_version == detector_version, w.started_at >= since,
+                            w.started_at < until)
+            .order_by(w.started_at.desc()).limit(limit))
+
+
+def get_window(session: Session, vehicle_id: str, position: str, started_at: dt.datetime,
+               detector_version: str) -> AnalysisWindow | None:
+    return session.scalars(select(AnalysisWindow).where(
+        AnalysisWindow.vehicle_id == vehicle_id, AnalysisWindow.position == position,
+        AnalysisWindow.started_at == started_at,
+        AnalysisWindow.detector_version == detector_version)).first()
+
+
+def window_extent_statement(vehicle_id: str, position: str, detector_version: str,
+                            since: dt.datetime, until: dt.datetime) -> Select:
+    """(first, last) start of the corner's windows of the version in [since, until)."""
+    w = AnalysisWindow
+    return select(func.min(w.started_at), func.max(w.started_at)).where(
+        w.vehicle_id == vehicle_id, w.position == position,
+        w.detector_version == detector_version, w.started_at >= since, w.started_at < until)

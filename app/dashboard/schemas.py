@@ -13,8 +13,9 @@ from app.schemas import Position
 VehicleStatus = Literal["ok", "fault", "learning", "no_recent_data"]
 FleetSort = Literal["vehicle_id", "status", "open_faults", "last_data_at"]
 #: Trend resolutions and their bucket lengths, s (weeks start on Monday 00:00 UTC).
-RESOLUTIONS_S: dict[str, int] = {"10min": 600, "hour": 3600, "day": 86400, "week": 604800}
-Resolution = Literal["10min", "hour", "day", "week"]
+RESOLUTIONS_S: dict[str, int] = {"1min": 60, "10min": 600, "hour": 3600, "day": 86400,
+                                  "week": 604800}
+Resolution = Literal["1min", "10min", "hour", "day", "week"]
 #: Identified quantities a trend carries (columns of the windows table), with units.
 TREND_QUANTITIES: dict[str, str] = {
     "wheel_hop_frequency_hz": "Hz", "body_frequency_hz": "Hz",
@@ -34,6 +35,8 @@ class FleetVehicle(BaseModel):
     open_faults_by_kind: dict[FaultKind, int]
     last_data_at: dt.datetime | None = Field(description="Data time of the end of the latest "
                                                          "stored batch.")
+    last_received_at: dt.datetime | None = Field(None, description=(
+        "Wall-clock time at which the batch holding the latest data arrived."))
     analyzed_through: dt.datetime | None
     baseline_status: Literal["learning", "ready"]
 
@@ -137,3 +140,42 @@ class CoverageDay(BaseModel):
 class Coverage(BaseModel):
     vehicle_id: str
     days: list[CoverageDay]
+
+
+class WindowSummary(BaseModel):
+    """An analysis window at a corner: data times, usable or why not, the tyre ratio found."""
+
+    started_at: dt.datetime
+    ended_at: dt.datetime
+    usable: bool
+    reason: str
+    mean_speed_kmh: float | None
+    tyre_stiffness_ratio: float | None
+
+
+class SpectrumChannel(BaseModel):
+    """One channel's power spectral density over the fit's frequencies."""
+
+    channel: Literal["acceleration", "pressure"]
+    title: str
+    unit: str
+    measured: list[float] = Field(description="Welch's estimate over the window's segments.")
+    fitted: list[float] = Field(description="The model's S(f; theta) at the window's fit.")
+    baseline: list[float] | None = Field(description="S(f; theta) with the corner's tyre, "
+                                                     "damper and spring at the baseline's "
+                                                     "ratios and the window's road, payload "
+                                                     "and sensors (null before a baseline).")
+
+
+class WindowSpectrum(BaseModel):
+    """One window's measured spectra against the identification's fitted model."""
+
+    vehicle_id: str
+    position: Position
+    started_at: dt.datetime
+    ended_at: dt.datetime
+    detector_version: str
+    segments: int = Field(description="8 s Welch segments the measured spectrum averages.")
+    f_hz: list[float]
+    channels: list[SpectrumChannel]
+    ratios: dict[str, float] = Field(description="The window's fitted ratios to nominal.")

@@ -9,6 +9,7 @@ import base64
 import datetime as dt
 import json
 import uuid
+from collections.abc import Sequence
 
 from sqlalchemy.orm import Session
 
@@ -17,17 +18,22 @@ from app.analysis.repository import OPEN_STATUSES
 from app.analysis.service import fault_out
 from app.auth.service import Principal
 from app.core.errors import Conflict, InvalidInput, NotFound
-from app.dashboard import repository, transfer
+from app.analysis.assembly import Run
+from app.analysis.service import read_run, vehicle_parameters
+from app.dashboard import repository, spectrum, transfer
 from app.dashboard.repository import FAULT_KINDS
 from app.dashboard.schemas import (RESOLUTIONS_S, TREND_QUANTITIES, Coverage, CoverageDay,
                                    EvidenceRow, FaultActionOut, FaultDetail, FleetFault,
-                                   FleetFaultPage, FleetPage, FleetVehicle, TransferCurve,
-                                   TransferFunctions, Trend, TrendPoint)
+                                   FleetFaultPage, FleetPage, FleetVehicle, SpectrumChannel,
+                                   TransferCurve, TransferFunctions, Trend, TrendPoint,
+                                   WindowSpectrum, WindowSummary)
 from app.models import Fault, utcnow
 from app.vehicles.repository import get_vehicle
 from detectors.baseline import PARAMETERS
 from detectors.decision import DetectorState
+from detectors.identification import CornerIdentification
 from detectors.version import DETECTOR_VERSION
+from detectors.windows import analysis_windows
 from model.parameters import CORNERS, load_profile
 
 #: The parameter each fault kind is a loss of.
@@ -77,7 +83,8 @@ def fleet(session: Session, *, status: str | None = None, prefix: str | None = N
     items = [FleetVehicle(vehicle_id=r.vehicle_id, profile=r.profile, status=r.status,
                           open_faults=r.open_faults,
                           open_faults_by_kind={k: getattr(r, k) for k in FAULT_KINDS},
-                          last_data_at=r.last_data_at, analyzed_through=r.analyzed_through,
+                          last_data_at=r.last_data_at, last_received_at=r.last_received_at,
+                          analyzed_through=r.analyzed_through,
                           baseline_status=r.baseline_status) for r in page]
     next_cursor = (encode_cursor([page[-1].sort_key, page[-1].vehicle_id])
                    if len(rows) > limit else None)
@@ -91,7 +98,8 @@ def fleet_fault(f: Fault) -> FleetFault:
     return FleetFault(**fault_out(f).model_dump(), vehicle_id=f.vehicle_id)
 
 
-def faults(session: Session, *, vehicle_id: str | None = None, status: str | None = None,
+def faults(session: Session, *, vehicle_id: str | None = None,
+           status: str | Sequence[str] | None = None,
            kind: str | None = None, position: str | None = None,
            detected_from: dt.datetime | None = None, detected_to: dt.datetime | None = None,
            limit: int = 50, cursor: str | None = None) -> FleetFaultPage:
@@ -220,18 +228,28 @@ def resolve(session: Session, fault_id: uuid.UUID, principal: Principal,
 
 # --- trends and coverage ---------------------------------------------------------------------
 
-def _range(since: dt.datetime | None, until: dt.datetime | None,
-           default: dt.timedelta) -> tuple[dt.datetime, dt.datetime]:
+def time_range(since: dt.datetime | None, until: dt.datetime | None,
+               default: dt.timedelta = MAX_RANGE, max_range: dt.timedelta = MAX_RANGE,
+               names: tuple[str, str] = ("since", "until")) -> tuple[dt.datetime, dt.datetime]:
+    """[since, until) checked: aware times, since first, spanning at most ``max_range``
+    (``until`` defaults to now, ``since`` to ``default`` before it); errors name the query
+    parameter (``names``)."""
     until = until or utcnow()
     since = since or until - default
-    for name, value in (("since", since), ("until", until)):
+    for name, value in zip(names, (since, until)):
         if value.tzinfo is None:
             raise InvalidInput(f"{name} needs a time zone (e.g. 2026-12-12T10:00:00Z)", field=name)
     if not since < until:
-        raise InvalidInput("since must be before until", field="since")
-    if until - since > MAX_RANGE:
-        raise InvalidInput(f"range longer than {MAX_RANGE.days} days", field="since")
+        raise InvalidInput(f"{names[0]} must be before {names[1]}", field=names[0])
+    if until - since > max_range:
+        raise InvalidInput(f"{names[0]} to {names[1]} spans {_duration(until - since)}, longer "
+                           f"than the {_duration(max_range)} allowed", field=names[0])
     return since, until
+
+
+def _duration(span: dt.timedelta) -> str:
+    hours = span.total_seconds() / 3600
+    return f"{hours / 24:g} days" if hours >= 48 else f"{hours:g} h"
 
 
 def _from_epoch(seconds: int) -> dt.datetime:
@@ -247,7 +265,8 @@ def trend(session: Session, vehicle_id: str, position: str, resolution: str,
     detector_version = (detector_version or analysis_repository.active_version(session, vehicle_id)
                         or DETECTOR_VERSION)
     width_s = RESOLUTIONS_S[resolution]
-    since, until = _range(since, until, min(dt.timedelta(seconds=200 * width_s), MAX_RANGE))
+    since, until = time_range(since, until, min(dt.timedelta(seconds=200 * width_s),
+                                                  MAX_RANGE))
     rows = session.execute(repository.trend_statement(vehicle_id, position, detector_version,
                                                       width_s, since, until))
     points = [TrendPoint(bucket_start=_from_epoch(r.bucket_s), windows=r.windows,
@@ -263,10 +282,86 @@ def coverage(session: Session, vehicle_id: str, since: dt.datetime | None = None
              until: dt.datetime | None = None) -> Coverage:
     """Batches received per UTC day of data: sequence gaps, late batches."""
     _require_vehicle(session, vehicle_id)
-    since, until = _range(since, until, dt.timedelta(days=30))
+    since, until = time_range(since, until, dt.timedelta(days=30))
     days = [CoverageDay(day=_from_epoch(r.day_s).date(), batches=r.batches, samples=r.samples,
                         sequence_gaps=r.sequence_gaps, gap_events=r.gap_events,
                         late_batches=r.late_batches, first_data_at=r.first_data_at,
                         last_data_at=r.last_data_at)
             for r in session.execute(repository.coverage_statement(vehicle_id, since, until))]
     return Coverage(vehicle_id=vehicle_id, days=days)
+
+
+# --- windows and their spectra ---------------------------------------------------------------
+
+def _active_version(session: Session, vehicle_id: str) -> str:
+    return analysis_repository.active_version(session, vehicle_id) or DETECTOR_VERSION
+
+
+def corner_windows(session: Session, vehicle_id: str, position: str, since: dt.datetime,
+                   until: dt.datetime, limit: int = 50) -> list[WindowSummary]:
+    """A corner's windows of the active version starting in [since, until), newest first."""
+    _require_vehicle(session, vehicle_id)
+    rows = session.scalars(repository.corner_windows_statement(
+        vehicle_id, position, _active_version(session, vehicle_id), since, until, limit))
+    return [WindowSummary(started_at=w.started_at, ended_at=w.ended_at, usable=w.usable,
+                          reason=w.reason, mean_speed_kmh=w.mean_speed_kmh,
+                          tyre_stiffness_ratio=w.tyre_stiffness_ratio) for w in rows]
+
+
+def window_extent(session: Session, vehicle_id: str, position: str, since: dt.datetime,
+                  until: dt.datetime) -> tuple[dt.datetime, dt.datetime] | None:
+    """First and last start of the corner's windows in [since, until) (None: no window)."""
+    first, last = session.execute(repository.window_extent_statement(
+        vehicle_id, position, _active_version(session, vehicle_id), since, until)).one()
+    return None if first is None else (first, last)
+
+
+#: Channels of a corner's spectrum: (name, title, unit).
+SPECTRUM_CHANNELS = (("acceleration", "Strut-top acceleration", "(m/s²)²/Hz"),
+                     ("pressure", "Dynamic tyre pressure", "kPa²/Hz"))
+
+
+def window_spectrum(session: Session, vehicle_id: str, position: str,
+                    started_at: dt.datetime) -> WindowSpectrum:
+    """The measured spectra of the corner's window starting at ``started_at`` against the
+    model's at its stored fit and at the baseline (:mod:`app.dashboard.spectrum`), from the
+    window's stored samples. 404 without the window or its samples (retention deletes them),
+    422 for a window nothing was fitted to."""
+    _require_vehicle(session, vehicle_id)
+    if started_at.tzinfo is None:
+        raise InvalidInput("started_at needs a time zone (e.g. 2026-12-12T10:00:00Z)",
+                           field="started_at")
+    version = _active_version(session, vehicle_id)
+    row = repository.get_window(session, vehicle_id, position, started_at, version)
+    if row is None:
+        raise NotFound(f"no window of {vehicle_id} at {position} starting {started_at}",
+                       field="started_at")
+    if not row.usable:
+        raise InvalidInput(f"the window is unusable ({row.reason}): nothing was fitted",
+                           field="started_at")
+    run = Run(row.started_at, row.ended_at, 1, True, ())
+    stream = read_run(session, vehicle_id, analysis_repository.corner_channels(session,
+                                                                               vehicle_id), run)
+    (window,) = analysis_windows(stream)
+    if position not in window.positions or not window.usable:
+        raise NotFound("the window's samples are no longer stored whole (retention deletes "
+                       "raw samples after RIDEWATCH_RETENTION_DAYS)", field="started_at")
+    record = analysis_repository.get_state(session, vehicle_id)
+    levels = (DetectorState.from_dict(record.state).baseline.levels.get(position)
+              if record else None)
+    fit = CornerIdentification.from_dict(row.identification)
+    found = spectrum.corner_spectra(window, vehicle_parameters(session, vehicle_id), position,
+                                    fit.theta, {name: levels[name].log_ratio
+                                                for name in spectrum.BASELINE_THETA}
+                                    if levels else None)
+    channels = [SpectrumChannel(channel=name, title=title, unit=unit,
+                                measured=found.measured[k].tolist(),
+                                fitted=found.fitted[k].tolist(),
+                                baseline=found.baseline[k].tolist()
+                                if found.baseline is not None else None)
+                for k, (name, title, unit) in enumerate(SPECTRUM_CHANNELS)]
+    return WindowSpectrum(vehicle_id=vehicle_id, position=position, started_at=row.started_at,
+                          ended_at=row.ended_at, detector_version=version,
+                          segments=found.segments, f_hz=found.f_hz.tolist(), channels=channels,
+                          ratios={name: getattr(row, f"{name}_ratio")
+                                  for name in ("tyre_stiffness", "damper", "spring")})

@@ -1,44 +1,64 @@
-"""The page's charts: a corner's trends and its transfer functions, baseline against current."""
+"""The page's charts: a corner's trends, its transfer functions (baseline against current) and
+one window's spectra (measured against the fitted model)."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 from markupsafe import Markup
 
 from app.analysis.schemas import FaultOut
-from app.dashboard.schemas import TransferFunctions, Trend
-from app.web.plots import Series, line_chart
+from app.dashboard.schemas import TransferFunctions, Trend, WindowSpectrum
+from app.web.plots import Annotation, Series, line_chart
 
-BASELINE, CURRENT = "#37474f", "#c62828"
+BASELINE, CURRENT, MEASURED = "#37474f", "#c62828", "#1565c0"
 RATIO_COLOURS = {"tyre_stiffness_ratio": ("tyre stiffness", "#1565c0"),
                  "damper_ratio": ("damper", "#ef6c00"), "spring_ratio": ("spring", "#2e7d32")}
 OUTPUT_TITLES = {"body_displacement": "Body displacement above the wheel",
                  "tyre_deflection": "Tyre deflection"}
+#: Room either side of a trend's first and last bucket, a fraction of the time span.
+TREND_X_PAD = 0.03
 
 
 def _corner(position: str) -> str:
     return position.replace("_", " ")
 
 
-def trend_charts(trend: Trend, faults: list[FaultOut]) -> list[Markup]:
-    """Parameter ratios, wheel-hop and body frequencies of a corner over data time."""
+def fault_annotations(faults: Sequence[FaultOut]) -> list[Annotation]:
+    """A line where each fault was detected and, once resolved, where it was (data times)."""
+    out = []
+    for f in faults:
+        kind = f.kind.replace("_", " ")
+        out.append(Annotation(f.detected_at, f"{kind} ({f.status})", "fault",
+                              f"{kind} detected {f.detected_at:%Y-%m-%d %H:%M} UTC, "
+                              f"evidence from {f.evidence_from:%H:%M}"))
+        if f.resolved_at is not None:
+            out.append(Annotation(f.resolved_at, f"{kind} resolved", "resolved",
+                                  f"{kind} resolved ({(f.resolution or '').replace('_', ' ')})"
+                                  f" {f.resolved_at:%Y-%m-%d %H:%M} UTC"))
+    return out
+
+
+def trend_charts(trend: Trend, annotations: Sequence[Annotation]) -> list[Markup]:
+    """Parameter ratios, wheel-hop and body frequencies of a corner over data time: a dot per
+    bucket (the mean of its usable windows), a band of -+ the windows' typical std, and the
+    ``annotations`` (faults, maintenance events) as vertical lines."""
     t = [p.bucket_start for p in trend.points]
     corner = _corner(trend.position)
-    markers = [(f.detected_at, f"{f.kind.replace('_', ' ')} detected") for f in faults]
-    ratio = line_chart([Series(label, t, [p.mean[q] for p in trend.points], colour)
-                        for q, (label, colour) in RATIO_COLOURS.items()],
-                       title=f"Parameter ratios, {corner} (mean per {trend.resolution})",
-                       x_label="data time (UTC)", y_label="ratio to nominal (1 = as built)",
-                       markers=markers)
-    wheel = line_chart([Series("wheel-hop peak", t,
-                               [p.mean["wheel_hop_frequency_hz"] for p in trend.points],
-                               "#6a1b9a")],
-                       title=f"Wheel-hop frequency, {corner}", x_label="data time (UTC)",
-                       y_label="frequency, Hz", markers=markers)
-    body = line_chart([Series("body peak", t, [p.mean["body_frequency_hz"] for p in trend.points],
-                              "#00838f")],
-                      title=f"Body frequency, {corner}", x_label="data time (UTC)",
-                      y_label="frequency, Hz", markers=markers)
-    return [ratio, wheel, body]
+
+    def series(quantity: str, label: str, colour: str) -> Series:
+        return Series(label, t, [p.mean[quantity] for p in trend.points], colour,
+                      std=[p.mean_std[quantity] for p in trend.points], markers=True)
+
+    common = dict(x_label="data time (UTC)", annotations=annotations, x_pad=TREND_X_PAD)
+    return [
+        line_chart([series(q, label, colour) for q, (label, colour) in RATIO_COLOURS.items()],
+                   title=f"Parameter ratios, {corner} (mean per {trend.resolution})",
+                   y_label="ratio to nominal (1 = as built)", **common),
+        line_chart([series("wheel_hop_frequency_hz", "wheel-hop peak", "#6a1b9a")],
+                   title=f"Wheel-hop frequency, {corner}", y_label="frequency, Hz", **common),
+        line_chart([series("body_frequency_hz", "body peak", "#00838f")],
+                   title=f"Body frequency, {corner}", y_label="frequency, Hz", **common)]
 
 
 def transfer_charts(tf: TransferFunctions, current_label: str) -> list[Markup]:
@@ -53,4 +73,21 @@ def transfer_charts(tf: TransferFunctions, current_label: str) -> list[Markup]:
             title=f"{OUTPUT_TITLES[quantity]}, {_corner(position)}, per road input {tf.input}",
             x_label="frequency, Hz (log scale)", y_label=f"|H|, {curve.unit}", log_x=True,
             y_min=0.0))
+    return out
+
+
+def spectrum_charts(spectrum: WindowSpectrum) -> list[Markup]:
+    """Each channel's power spectral density: Welch's estimate of the window (dots) against the
+    model's S(f; theta) at the window's fit and at the corner's baseline (same road)."""
+    out = []
+    for channel in spectrum.channels:
+        series = [Series("measured (Welch)", spectrum.f_hz, channel.measured, MEASURED,
+                         markers=True),
+                  Series("fitted model", spectrum.f_hz, channel.fitted, CURRENT)]
+        if channel.baseline is not None:
+            series.append(Series("baseline model", spectrum.f_hz, channel.baseline, BASELINE,
+                                 dashed=True))
+        out.append(line_chart(series, title=f"{channel.title}, {_corner(spectrum.position)}",
+                              x_label="frequency, Hz (log scale)",
+                              y_label=f"PSD, {channel.unit}", log_x=True, log_y=True))
     return out

@@ -13,11 +13,12 @@ import uuid
 from pathlib import Path
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
 from app.analysis import service as analysis
+from app.analysis.repository import OPEN_STATUSES
 from app.api.body import FORM, has_body, read_body
 from app.api.deps import DatabaseDep
 from app.auth import service as auth
@@ -25,15 +26,19 @@ from app.core.errors import Conflict, Forbidden, InvalidInput, RidewatchError
 from app.dashboard import service
 from app.dashboard.schemas import RESOLUTIONS_S
 from app.models import utcnow
-from app.web import charts, session as sessions
+from app.web import charts, session as sessions, view
 from app.web.session import LOGIN_COOKIE, LOGIN_TTL_S, SESSION_COOKIE, SESSION_TTL_S, WebSession
+from detectors.prognosis import MIN_WINDOWS
 from model.parameters import CORNERS
 
 router = APIRouter(prefix="/dashboard", include_in_schema=False)
 templates = Jinja2Templates(directory=Path(__file__).parent / "templates")
-#: Data time shown per trend resolution.
-TREND_SPAN = {"10min": dt.timedelta(days=2), "hour": dt.timedelta(days=14),
-              "day": dt.timedelta(days=365), "week": dt.timedelta(days=365)}
+#: Faults listed on the fleet page (open and acknowledged, newest first).
+FLEET_PAGE_FAULTS = 50
+#: Windows listed on a vehicle's page (the span's latest).
+PAGE_WINDOWS = 50
+#: The faults page's default filter: open and acknowledged.
+UNRESOLVED = "unresolved"
 #: The largest form: a fault action's note (2000 characters, up to 9 bytes each urlencoded),
 #: its CSRF token and the page to go back to.
 FORM_MAX_BODY_BYTES = 24 * 1024
@@ -60,13 +65,23 @@ def _signed(value: float, digits: int = 0) -> str:
     return f"{value:+.{digits}f}".replace("-", "\u2212")
 
 
+def _span(days: float | None) -> str:
+    """A data-time span in days as words: 0.004 -> 6 min, 0.3 -> 7.2 h, 3 -> 3.0 days."""
+    if days is None:
+        return "—"
+    for unit, size in (("days", 1.0), ("h", 1 / 24), ("min", 1 / 1440)):
+        if days >= size:
+            return f"{days / size:.1f} {unit}" if unit != "min" else f"{days / size:.0f} min"
+    return f"{days * 86400:.0f} s"
+
+
 def _quantity(name: str) -> str:
     """A column name as words: wheel_hop_frequency_hz -> wheel-hop frequency."""
     return name.removesuffix("_hz").replace("wheel_hop", "wheel-hop").replace("_", " ")
 
 
 templates.env.filters.update(when=_when, ago=_ago, signed=_signed, quantity=_quantity,
-                             label=lambda s: str(s).replace("_", " ") if s else "")
+                             span=_span, label=lambda s: str(s).replace("_", " ") if s else "")
 
 
 def _web_session(request: Request, database: DatabaseDep) -> WebSession | None:
@@ -94,12 +109,19 @@ async def _form(request: Request) -> dict[str, str]:
 FormDep = Annotated[dict[str, str], Depends(_form)]
 
 
+def _query(request: Request, changes: dict[str, str | None]) -> str:
+    """The page's query string with ``changes`` (None removes a parameter)."""
+    params = dict(request.query_params) | changes
+    return urllib.parse.urlencode({k: v for k, v in params.items() if v is not None})
+
+
 def _render(request: Request, name: str, web: WebSession | None, status_code: int = 200,
             **context) -> HTMLResponse:
     csrf = web.csrf_token(request.app.state.web_secret) if web else None
     return templates.TemplateResponse(request, name, {
         "web": web, "csrf": csrf, "is_admin": bool(web and web.principal.role == "admin"),
-        **context}, status_code=status_code)
+        "query": lambda changes: _query(request, changes), **context},
+        status_code=status_code)
 
 
 def _to_login() -> RedirectResponse:
@@ -171,49 +193,76 @@ def fleet_page(request: Request, web: WebSessionDep, database: DatabaseDep,
         return _to_login()
     with database.read() as session:
         page = service.fleet(session, status=status or None, sort=sort, cursor=cursor, limit=100)
-        open_faults = service.faults(session, status="open", limit=10)
+        open_faults = service.faults(session, status=OPEN_STATUSES, limit=FLEET_PAGE_FAULTS)
     return _render(request, "fleet.html", web, page=page, status=status, sort=sort,
-                   open_faults=open_faults.items)
+                   open_faults=open_faults.items, more_faults=open_faults.next_cursor is not None)
 
 
 @router.get("/vehicles/{vehicle_id}")
 def vehicle_page(request: Request, vehicle_id: str, web: WebSessionDep, database: DatabaseDep,
-                 position: str | None = None, resolution: str = "hour") -> Response:
+                 position: str | None = None, resolution: str = view.AUTO,
+                 preset: Annotated[str | None, Query(alias="range")] = None,
+                 from_: Annotated[str | None, Query(alias="from")] = None,
+                 to: str | None = None, refresh: int | None = None) -> Response:
+    """A vehicle: corners, trends over the chosen span (a preset, or from/to), prognosis,
+    transfer functions, the corner's windows (each opens its spectra), faults, coverage."""
     if web is None:
         return _to_login()
-    resolution = resolution if resolution in RESOLUTIONS_S else "hour"
     with database.read() as session:
         health = analysis.health(session, vehicle_id)
         faults = service.faults(session, vehicle_id=vehicle_id, limit=20).items
         open_positions = [f.position for f in faults if f.status != "resolved"]
         position = (position if position in CORNERS else
                     open_positions[0] if open_positions else CORNERS[0])
-        until = health.analyzed_through or utcnow()
-        trend = service.trend(session, vehicle_id, position, resolution,
-                              since=until - TREND_SPAN[resolution],
-                              until=until + dt.timedelta(seconds=1))
-        coverage = service.coverage(session, vehicle_id, since=until - dt.timedelta(days=14),
-                                    until=until + dt.timedelta(days=1))
+        latest = health.analyzed_through or utcnow()
+        shown = view.span(latest, preset, from_, to, service.MAX_RANGE)
+        extent = service.window_extent(session, vehicle_id, position, shown.since, shown.until)
+        chosen = (resolution if resolution in RESOLUTIONS_S else
+                  view.auto_resolution(extent[1] - extent[0] if extent else dt.timedelta(0)))
+        trend = service.trend(session, vehicle_id, position, chosen, since=shown.since,
+                              until=shown.until)
+        windows = service.corner_windows(session, vehicle_id, position, shown.since,
+                                         shown.until, limit=PAGE_WINDOWS)
+        coverage = service.coverage(session, vehicle_id, since=latest - dt.timedelta(days=14),
+                                    until=latest + dt.timedelta(days=1))
         transfer = service.corner_transfer(session, vehicle_id, position)
         row = next((v for v in service.fleet(session, prefix=vehicle_id, limit=1000).items
                     if v.vehicle_id == vehicle_id), None)
-    corner_faults = [f for f in faults if f.position == position]
+    # every chart's annotations: the corner's faults (maintenance events join this list)
+    annotations = charts.fault_annotations([f for f in faults if f.position == position])
     return _render(request, "vehicle.html", web, vehicle_id=vehicle_id, health=health, row=row,
-                   faults=faults, position=position, positions=CORNERS, resolution=resolution,
-                   resolutions=list(RESOLUTIONS_S), coverage=coverage.days[::-1],
-                   trend_charts=charts.trend_charts(trend, corner_faults),
+                   faults=faults, position=position, positions=CORNERS, span=shown,
+                   resolution=resolution if resolution in RESOLUTIONS_S else view.AUTO,
+                   shown_resolution=chosen, resolutions=[view.AUTO, *RESOLUTIONS_S],
+                   presets=list(view.PRESETS), refresh=view.refresh_s(refresh),
+                   refresh_choices=view.REFRESH_S, windows=windows, max_windows=PAGE_WINDOWS,
+                   min_windows=MIN_WINDOWS, coverage=coverage.days[::-1],
+                   trend_charts=charts.trend_charts(trend, annotations),
                    transfer_charts=charts.transfer_charts(transfer, "latest window")
                    if transfer else [])
 
 
-@router.get("/faults")
-def faults_page(request: Request, web: WebSessionDep, database: DatabaseDep,
-                status: str | None = "open", cursor: str | None = None) -> Response:
+@router.get("/vehicles/{vehicle_id}/windows/{position}/{started_at}")
+def window_page(request: Request, vehicle_id: str, position: str, started_at: dt.datetime,
+                web: WebSessionDep, database: DatabaseDep) -> Response:
+    """One window: its measured spectra against the fitted model and the baseline's."""
     if web is None:
         return _to_login()
-    status = status if status in ("open", "acknowledged", "resolved") else None
     with database.read() as session:
-        page = service.faults(session, status=status, limit=50, cursor=cursor)
+        found = service.window_spectrum(session, vehicle_id, position, started_at)
+    return _render(request, "window.html", web, vehicle_id=vehicle_id, spectrum=found,
+                   spectrum_charts=charts.spectrum_charts(found))
+
+
+@router.get("/faults")
+def faults_page(request: Request, web: WebSessionDep, database: DatabaseDep,
+                status: str | None = UNRESOLVED, cursor: str | None = None) -> Response:
+    if web is None:
+        return _to_login()
+    status = status if status in (UNRESOLVED, "open", "acknowledged", "resolved") else None
+    with database.read() as session:
+        page = service.faults(session, status=OPEN_STATUSES if status == UNRESOLVED else status,
+                              limit=50, cursor=cursor)
     return _render(request, "faults.html", web, page=page, status=status)
 
 

@@ -184,3 +184,31 @@ def test_a_slow_leak_over_days_is_measured_from_the_drives():
     assert p.leak_kpa_per_day == pytest.approx(2.3 * p.rate_per_day)
     assert p.days_to_limit == pytest.approx((20.0 - p.now) / p.rate_per_day)
     assert p.days_to_limit_ci[0] < 5.0 < p.days_to_limit_ci[1]
+
+
+def test_without_a_prediction_it_says_what_the_windows_support():
+    """No trend: the detectable rate is Z_TREND sd(b) towards the limit, and a change at twice
+    that rate is then found as a trend in nearly every seed, one at half of it rarely; the
+    detectable rate falls as span^-3/2 (a span twice as long: 2.8x slower). Too short: how
+    many more days the windows must span; a trend carries none of these."""
+    damper = lambda t, rate, seed: prognosis(  # noqa: E731
+        "damper", t, np.log1p(rate * t / 100.0)
+        + np.random.default_rng(seed).normal(0.0, 0.02, t.size), np.full(t.size, 0.02), PARAMS)
+    t = _times(np.random.default_rng(5), n=120, span_days=7.0)
+    steady = damper(t, 0.0, 0)
+    assert steady.status == "no_trend" and steady.detectable_rate_per_day < 0
+    assert steady.detectable_rate_per_day == pytest.approx(-3.0 * steady.rate_per_day_std)
+    assert steady.limit_beyond_days == pytest.approx(
+        (steady.limit - steady.now) / steady.detectable_rate_per_day)
+    rate = steady.detectable_rate_per_day
+    found = [damper(t, k * rate, seed).status == "trend" for k in (2.0, 0.5)
+             for seed in range(1, 41)]
+    assert sum(found[:40]) >= 36 and sum(found[40:]) <= 4
+    longer = damper(_times(np.random.default_rng(6), n=240, span_days=14.0), 0.0, 0)
+    assert longer.detectable_rate_per_day / rate == pytest.approx(2.0**-1.5, rel=0.1)
+    short = damper(t / 100.0, 0.0, 0)
+    assert short.status == "too_short"
+    assert short.more_span_days == pytest.approx(1.0 - short.span_days)
+    wearing = damper(t, 4.0 * rate, 0)
+    assert wearing.status == "trend"
+    assert (wearing.detectable_rate_per_day, wearing.more_span_days) == (None, None)
