@@ -34,8 +34,9 @@ from app.web import docs
 #: What the API is, shown at the top of /docs and /redoc.
 DESCRIPTION = """\
 Gateways upload their cars' sensor streams (**ingest**, with a device token); the service
-analyses them against a 7-DOF ride model and keeps each corner's health, faults and trends. Operators read them with a
-**reader** API key and act with an **admin** key (`Authorization: Bearer <key>`).
+analyses them against a 7-DOF ride model and keeps each corner's health, faults and trends.
+Operators read them with a **reader** API key and act with an **admin** key
+(`Authorization: Bearer <key>`).
 
 Errors are `{"error": {"code", "message", "field"}}`, `field` naming the bad input.
 """
