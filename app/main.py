@@ -16,6 +16,7 @@ from app.analysis.endpoints import router as analysis_router
 from app.api.body import DOCUMENTED_MODELS
 from app.api.errors import install_error_handlers
 from app.dashboard.endpoints import router as dashboard_router
+from app.export.endpoints import router as export_router
 from app.auth.endpoints import router as credentials_router
 from app.auth.service import hash_token
 from app.core import migrations
@@ -81,7 +82,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.upload_limiter = TokenBucket(settings.rate_limit_per_s, settings.rate_limit_burst)
     install_error_handlers(app, settings.retry_after_s)
     for router in (ingest_router, vehicles_router, analysis_router, health_router,
-                   dashboard_router, ops_metrics.router, jobs_router, credentials_router):
+                   dashboard_router, export_router, ops_metrics.router, jobs_router,
+                   credentials_router):
         app.include_router(router)
     web.install(app)
     docs.install(app)

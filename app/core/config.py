@@ -63,6 +63,11 @@ class Settings(BaseSettings):
                     "decommissioned vehicle: how often its cache of device tokens asks the "
                     "database whether a right was withdrawn.")
 
+    export_max_span_h: float = Field(
+        24.0, gt=0, le=24 * 31,
+        description="Longest data-time range one samples export may span, hours (an hour of "
+                    "two 1 kHz channels is 7.2 million rows, about 0.4 GB of CSV).")
+
     @field_validator("admin_token")
     @classmethod
     def _admin_token_strong(cls, value: SecretStr | None) -> SecretStr | None:
