@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.metadata
 import os
 import signal
 import sys
@@ -30,7 +31,7 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 #: Modules under app.cli that contribute command groups, in help order.
 COMMAND_MODULES = ("model_commands", "service_commands", "admin_commands", "analysis_commands",
-                   "ops_commands", "reanalyze_commands")
+                   "ops_commands", "reanalyze_commands", "export_commands")
 
 
 class CLIError(Exception):
@@ -53,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="ridewatch",
         description="Condition monitoring of suspensions and tyres on a 7-DOF ride model.",
     )
+    parser.add_argument("--version", action="version",
+                        version=f"ridewatch {importlib.metadata.version('ridewatch')}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(f"app.cli.{name}").register(subparsers)

@@ -49,9 +49,18 @@ def _read(query: Callable):
         database.dispose()
 
 
-def _print_secret(issued, what: str) -> None:
+def _print_secret(args, issued, what: str) -> None:
+    """The secret alone on stdout (or, with --json, the issued credential as JSON)."""
+    if args.json:
+        print(issued.model_dump_json())
+        return
     print(issued.token)
     print(f"({what} {issued.credential_id}: shown only now, stored as a hash)", file=sys.stderr)
+
+
+def _print_result(args, item: BaseModel, text: str) -> None:
+    """``item`` as JSON (--json) or ``text``."""
+    print(item.model_dump_json() if args.json else text)
 
 
 def _print_table(args, items: list[BaseModel], columns: dict[str, Callable]) -> None:
@@ -73,7 +82,7 @@ def cmd_keys_create(args) -> int:
 
     with _write() as session:
         issued = service.issue(session, args.role, label=args.label)
-    _print_secret(issued, f"{args.role} API key")
+    _print_secret(args, issued, f"{args.role} API key")
     return 0
 
 
@@ -93,9 +102,9 @@ def cmd_keys_revoke(args) -> int:
 
     with _write() as session:
         revoked = service.revoke(session, args.credential_id)
-    print(f"revoked {revoked.role} credential {revoked.credential_id}"
-          + (f" of {revoked.vehicle_id}" if revoked.vehicle_id else "")
-          + (f" ({revoked.label})" if revoked.label else ""))
+    _print_result(args, revoked, f"revoked {revoked.role} credential {revoked.credential_id}"
+                  + (f" of {revoked.vehicle_id}" if revoked.vehicle_id else "")
+                  + (f" ({revoked.label})" if revoked.label else ""))
     return 0
 
 
@@ -104,8 +113,8 @@ def cmd_keys_rotate(args) -> int:
 
     with _write() as session:
         issued = service.rotate(session, args.credential_id)
-    _print_secret(issued, f"replaces {issued.role} credential {args.credential_id}, revoked now; "
-                          "new credential")
+    _print_secret(args, issued, f"replaces {issued.role} credential {args.credential_id}, "
+                                "revoked now; new credential")
     return 0
 
 
@@ -181,7 +190,7 @@ def cmd_vehicles_update(args) -> int:
         raise CLIError("nothing to change: give --profile, --param, --no-params or --sensitivity")
     with _write() as session:
         vehicle = service.update(session, args.vehicle_id, VehicleUpdate.model_validate(changes))
-    print(vehicle.model_dump_json(indent=2))
+    _print_result(args, vehicle, vehicle.model_dump_json(indent=2))
     return 0
 
 
@@ -190,9 +199,9 @@ def cmd_vehicles_decommission(args) -> int:
 
     with _write() as session:
         vehicle = service.decommission(session, args.vehicle_id)
-    print(f"{vehicle.vehicle_id} decommissioned at "
-          f"{vehicle.decommissioned_at.isoformat(timespec='seconds')}: its uploads are refused, "
-          f"its {vehicle.batches.count} batches kept")
+    _print_result(args, vehicle, f"{vehicle.vehicle_id} decommissioned at "
+                  f"{vehicle.decommissioned_at.isoformat(timespec='seconds')}: its uploads are "
+                  f"refused, its {vehicle.batches.count} batches kept")
     return 0
 
 
@@ -201,8 +210,11 @@ def cmd_vehicles_token(args) -> int:
 
     with _write() as session:
         issued = service.issue_device_token(session, args.vehicle_id)
-    _print_secret(issued, f"further device token of {args.vehicle_id}, credential")
+    _print_secret(args, issued, f"further device token of {args.vehicle_id}, credential")
     return 0
+
+
+JSON_HELP = "the result as one JSON object"
 
 
 def register(subparsers) -> None:
@@ -213,6 +225,7 @@ def register(subparsers) -> None:
     p = ksub.add_parser("create", help="create an API key and print it (once)")
     p.add_argument("--role", choices=["admin", "reader"], required=True)
     p.add_argument("--label", help="who or what the key is for")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_keys_create)
     p = ksub.add_parser("list", help="stored credentials (API keys and device tokens), no secrets")
     p.add_argument("--role", choices=["admin", "reader", "device"])
@@ -221,10 +234,12 @@ def register(subparsers) -> None:
     p.set_defaults(func=cmd_keys_list)
     p = ksub.add_parser("revoke", help="revoke a credential by id (see `keys list`)")
     p.add_argument("credential_id", type=int)
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_keys_revoke)
     p = ksub.add_parser("rotate", help="replace a credential by a new secret, printed once; the "
                                        "old one stops working now (no grace period)")
     p.add_argument("credential_id", type=int)
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_keys_rotate)
 
     vehicles = subparsers.add_parser("vehicles", help="registered vehicles")
@@ -251,11 +266,14 @@ def register(subparsers) -> None:
     p.add_argument("--no-params", action="store_true", help="remove every override")
     p.add_argument("--sensitivity", action="append", type=_assignment, default=[],
                    metavar="NODE_ID=VALUE", help="a node's new sensitivity (repeat)")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_vehicles_update)
     p = vsub.add_parser("decommission", help="take a vehicle out of service: uploads refused, "
                                              "data kept")
     p.add_argument("vehicle_id")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_vehicles_decommission)
     p = vsub.add_parser("token", help="issue a further device token and print it (once)")
     p.add_argument("vehicle_id")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_vehicles_token)

@@ -8,6 +8,7 @@ answers ``argument --height-m: 70 is outside (0, 0.3] m`` and exits 2 before any
 from __future__ import annotations
 
 import argparse
+import datetime as dt
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -70,3 +71,15 @@ def input_file(text: str) -> Path:
     if not path.is_file():
         raise argparse.ArgumentTypeError(f"no file {path}")
     return path
+
+
+def aware_time(text: str) -> dt.datetime:
+    """An ISO 8601 time with a zone (2026-12-12T10:00:00Z)."""
+    try:
+        value = dt.datetime.fromisoformat(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not an ISO 8601 time (e.g. 2026-12-12T10:00:00Z)") from None
+    if value.tzinfo is None:
+        raise argparse.ArgumentTypeError(f"{text!r} has no time zone (e.g. 2026-12-12T10:00:00Z)")
+    return value

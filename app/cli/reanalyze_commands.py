@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import argparse
-import datetime as dt
 import sys
 import time
 
 from app.cli import CLIError
+from app.cli.options import aware_time
 
 
 class ProgressBar:
@@ -39,17 +38,6 @@ class ProgressBar:
         if self.tty:
             self.stream.write("\n")
             self.stream.flush()
-
-
-def _time(text: str) -> dt.datetime:
-    try:
-        value = dt.datetime.fromisoformat(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not an ISO 8601 time (e.g. 2026-12-12T10:00:00Z)") from None
-    if value.tzinfo is None:
-        raise argparse.ArgumentTypeError(f"{text!r} has no time zone (e.g. 2026-12-12T10:00:00Z)")
-    return value
 
 
 def cmd_reanalyze(args) -> int:
@@ -117,8 +105,8 @@ def register(subparsers) -> None:
                     "detectors. Results are written under a new version and the vehicles switch "
                     "to it when the job completes; killed and run again, the job resumes.")
     p.add_argument("--vehicle", action="append", metavar="ID", help="a vehicle (repeatable)")
-    p.add_argument("--since", type=_time, metavar="T", help="data time to start from (ISO 8601)")
-    p.add_argument("--until", type=_time, metavar="T", help="data time to stop at (ISO 8601)")
+    p.add_argument("--since", type=aware_time, metavar="T", help="data time to start from (ISO 8601)")
+    p.add_argument("--until", type=aware_time, metavar="T", help="data time to stop at (ISO 8601)")
     p.add_argument("--rebaseline", action="store_true",
                    help="learn the baseline again from --since (else the baseline in use is kept)")
     p.add_argument("--workers", type=int, default=None, metavar="N",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 from app.cli import CLIError
 from app.cli.database import database_url, open_database, open_engine
 
@@ -52,19 +54,23 @@ def cmd_db_upgrade(args) -> int:
     url = database_url()
     engine = open_engine(url)
     migrations.upgrade(url, args.revision)
-    print(f"database at revision {migrations.current_revision(engine)}")
+    revision = migrations.current_revision(engine)
+    print(json.dumps({"revision": revision}) if args.json else f"database at revision {revision}")
     engine.dispose()
     return 0
 
 
-def cmd_db_current(_args) -> int:
+def cmd_db_current(args) -> int:
     from app.core import migrations
 
     engine = open_engine(database_url())
     current, head = migrations.current_revision(engine), migrations.head_revision()
     engine.dispose()
-    print(f"current {current or 'none'}, head {head}"
-          + ("" if current == head else " (run `ridewatch db upgrade`)"))
+    if args.json:
+        print(json.dumps({"current": current, "head": head, "at_head": current == head}))
+    else:
+        print(f"current {current or 'none'}, head {head}"
+              + ("" if current == head else " (run `ridewatch db upgrade`)"))
     return 0 if current == head else 1
 
 
@@ -84,6 +90,8 @@ def register(subparsers) -> None:
     dbsub = db.add_subparsers(dest="db_command", required=True)
     p = dbsub.add_parser("upgrade", help="migrate RIDEWATCH_DATABASE_URL to the latest schema")
     p.add_argument("--revision", default="head")
+    p.add_argument("--json", action="store_true", help="the revision as JSON")
     p.set_defaults(func=cmd_db_upgrade)
     p = dbsub.add_parser("current", help="the database's revision and the code's (exit 1 if behind)")
+    p.add_argument("--json", action="store_true", help="both revisions as JSON")
     p.set_defaults(func=cmd_db_current)
