@@ -105,7 +105,8 @@ def register(subparsers) -> None:
                     "detectors. Results are written under a new version and the vehicles switch "
                     "to it when the job completes; killed and run again, the job resumes.")
     p.add_argument("--vehicle", action="append", metavar="ID", help="a vehicle (repeatable)")
-    p.add_argument("--since", type=aware_time, metavar="T", help="data time to start from (ISO 8601)")
+    p.add_argument("--since", type=aware_time, metavar="T",
+                   help="data time to start from (ISO 8601)")
     p.add_argument("--until", type=aware_time, metavar="T", help="data time to stop at (ISO 8601)")
     p.add_argument("--rebaseline", action="store_true",
                    help="learn the baseline again from --since (else the baseline in use is kept)")
