@@ -61,6 +61,11 @@ def test_trend_ticks_never_overlap_and_every_point_is_marked(page, served, scree
     # the seeded tyre fault, detected two days before the latest data, is marked on the trends
     page.goto(f"{base}&range=7d")
     assert [c["faults"] for c in page.evaluate(MEASURE) if c["trend"]] == [1, 1, 1]
+    # the steady damper and spring: no rate, what the windows support instead
+    for row in page.locator("table.prognosis tr.prognosis-no_trend").all():
+        assert "any steady change is slower than" in row.inner_text()
+        assert "±" not in row.locator("td").nth(3).inner_text()
+    assert page.locator("table.prognosis tr.prognosis-no_trend").count() == 2
     assert page.errors == [] and page.foreign == []
 
 

@@ -70,6 +70,11 @@ def test_admin_acknowledges_a_fault(page, served, screenshots):
         fault = session.get(Fault, uuid.UUID(fault_id))
         assert fault.status == "acknowledged" and fault.acknowledged_at is not None
         assert fault.acknowledged_by == "admin token (RIDEWATCH_ADMIN_TOKEN)"
+    page.goto(served["base"] + "/dashboard")  # still listed, with its status and its size
+    row = page.locator(f"table.faults tr[data-fault='{fault_id}']")
+    assert row.locator(".badge.status-acknowledged").count() == 1
+    assert " ± " in row.inner_text()
+    assert page.locator(".tile.status-fault .count").inner_text() == "1"
     assert page.errors == [] and page.foreign == []
 
 
