@@ -332,6 +332,13 @@ def whittle_nll(S: np.ndarray, S_hat: np.ndarray, dof: float) -> np.ndarray:
     return dof * np.sum(logdet + tr, axis=-1)
 
 
+def model_spectrum(model: CornerModel, theta: np.ndarray, spectra: Spectra) -> np.ndarray:
+    """S(f; theta) (n_f, r, r) at the frequencies and speeds of ``spectra``: the spectrum the fit
+    compares with ``spectra.S_hat`` (module docstring), for a caller that shows the two."""
+    theta = np.asarray(theta, float)
+    return _spectra_and_derivatives(model, theta, spectra, _road_terms(model, spectra))[0]
+
+
 def segment_scores(S: np.ndarray, A: np.ndarray, S_segments: np.ndarray, dof: float,
                    covariance: np.ndarray) -> np.ndarray:
     """Rao's score statistic of each segment against the window's fit, (K,):

@@ -317,8 +317,9 @@ def window_extent(session: Session, vehicle_id: str, position: str, since: dt.da
 
 
 #: Channels of a corner's spectrum: (name, title, unit).
-SPECTRUM_CHANNELS = (("acceleration", "Strut-top acceleration", "(m/s²)²/Hz"),
-                     ("pressure", "Dynamic tyre pressure", "kPa²/Hz"))
+#: A corner's node (detectors.windows.SENSORS) -> its spectrum's channel name, title and unit.
+SPECTRUM_CHANNELS = {"accelerometer": ("acceleration", "Strut-top acceleration", "(m/s²)²/Hz"),
+                     "tyre_pressure": ("pressure", "Dynamic tyre pressure", "kPa²/Hz")}
 
 
 def window_spectrum(session: Session, vehicle_id: str, position: str,
@@ -359,7 +360,8 @@ def window_spectrum(session: Session, vehicle_id: str, position: str,
                                 fitted=found.fitted[k].tolist(),
                                 baseline=found.baseline[k].tolist()
                                 if found.baseline is not None else None)
-                for k, (name, title, unit) in enumerate(SPECTRUM_CHANNELS)]
+                for k, (name, title, unit) in enumerate(SPECTRUM_CHANNELS[sensor]
+                                                        for sensor in window.sensors_at(position))]
     return WindowSpectrum(vehicle_id=vehicle_id, position=position, started_at=row.started_at,
                           ended_at=row.ended_at, detector_version=version,
                           segments=found.segments, f_hz=found.f_hz.tolist(), channels=channels,

@@ -1,7 +1,7 @@
 """One window's spectra: what the identification measured against what its fit says.
 
-The identification (:mod:`detectors.identification`) fits the model's 2x2 cross-spectrum of
-[strut-top acceleration, DTPS pressure] at a corner,
+The identification (:mod:`detectors.identification`) fits the model's cross-spectrum of
+[strut-top acceleration, DTPS pressure] at a corner (or the one of either node alone),
 
     S(f; theta) = D_g H(f) S_rr(f) H(f)^H D_g + N,
 
@@ -24,8 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detectors.identification import (CornerModel, Theta, _road_terms,
-                                      _spectra_and_derivatives, measured_spectra)
+from detectors.identification import CornerModel, Theta, measured_spectra, model_spectrum
 from detectors.windows import Window
 from model.parameters import VehicleParameters
 
@@ -37,7 +36,8 @@ BASELINE_THETA = {"tyre_stiffness": Theta.LOG_TYRE_STIFFNESS_RATIO,
 @dataclass(frozen=True, eq=False)
 class CornerSpectra:
     """PSDs (n_f,) of acceleration ((m/s^2)^2/Hz) and pressure (kPa^2/Hz): ``measured``,
-    ``fitted`` and ``baseline`` (None without baseline levels), each (2, n_f)."""
+    ``fitted`` and ``baseline`` (None without baseline levels), each (r, n_f) for the corner's
+    r nodes."""
 
     f_hz: np.ndarray
     measured: np.ndarray
@@ -47,7 +47,7 @@ class CornerSpectra:
 
 
 def _psd(S: np.ndarray) -> np.ndarray:
-    """(n_f, 2, 2) cross-spectral matrices -> (2, n_f) their real diagonals."""
+    """(n_f, r, r) cross-spectral matrices -> (r, n_f) their real diagonals."""
     return np.real(np.diagonal(S, axis1=-2, axis2=-1)).T
 
 
@@ -56,13 +56,13 @@ def corner_spectra(window: Window, params: VehicleParameters, position: str, the
     """The window's measured PSDs at ``position`` against the model's at ``theta`` (the stored
     fit) and at the baseline's ratios (``baseline_log_ratios``: tyre_stiffness, damper,
     spring)."""
-    spectra = measured_spectra(window.acceleration_ms2[position], window.pressure_kpa[position],
+    sensors = window.sensors_at(position)
+    spectra = measured_spectra(np.stack([window.channel(sensor, position) for sensor in sensors]),
                                window.rate_hz, window.analysis_speed_kmh, window.segment_starts)
-    model = CornerModel(params=params, position=position)
-    terms = _road_terms(model, spectra)
+    model = CornerModel(params=params, position=position, sensors=sensors)
 
     def model_psd(th: np.ndarray) -> np.ndarray:
-        return _psd(_spectra_and_derivatives(model, th, spectra, terms)[0])
+        return _psd(model_spectrum(model, th, spectra))
 
     theta = np.asarray(theta, float)
     baseline = None
