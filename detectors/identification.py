@@ -45,6 +45,50 @@ with the Fisher information as Hessian (Fisher scoring) until the Newton decreme
 differences of the batched FRF; the covariance of theta is ``F^-1`` at the optimum. Modal
 peaks (frequency, damping ratio, FRF amplitude) of the fitted corner follow by the delta
 method.
+
+**Speed from the data** (a car without a speed channel, ``Window.speed_estimated``). The
+window's one speed v is fitted with theta, log v (km/h) as the last entry of the fitted vector
+(:data:`LOG_SPEED`; dS/dlog v by central differences of the road's terms, the FRF does not
+depend on v), at a corner with both nodes. For a pure power-law road speed and road level are
+degenerate, ``G(f/v)/v = v^(w-1) G_0 f^-w`` (the waviness is seen without the speed, as the
+slope in frequency), and so are speed and the coherency's scale (gamma is a function of f/v,
+its scale fitted); what tells the speed is the wheelbase delay ``e^{-j 2 pi f L / v}``, through
+the cross-spectrum's phase between the DTPS (the front wheel's own input) and the body's
+acceleration (the front and the delayed rear inputs), and the contact patch's filtering. That
+profile likelihood is jagged (the delay's phase wraps every ``v / L`` Hz), with basins a few
+percent wide, hence:
+
+1. a reference theta: the warm start at the previous window's speed, or a fit at
+   :data:`REFERENCE_SPEED_KMH` without one;
+2. a coarse search (:func:`speed_profile`): the likelihood at the reference's parameters, the
+   road level and g_p matched at each speed and the coherency's scale moved with it, on a grid
+   even in the delay L/v (:func:`speed_grid_kmh`: a sixth of a cycle at the band's top);
+3. a fit of theta and log v from each of its :data:`SPEED_STARTS` lowest local minima, repeated
+   once about the best where it ended far from the reference's speed; the best fit is kept.
+
+The window is ``no_speed`` where the fitted speed's std exceeds :data:`MAX_LOG_SPEED_STD`, where
+a fit that ended at another speed (more than three stds away) is within
+:data:`SPEED_AMBIGUITY_NLL` of the best (two speeds explain the window alike: on the project
+simulator this refuses about one window in five at 50-125 km/h, and the speeds it keeps were
+those of the truth), or above 140 km/h; ``too_slow`` below 12 km/h. The speed's std is the
+inverse Fisher information's (the profile likelihood's curvature, in the quadratic
+approximation) with :data:`SPEED_ALLOWANCE` (1 %) added in quadrature: the estimates scatter
+about the truth by up to about 1 % more than their statistical std at 14-20 km/h, where that std
+is 0.2-0.3 % (the Welch estimate's taper smooths the delay's ripple, whose period is then
+about 1 Hz).
+
+The fault parameters' covariance is **marginal** over the speed: the block of theta in the
+inverse Fisher information of theta and log v together (with the allowance carried through
+their covariance with log v). In the quadratic approximation this is also the profile
+likelihood's curvature in theta; it is preferred to the covariance at a known speed because the
+speed is estimated from the same window and its error moves k_t (a slower road shifts the
+wheel-hop band's excitation): a decision must count it. The basins' jaggedness is why the
+refusal rules above come first: the quadratic approximation holds within the basin found.
+
+Cost (``ridewatch bench detectors`` measures a car with a speed channel, which never runs this):
+a window whose speed is fitted costs about six fits instead of one, 0.3-0.4 CPU s per corner
+(the coarse search's 140 speeds about 0.1 s of it): about 45 CPU s per vehicle-hour for one
+instrumented corner.
 """
 
 from __future__ import annotations
@@ -66,7 +110,7 @@ from model.roads import ISO8608_N0_CPM, KMH_TO_MS
 from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
 from model.system import state_space
 
-from .windows import MIN_SEGMENTS, SEGMENT_S, SENSORS, Window
+from .windows import MIN_SEGMENTS, MIN_SPEED_KMH, SEGMENT_S, SENSORS, Window
 
 
 class Theta(IntEnum):
@@ -99,9 +143,45 @@ NUISANCE_PRIOR = {Theta.COHERENCE_ETA_N0: (0.0, 2.0), Theta.COHERENCE_SLOPE: (1.
                   Theta.LOG_ACCELEROMETER_NOISE_RATIO: (0.0, 1.5),
                   Theta.LOG_DTPS_NOISE_RATIO: (0.0, 1.5)}
 #: A segment whose score statistic against its window's fit exceeds this is left out and the
-#: window refitted (:func:`segment_scores`): the chi^2 quantile of 1e-6 at 11 degrees of freedom,
-#: which a segment that follows the model passes but for one in a million.
-MAX_SEGMENT_SCORE = float(scipy.stats.chi2.isf(1e-6, len(Theta)))
+#: window refitted (:func:`segment_scores`): at theta's 11 degrees of freedom (12 where the
+#: speed is fitted too).
+def max_segment_score(n_fitted: int) -> float:
+    """The chi^2 quantile of 1e-6 at ``n_fitted`` degrees of freedom, which a segment that
+    follows the model passes but for one in a million (:func:`segment_scores`)."""
+    return float(scipy.stats.chi2.isf(1e-6, n_fitted))
+
+
+MAX_SEGMENT_SCORE = max_segment_score(len(Theta))
+#: Where a window's speed is fitted (a car without a speed channel), log v (v in km/h) follows
+#: theta's quantities at this index of the fitted vector.
+LOG_SPEED = len(Theta)
+#: The speeds a window's speed is searched in, km/h (:func:`speed_profile`): from the lowest the
+#: identification uses (windows.MIN_SPEED_KMH) to motorway speeds; the coarse grid's spacing
+#: (:func:`speed_grid_kmh`); how many of its local minima a fit of log v starts from; the speed
+#: of the reference fit of a window without a warm start (module docstring).
+SPEED_SEARCH_KMH = (MIN_SPEED_KMH, 140.0)
+SPEED_GRID_PER_CYCLE = 6
+SPEED_STARTS = 3
+REFERENCE_SPEED_KMH = 50.0
+#: A search whose best fit ends more than this (in log v) from its reference's speed is repeated
+#: about that fit: the reference's parameters, fitted at a speed that far off, bend the profile.
+SPEED_REFERENCE_SHIFT = 0.1
+#: Weak prior on a fitted log v (mean, std): the search range's geometric centre and half its
+#: log width (38-41 km/h, a factor 3.4 either way), so that the Fisher matrix stays invertible
+#: where the speed wanders off (its delay's derivative vanishes at very high speeds); at the
+#: data's 0.5-2 % it moves the estimate by under 1e-4 of its std.
+SPEED_PRIOR = (float(np.mean(np.log(SPEED_SEARCH_KMH))), float(np.log(SPEED_SEARCH_KMH[1] / SPEED_SEARCH_KMH[0]) / 2))
+#: Allowance for the speed's error beyond its statistical std (log v, added in quadrature; module
+#: docstring).
+SPEED_ALLOWANCE = 0.01
+#: Where another speed's fit is within this of the best one's negative log-likelihood (odds of
+#: 100:1), the window's speed is ambiguous (reason ``no_speed``).
+SPEED_AMBIGUITY_NLL = float(np.log(100.0))
+#: A fitted speed whose std (of log v) exceeds this is not determined (reason ``no_speed``): the
+#: quadratic approximation behind it, and behind the speed's share of the fault parameters'
+#: covariance, holds only well inside the likelihood's basin, which the wheelbase delay's
+#: phase wraps limit to a few percent (module docstring).
+MAX_LOG_SPEED_STD = 0.05
 #: Prior std that holds a parameter no node of the corner sees at its start (CornerModel.held).
 HELD_STD = 1e-3
 #: Band of the fit, Hz: above the accelerometer's low-frequency noise, through the wheel hop.
@@ -148,7 +228,7 @@ def segments_dof(starts: np.ndarray, window: np.ndarray) -> float:
     return float(starts.size**2 / np.sum(overlap**2 / (window @ window) ** 2))
 
 
-def measured_spectra(y: np.ndarray, rate_hz: float, speed_kmh: np.ndarray, segment_starts,
+def measured_spectra(y: np.ndarray, rate_hz: float, speed_kmh: np.ndarray | None, segment_starts,
                      band_hz: tuple[float, float] = BAND_HZ) -> Spectra:
     """Cross-spectra of a corner's channels ``y`` (r, n) at ``rate_hz`` (its accelerometer and
     DTPS, in that order, or either alone): the mean of the Hann-tapered periodograms of the
@@ -157,7 +237,8 @@ def measured_spectra(y: np.ndarray, rate_hz: float, speed_kmh: np.ndarray, segme
 
     ``speed_kmh`` (n,): the speed at ``rate_hz``; the speed quantiles of the segments' samples,
     each weighted by its taper's w^2 (its share of the periodogram's expectation), stand for
-    the speeds at which the road excited them.
+    the speeds at which the road excited them. None: the speed is unknown (no speed channel:
+    the fit estimates it) and ``speeds_kmh`` is empty.
     """
     y = np.atleast_2d(y)
     starts = np.asarray(segment_starts, int)
@@ -169,9 +250,9 @@ def measured_spectra(y: np.ndarray, rate_hz: float, speed_kmh: np.ndarray, segme
     pick = (f >= band_hz[0]) & (f <= band_hz[1])
     pick &= (np.arange(f.size) % 2) == 0
     taper = scipy.signal.get_window("hann", n_seg)
-    v = np.stack([speed_kmh[i:i + n_seg] for i in starts])
-    speeds = np.quantile(v.ravel(), SPEED_QUANTILES, weights=np.tile(taper**2, starts.size),
-                         method="inverted_cdf")
+    speeds = np.array([]) if speed_kmh is None else np.quantile(
+        np.stack([speed_kmh[i:i + n_seg] for i in starts]).ravel(), SPEED_QUANTILES,
+        weights=np.tile(taper**2, starts.size), method="inverted_cdf")
     segments = np.moveaxis(P[..., pick], (2, 3), (0, 1))  # (K, n_f, 2, 2)
     return Spectra(f_hz=f[pick], S_hat=segments.mean(axis=0), S_segments=segments,
                    dof=segments_dof(starts, taper), speeds_kmh=speeds,
@@ -240,12 +321,13 @@ class _RoadTerms:
     delay: np.ndarray  #: (n_q, n_f) complex e^{-j 2 pi f L / v}
 
 
-def _road_terms(model: CornerModel, spectra: Spectra) -> _RoadTerms:
-    v = spectra.speeds_kmh[:, None] * KMH_TO_MS
-    n = spectra.f_hz[None, :] / v
+def _road_terms(model: CornerModel, f_hz: np.ndarray, speeds_kmh) -> _RoadTerms:
+    """The road's terms at ``f_hz`` (n_f,) for the speed quantiles ``speeds_kmh`` (n_q,)."""
+    v = np.asarray(speeds_kmh, float)[:, None] * KMH_TO_MS
+    n = f_hz[None, :] / v
     unit = envelopment_gain(n, model.contact_patch_m) ** 2 / v / v.size
     return _RoadTerms(unit_psd=unit, log_n=np.log(n / ISO8608_N0_CPM),
-                      delay=np.exp(-2j * np.pi * spectra.f_hz[None, :] * model.params.wheelbase_m / v))
+                      delay=np.exp(-2j * np.pi * f_hz[None, :] * model.params.wheelbase_m / v))
 
 
 def coherence(log_n: np.ndarray, eta_n0: float, slope: float) -> np.ndarray:
@@ -279,8 +361,38 @@ def _road_spectrum(same: np.ndarray, cross: np.ndarray, a: np.ndarray, gamma: np
             + np.einsum("qf,...qfij->...fij", a * gamma, cross))
 
 
+@dataclass(frozen=True, eq=False)
+class _RoadResponse:
+    """The corner's response to the road, ``R = G_d D_g sum_q a_q [same_q + gamma_q cross_q] D_g``,
+    and its parts: a_q = unit_psd_q (n/n0)^-w (n_q, n_f), gamma (n_q, n_f), ``scale`` (2, 2) =
+    G_d D_g 1 1^T D_g, ``same``, ``cross`` (..., n_q, n_f, 2, 2)."""
+
+    same: np.ndarray
+    cross: np.ndarray
+    a: np.ndarray
+    gamma: np.ndarray
+    scale: np.ndarray
+
+    @property
+    def R(self) -> np.ndarray:
+        """(..., n_f, 2, 2)."""
+        return _road_spectrum(self.same, self.cross, self.a, self.gamma) * self.scale
+
+
+def _road_response(H: np.ndarray, terms: _RoadTerms, theta: np.ndarray) -> _RoadResponse:
+    """:class:`_RoadResponse` of H (..., n_f, 2, 4) on the road of ``terms`` at theta's road
+    level, waviness, coherency and g_p."""
+    same, cross = _track_outer_products(H, terms)
+    g = np.exp(theta[Theta.LOG_DTPS_GAIN_KPA_PER_M])
+    Dg = np.array([1.0, -g])
+    scale = np.exp(theta[Theta.LOG_ROAD_GD_N0_M3]) * Dg[:, None] * Dg[None, :]
+    a = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
+    gamma = coherence(terms.log_n, theta[Theta.COHERENCE_ETA_N0], theta[Theta.COHERENCE_SLOPE])
+    return _RoadResponse(same, cross, a, gamma, scale)
+
+
 def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spectra,
-                             terms: _RoadTerms) -> tuple[np.ndarray, np.ndarray]:
+                             terms: _RoadTerms | None) -> tuple[np.ndarray, np.ndarray]:
     """S (n_f, r, r) and dS/dtheta (n_theta, n_f, r, r) at theta (n_theta,), r the corner's
     channels (model.rows of the two-channel matrix).
 
@@ -288,19 +400,21 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
     dS/dlog g_p = P R + R P (P = diag(0, 1)), dS/dlog noise ratio = 2 n^2 on its channel,
     dS/deta_n0 = -sum_q a_q gamma e^eta cross_q
     and dS/d slope the same times log(n/n0); the physical ones by central differences.
+    ``terms``: the road's at the window's measured speeds; None where the speed is fitted
+    (:data:`LOG_SPEED`): theta then ends with log v (km/h) and dS/dlog v comes from central
+    differences of the road's terms (H does not depend on v).
     """
     steps = np.vstack([np.zeros(N_PHYSICAL), _FD_STEP * np.eye(N_PHYSICAL), -_FD_STEP * np.eye(N_PHYSICAL)])
     H = _responses(model, theta[:N_PHYSICAL] + steps, spectra.f_hz)  # (9, n_f, 2, 4)
-    same, cross = _track_outer_products(H, terms)
-    g = np.exp(theta[Theta.LOG_DTPS_GAIN_KPA_PER_M])
-    Dg = np.array([1.0, -g])
-    scale = np.exp(theta[Theta.LOG_ROAD_GD_N0_M3]) * Dg[:, None] * Dg[None, :]
-    a = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
-    gamma = coherence(terms.log_n, theta[Theta.COHERENCE_ETA_N0], theta[Theta.COHERENCE_SLOPE])
-    R = _road_spectrum(same, cross, a, gamma) * scale  # (9, n_f, 2, 2)
+    speed_fitted = terms is None
+    if speed_fitted:
+        terms = _road_terms(model, spectra.f_hz, np.exp(theta[LOG_SPEED:]))
+    road = _road_response(H, terms, theta)
+    same, cross, a, gamma, scale = road.same, road.cross, road.a, road.gamma, road.scale
+    R = road.R  # (9, n_f, 2, 2)
     noise = _noise_psd(model, theta)
     S = R[0] + np.diag(noise)
-    dS = np.empty((len(Theta),) + S.shape, dtype=complex)
+    dS = np.empty((theta.size,) + S.shape, dtype=complex)
     dS[:N_PHYSICAL] = (R[1:1 + N_PHYSICAL] - R[1 + N_PHYSICAL:]) / (2 * _FD_STEP)
     dS[Theta.LOG_ROAD_GD_N0_M3] = R[0]
     dS[Theta.WAVINESS] = _road_spectrum(same[0], cross[0], -a * terms.log_n, gamma) * scale
@@ -313,6 +427,11 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
     for k, channel in ((Theta.LOG_ACCELEROMETER_NOISE_RATIO, 0), (Theta.LOG_DTPS_NOISE_RATIO, 1)):
         dS[k] = 0.0
         dS[k, :, channel, channel] = 2.0 * noise[channel]
+    if speed_fitted:
+        up, down = (_road_response(H[0], _road_terms(model, spectra.f_hz,
+                                                     np.exp(theta[LOG_SPEED:] + step)), theta).R
+                    for step in (_FD_STEP, -_FD_STEP))
+        dS[LOG_SPEED] = (up - down) / (2 * _FD_STEP)
     rows = model.rows
     return S[:, rows][:, :, rows], dS[:, :, rows][:, :, :, rows]
 
@@ -454,6 +573,9 @@ class CornerIdentification:
     #: The fit's optimum before conditioning on a gain prior (None when there was none): where the
     #: next window's fit starts, so that a stream analysed in pieces fits as one pass does.
     fit_theta: tuple[float, ...] | None = None
+    #: The window's speed fitted from the data (a car without a speed channel; module docstring),
+    #: None where it was measured; ``mean_speed_kmh`` is then its value.
+    speed_kmh: Estimate | None = None
 
     @property
     def warm_theta(self) -> np.ndarray:
@@ -478,7 +600,8 @@ class CornerIdentification:
     def from_dict(cls, d: dict) -> "CornerIdentification":
         d = dict(d)
         for k in ("tyre_stiffness_ratio", "damper_ratio", "spring_ratio", "sprung_mass_ratio",
-                  "road_gd_n0_m3", "waviness", "dtps_gain_kpa_per_mm", "track_coherence_n0"):
+                  "road_gd_n0_m3", "waviness", "dtps_gain_kpa_per_mm", "track_coherence_n0",
+                  "speed_kmh"):
             if d.get(k) is not None:
                 d[k] = Estimate(**d[k])
         for k in ("body", "wheel_hop"):
@@ -504,12 +627,19 @@ class CornerFit:
     iterations: int
     converged: bool
     segment_scores: np.ndarray
+    #: Where the speed is fitted: how much higher the best fit at another speed ended (the
+    #: negative log-likelihood's margin; inf when every start ended at this one).
+    speed_margin_nll: float | None = None
+
+    @property
+    def speed_kmh(self) -> float | None:
+        """The fitted speed (theta's :data:`LOG_SPEED` entry), None where it was measured."""
+        return float(np.exp(self.theta[LOG_SPEED])) if self.theta.size > LOG_SPEED else None
 
 
-def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
-                   start: np.ndarray | None) -> np.ndarray:
-    """Start from ``start`` (or the profile, w = 2, the nuisance priors' centres); road level
-    and g_p matched to the data."""
+def _start_theta(start: np.ndarray | None) -> np.ndarray:
+    """``start``'s physical parameters, waviness, coherency and noise (or the profile, w = 2,
+    the nuisance priors' centres); road level and g_p left for :func:`_initial_theta`."""
     theta = np.zeros(len(Theta))
     theta[Theta.WAVINESS] = 2.0
     for k, (mean, _) in NUISANCE_PRIOR.items():
@@ -517,7 +647,16 @@ def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
     if start is not None:
         keep = [*range(N_PHYSICAL), Theta.WAVINESS, *NUISANCE_PRIOR]
         theta[keep] = start[keep]
-    H = _responses(model, theta[None, :N_PHYSICAL], spectra.f_hz)[0]
+    return theta
+
+
+def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
+                   start: np.ndarray | None, H: np.ndarray | None = None) -> np.ndarray:
+    """Start from ``start`` (:func:`_start_theta`); road level and g_p matched to the data.
+    ``H`` (n_f, 2, 4): the response at the start's physical parameters, where known."""
+    theta = _start_theta(start)
+    if H is None:
+        H = _responses(model, theta[None, :N_PHYSICAL], spectra.f_hz)[0]
     a = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
     gamma = coherence(terms.log_n, theta[Theta.COHERENCE_ETA_N0], theta[Theta.COHERENCE_SLOPE])
     unit = np.real(np.diagonal(_road_spectrum(*_track_outer_products(H, terms), a, gamma),
@@ -534,13 +673,72 @@ def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
     return theta
 
 
-def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = None) -> CornerFit:
+def speed_profile(model: CornerModel, spectra: Spectra, reference: np.ndarray,
+                  reference_kmh: float, speeds_kmh: np.ndarray) -> np.ndarray:
+    """The coarse search's objective (n_v,): the Whittle negative log-likelihood at each speed of
+    ``speeds_kmh`` (n_v,) with theta held at ``reference`` (a fit of the window at the speed
+    ``reference_kmh``) but for what the speed's degeneracies move (module docstring): the
+    coherency's scale, ``eta_n0 + slope log(v / v_ref)``, so that gamma stays the same function
+    of frequency, and the road level and g_p, matched to the data at each speed as a fit's start
+    is (:func:`_initial_theta`). One FRF for all speeds: H does not depend on v.
+    """
+    H = _responses(model, reference[None, :N_PHYSICAL], spectra.f_hz)[0]
+    rows = model.rows
+    nll = []
+    for v in speeds_kmh:
+        terms = _road_terms(model, spectra.f_hz, [v])
+        theta = _initial_theta(model, spectra, terms, _moved(reference, reference_kmh, v), H)
+        S = _road_response(H, terms, theta).R + np.diag(_noise_psd(model, theta))
+        nll.append(whittle_nll(S[:, rows][:, :, rows], spectra.S_hat, spectra.dof))
+    return np.array(nll)
+
+
+def _moved(reference: np.ndarray, reference_kmh: float, speed_kmh: float) -> np.ndarray:
+    """theta (len(Theta),) of a fit at ``reference_kmh`` with the coherency's scale moved to
+    ``speed_kmh``: ``eta_n0 + slope log(v / v_ref)`` keeps gamma the same function of frequency."""
+    theta = np.array(reference[:LOG_SPEED])
+    theta[Theta.COHERENCE_ETA_N0] += theta[Theta.COHERENCE_SLOPE] * np.log(speed_kmh / reference_kmh)
+    return theta
+
+
+def speed_grid_kmh(model: CornerModel, f_max_hz: float) -> np.ndarray:
+    """The coarse search's speeds over :data:`SPEED_SEARCH_KMH`, evenly spaced in the wheelbase
+    delay ``tau = L / v`` by ``1 / (SPEED_GRID_PER_CYCLE f_max)``: the delay's phase
+    ``2 pi f tau`` then moves by at most a sixth of a cycle from one speed to the next at every
+    frequency of the fit, so that no basin of the jagged profile lies between two speeds."""
+    L = model.params.wheelbase_m
+    tau_s = L / (np.array(SPEED_SEARCH_KMH) * KMH_TO_MS)
+    n = int(np.ceil((tau_s[0] - tau_s[1]) * SPEED_GRID_PER_CYCLE * f_max_hz)) + 1
+    return L / np.linspace(tau_s[1], tau_s[0], n) / KMH_TO_MS
+
+
+def speed_starts_kmh(model: CornerModel, spectra: Spectra, reference: np.ndarray,
+                     reference_kmh: float) -> np.ndarray:
+    """Where the fits of log v start: the speeds of :func:`speed_profile`'s ``SPEED_STARTS``
+    lowest local minima on :func:`speed_grid_kmh` (best first)."""
+    speeds = speed_grid_kmh(model, spectra.f_hz[-1])
+    nll = speed_profile(model, spectra, reference, reference_kmh, speeds)
+    minima = np.flatnonzero(np.r_[True, nll[1:] < nll[:-1]] & np.r_[nll[:-1] < nll[1:], True])
+    return speeds[minima[np.argsort(nll[minima])][:SPEED_STARTS]]
+
+
+def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = None,
+               speed_start_kmh: float | None = None) -> CornerFit:
     """Minimise the Whittle negative log-likelihood plus the nuisance priors'
     ``sum_k (theta_k - mu_k)^2 / (2 s_k^2)`` (a MAP estimate; its Hessian adds 1 / s_k^2), the
-    parameters no node of the corner sees held (CornerModel.held)."""
-    terms = _road_terms(model, spectra)
-    x0 = _initial_theta(model, spectra, terms, start)
-    prior = {**NUISANCE_PRIOR, **{k: (x0[k], HELD_STD) for k in model.held}}
+    parameters no node of the corner sees held (CornerModel.held). ``speed_start_kmh``: the
+    window's speed is unknown (``spectra.speeds_kmh`` empty) and fitted from there, log v as
+    the last entry of the fitted vector (:data:`LOG_SPEED`)."""
+    if speed_start_kmh is None:
+        terms = _road_terms(model, spectra.f_hz, spectra.speeds_kmh)
+        x0 = _initial_theta(model, spectra, terms, start)
+    else:
+        x0 = np.append(_initial_theta(model, spectra, _road_terms(model, spectra.f_hz,
+                                                                  [speed_start_kmh]), start),
+                       np.log(speed_start_kmh))
+        terms = None
+    prior = {**NUISANCE_PRIOR, **{k: (x0[k], HELD_STD) for k in model.held},
+             **({} if terms is not None else {LOG_SPEED: SPEED_PRIOR})}
     prior_index = np.array(list(prior), int)
     prior_mean, prior_std = np.array(list(prior.values())).T
     cache: dict[bytes, tuple] = {}
@@ -572,9 +770,15 @@ def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = 
         if newton_decrement(intermediate_result.x) < NEWTON_DECREMENT_TOL:
             raise StopIteration
 
-    res = scipy.optimize.minimize(lambda th: evaluate(th)[0], x0, jac=lambda th: evaluate(th)[1],
-                                  hess=lambda th: evaluate(th)[2], method="trust-exact",
-                                  callback=stop_when_close, options={"maxiter": 60})
+    try:
+        res = scipy.optimize.minimize(lambda th: evaluate(th)[0], x0,
+                                      jac=lambda th: evaluate(th)[1],
+                                      hess=lambda th: evaluate(th)[2], method="trust-exact",
+                                      callback=stop_when_close, options={"maxiter": 60})
+    except np.linalg.LinAlgError:  # a parameter ran off to where the data no longer see it
+        return CornerFit(theta=x0, covariance=np.full((x0.size, x0.size), np.nan),
+                         neg_log_likelihood=np.inf, iterations=0, converged=False,
+                         segment_scores=np.zeros(spectra.S_segments.shape[0]))
     nll, _, fisher, S, A = evaluate(res.x)
     covariance = np.linalg.inv(fisher)
     return CornerFit(theta=res.x, covariance=covariance, neg_log_likelihood=nll,
@@ -603,15 +807,22 @@ def _peak_estimates(params: VehicleParameters, position: str, theta: np.ndarray,
 def _identification(base: dict, speed_kmh: float, theta: np.ndarray, cov: np.ndarray, nll: float,
                     iterations: int, params: VehicleParameters,
                     fit_theta: np.ndarray | None) -> CornerIdentification:
-    """The usable result of theta and its covariance: named estimates and peaks derive from them."""
+    """The usable result of theta and its covariance: named estimates and peaks derive from them.
+    Where theta ends with the fitted log speed (:data:`LOG_SPEED`), the speed is reported
+    (``speed_kmh``) and theta's own quantities keep their marginal covariance (module docstring)."""
     sd = np.sqrt(np.maximum(np.diag(cov), 0))
+    speed = None
+    if theta.size > LOG_SPEED:
+        speed = Estimate.log_normal(theta[LOG_SPEED], sd[LOG_SPEED])
+        speed_kmh, theta, cov = speed.value, theta[:LOG_SPEED], cov[:LOG_SPEED, :LOG_SPEED]
+        fit_theta = None if fit_theta is None else fit_theta[:LOG_SPEED]
     peaks = _peak_estimates(params, base["position"], theta, cov)
     ratio = lambda k: Estimate.log_normal(theta[k], sd[k])  # noqa: E731
     g_p = ratio(Theta.LOG_DTPS_GAIN_KPA_PER_M)
     eta = Estimate.normal(theta[Theta.COHERENCE_ETA_N0], sd[Theta.COHERENCE_ETA_N0])
     gamma_n0 = float(coherence(0.0, eta.value, 0.0))
     return CornerIdentification(
-        usable=True, reason="ok", mean_speed_kmh=speed_kmh,
+        usable=True, reason="ok", mean_speed_kmh=speed_kmh, speed_kmh=speed,
         theta=tuple(map(float, theta)), covariance=tuple(tuple(map(float, r)) for r in cov),
         tyre_stiffness_ratio=ratio(Theta.LOG_TYRE_STIFFNESS_RATIO),
         damper_ratio=ratio(Theta.LOG_DAMPER_RATIO),
@@ -628,22 +839,77 @@ def _identification(base: dict, speed_kmh: float, theta: np.ndarray, cov: np.nda
         fit_theta=None if fit_theta is None else tuple(map(float, fit_theta)), **base)
 
 
-def _consistent_fit(model: CornerModel, window: Window, start: np.ndarray | None) -> CornerFit | None:
-    """The fit on the window's segments; while a segment's score statistic
-    (:func:`segment_scores`) exceeds :data:`MAX_SEGMENT_SCORE`, the worst one is left out and
+def _speed_fit(model: CornerModel, spectra: Spectra, reference: np.ndarray,
+               reference_kmh: float) -> CornerFit:
+    """The window's fit with its speed (module docstring): fits of log v from each of
+    :func:`speed_starts_kmh` about the ``reference`` theta at ``reference_kmh``, and once more
+    about the best of them where it ended more than :data:`SPEED_REFERENCE_SHIFT` from the
+    reference's speed; the best kept, with its margin over the best that ended at another
+    speed (more than three of its stds away)."""
+    fits: list[CornerFit] = []
+    for _ in range(2):
+        fits = sorted(fits + [fit_corner(model, spectra, _moved(reference, reference_kmh, v), v)
+                              for v in speed_starts_kmh(model, spectra, reference, reference_kmh)],
+                      key=lambda f: f.neg_log_likelihood)
+        best = fits[0]
+        if abs(np.log(best.speed_kmh / reference_kmh)) <= SPEED_REFERENCE_SHIFT:
+            break
+        reference, reference_kmh = best.theta[:LOG_SPEED], best.speed_kmh
+    far = 3.0 * np.sqrt(abs(best.covariance[LOG_SPEED, LOG_SPEED]))
+    rivals = [f.neg_log_likelihood for f in fits[1:]
+              if abs(np.log(f.speed_kmh / best.speed_kmh)) > far]
+    return dataclasses.replace(best, speed_margin_nll=min(rivals, default=np.inf)
+                               - best.neg_log_likelihood)
+
+
+def _consistent_fit(model: CornerModel, window: Window, start: np.ndarray | None,
+                    reference_kmh: float) -> CornerFit | None:
+    """The fit on the window's segments (its speed fitted too where ``window.speed_estimated``:
+    :func:`_speed_fit` about the warm ``start`` at ``reference_kmh``, or without one about a fit
+    at that speed); while a segment's score statistic
+    (:func:`segment_scores`) exceeds :func:`max_segment_score`, the worst one is left out and
     the rest refitted (one odd segment lifts the others' statistics too, through the fit it
-    distorts). None when the segments left would be fewer than ``MIN_SEGMENTS`` (the window is
-    then a ``transient``)."""
+    distorts; the speed's margin is the first fit's). None when the segments left would be
+    fewer than ``MIN_SEGMENTS`` (the window is then a ``transient``)."""
     channels = (np.stack([window.channel(sensor, model.position) for sensor in model.sensors]),
-                window.rate_hz, window.analysis_speed_kmh)
+                window.rate_hz, None if window.speed_estimated else window.analysis_speed_kmh)
     starts = np.asarray(window.segment_starts, int)
-    fit = fit_corner(model, measured_spectra(*channels, starts), start)
-    while fit.converged and fit.segment_scores.max() > MAX_SEGMENT_SCORE:
+    spectra = measured_spectra(*channels, starts)
+    if window.speed_estimated:
+        if start is None:  # no warm start: a fit at a nominal speed stands for one
+            start = fit_corner(model, dataclasses.replace(
+                spectra, speeds_kmh=np.array([reference_kmh])), start).theta
+        fit = _speed_fit(model, spectra, start, reference_kmh)
+    else:
+        fit = fit_corner(model, spectra, start)
+    while fit.converged and fit.segment_scores.max() > max_segment_score(fit.theta.size):
         if starts.size <= MIN_SEGMENTS:
             return None
         starts = np.delete(starts, np.argmax(fit.segment_scores))
-        fit = fit_corner(model, measured_spectra(*channels, starts), fit.theta)
+        fit = dataclasses.replace(fit_corner(model, measured_spectra(*channels, starts),
+                                             fit.theta[:LOG_SPEED], fit.speed_kmh),
+                                  speed_margin_nll=fit.speed_margin_nll)
     return fit
+
+
+def _with_speed_allowance(cov: np.ndarray) -> np.ndarray:
+    """``cov`` (n, n) of theta and log v with ``SPEED_ALLOWANCE^2`` added to log v's variance and
+    carried to theta through its covariance with log v (the joint normal whose theta given v is
+    unchanged): ``cov + (a^2 / var_v^2) c c^T``, ``c = cov[:, LOG_SPEED]``."""
+    c = cov[:, LOG_SPEED]
+    return cov + SPEED_ALLOWANCE**2 / c[LOG_SPEED] ** 2 * np.outer(c, c)
+
+
+def _speed_reason(fit: CornerFit) -> str:
+    """Why a fitted speed leaves the window unusable, or "ok": ``no_speed`` where its std
+    exceeds :data:`MAX_LOG_SPEED_STD`, another speed explains the window nearly as well
+    (:data:`SPEED_AMBIGUITY_NLL`) or it lies above the search's range, ``too_slow`` below
+    ``MIN_SPEED_KMH`` (what a measured speed that low gives)."""
+    log_std = np.sqrt(fit.covariance[LOG_SPEED, LOG_SPEED])
+    if (not log_std <= MAX_LOG_SPEED_STD or fit.speed_margin_nll < SPEED_AMBIGUITY_NLL
+            or fit.speed_kmh > SPEED_SEARCH_KMH[1]):
+        return "no_speed"
+    return "too_slow" if fit.speed_kmh < MIN_SPEED_KMH else "ok"
 
 
 def identify_corner(window: Window, params: VehicleParameters, position: str,
@@ -656,16 +922,22 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
     usable result at this corner (its unconditioned optimum seeds the search). ``gain_prior``:
     the baseline's, once ready; at a corner with both nodes the fit's optimum is conditioned on
     it (:func:`conditioned`) before the estimates and peaks are derived. The corner's nodes are
-    the window's (either alone, or both).
+    the window's (either alone, or both). A window whose speed is estimated
+    (``window.speed_estimated``) has it fitted with theta (module docstring) at a corner with
+    both nodes; a corner with one is ``no_speed`` (detectors.windows).
     """
     base = dict(position=position, start_s=window.start_s, end_s=window.end_s)
     if not window.usable:
         return CornerIdentification(usable=False, reason=window.reason, **base)
     model = CornerModel(params=params, position=position, noise=noise,
                         sensors=window.sensors_at(position))
-    start = warm_start.warm_theta if warm_start is not None and warm_start.usable else None
-    speed = float(np.mean(window.speed_kmh))
-    fit = _consistent_fit(model, window, start)
+    if window.speed_estimated and model.held:
+        return CornerIdentification(usable=False, reason="no_speed", **base)
+    warm = warm_start is not None and warm_start.usable
+    start = warm_start.warm_theta if warm else None
+    speed = None if window.speed_estimated else float(np.mean(window.speed_kmh))
+    fit = _consistent_fit(model, window, start,
+                          warm_start.mean_speed_kmh if warm else REFERENCE_SPEED_KMH)
     if fit is None:
         return CornerIdentification(usable=False, reason="transient", mean_speed_kmh=speed, **base)
     sd = np.sqrt(np.maximum(np.diag(fit.covariance), 0))
@@ -673,11 +945,19 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
             or np.any(np.abs(fit.theta[:N_PHYSICAL]) > _MAX_LOG_RATIO)):
         return CornerIdentification(usable=False, reason="fit_failed", mean_speed_kmh=speed,
                                     iterations=fit.iterations, **base)
+    if window.speed_estimated:
+        speed = fit.speed_kmh
+        if _speed_reason(fit) != "ok":
+            return CornerIdentification(usable=False, reason=_speed_reason(fit),
+                                        mean_speed_kmh=speed, iterations=fit.iterations, **base)
+        fit = dataclasses.replace(fit, covariance=_with_speed_allowance(fit.covariance))
     if gain_prior is None or model.held:  # u is seen only where both nodes are
         return _identification(base, speed, fit.theta, fit.covariance, fit.neg_log_likelihood,
                                fit.iterations, params, fit_theta=None)
-    theta, cov = conditioned(fit.theta, fit.covariance, GAIN_TO_TYRE, gain_prior.mean,
-                             gain_prior.std**2)
+    # the speed, where fitted, is updated with theta (its entry of a is 0)
+    theta, cov = conditioned(fit.theta, fit.covariance,
+                             np.append(GAIN_TO_TYRE, np.zeros(fit.theta.size - len(Theta))),
+                             gain_prior.mean, gain_prior.std**2)
     return _identification(base, speed, theta, cov, fit.neg_log_likelihood, fit.iterations, params,
                            fit_theta=fit.theta)
 

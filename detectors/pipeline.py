@@ -44,7 +44,7 @@ def analyse_stream(stream, params: VehicleParameters, state: DetectorState | Non
     state = state or DetectorState()
     warm = dict(warm_start or {})
     windows, results, steps = [], [], []
-    for window in analysis_windows(stream):
+    for window in analysis_windows(stream, noise=noise):
         if window.reason == "too_short":
             break
         res = identify_window(window, params, warm, noise, state.baseline.gain_priors())

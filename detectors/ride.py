@@ -6,7 +6,8 @@ smoother doubles the cost and barely moves these metrics, whose channels are zer
 filtered before)
 with the window's *identified* vehicle: the corner's tyre stiffness and damper ratios and the
 DTPS gain ``g_p`` from :mod:`detectors.identification`, on a road
-of the identified level ``G_d(n0)`` and waviness, at the window's mean speed. So the filter is
+of the identified level ``G_d(n0)`` and waviness, at the window's mean speed (measured, or
+estimated by the identification for a car without a speed channel). So the filter is
 not biased by a fault, a payload or a road change that the identification has already seen.
 For cost, the filter runs at ``KALMAN_RATE_HZ`` and its model is rounded to coarse grids
 (below) so that like windows share a cached model: building one (Van Loan, DARE, smoother
@@ -68,7 +69,7 @@ def corner_ride_metrics(window: Window, params: VehicleParameters,
     sensors = window.sensors_at(p)
     y = scipy.signal.decimate(np.stack([window.channel(sensor, p) for sensor in sensors]),
                               factor, ftype="fir", axis=1, zero_phase=True)
-    speed = float(np.exp(_rounded(np.log(max(np.mean(window.speed_kmh), 1.0)), SPEED_GRID)))
+    speed = float(np.exp(_rounded(np.log(max(result.mean_speed_kmh, 1.0)), SPEED_GRID)))
     kf = run_kalman(y, window.rate_hz / factor, speed, vehicle,
                     Sensors(accelerometers=(p,) if "accelerometer" in sensors else (),
                             dtps=(p,) if "tyre_pressure" in sensors else ()), road, smooth=False)

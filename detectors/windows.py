@@ -14,7 +14,8 @@ six in a window). Stop-and-go driving is the rule in town, so a window is not re
 stops or its speed changes: each segment is used or not on its own,
 
 * *moving*: its lowest speed is at least ``MIN_SPEED_KMH`` = 12 km/h (below, the tyre's
-  contact patch swallows the short road waves that excite the wheel hop, model.sensors);
+  contact patch swallows the short road waves that excite the wheel hop, model.sensors); for
+  a car without a speed channel, judged from the data (below);
 * *steady*: no channel's kurtosis above ``MAX_KURTOSIS`` (Gaussian road response: 3) nor
   crest factor above ``MAX_CREST`` within it (a single bump or pothole dominates it).
 
@@ -24,15 +25,52 @@ spectrum follows the speeds of the samples used, weighted as Welch's window weig
 A window is usable, or not with one reason, checked in this order on the raw samples:
 
 * ``too_short``: less than the full window of every channel;
-* ``no_speed``: the car has no speed channel (the road spectrum the fit needs is one of
-  wavenumber, so the speed sets its frequency axis; no window is judged without it);
+* ``no_speed``: the car has no speed channel and no corner carries both an accelerometer and
+  a DTPS, so that the speed cannot be estimated (below);
 * ``dropout``: a non-finite sample (the caller marks lost data with NaN);
 * ``flatline``: a channel constant for ``FLATLINE_S`` or longer (a dead node);
 * ``clipped``: a channel at its extreme value ``CLIP_SAMPLES`` times or more (a random
   signal reaches its exact maximum once; a saturated one sits on it);
-* ``standstill``: less than one segment's time (8 s) above ``MOVING_SPEED_KMH`` = 5 km/h;
+* ``standstill``: less than one segment's time (8 s) above ``MOVING_SPEED_KMH`` = 5 km/h
+  (without a speed channel: judged moving by the data, below);
 * ``too_slow``: fewer than ``MIN_SEGMENTS`` = 2 moving segments;
 * ``transient``: fewer than ``MIN_SEGMENTS`` segments both moving and steady.
+
+**A car without a speed channel.** The road spectrum the fit needs is one of wavenumber, so
+the speed sets its frequency axis; without a speed channel the identification estimates one
+speed for the window's segments (detectors.identification, "Speed from the data"), and the
+window is marked ``speed_estimated``. That estimate rests on the cross-spectrum of the
+accelerometer and the DTPS of one corner (the phase between the front wheel's input, which
+the DTPS sees, and the body's response to the front and the delayed rear inputs); from one
+node alone it is ambiguous (on the project simulator an accelerometer alone put a 60 km/h
+window at 51 km/h with a better likelihood than at the truth, a DTPS alone did not converge),
+hence ``no_speed`` for a car with no corner that carries both.
+
+*Moving* is then judged from the data, per block of ``SEGMENT_HOP_S`` = 4 s (a segment is
+two consecutive blocks; a last block ends at the window's end): a block is moving when, for
+every channel of the window, the **median** over the fit's band (0.5-20 Hz) of its Hann
+periodogram divided by the node's white-noise floor (model.sensors.SensorNoise, the densities
+the identification starts from) is at least ``MOVING_NOISE_RATIO`` = 4. Why this statistic:
+
+* a standing car's channels are the nodes' noise: each bin's ratio is then exponentially
+  distributed (one periodogram, 2 degrees of freedom), with median ln 2 = 0.69 and a standard
+  error of the median of 0.11 over the band's 78 bins, so 4 stands 30 standard errors above;
+* an idling engine adds tones, not a broadband floor: a four-cylinder's firing frequency (the
+  second engine order, 25-33 Hz at 750-1000 rpm) lies above the band, and the tones that fall
+  inside it (a three-cylinder's 1.5th order, about 19 Hz; first-order unbalance, 12-17 Hz;
+  their harmonics) fill a few bins of the 78, which lift a median by a few percent, where
+  they would lift a band-limited RMS by orders of magnitude;
+* a rolling car excites the whole band through the road: on the project simulator at 12 km/h
+  the blocks' median ratios are 10-30 on an ISO class A road (the smoothest class's geometric
+  mean, 16e-6 m^3) and 40-130 on class B; they fall below 4 only under about 8 km/h on class
+  A, 5 km/h on class B;
+* the rule needs every channel: a node up to 2.4 times noisier than its specification still
+  reads a standing car as standing through its own channel, and the others' keep it so.
+
+``moving_s`` is then the time the moving blocks cover (the baseline's progress counts it as
+it counts the seconds above 5 km/h of a car with a speed channel), so ``standstill`` reads the
+same rule. The segments' speed is not known here: the identification refuses a window whose
+estimated speed is below 12 km/h (``too_slow``) or not determined (``no_speed``).
 """
 
 from __future__ import annotations
@@ -46,7 +84,7 @@ import scipy.signal
 import scipy.stats
 
 from model.parameters import CORNERS
-from model.sensors import Channel
+from model.sensors import Channel, SensorNoise
 
 WINDOW_S = 30.0
 ANALYSIS_RATE_HZ = 200.0
@@ -59,6 +97,11 @@ NO_SPEED_RATE_HZ = 1.0
 #: The nodes a corner may carry, in the order of the identification's channels.
 SENSORS = ("accelerometer", "tyre_pressure")
 MOVING_SPEED_KMH = 5.0
+#: A block is moving, for a car without a speed channel, when each channel's band periodogram has
+#: a median of at least this many times the node's noise floor (module docstring).
+MOVING_NOISE_RATIO = 4.0
+#: The band of the moving rule, Hz (the identification's, detectors.identification.BAND_HZ).
+MOVING_BAND_HZ = (0.5, 20.0)
 MIN_SPEED_KMH = 12.0
 MAX_KURTOSIS = 6.0
 MAX_CREST = 7.0
@@ -74,7 +117,9 @@ class Window:
     ``speed_kmh``: the speed samples inside the window (as sent, e.g. 10 Hz);
     ``analysis_speed_kmh``: (n,) the speed interpolated to ``rate_hz``; ``segment_starts``:
     first sample (at ``rate_hz``) of each segment the identification uses (module docstring),
-    empty when unusable. ``moving_s``: seconds with speed above 5 km/h.
+    empty when unusable. ``moving_s``: seconds with speed above 5 km/h. ``speed_estimated``: the
+    car has no speed channel (``speed_kmh`` is empty and ``analysis_speed_kmh`` zeros); the
+    window was judged moving from the data and the identification estimates its speed.
     """
 
     start_s: float
@@ -88,6 +133,7 @@ class Window:
     usable: bool
     reason: str  #: "ok" or the first failed check (module docstring)
     moving_s: float
+    speed_estimated: bool = False
 
     @property
     def positions(self) -> tuple[str, ...]:
@@ -110,6 +156,7 @@ class Window:
         return {"start_s": self.start_s, "end_s": self.end_s, "usable": self.usable,
                 "reason": self.reason, "moving_s": self.moving_s,
                 "mean_speed_kmh": float(v.mean()) if v.size else None,
+                "speed_estimated": self.speed_estimated,
                 "segments": len(self.segment_starts), "positions": list(self.positions)}
 
 
@@ -143,13 +190,45 @@ def _segments(x: np.ndarray, starts: np.ndarray, n_seg: int) -> np.ndarray:
     return np.lib.stride_tricks.sliding_window_view(x, n_seg, axis=1)[:, starts]
 
 
+def _block_starts(n_per_window: int, rate_hz: float) -> tuple[np.ndarray, int]:
+    """(starts, n_per_block) of the moving rule's blocks: every ``SEGMENT_HOP_S`` from the
+    window's start (segment k is blocks k and k + 1), then one that ends at the window's end."""
+    n_block = int(round(SEGMENT_HOP_S * rate_hz))
+    starts = np.arange(0, n_per_window - n_block + 1, n_block)
+    if starts[-1] + n_block < n_per_window:
+        starts = np.append(starts, n_per_window - n_block)
+    return starts, n_block
+
+
+def moving_from_data(decimated: Mapping[tuple[str, str], np.ndarray], rate_hz: float,
+                     noise: SensorNoise = SensorNoise()) -> tuple[np.ndarray, np.ndarray]:
+    """The moving rule of a car without a speed channel (module docstring) on the decimated
+    channels ``(sensor, position) -> (n_windows, n)`` at ``rate_hz``: (segments moving
+    (n_windows, n_segments) bool, moving_s (n_windows,) the time the moving blocks cover)."""
+    floor = {"accelerometer": noise.accelerometer_ms2_rthz, "tyre_pressure": noise.dtps_kpa_rthz}
+    n = next(iter(decimated.values())).shape[1]
+    starts, n_block = _block_starts(n, rate_hz)
+    moving = True
+    for (sensor, _), y in decimated.items():
+        # one-sided periodogram of white noise of density d: d^2 in expectation
+        f, P = scipy.signal.periodogram(_segments(y, starts, n_block), fs=rate_hz, window="hann",
+                                        detrend="constant", axis=-1)
+        band = (f >= MOVING_BAND_HZ[0]) & (f <= MOVING_BAND_HZ[1])
+        moving = moving & (np.median(P[..., band], axis=-1) >= MOVING_NOISE_RATIO * floor[sensor]**2)
+    covered = np.zeros((moving.shape[0], n), bool)
+    for b, i in enumerate(starts):
+        covered[:, i:i + n_block] |= moving[:, b:b + 1]
+    seg_starts, _ = segment_grid(n, rate_hz)
+    return moving[:, :seg_starts.size] & moving[:, 1:seg_starts.size + 1], covered.sum(axis=1) / rate_hz
+
+
 def _reasons(raw: list[tuple[np.ndarray, float]], decimated: list[np.ndarray],
-             speed: np.ndarray, speed_known: bool, moving_s: np.ndarray,
-             analysis_speed: np.ndarray, analysis_rate_hz: float
-             ) -> tuple[np.ndarray, np.ndarray]:
+             speed: np.ndarray, speed_known: bool, speed_estimable: bool, moving_s: np.ndarray,
+             moving: np.ndarray, starts: np.ndarray, n_seg: int) -> tuple[np.ndarray, np.ndarray]:
     """The reason string per window (module docstring), (n_windows,), and which segments the
     identification uses, (n_windows, n_segments) bool; ``speed_known``: the stream has a speed
-    channel."""
+    channel; ``speed_estimable``: without one, a corner carries both nodes; ``moving``
+    (n_windows, n_segments): the segments judged moving, of ``n_seg`` samples from ``starts``."""
     n_w = speed.shape[0]
     reason = np.full(n_w, "ok", dtype=object)
 
@@ -162,7 +241,7 @@ def _reasons(raw: list[tuple[np.ndarray, float]], decimated: list[np.ndarray],
         incomplete |= np.isnan(x[:, -1])
         nonfinite |= ~np.isfinite(x).all(axis=1)
     mark(incomplete, "too_short")
-    mark(np.full(n_w, not speed_known), "no_speed")
+    mark(np.full(n_w, not (speed_known or speed_estimable)), "no_speed")
     mark(nonfinite, "dropout")
     for x, rate in raw:
         mark(_longest_constant_run(x) >= FLATLINE_S * rate, "flatline")
@@ -170,8 +249,6 @@ def _reasons(raw: list[tuple[np.ndarray, float]], decimated: list[np.ndarray],
         peak = np.nanmax(np.abs(x), axis=1, keepdims=True)
         mark((np.abs(x) >= peak * (1 - 1e-9)).sum(axis=1) >= CLIP_SAMPLES, "clipped")
     mark(moving_s < SEGMENT_S, "standstill")
-    starts, n_seg = segment_grid(analysis_speed.shape[1], analysis_rate_hz)
-    moving = _segments(analysis_speed, starts, n_seg).min(axis=-1) >= MIN_SPEED_KMH
     steady = np.ones_like(moving)
     for y in decimated:
         y = _segments(np.nan_to_num(y), starts, n_seg)
@@ -193,13 +270,15 @@ def _analysis_speed(speed: np.ndarray, speed_rate_hz: float, n: int, rate_hz: fl
 
 
 def analysis_windows(stream, window_s: float = WINDOW_S,
-                     analysis_rate_hz: float = ANALYSIS_RATE_HZ) -> list[Window]:
+                     analysis_rate_hz: float = ANALYSIS_RATE_HZ,
+                     noise: SensorNoise = SensorNoise()) -> list[Window]:
     """Cut ``stream`` (a :class:`model.sensors.SensorStream`: channels in m/s2, kPa, km/h) into
     consecutive windows of ``window_s`` from its start, decimated to ``analysis_rate_hz``.
 
     The last window is kept even when incomplete (marked ``too_short``), so that the caller
     knows how far the data was judged. Corners analysed: those with an accelerometer, a
-    tyre-pressure channel or both. Vectorised over windows.
+    tyre-pressure channel or both. ``noise``: the nodes' specification, whose noise floor the
+    moving rule of a car without a speed channel reads against. Vectorised over windows.
     """
     durations = [ch.duration_s for ch in stream.channels]
     n_windows = max(1, int(np.ceil(max(durations) / window_s - 1e-9)))
@@ -221,10 +300,15 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
                                                               ratio.denominator, axis=1)
     n_analysis = int(round(window_s * analysis_rate_hz))
     analysis_speed = _analysis_speed(speed, speed_ch.sample_rate_hz, n_analysis, analysis_rate_hz)
-    moving_s = (np.nan_to_num(speed) > MOVING_SPEED_KMH).sum(axis=1) / speed_ch.sample_rate_hz
-    reason, used = _reasons(raw, list(decimated.values()), speed, speed_known, moving_s,
-                            analysis_speed, analysis_rate_hz)
-    starts, _ = segment_grid(n_analysis, analysis_rate_hz)
+    starts, n_seg = segment_grid(n_analysis, analysis_rate_hz)
+    if speed_known:
+        moving_s = (np.nan_to_num(speed) > MOVING_SPEED_KMH).sum(axis=1) / speed_ch.sample_rate_hz
+        moving = _segments(analysis_speed, starts, n_seg).min(axis=-1) >= MIN_SPEED_KMH
+    else:
+        moving, moving_s = moving_from_data(decimated, analysis_rate_hz, noise)
+    speed_estimable = any(set(SENSORS) <= {s for s, q in have if q == p} for p in stream.positions)
+    reason, used = _reasons(raw, list(decimated.values()), speed, speed_known, speed_estimable,
+                            moving_s, moving, starts, n_seg)
     out = []
     for w in range(n_windows):
         start = stream.start_s + w * window_s
@@ -235,5 +319,5 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
             pressure_kpa={p: y[w] for (sensor, p), y in decimated.items() if sensor == "tyre_pressure"},
             speed_kmh=speed[w][np.isfinite(speed[w])], analysis_speed_kmh=analysis_speed[w],
             segment_starts=tuple(int(i) for i in starts[used[w]]), usable=reason[w] == "ok",
-            reason=str(reason[w]), moving_s=float(moving_s[w])))
+            reason=str(reason[w]), moving_s=float(moving_s[w]), speed_estimated=not speed_known))
     return out
