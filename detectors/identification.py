@@ -68,9 +68,9 @@ percent wide, hence:
 
 The window is ``no_speed`` where the fitted speed's std exceeds :data:`MAX_LOG_SPEED_STD`, where
 a fit that ended at another speed (more than three stds away) is within
-:data:`SPEED_AMBIGUITY_NLL` of the best (two speeds explain the window alike: on the project
-simulator this refuses about one window in five at 50-125 km/h, and the speeds it keeps were
-those of the truth), or above 140 km/h; ``too_slow`` below 12 km/h. The speed's std is the
+:data:`SPEED_AMBIGUITY_NLL` of the best (two speeds explain the window alike: 7-25 % of the
+windows of the project simulator's test drives, most at steady 50-125 km/h), or above
+140 km/h; ``too_slow`` below 12 km/h. The speed's std is the
 inverse Fisher information's (the profile likelihood's curvature, in the quadratic
 approximation) with :data:`SPEED_ALLOWANCE` (1 %) added in quadrature: the estimates scatter
 about the truth by up to about 1 % more than their statistical std at 14-20 km/h, where that std
@@ -81,14 +81,15 @@ The fault parameters' covariance is **marginal** over the speed: the block of th
 inverse Fisher information of theta and log v together (with the allowance carried through
 their covariance with log v). In the quadratic approximation this is also the profile
 likelihood's curvature in theta; it is preferred to the covariance at a known speed because the
-speed is estimated from the same window and its error moves k_t (a slower road shifts the
-wheel-hop band's excitation): a decision must count it. The basins' jaggedness is why the
+speed is estimated from the same window and its error moves k_t through their correlation
+in the fit: a decision must count it. The basins' jaggedness is why the
 refusal rules above come first: the quadratic approximation holds within the basin found.
 
 Cost (``ridewatch bench detectors`` measures a car with a speed channel, which never runs this):
-a window whose speed is fitted costs about six fits instead of one, 0.3-0.4 CPU s per corner
-(the coarse search's 140 speeds about 0.1 s of it): about 45 CPU s per vehicle-hour for one
-instrumented corner.
+a window whose speed is fitted costs about six fits instead of one, 0.2-0.4 CPU s per corner
+(the coarse search's 140 speeds about 0.08 s of it; fewer fits with a warm start, which stands
+for the reference fit): 27 CPU s per vehicle-hour for one instrumented corner on the bench's
+drive, against 5.3 with a speed channel.
 """
 
 from __future__ import annotations
@@ -170,7 +171,8 @@ SPEED_REFERENCE_SHIFT = 0.1
 #: log width (38-41 km/h, a factor 3.4 either way), so that the Fisher matrix stays invertible
 #: where the speed wanders off (its delay's derivative vanishes at very high speeds); at the
 #: data's 0.5-2 % it moves the estimate by under 1e-4 of its std.
-SPEED_PRIOR = (float(np.mean(np.log(SPEED_SEARCH_KMH))), float(np.log(SPEED_SEARCH_KMH[1] / SPEED_SEARCH_KMH[0]) / 2))
+SPEED_PRIOR = (float(np.mean(np.log(SPEED_SEARCH_KMH))),
+               float(np.log(SPEED_SEARCH_KMH[1] / SPEED_SEARCH_KMH[0]) / 2))
 #: Allowance for the speed's error beyond its statistical std (log v, added in quadrature; module
 #: docstring).
 SPEED_ALLOWANCE = 0.01
@@ -697,7 +699,8 @@ def _moved(reference: np.ndarray, reference_kmh: float, speed_kmh: float) -> np.
     """theta (len(Theta),) of a fit at ``reference_kmh`` with the coherency's scale moved to
     ``speed_kmh``: ``eta_n0 + slope log(v / v_ref)`` keeps gamma the same function of frequency."""
     theta = np.array(reference[:LOG_SPEED])
-    theta[Theta.COHERENCE_ETA_N0] += theta[Theta.COHERENCE_SLOPE] * np.log(speed_kmh / reference_kmh)
+    theta[Theta.COHERENCE_ETA_N0] += (theta[Theta.COHERENCE_SLOPE]
+                                      * np.log(speed_kmh / reference_kmh))
     return theta
 
 

@@ -64,8 +64,9 @@ the identification starts from) is at least ``MOVING_NOISE_RATIO`` = 4. Why this
   the blocks' median ratios are 10-30 on an ISO class A road (the smoothest class's geometric
   mean, 16e-6 m^3) and 40-130 on class B; they fall below 4 only under about 8 km/h on class
   A, 5 km/h on class B;
-* the rule needs every channel: a node up to 2.4 times noisier than its specification still
-  reads a standing car as standing through its own channel, and the others' keep it so.
+* the rule needs every channel: a node about twice as noisy as its specification (median 2.8)
+  still reads a standing car as standing through its own channel, and a noisier one is
+  outvoted by the window's other channels.
 
 ``moving_s`` is then the time the moving blocks cover (the baseline's progress counts it as
 it counts the seconds above 5 km/h of a car with a speed channel), so ``standstill`` reads the
@@ -214,12 +215,14 @@ def moving_from_data(decimated: Mapping[tuple[str, str], np.ndarray], rate_hz: f
         f, P = scipy.signal.periodogram(_segments(y, starts, n_block), fs=rate_hz, window="hann",
                                         detrend="constant", axis=-1)
         band = (f >= MOVING_BAND_HZ[0]) & (f <= MOVING_BAND_HZ[1])
-        moving = moving & (np.median(P[..., band], axis=-1) >= MOVING_NOISE_RATIO * floor[sensor]**2)
+        median = np.median(P[..., band], axis=-1)
+        moving = moving & (median >= MOVING_NOISE_RATIO * floor[sensor] ** 2)
     covered = np.zeros((moving.shape[0], n), bool)
     for b, i in enumerate(starts):
         covered[:, i:i + n_block] |= moving[:, b:b + 1]
     seg_starts, _ = segment_grid(n, rate_hz)
-    return moving[:, :seg_starts.size] & moving[:, 1:seg_starts.size + 1], covered.sum(axis=1) / rate_hz
+    n_seg = seg_starts.size
+    return moving[:, :n_seg] & moving[:, 1:n_seg + 1], covered.sum(axis=1) / rate_hz
 
 
 def _reasons(raw: list[tuple[np.ndarray, float]], decimated: list[np.ndarray],
