@@ -455,9 +455,12 @@ def whittle_nll(S: np.ndarray, S_hat: np.ndarray, dof: float) -> np.ndarray:
 
 def model_spectrum(model: CornerModel, theta: np.ndarray, spectra: Spectra) -> np.ndarray:
     """S(f; theta) (n_f, r, r) at the frequencies and speeds of ``spectra``: the spectrum the fit
-    compares with ``spectra.S_hat`` (module docstring), for a caller that shows the two."""
+    compares with ``spectra.S_hat`` (module docstring), for a caller that shows the two; a theta
+    that ends with log v (:data:`LOG_SPEED`, a window whose speed was fitted) sets the speed."""
     theta = np.asarray(theta, float)
-    return _spectra_and_derivatives(model, theta, spectra, _road_terms(model, spectra))[0]
+    speed_fitted = theta.size > len(Theta)
+    terms = None if speed_fitted else _road_terms(model, spectra.f_hz, spectra.speeds_kmh)
+    return _spectra_and_derivatives(model, theta, spectra, terms)[0]
 
 
 def segment_scores(S: np.ndarray, A: np.ndarray, S_segments: np.ndarray, dof: float,
