@@ -29,6 +29,7 @@ from app.ops import metrics as ops_metrics
 from app.ops.middleware import RequestMiddleware
 from app.schemas import ErrorBody
 from app.vehicles.endpoints import router as vehicles_router
+from app.webhooks.endpoints import router as webhooks_router
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -51,7 +52,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.upload_limiter = TokenBucket(settings.rate_limit_per_s, settings.rate_limit_burst)
     install_error_handlers(app, settings.retry_after_s)
     for router in (ingest_router, vehicles_router, analysis_router, health_router,
-                   dashboard_router, ops_metrics.router, jobs_router, credentials_router):
+                   dashboard_router, ops_metrics.router, jobs_router, credentials_router,
+                   webhooks_router):
         app.include_router(router)
     web.install(app)
     app.state.metrics = ops_metrics.Metrics(database)

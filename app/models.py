@@ -309,8 +309,9 @@ class Fault(Base):
     """A fault at a corner. ``detected_at``/``evidence_from``/``resolved_at`` are data times.
 
     ``fault_key`` is the detector's stable key of the fault; (vehicle, key, version) is unique.
-    ``resolution``: ``returned_to_baseline``, ``baseline_reset`` or ``operator`` once resolved. The index on
-    (vehicle, status, detected_at) serves the newest-first listing with a status filter.
+    ``resolution``: ``returned_to_baseline``, ``baseline_reset``, ``operator`` or ``maintenance``
+    once resolved. The index on (vehicle, status, detected_at) serves the newest-first listing
+    with a status filter.
     """
 
     __tablename__ = "faults"
@@ -426,3 +427,105 @@ class ReanalysisTask(Base):
     resolved: Mapped[int] = mapped_column(Integer, default=0)
     cpu_s: Mapped[float] = mapped_column(Float, default=0.0)
     updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+# --- notifications and maintenance: webhooks, their outbox, silences, maintenance events ------
+
+class Webhook(Base):
+    """A receiver of fault notifications (``app.webhooks``): where, which events, the HMAC key.
+
+    ``secret`` signs every delivery (HMAC-SHA256 of the body), so the service must hold it as
+    given: it is never returned by the API. Ids are never reused.
+    """
+
+    __tablename__ = "webhooks"
+    __table_args__ = ({"sqlite_autoincrement": True},)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    url: Mapped[str] = mapped_column(String(2048))
+    events: Mapped[list] = mapped_column(JSON)
+    secret: Mapped[str] = mapped_column(String(256))
+    created_by: Mapped[str | None] = mapped_column(String(200))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class WebhookDelivery(Base):
+    """The outbox: one notification of one fault change to one webhook, written in the
+    transaction of the change. ``id`` orders a vehicle's notifications.
+
+    ``payload`` is the body without ``sent_at`` (added at each attempt). ``status``: ``pending``
+    until ``delivered``, ``failed`` (retried for ``RIDEWATCH_WEBHOOK_RETRY_FOR_S`` in vain) or
+    ``dropped`` (held by a silence for a fault resolved before it ended). ``held``: written while
+    the vehicle was silenced. A deliverer claims a row by setting ``claimed_by`` and
+    ``lease_until``; a lease that ran out (its deliverer died) may be taken over.
+    """
+
+    __tablename__ = "webhook_deliveries"
+    __table_args__ = (
+        CheckConstraint("status IN ('pending', 'delivered', 'failed', 'dropped')",
+                        name="status"),
+        Index(None, "status", "next_attempt_at"),
+        Index(None, "webhook_id", "vehicle_id", "status"),
+        {"sqlite_autoincrement": True},
+    )
+
+    id: Mapped[int] = mapped_column(BigInteger().with_variant(Integer, "sqlite"),
+                                    primary_key=True, autoincrement=True)
+    delivery_id: Mapped[uuid.UUID] = mapped_column(Uuid, unique=True)
+    webhook_id: Mapped[int] = mapped_column(ForeignKey("webhooks.id", ondelete="CASCADE"))
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"))
+    fault_id: Mapped[uuid.UUID] = mapped_column(Uuid)
+    event: Mapped[str] = mapped_column(String(32))
+    payload: Mapped[dict] = mapped_column(JSON)
+    held: Mapped[bool] = mapped_column(default=False)
+    status: Mapped[str] = mapped_column(String(16), default="pending")
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    next_attempt_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    first_attempt_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    last_attempt_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    last_status_code: Mapped[int | None] = mapped_column(Integer)
+    last_error: Mapped[str | None] = mapped_column(String(500))
+    claimed_by: Mapped[str | None] = mapped_column(String(200))
+    lease_until: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    finished_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+
+
+class VehicleSilence(Base):
+    """A vehicle's notifications held until ``until`` (a maintenance window); one row per
+    vehicle. Faults are still recorded; what they would notify waits in the outbox."""
+
+    __tablename__ = "vehicle_silences"
+
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), primary_key=True)
+    until: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    note: Mapped[str | None] = mapped_column(String(2000))
+    set_by: Mapped[str | None] = mapped_column(String(200))
+    set_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class MaintenanceEvent(Base):
+    """Work done on a vehicle (``app.maintenance``): a tyre inflated, replaced or the tyres
+    rotated, a damper or spring replaced, or other. ``at`` is when (UTC, comparable with data
+    times); ``position`` is null for a rotation (every corner) or work on no corner."""
+
+    __tablename__ = "maintenance_events"
+    __table_args__ = (
+        CheckConstraint("kind IN ('tyre_inflated', 'tyre_replaced', 'tyres_rotated', "
+                        "'damper_replaced', 'spring_replaced', 'other')", name="kind"),
+        Index(None, "vehicle_id", "at"),
+        {"sqlite_autoincrement": True},
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"))
+    kind: Mapped[str] = mapped_column(String(32))
+    position: Mapped[str | None] = mapped_column(String(16))
+    at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    note: Mapped[str | None] = mapped_column(String(2000))
+    resolved_faults: Mapped[list] = mapped_column(JSON, default=list)
+    recorded_by: Mapped[str | None] = mapped_column(String(200))
+    recorded_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)

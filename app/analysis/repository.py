@@ -144,12 +144,20 @@ def upsert_faults(session: Session, rows: list[dict]) -> None:
 
 
 def resolve_open_faults(session: Session, vehicle_id: str, resolved_at: dt.datetime | None,
-                        resolution: str) -> int:
-    result = session.execute(
+                        resolution: str) -> list[uuid.UUID]:
+    """Resolve the vehicle's open faults; their ids, oldest detection first."""
+    rows = session.execute(
         update(Fault).where(Fault.vehicle_id == vehicle_id, Fault.status.in_(OPEN_STATUSES))
         .values(status="resolved", resolved_at=resolved_at, resolution=resolution,
-                updated_at=utcnow()))
-    return result.rowcount
+                updated_at=utcnow()).returning(Fault.fault_id, Fault.detected_at))
+    return [fault_id for fault_id, _ in sorted(rows, key=lambda r: r[1])]
+
+
+def faults_by_id(session: Session, fault_ids) -> list[Fault]:
+    """The faults as stored now (refreshing any the session holds: they may have just been
+    updated by a statement of its own)."""
+    return list(session.scalars(select(Fault).where(Fault.fault_id.in_(list(fault_ids)))
+                                .execution_options(populate_existing=True)))
 
 
 def open_faults(session: Session, vehicle_id: str, version: str | None = None) -> list[Fault]:

@@ -7,6 +7,7 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
+from app.analysis.severity import Severity
 from app.schemas import Position
 
 FaultKind = Literal["tyre_under_inflation", "damper_wear", "spring_weakening"]
@@ -122,7 +123,11 @@ class FaultOut(BaseModel):
     evidence_from: dt.datetime = Field(description="Data time: start of the first window of "
                                                    "the evidence.")
     resolved_at: dt.datetime | None = Field(description="Data time of the resolution.")
-    resolution: Literal["returned_to_baseline", "baseline_reset", "operator"] | None
+    resolution: Literal["returned_to_baseline", "baseline_reset", "operator",
+                        "maintenance"] | None
+    severity: Severity = Field(description=(
+        "critical once the size reaches the kind's limit (a pressure drop of 20 % or more, UN "
+        "R141's warning level; damping -30 %; spring stiffness -25 %), else warning."))
     estimate: dict[str, float] = Field(
         description="pressure_drop_pct (tyre), damping_change_pct (damper) or "
                     "stiffness_change_pct (spring), with _std, and the ratio to baseline with "

@@ -10,9 +10,9 @@
 3. run :func:`detectors.pipeline.analyse_stream` on each run, the state carried through;
 4. in ONE write transaction: store the state (only if its revision is still the one read in 2,
    so a claim taken over or a baseline reset in the meantime makes this result stale and
-   nothing is written), the windows, the faults opened, updated and resolved, the batches
-   accounted for in the ledger (``analysed``, or ``late``: analysed in a late run), and complete
-   the claim. A batch leaves the ledger's view only by retention, which deletes only the
+   nothing is written), the windows, the faults opened, updated and resolved with their
+   webhook notifications (:func:`notify_faults`), the batches accounted for in the ledger
+   (``analysed``, or ``late``: analysed in a late run), and complete the claim. A batch leaves the ledger's view only by retention, which deletes only the
    samples of batches in it.
 
 A window is analysed once: the state's revision guards its cursor, and the windows' unique key
@@ -35,6 +35,7 @@ from sqlalchemy.orm import Session
 from app.analysis import repository
 from app.analysis.assembly import (Run, from_data_s, plan_late_runs, plan_runs, run_stream,
                                    to_data_s)
+from app.analysis.severity import severity
 from app.analysis.schemas import (BaselineOut, CornerHealth, EstimateOut, FaultOut, FaultPage,
                                   PeakOut, PrognosisOut, VehicleHealth, WindowOut)
 from app.core.db import Database
@@ -42,6 +43,7 @@ from app.core.errors import InvalidInput, NotFound
 from app.ingest.repository import read_channel
 from app.models import AnalysisWindow, DetectorStateRecord, Fault, utcnow
 from app.vehicles.repository import get_vehicle
+from app.webhooks import service as webhooks
 from app.work import repository as work
 from detectors.baseline import BASELINE_MOVING_S, PEAK_QUANTITIES
 from detectors.decision import FAULT_KINDS, DetectorState
@@ -117,6 +119,7 @@ def analyse_next(database: Database, worker_id: str, stale_after_s: float,
             return StepOutcome(vehicle_id, stored=False)
         repository.upsert_windows(session, result.windows)
         repository.upsert_faults(session, result.faults)
+        notify_faults(session, vehicle_id, result.events)
         repository.record_batches(session, vehicle_id, result.analysed_batches, "analysed")
         repository.record_batches(session, vehicle_id, result.late_batches, "late")
         if more:
@@ -192,6 +195,8 @@ class AnalysisResult:
     late_batches: list  #: analysed in late runs (they arrived after their data time was)
     opened: int
     resolved: int
+    #: (webhook event, fault id) of the step's fault changes, in order
+    events: list[tuple[str, uuid.UUID]] = dataclasses.field(default_factory=list)
 
 
 def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
@@ -237,7 +242,17 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
     fault_rows = [_fault_row(vehicle_id, f, version) for f, _ in faults.values()]
     return AnalysisResult(values, cursor, windows, fault_rows, analysed_batches, late_batches,
                           opened=sum(o for _, o in faults.values()),
-                          resolved=sum(f.status == "resolved" for f, _ in faults.values()))
+                          resolved=sum(f.status == "resolved" for f, _ in faults.values()),
+                          events=[(event, row["fault_id"])
+                                  for (f, opened), row in zip(faults.values(), fault_rows)
+                                  for event in _step_events(f, opened)])
+
+
+def _step_events(f: DetectedFault, opened: bool) -> list[str]:
+    """The notifications of one fault's changes in one step: opened, updated (at most once a
+    step, however many windows moved its estimate), resolved."""
+    last = "fault.resolved" if f.status == "resolved" else None if opened else "fault.updated"
+    return [e for e in ("fault.opened" if opened else None, last) if e]
 
 
 def _from_window(stream, k: int):
@@ -320,10 +335,21 @@ def reset_baseline(session: Session, vehicle_id: str) -> VehicleHealth:
         "state": state.to_dict(), "warm_start": warm,
         "analyzed_through": cursor, "baseline_status": state.baseline.status,
         "baseline_progress_s": state.baseline.progress_s})
-    repository.resolve_open_faults(session, vehicle_id, cursor, "baseline_reset")
+    resolved = repository.resolve_open_faults(session, vehicle_id, cursor, "baseline_reset")
+    notify_faults(session, vehicle_id, [("fault.resolved", f) for f in resolved])
     session.flush()
     session.expire_all()
     return health(session, vehicle_id)
+
+
+def notify_faults(session: Session, vehicle_id: str,
+                  events: list[tuple[str, uuid.UUID]]) -> None:
+    """The webhook notifications of a vehicle's fault changes, (event, fault id) in order, each
+    with the fault as stored now and as ``GET .../faults`` shows it; in the caller's
+    transaction, so they commit with the change."""
+    if events:
+        stored = {f.fault_id: f for f in repository.faults_by_id(session, {i for _, i in events})}
+        webhooks.notify(session, vehicle_id, [(e, fault_out(stored[i])) for e, i in events])
 
 
 # --- read-back --------------------------------------------------------------------------------
@@ -437,7 +463,8 @@ def faults(session: Session, vehicle_id: str, status: str | None, limit: int,
 def fault_out(f: Fault) -> FaultOut:
     return FaultOut(fault_id=str(f.fault_id), kind=f.kind, position=f.position, status=f.status,
                     detected_at=f.detected_at, evidence_from=f.evidence_from,
-                    resolved_at=f.resolved_at, resolution=f.resolution, estimate=f.estimate,
+                    resolved_at=f.resolved_at, resolution=f.resolution,
+                    severity=severity(f.kind, f.estimate), estimate=f.estimate,
                     evidence=f.evidence, detector_version=f.detector_version,
                     acknowledged_by=f.acknowledged_by, acknowledged_at=f.acknowledged_at)
 

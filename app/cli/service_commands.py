@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from app.cli import CLIError
-from app.cli.database import database_url, open_database, open_engine
+from app.cli.database import database_url, open_database, open_engine, settings
 
 #: uvicorn's C HTTP parser and event loop (uvicorn[standard]), named so that a missing one fails;
 #: `serve` runs the parser through app.ops.http_protocol (request-head limits).
@@ -11,12 +11,14 @@ UVICORN_HTTP, UVICORN_LOOP = "httptools", "uvloop"
 
 
 def cmd_serve(args) -> int:
-    """uvicorn, and an analysis worker thread unless RIDEWATCH_WORKER_IN_PROCESS=false; several
-    workers only with a session secret they share (each would draw its own)."""
+    """uvicorn, an analysis worker thread unless RIDEWATCH_WORKER_IN_PROCESS=false and a webhook
+    deliverer thread unless RIDEWATCH_WEBHOOK_IN_PROCESS=false; several workers only with a
+    session secret they share (each would draw its own)."""
     import uvicorn
 
     from app.analysis.config import WorkerSettings
     from app.analysis.worker import start_thread
+    from app.webhooks import deliverer
     from app.ops.http_protocol import PROTOCOL_PATH
     from app.ops.logging import log_config
     from app.ops.metrics import prepare_multiprocess
@@ -30,6 +32,9 @@ def cmd_serve(args) -> int:
     worker_settings = WorkerSettings()
     worker = (start_thread(database_url(), worker_settings)
               if worker_settings.in_process else None)
+    service_settings = settings()
+    delivery = (deliverer.start_thread(service_settings)
+                if service_settings.webhook_in_process else None)
     prepare_multiprocess(args.workers)
     try:
         uvicorn.run("app.main:create_app", factory=True, host=args.host, port=args.port,
@@ -39,10 +44,11 @@ def cmd_serve(args) -> int:
                     limit_concurrency=args.limit_concurrency, http=PROTOCOL_PATH,
                     loop=UVICORN_LOOP)
     finally:
-        if worker is not None:
-            thread, stop = worker
-            stop.set()
-            thread.join(30.0)
+        for started in (worker, delivery):
+            if started is not None:
+                thread, stop = started
+                stop.set()
+                thread.join(30.0)
     return 0
 
 

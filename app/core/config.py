@@ -63,6 +63,31 @@ class Settings(BaseSettings):
                     "decommissioned vehicle: how often its cache of device tokens asks the "
                     "database whether a right was withdrawn.")
 
+    webhook_allow_private: bool = Field(
+        False, description="Let webhooks target private, loopback and link-local addresses "
+                           "(refused by default: a webhook must not reach the service's own "
+                           "network on an admin's say).")
+    webhook_timeout_s: float = Field(
+        10.0, gt=0, le=60, description="Longest a webhook receiver may take to connect and "
+                                       "answer one delivery.")
+    webhook_retry_base_s: float = Field(
+        30.0, gt=0, description="First retry after this many seconds; each further retry "
+                                "waits twice as long, up to RIDEWATCH_WEBHOOK_RETRY_MAX_S.")
+    webhook_retry_max_s: float = Field(
+        3600.0, gt=0, description="Longest wait between two attempts of one delivery.")
+    webhook_retry_for_s: float = Field(
+        86400.0, gt=0, description="A delivery still failing this long after its first "
+                                   "attempt is given up (status failed).")
+    webhook_lease_s: float = Field(
+        60.0, gt=0, description="A deliverer holds a claimed delivery this long; a lease run "
+                                "out (its deliverer died) is taken over. Must exceed the "
+                                "timeout.")
+    webhook_poll_interval_s: float = Field(
+        1.0, gt=0, description="Sleep of a deliverer when nothing is due.")
+    webhook_in_process: bool = Field(
+        True, description="Run a webhook deliverer inside `ridewatch serve` "
+                          "(false when `ridewatch webhooks deliver` runs apart).")
+
     @field_validator("admin_token")
     @classmethod
     def _admin_token_strong(cls, value: SecretStr | None) -> SecretStr | None:

@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session
 
 from app.analysis import repository as analysis_repository
 from app.analysis.repository import OPEN_STATUSES
-from app.analysis.service import fault_out
+from app.analysis.service import fault_out, notify_faults
 from app.auth.service import Principal
 from app.core.errors import Conflict, InvalidInput, NotFound
 from app.dashboard import repository, transfer
@@ -188,7 +188,8 @@ def actor_name(session: Session, principal: Principal) -> str:
 
 def acknowledge(session: Session, fault_id: uuid.UUID, principal: Principal,
                 note: str | None = None) -> FaultDetail:
-    """An open fault becomes acknowledged; who and when are recorded. 409 unless open."""
+    """An open fault becomes acknowledged; who and when are recorded, and webhooks told
+    (``fault.acknowledged``). 409 unless open."""
     fault = _get_fault(session, fault_id)
     at, actor = utcnow(), actor_name(session, principal)
     if not repository.set_fault_status(session, fault_id, ("open",), {
@@ -196,6 +197,7 @@ def acknowledge(session: Session, fault_id: uuid.UUID, principal: Principal,
         raise Conflict(f"fault {fault_id} is {fault.status}; only an open fault can be "
                        "acknowledged", field="status")
     repository.record_action(session, fault_id, "acknowledge", actor, note, at)
+    notify_faults(session, fault.vehicle_id, [("fault.acknowledged", fault_id)])
     session.expire_all()
     return fault_detail(session, fault_id)
 
@@ -204,7 +206,8 @@ def resolve(session: Session, fault_id: uuid.UUID, principal: Principal,
             note: str | None = None) -> FaultDetail:
     """An open or acknowledged fault is resolved by an operator (``resolution`` ``operator``:
     neither the detectors' return to baseline nor a reset). ``resolved_at`` is a data time: the
-    vehicle's ``analyzed_through`` (not before ``detected_at``). Who and when are recorded."""
+    vehicle's ``analyzed_through`` (not before ``detected_at``). Who and when are recorded, and
+    webhooks told (``fault.resolved``)."""
     fault = _get_fault(session, fault_id)
     record = analysis_repository.get_state(session, fault.vehicle_id)
     through = record.analyzed_through if record else None
@@ -214,6 +217,7 @@ def resolve(session: Session, fault_id: uuid.UUID, principal: Principal,
             "status": "resolved", "resolved_at": resolved_at, "resolution": "operator"}):
         raise Conflict(f"fault {fault_id} is already resolved", field="status")
     repository.record_action(session, fault_id, "resolve", actor, note, at)
+    notify_faults(session, fault.vehicle_id, [("fault.resolved", fault_id)])
     session.expire_all()
     return fault_detail(session, fault_id)
 

@@ -1,0 +1,1 @@
+"""Fault notifications: webhooks, their outbox and deliverer, and vehicles' silences."""
