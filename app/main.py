@@ -24,6 +24,7 @@ from app.core.db import Database
 from app.core.ratelimit import TokenBucket
 from app.health.endpoints import router as health_router
 from app.ingest.endpoints import router as ingest_router
+from app.maintenance.endpoints import router as maintenance_router
 from app.jobs.endpoints import router as jobs_router
 from app.ops import metrics as ops_metrics
 from app.ops.middleware import RequestMiddleware
@@ -53,7 +54,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app, settings.retry_after_s)
     for router in (ingest_router, vehicles_router, analysis_router, health_router,
                    dashboard_router, ops_metrics.router, jobs_router, credentials_router,
-                   webhooks_router):
+                   webhooks_router, maintenance_router):
         app.include_router(router)
     web.install(app)
     app.state.metrics = ops_metrics.Metrics(database)

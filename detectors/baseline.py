@@ -17,6 +17,14 @@ k_t two to four times. Then per corner and parameter, on the conditioned ``x_i, 
 * centre the weighted mean with ``w* = 1 / (sigma_i^2 + tau^2)``, its std ``1 / sqrt(sum w*)``.
 
 The body and wheel-hop peaks (frequency, damping ratio) are kept as medians, for evidence.
+
+**Relearning a corner** (:func:`relearn`, after maintenance: a tyre inflated or replaced, a
+damper or spring replaced) while the rest stays monitored: the corner's samples start afresh
+from data time ``from_s`` on, its u prior is withdrawn (its windows are identified
+unconditioned, as while learning), and once it has ``BASELINE_MOVING_S`` of moving data of
+its own the relearned parameters' levels, u and the peaks are computed from the new samples as
+above; the parameters not relearned keep their levels (a worn damper is not learned as
+healthy because its tyre was pumped up).
 """
 
 from __future__ import annotations
@@ -62,6 +70,16 @@ def peak_values(result: CornerIdentification) -> dict[str, float]:
 
 
 @dataclass(frozen=True)
+class Relearning:
+    """A corner learning ``parameters`` again from data time ``from_s``: moving seconds so far."""
+
+    parameters: tuple[str, ...]
+    from_s: float
+    progress_s: float = 0.0
+    started_s: float | None = None
+
+
+@dataclass(frozen=True)
 class Baseline:
     """Learning samples, then the frozen per-corner levels (see module docstring).
 
@@ -80,6 +98,8 @@ class Baseline:
     levels: Mapping[str, Mapping[str, ParameterBaseline]] = field(default_factory=dict)
     gain_levels: Mapping[str, ParameterBaseline] = field(default_factory=dict)
     peaks: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    #: Corners of a ready baseline learning some levels again (:func:`relearn`).
+    relearning: Mapping[str, Relearning] = field(default_factory=dict)
 
     @property
     def ready(self) -> bool:
@@ -90,9 +110,10 @@ class Baseline:
         return self.gain_priors().get(position)
 
     def gain_priors(self) -> dict[str, GainPrior]:
-        """Position -> the corner's prior on u, for the corners a ready baseline monitors."""
+        """Position -> the corner's prior on u, for the corners a ready baseline monitors and
+        is not relearning."""
         return {p: GainPrior(level.log_ratio, float(np.sqrt(level.std**2 + level.tau**2 + GAIN_DRIFT**2)))
-                for p, level in self.gain_levels.items()}
+                for p, level in self.gain_levels.items() if p not in self.relearning}
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -107,6 +128,8 @@ class Baseline:
         d["peak_samples"] = {p: {k: tuple(v) for k, v in ps.items()} for p, ps in d["peak_samples"].items()}
         d["levels"] = {p: {k: ParameterBaseline(**v) for k, v in ps.items()} for p, ps in d["levels"].items()}
         d["gain_levels"] = {p: ParameterBaseline(**v) for p, v in d.get("gain_levels", {}).items()}
+        d["relearning"] = {p: Relearning(**dict(v, parameters=tuple(v["parameters"])))
+                           for p, v in d.get("relearning", {}).items()}
         return cls(**d)
 
 
@@ -139,14 +162,25 @@ def _corner_levels(samples) -> tuple[ParameterBaseline, dict[str, ParameterBasel
     return gain, {name: robust_level(x[:, k], sd[:, k]) for k, name in enumerate(PARAMETERS)}
 
 
-def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentification],
-                    moving_s: float) -> Baseline:
-    """Add one window's identifications (position -> result, unconditioned) while learning;
-    freeze when done. Only windows with at least one usable corner count; a ready baseline is
-    returned unchanged."""
-    usable = {p: r for p, r in results.items() if r.usable}
-    if baseline.ready or not usable:
+def relearn(baseline: Baseline, position: str, parameters: tuple[str, ...],
+            from_s: float) -> Baseline:
+    """The corner learns ``parameters`` again from data time ``from_s`` (module docstring); a
+    corner already relearning adds them and starts again. A baseline still learning starts
+    afresh; one not monitoring the corner is returned unchanged."""
+    if not baseline.ready:
+        return Baseline()
+    if position not in baseline.levels:
         return baseline
+    before = baseline.relearning.get(position)
+    names = tuple(n for n in PARAMETERS if n in parameters or (before and n in before.parameters))
+    return dataclasses.replace(
+        baseline, relearning={**baseline.relearning, position: Relearning(names, from_s)},
+        samples={**baseline.samples, position: ()},
+        peak_samples={**baseline.peak_samples, position: {}})
+
+
+def _add_samples(baseline: Baseline, usable: Mapping[str, CornerIdentification]):
+    """(samples, peak_samples) with each usable corner's window added."""
     samples = dict(baseline.samples)
     peak_samples = {p: dict(v) for p, v in baseline.peak_samples.items()}
     for p, r in usable.items():
@@ -155,13 +189,57 @@ def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentificati
         peak_samples.setdefault(p, {})
         for name, value in peak_values(r).items():
             peak_samples[p][name] = peak_samples[p].get(name, ()) + (value,)
+    return samples, peak_samples
+
+
+def _medians(peak_samples: Mapping[str, tuple[float, ...]]) -> dict[str, float]:
+    return {name: float(np.median(v)) for name, v in peak_samples.items()}
+
+
+def _update_relearning(baseline: Baseline, usable: Mapping[str, CornerIdentification],
+                       moving_s: float) -> Baseline:
+    """One window through the corners relearning: their samples from ``from_s`` on, and the
+    new levels once a corner has learned enough."""
+    taken = {p: r for p, r in usable.items()
+             if p in baseline.relearning and r.start_s >= baseline.relearning[p].from_s}
+    if not taken:
+        return baseline
+    samples, peak_samples = _add_samples(baseline, taken)
+    relearning, levels = dict(baseline.relearning), dict(baseline.levels)
+    gain_levels, peaks = dict(baseline.gain_levels), dict(baseline.peaks)
+    for p, r in taken.items():
+        old = relearning[p]
+        now = dataclasses.replace(old, progress_s=old.progress_s + moving_s,
+                                  started_s=old.started_s if old.started_s is not None else r.start_s)
+        if now.progress_s < BASELINE_MOVING_S:
+            relearning[p] = now
+            continue
+        gain_levels[p], new = _corner_levels(samples[p])
+        levels[p] = {n: new[n] if n in now.parameters else level for n, level in levels[p].items()}
+        peaks[p] = _medians(peak_samples[p])
+        del relearning[p]
+    return dataclasses.replace(baseline, samples=samples, peak_samples=peak_samples, levels=levels,
+                               gain_levels=gain_levels, peaks=peaks, relearning=relearning)
+
+
+def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentification],
+                    moving_s: float) -> Baseline:
+    """Add one window's identifications (position -> result, unconditioned) while learning;
+    freeze when done. Only windows with at least one usable corner count; a ready baseline
+    takes them only at corners relearning (:func:`relearn`)."""
+    usable = {p: r for p, r in results.items() if r.usable}
+    if baseline.ready:
+        return _update_relearning(baseline, usable, moving_s)
+    if not usable:
+        return baseline
+    samples, peak_samples = _add_samples(baseline, usable)
     start = baseline.started_s if baseline.started_s is not None else min(r.start_s for r in usable.values())
     progress = baseline.progress_s + moving_s
     if progress < BASELINE_MOVING_S:
         return dataclasses.replace(baseline, progress_s=progress, started_s=start, samples=samples,
                                    peak_samples=peak_samples)
     corners = {p: _corner_levels(s) for p, s in samples.items()}
-    peaks = {p: {name: float(np.median(v)) for name, v in s.items()} for p, s in peak_samples.items()}
+    peaks = {p: _medians(s) for p, s in peak_samples.items()}
     return Baseline(status="ready", progress_s=progress, started_s=start,
                     ready_s=max(r.end_s for r in usable.values()), samples=samples,
                     peak_samples=peak_samples, levels={p: lv for p, (_, lv) in corners.items()},

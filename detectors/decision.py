@@ -59,7 +59,8 @@ fault's level by Wald's odds of 1000:1: ``R_n = max(0, R_{n-1} + l_n)``,
 units of ``s_n``, resolved when ``R_n > log 1000``; the chain then starts afresh.
 
 Payload, speed and road are nuisance parameters of the identification, not chains: they never
-raise a fault. No decision is taken while the baseline is learning.
+raise a fault. No decision is taken while the baseline is learning, nor on a parameter its
+corner is relearning after maintenance (:func:`relearn_corner`).
 """
 
 from __future__ import annotations
@@ -76,7 +77,7 @@ import scipy.stats
 from model.parameters import VehicleParameters, pressure_drop_pct
 
 from .version import DETECTOR_VERSION
-from .baseline import PARAMETERS, Baseline, peak_values, update_baseline
+from .baseline import PARAMETERS, Baseline, peak_values, relearn, update_baseline
 from .identification import Z95, CornerIdentification
 from .windows import WINDOW_S
 
@@ -315,11 +316,29 @@ def step(state: DetectorState, results: Mapping[str, CornerIdentification], movi
     for position, result in results.items():
         if not result.usable or position not in state.baseline.levels:
             continue
+        relearning = state.baseline.relearning.get(position)
         for name in PARAMETERS:
+            if relearning is not None and name in relearning.parameters:
+                continue
             key = f"{position}/{name}"
             chains[key], fault, event = _advance(chains.get(key, Chain()), name, position,
                                                  result, state.baseline, params)
             if event:
                 events[event].append(fault)
-    new = dataclasses.replace(state, chains=chains, analyzed_through_s=end)
+    new = dataclasses.replace(state, chains=chains, analyzed_through_s=end,
+                              baseline=update_baseline(state.baseline, results, moving_s))
     return Step(new, **{k: tuple(v) for k, v in events.items()})
+
+
+def relearn_corner(state: DetectorState, position: str, parameters: tuple[str, ...],
+                   from_s: float) -> DetectorState:
+    """The state after maintenance at a corner: its ``parameters`` learned again from data time
+    ``from_s`` (:func:`detectors.baseline.relearn`) and their chains started afresh, so their
+    open faults leave the state (the caller records how they were resolved). A baseline still
+    learning starts afresh, with every chain."""
+    baseline = relearn(state.baseline, position, parameters, from_s)
+    if not baseline.ready:
+        return dataclasses.replace(state, baseline=baseline, chains={})
+    chains = {k: c for k, c in state.chains.items()
+              if k not in {f"{position}/{name}" for name in parameters}}
+    return dataclasses.replace(state, baseline=baseline, chains=chains)

@@ -18,8 +18,12 @@ from app.models import (AnalysedBatch, AnalysisWindow, Batch, Chunk, DetectorSta
 OPEN_STATUSES = ("open", "acknowledged")
 
 
-def get_state(session: Session, vehicle_id: str) -> DetectorStateRecord | None:
-    return session.get(DetectorStateRecord, vehicle_id)
+def get_state(session: Session, vehicle_id: str, lock: bool = False
+              ) -> DetectorStateRecord | None:
+    """The vehicle's state row; ``lock``: held until commit (PostgreSQL), so that a change
+    made from it cannot be overtaken by a worker's step."""
+    return session.get(DetectorStateRecord, vehicle_id, with_for_update=lock or None,
+                       populate_existing=lock)
 
 
 def active_version(session: Session, vehicle_id: str) -> str | None:

@@ -30,7 +30,7 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 #: Modules under app.cli that contribute command groups, in help order.
 COMMAND_MODULES = ("model_commands", "service_commands", "admin_commands", "analysis_commands",
-                   "ops_commands", "reanalyze_commands")
+                   "ops_commands", "reanalyze_commands", "notification_commands")
 
 
 class CLIError(Exception):

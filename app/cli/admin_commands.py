@@ -206,6 +206,7 @@ def cmd_vehicles_token(args) -> int:
 
 
 def register(subparsers) -> None:
+    from app.cli import notification_commands
     from model.parameters import DEFAULT_PROFILE
 
     keys = subparsers.add_parser("keys", help="API keys and device tokens")
@@ -259,3 +260,4 @@ def register(subparsers) -> None:
     p = vsub.add_parser("token", help="issue a further device token and print it (once)")
     p.add_argument("vehicle_id")
     p.set_defaults(func=cmd_vehicles_token)
+    notification_commands.register_vehicle_commands(vsub)
