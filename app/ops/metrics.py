@@ -10,6 +10,11 @@
   ``ridewatch_analysis_pending_batches{vehicle_id}``: batches waiting for the analysis;
   both read from the database at scrape time, so they are the fleet's, not one process's.
 * ``ridewatch_database_up``: 1 if that read succeeded.
+* ``ridewatch_open_faults{kind, position, severity}``: open and acknowledged faults of each
+  vehicle's active version, every combination present (0 when none), no per-vehicle label;
+* ``ridewatch_webhook_deliveries{outcome}``: the outbox by status, pending, delivered, failed
+  (given up), dropped (held by a silence for a fault resolved meanwhile); whichever process
+  delivered them. Both are read from the database at scrape time too.
 
 Several uvicorn workers: with ``PROMETHEUS_MULTIPROC_DIR`` set (``ridewatch serve`` sets it
 to a fresh directory when ``--workers`` > 1), each worker writes its counters to files there
@@ -21,6 +26,8 @@ from __future__ import annotations
 import datetime as dt
 import os
 import tempfile
+import typing
+import collections
 from pathlib import Path
 
 from fastapi import APIRouter, Request, Response
@@ -34,7 +41,13 @@ from app.api.deps import Reader
 from app.api.errors import error_responses
 from app.core.db import Database
 from app.core.errors import Unavailable
-from app.models import AnalysisWork, DetectorStateRecord, Vehicle
+from app.analysis.repository import OPEN_STATUSES
+from app.analysis.schemas import FaultKind
+from app.analysis.severity import SEVERITIES, severity
+from app.models import AnalysisWork, DetectorStateRecord, Fault, Vehicle
+from app.webhooks import repository as webhook_repository
+from app.webhooks.schemas import DeliveryStatus
+from model.parameters import CORNERS
 
 MULTIPROCESS_ENV = "PROMETHEUS_MULTIPROC_DIR"
 #: Latency buckets, s: an upload takes milliseconds; a re-analysis request may take seconds.
@@ -70,6 +83,7 @@ class Metrics:
         self.batches = Counter("ridewatch_batches", "Uploaded batches by outcome.",
                                ["outcome"], registry=self.registry)
         self.analysis = AnalysisLagCollector(database)
+        self.alerts = AlertsCollector(database)
 
     def observe(self, method: str, route: str, status: int, duration_s: float) -> None:
         """Count one answered request."""
@@ -86,6 +100,7 @@ class Metrics:
             MultiProcessCollector(registry)
         analysis = CollectorRegistry()
         analysis.register(self.analysis)
+        analysis.register(self.alerts)
         return generate_latest(registry) + generate_latest(analysis)
 
 
@@ -127,6 +142,42 @@ class AnalysisLagCollector:
                 .order_by(Vehicle.vehicle_id)).all()
 
 
+class AlertsCollector:
+    """Open faults by kind, position and severity, and webhook deliveries by outcome, read
+    from the database at each scrape (a failed read leaves them out; ``database_up`` tells)."""
+
+    def __init__(self, database: Database):
+        self.database = database
+
+    def collect(self):
+        faults = GaugeMetricFamily("ridewatch_open_faults",
+                                   "Open and acknowledged faults (active versions).",
+                                   labels=["kind", "position", "severity"])
+        deliveries = GaugeMetricFamily("ridewatch_webhook_deliveries",
+                                       "Webhook deliveries in the outbox by outcome.",
+                                       labels=["outcome"])
+        try:
+            with self.database.read() as session:
+                open_rows = session.execute(
+                    select(Fault.kind, Fault.position, Fault.estimate)
+                    .where(Fault.status.in_(OPEN_STATUSES),
+                           Fault.detector_version == select(DetectorStateRecord.detector_version)
+                           .where(DetectorStateRecord.vehicle_id == Fault.vehicle_id)
+                           .scalar_subquery())).all()
+                outcomes = webhook_repository.status_counts(session)
+        except Unavailable:
+            return
+        counts = collections.Counter((kind, position, severity(kind, estimate))
+                                     for kind, position, estimate in open_rows)
+        for kind in typing.get_args(FaultKind):
+            for position in CORNERS:
+                for level in SEVERITIES:
+                    faults.add_metric([kind, position, level], counts[kind, position, level])
+        for outcome in typing.get_args(DeliveryStatus):
+            deliveries.add_metric([outcome], outcomes.get(outcome, 0))
+        yield from (faults, deliveries)
+
+
 def analysis_lag_s(pending_from: dt.datetime | None, pending_until: dt.datetime | None,
                    analyzed_through: dt.datetime | None) -> float:
     """Seconds of data time stored and not analysed: pending_until - max(analyzed_through,
@@ -145,5 +196,6 @@ router = APIRouter(tags=["operations"])
                              "description": "Prometheus text exposition format."},
                        **error_responses(401, 403, 503)})
 def metrics(request: Request, _: Reader) -> Response:
-    """Requests, latencies, batches stored and duplicated, analysis lag per vehicle."""
+    """Requests, latencies, batches stored and duplicated, analysis lag per vehicle, open
+    faults by kind, position and severity, webhook deliveries by outcome."""
     return Response(request.app.state.metrics.exposition(), media_type=CONTENT_TYPE_LATEST)

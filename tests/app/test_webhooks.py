@@ -10,6 +10,7 @@ import threading
 
 import pytest
 from fastapi.testclient import TestClient
+from prometheus_client.parser import text_string_to_metric_families
 from ingest_helpers import ADMIN, ADMIN_TOKEN, error_of
 from sqlalchemy import update
 from webhook_receiver import receiving
@@ -341,3 +342,31 @@ def test_invalid_silences_name_the_field(client, fleet, until, field):
     unknown = client.put("/api/v1/vehicles/nope/silence", headers=ADMIN, json={
         "until": (utcnow() + dt.timedelta(hours=1)).isoformat()})
     assert unknown.status_code == 404
+
+
+def _gauges(client, name: str) -> dict[tuple, float]:
+    families = text_string_to_metric_families(client.get("/metrics", headers=ADMIN).text)
+    return {tuple(sorted(s.labels.items())): s.value
+            for f in families if f.name == name for s in f.samples}
+
+
+def test_metrics_count_open_faults_by_severity_and_deliveries_by_outcome(
+        client, database, settings, fleet):
+    faults = _gauges(client, "ridewatch_open_faults")
+    assert len(faults) == 3 * 4 * 2 and sum(faults.values()) == 1  # the resolved one is not
+    key = (("kind", "tyre_under_inflation"), ("position", "front_left"),
+           ("severity", "critical"))
+    assert faults[key] == 1
+    assert not any("vehicle_id" in dict(k) for k in faults)
+    with receiving(answers=[500]) as receiver:
+        _create(client, receiver.url)
+        client.post(f"/api/v1/faults/{fleet['open_fault_id']}/acknowledge", headers=ADMIN)
+        _deliver(database, settings)
+        assert _gauges(client, "ridewatch_webhook_deliveries") == {
+            (("outcome", "pending"),): 1, (("outcome", "delivered"),): 0,
+            (("outcome", "failed"),): 0, (("outcome", "dropped"),): 0}
+        _make_due(database)
+        _deliver(database, settings)
+    assert _gauges(client, "ridewatch_webhook_deliveries")[(("outcome", "delivered"),)] == 1
+    client.post(f"/api/v1/faults/{fleet['open_fault_id']}/resolve", headers=ADMIN)
+    assert sum(_gauges(client, "ridewatch_open_faults").values()) == 0
