@@ -6,13 +6,17 @@ between deliverers, silences."""
 from __future__ import annotations
 
 import datetime as dt
+import os
+import subprocess
 import threading
 
+import httpx
 import pytest
 from fastapi.testclient import TestClient
 from prometheus_client.parser import text_string_to_metric_families
 from ingest_helpers import ADMIN, ADMIN_TOKEN, error_of
 from sqlalchemy import update
+from test_server import RIDEWATCH, serving
 from webhook_receiver import receiving
 
 from app.auth.service import issue_token
@@ -370,3 +374,63 @@ def test_metrics_count_open_faults_by_severity_and_deliveries_by_outcome(
     assert _gauges(client, "ridewatch_webhook_deliveries")[(("outcome", "delivered"),)] == 1
     client.post(f"/api/v1/faults/{fleet['open_fault_id']}/resolve", headers=ADMIN)
     assert sum(_gauges(client, "ridewatch_open_faults").values()) == 0
+
+
+#: Bound of the waits on a receiver (a condition is awaited; this only turns a hang into a
+#: failure; a deliverer process needs seconds to import on a loaded machine).
+PROCESS_WAIT_S = 120.0
+
+
+@pytest.mark.slow
+def test_serve_delivers_in_process(database_url, database, receiver):
+    fleet = seed_example(database)
+    env = {"RIDEWATCH_WEBHOOK_ALLOW_PRIVATE": "true", "RIDEWATCH_WEBHOOK_POLL_INTERVAL_S": "0.1"}
+    with serving(database_url, extra_env=env) as base:
+        created = httpx.post(f"{base}/api/v1/webhooks", headers=ADMIN, json={
+            "url": receiver.url, "events": ["fault.acknowledged"], "secret": SECRET})
+        assert created.status_code == 201, created.text
+        acknowledged = httpx.post(f"{base}/api/v1/faults/{fleet['open_fault_id']}/acknowledge",
+                                  headers=ADMIN)
+        assert acknowledged.status_code == 200
+        [got] = receiver.wait_for(1, PROCESS_WAIT_S)
+    assert got.signed_with(SECRET) and got.body["fault"]["status"] == "acknowledged"
+
+
+@pytest.mark.slow
+def test_a_deliverer_killed_mid_delivery_and_a_receiver_down_lose_nothing(
+        client, database_url, database, fleet):
+    """`ridewatch webhooks deliver` is SIGKILLed while the receiver holds its first request;
+    the receiver then fails twice more and heals; a second deliverer takes the lease over once
+    it runs out and delivers both notifications, in order."""
+    env = {**os.environ, "RIDEWATCH_DATABASE_URL": database_url,
+           "RIDEWATCH_WEBHOOK_ALLOW_PRIVATE": "true", "RIDEWATCH_WEBHOOK_TIMEOUT_S": "2",
+           "RIDEWATCH_WEBHOOK_LEASE_S": "3", "RIDEWATCH_WEBHOOK_RETRY_BASE_S": "0.2",
+           "RIDEWATCH_WEBHOOK_POLL_INTERVAL_S": "0.1"}
+    hang = threading.Event()
+    with receiving(answers=[500, 500, 500], hold_first=hang) as receiver:
+        webhook_id = _create(client, receiver.url)
+        fault_id = fleet["open_fault_id"]
+        client.post(f"/api/v1/faults/{fault_id}/acknowledge", headers=ADMIN)
+        client.post(f"/api/v1/faults/{fault_id}/resolve", headers=ADMIN)
+        first = subprocess.Popen([RIDEWATCH, "webhooks", "deliver"], env=env,
+                                 stderr=subprocess.DEVNULL)
+        try:
+            receiver.wait_until_received(1, PROCESS_WAIT_S)
+        finally:
+            first.kill()
+            first.wait()
+        [held] = [d for d in _deliveries(client, webhook_id) if d["event"] == "fault.acknowledged"]
+        assert held["status"] == "pending" and held["attempts"] == 0  # died before recording
+        hang.set()
+        second = subprocess.Popen([RIDEWATCH, "webhooks", "deliver"], env=env,
+                                  stderr=subprocess.DEVNULL)
+        try:
+            got = receiver.wait_for(2, PROCESS_WAIT_S)
+        finally:
+            second.terminate()
+            second.wait()
+    delivered = receiver.delivered()
+    assert [r.body["event"] for r in delivered] == ["fault.acknowledged", "fault.resolved"]
+    assert len(got) >= 5  # the hung one, two more failures, then both
+    statuses = {d["event"]: (d["status"], d["attempts"]) for d in _deliveries(client, webhook_id)}
+    assert statuses == {"fault.acknowledged": ("delivered", 3), "fault.resolved": ("delivered", 1)}

@@ -34,11 +34,18 @@ class Receiver:
     answers: list[int] = field(default_factory=list)  #: statuses to answer first, in order
     received: list[Received] = field(default_factory=list)
     answered: list[int] = field(default_factory=list)
+    #: when set: the first request waits until it is set (a receiver hung mid-delivery)
+    hold_first: threading.Event | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
     arrived: threading.Condition = field(init=False)
 
     def __post_init__(self):
         self.arrived = threading.Condition(self.lock)
+
+    def wait_until_received(self, n: int, timeout_s: float) -> None:
+        """Until ``n`` requests have arrived, answered or not."""
+        with self.arrived:
+            assert self.arrived.wait_for(lambda: len(self.received) >= n, timeout_s)
 
     def wait_for(self, n: int, timeout_s: float) -> list[Received]:
         """The requests once at least ``n`` answered 2xx have arrived (a condition, not a
@@ -56,9 +63,10 @@ class Receiver:
 
 
 @contextlib.contextmanager
-def receiving(answers: list[int] | None = None, location: str = "http://127.0.0.1:9/elsewhere"):
-    """A receiver on 127.0.0.1 at a free port; ``answers`` as in :class:`Receiver`; a 3xx
-    answer points at ``location``."""
+def receiving(answers: list[int] | None = None, location: str = "http://127.0.0.1:9/elsewhere",
+              hold_first: threading.Event | None = None):
+    """A receiver on 127.0.0.1 at a free port; ``answers`` and ``hold_first`` as in
+    :class:`Receiver`; a 3xx answer points at ``location``."""
     receiver: Receiver
 
     class Handler(http.server.BaseHTTPRequestHandler):
@@ -70,6 +78,9 @@ def receiving(answers: list[int] | None = None, location: str = "http://127.0.0.
                                                    self.headers.items()}, raw))
                 receiver.answered.append(status)
                 receiver.arrived.notify_all()
+                first = len(receiver.received) == 1
+            if first and receiver.hold_first is not None:
+                receiver.hold_first.wait()
             self.send_response(status)
             if 300 <= status < 400:
                 self.send_header("Location", location)
@@ -81,7 +92,7 @@ def receiving(answers: list[int] | None = None, location: str = "http://127.0.0.
 
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
     receiver = Receiver(f"http://127.0.0.1:{server.server_address[1]}/hooks/ridewatch",
-                        list(answers or []))
+                        list(answers or []), hold_first=hold_first)
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
     try:
