@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from markupsafe import Markup
 
 from app.analysis.schemas import FaultOut
 from app.dashboard.schemas import TransferFunctions, Trend
+from app.maintenance.schemas import MaintenanceEventOut
 from app.web.plots import Series, line_chart
 
 BASELINE, CURRENT = "#37474f", "#c62828"
@@ -19,11 +22,15 @@ def _corner(position: str) -> str:
     return position.replace("_", " ")
 
 
-def trend_charts(trend: Trend, faults: list[FaultOut]) -> list[Markup]:
-    """Parameter ratios, wheel-hop and body frequencies of a corner over data time."""
+def trend_charts(trend: Trend, faults: list[FaultOut],
+                 events: Sequence[MaintenanceEventOut] = ()) -> list[Markup]:
+    """Parameter ratios, wheel-hop and body frequencies of a corner over data time, with its
+    faults' detections and the vehicle's maintenance events marked."""
     t = [p.bucket_start for p in trend.points]
     corner = _corner(trend.position)
     markers = [(f.detected_at, f"{f.kind.replace('_', ' ')} detected") for f in faults]
+    markers += [(e.at, e.kind.replace("_", " ") + (f" {_corner(e.position)}" if e.position
+                                                  else "")) for e in events]
     ratio = line_chart([Series(label, t, [p.mean[q] for p in trend.points], colour)
                         for q, (label, colour) in RATIO_COLOURS.items()],
                        title=f"Parameter ratios, {corner} (mean per {trend.resolution})",

@@ -24,6 +24,7 @@ from app.auth import service as auth
 from app.core.errors import Conflict, Forbidden, InvalidInput, RidewatchError
 from app.dashboard import service
 from app.dashboard.schemas import RESOLUTIONS_S
+from app.maintenance import service as maintenance
 from app.models import utcnow
 from app.web import charts, session as sessions
 from app.web.session import LOGIN_COOKIE, LOGIN_TTL_S, SESSION_COOKIE, SESSION_TTL_S, WebSession
@@ -195,13 +196,16 @@ def vehicle_page(request: Request, vehicle_id: str, web: WebSessionDep, database
         coverage = service.coverage(session, vehicle_id, since=until - dt.timedelta(days=14),
                                     until=until + dt.timedelta(days=1))
         transfer = service.corner_transfer(session, vehicle_id, position)
+        events = maintenance.list_events(session, vehicle_id,
+                                         since=until - TREND_SPAN[resolution],
+                                         until=until + dt.timedelta(seconds=1)).items
         row = next((v for v in service.fleet(session, prefix=vehicle_id, limit=1000).items
                     if v.vehicle_id == vehicle_id), None)
     corner_faults = [f for f in faults if f.position == position]
     return _render(request, "vehicle.html", web, vehicle_id=vehicle_id, health=health, row=row,
                    faults=faults, position=position, positions=CORNERS, resolution=resolution,
                    resolutions=list(RESOLUTIONS_S), coverage=coverage.days[::-1],
-                   trend_charts=charts.trend_charts(trend, corner_faults),
+                   trend_charts=charts.trend_charts(trend, corner_faults, events),
                    transfer_charts=charts.transfer_charts(transfer, "latest window")
                    if transfer else [])
 

@@ -6,6 +6,7 @@ real receiver on loopback is told of it all."""
 from __future__ import annotations
 
 import datetime as dt
+import re
 
 import pytest
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, error_of, register
@@ -181,3 +182,24 @@ def test_a_replaced_tyre_is_learned_anew_and_the_receiver_is_told(client, settin
     assert [(b["event"], b["fault"]["fault_id"]) for b in got] == [
         ("fault.opened", fault["fault_id"]), ("fault.resolved", fault["fault_id"])]
     assert got[1]["fault"]["resolution"] == "maintenance"
+
+
+def _signed_in(client) -> None:
+    """Sign the test client in to the dashboard with the admin token (its cookies kept)."""
+    form = client.get("/dashboard/login")
+    login_token = re.search(r'name="login_token" value="([^"]+)"', form.text).group(1)
+    signed_in = client.post("/dashboard/login", follow_redirects=False,
+                            data={"login_token": login_token, "api_key": ADMIN_TOKEN})
+    assert signed_in.status_code == 303, signed_in.text
+
+
+def test_the_vehicle_page_marks_events_on_its_charts_and_shows_severity(client, fleet):
+    _post(client, "zafira-001", kind="tyre_inflated", position="front_left",
+          at=(fleet["now"] - dt.timedelta(hours=2)).isoformat())
+    _signed_in(client)
+    page = client.get("/dashboard/vehicles/zafira-001?position=front_left&resolution=hour").text
+    charts = re.findall(r"<svg.*?</svg>", page, flags=re.S)
+    assert len(charts) >= 3
+    for chart in charts[:3]:  # the ratio, wheel-hop and body trends
+        assert "tyre inflated front left" in chart
+    assert 'class="severity severity-critical"' in page  # the seeded tyre fault, 28.6 % low
