@@ -209,8 +209,8 @@ def _update_relearning(baseline: Baseline, usable: Mapping[str, CornerIdentifica
     gain_levels, peaks = dict(baseline.gain_levels), dict(baseline.peaks)
     for p, r in taken.items():
         old = relearning[p]
-        now = dataclasses.replace(old, progress_s=old.progress_s + moving_s,
-                                  started_s=old.started_s if old.started_s is not None else r.start_s)
+        started_s = old.started_s if old.started_s is not None else r.start_s
+        now = dataclasses.replace(old, progress_s=old.progress_s + moving_s, started_s=started_s)
         if now.progress_s < BASELINE_MOVING_S:
             relearning[p] = now
             continue

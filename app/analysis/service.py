@@ -12,8 +12,9 @@
    so a claim taken over or a baseline reset in the meantime makes this result stale and
    nothing is written), the windows, the faults opened, updated and resolved with their
    webhook notifications (:func:`notify_faults`), the batches accounted for in the ledger
-   (``analysed``, or ``late``: analysed in a late run), and complete the claim. A batch leaves the ledger's view only by retention, which deletes only the
-   samples of batches in it.
+   (``analysed``, or ``late``: analysed in a late run), and complete the claim. A batch
+   leaves the ledger's view only by retention, which deletes only the samples of batches in
+   it.
 
 A window is analysed once: the state's revision guards its cursor, and the windows' unique key
 (vehicle, position, start, detector_version) backs it up. A crash before step 4 loses nothing:

@@ -1,6 +1,8 @@
 """Read-only access for teams that bring their own Grafana: the report views and a role.
 
-Migration 0003 creates the views (:data:`REPORT_VIEWS`). On PostgreSQL a view reads its tables
+Migrations 0003 and 0008 (``report_annotations``: maintenance events with the ``time``,
+``text`` and ``tags`` columns of Grafana's SQL annotation queries) create the views
+(:data:`REPORT_VIEWS`). On PostgreSQL a view reads its tables
 with its owner's rights, so a role granted SELECT on the views alone sees those columns and
 nothing else (no credentials, no raw samples). ``READONLY_ROLE_SQL`` creates such a role; run it
 as the database owner with the names and the password filled in::
@@ -13,7 +15,7 @@ as the database owner with the names and the password filled in::
 from __future__ import annotations
 
 REPORT_VIEWS = ("report_fleet_status", "report_faults", "report_windows",
-                "report_coverage_daily")
+                "report_coverage_daily", "report_annotations")
 
 READONLY_ROLE_SQL = """\
 CREATE ROLE {role} LOGIN PASSWORD '{password}';

@@ -2,10 +2,10 @@
 
 | kind | faults resolved (open, evidence begun before ``at``) | learned again |
 |---|---|---|
-| ``tyre_inflated``, ``tyre_replaced`` | ``tyre_under_inflation`` at the corner | the corner's tyre |
-| ``tyres_rotated`` | ``tyre_under_inflation`` at every corner | every corner's tyre |
-| ``damper_replaced`` | ``damper_wear`` at the corner | the corner's damper |
-| ``spring_replaced`` | ``spring_weakening`` at the corner | the corner's spring |
+| ``tyre_inflated``, ``tyre_replaced`` | ``tyre_under_inflation`` at the corner | its tyre |
+| ``tyres_rotated`` | ``tyre_under_inflation`` at every corner | every tyre |
+| ``damper_replaced`` | ``damper_wear`` at the corner | its damper |
+| ``spring_replaced`` | ``spring_weakening`` at the corner | its spring |
 | ``other`` | none | nothing (an annotation) |
 
 Faults resolve with ``resolution: maintenance`` at ``at`` (their detection if later), and
