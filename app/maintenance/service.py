@@ -105,5 +105,9 @@ def record(session: Session, vehicle_id: str, body: MaintenanceEventIn,
 def list_events(session: Session, vehicle_id: str, since: dt.datetime | None = None,
                 until: dt.datetime | None = None) -> MaintenanceEventList:
     _require_vehicle(session, vehicle_id)
+    for name, value in (("since", since), ("until", until)):
+        if value is not None and value.tzinfo is None:
+            raise InvalidInput(f"{name} needs a time zone (e.g. 2026-12-12T10:00:00Z)",
+                               field=name)
     return MaintenanceEventList(items=[_out(e) for e in repository.events(session, vehicle_id,
                                                                           since, until)])

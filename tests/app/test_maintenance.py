@@ -203,3 +203,9 @@ def test_the_vehicle_page_marks_events_on_its_charts_and_shows_severity(client, 
     for chart in charts[:3]:  # the ratio, wheel-hop and body trends
         assert "tyre inflated front left" in chart
     assert 'class="severity severity-critical"' in page  # the seeded tyre fault, 28.6 % low
+
+
+def test_a_listing_range_without_a_time_zone_is_refused(client, fleet):
+    response = client.get("/api/v1/vehicles/zafira-001/events", headers=ADMIN,
+                          params={"since": "2026-12-01T00:00:00"})
+    assert response.status_code == 422 and error_of(response)["field"] == "since"

@@ -434,3 +434,11 @@ def test_a_deliverer_killed_mid_delivery_and_a_receiver_down_lose_nothing(
     assert len(got) >= 5  # the hung one, two more failures, then both
     statuses = {d["event"]: (d["status"], d["attempts"]) for d in _deliveries(client, webhook_id)}
     assert statuses == {"fault.acknowledged": ("delivered", 3), "fault.resolved": ("delivered", 1)}
+
+
+def test_ids_beyond_the_columns_are_invalid_not_errors(client):
+    huge = client.get(f"/api/v1/webhooks/{2**40}/deliveries", headers=ADMIN)
+    assert huge.status_code == 422 and error_of(huge)["field"] == "path.webhook_id"
+    before = client.get("/api/v1/webhooks/1/deliveries", headers=ADMIN,
+                        params={"before": 2**70})
+    assert before.status_code == 422 and error_of(before)["field"] == "query.before"

@@ -1,0 +1,63 @@
+"""`ridewatch webhooks ...` and `vehicles silence|unsilence|event|events` on a real database,
+SQLite and PostgreSQL, with a real receiver on loopback."""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+
+import pytest
+from test_cli_admin import cli  # noqa: F401 - the fixture: (status, stdout, stderr) of a command
+from webhook_receiver import receiving
+
+from app.bench.dashboard import seed_example
+from app.models import utcnow
+
+SECRET = "a-receiver-secret-0123456789"
+
+
+@pytest.fixture(autouse=True)
+def _loopback_webhooks(monkeypatch):
+    """Webhooks to the loopback receiver allowed (read when the first command reads its
+    settings, after the ``cli`` fixture cleared them)."""
+    monkeypatch.setenv("RIDEWATCH_WEBHOOK_ALLOW_PRIVATE", "true")
+
+
+def test_webhooks_and_maintenance_from_the_command_line(cli, database):
+    fleet = seed_example(database)
+    with receiving() as receiver:
+        status, out, _ = cli("webhooks", "add", receiver.url, "--event", "fault.resolved",
+                             "--secret", SECRET)
+        assert status == 0
+        webhook_id = int(out)
+        status, out, _ = cli("webhooks", "list", "--json")
+        [hook] = [json.loads(line) for line in out.splitlines()]
+        assert (hook["webhook_id"], hook["events"]) == (webhook_id, ["fault.resolved"])
+        status, out, _ = cli("vehicles", "event", "zafira-001", "--kind", "tyre_inflated",
+                             "--position", "front_left", "--note", "2.3 bar", "--json")
+        assert status == 0 and json.loads(out)["resolved_faults"] == [fleet["open_fault_id"]]
+        status, out, _ = cli("webhooks", "deliver", "--until-idle")
+        assert status == 0 and out.startswith("1 delivered")
+        [got] = receiver.delivered()
+        assert got.signed_with(SECRET) and got.body["fault"]["resolution"] == "maintenance"
+    status, out, _ = cli("webhooks", "deliveries", str(webhook_id), "--json")
+    assert [json.loads(line)["status"] for line in out.splitlines()] == ["delivered"]
+    status, out, _ = cli("vehicles", "events", "zafira-001")
+    assert status == 0 and "tyre_inflated" in out and "2.3 bar" in out
+    until = (utcnow() + dt.timedelta(hours=2)).isoformat()
+    status, out, _ = cli("vehicles", "silence", "zafira-001", "--until", until)
+    assert status == 0 and "silenced until" in out
+    assert cli("vehicles", "unsilence", "zafira-001")[0] == 0
+    assert cli("webhooks", "delete", str(webhook_id))[0] == 0
+
+
+def test_command_line_errors_are_one_line(cli, database):
+    seed_example(database)
+    status, _, err = cli("vehicles", "event", "zafira-001", "--kind", "damper_replaced")
+    assert status == 2 and err.strip().count("\n") == 0 and "position" in err
+    status, _, err = cli("vehicles", "silence", "zafira-001", "--until", "tomorrow")
+    assert status == 2 and "until" in err
+    status, _, err = cli("webhooks", "delete", "99")
+    assert status == 2 and "no webhook 99" in err
+    status, _, err = cli("webhooks", "add", "ftp://127.0.0.1/x", "--secret", SECRET)
+    assert status == 2 and "url" in err
