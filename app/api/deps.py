@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Path, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
@@ -85,3 +85,8 @@ def admin(caller: PrincipalDep) -> Principal:
 Device = Annotated[Principal, Depends(device)]
 Reader = Annotated[Principal, Depends(reader)]
 Admin = Annotated[Principal, Depends(admin)]
+
+
+#: The id of a row with an INTEGER key (credentials, webhooks), bounded as stored: a larger one
+#: is 422, not a driver's overflow.
+IntegerId = Annotated[int, Path(ge=1, le=2**31 - 1)]

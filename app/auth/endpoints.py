@@ -13,7 +13,7 @@ from typing import Annotated
 from fastapi import APIRouter
 
 from app.api.body import json_body, request_body
-from app.api.deps import Admin, ReadSession, WriteSession, admin
+from app.api.deps import Admin, IntegerId, ReadSession, WriteSession, admin
 from app.api.errors import error_responses
 from app.auth import service
 from app.auth.schemas import ApiKeyIn, CredentialIssued, CredentialList, CredentialOut
@@ -43,7 +43,8 @@ def create_api_key(key: Annotated[ApiKeyIn, json_body(ApiKeyIn, API_KEY_MAX_BODY
 
 @router.delete("/{credential_id}", response_model=CredentialOut, summary="Revoke a credential",
                responses=error_responses(401, 403, 404, 422, 503))
-def revoke_credential(credential_id: int, _: Admin, session: WriteSession) -> CredentialOut:
+def revoke_credential(credential_id: IntegerId, _: Admin,
+                      session: WriteSession) -> CredentialOut:
     """Delete it; the answer describes what was revoked."""
     return service.revoke(session, credential_id)
 
@@ -51,7 +52,8 @@ def revoke_credential(credential_id: int, _: Admin, session: WriteSession) -> Cr
 @router.post("/{credential_id}/rotate", status_code=201, response_model=CredentialIssued,
              summary="Rotate a credential",
              responses=error_responses(401, 403, 404, 422, 503))
-def rotate_credential(credential_id: int, _: Admin, session: WriteSession) -> CredentialIssued:
+def rotate_credential(credential_id: IntegerId, _: Admin,
+                      session: WriteSession) -> CredentialIssued:
     """A new secret with the same role, vehicle and label; the old one stops working (no grace
     period: a rotated secret may have leaked)."""
     return service.rotate(session, credential_id)

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Query, Response
+from fastapi import APIRouter, Query, Response
 
 from app.api.body import json_body, request_body
-from app.api.deps import Admin, ReadSession, SettingsDep, WriteSession, admin
+from app.api.deps import Admin, IntegerId, ReadSession, SettingsDep, WriteSession, admin
 from app.api.errors import error_responses
 from app.dashboard.service import actor_name
 from app.webhooks import service
@@ -15,8 +15,7 @@ from app.webhooks.schemas import (DeliveryPage, DeliveryStatus, SilenceIn, Silen
                                   WebhookCreated, WebhookIn, WebhookList)
 
 router = APIRouter(prefix="/api/v1", tags=["webhooks"])
-#: A webhook's id (an INTEGER column) and an outbox id (BIGINT), bounded as stored.
-WebhookId = Annotated[int, Path(ge=1, le=2**31 - 1)]
+#: The largest outbox id (a BIGINT).
 OUTBOX_ID_MAX = 2**63 - 1
 #: A webhook or a silence is a URL, a secret, a note: well under 8 KiB even all escaped.
 WEBHOOK_MAX_BODY_BYTES = 16 * 1024
@@ -44,7 +43,7 @@ def list_webhooks(_: Admin, session: ReadSession) -> WebhookList:
 
 @router.delete("/webhooks/{webhook_id}", status_code=204, summary="Delete a webhook",
                responses=READ_ERRORS)
-def delete_webhook(webhook_id: WebhookId, _: Admin, session: WriteSession) -> Response:
+def delete_webhook(webhook_id: IntegerId, _: Admin, session: WriteSession) -> Response:
     """No more deliveries; its pending ones are dropped with it."""
     service.delete(session, webhook_id)
     return Response(status_code=204)
@@ -52,7 +51,7 @@ def delete_webhook(webhook_id: WebhookId, _: Admin, session: WriteSession) -> Re
 
 @router.get("/webhooks/{webhook_id}/deliveries", response_model=DeliveryPage,
             summary="A webhook's deliveries", responses=READ_ERRORS)
-def list_deliveries(webhook_id: WebhookId, _: Admin, session: ReadSession,
+def list_deliveries(webhook_id: IntegerId, _: Admin, session: ReadSession,
                     status: DeliveryStatus | None = None,
                     limit: Annotated[int, Query(ge=1, le=500)] = 50,
                     before: Annotated[int | None, Query(ge=1, le=OUTBOX_ID_MAX)] = None
