@@ -25,11 +25,13 @@ from app.core.db import Database
 from app.core.ratelimit import TokenBucket
 from app.health.endpoints import router as health_router
 from app.ingest.endpoints import router as ingest_router
+from app.maintenance.endpoints import router as maintenance_router
 from app.jobs.endpoints import router as jobs_router
 from app.ops import metrics as ops_metrics
 from app.ops.middleware import RequestMiddleware
 from app.schemas import ErrorBody
 from app.vehicles.endpoints import router as vehicles_router
+from app.webhooks.endpoints import router as webhooks_router
 from app.web import docs
 
 #: What the API is, shown at the top of /docs and /redoc.
@@ -55,6 +57,10 @@ TAGS = [{"name": name, "description": description} for name, description in {
               "streamed as CSV or Parquet.",
     "reanalysis": "Re-analysis of stored data under a new detector version (admin).",
     "credentials": "API keys and device tokens: list, create, revoke, rotate (admin).",
+    "webhooks": "Notifications of fault changes to HTTP receivers, signed, retried, in order per "
+                "vehicle (admin).",
+    "maintenance": "Maintenance events (a tyre inflated, a damper replaced): they resolve the "
+                   "matching faults and relearn the corner's baseline (admin).",
     "operations": "Prometheus metrics (reader).",
     "health": "Liveness and readiness probes (no credential).",
 }.items()]
@@ -83,7 +89,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app, settings.retry_after_s)
     for router in (ingest_router, vehicles_router, analysis_router, health_router,
                    dashboard_router, export_router, ops_metrics.router, jobs_router,
-                   credentials_router):
+                   credentials_router, webhooks_router, maintenance_router):
         app.include_router(router)
     web.install(app)
     docs.install(app)

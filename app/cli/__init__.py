@@ -31,7 +31,8 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 #: Modules under app.cli that contribute command groups, in help order.
 COMMAND_MODULES = ("model_commands", "service_commands", "admin_commands", "analysis_commands",
-                   "ops_commands", "reanalyze_commands", "export_commands")
+                   "ops_commands", "reanalyze_commands", "export_commands",
+                   "notification_commands")
 
 
 class CLIError(Exception):

@@ -218,6 +218,7 @@ JSON_HELP = "the result as one JSON object"
 
 
 def register(subparsers) -> None:
+    from app.cli import notification_commands
     from model.parameters import DEFAULT_PROFILE
 
     keys = subparsers.add_parser("keys", help="API keys and device tokens")
@@ -277,3 +278,4 @@ def register(subparsers) -> None:
     p.add_argument("vehicle_id")
     p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_vehicles_token)
+    notification_commands.register_vehicle_commands(vsub)

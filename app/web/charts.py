@@ -9,6 +9,7 @@ from markupsafe import Markup
 
 from app.analysis.schemas import FaultOut
 from app.dashboard.schemas import TransferFunctions, Trend, WindowSpectrum
+from app.maintenance.schemas import MaintenanceEventOut
 from app.web.plots import Annotation, Series, line_chart
 
 BASELINE, CURRENT, MEASURED = "#37474f", "#c62828", "#1565c0"
@@ -36,6 +37,17 @@ def fault_annotations(faults: Sequence[FaultOut]) -> list[Annotation]:
             out.append(Annotation(f.resolved_at, f"{kind} resolved", "resolved",
                                   f"{kind} resolved ({(f.resolution or '').replace('_', ' ')})"
                                   f" {f.resolved_at:%Y-%m-%d %H:%M} UTC"))
+    return out
+
+
+def event_annotations(events: Sequence[MaintenanceEventOut]) -> list[Annotation]:
+    """A line at each maintenance event (a tyre inflated, a damper replaced, ...)."""
+    out = []
+    for e in events:
+        what = e.kind.replace("_", " ") + (f" {_corner(e.position)}" if e.position else "")
+        out.append(Annotation(e.at, what, "maintenance",
+                              f"{what} {e.at:%Y-%m-%d %H:%M} UTC" + (f": {e.note}" if e.note
+                                                                     else "")))
     return out
 
 

@@ -25,6 +25,7 @@ from app.auth import service as auth
 from app.core.errors import Conflict, Forbidden, InvalidInput, RidewatchError
 from app.dashboard import service
 from app.dashboard.schemas import RESOLUTIONS_S
+from app.maintenance import service as maintenance
 from app.models import utcnow
 from app.web import charts, session as sessions, view
 from app.web.session import LOGIN_COOKIE, LOGIN_TTL_S, SESSION_COOKIE, SESSION_TTL_S, WebSession
@@ -226,10 +227,13 @@ def vehicle_page(request: Request, vehicle_id: str, web: WebSessionDep, database
         coverage = service.coverage(session, vehicle_id, since=latest - dt.timedelta(days=14),
                                     until=latest + dt.timedelta(days=1))
         transfer = service.corner_transfer(session, vehicle_id, position)
+        events = maintenance.list_events(session, vehicle_id, since=shown.since,
+                                         until=shown.until + dt.timedelta(seconds=1)).items
         row = next((v for v in service.fleet(session, prefix=vehicle_id, limit=1000).items
                     if v.vehicle_id == vehicle_id), None)
-    # every chart's annotations: the corner's faults (maintenance events join this list)
-    annotations = charts.fault_annotations([f for f in faults if f.position == position])
+    # every chart's annotations: the corner's faults and the vehicle's maintenance events
+    annotations = (charts.fault_annotations([f for f in faults if f.position == position])
+                   + charts.event_annotations(events))
     return _render(request, "vehicle.html", web, vehicle_id=vehicle_id, health=health, row=row,
                    faults=faults, position=position, positions=CORNERS, span=shown,
                    resolution=resolution if resolution in RESOLUTIONS_S else view.AUTO,
