@@ -34,8 +34,12 @@ def unfinished_jobs(session: Session) -> list[ReanalysisJob]:
         ReanalysisJob.status.in_(UNFINISHED)).order_by(ReanalysisJob.job_id)))
 
 
-def update_job(session: Session, job_id: int, **values) -> None:
-    session.execute(update(ReanalysisJob).where(ReanalysisJob.job_id == job_id).values(**values))
+def update_job(session: Session, job_id: int, held_by: str | None = None, **values) -> None:
+    """Set ``values`` on the job; with ``held_by``, only while that runner holds it."""
+    where = [ReanalysisJob.job_id == job_id]
+    if held_by is not None:
+        where.append(ReanalysisJob.runner == held_by)
+    session.execute(update(ReanalysisJob).where(*where).values(**values))
 
 
 def _lease_expired(stale_before: dt.datetime):
@@ -59,10 +63,16 @@ def claim_job(session: Session, job_id: int, runner: str, stale_before: dt.datet
     return row is not None
 
 
-def renew_lease(session: Session, job_id: int, runner: str) -> None:
-    session.execute(update(ReanalysisJob).where(
+def renew_lease(session: Session, job_id: int, runner: str) -> bool:
+    """Renew the lease if ``runner`` still holds the running job; False: it does not (its lease
+    expired and another runner took the job over). The row stays locked (PostgreSQL) or the
+    database write-locked (SQLite) to the end of the transaction, so what the runner writes
+    in it, the switch-over included, cannot interleave with another runner's claim."""
+    row = session.execute(update(ReanalysisJob).where(
         ReanalysisJob.job_id == job_id, ReanalysisJob.runner == runner,
-        ReanalysisJob.status == "running").values(heartbeat_at=utcnow()))
+        ReanalysisJob.status == "running").values(heartbeat_at=utcnow())
+        .returning(ReanalysisJob.job_id)).first()
+    return row is not None
 
 
 def orphaned_jobs(session: Session, stale_before: dt.datetime) -> list[int]:

@@ -23,7 +23,10 @@ From ``since`` on, the baseline in use is kept (if it is ready) with fresh CUSUM
 **Lease.** A running job is held by one runner (``runner``), which renews ``heartbeat_at`` every
 quarter of RIDEWATCH_REANALYSIS_STALE_AFTER_S; a lease older than that is its runner's death:
 the job reads ``failed`` and any runner may take it over (one guarded UPDATE decides), and the
-in-process analysis worker of ``serve`` does (:func:`take_over_orphaned_jobs`).
+in-process analysis worker of ``serve`` does (:func:`take_over_orphaned_jobs`). A runner that
+only stalled finds its next renewal matching no row and stops (Conflict, the job left to the
+new holder); the switch-over renews the lease first in its own transaction, so only the
+holder switches over.
 
 **Expired periods.** A period whose raw samples retention deleted is refused (``since`` named,
 when creating the job and again when it starts): re-analysed, it would read as missing data and
@@ -172,7 +175,7 @@ def run_job(database_url: str, job_id: int, workers: int | None = None,
         def tick() -> None:
             if time.monotonic() - renewed[0] >= stale_after_s / 4:
                 with database.write() as session:
-                    repository.renew_lease(session, job_id, runner)
+                    _hold(session, job_id, runner)
                 renewed[0] = time.monotonic()
             if on_progress is not None:
                 with database.read() as session:
@@ -184,14 +187,15 @@ def run_job(database_url: str, job_id: int, workers: int | None = None,
         executors.run_all(reanalyse_vehicle, [(database_url, job_id, v) for v in pending],
                           workers, dask_address, tick)
         with database.write() as session:
-            _switch_over(session, job_id, wall_s=time.monotonic() - started)
+            _switch_over(session, job_id, runner, wall_s=time.monotonic() - started)
         with database.read() as session:
             return job_status(session, job_id, stale_after_s)
     except Conflict:
-        raise  # held by a live runner: the job is its
+        raise  # held by a live runner (or taken over from this one): the job is its
     except BaseException as exc:
         with database.write() as session:
-            repository.update_job(session, job_id, status="failed", finished_at=utcnow(),
+            repository.update_job(session, job_id, held_by=runner, status="failed",
+                                  finished_at=utcnow(),
                                   error=f"{type(exc).__name__}: {exc}"[:2000])
         raise
     finally:
@@ -217,6 +221,14 @@ def _start(session: Session, job_id: int, runner: str, stale_before: dt.datetime
          "windows_total": _planned_windows(session, job, v), "windows": 0, "opened": 0,
          "resolved": 0, "cpu_s": 0.0, "updated_at": utcnow()} for v in vehicles if v not in known])
     return [t.vehicle_id for t in repository.tasks(session, job_id) if t.status == "pending"]
+
+
+def _hold(session: Session, job_id: int, runner: str) -> None:
+    """Renew the job's lease, or Conflict if ``runner`` lost it: a runner that stalled past
+    the stale limit was taken over, and the job is the new runner's (this one stops)."""
+    if not repository.renew_lease(session, job_id, runner):
+        raise Conflict(f"job {job_id} was taken over by another runner (this one, {runner}, "
+                       "stalled past its lease)", field="job_id")
 
 
 def start_in_thread(database_url: str, job_id: int, settings: ReanalysisSettings) -> None:
@@ -315,8 +327,10 @@ def _task_snapshot(session: Session, job: ReanalysisJob, task: ReanalysisTask) -
 
 # --- switch-over ------------------------------------------------------------------------------
 
-def _switch_over(session: Session, job_id: int, wall_s: float) -> None:
-    """Every vehicle of the job with data analysed onto the job's version, and the job done."""
+def _switch_over(session: Session, job_id: int, runner: str, wall_s: float) -> None:
+    """Every vehicle of the job with data analysed onto the job's version, and the job done:
+    only by the runner that holds the job, checked first in the same transaction."""
+    _hold(session, job_id, runner)
     job = repository.get_job(session, job_id)
     all_tasks = repository.tasks(session, job_id)
     if any(t.status != "done" for t in all_tasks):

@@ -484,3 +484,43 @@ def _job_row(database: Database, job_id: int):
         job = session.get(ReanalysisJob, job_id)
         session.expunge(job)
         return job
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("taken_over", ["while_tasks_run", "before_the_switch_over"])
+def test_a_runner_whose_job_was_taken_over_stops_and_does_not_switch_over(
+        database, database_url, short_drive, monkeypatch, taken_over):
+    """Runner A stalls past its lease and runner B takes the job over (its claim): A's next
+    renewal matches no row, or its switch-over finds the job held by B, and A stops with
+    Conflict; the job stays B's (running, not failed, not done) and nothing was switched."""
+    from app.core.errors import Conflict
+    from app.jobs import executors, repository
+
+    _store(database, short_drive, "car-a")
+    _analyse_online(database)
+    job_id = _job(database)
+
+    def take_over() -> None:
+        with database.write() as session:  # B judges A's lease stale and claims the job
+            assert repository.claim_job(session, job_id, "runner-b", utcnow())
+
+    def at_first_tick(_) -> None:
+        if _job_row(database, job_id).runner != "runner-b":
+            take_over()
+
+    def then_taken_over(*args, **kwargs):
+        results = run_all(*args, **kwargs)
+        take_over()
+        return results
+
+    on_progress, run_all = None, executors.run_all
+    if taken_over == "while_tasks_run":
+        on_progress = at_first_tick
+    else:
+        monkeypatch.setattr(executors, "run_all", then_taken_over)
+    with pytest.raises(Conflict, match="taken over"):
+        service.run_job(database_url, job_id, workers=0, on_progress=on_progress,
+                        stale_after_s=1e-3)  # renewed at every tick
+    job = _job_row(database, job_id)
+    assert (job.status, job.runner, job.summary, job.error) == ("running", "runner-b", None, None)
+    assert _health(database, "car-a").detector_version == DETECTOR_VERSION
