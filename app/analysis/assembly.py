@@ -13,10 +13,17 @@ Data time in the detectors is seconds since the Unix epoch (float64 keeps micros
   judged ``too_short`` and the next run starts at the first batch after the gap. Until then the
   worker waits, so a batch arriving late within that margin fills the gap.
 * **Late batches.** A batch that arrives after the data time it covers was analysed (or judged)
-  is *late*: contiguous late batches form runs of their own (:func:`plan_late_runs`), closed
-  (nothing later can join them), at the corners whose nodes they carry (all corners for a
-  speed channel), analysed when they arrive with the state carried on, so the detectors see
-  them after the data analysed before; ``analyzed_through`` does not move back.
+  is *late*: contiguous late batches, with the batches behind the cursor that no judged window
+  used yet, form runs of their own (:func:`plan_late_runs`), closed (nothing later can join
+  them), at the corners whose accelerometer or DTPS nodes they carry and only over the data no
+  window has judged yet at that corner, analysed when they arrive with the state carried on,
+  so the detectors see them after the data analysed before and never see data twice (a late
+  speed-only batch is context: it analyses nothing by itself); ``analyzed_through`` does not
+  move back.
+* **Judged windows.** A window is *judged* when the detectors saw all of its data; ``dropout``
+  and ``too_short`` (``UNJUDGED``) say only that data was missing, so such a row never
+  replaces a stored window, and a batch counts as used (the analysis ledger, which retention
+  reads) only once a judged window covers some of its data.
 
 Channels are placed on the run's sample grid by their start times (no drift from splicing);
 holes up to ``SPLICE_TOLERANCE_S`` are bridged by linear interpolation, longer ones (a node
@@ -28,7 +35,7 @@ from __future__ import annotations
 import datetime as dt
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from collections.abc import Mapping, Sequence, Set
 
 import numpy as np
 
@@ -42,6 +49,8 @@ EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)
 SPLICE_TOLERANCE_S = CLOCK_JITTER_S
 #: Data time beyond a gap after which the gap is taken as final, s.
 GAP_FINAL_S = 300.0
+#: Window reasons that say only that data was missing: the detectors judged nothing.
+UNJUDGED = frozenset({"dropout", "too_short"})
 
 
 def to_data_s(t: dt.datetime) -> float:
@@ -59,6 +68,15 @@ class BatchSpan:
     """A stored batch's data times [started_at, ended_at)."""
 
     batch_id: object
+    started_at: dt.datetime
+    ended_at: dt.datetime
+
+
+@dataclass(frozen=True)
+class WindowSpan:
+    """A stored window's corner and data times [started_at, ended_at)."""
+
+    position: str
     started_at: dt.datetime
     ended_at: dt.datetime
 
@@ -128,10 +146,14 @@ def plan_runs(cursor: dt.datetime | None, spans: Sequence[BatchSpan],
     return [r for r in runs if r.n_windows or r.closed], False
 
 
-def plan_late_runs(spans: Sequence[BatchSpan], positions: Sequence[str], max_windows: int
+def plan_late_runs(spans: Sequence[BatchSpan], carried: Mapping[object, Set[str]],
+                   judged: Sequence[WindowSpan], max_windows: int
                    ) -> tuple[list[Run], list[BatchSpan]]:
-    """Late batches (by start) as closed runs of contiguous data at ``positions``, whole runs
-    while ``max_windows`` lasts (the first always); returns (runs, the spans left for later)."""
+    """Late batches (by start) as closed runs: per stretch of contiguous data, the corners its
+    batches carry (``carried``: batch_id -> corners of its accelerometer and DTPS chunks), each
+    over the stretch less its ``judged`` windows, corners with the same free spans sharing a
+    run. Whole stretches while ``max_windows`` lasts (the first always); returns (runs, the
+    spans left for later)."""
     tolerance = dt.timedelta(seconds=SPLICE_TOLERANCE_S)
     runs: list[Run] = []
     i, budget = 0, max_windows
@@ -139,11 +161,35 @@ def plan_late_runs(spans: Sequence[BatchSpan], positions: Sequence[str], max_win
         start, end, j = spans[i].started_at, spans[i].ended_at, i + 1
         while j < len(spans) and spans[j].started_at <= end + tolerance:
             end, j = max(end, spans[j].ended_at), j + 1
-        n_windows = int((end - start) / dt.timedelta(seconds=WINDOW_S) + 1e-9)
-        runs.append(Run(start, end, n_windows, True, tuple(spans[i:j]), tuple(positions)))
-        budget -= n_windows
+        stretch = spans[i:j]
+        corners: dict[tuple, list[str]] = {}
+        for p in sorted(set().union(*(carried.get(s.batch_id, ()) for s in stretch))):
+            taken = [(w.started_at, w.ended_at) for w in judged if w.position == p]
+            corners.setdefault(tuple(_free_spans(start, end, taken)), []).append(p)
+        for free, positions in corners.items():
+            for a, b in free:
+                n_windows = int((b - a) / dt.timedelta(seconds=WINDOW_S) + 1e-9)
+                runs.append(Run(a, b, n_windows, True, tuple(
+                    s for s in stretch if s.started_at < b and s.ended_at > a), tuple(positions)))
+                budget -= n_windows
         i = j
     return runs, list(spans[i:])
+
+
+def _free_spans(start: dt.datetime, end: dt.datetime,
+                taken: Sequence[tuple[dt.datetime, dt.datetime]]
+                ) -> list[tuple[dt.datetime, dt.datetime]]:
+    """[start, end) less the ``taken`` spans: the pieces longer than SPLICE_TOLERANCE_S (a
+    sliver between windows is the clocks' jitter, not data), in order."""
+    tolerance = dt.timedelta(seconds=SPLICE_TOLERANCE_S)
+    free, at = [], start
+    for a, b in sorted(taken):
+        if a - at > tolerance:
+            free.append((at, min(a, end)))
+        at = max(at, b)
+    if end - at > tolerance:
+        free.append((at, end))
+    return [(a, b) for a, b in free if b - a > tolerance]
 
 
 def channel_on_grid(segments: Sequence[ChannelSegment], start: dt.datetime, duration_s: float,

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from sqlalchemy import and_, case, func, or_, select, true, update
 from sqlalchemy.orm import Session
 
-from app.analysis.assembly import BatchSpan
+from app.analysis.assembly import UNJUDGED, BatchSpan, WindowSpan
 from app.core.db import dialect_insert
 from app.ingest.repository import MAX_CHUNK_S
 from app.models import (AnalysedBatch, AnalysisWindow, Batch, Chunk, DetectorStateRecord, Fault,
@@ -83,21 +83,40 @@ def batch_spans_after(session: Session, vehicle_id: str, cursor: dt.datetime | N
 
 def unaccounted_batches_before(session: Session, vehicle_id: str, cursor: dt.datetime,
                                since: dt.datetime) -> list[BatchSpan]:
-    """Batches of the claim's range (data from ``since``) ending by ``cursor`` and not in the
-    ledger, by data start: they arrived after that data time was analysed (late)."""
+    """Batches with data after ``since`` ending by ``cursor`` and not in the ledger, by data
+    start: they arrived after that data time was analysed (late), or no judged window has used
+    them yet."""
     rows = session.execute(
         select(Batch.batch_id, Batch.started_at, Batch.ended_at)
         .outerjoin(AnalysedBatch, AnalysedBatch.batch_id == Batch.batch_id)
-        .where(Batch.vehicle_id == vehicle_id, Batch.started_at >= since,
+        .where(Batch.vehicle_id == vehicle_id, Batch.ended_at > since,
                Batch.ended_at <= cursor, AnalysedBatch.batch_id.is_(None))
         .order_by(Batch.started_at, Batch.batch_id))
     return [BatchSpan(*r) for r in rows]
 
 
-def chunk_positions(session: Session, batch_ids: Sequence[uuid.UUID]) -> set[str | None]:
-    """The positions the batches' chunks carry (None: a speed channel)."""
-    return set(session.scalars(select(Chunk.position).distinct()
-                               .where(Chunk.batch_id.in_(list(batch_ids)))))
+def carried_corners(session: Session, batch_ids: Sequence[uuid.UUID]
+                    ) -> dict[uuid.UUID, frozenset[str]]:
+    """batch_id -> the corners whose accelerometer or DTPS chunks the batch carries (a
+    speed-only batch carries none)."""
+    corners: dict[uuid.UUID, set[str]] = {}
+    for batch_id, position in session.execute(
+            select(Chunk.batch_id, Chunk.position).distinct()
+            .where(Chunk.batch_id.in_(list(batch_ids)), Chunk.position.is_not(None))):
+        corners.setdefault(batch_id, set()).add(position)
+    return {b: frozenset(p) for b, p in corners.items()}
+
+
+def judged_windows(session: Session, vehicle_id: str, version: str, start: dt.datetime,
+                   end: dt.datetime) -> list[WindowSpan]:
+    """The vehicle's judged windows of ``version`` (reason not in ``UNJUDGED``) overlapping
+    [start, end)."""
+    w = AnalysisWindow
+    rows = session.execute(
+        select(w.position, w.started_at, w.ended_at)
+        .where(w.vehicle_id == vehicle_id, w.detector_version == version,
+               w.reason.not_in(UNJUDGED), w.started_at < end, w.ended_at > start))
+    return [WindowSpan(*r) for r in rows]
 
 
 def record_batches(session: Session, vehicle_id: str, batch_ids: Sequence[uuid.UUID],
@@ -115,16 +134,22 @@ def late_batch_count(session: Session, vehicle_id: str) -> int:
 
 
 def upsert_windows(session: Session, rows: list[dict]) -> None:
-    """Insert window rows; one already stored under the same key is replaced (re-analysis)."""
-    if not rows:
-        return
+    """Insert window rows. A judged one replaces a row stored under the same key (late data
+    completing a ``dropout`` window; a re-analysis chunk redone); an ``UNJUDGED`` one (data
+    missing) never replaces a stored row, which the data it lacked may have judged."""
     table = AnalysisWindow.__table__
-    stmt = dialect_insert(session, AnalysisWindow)
     keys = ("vehicle_id", "position", "started_at", "detector_version")
-    session.execute(stmt.on_conflict_do_update(
-        index_elements=[table.c[k] for k in keys],
-        set_={c.name: stmt.excluded[c.name] for c in table.columns
-              if c.name not in keys and c.name != "id"}), rows)
+    judged = [r for r in rows if r["reason"] not in UNJUDGED]
+    unjudged = [r for r in rows if r["reason"] in UNJUDGED]
+    stmt = dialect_insert(session, AnalysisWindow)
+    if judged:
+        session.execute(stmt.on_conflict_do_update(
+            index_elements=[table.c[k] for k in keys],
+            set_={c.name: stmt.excluded[c.name] for c in table.columns
+                  if c.name not in keys and c.name != "id"}), judged)
+    if unjudged:
+        session.execute(stmt.on_conflict_do_nothing(
+            index_elements=[table.c[k] for k in keys]), unjudged)
 
 
 def upsert_faults(session: Session, rows: list[dict]) -> None:

@@ -12,8 +12,9 @@
    so a claim taken over or a baseline reset in the meantime makes this result stale and
    nothing is written), the windows, the faults opened, updated and resolved, the batches
    accounted for in the ledger (``analysed``, or ``late``: analysed in a late run), and complete
-   the claim. A batch leaves the ledger's view only by retention, which deletes only the
-   samples of batches in it.
+   the claim. A batch enters the ledger once a judged window used its data (not for a
+   ``dropout`` or ``too_short`` row alone, :mod:`app.analysis.assembly`); retention deletes only
+   the samples of batches in it.
 
 A window is analysed once: the state's revision guards its cursor, and the windows' unique key
 (vehicle, position, start, detector_version) backs it up. A crash before step 4 loses nothing:
@@ -33,8 +34,8 @@ import numpy as np
 from sqlalchemy.orm import Session
 
 from app.analysis import repository
-from app.analysis.assembly import (Run, from_data_s, plan_late_runs, plan_runs, run_stream,
-                                   to_data_s)
+from app.analysis.assembly import (UNJUDGED, Run, from_data_s, plan_late_runs, plan_runs,
+                                   run_stream, to_data_s)
 from app.analysis.schemas import (BaselineOut, CornerHealth, EstimateOut, FaultOut, FaultPage,
                                   PeakOut, PrognosisOut, VehicleHealth, WindowOut)
 from app.core.db import Database
@@ -102,8 +103,8 @@ def analyse_next(database: Database, worker_id: str, stale_after_s: float,
         spans = repository.batch_spans_after(session, vehicle_id, snapshot.cursor, utcnow())
         runs, more = plan_runs(snapshot.cursor, spans, max_windows)
         channels = repository.corner_channels(session, vehicle_id)
-        late_runs, left = _late_runs(session, vehicle_id, snapshot.cursor, claim.pending_from,
-                                     channels, max_windows - sum(r.n_windows for r in runs))
+        late_runs, left = _late_runs(session, vehicle_id, snapshot, claim.pending_from,
+                                     max_windows - sum(r.n_windows for r in runs))
         runs = late_runs + runs
         streams = [read_run(session, vehicle_id, run_channels(channels, run), run)
                    for run in runs]
@@ -129,19 +130,22 @@ def analyse_next(database: Database, worker_id: str, stale_after_s: float,
                        result.resolved, len(result.late_batches), more or bool(left))
 
 
-def _late_runs(session: Session, vehicle_id: str, cursor: dt.datetime | None,
-               since: dt.datetime, channels, max_windows: int) -> tuple[list[Run], list]:
-    """The claim's late batches (data from ``since``, ending by the cursor, in no analysis yet)
-    as runs at the corners they carry (all for a speed channel), and the ones left for later."""
-    if cursor is None:
+def _late_runs(session: Session, vehicle_id: str, snapshot: Snapshot, since: dt.datetime,
+               max_windows: int) -> tuple[list[Run], list]:
+    """The late runs of the claim's data (from ``since``) behind the cursor, and the batches
+    left for later: its batches no judged window used yet, with those up to a window before it
+    (a window the claim's data completes starts there), at the corners they carry and over the
+    data not judged yet (:func:`app.analysis.assembly.plan_late_runs`)."""
+    if snapshot.cursor is None:
         return [], []
-    late = repository.unaccounted_batches_before(session, vehicle_id, cursor, since)
+    late = repository.unaccounted_batches_before(session, vehicle_id, snapshot.cursor,
+                                                 since - dt.timedelta(seconds=WINDOW_S))
     if not late:
         return [], []
-    corners = {p for _, p in channels if p is not None}
-    carried = repository.chunk_positions(session, [b.batch_id for b in late])
-    positions = sorted(corners if None in carried else corners & carried)
-    return plan_late_runs(late, positions, max_windows)
+    carried = repository.carried_corners(session, [b.batch_id for b in late])
+    judged = repository.judged_windows(session, vehicle_id, snapshot.version, late[0].started_at,
+                                       max(b.ended_at for b in late))
+    return plan_late_runs(late, carried, judged, max_windows)
 
 
 def run_channels(channels, run: Run):
@@ -188,8 +192,8 @@ class AnalysisResult:
     cursor: dt.datetime | None
     windows: list[dict]
     faults: list[dict]
-    analysed_batches: list
-    late_batches: list  #: analysed in late runs (they arrived after their data time was)
+    analysed_batches: list  #: used by a judged window
+    late_batches: list  #: used by a judged window of a late run
     opened: int
     resolved: int
 
@@ -204,12 +208,13 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
     analysed_batches, late_batches = [], []
     for run, stream in zip(runs, streams):
         run_corners = list(run.positions) if run.late else corners
+        run_windows: list[dict] = []
         k = 0
         while k < run.n_windows:
             analysis = analyse_stream(_from_window(stream, k), params, state, warm)
             for window, results, step in zip(analysis.windows, analysis.results, analysis.steps):
-                windows += [_window_row(vehicle_id, r, window.moving_s, worker_id, version)
-                            for r in results.values()]
+                run_windows += [_window_row(vehicle_id, r, window.moving_s, worker_id, version)
+                                for r in results.values()]
                 for f in step.opened:
                     faults[f.key] = (f, True)
                 for f in step.updated + step.resolved:
@@ -218,17 +223,20 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
             warm.update(analysis.warm_start)
             k += len(analysis.windows)
             if k < run.n_windows:  # a window the detectors could not judge (data missing at its end)
-                windows += _unjudged_rows(vehicle_id, run_corners, run.start, k, "dropout",
-                                          worker_id, version)
+                run_windows += _unjudged_rows(vehicle_id, run_corners, run.start, k, "dropout",
+                                              worker_id, version)
                 k += 1
         if run.closed and run.end > run.analysed_until:
-            windows += [_bare_row(vehicle_id, p, run.analysed_until, run.end, "too_short",
-                                  worker_id, version) for p in run_corners]
+            run_windows += [_bare_row(vehicle_id, p, run.analysed_until, run.end, "too_short",
+                                      worker_id, version) for p in run_corners]
+        windows += run_windows
+        used = [b.batch_id for b in run.batches if _judged_any(b, run_windows)]
         if run.late:  # behind the cursor, which stays where it is
-            late_batches += [b.batch_id for b in run.batches]
+            late_batches += [b for b in used if b not in late_batches]
             continue
         cursor = run.judged_until
-        analysed_batches += [b.batch_id for b in run.batches if b.ended_at <= cursor]
+        analysed_batches += [b.batch_id for b in run.batches
+                             if b.ended_at <= cursor and b.batch_id in used]
     state = dataclasses.replace(state, analyzed_through_s=to_data_s(cursor) if cursor else None)
     values = {"detector_version": version, "state": state.to_dict(),
               "warm_start": {p: r.to_dict() for p, r in warm.items()},
@@ -238,6 +246,12 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
     return AnalysisResult(values, cursor, windows, fault_rows, analysed_batches, late_batches,
                           opened=sum(o for _, o in faults.values()),
                           resolved=sum(f.status == "resolved" for f, _ in faults.values()))
+
+
+def _judged_any(batch, rows: list[dict]) -> bool:
+    """Whether a judged window among ``rows`` covers some of the batch's data."""
+    return any(r["reason"] not in UNJUDGED and r["started_at"] < batch.ended_at
+               and r["ended_at"] > batch.started_at for r in rows)
 
 
 def _from_window(stream, k: int):

@@ -80,3 +80,10 @@ def error_of(response) -> dict:
     body = response.json()
     assert set(body) == {"error"} and {"code", "message"} <= set(body["error"]), body
     return body["error"]
+
+
+def upload_all(client, token: str, batches) -> None:
+    """POST each batch gzip-compressed, as gateways do, asserting it is stored (201)."""
+    for batch in batches:
+        response = post_batch(client, token, batch, compress=True)
+        assert response.status_code == 201, response.text

@@ -10,16 +10,15 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
-import gzip
-import json
 import threading
 import time
+import uuid
 
 import httpx
 import numpy as np
 import pytest
-from sqlalchemy import text
-from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA
+from sqlalchemy import select, text
+from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, upload_all
 from test_server import serving
 
 from app.analysis import repository, service
@@ -31,6 +30,7 @@ from app.analysis.worker import AnalysisWorker
 from app.auth.service import issue_token
 from app.core.config import Settings
 from app.core.db import Database
+from app.models import Chunk
 from app.ops.retention import apply_retention
 from detectors.pipeline import analyse_stream
 from detectors.windows import WINDOW_S
@@ -70,16 +70,6 @@ def short_stream() -> SensorStream:
     return _float32(simulate_drive(load_profile(), 420.0, 60.0, rate_hz=200.0, seed=4))
 
 
-def _upload(client, token: str, batches) -> None:
-    for batch in batches:
-        response = client.post("/api/v1/ingest/batches",
-                               content=gzip.compress(json.dumps(batch).encode(), 1),
-                               headers={"Authorization": f"Bearer {token}",
-                                        "Content-Type": "application/json",
-                                        "Content-Encoding": "gzip"})
-        assert response.status_code == 201, response.text
-
-
 def _worker(database_url: str, worker_id: str, **settings) -> AnalysisWorker:
     return AnalysisWorker(Database.from_url(database_url),
                           WorkerSettings(in_process=False, **settings), worker_id)
@@ -105,7 +95,7 @@ def _at(text: str) -> dt.datetime:
 def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
         client, device_token, settings, tyre_drive):
     worker = _worker(settings.database_url, "w1")
-    _upload(client, device_token, tyre_drive[:30])  # 5 min
+    upload_all(client, device_token, tyre_drive[:30])  # 5 min
     worker.run_until_idle()
     h = _health(client)
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=5)
@@ -114,7 +104,7 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     assert h["corners"]["front_left"]["prognosis"] is None  # no baseline to trend against yet
     assert _faults(client) == []
 
-    _upload(client, device_token, tyre_drive[30:96])  # to 16 min
+    upload_all(client, device_token, tyre_drive[30:96])  # to 16 min
     worker.run_until_idle()
     h = _health(client)
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=16)
@@ -160,7 +150,7 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     assert resolved["fault_id"] == fault["fault_id"] and resolved["resolution"] == "baseline_reset"
     assert _at(resolved["resolved_at"]) == T0 + dt.timedelta(minutes=16)
 
-    _upload(client, device_token, tyre_drive[96:])  # 3 more minutes, tyre still low
+    upload_all(client, device_token, tyre_drive[96:])  # 3 more minutes, tyre still low
     worker.run_until_idle()
     h = _health(client)
     assert h["baseline"] == {**h["baseline"], "status": "learning", "progress_s": 180.0}
@@ -198,11 +188,11 @@ def test_read_back_needs_a_reader_key_and_a_known_vehicle(client, device_token, 
 def test_a_restarted_worker_resumes_and_matches_the_pipeline_in_one_go(
         client, device_token, settings, short_stream):
     batches = list(stream_batches(short_stream, VEHICLE, T0))
-    _upload(client, device_token, batches[:18])  # 3 min
+    upload_all(client, device_token, batches[:18])  # 3 min
     first = _worker(settings.database_url, "before-restart")
     assert sum(o.windows for o in first.run_until_idle()) == 180 / WINDOW_S
     first.database.dispose()
-    _upload(client, device_token, batches[18:])
+    upload_all(client, device_token, batches[18:])
     second = _worker(settings.database_url, "after-restart")
     assert sum(o.windows for o in second.run_until_idle()) == 240 / WINDOW_S
     with second.database.read() as session:
@@ -226,7 +216,7 @@ def test_a_restarted_worker_resumes_and_matches_the_pipeline_in_one_go(
 
 @pytest.mark.slow
 def test_two_workers_never_analyse_a_window_twice(client, device_token, settings, short_stream):
-    _upload(client, device_token, stream_batches(short_stream, VEHICLE, T0))
+    upload_all(client, device_token, stream_batches(short_stream, VEHICLE, T0))
     workers = [_worker(settings.database_url, f"w{i}", max_windows_per_claim=1) for i in (1, 2)]
     outcomes: dict[str, list] = {}
     threads = [threading.Thread(target=lambda w=w: outcomes.setdefault(w.worker_id, w.run_until_idle()))
@@ -249,7 +239,7 @@ def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, setti
                                                      short_stream, monkeypatch):
     """Worker A stalls after analysing; its claim goes stale and B analyses and stores the same
     windows; A's result is then refused by the state's revision, nothing is stored twice."""
-    _upload(client, device_token, stream_batches(short_stream, VEHICLE, T0))
+    upload_all(client, device_token, stream_batches(short_stream, VEHICLE, T0))
     a = _worker(settings.database_url, "stalled")
     b = _worker(settings.database_url, "taker", stale_after_s=1e-6)
     analysed, release = threading.Event(), threading.Event()
@@ -285,10 +275,10 @@ def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_toke
     batches = list(stream_batches(short_stream, VEHICLE, T0))
     worker = _worker(settings.database_url, "w")
     lost = batches[1]  # data 10-20 s
-    _upload(client, device_token, batches[:1] + batches[2:12])  # to 2 min, gap at 10 s
+    upload_all(client, device_token, batches[:1] + batches[2:12])  # to 2 min, gap at 10 s
     worker.run_until_idle()
     assert _health(client)["analyzed_through"] is None  # waits: the gap may still be filled
-    _upload(client, device_token, batches[12:])  # data reaches 7 min: the gap is final
+    upload_all(client, device_token, batches[12:])  # data reaches 7 min: the gap is final
     worker.run_until_idle()
     with worker.database.read() as session:
         stored = window_starts(session, VEHICLE)
@@ -298,14 +288,21 @@ def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_toke
     h = _health(client)
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(seconds=20 + n * WINDOW_S)
     assert h["corners"]["front_left"]["latest_window"]["usable"] is True
-    _upload(client, device_token, [lost])  # arrives after its data time was judged
+    upload_all(client, device_token, [lost])  # arrives after its data time was judged
     worker.run_until_idle()
     h = _health(client)
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(seconds=20 + n * WINDOW_S)
-    assert h["late_batches"] == 1
-    with worker.database.read() as session:  # 10 s on its own: judged, too short for a window
-        late = [w for w in window_starts(session, VEHICLE) if w not in stored]
-    assert [(p, (s - T0).total_seconds()) for p, s, _ in late] == [("front_left", 10.0)]
+    # 0-20 s, with the first batch, is still too short for a window: nothing judged, so
+    # neither batch counts as used and retention keeps their samples for a later window
+    assert h["late_batches"] == 0
+    with worker.database.read() as session:
+        assert window_starts(session, VEHICLE) == stored
+    far_future = dt.datetime.now(dt.timezone.utc) + dt.timedelta(days=10_000)
+    apply_retention(worker.database, 1, now=far_future)
+    with worker.database.read() as session:
+        kept = set(session.scalars(select(Chunk.batch_id).distinct()))
+    assert 20 + n * WINDOW_S < 420  # the last batch ends past the cursor: not used yet
+    assert kept == {uuid.UUID(b["batch_id"]) for b in (batches[0], lost, batches[-1])}
     worker.database.dispose()
 
 
@@ -317,13 +314,13 @@ def test_late_batches_are_analysed_when_they_arrive_and_kept_until_then(
     retention keeps its samples, afterwards it may delete every chunk."""
     batches = list(stream_batches(short_stream, VEHICLE, T0))
     worker = _worker(settings.database_url, "w")
-    _upload(client, device_token, batches[:6] + batches[12:])
+    upload_all(client, device_token, batches[:6] + batches[12:])
     worker.run_until_idle()
     grid = [T0 + dt.timedelta(seconds=k * WINDOW_S) for k in range(int(420 / WINDOW_S))]
     with worker.database.read() as session:
         before = {s for _, s, _ in window_starts(session, VEHICLE)}
     assert before == set(grid[:2] + grid[4:])
-    _upload(client, device_token, batches[6:12])
+    upload_all(client, device_token, batches[6:12])
     far_future = dt.datetime.now(dt.timezone.utc) + dt.timedelta(days=10_000)
     assert apply_retention(worker.database, 1, now=far_future).chunks == 3 * (len(batches) - 6)
     outcomes = worker.run_until_idle()
@@ -394,7 +391,7 @@ def test_a_corner_with_only_an_accelerometer_is_analysed_and_says_so(client, set
     token = client.post("/api/v1/vehicles", json=vehicle, headers=ADMIN).json()["device_token"]
     stream = SensorStream(short_stream.start_s, tuple(c for c in short_stream.channels
                                                       if c.sensor != "tyre_pressure"))
-    _upload(client, token, list(stream_batches(stream, "accel-only", T0,
+    upload_all(client, token, list(stream_batches(stream, "accel-only", T0,
                                                nodes=vehicle["nodes"]))[:12])  # 2 min
     worker = _worker(settings.database_url, "w")
     assert sum(o.windows for o in worker.run_until_idle()) == 120 / WINDOW_S
