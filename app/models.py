@@ -341,11 +341,12 @@ class Fault(Base):
 
 
 class AnalysedBatch(Base):
-    """The ledger of the analysis: a stored batch whose data an analysis has used (the online
-    worker, or a re-analysis switched over). Retention deletes only samples of batches in it.
+    """The ledger of the analysis: a stored batch whose data an analysis has used (a judged
+    window of the online worker covered some of it, or a re-analysis switched over read it).
+    Retention deletes only samples of batches in it.
 
-    ``analysed``: its data lies in analysed windows, in data order; ``late``: it arrived after
-    the data time it covers had been analysed, and was analysed then in a run of its own.
+    ``analysed``: used by windows analysed in data order; ``late``: used by a late run (data
+    behind the cursor, analysed after the data that followed it).
     """
 
     __tablename__ = "analysed_batches"
@@ -359,6 +360,23 @@ class AnalysedBatch(Base):
         ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), index=True)
     status: Mapped[str] = mapped_column(String(8))
     recorded_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class RetentionMark(Base):
+    """Per vehicle, the latest data end of a chunk that retention deleted: re-analysis of data
+    before it would read deleted samples as missing (app.jobs refuses such a period).
+
+    Written in the transaction that deletes the chunks, so no reader sees a deletion without
+    its mark, whether the run finished, was interrupted, or deleted part of a batch (its
+    channels end up to a sample period apart).
+    """
+
+    __tablename__ = "retention_marks"
+
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), primary_key=True)
+    deleted_through: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
 
 
 # --- re-analysis (issue 7): jobs and their per-vehicle tasks ---------------------------------

@@ -9,8 +9,8 @@ from sqlalchemy import and_, delete, func, literal, or_, select, union_all, upda
 from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert
-from app.models import (AnalysedBatch, AnalysisWindow, Batch, Chunk, DetectorStateRecord,
-                        Fault, ReanalysisJob, ReanalysisTask, utcnow)
+from app.models import (AnalysedBatch, AnalysisWindow, Batch, DetectorStateRecord, Fault,
+                        ReanalysisJob, ReanalysisTask, RetentionMark, utcnow)
 
 UNFINISHED = ("queued", "running", "failed")
 
@@ -35,10 +35,10 @@ def unfinished_jobs(session: Session) -> list[ReanalysisJob]:
 
 
 def update_job(session: Session, job_id: int, held_by: str | None = None, **values) -> None:
-    """Set ``values`` on the job; with ``held_by``, only while that runner holds it."""
+    """Set ``values`` on the job; with ``held_by``, unless another runner holds it running."""
     where = [ReanalysisJob.job_id == job_id]
     if held_by is not None:
-        where.append(ReanalysisJob.runner == held_by)
+        where.append(or_(ReanalysisJob.status != "running", ReanalysisJob.runner == held_by))
     session.execute(update(ReanalysisJob).where(*where).values(**values))
 
 
@@ -159,17 +159,14 @@ def carry_acknowledgements(session: Session, vehicle_id: str, old_version: str,
         .values(status="acknowledged", acknowledged_by=by, acknowledged_at=at))
 
 
-def expired_through(session: Session, vehicle_id: str, since: dt.datetime | None,
-                    until: dt.datetime | None) -> dt.datetime | None:
-    """The latest data end of the vehicle's batches in [since, until) whose samples retention
-    deleted (a batch row without a chunk; every stored batch has one), None if there is none."""
-    where = [Batch.vehicle_id == vehicle_id,
-             ~select(Chunk.id).where(Chunk.batch_id == Batch.batch_id).exists()]
-    if since is not None:
-        where.append(Batch.ended_at > since)
-    if until is not None:
-        where.append(Batch.started_at < until)
-    return session.execute(select(func.max(Batch.ended_at)).where(*where)).scalar_one()
+def expired_through(session: Session, vehicle_id: str, since: dt.datetime | None
+                    ) -> dt.datetime | None:
+    """The data time through which retention deleted the vehicle's samples (its mark), if a
+    period from ``since`` (None: from the first data) starts before it; else None."""
+    mark = session.get(RetentionMark, vehicle_id)
+    if mark is None or (since is not None and since >= mark.deleted_through):
+        return None
+    return mark.deleted_through
 
 
 def data_end(session: Session, vehicle_id: str) -> dt.datetime | None:

@@ -28,9 +28,11 @@ only stalled finds its next renewal matching no row and stops (Conflict, the job
 new holder); the switch-over renews the lease first in its own transaction, so only the
 holder switches over.
 
-**Expired periods.** A period whose raw samples retention deleted is refused (``since`` named,
-when creating the job and again when it starts): re-analysed, it would read as missing data and
-erase the windows and faults in use. The results of that period stay as they are.
+**Expired periods.** A period whose raw samples retention deleted (it starts before the
+vehicle's retention mark, which retention writes with every deletion) is refused (``since``
+named, when creating the job, when it starts, and at the switch-over, since retention may run
+while the job does): re-analysed, it would read as missing data and erase the windows and
+faults in use. The job fails instead, and the results in use stay as they are.
 
 **Switch-over.** When every task is done, ONE write transaction makes each vehicle's task state
 its detector state under the job's version (revision raised, so an online step computed on the
@@ -91,8 +93,7 @@ def create_job(session: Session, request: ReanalysisIn, requested_by: str | None
     for i, vehicle_id in enumerate(request.vehicles or ()):
         if not vehicle_exists(session, vehicle_id):
             raise InvalidInput(f"no vehicle {vehicle_id!r}", field=f"vehicles[{i}]")
-    _refuse_expired(session, vehicles or repository.vehicles_with_data(session), request.since,
-                    request.until)
+    _refuse_expired(session, vehicles or repository.vehicles_with_data(session), request.since)
     values = {"vehicles": vehicles, "since": request.since, "until": request.until,
               "rebaseline": request.rebaseline}
     if resume:
@@ -102,16 +103,17 @@ def create_job(session: Session, request: ReanalysisIn, requested_by: str | None
     return repository.insert_job(session, job_version, requested_by=requested_by, **values)
 
 
-def _refuse_expired(session: Session, vehicles: Sequence[str], since: dt.datetime | None,
-                    until: dt.datetime | None) -> None:
-    """InvalidInput on ``since`` if retention deleted raw data of the period for a vehicle.
+def _refuse_expired(session: Session, vehicles: Sequence[str], since: dt.datetime | None
+                    ) -> None:
+    """InvalidInput on ``since`` if retention deleted raw data of the period for a vehicle
+    (the period starts before the vehicle's retention mark, :mod:`app.ops.retention`).
 
     Re-analysed, such a period would read as missing data (dropout windows) and its faults
     would vanish under the new version; its results in use are kept instead, and the error
     says from when the data is whole again.
     """
     for vehicle_id in vehicles:
-        expired = repository.expired_through(session, vehicle_id, since, until)
+        expired = repository.expired_through(session, vehicle_id, since)
         if expired is not None:
             raise InvalidInput(
                 f"raw data of {vehicle_id!r} through {expired.isoformat()} was deleted by "
@@ -214,7 +216,7 @@ def _start(session: Session, job_id: int, runner: str, stale_before: dt.datetime
         raise Conflict(f"job {job_id} is running in {job.runner} (lease renewed at "
                        f"{job.heartbeat_at})", field="job_id")
     vehicles = job.vehicles or repository.vehicles_with_data(session)
-    _refuse_expired(session, vehicles, job.since, job.until)  # retention may have run since
+    _refuse_expired(session, vehicles, job.since)  # retention may have run since
     known = {t.vehicle_id for t in repository.tasks(session, job_id)}
     repository.insert_tasks(session, [
         {"job_id": job_id, "vehicle_id": v, "status": "pending", "chunks": 0,
@@ -335,6 +337,8 @@ def _switch_over(session: Session, job_id: int, runner: str, wall_s: float) -> N
     all_tasks = repository.tasks(session, job_id)
     if any(t.status != "done" for t in all_tasks):
         raise RuntimeError(f"job {job_id}: tasks still pending; run it again to resume")
+    # retention may have deleted data the tasks then read as missing: fail, keep what is in use
+    _refuse_expired(session, [t.vehicle_id for t in all_tasks], job.since)
     switched = 0
     for task in all_tasks:
         if task.state is None or task.analyzed_through is None:

@@ -7,7 +7,10 @@ transaction as the windows its data gave, late batches included). Data no analys
 clock) is kept however old it is. The analysis results (windows, faults, detector state) and
 the batch rows (ids, fingerprints, sequence records: what makes a late retry of a deleted batch
 still a duplicate, and what the coverage queries count) are kept; only the samples go. Deletes
-run in transactions of at most ``chunk_limit`` rows, so uploads are never held up for long.
+run in transactions of at most ``chunk_limit`` rows, so uploads are never held up for long;
+each records per vehicle the latest data end it deleted (``retention_marks``), the time before
+which a re-analysis would read deleted samples, whether the run finishes or is interrupted with
+a batch deleted in part (app.jobs refuses such periods).
 
 The database gives the space back lazily: PostgreSQL's autovacuum makes it reusable (``VACUUM
 FULL`` returns it to the OS, under an exclusive lock); SQLite reuses the freed pages and
@@ -21,11 +24,11 @@ from dataclasses import dataclass
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
-from sqlalchemy import delete, func, select
+from sqlalchemy import case, delete, func, select
 
-from app.core.db import Database
+from app.core.db import Database, dialect_insert
 from app.ingest.repository import SAMPLE_DTYPE
-from app.models import AnalysedBatch, Chunk, utcnow
+from app.models import AnalysedBatch, Chunk, RetentionMark, utcnow
 
 #: Rows deleted per transaction.
 CHUNK_LIMIT = 5000
@@ -59,6 +62,23 @@ def _expired(cutoff: dt.datetime):
     return (Chunk.ended_at <= cutoff, used.exists())
 
 
+def _mark(session, rows) -> None:
+    """Raise each vehicle's mark to the latest data end among the chunks ``rows`` deletes."""
+    through: dict[str, dt.datetime] = {}
+    for r in rows:
+        through[r.vehicle_id] = max(r.ended_at, through.get(r.vehicle_id, r.ended_at))
+    table = RetentionMark.__table__
+    stmt = dialect_insert(session, RetentionMark)
+    session.execute(stmt.on_conflict_do_update(
+        index_elements=[table.c.vehicle_id],
+        set_={"deleted_through": case(
+            (stmt.excluded.deleted_through > table.c.deleted_through,
+             stmt.excluded.deleted_through), else_=table.c.deleted_through),
+              "updated_at": stmt.excluded.updated_at}),
+        [{"vehicle_id": v, "deleted_through": t, "updated_at": utcnow()}
+         for v, t in sorted(through.items())])
+
+
 def apply_retention(database: Database, days: float, *, dry_run: bool = False,
                     now: dt.datetime | None = None, chunk_limit: int = CHUNK_LIMIT
                     ) -> RetentionReport:
@@ -74,9 +94,11 @@ def apply_retention(database: Database, days: float, *, dry_run: bool = False,
     chunks = samples = 0
     while True:
         with database.write() as session:
-            rows = session.execute(select(Chunk.id, Chunk.n_samples).where(*where)
-                                   .order_by(Chunk.id).limit(chunk_limit)).all()
+            rows = session.execute(
+                select(Chunk.id, Chunk.n_samples, Chunk.vehicle_id, Chunk.ended_at).where(*where)
+                .order_by(Chunk.id).limit(chunk_limit)).all()
             if rows:
+                _mark(session, rows)
                 session.execute(delete(Chunk).where(Chunk.id.in_([r.id for r in rows])))
         chunks += len(rows)
         samples += sum(r.n_samples for r in rows)

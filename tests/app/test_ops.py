@@ -12,7 +12,7 @@ import httpx
 import pytest
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, make_batch, post_batch
 from prometheus_client.parser import text_string_to_metric_families
-from sqlalchemy import func, select
+from sqlalchemy import delete, func, select
 
 from app.analysis.repository import record_batches, save_state
 from app.auth.service import issue_token
@@ -202,3 +202,27 @@ def test_retention_without_a_setting_is_a_one_line_error(monkeypatch, capsys):
     monkeypatch.delenv("RIDEWATCH_RETENTION_DAYS", raising=False)
     assert cli_main(["retention", "apply"]) == 2
     assert "RIDEWATCH_RETENTION_DAYS" in capsys.readouterr().err
+
+
+def test_the_migration_marks_batches_retention_deleted_in_part(client, device_token, database):
+    """Upgrading to the retention marks: a vehicle whose batch lost a chunk (deleted by an
+    earlier retention) gets a mark at that batch's data end; whole batches give none."""
+    from alembic import command
+
+    from app.core import migrations
+    from app.models import RetentionMark
+
+    bodies = [make_batch(sequence=i + 1, seed=i, started_at=f"2026-12-12T10:15:{30 + i}Z")
+              for i in range(2)]
+    for body in bodies:
+        assert post_batch(client, device_token, body).status_code == 201
+    url = database.engine.url.render_as_string(False)
+    command.downgrade(migrations.alembic_config(url), "0007")
+    with database.write() as session:
+        session.execute(delete(Chunk).where(Chunk.batch_id == uuid.UUID(bodies[0]["batch_id"]),
+                                            Chunk.sensor == "speed"))
+    migrations.upgrade(url)
+    with database.read() as session:
+        (mark,) = session.scalars(select(RetentionMark)).all()
+    assert (mark.vehicle_id, mark.deleted_through) == (
+        "zafira-001", dt.datetime(2026, 12, 12, 10, 15, 31, tzinfo=dt.timezone.utc))

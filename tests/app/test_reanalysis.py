@@ -23,7 +23,7 @@ from app.bench.reanalysis import register_vehicle, store_stream
 from app.core.db import Database
 from app.jobs import service
 from app.jobs.schemas import ReanalysisIn
-from app.models import AnalysisWindow, DetectorStateRecord, Fault, utcnow
+from app.models import AnalysisWindow, Batch, Chunk, DetectorStateRecord, Fault, utcnow
 from detectors.version import DETECTOR_VERSION
 from detectors.windows import WINDOW_S
 from model.sensors import SensorStream
@@ -524,3 +524,66 @@ def test_a_runner_whose_job_was_taken_over_stops_and_does_not_switch_over(
     job = _job_row(database, job_id)
     assert (job.status, job.runner, job.summary, job.error) == ("running", "runner-b", None, None)
     assert _health(database, "car-a").detector_version == DETECTOR_VERSION
+
+
+@pytest.mark.slow
+def test_a_batch_retention_deleted_in_part_expires_its_period(database, short_drive,
+                                                              monkeypatch):
+    """A retention run interrupted after its first transaction (one chunk a transaction)
+    leaves a batch with two of its three channels: a job over that period is refused, naming
+    since and the end of the deleted data."""
+    from app.core.errors import InvalidInput
+    from app.ops import retention
+
+    _store(database, short_drive, "car-a")
+    _analyse_online(database)
+    calls, delete = [], retention.delete
+
+    def interrupted(*args):
+        calls.append(args)
+        if len(calls) > 1:
+            raise KeyboardInterrupt  # Ctrl-C in the second transaction: rolled back
+        return delete(*args)
+
+    monkeypatch.setattr(retention, "delete", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        retention.apply_retention(database, 1, now=T0 + dt.timedelta(days=2), chunk_limit=1)
+    with database.read() as session:
+        first = session.scalars(select(Batch).order_by(Batch.started_at)).first()
+        left = session.scalar(select(func.count()).select_from(Chunk).where(
+            Chunk.batch_id == first.batch_id))
+    assert left == 2
+    with pytest.raises(InvalidInput) as refused:
+        _job(database, vehicles=["car-a"])
+    assert refused.value.field == "since" and first.ended_at.isoformat() in str(refused.value)
+    assert _job(database, since=first.ended_at.isoformat()) > 0
+
+
+@pytest.mark.slow
+def test_retention_while_a_job_runs_fails_the_job_and_keeps_the_results_in_use(
+        database, database_url, short_drive, monkeypatch):
+    """Retention deletes the drive's first 3 minutes after the job started and before its
+    tasks read them: they read as missing, so the switch-over refuses (since named), the job
+    fails, and the vehicle keeps its version and windows."""
+    from app.core.errors import InvalidInput
+    from app.jobs import executors
+    from app.ops.retention import apply_retention
+
+    _store(database, short_drive, "car-a")
+    _analyse_online(database)
+    before = _windows(database, "car-a", DETECTOR_VERSION)
+    job_id = _job(database)
+    run_all = executors.run_all
+
+    def after_retention(*args, **kwargs):
+        assert apply_retention(database, 1, now=T0 + dt.timedelta(minutes=3, days=1)).chunks
+        return run_all(*args, **kwargs)
+
+    monkeypatch.setattr(executors, "run_all", after_retention)
+    with pytest.raises(InvalidInput, match="since="):
+        service.run_job(database_url, job_id, workers=0)
+    with database.read() as session:
+        failed = service.job_status(session, job_id)
+    assert failed.status == "failed" and "deleted by retention" in failed.error
+    assert _health(database, "car-a").detector_version == DETECTOR_VERSION
+    _assert_same_windows(_windows(database, "car-a", DETECTOR_VERSION), before)
