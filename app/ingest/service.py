@@ -158,9 +158,9 @@ def store_group(session: Session, group: Sequence[PreparedBatch]
     work upsert (a row lock on PostgreSQL) comes before the overlap and
     sequence reads, so concurrent groups with batches of one vehicle see each
     other's chunks and sequences. Seven statements per group at most (six
-    without a duplicate), whatever its batches, vehicles and gateways: each is
-    a round trip to PostgreSQL; a group with an overlapping batch takes two
-    more (its row deleted, its count taken back from the work row).
+    without a duplicate), whatever its batches, vehicles and gateways, and nine
+    when a batch overlaps stored samples (its row deleted, its count taken back
+    from the work row): each is a round trip to PostgreSQL.
     """
     ordered = sorted(group, key=lambda p: (p.batch.vehicle_id, p.batch.gateway_id,
                                            p.batch.sequence, p.batch.batch_id))

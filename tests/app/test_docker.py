@@ -6,6 +6,7 @@ the compose api's own command and environment serve two workers on real PostgreS
 from __future__ import annotations
 
 import contextlib
+import datetime as dt
 import os
 import re
 import secrets
@@ -16,7 +17,7 @@ from pathlib import Path
 import httpx
 import pytest
 import yaml
-from ingest_helpers import ADMIN_TOKEN
+from ingest_helpers import ADMIN_TOKEN, ZAFIRA, make_batch
 from test_server import RIDEWATCH, serving
 
 from app.analysis.config import WorkerSettings
@@ -157,13 +158,31 @@ def _sign_in(base: str) -> bool:
     return page.status_code == 200
 
 
+def _upload_within_the_default_clock_window(base: str) -> None:
+    """A car registered, a batch of a minute ago stored, one a day ahead refused: the service
+    runs with the default clock window, not the suite's widened one."""
+    admin = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
+    registered = httpx.post(f"{base}/api/v1/vehicles", json=ZAFIRA, headers=admin)
+    assert registered.status_code == 201, registered.text
+    device = {"Authorization": f"Bearer {registered.json()['device_token']}"}
+    now = dt.datetime.now(dt.timezone.utc)
+    for sequence, (started_at, status) in enumerate(((now - dt.timedelta(minutes=1), 201),
+                                                     (now + dt.timedelta(days=1), 422)), 1):
+        body = make_batch(sequence=sequence,
+                          started_at=started_at.isoformat(timespec="milliseconds"))
+        response = httpx.post(f"{base}/api/v1/ingest/batches", json=body, headers=device)
+        assert response.status_code == status, response.text
+    assert response.json()["error"]["field"] == "started_at"
+
+
 @pytest.mark.slow
 def test_compose_api_serves_two_workers_that_share_sign_ins_on_postgresql(pg_cluster):
-    """compose.yaml's migrate and api commands, with their environments (secrets given as
-    compose would take them from the shell), against real PostgreSQL: the database password
-    is the environment's (a wrong one is refused), the api's two workers accept each other's
-    sessions: 20 of 20 sign-ins work (17 of 20 failed when each worker drew its own secret).
-    Without the secret, serving two workers is refused with one line naming it."""
+    """compose.yaml's migrate and api commands, with their environments alone (secrets given
+    as compose would take them from the shell), against real PostgreSQL: the database
+    password is the environment's (a wrong one is refused), the api's two workers accept each
+    other's sessions: 20 of 20 sign-ins work (17 of 20 failed when each worker drew its own
+    secret), and uploads meet the default clock window. Without the secret, serving two
+    workers is refused with one line naming it."""
     inputs = {"RIDEWATCH_ADMIN_TOKEN": ADMIN_TOKEN,
               "RIDEWATCH_DB_PASSWORD": secrets.token_hex(16),
               "RIDEWATCH_SESSION_SECRET": secrets.token_hex(32)}
@@ -187,8 +206,9 @@ def test_compose_api_serves_two_workers_that_share_sign_ins_on_postgresql(pg_clu
             del options[i:i + 2]
         assert options[options.index("--workers") + 1] == "2"
         with serving(api_env["RIDEWATCH_DATABASE_URL"], "--host", "127.0.0.1", *options,
-                     extra_env=api_env) as base:
+                     env=api_env) as base:
             assert sum(_sign_in(base) for _ in range(20)) == 20
+            _upload_within_the_default_clock_window(base)
 
         unshared = {k: v for k, v in api_env.items() if k != "RIDEWATCH_SESSION_SECRET"}
         alone = subprocess.run([RIDEWATCH, "serve", *options], capture_output=True, text=True,

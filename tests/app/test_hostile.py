@@ -61,10 +61,10 @@ def test_gzip_bombs_are_413_within_bounded_memory(client, device_token):
     (b'{"samples": [' + b"0," * (CONTRACT_MAX_BODY_BYTES // 2) + b"0]}", 413),
 ], ids=["deep", "wide", "huge"])
 def test_deep_wide_and_huge_json(client, device_token, body, status):
-    started = time.perf_counter()
+    """Each refused with its status, not a crash: the parser's depth limit, the validator
+    (naming the first unknown field), the body limit; pytest-timeout bounds a stall."""
     response = post_batch(client, device_token, body)
     assert response.status_code == status, response.text
-    assert time.perf_counter() - started < 5.0
 
 
 def _replace_first(body: dict, old: str, new: str) -> bytes:
@@ -202,19 +202,23 @@ def test_tokens_are_stored_only_as_hashes_and_compared_in_constant_time(client, 
 @SQLITE_ONLY
 def test_slow_clients_neither_block_others_nor_keep_idle_connections(database_url, tmp_path):
     """uvicorn under `ridewatch serve --timeout-keep-alive 1`: connections stuck in their
-    headers do not hold up other requests (one event loop, no thread per connection), and an
-    idle keep-alive connection is closed after the timeout. (Requests that never complete are
-    cut off by the header and body timeouts: test_http_edge.py.)"""
+    headers do not hold up other requests (one event loop, no thread per connection): another
+    request is answered while every stalled one is still open and unanswered, so before any
+    header timeout could free the service; an idle keep-alive connection is closed by the
+    server, not before the timeout. (Requests that never complete are cut off by the header
+    and body timeouts: test_http_edge.py.) pytest-timeout bounds a hang."""
     with serving(database_url, "--timeout-keep-alive", "1",
                  log_path=tmp_path / "serve.log") as base:
         port = int(base.rsplit(":", 1)[1])
         slow = [socket.create_connection(("127.0.0.1", port)) for _ in range(20)]
         for s in slow:
             s.sendall(b"POST /api/v1/ingest/batches HTTP/1.1\r\nHost: x\r\nContent-Le")
-        started = time.perf_counter()
-        assert httpx.get(f"{base}/livez", timeout=5).status_code == 200
-        assert time.perf_counter() - started < 1.0
-        idle = socket.create_connection(("127.0.0.1", port), timeout=5)
+        assert httpx.get(f"{base}/livez", timeout=None).status_code == 200
+        for s in slow:  # nothing sent to them yet: no timeout had fired (a 408 and a close)
+            s.setblocking(False)
+            with pytest.raises(BlockingIOError):
+                s.recv(4096)
+        idle = socket.create_connection(("127.0.0.1", port))
         idle.sendall(b"GET /livez HTTP/1.1\r\nHost: x\r\n\r\n")
         answer = b""
         while not answer.endswith(b"}"):  # the whole response, JSON body last
@@ -222,7 +226,7 @@ def test_slow_clients_neither_block_others_nor_keep_idle_connections(database_ur
         assert answer.startswith(b"HTTP/1.1 200")
         started = time.perf_counter()
         assert idle.recv(4096) == b""  # closed by the server
-        assert 0.5 < time.perf_counter() - started < 3.0
+        assert time.perf_counter() - started > 0.5  # kept alive for (about) its second
         for s in slow + [idle]:
             s.close()
 

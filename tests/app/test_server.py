@@ -37,16 +37,19 @@ def free_port() -> int:
 
 @contextlib.contextmanager
 def serving(database_url: str, *args: str, log_path: Path | None = None,
-            extra_env: dict | None = None):
+            extra_env: dict | None = None, env: dict | None = None):
     """A `ridewatch serve` process with ``args``; yields its base URL once ready.
 
     It runs in its own process group, so that every uvicorn worker is SIGKILLed at the end;
     stderr goes to ``log_path`` (a temporary file if None). Its in-process analysis worker is
-    off unless ``extra_env`` turns it on (these tests inspect the work queue)."""
+    off unless ``extra_env`` turns it on (these tests inspect the work queue). ``env``: the
+    process's whole environment instead (``database_url`` and the suite's settings unused)."""
     port = free_port()
-    env = {**os.environ, "RIDEWATCH_DATABASE_URL": database_url,
-           "RIDEWATCH_ADMIN_TOKEN": ADMIN_TOKEN, "RIDEWATCH_WORKER_IN_PROCESS": "false",
-           "RIDEWATCH_SESSION_SECRET": SESSION_SECRET, **(extra_env or {})}
+    if env is None:
+        env = {**os.environ, "RIDEWATCH_DATABASE_URL": database_url,
+               "RIDEWATCH_ADMIN_TOKEN": ADMIN_TOKEN, "RIDEWATCH_WORKER_IN_PROCESS": "false",
+               "RIDEWATCH_SESSION_SECRET": SESSION_SECRET, **(extra_env or {})}
+    env = dict(env)
     env.pop("PROMETHEUS_MULTIPROC_DIR", None)
     with contextlib.ExitStack() as stack:
         if log_path is None:
