@@ -26,7 +26,8 @@ from detectors.pipeline import analyse_stream
 from detectors.windows import WINDOW_S
 from model.parameters import load_profile
 from model.sensors import simulate_drive
-from test_analysis import T0, VEHICLE, _float32, _upload, settings  # noqa: F401 - fixture
+from ingest_helpers import upload_all
+from test_analysis import T0, VEHICLE, _float32, settings  # noqa: F401 - fixture
 from test_server import RIDEWATCH
 
 DRIVE_S = 900.0  # 15 min at 200 Hz: 30 windows
@@ -64,7 +65,7 @@ def test_worker_sigkilled_mid_analysis_resumes_without_loss_or_repeat(settings, 
     stream, whole = drive
     with TestClient(create_app(settings)) as client:
         token = register(client, ZAFIRA)
-        _upload(client, token, stream_batches(stream, VEHICLE, T0, batch_s=60.0))
+        upload_all(client, token, stream_batches(stream, VEHICLE, T0, batch_s=60.0))
     database = Database.from_url(settings.database_url)
     try:
         first = _worker(settings.database_url)
