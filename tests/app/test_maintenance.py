@@ -9,9 +9,9 @@ import datetime as dt
 import re
 
 import pytest
-from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, error_of, register
+from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, error_of, register, upload_all
 from sqlalchemy import text
-from test_analysis import T0, _upload, _worker
+from test_analysis import T0, _worker
 from webhook_receiver import receiving
 
 from app.analysis import repository as analysis_repository
@@ -158,7 +158,7 @@ def test_a_replaced_tyre_is_learned_anew_and_the_receiver_is_told(client, settin
         client.post("/api/v1/webhooks", headers=ADMIN, json={
             "url": receiver.url, "secret": SECRET,
             "events": ["fault.opened", "fault.resolved"]})
-        _upload(client, token, batches[:84])  # to minute 14
+        upload_all(client, token, batches[:84])  # to minute 14
         worker.run_until_idle()
         [fault] = client.get(f"/api/v1/vehicles/{vehicle}/faults",
                              headers=ADMIN).json()["items"]
@@ -167,7 +167,7 @@ def test_a_replaced_tyre_is_learned_anew_and_the_receiver_is_told(client, settin
         event = _post(client, vehicle, kind="tyre_replaced", position="front_left",
                       at=at.isoformat()).json()
         assert event["resolved_faults"] == [fault["fault_id"]]
-        _upload(client, token, batches[84:])
+        upload_all(client, token, batches[84:])
         worker.run_until_idle()
         deliverer = Deliverer(database, settings)
         deliverer.run_until_idle()

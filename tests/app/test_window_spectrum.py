@@ -11,8 +11,8 @@ import datetime as dt
 import numpy as np
 import pytest
 import scipy.signal
-from ingest_helpers import ADMIN, error_of
-from test_analysis import T0, VEHICLE, _float32, _upload, _worker
+from ingest_helpers import ADMIN, error_of, upload_all
+from test_analysis import T0, VEHICLE, _float32, _worker
 
 from app.gateway_sim import stream_batches
 from detectors.identification import BAND_HZ
@@ -33,7 +33,7 @@ def drive():
 @pytest.mark.slow
 def test_the_spectrum_is_welchs_of_the_stored_samples_against_the_fit(client, device_token,
                                                                       settings, drive):
-    _upload(client, device_token, stream_batches(drive, VEHICLE, T0))
+    upload_all(client, device_token, stream_batches(drive, VEHICLE, T0))
     worker = _worker(settings.database_url, "w")
     worker.run_until_idle()
     worker.database.dispose()
