@@ -255,3 +255,56 @@ def corner_prognoses(end_s: np.ndarray, log_ratios: Mapping[str, tuple[np.ndarra
                               np.asarray(x)[keep] - level.log_ratio,
                               np.hypot(np.asarray(sigma)[keep], level.tau), params, level.std)
     return out
+
+
+#: The corners that share an axle (and so the same tyres, dampers and springs when healthy).
+AXLES = (("front_left", "front_right"), ("rear_left", "rear_right"))
+
+
+@dataclass(frozen=True)
+class BaselineWarning:
+    """A ready baseline that already reads a fault: at ``position``, ``name`` (a :data:`LIMITS`
+    key) is ``size`` in the contract's quantity (``quantity``; its 95 % interval
+    ``size_ci``) from ``reference``: the profile (or its calibration), or the other corner of
+    the axle."""
+
+    position: str
+    name: str
+    reference: str  #: "profile" or the other corner's position
+    quantity: str
+    size: float
+    size_ci: tuple[float, float]
+
+
+def baseline_warnings(levels: Mapping[str, Mapping[str, ParameterBaseline]],
+                      params: VehicleParameters) -> tuple[BaselineWarning, ...]:
+    """What a ready baseline says about the car before any change: a corner whose learned level
+    is past a fault's limit (:data:`LIMITS`) with its whole 95 % interval, from the profile
+    (a tyre already 30 % low when the car was registered is learned as its healthy level, so
+    later windows will never call it a fault) or from the other corner of its axle (both
+    instrumented: the same tyres and parts, so a gap between them is a fault whatever the
+    profile says). ``levels``: position -> parameter -> the baseline's level (log ratio to the
+    profile, the std of that centre). Limits are one-sided, as faults are losses."""
+    out = []
+
+    def check(position: str, name: str, reference: str, log_ratio: float, std: float) -> None:
+        limit = LIMITS[name]
+        ends = [float(contract_quantity(name, log_ratio + z * std, params)[0])
+                for z in (-Z95, 0.0, Z95)]
+        low, size, high = min(ends), ends[1], max(ends)
+        past = low > limit if limit > 0 else high < limit  # the whole interval beyond it
+        if past:
+            out.append(BaselineWarning(position, name, reference, QUANTITIES[name], size,
+                                       (low, high)))
+
+    for position, corner in levels.items():
+        for name, level in corner.items():
+            check(position, name, "profile", level.log_ratio, level.std)
+    for pair in AXLES:
+        if all(p in levels for p in pair):
+            for position, other in (pair, pair[::-1]):
+                for name in LIMITS:
+                    a, b = levels[position][name], levels[other][name]
+                    check(position, name, other, a.log_ratio - b.log_ratio,
+                          float(np.hypot(a.std, b.std)))
+    return tuple(out)

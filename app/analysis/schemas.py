@@ -108,12 +108,29 @@ class CornerHealth(BaseModel):
         "fault's resolution)."))
 
 
+class BaselineWarningOut(BaseModel):
+    position: Position
+    parameter: Literal["tyre_stiffness", "damper", "spring"]
+    reference: str = Field(description="`profile` (the registered profile or its calibration), "
+                                       "or the other corner of the axle.")
+    quantity: str = Field(description="pressure_drop_pct, damping_change_pct or "
+                                      "stiffness_change_pct.")
+    size: float
+    ci_low: float
+    ci_high: float
+
+
 class BaselineOut(BaseModel):
     status: Literal["learning", "ready"]
     progress_s: float = Field(description="Moving data (speed > 5 km/h) learned from, s.")
     required_s: float = Field(description="Moving data a baseline needs, s (10 minutes).")
     started_at: dt.datetime | None = Field(description="Data time of the first window learned.")
     ready_at: dt.datetime | None = Field(description="Data time at which it became ready.")
+    warnings: list[BaselineWarningOut] = Field(default_factory=list, description=(
+        "Once ready: corners whose learned healthy level is already past a fault's limit (a "
+        "tyre 20 % low, a damper -30 %, a spring -25 %) with its whole 95 % interval, from the "
+        "profile or from the other corner of the axle. Later windows are judged against the "
+        "baseline, so such a fault would never be reported: check the car."))
 
 
 class VehicleHealth(BaseModel):

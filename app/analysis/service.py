@@ -37,8 +37,9 @@ from app.analysis import repository
 from app.analysis.assembly import (UNJUDGED, Run, from_data_s, plan_late_runs, plan_runs,
                                    run_stream, to_data_s)
 from app.analysis.severity import severity
-from app.analysis.schemas import (BaselineOut, CornerHealth, EstimateOut, FaultOut, FaultPage,
-                                  PeakOut, PrognosisOut, VehicleHealth, WindowOut)
+from app.analysis.schemas import (BaselineOut, BaselineWarningOut, CornerHealth, EstimateOut,
+                                  FaultOut, FaultPage, PeakOut, PrognosisOut, VehicleHealth,
+                                  WindowOut)
 from app.core.db import Database
 from app.core.errors import InvalidInput, NotFound
 from app.ingest.repository import read_channel
@@ -51,7 +52,7 @@ from detectors.decision import FAULT_KINDS, DetectorState
 from detectors.decision import Fault as DetectedFault
 from detectors.identification import CornerIdentification
 from detectors.pipeline import analyse_stream
-from detectors.prognosis import DAY_S, corner_prognoses
+from detectors.prognosis import DAY_S, baseline_warnings, corner_prognoses
 from detectors.version import DETECTOR_VERSION
 from detectors.windows import SENSORS, WINDOW_S
 from model.parameters import VehicleParameters, load_profile
@@ -397,7 +398,11 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
         baseline=BaselineOut(
             status=b.status, progress_s=b.progress_s, required_s=BASELINE_MOVING_S,
             started_at=from_data_s(b.started_s) if b.started_s is not None else None,
-            ready_at=from_data_s(b.ready_s) if b.ready_s is not None else None),
+            ready_at=from_data_s(b.ready_s) if b.ready_s is not None else None,
+            warnings=[BaselineWarningOut(position=w.position, parameter=w.name,
+                                         reference=w.reference, quantity=w.quantity,
+                                         size=w.size, ci_low=w.size_ci[0], ci_high=w.size_ci[1])
+                      for w in baseline_warnings(b.levels, params)] if b.ready else []),
         corners=corners, open_faults=len(open_faults),
         late_batches=repository.late_batch_count(session, vehicle_id))
 

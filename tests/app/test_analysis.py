@@ -34,8 +34,8 @@ from app.models import Chunk
 from app.ops.retention import apply_retention
 from detectors.pipeline import analyse_stream
 from detectors.windows import WINDOW_S
-from model.parameters import load_profile
-from model.sensors import SensorStream, simulate_drive
+from model.parameters import Faults, load_profile
+from model.sensors import Phase, SensorStream, simulate_drive
 
 T0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.timezone.utc)
 VEHICLE = ZAFIRA["vehicle_id"]
@@ -401,3 +401,25 @@ def test_a_corner_with_only_an_accelerometer_is_analysed_and_says_so(client, set
     assert corner["sensors"] == ["accelerometer"] and corner["reduced_sensitivity"]
     assert corner["latest_window"]["usable"], corner["latest_window"]
     assert 0.3 < corner["current"]["tyre_stiffness_ratio"]["value"] < 3.0
+
+
+@pytest.mark.slow
+def test_a_tyre_already_low_at_registration_is_warned_of_once_the_baseline_is_ready(
+        client, device_token, settings):
+    """Cold start: the front-left tyre is 30 % low from the first second. The baseline learns
+    it as healthy (no fault can open against it), and /health says so: the baseline's warning
+    names the corner, the tyre and a pressure drop from the profile near 30 % (+-5 points, a
+    window's size error)."""
+    stream = _float32(simulate_drive(load_profile(), 660.0, 60.0, rate_hz=200.0, seed=6,
+                                     phases=[Phase(0.0, Faults(tyre_pressure_drop_pct={
+                                         "front_left": 30.0}))]))
+    upload_all(client, device_token, stream_batches(stream, VEHICLE, T0))
+    worker = _worker(settings.database_url, "w")
+    worker.run_until_idle()
+    worker.database.dispose()
+    h = _health(client)
+    assert h["baseline"]["status"] == "ready" and h["open_faults"] == 0
+    (warning,) = h["baseline"]["warnings"]
+    assert (warning["position"], warning["parameter"], warning["reference"]) == (
+        "front_left", "tyre_stiffness", "profile")
+    assert warning["quantity"] == "pressure_drop_pct" and abs(warning["size"] - 30.0) < 5.0

@@ -8,10 +8,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from detectors.baseline import ParameterBaseline
 from detectors.decision import QUANTITIES
 from detectors.pipeline import analyse_stream
-from detectors.prognosis import (LIMITS, MIN_WINDOWS, corner_prognoses, days_to_limit, fit_trend,
-                                 prognosis)
+from detectors.prognosis import (LIMITS, MIN_WINDOWS, baseline_warnings, corner_prognoses,
+                                 days_to_limit, fit_trend, prognosis)
 from model.parameters import ZAFIRA_2001, Faults, load_profile, tyre_stiffness_ratio
 from model.sensors import Phase, RoadSegment, simulate_drive
 
@@ -212,3 +213,27 @@ def test_without_a_prediction_it_says_what_the_windows_support():
     wearing = damper(t, 4.0 * rate, 0)
     assert wearing.status == "trend"
     assert (wearing.detectable_rate_per_day, wearing.more_span_days) == (None, None)
+
+
+def test_a_baseline_that_already_reads_a_fault_is_warned_of_by_profile_and_by_axle():
+    """Cold start: a tyre 30 % low when the car was registered is learned as its healthy level.
+    A level at exactly the 30 % drop's stiffness (closed form k_t(p), model.parameters) is
+    reported as 30 % from the profile and from the other front corner; a healthy level, one
+    within 20 % (the limit) or one whose 95 % interval reaches back past it is not."""
+    def corner(tyre_log_ratio: float, std: float = 0.01) -> dict:
+        return {"tyre_stiffness": ParameterBaseline(tyre_log_ratio, std, 0.03, 20),
+                "damper": ParameterBaseline(0.0, 0.02, 0.0, 20),
+                "spring": ParameterBaseline(0.0, 0.02, 0.0, 20)}
+
+    low = float(np.log(tyre_stiffness_ratio(30.0)))
+    found = baseline_warnings({"front_left": corner(low), "front_right": corner(0.0)}, ZAFIRA_2001)
+    assert {(w.position, w.reference) for w in found} == {("front_left", "profile"),
+                                                          ("front_left", "front_right")}
+    for w in found:
+        assert w.name == "tyre_stiffness" and w.quantity == "pressure_drop_pct"
+        assert w.size == pytest.approx(30.0, abs=1e-9) and w.size_ci[0] > 20.0
+    within = float(np.log(tyre_stiffness_ratio(15.0)))
+    uncertain = corner(float(np.log(tyre_stiffness_ratio(22.0))), std=0.05)
+    assert baseline_warnings({"front_left": corner(within), "front_right": corner(0.0)},
+                             ZAFIRA_2001) == ()
+    assert baseline_warnings({"front_left": uncertain}, ZAFIRA_2001) == ()
