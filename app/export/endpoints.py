@@ -53,6 +53,6 @@ def export_windows(vehicle_id: str, _: Reader, database: DatabaseDep, since: Fro
             response_class=StreamingResponse)
 def export_faults(vehicle_id: str, _: Reader, database: DatabaseDep, since: From, to: To,
                   fmt: FormatQuery = "csv") -> StreamingResponse:
-    """The vehicle's faults detected in [from, to): kind, corner, status, data times, size in
-    the contract's quantity with its std, acknowledgement."""
+    """The vehicle's faults detected in [from, to): kind, corner, status, severity (`warning` or
+    `critical`), data times, size in the contract's quantity with its std, acknowledgement."""
     return _stream(service.table(database, vehicle_id, "faults", since, to, fmt))

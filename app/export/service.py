@@ -6,7 +6,8 @@ microsecond: sample k of a chunk is at ``started_at + k / sample_rate_hz``), ``n
 (m/s2, kPa, km/h; float32 as stored). Rows come batch by batch in data-time order, each
 batch's channels by node. **Windows**: a row per analysis window of the vehicle's active
 version, the columns of the windows table. **Faults**: a row per fault detected in the range,
-its size in the contract's quantity.
+its severity (:mod:`app.analysis.severity`, as the API's fault objects carry it) and its size
+in the contract's quantity.
 
 Memory is bounded whatever the range: the rows are read in pages of at most
 :data:`PAGE_SAMPLES` samples (or :data:`PAGE_ROWS` windows or faults), each in a read
@@ -31,6 +32,7 @@ from sqlalchemy import Boolean, DateTime, Float, Integer
 from sqlalchemy.orm import Session
 
 from app.analysis import repository as analysis_repository
+from app.analysis.severity import severity
 from app.core.db import Database
 from app.core.errors import NotFound
 from app.dashboard.service import KIND_PARAMETER, time_range
@@ -61,7 +63,7 @@ SAMPLE_SCHEMA = pa.schema([("timestamp", TIME), ("node_id", pa.string()),
 WINDOW_SKIPPED = {"id", "vehicle_id", "identification"}
 FAULT_SCHEMA = pa.schema([
     ("fault_id", pa.string()), ("kind", pa.string()), ("position", pa.string()),
-    ("status", pa.string()), ("detected_at", TIME), ("evidence_from", TIME),
+    ("status", pa.string()), ("severity", pa.string()), ("detected_at", TIME), ("evidence_from", TIME),
     ("resolved_at", TIME), ("resolution", pa.string()), ("quantity", pa.string()),
     ("size", pa.float64()), ("size_std", pa.float64()), ("ratio_to_baseline", pa.float64()),
     ("ratio_ci_low", pa.float64()), ("ratio_ci_high", pa.float64()),
@@ -187,7 +189,8 @@ def fault_row(f: Fault) -> dict:
     quantity = QUANTITIES[KIND_PARAMETER[f.kind]]
     e = f.estimate
     return {"fault_id": str(f.fault_id), "kind": f.kind, "position": f.position,
-            "status": f.status, "detected_at": f.detected_at, "evidence_from": f.evidence_from,
+            "status": f.status, "severity": severity(f.kind, e),
+            "detected_at": f.detected_at, "evidence_from": f.evidence_from,
             "resolved_at": f.resolved_at, "resolution": f.resolution, "quantity": quantity,
             "size": e.get(quantity), "size_std": e.get(f"{quantity}_std"),
             **{k: e.get(k) for k in ("ratio_to_baseline", "ratio_ci_low", "ratio_ci_high")},

@@ -13,6 +13,7 @@ import csv
 import datetime as dt
 import io
 import os
+import uuid
 from pathlib import Path
 
 import httpx
@@ -26,7 +27,7 @@ from sqlalchemy import select
 from test_server import serving
 
 from app.bench.dashboard import seed_example
-from app.models import AnalysisWindow
+from app.models import AnalysisWindow, Fault
 
 VEHICLE = ZAFIRA["vehicle_id"]
 URL = f"/api/v1/vehicles/{VEHICLE}"
@@ -126,6 +127,28 @@ def test_windows_and_faults_as_files(client, database):
     damper = next(f for f in faults if f["kind"] == "damper_wear")
     assert (float(damper["size"]), float(damper["size_std"])) == (-30.0, 5.0)
     assert damper["resolution"] == "returned_to_baseline" and damper["resolved_at"].endswith("Z")
+
+
+def test_faults_export_carries_the_apis_severity(client, database):
+    """Each exported fault's severity is the one `GET .../faults` gives it, in CSV and Parquet:
+    the seeded damper (-30 % damping) is critical; the tyre, its drop set to 12 % (below the
+    20 % limit), a warning."""
+    now = dt.datetime(2026, 12, 17, 13, 0, tzinfo=dt.timezone.utc)
+    seeded = seed_example(database, now=now)
+    with database.write() as session:
+        tyre = session.get(Fault, uuid.UUID(seeded["open_fault_id"]))
+        tyre.estimate = {**tyre.estimate, "pressure_drop_pct": 12.0}
+    params = {"from": _iso(now - dt.timedelta(days=15)), "to": _iso(now)}
+    api = client.get(f"{URL}/faults", headers=ADMIN).json()["items"]
+    expected = {f["fault_id"]: f["severity"] for f in api}
+    assert set(expected.values()) == {"warning", "critical"}
+    rows = _csv(client.get(f"{URL}/faults/export", params=params, headers=ADMIN))
+    assert list(rows[0])[:5] == ["fault_id", "kind", "position", "status", "severity"]
+    assert {r["fault_id"]: r["severity"] for r in rows} == expected
+    table = pq.read_table(io.BytesIO(client.get(f"{URL}/faults/export", headers=ADMIN, params={
+        **params, "format": "parquet"}).content))
+    assert dict(zip(table.column("fault_id").to_pylist(),
+                    table.column("severity").to_pylist())) == expected
 
 
 def _server_process(port: int) -> psutil.Process:
