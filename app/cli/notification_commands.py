@@ -9,12 +9,14 @@ event`` notifies the webhooks as the API's would. ``webhooks deliver`` runs the 
 
 from __future__ import annotations
 
+import collections
+import json
 import logging
 import signal
 import threading
 import typing
 
-from app.cli.admin_commands import _print_table, _read, _write
+from app.cli.admin_commands import JSON_HELP, _print_result, _print_table, _read, _write
 from app.cli.database import open_database, settings
 
 #: Who the services record as acting from the command line.
@@ -37,7 +39,7 @@ def cmd_webhooks_add(args) -> int:
         created = service.create(session, WebhookIn.model_validate({
             "url": args.url, "events": args.event or list(EVENTS), "secret": args.secret}),
             settings(), CLI_ACTOR)
-    print(created.webhook_id)
+    _print_result(args, created, str(created.webhook_id))
     return 0
 
 
@@ -56,7 +58,8 @@ def cmd_webhooks_delete(args) -> int:
 
     with _write() as session:
         service.delete(session, args.webhook_id)
-    print(f"deleted webhook {args.webhook_id} and its deliveries")
+    print(json.dumps({"webhook_id": args.webhook_id, "deleted": True}) if args.json else
+          f"deleted webhook {args.webhook_id} and its deliveries")
     return 0
 
 
@@ -83,8 +86,9 @@ def cmd_webhooks_deliver(args) -> int:
     try:
         if args.until_idle:
             attempts = deliverer.run_until_idle()
-            print(f"{sum(a.outcome == 'delivered' for a in attempts)} delivered in "
-                  f"{len(attempts)} attempts")
+            outcomes = collections.Counter(a.outcome for a in attempts)
+            print(json.dumps({"attempts": len(attempts), "outcomes": outcomes}) if args.json
+                  else f"{outcomes['delivered']} delivered in {len(attempts)} attempts")
         else:
             stop = threading.Event()
             for sig in (signal.SIGINT, signal.SIGTERM):
@@ -105,8 +109,8 @@ def cmd_vehicles_silence(args) -> int:
     with _write() as session:
         silence = service.silence(session, args.vehicle_id, SilenceIn.model_validate(
             {"until": args.until, "note": args.note}), CLI_ACTOR)
-    print(f"{silence.vehicle_id} silenced until {_when(silence.until)}: faults are recorded, "
-          "their notifications held")
+    _print_result(args, silence, f"{silence.vehicle_id} silenced until {_when(silence.until)}: "
+                                 "faults are recorded, their notifications held")
     return 0
 
 
@@ -115,7 +119,8 @@ def cmd_vehicles_unsilence(args) -> int:
 
     with _write() as session:
         service.end_silence(session, args.vehicle_id)
-    print(f"{args.vehicle_id}: silence lifted, held notifications go out")
+    print(json.dumps({"vehicle_id": args.vehicle_id, "silenced": False}) if args.json else
+          f"{args.vehicle_id}: silence lifted, held notifications go out")
     return 0
 
 
@@ -159,9 +164,11 @@ def register_vehicle_commands(vsub) -> None:
     p.add_argument("--until", required=True, metavar="TIME",
                    help="ISO 8601 with a time zone, e.g. 2026-12-18T17:00:00Z")
     p.add_argument("--note")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_vehicles_silence)
     p = vsub.add_parser("unsilence", help="lift a vehicle's silence: held notifications go out")
     p.add_argument("vehicle_id")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_vehicles_unsilence)
     p = vsub.add_parser("event", help="record maintenance: resolves the faults it mends and "
                                       "relearns the renewed part's baseline")
@@ -188,12 +195,14 @@ def register(subparsers) -> None:
     p.add_argument("--event", action="append", choices=EVENTS,
                    help="an event to send (repeat; default all)")
     p.add_argument("--secret", required=True, help="HMAC key of the signature (16+ characters)")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_webhooks_add)
     p = wsub.add_parser("list", help="registered webhooks (no secrets)")
     p.add_argument("--json", action="store_true", help="one JSON object per line")
     p.set_defaults(func=cmd_webhooks_list)
     p = wsub.add_parser("delete", help="delete a webhook and its deliveries")
     p.add_argument("webhook_id", type=int)
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=cmd_webhooks_delete)
     p = wsub.add_parser("deliveries", help=f"a webhook's {DELIVERIES_SHOWN} latest deliveries")
     p.add_argument("webhook_id", type=int)
@@ -203,4 +212,6 @@ def register(subparsers) -> None:
     p = wsub.add_parser("deliver", help="run a deliverer (as `serve` does in a thread)")
     p.add_argument("--until-idle", action="store_true", help="stop when nothing is due")
     p.add_argument("--log-level", default="info")
+    p.add_argument("--json", action="store_true",
+                   help="with --until-idle: the attempts and their outcomes as JSON")
     p.set_defaults(func=cmd_webhooks_deliver)

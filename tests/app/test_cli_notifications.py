@@ -61,3 +61,39 @@ def test_command_line_errors_are_one_line(cli, database):
     assert status == 2 and "no webhook 99" in err
     status, _, err = cli("webhooks", "add", "ftp://127.0.0.1/x", "--secret", SECRET)
     assert status == 2 and "url" in err
+
+
+def test_result_commands_answer_json(cli, database):
+    """--json gives what the services hold: the webhook the list shows, the silence the API's
+    `GET .../silence` reads, the deliverer's outcomes as the deliveries record them."""
+    from app.webhooks import service
+
+    fleet = seed_example(database)
+    with receiving() as receiver:
+        status, out, _ = cli("webhooks", "add", receiver.url, "--secret", SECRET, "--json")
+        webhook_id = json.loads(out)["webhook_id"]
+        status, out, _ = cli("webhooks", "list", "--json")
+        assert status == 0 and [json.loads(line)["webhook_id"] for line in out.splitlines()] == [
+            webhook_id]
+        assert cli("vehicles", "event", "zafira-001", "--kind", "tyre_inflated", "--position",
+                   "front_left")[0] == 0
+        status, out, _ = cli("webhooks", "deliver", "--until-idle", "--json")
+        delivered = json.loads(out)
+        assert status == 0 and len(receiver.delivered()) == 1
+    with database.read() as session:
+        recorded = service.deliveries(session, webhook_id, None, 100, None).items
+    assert delivered == {"attempts": len(recorded), "outcomes": {"delivered": len(recorded)}}
+    assert [d.fault_id for d in recorded] == [fleet["open_fault_id"]]
+    until = (utcnow() + dt.timedelta(hours=2)).isoformat()
+    status, out, _ = cli("vehicles", "silence", "zafira-001", "--until", until, "--note", "MOT",
+                         "--json")
+    with database.read() as session:
+        stored = service.silence_out(session, "zafira-001")
+    assert status == 0 and json.loads(out) == json.loads(stored.model_dump_json())
+    assert stored.note == "MOT" and stored.active
+    status, out, _ = cli("vehicles", "unsilence", "zafira-001", "--json")
+    assert json.loads(out) == {"vehicle_id": "zafira-001", "silenced": False}
+    assert cli("vehicles", "unsilence", "zafira-001")[0] == 2  # it is gone
+    status, out, _ = cli("webhooks", "delete", str(webhook_id), "--json")
+    assert json.loads(out) == {"webhook_id": webhook_id, "deleted": True}
+    assert cli("webhooks", "list", "--json")[1] == ""
