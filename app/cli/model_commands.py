@@ -316,7 +316,8 @@ def cmd_study_bumps(args) -> int:
         writer = csv.DictWriter(fh, fieldnames=STUDY_COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    _print_study_table(rows)
+    if not args.json:
+        _print_study_table(rows)
     print(f"RMS window: {rows[0]['rms_window_s']:.1f} s from the front wheels reaching the bump;"
           f" seat: {rows[0]['seat']} at x {rows[0]['seat_x_m']:+.2f} m, y "
           f"{rows[0]['seat_y_m']:+.2f} m from the CG", file=sys.stderr)
@@ -336,6 +337,10 @@ def cmd_study_bumps(args) -> int:
             writer.writerow([f"{f:.5g}"] + [f"{v:.6g}" for v in mags[:, i, :].ravel()])
     print(f"wrote {out / 'bump_study.csv'}, {out / 'transfer_functions.csv'} and "
           f"{len(paths)} figures in {out}/", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"rows": rows, "table": str(out / "bump_study.csv"),
+                          "transfer_functions": str(out / "transfer_functions.csv"),
+                          "figures": [str(p) for p in paths]}, indent=2))
     return 0
 
 
@@ -501,6 +506,8 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=output_directory, default=Path("study"),
                    help="output directory (created)")
     p.add_argument("--tyre-contact", choices=["linear", "one-sided"], default="linear")
+    p.add_argument("--json", action="store_true",
+                   help="the table's rows (bump_study.csv's columns) and the files as JSON")
     p.set_defaults(func=cmd_study_bumps)
 
     val = subparsers.add_parser("validate", help="compare a recording with the model")

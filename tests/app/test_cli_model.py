@@ -2,13 +2,16 @@
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from app.cli import main
+from app.cli.model_commands import read_record, study_rows
 from model.modal import modes, normal_modes
 from model.parameters import PROFILES, ZAFIRA_2001
+from model.study import bump_grid
 
 
 def run_json(capsys, argv):
@@ -135,9 +138,26 @@ def test_study_bumps_writes_table_and_figures(tmp_path, capsys):
             "rms_body_acceleration_vs_speed.png", "transfer_functions_tyre_stiffness.png"} <= set(pngs)
 
 
+@pytest.mark.slow
+def test_study_bumps_json_holds_the_grids_rows_and_the_files(tmp_path, capsys):
+    """The JSON's rows are study_rows of model.study.bump_grid run here, and the CSV's; the
+    table goes nowhere on stdout but the JSON; the files it names exist."""
+    assert main(["study", "bumps", "--out", str(tmp_path), "--json"]) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert "simulating the study grid" in captured.err
+    assert out["rows"] == study_rows(bump_grid(ZAFIRA_2001))
+    with open(out["table"]) as fh:
+        table = list(csv.DictReader(fh))
+    assert [{k: str(v) for k, v in r.items()} for r in out["rows"]] == table
+    assert len(out["figures"]) == 8 and all(Path(p).stat().st_size > 0 for p in out["figures"])
+    assert Path(out["transfer_functions"]).exists()
+
+
 def test_validate_bump_on_a_model_made_record(tmp_path, capsys):
     from model.roads import Bump
     from model.study import simulate_bump
+    from model.validation import compare
     sim = simulate_bump(ZAFIRA_2001, Bump(0.05, 0.5), 8.0, outputs=("body_acceleration_front_left",))
     rec = tmp_path / "rec.csv"
     a = sim["body_acceleration_front_left"]
@@ -150,6 +170,11 @@ def test_validate_bump_on_a_model_made_record(tmp_path, capsys):
                             "--plot", str(tmp_path / "v.png")])
     assert out["correlation"] > 0.999
     assert out["rms_error_ms2"] < 0.01 * np.max(np.abs(a))
+    t_meas, a_meas = read_record(rec)
+    cmp = compare(t_meas, a_meas, sim.t_s, a)  # the command's own comparison, called directly
+    assert out == {"rms_error_ms2": cmp.rms_error, "correlation": cmp.correlation,
+                   "peak_error_ms2": cmp.peak_error, "peak_measured_ms2": cmp.peak_measured,
+                   "peak_predicted_ms2": cmp.peak_predicted, "lag_s": cmp.lag_s}
     assert (tmp_path / "v.png").exists()
 
 
