@@ -84,7 +84,10 @@ def run_demo(database_url: str, minutes: float = 18.0, fault: str = "tyre",
              progress_every_min: float = 2.0, seed: int = 0,
              figure: str | Path | None = DEFAULT_FIGURE,
              say: Callable[[str], None] = print) -> dict:
-    """The demo (module docstring); returns {"health", "faults", "trend", "figure", "timings_s"}."""
+    """The demo (module docstring), its progress and report through ``say``; returns what the
+    report shows, as JSON-ready values: {"vehicle_id", "health", "faults" (as the API's),
+    "trend" (the front-left wheel hop per window: {"drive_min", "wheel_hop_frequency_hz",
+    "wheel_hop_frequency_std_hz"}), "figure" (its path or None), "timings_s"}."""
     from app.analysis.worker import AnalysisWorker
     from app.core import migrations
     from app.core.config import Settings
@@ -154,7 +157,9 @@ def run_demo(database_url: str, minutes: float = 18.0, fault: str = "tyre",
     _report(health, faults, started, onset_min, fault, size_pct, timings, say)
     if path is not None:
         say(f"figure: {path}")
-    return {"vehicle_id": vehicle_id, "health": health, "faults": faults, "trend": trend,
+    return {"vehicle_id": vehicle_id, "health": health, "faults": faults,
+            "trend": [{"drive_min": t, "wheel_hop_frequency_hz": hop,
+                       "wheel_hop_frequency_std_hz": sd} for t, hop, sd in trend],
             "figure": str(path) if path else None, "timings_s": timings}
 
 

@@ -3,8 +3,10 @@ gateways posting to a running service."""
 
 from __future__ import annotations
 
+import json
 import logging
 import signal
+import sys
 import threading
 
 from app.cli import CLIError
@@ -26,7 +28,9 @@ def cmd_worker(args) -> int:
     worker = AnalysisWorker(database, WorkerSettings())
     if args.until_idle:
         outcomes = worker.run_until_idle()
-        print(f"{sum(o.windows for o in outcomes)} windows analysed in {len(outcomes)} steps")
+        windows = sum(o.windows for o in outcomes)
+        print(json.dumps({"windows": windows, "steps": len(outcomes)}) if args.json else
+              f"{windows} windows analysed in {len(outcomes)} steps")
     else:
         stop = threading.Event()
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -42,9 +46,12 @@ def cmd_demo(args) -> int:
 
     url = database_url(args.database)
     open_engine(url).dispose()  # a bad URL or an unreachable server in one line, before the run
-    run_demo(url, minutes=args.minutes,
-             fault=args.fault, size_pct=args.size_pct, onset_min=min(11.0, args.minutes - 1),
-             rate_hz=args.rate_hz, seed=args.seed, figure=args.figure)
+    result = run_demo(url, minutes=args.minutes, fault=args.fault, size_pct=args.size_pct,
+                      onset_min=min(11.0, args.minutes - 1), rate_hz=args.rate_hz,
+                      seed=args.seed, figure=args.figure,
+                      say=(lambda line: print(line, file=sys.stderr)) if args.json else print)
+    if args.json:
+        print(json.dumps(result))
     return 0
 
 
@@ -106,10 +113,17 @@ def cmd_simulate_drive(args) -> int:
                                       stats=UploadStats(), max_attempts=args.max_attempts)
             except (GatewayError, httpx.TransportError) as exc:
                 raise CLIError(str(exc)) from None
-            print(f"{vehicle_id}: {spec.minutes:g} min at {spec.rate_hz:g} Hz, "
-                  f"{stats.stored} batches stored, {stats.duplicate} duplicates, "
-                  f"{stats.retries} retries {stats.retry_causes or ''}".rstrip()
-                  + (f"; device token {token}" if args.register else ""))
+            if args.json:
+                print(json.dumps({
+                    "vehicle_id": vehicle_id, "minutes": spec.minutes, "rate_hz": spec.rate_hz,
+                    "stored": stats.stored, "duplicate": stats.duplicate,
+                    "retries": stats.retries, "retry_causes": dict(stats.retry_causes),
+                    "device_token": token if args.register else None}))
+            else:
+                print(f"{vehicle_id}: {spec.minutes:g} min at {spec.rate_hz:g} Hz, "
+                      f"{stats.stored} batches stored, {stats.duplicate} duplicates, "
+                      f"{stats.retries} retries {stats.retry_causes or ''}".rstrip()
+                      + (f"; device token {token}" if args.register else ""))
     return 0
 
 
@@ -148,6 +162,7 @@ def register_simulate_drive(simulate_subparsers) -> None:
     p.add_argument("--start", help="data time of the first sample (RFC 3339; default: now "
                                    "minus --minutes)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="one JSON object per vehicle, a line each")
     p.set_defaults(func=cmd_simulate_drive)
 
 
@@ -156,6 +171,8 @@ def register(subparsers) -> None:
     p.add_argument("--until-idle", action="store_true",
                    help="analyse what is pending, then exit")
     p.add_argument("--log-level", default="info")
+    p.add_argument("--json", action="store_true",
+                   help="with --until-idle: the windows analysed and the steps as JSON")
     p.set_defaults(func=cmd_worker)
 
     p = subparsers.add_parser("demo", help="simulate a car with a fault through the service")
@@ -174,4 +191,6 @@ def register(subparsers) -> None:
                    help="baseline vs current transfer functions (default ./%(default)s)")
     p.add_argument("--database", help="SQLAlchemy URL (default RIDEWATCH_DATABASE_URL, "
                                       "sqlite:///ridewatch.db in the working directory)")
+    p.add_argument("--json", action="store_true",
+                   help="the health, faults, trend and timings as JSON (progress on stderr)")
     p.set_defaults(func=cmd_demo)
