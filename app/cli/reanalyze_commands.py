@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 
@@ -52,11 +53,12 @@ def cmd_reanalyze(args) -> int:
     database = open_database(url)
     try:
         if args.versions:
-            return _print_versions(database, args.vehicle)
+            return _print_versions(database, args.vehicle, args.json)
         if args.prune:
             with database.write() as session:
                 windows, faults = service.prune(session, args.vehicle)
-            print(f"pruned {windows} windows and {faults} faults of versions no longer in use")
+            print(json.dumps({"windows": windows, "faults": faults}) if args.json else
+                  f"pruned {windows} windows and {faults} faults of versions no longer in use")
             return 0
         try:
             request = ReanalysisIn(vehicles=args.vehicle, since=args.since, until=args.until,
@@ -80,6 +82,9 @@ def cmd_reanalyze(args) -> int:
         raise CLIError(exc.message) from None
     finally:
         bar.close()
+    if args.json:
+        print(out.model_dump_json())
+        return 0
     s = out.summary
     print(f"job {out.job_id} done: {s.vehicles} vehicles ({s.switched} switched to {s.version}), "
           f"{s.windows} windows, faults opened {s.faults_opened}, resolved "
@@ -87,11 +92,16 @@ def cmd_reanalyze(args) -> int:
     return 0
 
 
-def _print_versions(database, vehicles) -> int:
+def _print_versions(database, vehicles, as_json: bool) -> int:
     from app.jobs.repository import version_counts
 
     with database.read() as session:
         rows = version_counts(session, vehicles)
+    if as_json:
+        for vehicle_id, version, windows, faults, active in rows:
+            print(json.dumps({"vehicle_id": vehicle_id, "version": version, "windows": windows,
+                              "faults": faults, "active": bool(active)}))
+        return 0
     print(f"{'vehicle':<24} {'version':<32} {'windows':>8} {'faults':>7}  active")
     for vehicle_id, version, windows, faults, active in rows:
         print(f"{vehicle_id:<24} {version:<32} {windows:>8} {faults:>7}  {'*' if active else ''}")
@@ -122,4 +132,7 @@ def register(subparsers) -> None:
     p.add_argument("--versions", action="store_true",
                    help="list the stored versions per vehicle, then exit")
     p.add_argument("--database", help="SQLAlchemy URL (default RIDEWATCH_DATABASE_URL)")
+    p.add_argument("--json", action="store_true",
+                   help="the finished job as the API shows it (--versions: a JSON object per "
+                        "line; --prune: the counts); progress stays on stderr")
     p.set_defaults(func=cmd_reanalyze)

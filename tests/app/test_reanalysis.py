@@ -9,6 +9,7 @@ itself (its corner, kind and onset) for the baseline kept or learned again.
 from __future__ import annotations
 
 import datetime as dt
+import json
 import time
 
 import numpy as np
@@ -382,6 +383,21 @@ def test_the_command_line_runs_lists_and_prunes(database, database_url, short_dr
     assert main(base[:3] + ["--prune"]) == 0
     assert f"pruned {n} windows and 0 faults" in capsys.readouterr().out
     assert _windows(database, "car-a", DETECTOR_VERSION) == []
+
+    # --json: the finished job as the service reports it, the versions and the prune counts
+    assert main(base + ["--vehicle", "car-a", "--new", "--json"]) == 0
+    out, err = capsys.readouterr()
+    job = json.loads(out)
+    with database.read() as session:
+        assert job == json.loads(service.job_status(session, job["job_id"]).model_dump_json())
+    assert job["status"] == "done" and job["summary"]["windows"] == n and "100.0 %" in err
+    assert main(base[:3] + ["--versions", "--json"]) == 0
+    listed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [(v["version"], v["windows"], v["active"]) for v in listed] == [
+        (version, n, False), (job["version"], n, True)]
+    assert main(base[:3] + ["--prune", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"windows": n, "faults": 0}
+    assert _windows(database, "car-a", version) == []
 
 
 @pytest.mark.slow
