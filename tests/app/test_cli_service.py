@@ -45,3 +45,23 @@ def test_db_keys_and_vehicles_commands(url, capsys):
         assert vehicle.status_code == 200 and vehicle.json()["parameters"] == {"k_f": 30000.0}
         assert client.post("/api/v1/vehicles", json={},
                            headers={"Authorization": f"Bearer {reader}"}).status_code == 403
+
+
+def test_every_command_but_serve_offers_json():
+    """Every command prints a result (serve runs the service and prints none), so each takes
+    --json: a command added without it fails here."""
+    import argparse
+
+    from app.cli import build_parser
+
+    def leaves(parser, path):
+        groups = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        if not groups:
+            yield " ".join(path), {o for a in parser._actions for o in a.option_strings}
+        for group in groups:
+            for name, sub in group.choices.items():
+                yield from leaves(sub, [*path, name])
+
+    commands = dict(leaves(build_parser(), []))
+    assert len(commands) > 30
+    assert [name for name, options in commands.items() if "--json" not in options] == ["serve"]
