@@ -109,6 +109,7 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     h = _health(client)
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=16)
     assert h["baseline"]["status"] == "ready"
+    assert h["baseline"]["warnings"] == []  # healthy when learned: no cold-start warning
     assert _at(h["baseline"]["ready_at"]) == T0 + dt.timedelta(minutes=10)
     fl = h["corners"]["front_left"]
     assert fl["status"] == "fault" and fl["open_faults"] == ["tyre_under_inflation"]
@@ -144,7 +145,7 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     assert reset.status_code == 200, reset.text
     assert reset.json()["baseline"] == {"status": "learning", "progress_s": 0.0,
                                         "required_s": 600.0, "started_at": None,
-                                        "ready_at": None}
+                                        "ready_at": None, "warnings": []}
     assert reset.json()["open_faults"] == 0
     (resolved,) = _faults(client, status="resolved")
     assert resolved["fault_id"] == fault["fault_id"] and resolved["resolution"] == "baseline_reset"
