@@ -64,11 +64,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread so that ``with`` blocks and ``finally`` clauses run."""
+    """SIGTERM or SIGINT, raised in the main thread so that ``with`` blocks and ``finally``
+    clauses run; ``signum`` is which."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signal.Signals(signum)
+
+
+#: The signals that end a command, each recorded when it arrives (:func:`_terminate`).
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+_received: list[signal.Signals] = []
 
 
 def _terminate(signum, _frame) -> None:
-    raise Terminated(signal.Signals(signum).name)
+    """Record the signal, then raise it. The record holds even where a library turns the
+    exception into one of its own and carries on (a PostgreSQL driver cancels the query in
+    flight on KeyboardInterrupt and raises a query-cancelled error): the command still ends
+    as interrupted, with its cleanup done."""
+    _received.append(signal.Signals(signum))
+    raise Terminated(signum)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -79,10 +94,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ridewatch: error: {exc}", file=sys.stderr)
         return 2
     in_main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _terminate) if in_main_thread else None
+    previous = ({s: signal.signal(s, _terminate) for s in STOP_SIGNALS} if in_main_thread
+                else {})
+    _received.clear()
     try:
         status = int(args.func(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not at exit
+        if _received:  # raised, and swallowed by a library on its way up
+            raise Terminated(_received[0])
         return status
     except CLIError as exc:
         print(f"ridewatch {args.command}: error: {exc}", file=sys.stderr)
@@ -94,12 +113,12 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
-        signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        signum = exc.signum if isinstance(exc, Terminated) else signal.SIGINT
         print(f"ridewatch {args.command}: interrupted ({signum.name})", file=sys.stderr)
         return 128 + signum
     finally:
-        if in_main_thread:
-            signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 if __name__ == "__main__":  # pragma: no cover

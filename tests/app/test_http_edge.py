@@ -5,6 +5,7 @@ off while others are served; a token sent as a request id never reaches the log.
 from __future__ import annotations
 
 import json
+import select
 import socket
 import time
 import uuid
@@ -115,6 +116,10 @@ def test_a_body_is_read_only_after_its_credential_and_within_its_route_limit(ser
                                               **_credential(path, device_token)}))
             chunk = b"[" + b"0," * 8191
             for _ in range(limit // len(chunk) + 1):
+                # stop once the answer is in: a byte sent to a socket the server closed makes
+                # its kernel reset the connection, and ours then drops the answer unread
+                if select.select([sock], [], [], 0)[0]:
+                    break
                 sock.sendall(b"%x\r\n%s\r\n" % (len(chunk), chunk))
             status, _, body = _answer_then_close(sock)  # no terminating chunk was sent
             assert status == 413, (path, body)
@@ -221,3 +226,4 @@ def test_stalled_clients_are_cut_off_after_the_timeouts_and_the_service_goes_on(
                 status, _, answer = _answer_then_close(sock)
                 assert status == 431 and json.loads(answer)["error"]["code"] == "headers_too_large"
         assert httpx.get(f"{base}/livez").status_code == 200
+
