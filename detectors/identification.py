@@ -109,7 +109,7 @@ from model.modal import modes
 from model.parameters import CORNERS, VehicleParameters
 from model.roads import ISO8608_N0_CPM, KMH_TO_MS
 from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
-from model.system import state_space
+from model.system import corner_geometry, state_space
 
 from .windows import MIN_SEGMENTS, MIN_SPEED_KMH, SEGMENT_S, SENSORS, Window
 
@@ -309,9 +309,59 @@ class CornerModel:
 
 
 def _responses(model: CornerModel, theta_physical: np.ndarray, f_hz: np.ndarray) -> np.ndarray:
-    """H (n_sets, n_f, 2, 4) for theta_physical (n_sets, 4): one batched FRF call."""
-    systems = [state_space(corner_parameters(model.params, model.position, th)) for th in theta_physical]
-    return frequency_response(systems, f_hz, outputs=model.outputs).H
+    """H (n_sets, n_f, 2, 4) for theta_physical (n_sets, 4): the response of the corner's
+    ``model.outputs`` (body acceleration, tyre deflection) to z_r1..z_r4 of
+    :func:`corner_parameters` at each set, as model.frf gives it for their state spaces, from
+    the equations of motion condensed onto the body (:func:`_condensed_response`), batched over
+    sets and frequencies."""
+    i = CORNERS.index(model.position)
+    s = 2j * np.pi * np.asarray(f_hz, float)
+    T_i, wheel = _condensed_response(model.params, i, np.asarray(theta_physical, float), s)
+    return np.stack([s[:, None] ** 2 * T_i, wheel - np.eye(4)[i]], axis=-2)
+
+
+def _condensed_response(params: VehicleParameters, i: int, theta_physical: np.ndarray,
+                        s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(z_s,i (n_sets, n_f, 4), z_u,i (n_sets, n_f, 4)): the body's displacement above corner
+    ``i`` and that wheel's displacement per metre of each road input z_r1..z_r4 at ``s`` (n_f,)
+    = j 2 pi f, for corner i's k_t, c, k and the sprung mass scaled by exp(theta_physical)
+    (n_sets, 4), as :func:`corner_parameters` scales them.
+
+    The wheels are coupled only through the body (model.system: ``K_uu``, ``C_uu`` and M
+    diagonal), so each wheel's equation ``z_u,j q_u,j = z_t,j z_r,j + z_s,j (T q_b)_j`` solves
+    for its wheel and the 7-DOF equations condense onto q_b = [z_s, theta, phi]:
+
+        [s^2 M_b + T' diag(z_s (s^2 m_u + z_t) / z_u) T] q_b = T' diag(z_s z_t / z_u) z_r
+
+    with per corner the suspension's impedance z_s = k + s c, the tyre's z_t = k_t + s c_t and
+    the wheel's z_u = s^2 m_u + z_s + z_t: one 3x3 solve per set and frequency instead of a
+    state space and its eigen-decomposition per set.
+    """
+    n_sets = theta_physical.shape[0]
+    r = np.exp(theta_physical)
+
+    def at_corner(name: str, ratio: np.ndarray) -> np.ndarray:
+        """(n_sets, 1, 4): the per-corner quantity with corner i's value scaled by ``ratio``."""
+        values = np.tile(params.corner_array(name), (n_sets, 1))
+        values[:, i] *= ratio
+        return values[:, None, :]
+
+    s_f = s[None, :, None]
+    z_s = at_corner("k", r[:, 2]) + s_f * at_corner("c", r[:, 1])
+    z_t = at_corner("k_t", r[:, 0]) + s_f * params.corner_array("c_t")
+    wheel_and_tyre = s_f**2 * params.corner_array("m_u") + z_t
+    z_u = wheel_and_tyre + z_s
+    T = corner_geometry(params)
+    M_b = np.zeros((n_sets, 1, 3, 3))
+    M_b[:, 0] = np.diag([0.0, params.I_p, params.I_r])
+    M_b[:, 0, 0, 0] = params.m_s * r[:, 3]
+    T_outer = (T[:, :, None] * T[:, None, :]).reshape(4, 9)  # row j: T_j' T_j
+    A_b = (s[None, :, None, None] ** 2 * M_b
+           + ((z_s * wheel_and_tyre / z_u) @ T_outer).reshape(z_u.shape[:2] + (3, 3)))
+    q_b = np.linalg.solve(A_b, T.T * (z_s * z_t / z_u)[..., None, :])  # (n_sets, n_f, 3, 4)
+    body = np.einsum("a,sfaj->sfj", T[i], q_b)
+    wheel = (z_t[..., i, None] * np.eye(4)[i] + z_s[..., i, None] * body) / z_u[..., i, None]
+    return body, wheel
 
 
 @dataclass(frozen=True, eq=False)
