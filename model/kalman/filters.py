@@ -16,7 +16,10 @@ algebraic Riccati equation ``P = Phi (P - P H' (H P H' + R)^-1 H P) Phi' + Q``
 
 The fast path runs that system as a recursion vectorised over columns: many
 streams (vehicles, windows) and, for few streams, chunks of each stream
-stitched together exactly by superposition (:func:`run_steady_state`). The
+stitched together exactly by superposition (:func:`run_steady_state`). One
+matrix product advances m samples at once (the lifted system, :func:`lifted`):
+with few outputs per sample it costs a third of m single steps' multiply-adds,
+in products large enough for BLAS to run near its peak. The
 modal form (diagonalise F, one scipy.signal.lfilter per mode) was tried
 first and dropped: F has slow, nearly repeated modes (absolute heave and the
 rear road are barely observable; the accelerometer's spectrum vanishes at DC),
@@ -108,8 +111,8 @@ def recursion(step: np.ndarray, readout: np.ndarray, u: np.ndarray,
 
     ``step`` = [A, B] (n, n + n_u), ``readout`` = [C, D] (n_out, n + n_u); returns
     (out (..., n_out, N), x[N] (..., n)). All columns advance together, one
-    matrix product per sample, over blocks of about :data:`BLOCK_COLUMNS`
-    columns. Few streams are cut into chunks of L samples run side by side:
+    matrix product per m samples (:func:`lifted`), over blocks of about
+    :data:`BLOCK_COLUMNS` columns. Few streams are cut into chunks of L samples run side by side:
     each chunk's zero-state end state is ``x_c = sum_k A^(L-1-k) B u[k]`` (one
     product with the Krylov matrix), the true starts follow from
     ``x_start[c + 1] = A^L x_start[c] + x_c``, and the chunks then run from
@@ -190,8 +193,53 @@ def smooth_steady_state(ssf: SteadyStateFilter, run: FilterRun,
     return out[..., ::-1], x_first
 
 
-#: Local steps copied out at a time (a cache-sized transpose).
-_COPY_STEPS = 64
+#: Samples per tile of the work array (:func:`_run_block`): its inputs copied in and outputs
+#: copied out a cache-sized transpose at a time.
+_TILE_SAMPLES = 64
+#: Longest lifted step considered (:func:`lifted_steps`).
+MAX_LIFTED_STEPS = 64
+
+
+def lifted_steps(n: int, n_u: int, n_out: int) -> int:
+    """The number m of samples one product advances (:func:`lifted`): the m that minimises the
+    multiply-adds per sample of that product, ``(m n_out + n)(n + m n_u) / m`` (1 is the plain
+    recursion, ``(n_out + n)(n + n_u)``); near ``sqrt(n^2 / (n_out n_u))``: 11 for the 32 states,
+    2 channels and 2 readouts of a fleet batch, where it does 3.2 times fewer than one sample at
+    a time (and in products large enough for BLAS to run near its peak)."""
+    m = np.arange(1, MAX_LIFTED_STEPS + 1)
+    return int(m[np.argmin((m * n_out + n) * (n + m * n_u) / m)])
+
+
+def lifted(step: np.ndarray, readout: np.ndarray, m: int) -> np.ndarray:
+    """The recursion's ``m`` samples as one matrix (m n_out + n, n + m n_u), for ``step`` = [A, B]
+    and ``readout`` = [C, D]::
+
+        [out[0]; ...; out[m-1]; x[m]] = L [x[0]; u[0]; ...; u[m-1]]
+        out[j] = C A^j x[0] + sum_{l<j} C A^(j-1-l) B u[l] + D u[j],
+        x[m] = A^m x[0] + sum_l A^(m-1-l) B u[l]
+
+    (exact by superposition; m = 1 gives [readout; step])."""
+    n = step.shape[0]
+    A, B = step[:, :n], step[:, n:]
+    C, D = readout[:, :n], readout[:, n:]
+    n_out, n_u = C.shape[0], B.shape[1]
+    L = np.zeros((m * n_out + n, n + m * n_u))
+    power = np.eye(n)  # A^j
+    impulse = [D]  # impulse[j] = C A^(j-1) B for j >= 1: out[l + j]'s share of u[l]
+    for j in range(m):
+        L[j * n_out:(j + 1) * n_out, :n] = C @ power
+        if j < m - 1:
+            impulse.append(C @ power @ B)
+        power = A @ power
+    for j in range(m):
+        for l in range(j + 1):
+            L[j * n_out:(j + 1) * n_out, n + l * n_u:n + (l + 1) * n_u] = impulse[j - l]
+    L[m * n_out:, :n] = power
+    reach = B
+    for l in range(m - 1, -1, -1):  # x[m]'s share of u[l]: A^(m-1-l) B
+        L[m * n_out:, n + l * n_u:n + (l + 1) * n_u] = reach
+        reach = A @ reach
+    return L
 
 
 def _run_block(step: np.ndarray, readout: np.ndarray, y: np.ndarray, x0: np.ndarray,
@@ -199,49 +247,73 @@ def _run_block(step: np.ndarray, readout: np.ndarray, y: np.ndarray, x0: np.ndar
     """Streams y (S, n_y, N) from x0 (S, n): fills ``outputs`` (S, n_out, N), returns the state at N (S, n).
 
     ``step`` = [A, B] (n, n + n_u), ``readout`` = [C, D] (n_out, n + n_u). Column
-    s * chunks + c of the work array is chunk c of stream s, and its local step k
-    holds ``w[k] = [out[k - 1]; x[k]; u[k]]``, so that one product per step,
-    ``w[k + 1][:n_out + n] = [C, D; A, B] w[k][n_out:]``, writes both the
-    outputs of step k and the next state in place.
+    s * chunks + c of the work array is chunk c of stream s (a chunk's length a
+    multiple of m); one product advances m samples (:func:`lifted`, m from
+    :func:`lifted_steps`). The work array holds a tile of lifted steps, reused
+    from tile to tile (no array of the whole record's states): its step b holds
+    ``w[b] = [out[b m - m .. b m - 1]; x[b m]; u[b m .. b m + m - 1]]``, so that
+    the product ``w[b + 1][:m n_out + n] = L w[b][m n_out:]`` writes both the
+    outputs of its m samples and the next state in place. The state at N, inside
+    a lifted step of the last chunk, is carried there from that step's start one
+    sample at a time.
     """
     n_streams, n_u, n_samples = y.shape
     n, n_out = step.shape[0], readout.shape[0]
     length = -(-n_samples // int(np.clip(BLOCK_COLUMNS // n_streams, 1, max(1, n_samples // MIN_CHUNK))))
+    m = min(lifted_steps(n, n_u, n_out), length)
+    length = -(-length // m) * m
     chunks = -(-n_samples // length)  # every chunk holds samples
-    padded = np.zeros((n_streams, n_u, chunks * length))
-    padded[..., :n_samples] = y
-    u_steps = padded.reshape(n_streams, n_u, chunks, length).transpose(3, 1, 0, 2).reshape(length, n_u, -1)
-    w = np.empty((length + 1, n_out + n + n_u, n_streams * chunks))
-    w[:length, n_out + n:] = u_steps
-    w[length, n_out + n:] = 0.0
+    full = (chunks - 1) * length  # samples in the chunks before the last
+    k_next = n_samples - full  # local step of sample N in the last chunk
+    A, B = step[:, :n], step[:, n:]
+    n_lifted = length // m
+    # the chunks before the last, sample c L + b m + j at [..., c, b, j] (views: a split axis)
+    y_full = y[..., :full].reshape(n_streams, n_u, chunks - 1, n_lifted, m)
+    out_full = outputs[..., :full].reshape(n_streams, n_out, chunks - 1, n_lifted, m)
+    y_last, out_last = y[..., full:], outputs[..., full:]
     start = np.zeros((n, n_streams, chunks))
     start[:, :, 0] = x0.T
     if chunks > 1:
-        A, B = step[:, :n], step[:, n:]
         krylov = np.empty((n, length, n_u))  # krylov[:, k] = A^(L-1-k) B
         power = B
         for k in range(length - 1, -1, -1):
             krylov[:, k] = power
             power = A @ power
-        x_end = (krylov.reshape(n, -1) @ u_steps.reshape(-1, n_streams * chunks)).reshape(n, n_streams, chunks)
+        u_chunks = y_full.transpose(3, 4, 1, 0, 2).reshape(length * n_u, -1)
+        x_end = (krylov.reshape(n, -1) @ u_chunks).reshape(n, n_streams, chunks - 1)
         A_L = np.linalg.matrix_power(A, length)
         for c in range(1, chunks):
             start[:, :, c] = A_L @ start[:, :, c - 1] + x_end[:, :, c - 1]
-    w[0, n_out:n_out + n] = start.reshape(n, -1)
-    M = np.vstack([readout, step])
-    for k in range(length):  # [out[k]; x[k+1]] = M [x[k]; u[k]]
-        np.matmul(M, w[k, n_out:], out=w[k + 1, :n_out + n])
-    out = w[1:, :n_out].reshape(length, n_out, n_streams, chunks)  # out[k] = w[k + 1]
-    full = (chunks - 1) * length
-    k_next = n_samples - full  # local step of sample N in the last chunk
-    by_chunk = outputs[..., :full].reshape(n_streams, n_out, chunks - 1, length) if chunks > 1 else None
-    for k0 in range(0, length, _COPY_STEPS):
-        k1 = min(k0 + _COPY_STEPS, length)
-        if by_chunk is not None:
-            by_chunk[..., k0:k1] = out[k0:k1, :, :, :-1].transpose(2, 1, 3, 0)
-        if k0 < k_next:
-            outputs[..., full + k0:full + min(k1, k_next)] = out[k0:min(k1, k_next), :, :, -1].transpose(2, 1, 0)
-    return w[k_next, n_out:n_out + n].reshape(n, n_streams, chunks)[:, :, -1].T
+    L = lifted(step, readout, m)
+    rows_out = m * n_out
+    tile = max(1, _TILE_SAMPLES // m)
+    w = np.empty((tile + 1, rows_out + n + m * n_u, n_streams * chunks))
+    w[0, rows_out:rows_out + n] = start.reshape(n, -1)
+    b_next = k_next // m  # the lifted step that sample N falls in
+    for b0 in range(0, n_lifted, tile):
+        nb = min(tile, n_lifted - b0)
+        k0, k1 = b0 * m, (b0 + nb) * m
+        valid = min(k1, k_next) - k0  # samples of the last chunk in this tile
+        u = w[:nb, rows_out + n:].reshape(nb, m, n_u, n_streams, chunks)  # u[b, j]: sample k0 + b m + j
+        u[..., :-1] = y_full[..., b0:b0 + nb, :].transpose(3, 4, 1, 0, 2)
+        if valid == nb * m:
+            last = y_last[..., k0:k1]
+        else:  # past sample N: zeros
+            last = np.zeros((n_streams, n_u, nb * m))
+            last[..., :max(valid, 0)] = y_last[..., k0:k0 + max(valid, 0)]
+        u[..., -1] = last.reshape(n_streams, n_u, nb, m).transpose(2, 3, 1, 0)
+        for b in range(nb):  # [out[bm .. bm + m - 1]; x[bm + m]] = L [x[bm]; u[bm .. bm + m - 1]]
+            np.matmul(L, w[b, rows_out:], out=w[b + 1, :rows_out + n])
+        out = w[1:nb + 1, :rows_out].reshape(nb, m, n_out, n_streams, chunks)
+        out_full[..., b0:b0 + nb, :] = out[..., :-1].transpose(3, 2, 4, 0, 1)
+        if valid > 0:
+            out_last[..., k0:k0 + valid] = out[..., -1].transpose(3, 2, 0, 1).reshape(n_streams, n_out, -1)[..., :valid]
+        if b0 <= b_next <= b0 + nb:
+            x_next = w[b_next - b0, rows_out:rows_out + n].reshape(n, n_streams, chunks)[:, :, -1].copy()
+        w[0, rows_out:rows_out + n] = w[nb, rows_out:rows_out + n]
+    for k in range(b_next * m, k_next):  # x[k + 1] = A x[k] + B u[k], to sample N
+        x_next = A @ x_next + B @ y_last[..., k].T
+    return x_next.T
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ from model.kalman import (
     run_filterpy, run_kalman, run_steady_state, speed_segments, steady_state, track_coherence,
     track_psd_m3, van_loan, with_parameters,
 )
-from model.kalman.filters import smooth_steady_state
+from model.kalman.filters import BLOCK_COLUMNS, recursion, smooth_steady_state
 
 PARAMS = ZAFIRA_2001
 SENSORS = Sensors()
@@ -364,6 +364,31 @@ def test_batched_streams_equal_single_runs_and_runs_chain():
     second = run_steady_state(ssf, y[7, :, 777:], x0=first.x_next)
     joined = np.concatenate([first.estimates, second.estimates], axis=-1)
     np.testing.assert_allclose(joined, one.estimates, rtol=0, atol=1e-12 * np.abs(one.estimates).max())
+
+
+@pytest.mark.parametrize("n, n_u, n_out", [(32, 2, 4), (9, 3, 2), (6, 2, 6 + 4)],
+                         ids=["fleet-shape", "small", "states-kept"])
+@pytest.mark.parametrize("streams, n_samples", [(1, 1000), (3, 137), (BLOCK_COLUMNS + 88, 50), (2, 3)])
+def test_recursion_equals_the_sample_by_sample_loop(n, n_u, n_out, streams, n_samples):
+    """The lifted recursion (m samples a product, chunks of a stream side by side, the state at N
+    carried inside the last lifted step) against ``x[k+1] = A x[k] + B u[k]``,
+    ``out[k] = C x[k] + D u[k]`` one sample at a time: outputs and x[N] to 1e-12 of their size,
+    for m of 11 (a fleet batch's shape), 4 and 1 (more outputs than states, as with the states
+    kept), record lengths that are and are not multiples of m and of the chunks, fewer samples
+    than m, and more streams than one block of columns."""
+    rng = np.random.default_rng(n * 1000 + streams)
+    A = rng.standard_normal((n, n))
+    A *= 0.97 / np.max(np.abs(np.linalg.eigvals(A)))  # stable, as a filter's F is
+    B, C, D = rng.standard_normal((n, n_u)), rng.standard_normal((n_out, n)), rng.standard_normal((n_out, n_u))
+    u = rng.standard_normal((streams, n_u, n_samples))
+    x0 = rng.standard_normal((streams, n))
+    out, x_next = recursion(np.hstack([A, B]), np.hstack([C, D]), u, x0)
+    expected, x = np.empty_like(out), x0.T
+    for k in range(n_samples):
+        expected[..., k] = (C @ x + D @ u[..., k].T).T
+        x = A @ x + B @ u[..., k].T
+    assert np.max(np.abs(out - expected)) < 1e-12 * np.abs(expected).max()
+    assert np.max(np.abs(x_next - x.T)) < 1e-12 * np.abs(x).max()
 
 
 # --- errors --------------------------------------------------------------------------------------
