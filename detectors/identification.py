@@ -242,8 +242,18 @@ def measured_spectra(y: np.ndarray, rate_hz: float, speed_kmh: np.ndarray | None
     the speeds at which the road excited them. None: the speed is unknown (no speed channel:
     the fit estimates it) and ``speeds_kmh`` is empty.
     """
-    y = np.atleast_2d(y)
     starts = np.asarray(segment_starts, int)
+    f_hz, segments = _segment_periodograms(y, rate_hz, starts, band_hz)
+    return _welch_spectra(f_hz, segments, rate_hz, speed_kmh, starts)
+
+
+def _segment_periodograms(y: np.ndarray, rate_hz: float, starts: np.ndarray,
+                          band_hz: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """(f_hz (n_f,), (K, n_f, r, r)): the Hann-tapered periodogram of each segment of ``y``
+    (r, n) that starts at ``starts`` (K,), every second bin in the band
+    (:func:`measured_spectra`); a segment's does not depend on the others', and a subset of
+    them (contiguous, as all are) averages to the bit as they would measured again."""
+    y = np.atleast_2d(y)
     n_seg = int(round(SEGMENT_S * rate_hz))
     pieces = np.stack([y[:, i:i + n_seg] for i in starts], axis=1)  # (r, K, n_seg)
     f, P = scipy.signal.csd(pieces[None], pieces[:, None], fs=rate_hz, window="hann",
@@ -251,12 +261,20 @@ def measured_spectra(y: np.ndarray, rate_hz: float, speed_kmh: np.ndarray | None
     # P[i, j, k] = conj(Y_j) Y_i of segment k: E[P[i, j]] = E[Y_i Y_j^*]
     pick = (f >= band_hz[0]) & (f <= band_hz[1])
     pick &= (np.arange(f.size) % 2) == 0
+    return f[pick], np.ascontiguousarray(np.moveaxis(P[..., pick], (2, 3), (0, 1)))
+
+
+def _welch_spectra(f_hz: np.ndarray, segments: np.ndarray, rate_hz: float,
+                   speed_kmh: np.ndarray | None, starts: np.ndarray) -> Spectra:
+    """The :class:`Spectra` of the periodograms ``segments`` (K, n_f, r, r) of the segments that
+    start at ``starts`` (K,): their mean, equivalent segments and speed quantiles
+    (:func:`measured_spectra`)."""
+    n_seg = int(round(SEGMENT_S * rate_hz))
     taper = scipy.signal.get_window("hann", n_seg)
     speeds = np.array([]) if speed_kmh is None else np.quantile(
         np.stack([speed_kmh[i:i + n_seg] for i in starts]).ravel(), SPEED_QUANTILES,
         weights=np.tile(taper**2, starts.size), method="inverted_cdf")
-    segments = np.moveaxis(P[..., pick], (2, 3), (0, 1))  # (K, n_f, 2, 2)
-    return Spectra(f_hz=f[pick], S_hat=segments.mean(axis=0), S_segments=segments,
+    return Spectra(f_hz=f_hz, S_hat=segments.mean(axis=0), S_segments=segments,
                    dof=segments_dof(starts, taper), speeds_kmh=speeds,
                    duration_s=starts.size * SEGMENT_S)
 
@@ -508,9 +526,17 @@ def model_spectrum(model: CornerModel, theta: np.ndarray, spectra: Spectra) -> n
     compares with ``spectra.S_hat`` (module docstring), for a caller that shows the two; a theta
     that ends with log v (:data:`LOG_SPEED`, a window whose speed was fitted) sets the speed."""
     theta = np.asarray(theta, float)
-    speed_fitted = theta.size > len(Theta)
-    terms = None if speed_fitted else _road_terms(model, spectra.f_hz, spectra.speeds_kmh)
-    return _spectra_and_derivatives(model, theta, spectra, terms)[0]
+    speeds_kmh = np.exp(theta[LOG_SPEED:]) if theta.size > len(Theta) else spectra.speeds_kmh
+    H = _responses(model, theta[None, :N_PHYSICAL], spectra.f_hz)[0]
+    return _spectrum(model, H, _road_terms(model, spectra.f_hz, speeds_kmh), theta)
+
+
+def _spectrum(model: CornerModel, H: np.ndarray, terms: _RoadTerms,
+              theta: np.ndarray) -> np.ndarray:
+    """S(f; theta) (n_f, r, r) of the corner's response H (n_f, 2, 4) at theta on the road of
+    ``terms``, without its derivatives (:func:`_spectra_and_derivatives`)."""
+    S = _road_response(H, terms, theta).R + np.diag(_noise_psd(model, theta))
+    return S[:, model.rows][:, :, model.rows]
 
 
 def segment_scores(S: np.ndarray, A: np.ndarray, S_segments: np.ndarray, dof: float,
@@ -745,13 +771,11 @@ def speed_profile(model: CornerModel, spectra: Spectra, reference: np.ndarray,
     is (:func:`_initial_theta`). One FRF for all speeds: H does not depend on v.
     """
     H = _responses(model, reference[None, :N_PHYSICAL], spectra.f_hz)[0]
-    rows = model.rows
     nll = []
     for v in speeds_kmh:
         terms = _road_terms(model, spectra.f_hz, [v])
         theta = _initial_theta(model, spectra, terms, _moved(reference, reference_kmh, v), H)
-        S = _road_response(H, terms, theta).R + np.diag(_noise_psd(model, theta))
-        nll.append(whittle_nll(S[:, rows][:, :, rows], spectra.S_hat, spectra.dof))
+        nll.append(whittle_nll(_spectrum(model, H, terms, theta), spectra.S_hat, spectra.dof))
     return np.array(nll)
 
 
@@ -931,13 +955,17 @@ def _consistent_fit(model: CornerModel, window: Window, start: np.ndarray | None
     :func:`_speed_fit` about the warm ``start`` at ``reference_kmh``, or without one about a fit
     at that speed); while a segment's score statistic
     (:func:`segment_scores`) exceeds :func:`max_segment_score`, the worst one is left out and
-    the rest refitted (one odd segment lifts the others' statistics too, through the fit it
-    distorts; the speed's margin is the first fit's). None when the segments left would be
-    fewer than ``MIN_SEGMENTS`` (the window is then a ``transient``)."""
-    channels = (np.stack([window.channel(sensor, model.position) for sensor in model.sensors]),
-                window.rate_hz, None if window.speed_estimated else window.analysis_speed_kmh)
+    the rest refitted from their periodograms, taken once (one odd segment lifts the others'
+    statistics too, through the fit it distorts; the speed's margin is the first fit's). None
+    when the segments left would be fewer than ``MIN_SEGMENTS`` (the window is then a
+    ``transient``)."""
+    rate_hz = window.rate_hz
+    speed_kmh = None if window.speed_estimated else window.analysis_speed_kmh
     starts = np.asarray(window.segment_starts, int)
-    spectra = measured_spectra(*channels, starts)
+    f_hz, periodograms = _segment_periodograms(
+        np.stack([window.channel(sensor, model.position) for sensor in model.sensors]), rate_hz,
+        starts, BAND_HZ)
+    spectra = _welch_spectra(f_hz, periodograms, rate_hz, speed_kmh, starts)
     if window.speed_estimated:
         if start is None:  # no warm start: a fit at a nominal speed stands for one
             start = fit_corner(model, dataclasses.replace(
@@ -948,9 +976,10 @@ def _consistent_fit(model: CornerModel, window: Window, start: np.ndarray | None
     while fit.converged and fit.segment_scores.max() > max_segment_score(fit.theta.size):
         if starts.size <= MIN_SEGMENTS:
             return None
-        starts = np.delete(starts, np.argmax(fit.segment_scores))
-        fit = dataclasses.replace(fit_corner(model, measured_spectra(*channels, starts),
-                                             fit.theta[:LOG_SPEED], fit.speed_kmh),
+        keep = np.delete(np.arange(starts.size), np.argmax(fit.segment_scores))
+        starts, periodograms = starts[keep], periodograms[keep]
+        spectra = _welch_spectra(f_hz, periodograms, rate_hz, speed_kmh, starts)
+        fit = dataclasses.replace(fit_corner(model, spectra, fit.theta[:LOG_SPEED], fit.speed_kmh),
                                   speed_margin_nll=fit.speed_margin_nll)
     return fit
 

@@ -294,7 +294,8 @@ def _run_block(step: np.ndarray, readout: np.ndarray, y: np.ndarray, x0: np.ndar
         nb = min(tile, n_lifted - b0)
         k0, k1 = b0 * m, (b0 + nb) * m
         valid = min(k1, k_next) - k0  # samples of the last chunk in this tile
-        u = w[:nb, rows_out + n:].reshape(nb, m, n_u, n_streams, chunks)  # u[b, j]: sample k0 + b m + j
+        # u[b, j]: sample k0 + b m + j of each chunk
+        u = w[:nb, rows_out + n:].reshape(nb, m, n_u, n_streams, chunks)
         u[..., :-1] = y_full[..., b0:b0 + nb, :].transpose(3, 4, 1, 0, 2)
         if valid == nb * m:
             last = y_last[..., k0:k1]
@@ -307,9 +308,11 @@ def _run_block(step: np.ndarray, readout: np.ndarray, y: np.ndarray, x0: np.ndar
         out = w[1:nb + 1, :rows_out].reshape(nb, m, n_out, n_streams, chunks)
         out_full[..., b0:b0 + nb, :] = out[..., :-1].transpose(3, 2, 4, 0, 1)
         if valid > 0:
-            out_last[..., k0:k0 + valid] = out[..., -1].transpose(3, 2, 0, 1).reshape(n_streams, n_out, -1)[..., :valid]
+            by_sample = out[..., -1].transpose(3, 2, 0, 1).reshape(n_streams, n_out, -1)
+            out_last[..., k0:k0 + valid] = by_sample[..., :valid]
         if b0 <= b_next <= b0 + nb:
-            x_next = w[b_next - b0, rows_out:rows_out + n].reshape(n, n_streams, chunks)[:, :, -1].copy()
+            x_state = w[b_next - b0, rows_out:rows_out + n].reshape(n, n_streams, chunks)
+            x_next = x_state[:, :, -1].copy()
         w[0, rows_out:rows_out + n] = w[nb, rows_out:rows_out + n]
     for k in range(b_next * m, k_next):  # x[k + 1] = A x[k] + B u[k], to sample N
         x_next = A @ x_next + B @ y_last[..., k].T

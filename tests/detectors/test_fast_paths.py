@@ -1,16 +1,26 @@
-"""The identification's fast formulas against the model's own (the second method each time):
-the corner's responses condensed onto the body against model.frf's modal form of the full
-state space."""
+"""The identification's fast paths against the formulas they replace (the second method each
+time): the corner's responses condensed onto the body against model.frf's modal form of the
+full state space; a window refitted without a segment from the periodograms taken once against
+its spectra measured again; the spectrum the window-spectrum page shows against the fit's."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 
-from detectors.identification import CornerModel, _responses, corner_parameters
+from detectors.identification import (MAX_SEGMENT_SCORE, CornerModel, _responses,
+                                      _road_terms, _spectra_and_derivatives, corner_parameters,
+                                      fit_corner, identify_corner, measured_spectra,
+                                      model_spectrum)
+from detectors.windows import analysis_windows
 from model.frf import frequency_response
 from model.parameters import CORNERS, PROFILES, ZAFIRA_2001
+from model.sensors import RoadSegment, simulate_drive
 from model.system import state_space
+
+MODEL = CornerModel(params=ZAFIRA_2001, position="front_left")
 
 
 @pytest.mark.parametrize("params", [ZAFIRA_2001,
@@ -31,3 +41,49 @@ def test_condensed_responses_are_the_state_space_frf(params, position):
     peak = np.abs(reference).max(axis=1, keepdims=True)  # each response's own scale
     assert fast.shape == reference.shape == (5, f_hz.size, 2, 4)
     assert np.max(np.abs(fast - reference) / peak) < 1e-11
+
+
+@pytest.fixture(scope="module")
+def window():
+    """A usable window of a drive that follows the identification's model (class C, 50 km/h)."""
+    s = simulate_drive(ZAFIRA_2001, 60.0, 50.0, rate_hz=200.0, seed=0,
+                       roads=[RoadSegment(0.0, "C", 2.0, 200)])
+    return next(w for w in analysis_windows(s) if w.usable)
+
+
+def _spectra(window, starts):
+    return measured_spectra(np.stack([window.acceleration_ms2["front_left"],
+                                      window.pressure_kpa["front_left"]]), window.rate_hz,
+                            window.analysis_speed_kmh, starts)
+
+
+def test_a_refit_without_a_segment_is_the_fit_of_the_segments_measured_again(window):
+    """A 2 s burst of accelerometer noise inside the first segment only: the window's result is
+    the refit, started from the first fit, of the spectra measured again on the other segments,
+    to the last bit (their periodograms, mean, equivalent segments and speeds are the same)."""
+    t_s = np.arange(window.acceleration_ms2["front_left"].size) / window.rate_hz
+    burst = ((t_s > 1.0) & (t_s < 3.0)) * np.random.default_rng(0).normal(0.0, 3.0, t_s.size)
+    rattled = dataclasses.replace(
+        window, acceleration_ms2={"front_left": window.acceleration_ms2["front_left"] + burst})
+    first = fit_corner(MODEL, _spectra(rattled, rattled.segment_starts))
+    assert first.segment_scores[0] > MAX_SEGMENT_SCORE
+    refit = fit_corner(MODEL, _spectra(rattled, rattled.segment_starts[1:]), first.theta)
+    assert refit.segment_scores.max() < MAX_SEGMENT_SCORE
+    result = identify_corner(rattled, ZAFIRA_2001, "front_left")
+    assert np.array_equal(result.theta, refit.theta)
+    assert np.array_equal(result.covariance, refit.covariance)
+
+
+@pytest.mark.parametrize("speed_fitted", [False, True])
+def test_the_model_spectrum_is_the_fits(window, speed_fitted):
+    """model_spectrum (S alone) against S of the fit's spectra-and-derivatives, at a measured
+    speed and at a fitted one (theta ending with log v), to round-off."""
+    spectra = _spectra(window, window.segment_starts)
+    theta = np.array(identify_corner(window, ZAFIRA_2001, "front_left").theta)
+    if speed_fitted:
+        theta, terms = np.append(theta, np.log(47.0)), None
+    else:
+        terms = _road_terms(MODEL, spectra.f_hz, spectra.speeds_kmh)
+    S = model_spectrum(MODEL, theta, spectra)
+    reference = _spectra_and_derivatives(MODEL, theta, spectra, terms)[0]
+    assert np.max(np.abs(S - reference)) < 1e-12 * np.abs(reference).max()

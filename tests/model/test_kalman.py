@@ -368,7 +368,8 @@ def test_batched_streams_equal_single_runs_and_runs_chain():
 
 @pytest.mark.parametrize("n, n_u, n_out", [(32, 2, 4), (9, 3, 2), (6, 2, 6 + 4)],
                          ids=["fleet-shape", "small", "states-kept"])
-@pytest.mark.parametrize("streams, n_samples", [(1, 1000), (3, 137), (BLOCK_COLUMNS + 88, 50), (2, 3)])
+@pytest.mark.parametrize("streams, n_samples",
+                         [(1, 1000), (3, 137), (BLOCK_COLUMNS + 88, 50), (2, 3)])
 def test_recursion_equals_the_sample_by_sample_loop(n, n_u, n_out, streams, n_samples):
     """The lifted recursion (m samples a product, chunks of a stream side by side, the state at N
     carried inside the last lifted step) against ``x[k+1] = A x[k] + B u[k]``,
@@ -379,7 +380,8 @@ def test_recursion_equals_the_sample_by_sample_loop(n, n_u, n_out, streams, n_sa
     rng = np.random.default_rng(n * 1000 + streams)
     A = rng.standard_normal((n, n))
     A *= 0.97 / np.max(np.abs(np.linalg.eigvals(A)))  # stable, as a filter's F is
-    B, C, D = rng.standard_normal((n, n_u)), rng.standard_normal((n_out, n)), rng.standard_normal((n_out, n_u))
+    B, C = rng.standard_normal((n, n_u)), rng.standard_normal((n_out, n))
+    D = rng.standard_normal((n_out, n_u))
     u = rng.standard_normal((streams, n_u, n_samples))
     x0 = rng.standard_normal((streams, n))
     out, x_next = recursion(np.hstack([A, B]), np.hstack([C, D]), u, x0)
