@@ -416,29 +416,58 @@ def _coherence_exponent(log_n: np.ndarray, eta_n0: float, slope: float) -> np.nd
     return np.exp(np.minimum(eta_n0 + slope * log_n, 50.0))
 
 
-def _track_outer_products(H: np.ndarray, terms: _RoadTerms) -> tuple[np.ndarray, np.ndarray]:
-    """(h_L h_L^H + h_R h_R^H, h_L h_R^H + h_R h_L^H), each (..., n_q, n_f, 2, 2), for H (..., n_f, 2, 4)."""
-    d = terms.delay[..., None]  # (n_q, n_f, 1)
-    hL = H[..., None, :, :, 0] + d * H[..., None, :, :, 2]  # (..., n_q, n_f, 2)
-    hR = H[..., None, :, :, 1] + d * H[..., None, :, :, 3]
-    outer = lambda x, y: x[..., :, None] * np.conj(y[..., None, :])  # noqa: E731
-    return outer(hL, hL) + outer(hR, hR), outer(hL, hR) + outer(hR, hL)
+@dataclass(frozen=True, eq=False)
+class _TrackProducts:
+    """What the tracks' outer products at every speed quantile are made of: with H's columns
+    H_1..H_4 (the response to each wheel's road), ``h_L = H_1 + d H_3``, ``h_R = H_2 + d H_4``
+    and |d| = 1 (the wheelbase delay), ``P_ab = H_a H_b^H``::
+
+        h_L h_L^H + h_R h_R^H = same_0 + d same_1 + d* same_1^H
+        h_L h_R^H + h_R h_L^H = cross_0 + d cross_1 + d* cross_1^H
+        same_0 = P_11 + P_22 + P_33 + P_44,  same_1 = P_31 + P_42
+        cross_0 = P_12 + P_21 + P_34 + P_43, cross_1 = P_32 + P_41
+
+    so that a sum over the quantiles with real weights w_q takes sum_q w_q and sum_q w_q d_q
+    alone (:meth:`weighted`), and no product per quantile. ``P`` (4, ..., n_f, 2, 2): same_0,
+    same_1, cross_0, cross_1.
+    """
+
+    P: np.ndarray
+
+    def set(self, k: int) -> "_TrackProducts":
+        """The products of the k-th of H's leading sets."""
+        return _TrackProducts(self.P[:, k])
+
+    def weighted(self, w_same: np.ndarray | None, w_cross: np.ndarray,
+                 delay: np.ndarray) -> np.ndarray:
+        """sum_q w_same_q (h_L h_L^H + h_R h_R^H)_q + w_cross_q (h_L h_R^H + h_R h_L^H)_q,
+        (..., n_f, 2, 2), for real weights (n_q, n_f) (None: 0) and delays d_q (n_q, n_f)."""
+        out = 0.0
+        for w, (zero, one) in ((w_same, self.P[:2]), (w_cross, self.P[2:])):
+            if w is not None:
+                w_0, w_1 = w.sum(axis=0)[:, None, None], (w * delay).sum(axis=0)[:, None, None]
+                out = out + w_0 * zero + w_1 * one + np.conj(w_1 * np.swapaxes(one, -1, -2))
+        return out
 
 
-def _road_spectrum(same: np.ndarray, cross: np.ndarray, a: np.ndarray, gamma: np.ndarray) -> np.ndarray:
-    """sum_q a_q [same_q + gamma_q cross_q] -> (..., n_f, 2, 2); a, gamma (n_q, n_f)."""
-    return (np.einsum("qf,...qfij->...fij", a, same)
-            + np.einsum("qf,...qfij->...fij", a * gamma, cross))
+def _track_products(H: np.ndarray) -> _TrackProducts:
+    """:class:`_TrackProducts` of H (..., n_f, 2, 4)."""
+    P = lambda a, b: H[..., :, a, None] * np.conj(H[..., None, :, b])  # noqa: E731
+    cross = P(0, 1) + P(2, 3)
+    return _TrackProducts(np.stack([P(0, 0) + P(1, 1) + P(2, 2) + P(3, 3), P(2, 0) + P(3, 1),
+                                    cross + np.conj(np.swapaxes(cross, -1, -2)),
+                                    P(2, 1) + P(3, 0)]))
 
 
 @dataclass(frozen=True, eq=False)
 class _RoadResponse:
-    """The corner's response to the road, ``R = G_d D_g sum_q a_q [same_q + gamma_q cross_q] D_g``,
-    and its parts: a_q = unit_psd_q (n/n0)^-w (n_q, n_f), gamma (n_q, n_f), ``scale`` (2, 2) =
-    G_d D_g 1 1^T D_g, ``same``, ``cross`` (..., n_q, n_f, 2, 2)."""
+    """The corner's response to the road, ``R = G_d D_g sum_q a_q [same_q + gamma_q cross_q] D_g``
+    (same_q and cross_q the tracks' outer products at quantile q, :class:`_TrackProducts`), and
+    its parts: a_q = unit_psd_q (n/n0)^-w (n_q, n_f), gamma (n_q, n_f), ``scale`` (2, 2) =
+    G_d D_g 1 1^T D_g, the road's ``terms``."""
 
-    same: np.ndarray
-    cross: np.ndarray
+    products: _TrackProducts
+    terms: _RoadTerms
     a: np.ndarray
     gamma: np.ndarray
     scale: np.ndarray
@@ -446,19 +475,19 @@ class _RoadResponse:
     @property
     def R(self) -> np.ndarray:
         """(..., n_f, 2, 2)."""
-        return _road_spectrum(self.same, self.cross, self.a, self.gamma) * self.scale
+        return self.products.weighted(self.a, self.a * self.gamma, self.terms.delay) * self.scale
 
 
-def _road_response(H: np.ndarray, terms: _RoadTerms, theta: np.ndarray) -> _RoadResponse:
-    """:class:`_RoadResponse` of H (..., n_f, 2, 4) on the road of ``terms`` at theta's road
-    level, waviness, coherency and g_p."""
-    same, cross = _track_outer_products(H, terms)
+def _road_response(products: _TrackProducts, terms: _RoadTerms,
+                   theta: np.ndarray) -> _RoadResponse:
+    """:class:`_RoadResponse` of the response's ``products`` on the road of ``terms`` at theta's
+    road level, waviness, coherency and g_p."""
     g = np.exp(theta[Theta.LOG_DTPS_GAIN_KPA_PER_M])
     Dg = np.array([1.0, -g])
     scale = np.exp(theta[Theta.LOG_ROAD_GD_N0_M3]) * Dg[:, None] * Dg[None, :]
     a = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
     gamma = coherence(terms.log_n, theta[Theta.COHERENCE_ETA_N0], theta[Theta.COHERENCE_SLOPE])
-    return _RoadResponse(same, cross, a, gamma, scale)
+    return _RoadResponse(products, terms, a, gamma, scale)
 
 
 def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spectra,
@@ -479,27 +508,28 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
     speed_fitted = terms is None
     if speed_fitted:
         terms = _road_terms(model, spectra.f_hz, np.exp(theta[LOG_SPEED:]))
-    road = _road_response(H, terms, theta)
-    same, cross, a, gamma, scale = road.same, road.cross, road.a, road.gamma, road.scale
+    road = _road_response(_track_products(H), terms, theta)
+    at_theta, a, gamma, scale = road.products.set(0), road.a, road.gamma, road.scale
     R = road.R  # (9, n_f, 2, 2)
     noise = _noise_psd(model, theta)
     S = R[0] + np.diag(noise)
     dS = np.empty((theta.size,) + S.shape, dtype=complex)
     dS[:N_PHYSICAL] = (R[1:1 + N_PHYSICAL] - R[1 + N_PHYSICAL:]) / (2 * _FD_STEP)
     dS[Theta.LOG_ROAD_GD_N0_M3] = R[0]
-    dS[Theta.WAVINESS] = _road_spectrum(same[0], cross[0], -a * terms.log_n, gamma) * scale
+    dS[Theta.WAVINESS] = at_theta.weighted(-a * terms.log_n, -a * gamma * terms.log_n,
+                                           terms.delay) * scale
     P = np.diag([0.0, 1.0])
     dS[Theta.LOG_DTPS_GAIN_KPA_PER_M] = P @ R[0] + R[0] @ P
     d_gamma = -a * gamma * _coherence_exponent(terms.log_n, theta[Theta.COHERENCE_ETA_N0],
                                                theta[Theta.COHERENCE_SLOPE])
-    dS[Theta.COHERENCE_ETA_N0] = np.einsum("qf,qfij->fij", d_gamma, cross[0]) * scale
-    dS[Theta.COHERENCE_SLOPE] = np.einsum("qf,qfij->fij", d_gamma * terms.log_n, cross[0]) * scale
+    dS[Theta.COHERENCE_ETA_N0] = at_theta.weighted(None, d_gamma, terms.delay) * scale
+    dS[Theta.COHERENCE_SLOPE] = at_theta.weighted(None, d_gamma * terms.log_n, terms.delay) * scale
     for k, channel in ((Theta.LOG_ACCELEROMETER_NOISE_RATIO, 0), (Theta.LOG_DTPS_NOISE_RATIO, 1)):
         dS[k] = 0.0
         dS[k, :, channel, channel] = 2.0 * noise[channel]
     if speed_fitted:
-        up, down = (_road_response(H[0], _road_terms(model, spectra.f_hz,
-                                                     np.exp(theta[LOG_SPEED:] + step)), theta).R
+        up, down = (_road_response(at_theta, _road_terms(model, spectra.f_hz,
+                                                         np.exp(theta[LOG_SPEED:] + step)), theta).R
                     for step in (_FD_STEP, -_FD_STEP))
         dS[LOG_SPEED] = (up - down) / (2 * _FD_STEP)
     rows = model.rows
@@ -527,15 +557,15 @@ def model_spectrum(model: CornerModel, theta: np.ndarray, spectra: Spectra) -> n
     that ends with log v (:data:`LOG_SPEED`, a window whose speed was fitted) sets the speed."""
     theta = np.asarray(theta, float)
     speeds_kmh = np.exp(theta[LOG_SPEED:]) if theta.size > len(Theta) else spectra.speeds_kmh
-    H = _responses(model, theta[None, :N_PHYSICAL], spectra.f_hz)[0]
-    return _spectrum(model, H, _road_terms(model, spectra.f_hz, speeds_kmh), theta)
+    products = _track_products(_responses(model, theta[None, :N_PHYSICAL], spectra.f_hz)[0])
+    return _spectrum(model, products, _road_terms(model, spectra.f_hz, speeds_kmh), theta)
 
 
-def _spectrum(model: CornerModel, H: np.ndarray, terms: _RoadTerms,
+def _spectrum(model: CornerModel, products: _TrackProducts, terms: _RoadTerms,
               theta: np.ndarray) -> np.ndarray:
-    """S(f; theta) (n_f, r, r) of the corner's response H (n_f, 2, 4) at theta on the road of
-    ``terms``, without its derivatives (:func:`_spectra_and_derivatives`)."""
-    S = _road_response(H, terms, theta).R + np.diag(_noise_psd(model, theta))
+    """S(f; theta) (n_f, r, r) of the corner's response (its :class:`_TrackProducts`) at theta
+    on the road of ``terms``, without its derivatives (:func:`_spectra_and_derivatives`)."""
+    S = _road_response(products, terms, theta).R + np.diag(_noise_psd(model, theta))
     return S[:, model.rows][:, :, model.rows]
 
 
@@ -739,15 +769,15 @@ def _start_theta(start: np.ndarray | None) -> np.ndarray:
 
 
 def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
-                   start: np.ndarray | None, H: np.ndarray | None = None) -> np.ndarray:
+                   start: np.ndarray | None, products: _TrackProducts | None = None) -> np.ndarray:
     """Start from ``start`` (:func:`_start_theta`); road level and g_p matched to the data.
-    ``H`` (n_f, 2, 4): the response at the start's physical parameters, where known."""
+    ``products``: those of the response at the start's physical parameters, where known."""
     theta = _start_theta(start)
-    if H is None:
-        H = _responses(model, theta[None, :N_PHYSICAL], spectra.f_hz)[0]
+    if products is None:
+        products = _track_products(_responses(model, theta[None, :N_PHYSICAL], spectra.f_hz)[0])
     a = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
     gamma = coherence(terms.log_n, theta[Theta.COHERENCE_ETA_N0], theta[Theta.COHERENCE_SLOPE])
-    unit = np.real(np.diagonal(_road_spectrum(*_track_outer_products(H, terms), a, gamma),
+    unit = np.real(np.diagonal(products.weighted(a, a * gamma, terms.delay),
                                axis1=-2, axis2=-1))[:, model.rows]  # (n_f, r)
     meas = np.real(np.diagonal(spectra.S_hat, axis1=-2, axis2=-1))
     noise = _noise_psd(model, theta)[model.rows]
@@ -770,12 +800,13 @@ def speed_profile(model: CornerModel, spectra: Spectra, reference: np.ndarray,
     of frequency, and the road level and g_p, matched to the data at each speed as a fit's start
     is (:func:`_initial_theta`). One FRF for all speeds: H does not depend on v.
     """
-    H = _responses(model, reference[None, :N_PHYSICAL], spectra.f_hz)[0]
+    products = _track_products(_responses(model, reference[None, :N_PHYSICAL], spectra.f_hz)[0])
     nll = []
     for v in speeds_kmh:
         terms = _road_terms(model, spectra.f_hz, [v])
-        theta = _initial_theta(model, spectra, terms, _moved(reference, reference_kmh, v), H)
-        nll.append(whittle_nll(_spectrum(model, H, terms, theta), spectra.S_hat, spectra.dof))
+        theta = _initial_theta(model, spectra, terms, _moved(reference, reference_kmh, v), products)
+        nll.append(whittle_nll(_spectrum(model, products, terms, theta), spectra.S_hat,
+                               spectra.dof))
     return np.array(nll)
 
 

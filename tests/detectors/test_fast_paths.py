@@ -1,7 +1,9 @@
 """The identification's fast paths against the formulas they replace (the second method each
 time): the corner's responses condensed onto the body against model.frf's modal form of the
-full state space; a window refitted without a segment from the periodograms taken once against
-its spectra measured again; the spectrum the window-spectrum page shows against the fit's."""
+full state space; the road's spectrum summed over the speed quantiles from four products of the
+response against the tracks' outer products at each quantile; a window refitted without a
+segment from the periodograms taken once against its spectra measured again; the spectrum the
+window-spectrum page shows against the fit's."""
 
 from __future__ import annotations
 
@@ -11,9 +13,9 @@ import numpy as np
 import pytest
 
 from detectors.identification import (MAX_SEGMENT_SCORE, CornerModel, _responses,
-                                      _road_terms, _spectra_and_derivatives, corner_parameters,
-                                      fit_corner, identify_corner, measured_spectra,
-                                      model_spectrum)
+                                      _road_terms, _spectra_and_derivatives, _track_products,
+                                      corner_parameters, fit_corner, identify_corner,
+                                      measured_spectra, model_spectrum)
 from detectors.windows import analysis_windows
 from model.frf import frequency_response
 from model.parameters import CORNERS, PROFILES, ZAFIRA_2001
@@ -41,6 +43,28 @@ def test_condensed_responses_are_the_state_space_frf(params, position):
     peak = np.abs(reference).max(axis=1, keepdims=True)  # each response's own scale
     assert fast.shape == reference.shape == (5, f_hz.size, 2, 4)
     assert np.max(np.abs(fast - reference) / peak) < 1e-11
+
+
+def test_quantile_sums_from_four_products_are_the_tracks_outer_products():
+    """sum_q w_q (h_L h_L^H + h_R h_R^H) + v_q (h_L h_R^H + h_R h_L^H), h_L = H_1 + d_q H_3 and
+    h_R = H_2 + d_q H_4, each outer product formed at each quantile (the formula the fit used
+    before), against :class:`_TrackProducts`' sums, for responses of several sets and the
+    wheelbase delays of five speeds, to round-off."""
+    rng = np.random.default_rng(5)
+    H = rng.standard_normal((3, 40, 2, 4)) + 1j * rng.standard_normal((3, 40, 2, 4))
+    terms = _road_terms(MODEL, np.linspace(0.5, 20.0, 40), [25.0, 40.0, 55.0, 70.0, 95.0])
+    w, v = rng.uniform(0.1, 1.0, (2, 5, 40))
+    d = terms.delay[:, :, None]
+    hL = H[:, None, :, :, 0] + d * H[:, None, :, :, 2]  # (set, q, f, channel)
+    hR = H[:, None, :, :, 1] + d * H[:, None, :, :, 3]
+    outer = lambda x, y: x[..., :, None] * np.conj(y[..., None, :])  # noqa: E731
+    same, cross = outer(hL, hL) + outer(hR, hR), outer(hL, hR) + outer(hR, hL)
+    expected = (np.einsum("qf,sqfij->sfij", w, same) + np.einsum("qf,sqfij->sfij", v, cross))
+    fast = _track_products(H).weighted(w, v, terms.delay)
+    assert np.max(np.abs(fast - expected)) < 1e-13 * np.abs(expected).max()
+    cross_only = _track_products(H).set(1).weighted(None, v, terms.delay)
+    assert np.max(np.abs(cross_only - np.einsum("qf,qfij->fij", v, cross[1]))) < 1e-13 * np.abs(
+        cross[1]).max()
 
 
 @pytest.fixture(scope="module")
