@@ -42,7 +42,8 @@ by 30 % at a tenfold cutoff), nor on the sensors' noise: the two white-noise den
 as ratios to the specification's (model.sensors.SensorNoise). ``L`` plus weak priors on the
 coherency and the noise (:data:`NUISANCE_PRIOR`) is minimised by a trust-region Newton method
 with the Fisher information as Hessian (Fisher scoring) until the Newton decrement is below :data:`NEWTON_DECREMENT_TOL`; dS from central
-differences of the batched FRF; the covariance of theta is ``F^-1`` at the optimum. Modal
+differences of the corner's responses (:func:`_condensed_response`, batched over the parameter
+sets); the covariance of theta is ``F^-1`` at the optimum. Modal
 peaks (frequency, damping ratio, FRF amplitude) of the fitted corner follow by the delta
 method.
 
@@ -86,10 +87,10 @@ in the fit: a decision must count it. The basins' jaggedness is why the
 refusal rules above come first: the quadratic approximation holds within the basin found.
 
 Cost (``ridewatch bench detectors`` measures a car with a speed channel, which never runs this):
-a window whose speed is fitted costs about six fits instead of one, 0.2-0.4 CPU s per corner
-(the coarse search's 140 speeds about 0.08 s of it; fewer fits with a warm start, which stands
-for the reference fit): 27 CPU s per vehicle-hour for one instrumented corner on the bench's
-drive, against 5.3 with a speed channel.
+a window whose speed is fitted costs about six fits instead of one, about 0.13 CPU s per corner
+without a warm start (the coarse search's 140 speeds 0.03 s of it; fewer fits with a warm
+start, which stands for the reference fit): 14 CPU s per vehicle-hour for one instrumented
+corner on the bench's drive, against 3.4 with a speed channel (one core, on a shared machine).
 """
 
 from __future__ import annotations
@@ -434,7 +435,7 @@ class _TrackProducts:
 
     P: np.ndarray
 
-    def set(self, k: int) -> "_TrackProducts":
+    def at_set(self, k: int) -> "_TrackProducts":
         """The products of the k-th of H's leading sets."""
         return _TrackProducts(self.P[:, k])
 
@@ -509,7 +510,7 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
     if speed_fitted:
         terms = _road_terms(model, spectra.f_hz, np.exp(theta[LOG_SPEED:]))
     road = _road_response(_track_products(H), terms, theta)
-    at_theta, a, gamma, scale = road.products.set(0), road.a, road.gamma, road.scale
+    at_theta, a, gamma, scale = road.products.at_set(0), road.a, road.gamma, road.scale
     R = road.R  # (9, n_f, 2, 2)
     noise = _noise_psd(model, theta)
     S = R[0] + np.diag(noise)

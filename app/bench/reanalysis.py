@@ -9,7 +9,7 @@ workers (:func:`app.jobs.service.run_job`). Figures:
 * ``cpu_s_per_vehicle_hour``: CPU seconds of the tasks (reading the chunks, splicing, the
   detectors, writing the results) per vehicle-hour of data, from the 1-worker run; its inverse
   ``vehicle_hours_per_cpu_s``; ``cpu_s_per_window`` against the window's ``WINDOW_S`` of data
-  (``cpu_vs_real_time``). Target: an hour of driving in under 10 CPU s.
+  (``cpu_vs_real_time``). Target: an hour of driving in under 5 CPU s.
 * ``speedup_2_workers``: wall time of the 1-worker job over the 2-worker job (the baseline
   measured in the same run). Target >= 1.7 on 2 cores.
 
@@ -145,7 +145,7 @@ def run(json_output: bool = False) -> dict:
               f"{cpu_per_hour:.2f} CPU s per vehicle-hour "
               f"({figures['vehicle_hours_per_cpu_s']:.2f} vehicle-hours per CPU s; "
               f"{1e3 * figures['cpu_s_per_window']:.0f} ms per {WINDOW_S:g}-s window = "
-              f"{figures['cpu_vs_real_time']:.5f} x real time; target < 10 s per hour)")
+              f"{figures['cpu_vs_real_time']:.5f} x real time; target < 5 s per hour)")
         print(f"wall (best of {REPEATS}): 1 worker {wall_1:.1f} s, 2 workers {wall_2:.1f} s: "
               f"speed-up {figures['speedup_2_workers']:.2f}x (target >= 1.7x); cores obtained "
               f"{figures['cores_obtained_1_worker']:.2f} and "

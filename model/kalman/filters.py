@@ -112,8 +112,8 @@ def recursion(step: np.ndarray, readout: np.ndarray, u: np.ndarray,
     ``step`` = [A, B] (n, n + n_u), ``readout`` = [C, D] (n_out, n + n_u); returns
     (out (..., n_out, N), x[N] (..., n)). All columns advance together, one
     matrix product per m samples (:func:`lifted`), over blocks of about
-    :data:`BLOCK_COLUMNS` columns. Few streams are cut into chunks of L samples run side by side:
-    each chunk's zero-state end state is ``x_c = sum_k A^(L-1-k) B u[k]`` (one
+    :data:`BLOCK_COLUMNS` columns. Few streams are cut into chunks of L samples
+    run side by side: each chunk's zero-state end state is ``x_c = sum_k A^(L-1-k) B u[k]`` (one
     product with the Krylov matrix), the true starts follow from
     ``x_start[c + 1] = A^L x_start[c] + x_c``, and the chunks then run from
     those starts: exact, by superposition.
@@ -204,7 +204,7 @@ def lifted_steps(n: int, n_u: int, n_out: int) -> int:
     """The number m of samples one product advances (:func:`lifted`): the m that minimises the
     multiply-adds per sample of that product, ``(m n_out + n)(n + m n_u) / m`` (1 is the plain
     recursion, ``(n_out + n)(n + n_u)``); near ``sqrt(n^2 / (n_out n_u))``: 11 for the 32 states,
-    2 channels and 2 readouts of a fleet batch, where it does 3.2 times fewer than one sample at
+    2 channels and 2 readouts of a fleet batch, where it does 3.3 times fewer than one sample at
     a time (and in products large enough for BLAS to run near its peak)."""
     m = np.arange(1, MAX_LIFTED_STEPS + 1)
     return int(m[np.argmin((m * n_out + n) * (n + m * n_u) / m)])

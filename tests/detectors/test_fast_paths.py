@@ -62,7 +62,7 @@ def test_quantile_sums_from_four_products_are_the_tracks_outer_products():
     expected = (np.einsum("qf,sqfij->sfij", w, same) + np.einsum("qf,sqfij->sfij", v, cross))
     fast = _track_products(H).weighted(w, v, terms.delay)
     assert np.max(np.abs(fast - expected)) < 1e-13 * np.abs(expected).max()
-    cross_only = _track_products(H).set(1).weighted(None, v, terms.delay)
+    cross_only = _track_products(H).at_set(1).weighted(None, v, terms.delay)
     assert np.max(np.abs(cross_only - np.einsum("qf,qfij->fij", v, cross[1]))) < 1e-13 * np.abs(
         cross[1]).max()
 
