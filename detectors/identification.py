@@ -90,7 +90,7 @@ Cost (``ridewatch bench detectors`` measures a car with a speed channel, which n
 a window whose speed is fitted costs about six fits instead of one, about 0.13 CPU s per corner
 without a warm start (the coarse search's 140 speeds 0.03 s of it; fewer fits with a warm
 start, which stands for the reference fit): 14 CPU s per vehicle-hour for one instrumented
-corner on the bench's drive, against 3.4 with a speed channel (one core, on a shared machine).
+corner on the bench's drive, against about 4 with a speed channel (one core, on a shared machine).
 """
 
 from __future__ import annotations
