@@ -1,6 +1,6 @@
 """Database fixtures: every database test runs on real SQLite and real PostgreSQL.
 
-PostgreSQL: one throwaway cluster per session (``app.bench.postgres``), a
+PostgreSQL: one throwaway cluster per session (``app.tools.postgres``), a
 template database migrated once, and per test a fresh copy of it, dropped
 afterwards. SQLite: a migrated template file copied per test. Without
 PostgreSQL binaries the PostgreSQL cases skip, except in CI (``CI=true``),
@@ -15,7 +15,7 @@ import shutil
 
 import pytest
 
-from app.bench.postgres import ThrowawayPostgres, find_bindir
+from app.tools.postgres import ThrowawayPostgres, find_bindir
 from app.core import migrations
 
 DATABASES = ("sqlite", "postgresql")

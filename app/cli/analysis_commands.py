@@ -41,7 +41,7 @@ def cmd_worker(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from app.analysis.demo import run_demo
+    from app.tools.demo import run_demo
     from app.cli.database import database_url, open_engine
 
     url = database_url(args.database)
@@ -68,8 +68,8 @@ def _knots(text: str, what: str) -> list[tuple[float, str]]:
 
 
 def drive_spec(args, seed: int):
-    """The :class:`app.gateway_sim.DriveSpec` of ``simulate drive``'s options."""
-    from app.gateway_sim import DriveSpec, FaultEvent
+    """The :class:`app.tools.gateway_sim.DriveSpec` of ``simulate drive``'s options."""
+    from app.tools.gateway_sim import DriveSpec, FaultEvent
 
     try:
         speeds = tuple((m, float(v)) for m, v in _knots(args.speed_kmh, "--speed-kmh"))
@@ -89,7 +89,7 @@ def cmd_simulate_drive(args) -> int:
 
     import httpx
 
-    from app.gateway_sim import GatewayError, UploadStats, register_vehicle, simulate, upload_stream
+    from app.tools.gateway_sim import GatewayError, UploadStats, register_vehicle, simulate, upload_stream
 
     if bool(args.token) == bool(args.register):
         raise CLIError("give either --token (a registered vehicle's device token, with "

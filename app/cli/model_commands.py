@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib
+import inspect
 import json
 import sys
 from pathlib import Path
@@ -165,7 +167,7 @@ def cmd_profiles(args) -> int:
 
 
 def cmd_frf(args) -> int:
-    from app.figures import tyre_scale_label
+    from app.tools.figures import tyre_scale_label
     from model.frf import frequency_response
     from model.parameters import pressure_drop_pct
     from model.system import state_space
@@ -192,7 +194,7 @@ def cmd_frf(args) -> int:
                "curves": curves, "under_inflation": note}
     labels = [tyre_scale_label(s, params.tyre_carcass_share) for s in scales]
     if args.plot:
-        from app.figures import plot_frf
+        from app.tools.figures import plot_frf
         plot_frf(fr, labels, args.plot, title=f"{fr.outputs[0]} / {args.input}", note=note)
     text = "\n".join(f"{label}: peak {c['peak_magnitude']:.4g} at {c['peak_frequency_hz']:.3f} Hz"
                      for label, c in zip(labels, curves)) + f"\n({note})"
@@ -227,7 +229,7 @@ def cmd_simulate_bump(args) -> int:
                              "bump_stop_stiffness_n_per_m": nonlinear.bump_stop_stiffness_n_per_m,
                              "active": nonlinear.active}, **m}
     if args.plot:
-        from app.figures import plot_bump_response
+        from app.tools.figures import plot_bump_response
         plot_bump_response(sim, f"{bump.length_m} m x {bump.height_m * 1e3:.0f} mm {args.shape} "
                                 f"bump at {args.speed_kmh:g} km/h", args.plot)
     lifted = [c for c, v in m["lift_off"].items() if v]
@@ -303,7 +305,7 @@ def under_inflation_note(carcass_share: float) -> str:
 
 
 def cmd_study_bumps(args) -> int:
-    from app.figures import study_figures, tyre_scale_label
+    from app.tools.figures import study_figures, tyre_scale_label
     from model.study import bump_grid, frf_tyre_stiffness_scales, tyre_stiffness_frf
     params = _params(args)
     out = args.out
@@ -405,7 +407,7 @@ def cmd_validate_bump(args) -> int:
                "peak_error_ms2": cmp.peak_error, "peak_measured_ms2": cmp.peak_measured,
                "peak_predicted_ms2": cmp.peak_predicted, "lag_s": cmp.lag_s}
     if args.plot:
-        from app.figures import plot_validation
+        from app.tools.figures import plot_validation
         plot_validation(cmp.t_s, cmp.measured, cmp.predicted,
                         f"strut-top acceleration, front left: r = {cmp.correlation:.3f}, "
                         f"RMS error {cmp.rms_error:.3f} m/s²", args.plot)
@@ -428,12 +430,25 @@ BENCH_SIZES = {"vehicles": (bounded(0, 100_000, integer=True),
                "gateways": (bounded(0, 10_000, integer=True), "load: simulated gateways")}
 
 
+def run_bench(name: str, json_output: bool = False, **sizes) -> dict:
+    """Run one benchmark by name and return its figures; ``sizes`` it does not take are refused."""
+    from app.tools.bench import BENCHMARKS
+    try:
+        bench = importlib.import_module(BENCHMARKS[name]).run
+    except ModuleNotFoundError as exc:  # the baselines are dev dependencies (python-control)
+        raise CLIError(f"benchmark {name!r} needs {exc.name!r}: "
+                       "pip install -e '.[dev]'") from None
+    unknown = set(sizes) - set(inspect.signature(bench).parameters)
+    if unknown:
+        raise CLIError(f"benchmark {name!r} takes no --{', --'.join(sorted(unknown))}")
+    return bench(json_output=json_output, **sizes)
+
+
 def cmd_bench(args) -> int:
-    from app.bench import run
     sizes = {k: getattr(args, k) for k in BENCH_SIZES if getattr(args, k) is not None}
     if args.statistical:
         sizes["statistical"] = True
-    run(args.name, json_output=args.json, **sizes)
+    run_bench(args.name, json_output=args.json, **sizes)
     return 0
 
 
@@ -518,7 +533,7 @@ def register(subparsers) -> None:
     p.add_argument("--record", type=input_file, required=True, metavar="FILE.csv")
     p.set_defaults(func=cmd_validate_bump)
 
-    from app.bench import BENCHMARKS
+    from app.tools.bench import BENCHMARKS
     bench = subparsers.add_parser("bench", help="benchmarks (figures, not tests)")
     bench.add_argument("name", choices=sorted(BENCHMARKS))
     bench.add_argument("--json", action="store_true")

@@ -7,10 +7,6 @@ import json
 from app.cli import CLIError
 from app.cli.database import database_url, open_database, open_engine, settings
 
-#: uvicorn's C HTTP parser and event loop (uvicorn[standard]), named so that a missing one fails;
-#: `serve` runs the parser through app.ops.http_protocol (request-head limits).
-UVICORN_HTTP, UVICORN_LOOP = "httptools", "uvloop"
-
 
 def cmd_serve(args) -> int:
     """uvicorn, an analysis worker thread unless RIDEWATCH_WORKER_IN_PROCESS=false and a webhook
@@ -21,7 +17,7 @@ def cmd_serve(args) -> int:
     from app.analysis.config import WorkerSettings
     from app.analysis.worker import start_thread
     from app.webhooks import deliverer
-    from app.ops.http_protocol import PROTOCOL_PATH
+    from app.ops.http_protocol import PROTOCOL_PATH, UVICORN_LOOP
     from app.ops.logging import log_config
     from app.ops.metrics import prepare_multiprocess
     from app.web.session import require_shared_secret

@@ -32,6 +32,9 @@ from app.core.errors import HeadersTooLarge, RequestTimeout, RidewatchError
 
 #: What ``ridewatch serve`` passes to uvicorn as ``http``.
 PROTOCOL_PATH = f"{__name__}:GuardedHttpToolsProtocol"
+#: uvicorn's C HTTP parser (the one this protocol extends) and event loop (uvicorn[standard]),
+#: named so that a missing one fails rather than falling back.
+UVICORN_HTTP, UVICORN_LOOP = "httptools", "uvloop"
 
 
 class GuardedHttpToolsProtocol(HttpToolsProtocol):

@@ -23,8 +23,8 @@ from test_server import serving
 
 from app.analysis import repository, service
 from app.analysis.config import WorkerSettings
-from app.analysis.demo import demo_drive
-from app.gateway_sim import stream_batches
+from app.tools.demo import demo_drive
+from app.tools.gateway_sim import stream_batches
 from app.analysis.repository import window_starts
 from app.analysis.worker import AnalysisWorker
 from app.auth.service import issue_token

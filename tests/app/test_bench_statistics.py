@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from app.bench.statistics import CASES, Outcome, garwood_upper, table, wilson
+from app.tools.bench.statistics import CASES, Outcome, garwood_upper, table, wilson
 
 
 def test_wilson_interval_matches_its_closed_form():

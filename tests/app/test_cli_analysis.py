@@ -12,7 +12,7 @@ from ingest_helpers import ADMIN, ADMIN_TOKEN
 from sqlalchemy import func, select
 from test_cli_admin import cli  # noqa: F401 - the fixture: (status, stdout, stderr) of a command
 
-from app.analysis.demo import LoopbackServer
+from app.tools.demo import LoopbackServer
 from app.core.config import Settings
 from app.main import create_app
 from app.models import AnalysisWindow, Batch

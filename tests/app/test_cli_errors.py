@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from app.bench.postgres import find_bindir
+from app.tools.postgres import find_bindir
 
 RIDEWATCH = str(Path(sys.executable).with_name("ridewatch"))
 

@@ -10,7 +10,7 @@ import pytest
 from test_cli_admin import cli  # noqa: F401 - the fixture: (status, stdout, stderr) of a command
 from webhook_receiver import receiving
 
-from app.bench.dashboard import seed_example
+from app.tools.bench.dashboard import seed_example
 from app.models import utcnow
 
 SECRET = "a-receiver-secret-0123456789"

@@ -14,7 +14,7 @@ from ingest_helpers import ADMIN, error_of
 from sqlalchemy import create_engine, select, text
 
 from app.auth.service import issue_token
-from app.bench.dashboard import EXPECTED_INDEXES, bench_statements, explain, seed_example, \
+from app.tools.bench.dashboard import EXPECTED_INDEXES, bench_statements, explain, seed_example, \
     seed_fleet, uses_index
 from app.dashboard.grafana import REPORT_VIEWS, readonly_role_sql
 from app.models import Fault

@@ -18,11 +18,11 @@ from fastapi.testclient import TestClient
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, error_of, make_batch, post_batch, register
 from sqlalchemy import event, func, select
 
-from app.bench.postgres import ThrowawayPostgres
+from app.tools.postgres import ThrowawayPostgres
 from app.core import migrations
 from app.core.config import Settings
 from app.core.db import Database
-from app.gateway_sim import UploadStats, upload
+from app.tools.gateway_sim import UploadStats, upload
 from app.main import create_app
 from app.models import Batch, Chunk
 

@@ -26,7 +26,7 @@ from ingest_helpers import (ADMIN, ADMIN_TOKEN, FIRST_STARTED_AT, ZAFIRA, error_
 from sqlalchemy import select
 from test_server import serving
 
-from app.bench.dashboard import seed_example
+from app.tools.bench.dashboard import seed_example
 from app.models import AnalysisWindow, Fault
 
 VEHICLE = ZAFIRA["vehicle_id"]
@@ -101,7 +101,7 @@ def test_bad_ranges_and_formats_name_the_parameter(client, device_token):
 
 
 def test_windows_and_faults_as_files(client, database):
-    """The seeded fleet (app.bench.dashboard): every window of the range, a row each with the
+    """The seeded fleet (app.tools.bench.dashboard): every window of the range, a row each with the
     table's values; the two faults with their sizes in the contract's quantities."""
     now = dt.datetime(2026, 12, 17, 13, 0, tzinfo=dt.timezone.utc)
     seeded = seed_example(database, now=now)

@@ -15,7 +15,7 @@ import pytest
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, make_batch
 from test_server import serving
 
-from app.gateway_sim import (DriveSpec, FaultEvent, GatewayError, UploadStats, register_vehicle,
+from app.tools.gateway_sim import (DriveSpec, FaultEvent, GatewayError, UploadStats, register_vehicle,
                              stream_batches, upload)
 from model.sensors import simulate_drive
 from model.parameters import load_profile

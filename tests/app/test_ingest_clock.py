@@ -15,12 +15,12 @@ from fastapi.testclient import TestClient
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, error_of, make_batch, post_batch, register
 
 from app.analysis.config import WorkerSettings
-from app.analysis.demo import demo_drive
+from app.tools.demo import demo_drive
 from app.analysis.repository import window_starts
 from app.analysis.worker import AnalysisWorker
 from app.core.config import Settings
 from app.core.db import Database
-from app.gateway_sim import rfc3339, stream_batches
+from app.tools.gateway_sim import rfc3339, stream_batches
 from app.ingest import repository, service
 from app.ingest.schemas import BatchIn
 from app.ingest.writer import commit_group

@@ -25,7 +25,7 @@ from app.analysis.config import WorkerSettings
 from app.analysis.worker import AnalysisWorker
 from app.core.config import Settings
 from app.core.db import Database
-from app.gateway_sim import stream_batches
+from app.tools.gateway_sim import stream_batches
 from app.models import AnalysedBatch, AnalysisWindow, Chunk, DetectorStateRecord
 from app.ops.retention import apply_retention
 from detectors.windows import WINDOW_S

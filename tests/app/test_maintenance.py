@@ -15,11 +15,11 @@ from test_analysis import T0, _worker
 from webhook_receiver import receiving
 
 from app.analysis import repository as analysis_repository
-from app.analysis.demo import demo_drive
+from app.tools.demo import demo_drive
 from app.auth.service import issue_token
-from app.bench.dashboard import seed_example
+from app.tools.bench.dashboard import seed_example
 from app.core.config import Settings
-from app.gateway_sim import stream_batches
+from app.tools.gateway_sim import stream_batches
 from app.webhooks.deliverer import Deliverer
 from detectors.baseline import PARAMETERS, Baseline, ParameterBaseline
 from detectors.decision import DetectorState, relearn_corner

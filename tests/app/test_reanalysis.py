@@ -1,6 +1,6 @@
 """Batch re-analysis (app.jobs) on SQLite and PostgreSQL: versions, switch-over, resumption.
 
-Simulated drives (model.sensors via app.analysis.demo) are stored through the ingest service.
+Simulated drives (model.sensors via app.tools.demo) are stored through the ingest service.
 The references: the online worker's results on the same data (same detector version: the same
 windows and faults), an uninterrupted job (for a job killed half-way), and the simulated fault
 itself (its corner, kind and onset) for the baseline kept or learned again.
@@ -18,9 +18,9 @@ from sqlalchemy import func, select, update
 
 from app.analysis import service as analysis
 from app.analysis.config import WorkerSettings
-from app.analysis.demo import demo_drive
+from app.tools.demo import demo_drive
 from app.analysis.worker import AnalysisWorker
-from app.bench.reanalysis import register_vehicle, store_stream
+from app.tools.bench.reanalysis import register_vehicle, store_stream
 from app.core.db import Database
 from app.jobs import service
 from app.jobs.schemas import ReanalysisIn

@@ -20,7 +20,7 @@ from test_server import RIDEWATCH, serving
 from webhook_receiver import receiving
 
 from app.auth.service import issue_token
-from app.bench.dashboard import seed_example
+from app.tools.bench.dashboard import seed_example
 from app.core.config import Settings
 from app.main import create_app
 from app.models import WebhookDelivery, utcnow

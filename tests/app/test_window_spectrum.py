@@ -14,7 +14,7 @@ import scipy.signal
 from ingest_helpers import ADMIN, error_of, upload_all
 from test_analysis import T0, VEHICLE, _float32, _worker
 
-from app.gateway_sim import stream_batches
+from app.tools.gateway_sim import stream_batches
 from detectors.identification import BAND_HZ
 from detectors.windows import ANALYSIS_RATE_HZ, SEGMENT_S, WINDOW_S
 from model.parameters import load_profile

@@ -18,7 +18,7 @@ from ingest_helpers import ADMIN, ZAFIRA, register
 from sqlalchemy import func, select, text
 
 from app.core.db import Database
-from app.gateway_sim import stream_batches
+from app.tools.gateway_sim import stream_batches
 from app.main import create_app
 from app.models import AnalysisWindow, AnalysisWork
 from detectors.baseline import BASELINE_MOVING_S

@@ -16,7 +16,7 @@ import pytest
 import uvicorn
 
 from app.auth.service import issue_token
-from app.bench.dashboard import seed_example
+from app.tools.bench.dashboard import seed_example
 from app.core import migrations
 from app.core.config import Settings
 from app.core.db import Database

@@ -16,7 +16,7 @@ from test_dashboard_page import sign_in
 
 from app.analysis.config import WorkerSettings
 from app.analysis.worker import AnalysisWorker
-from app.gateway_sim import DEFAULT_NODES, stream_batches
+from app.tools.gateway_sim import DEFAULT_NODES, stream_batches
 from app.web.view import PRESETS
 from model.parameters import load_profile
 from model.sensors import simulate_drive

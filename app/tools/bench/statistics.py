@@ -9,7 +9,7 @@ service's worker) runs in process on drives of two simulators written independen
   waviness 1.8-2.5, left/right coherence 0-0.9 of any corner frequency, envelopment 0.1-0.3 m
   of three kernel shapes, 0-4 potholes and 0-2 joints per km, payload 0-400 kg changing at
   stops, an unknown DTPS gain (0.7-1.4) and sensor noise 0.5-3x the specification;
-* ``project``: ``model.sensors`` through :mod:`app.gateway_sim`'s random drives (the drives of
+* ``project``: ``model.sensors`` through :mod:`app.tools.gateway_sim`'s random drives (the drives of
   ``ridewatch bench scenarios``).
 
 Cases: each fault of :data:`CASES` on ``runs`` vehicles, its onset at a random point within the
@@ -77,7 +77,7 @@ CONTRACT = {"tyre_pressure": ("tyre_under_inflation", "pressure_drop_pct", 1.0),
             "damper": ("damper_wear", "damping_change_pct", -1.0),
             "spring": ("spring_weakening", "stiffness_change_pct", -1.0)}
 HEALTHY_MIXES = ("mixed", "urban", "rural", "motorway")
-#: The project simulator's name of each second_sim fault kind (app.gateway_sim.FaultEvent).
+#: The project simulator's name of each second_sim fault kind (app.tools.gateway_sim.FaultEvent).
 PROJECT_KIND = {"tyre_pressure": "tyre", "damper": "damper", "spring": "spring"}
 
 
@@ -173,9 +173,9 @@ def _second_batch(jobs: list[tuple[FaultCase | None, int, str]]) -> list[Outcome
 
 
 def _project_vehicle(job: tuple[FaultCase | None, int, str]) -> list[Outcome]:
-    """One vehicle of the project's simulator (app.gateway_sim's random drives)."""
-    from app.bench.scenarios import random_spec
-    from app.gateway_sim import FaultEvent, simulate
+    """One vehicle of the project's simulator (app.tools.gateway_sim's random drives)."""
+    from app.tools.bench.scenarios import random_spec
+    from app.tools.gateway_sim import FaultEvent, simulate
     from model.parameters import CORNERS, Faults, apply_faults, load_profile
     case, seed, _ = job
     rng = np.random.default_rng(seed)

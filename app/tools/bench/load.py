@@ -1,6 +1,6 @@
 """Load: simulated gateways posting 1 s batches to `ridewatch serve --workers 2` on PostgreSQL.
 
-``ridewatch bench load`` (or ``python -m app.bench.load --minutes M --gateways N``): a throwaway
+``ridewatch bench load`` (or ``python -m app.tools.bench.load --minutes M --gateways N``): a throwaway
 PostgreSQL cluster with its durable defaults (fsync on), the service as a real
 ``ridewatch serve --workers 2`` subprocess on 127.0.0.1 only, with
 ``RIDEWATCH_WORKER_IN_PROCESS=false`` (no analysis thread competing with the uploads: analysis
@@ -224,7 +224,7 @@ def _percentile_ms(values: list[float], q: float) -> float | None:
 
 def run(json_output: bool = False, minutes: float = 5.0, gateways: int = 200,
         workers: int = 2) -> dict:
-    from app.bench.postgres import ThrowawayPostgres
+    from app.tools.postgres import ThrowawayPostgres
     from app.core import migrations
 
     admin = secrets.token_urlsafe(32)
@@ -312,7 +312,7 @@ def _print(f: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m app.bench.load", description=__doc__.split(
+    parser = argparse.ArgumentParser(prog="python -m app.tools.bench.load", description=__doc__.split(
         "\n")[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--minutes", type=float, default=5.0)

@@ -10,7 +10,7 @@ vehicle of its own, sending back to back) runs for a fixed time at each of
 * the service on PostgreSQL (a throwaway cluster with durable defaults:
   fsync and synchronous_commit on), when PostgreSQL is installed,
 * two bare FastAPI endpoints that only parse the same bodies and discard
-  them (:mod:`app.bench.bare_app`): ``bare``, FastAPI's stock
+  them (:mod:`app.tools.bench.bare_app`): ``bare``, FastAPI's stock
   ``await request.json()`` (the baseline the targets name), and
   ``bare_orjson``, parsing with orjson (for information).
 
@@ -45,8 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
-from app.bench.postgres import ThrowawayPostgres, find_bindir
-from app.cli.service_commands import UVICORN_HTTP, UVICORN_LOOP
+from app.tools.postgres import ThrowawayPostgres, find_bindir
+from app.ops.http_protocol import UVICORN_HTTP, UVICORN_LOOP
 from app.core import migrations
 
 DURATION_S = 10.0
@@ -217,7 +217,7 @@ def _count_batches(database_url: str) -> int:
 
 def _bare_runs() -> dict:
     port = _free_port()
-    command = [sys.executable, "-m", "uvicorn", "app.bench.bare_app:create_bare_app",
+    command = [sys.executable, "-m", "uvicorn", "app.tools.bench.bare_app:create_bare_app",
                "--factory", "--port", str(port), "--workers", "1", "--log-level", "warning",
                "--http", UVICORN_HTTP, "--loop", UVICORN_LOOP]
     with _server(command, {}, port):

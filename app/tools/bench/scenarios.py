@@ -2,7 +2,7 @@
 
 The service runs on loopback (uvicorn, a fresh SQLite database) with a `ridewatch worker`
 process beside it (the second core); vehicles are registered and driven by the gateway
-simulator (:mod:`app.gateway_sim`: contract batches, gzip, retries), two at a time. Each drive
+simulator (:mod:`app.tools.gateway_sim`: contract batches, gzip, retries), two at a time. Each drive
 is random: ISO 8608 classes A-D changing every 4-10 min, waviness 1.8-2.4, speed knots every
 1.5-4 min between 20 and 120 km/h with stops (0 km/h for 20-40 s), payload 0-300 kg changing,
 sensor noise x0.5-2, nodes at 1 kHz or 500 Hz (alternately).
@@ -52,7 +52,7 @@ T0 = (dt.datetime.now(dt.timezone.utc) - dt.timedelta(days=1)).replace(hour=6, m
 @dataclass(frozen=True)
 class Case:
     vehicle_id: str
-    spec: object  #: app.gateway_sim.DriveSpec
+    spec: object  #: app.tools.gateway_sim.DriveSpec
     fault: tuple[str, float] | None
     onset_min: float | None
     started_at: dt.datetime
@@ -60,7 +60,7 @@ class Case:
 
 def random_spec(minutes: float, rng: np.random.Generator, rate_hz: float, seed: int, faults=()):
     """A random drive (module docstring)."""
-    from app.gateway_sim import DriveSpec
+    from app.tools.gateway_sim import DriveSpec
 
     knots, t = [(0.0, float(rng.uniform(30, 90)))], 0.0
     while t < minutes:
@@ -84,7 +84,7 @@ def random_spec(minutes: float, rng: np.random.Generator, rate_hz: float, seed: 
 
 
 def cases(vehicles: int, hours: float, seed: int) -> list[Case]:
-    from app.gateway_sim import FaultEvent
+    from app.tools.gateway_sim import FaultEvent
 
     rng = np.random.default_rng(seed)
     out = []
@@ -106,7 +106,7 @@ def cases(vehicles: int, hours: float, seed: int) -> list[Case]:
 
 
 def _drive(client: httpx.Client, admin: str, case: Case) -> None:
-    from app.gateway_sim import register_vehicle, simulate, upload_stream
+    from app.tools.gateway_sim import register_vehicle, simulate, upload_stream
 
     token = register_vehicle(client, admin, case.vehicle_id)
     upload_stream(client, token, simulate(case.spec), case.vehicle_id, case.started_at,
@@ -177,14 +177,14 @@ def table(results: list[tuple[Case, dict]]) -> dict:
 
 def run(json_output: bool = False, vehicles: int = 3, hours: float | None = None, seed: int = 1,
         statistical: bool = False, runs: int = 20, simulators: str = "second,project") -> dict:
-    """Over HTTP (module docstring), or ``statistical``: app.bench.statistics, in process, on
+    """Over HTTP (module docstring), or ``statistical``: app.tools.bench.statistics, in process, on
     both simulators (``runs`` per case, ``hours`` healthy vehicle-hours on each)."""
     if statistical:
-        from app.bench import statistics
+        from app.tools.bench import statistics
         return statistics.run(json_output, runs=runs, hours=50.0 if hours is None else hours,
                               seed=10_000 if seed == 1 else seed, simulators=simulators)
     hours = 4.0 if hours is None else hours
-    from app.analysis.demo import LoopbackServer
+    from app.tools.demo import LoopbackServer
     from app.core import migrations
     from app.core.config import Settings
     from app.main import create_app

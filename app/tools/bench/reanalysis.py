@@ -1,7 +1,7 @@
 """``ridewatch bench reanalysis``: re-analysis throughput on 1 and 2 worker processes.
 
 Four vehicles x 1 hour of a simulated drive (one instrumented corner: accelerometer and
-tyre-pressure nodes at 1 kHz, speed at 10 Hz; :func:`app.analysis.demo.demo_drive`), stored as
+tyre-pressure nodes at 1 kHz, speed at 10 Hz; :func:`app.tools.demo.demo_drive`), stored as
 10-s batches straight through the ingest service (prepare + store_group, no HTTP) in a SQLite
 file. Then the same job parameters are run as two jobs, on a process pool of 1 and of 2
 workers (:func:`app.jobs.service.run_job`). Figures:
@@ -94,7 +94,7 @@ def store_stream(database: Database, vehicle_id: str, stream: SensorStream,
 
 
 def run(json_output: bool = False) -> dict:
-    from app.analysis.demo import demo_drive
+    from app.tools.demo import demo_drive
     from app.core import migrations
     from app.jobs import service
     from app.jobs.schemas import ReanalysisIn

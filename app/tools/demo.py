@@ -1,7 +1,7 @@
 """``ridewatch demo``: a simulated car through the real service, end to end.
 
 Migrates the database, starts the service on loopback (uvicorn in a thread), registers a
-vehicle with front-left nodes, simulates a drive (:mod:`app.gateway_sim`: a healthy stretch
+vehicle with front-left nodes, simulates a drive (:mod:`app.tools.gateway_sim`: a healthy stretch
 long enough to learn the baseline, then a fault at the front left, by default the study's
 35 % tyre under-inflation), uploads it as a gateway does (10 s contract batches, gzip, device
 token, retries) over HTTP, runs the analysis worker after every window of data and prints
@@ -22,7 +22,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from app.gateway_sim import DEFAULT_NODES, DriveSpec, FaultEvent, register_vehicle, simulate, upload_stream
+from app.tools.gateway_sim import DEFAULT_NODES, DriveSpec, FaultEvent, register_vehicle, simulate, upload_stream
 from model.sensors import SensorStream
 
 #: Default fault sizes, % (issue 5): tyre pressure drop (the study's 35 %), damping loss,
@@ -44,7 +44,7 @@ def demo_spec(minutes: float, fault: str, size_pct: float, onset_min: float, rat
 
 def demo_drive(minutes: float, fault: str, size_pct: float, onset_min: float, rate_hz: float,
                seed: int = 0) -> SensorStream:
-    """The demo's sensor stream (:func:`demo_spec` through :func:`app.gateway_sim.simulate`)."""
+    """The demo's sensor stream (:func:`demo_spec` through :func:`app.tools.gateway_sim.simulate`)."""
     return simulate(demo_spec(minutes, fault, size_pct, onset_min, rate_hz, seed))
 
 

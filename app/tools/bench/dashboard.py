@@ -29,7 +29,7 @@ from pathlib import Path
 from sqlalchemy import Engine, event, insert, text
 from sqlalchemy.orm import Session
 
-from app.bench.postgres import ThrowawayPostgres, find_bindir
+from app.tools.postgres import ThrowawayPostgres, find_bindir
 from app.core import migrations
 from app.core.db import Database
 from app.dashboard import repository

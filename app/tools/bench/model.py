@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from app.bench import best_of
+from app.tools.bench import best_of
 
 
 def run(json_output: bool = False) -> dict:

@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from app.bench import best_of
+from app.tools.bench import best_of
 
 FS_HZ = 1000.0
 SPEED_KMH = 60.0
@@ -103,7 +103,7 @@ def measure() -> dict:
 
 def run(json_output: bool = False) -> dict:
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    child = subprocess.run([sys.executable, "-m", "app.bench.kalman"], env=env, check=True,
+    child = subprocess.run([sys.executable, "-m", "app.tools.bench.kalman"], env=env, check=True,
                            capture_output=True, text=True)
     figures = json.loads(child.stdout)
     if json_output:

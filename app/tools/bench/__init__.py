@@ -1,0 +1,33 @@
+"""Benchmarks run by `ridewatch bench NAME`: each module has ``run(json_output, **sizes) -> dict``.
+
+They print figures (ratios against a baseline measured in the same run); they are
+not tests and assert nothing about speed.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+#: Benchmark name -> module under app.tools.bench.
+BENCHMARKS: dict[str, str] = {
+    "model": "app.tools.bench.model",
+    "kalman": "app.tools.bench.kalman",
+    "ingest": "app.tools.bench.ingest",
+    "detectors": "app.tools.bench.detectors",
+    "reanalysis": "app.tools.bench.reanalysis",
+    "dashboard": "app.tools.bench.dashboard",
+    "scenarios": "app.tools.bench.scenarios",
+    "load": "app.tools.bench.load",
+}
+
+
+def best_of(fn: Callable[[], object], repeats: int = 5,
+            clock: Callable[[], float] = time.perf_counter) -> float:
+    """The shortest of ``repeats`` timings of ``fn()`` on ``clock`` (wall by default), s."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = clock()
+        fn()
+        best = min(best, clock() - t0)
+    return best
