@@ -282,6 +282,23 @@ class AnalysisWindow(Base):
     analysed_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
 
 
+class AnalysisWindowCount(Base):
+    """How many windows each vehicle has had analysed, by ``reason`` (``ok`` for usable ones).
+
+    A counter: raised for every window analysed (live analysis, late data, re-analysis), in the
+    transaction that writes the window, so it never counts one that was rolled back. One row per
+    vehicle and reason: a worker holds a vehicle's claim while it writes, so two workers never
+    wait on one row. ``/metrics`` sums it by reason (``ridewatch_analysis_windows_total``).
+    """
+
+    __tablename__ = "analysis_window_counts"
+
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), primary_key=True)
+    reason: Mapped[str] = mapped_column(String(32), primary_key=True)
+    windows: Mapped[int] = mapped_column(BigInteger)
+
+
 class DetectorStateRecord(Base):
     """A vehicle's detector state (``DetectorState.to_dict()``) and how far its data is analysed.
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
+import collections
 import uuid
 from collections.abc import Sequence
 
@@ -12,8 +13,8 @@ from sqlalchemy.orm import Session
 from app.analysis.assembly import UNJUDGED, BatchSpan, WindowSpan
 from app.core.db import dialect_insert
 from app.ingest.repository import MAX_CHUNK_S
-from app.models import (AnalysedBatch, AnalysisWindow, Batch, Chunk, DetectorStateRecord, Fault,
-                        Node, utcnow)
+from app.models import (AnalysedBatch, AnalysisWindow, AnalysisWindowCount, Batch, Chunk,
+                        DetectorStateRecord, Fault, Node, utcnow)
 
 OPEN_STATUSES = ("open", "acknowledged")
 
@@ -154,6 +155,21 @@ def upsert_windows(session: Session, rows: list[dict]) -> None:
     if unjudged:
         session.execute(stmt.on_conflict_do_nothing(
             index_elements=[table.c[k] for k in keys]), unjudged)
+    count_windows(session, rows)
+
+
+def count_windows(session: Session, rows: list[dict]) -> None:
+    """Raise each vehicle's per-reason window counters by ``rows``, the windows analysed (an
+    unjudged one that a stored row pre-empts included: it was analysed)."""
+    counts = collections.Counter((r["vehicle_id"], r["reason"]) for r in rows)
+    if not counts:
+        return
+    stmt = dialect_insert(session, AnalysisWindowCount)
+    session.execute(stmt.on_conflict_do_update(
+        index_elements=[AnalysisWindowCount.vehicle_id, AnalysisWindowCount.reason],
+        set_={"windows": AnalysisWindowCount.windows + stmt.excluded.windows}),
+        [{"vehicle_id": vehicle_id, "reason": reason, "windows": n}
+         for (vehicle_id, reason), n in sorted(counts.items())])
 
 
 def upsert_faults(session: Session, rows: list[dict]) -> None:

@@ -87,29 +87,41 @@ def _body(status: int, code: str, message: str, field: str | None = None,
 
 
 def install_error_handlers(app: FastAPI, retry_after_s: int) -> None:
-    """Register the mapping on ``app``."""
+    """Register the mapping on ``app``. Each answer notes its code in the request's state
+    (:data:`ERROR_CODE_STATE`), where the request middleware reads it for the metrics."""
 
     @app.exception_handler(RidewatchError)
-    async def _ours(_: Request, exc: RidewatchError) -> JSONResponse:
-        return error_response(exc, retry_after_s)
+    async def _ours(request: Request, exc: RidewatchError) -> JSONResponse:
+        return _noted(request, exc, retry_after_s)
 
     @app.exception_handler(RequestValidationError)
-    async def _request_validation(_: Request, exc: RequestValidationError) -> JSONResponse:
-        return error_response(invalid_input(exc.errors()))
+    async def _request_validation(request: Request, exc: RequestValidationError) -> JSONResponse:
+        return _noted(request, invalid_input(exc.errors()))
 
     for error_type in UNAVAILABLE_ERRORS:
         @app.exception_handler(error_type)
-        async def _unavailable(_: Request, exc: Exception) -> JSONResponse:
-            return error_response(Unavailable(f"database unavailable: {type(exc).__name__}"),
-                                  retry_after_s)
+        async def _unavailable(request: Request, exc: Exception) -> JSONResponse:
+            return _noted(request, Unavailable(f"database unavailable: {type(exc).__name__}"),
+                          retry_after_s)
 
     @app.exception_handler(DataError)
-    async def _unstorable(_: Request, exc: DataError) -> JSONResponse:
+    async def _unstorable(request: Request, exc: DataError) -> JSONResponse:
         """A value the database refuses (PostgreSQL: a NUL character in a string) is bad input."""
         reason = str(exc.orig).strip().splitlines()[0] if exc.orig else type(exc).__name__
-        return error_response(InvalidInput(f"a value the database cannot store: {reason}"))
+        return _noted(request, InvalidInput(f"a value the database cannot store: {reason}"))
 
     @app.exception_handler(StarletteHTTPException)
-    async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
-        return _body(exc.status_code, _STATUS_CODES.get(exc.status_code, "http_error"),
-                     str(exc.detail))
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        code = _STATUS_CODES.get(exc.status_code, "http_error")
+        setattr(request.state, ERROR_CODE_STATE, code)
+        return _body(exc.status_code, code, str(exc.detail))
+
+
+#: The request-state attribute that holds the code of the error body answered.
+ERROR_CODE_STATE = "error_code"
+
+
+def _noted(request: Request, exc: RidewatchError, retry_after_s: int | None = None
+           ) -> JSONResponse:
+    setattr(request.state, ERROR_CODE_STATE, exc.code)
+    return error_response(exc, retry_after_s)

@@ -5,10 +5,15 @@
   scanner cannot blow up the label set).
 * ``ridewatch_http_request_duration_seconds{method, route}``: latency histogram.
 * ``ridewatch_batches_total{outcome}``: uploads answered ``stored`` (201) or ``duplicate`` (200).
+* ``ridewatch_upload_rejections_total{code}``: uploads refused, by the error body's ``code``
+  (``invalid_input``, ``unauthorized``, ``payload_too_large``, ``overloaded``, ...).
 * ``ridewatch_analysis_lag_seconds{vehicle_id}``: data time stored but not yet analysed,
   ``pending_until - analyzed_through`` (0 when nothing is pending), and
   ``ridewatch_analysis_pending_batches{vehicle_id}``: batches waiting for the analysis;
   both read from the database at scrape time, so they are the fleet's, not one process's.
+* ``ridewatch_analysis_windows_total{reason}``: windows analysed, ``ok`` (usable) or the reason
+  one was set aside (``stationary``, ``no_speed``, ``transient``, ...; :mod:`detectors.windows`),
+  summed over the fleet from ``analysis_window_counts`` at scrape time.
 * ``ridewatch_database_up``: 1 if that read succeeded.
 * ``ridewatch_open_faults{kind, position, severity}``: open and acknowledged faults of each
   vehicle's active version, every combination present (0 when none), no per-vehicle label;
@@ -16,9 +21,14 @@
   (given up), dropped (held by a silence for a fault resolved meanwhile); whichever process
   delivered them. Both are read from the database at scrape time too.
 
+prometheus_client's standard collectors: ``process_*`` (CPU, memory, open files, start time),
+``python_gc_*`` and ``python_info``.
+
 Several uvicorn workers: with ``PROMETHEUS_MULTIPROC_DIR`` set (``ridewatch serve`` sets it
 to a fresh directory when ``--workers`` > 1), each worker writes its counters to files there
-and a scrape, answered by any worker, sums them (prometheus_client's multiprocess mode).
+and a scrape, answered by any worker, sums them (prometheus_client's multiprocess mode). The
+standard collectors then describe the worker that answered the scrape (their figures cannot be
+summed over processes; prometheus_client has no multiprocess form of them).
 """
 
 from __future__ import annotations
@@ -31,11 +41,12 @@ import collections
 from pathlib import Path
 
 from fastapi import APIRouter, Request, Response
-from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram
-from prometheus_client import generate_latest
-from prometheus_client.core import GaugeMetricFamily
+from prometheus_client import (CONTENT_TYPE_LATEST, GC_COLLECTOR, PLATFORM_COLLECTOR,
+                               PROCESS_COLLECTOR, CollectorRegistry, Counter, Histogram,
+                               generate_latest)
+from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily
 from prometheus_client.multiprocess import MultiProcessCollector
-from sqlalchemy import select
+from sqlalchemy import func, select
 
 from app.api.deps import Reader
 from app.api.errors import error_responses
@@ -44,7 +55,7 @@ from app.core.errors import Unavailable
 from app.analysis.repository import OPEN_STATUSES
 from app.analysis.schemas import FaultKind
 from app.analysis.severity import SEVERITIES, severity
-from app.models import AnalysisWork, DetectorStateRecord, Fault, Vehicle
+from app.models import AnalysisWindowCount, AnalysisWork, DetectorStateRecord, Fault, Vehicle
 from app.webhooks import repository as webhook_repository
 from app.webhooks.schemas import DeliveryStatus
 from model.parameters import CORNERS
@@ -82,15 +93,22 @@ class Metrics:
                                    registry=self.registry)
         self.batches = Counter("ridewatch_batches", "Uploaded batches by outcome.",
                                ["outcome"], registry=self.registry)
+        self.upload_rejections = Counter("ridewatch_upload_rejections",
+                                         "Uploads refused, by the error body's code.",
+                                         ["code"], registry=self.registry)
         self.analysis = AnalysisLagCollector(database)
         self.alerts = AlertsCollector(database)
 
-    def observe(self, method: str, route: str, status: int, duration_s: float) -> None:
-        """Count one answered request."""
+    def observe(self, method: str, route: str, status: int, duration_s: float,
+                error_code: str | None = None) -> None:
+        """Count one answered request; ``error_code``: its error body's code, if it has one."""
         self.requests.labels(method, route, str(status)).inc()
         self.latency_s.labels(method, route).observe(duration_s)
-        if route == UPLOAD_ROUTE and method == "POST" and status in _UPLOAD_OUTCOMES:
-            self.batches.labels(_UPLOAD_OUTCOMES[status]).inc()
+        if route == UPLOAD_ROUTE and method == "POST":
+            if status in _UPLOAD_OUTCOMES:
+                self.batches.labels(_UPLOAD_OUTCOMES[status]).inc()
+            elif status >= 400:
+                self.upload_rejections.labels(error_code or f"http_{status}").inc()
 
     def exposition(self) -> bytes:
         """The text exposition format: this app's (or all workers') counters and the DB gauges."""
@@ -98,14 +116,16 @@ class Metrics:
         if self.multiprocess:
             registry = CollectorRegistry()
             MultiProcessCollector(registry)
-        analysis = CollectorRegistry()
-        analysis.register(self.analysis)
-        analysis.register(self.alerts)
-        return generate_latest(registry) + generate_latest(analysis)
+        scraped = CollectorRegistry()
+        for collector in (self.analysis, self.alerts, PROCESS_COLLECTOR, PLATFORM_COLLECTOR,
+                          GC_COLLECTOR):
+            scraped.register(collector)
+        return generate_latest(registry) + generate_latest(scraped)
 
 
 class AnalysisLagCollector:
-    """Per-vehicle analysis lag and backlog, read from the database at each scrape."""
+    """Per-vehicle analysis lag and backlog, and the fleet's windows analysed by reason, read
+    from the database at each scrape."""
 
     def __init__(self, database: Database):
         self.database = database
@@ -118,8 +138,23 @@ class AnalysisLagCollector:
                                 "analyzed_through), s.", labels=["vehicle_id"])
         pending = GaugeMetricFamily("ridewatch_analysis_pending_batches",
                                     "Batches waiting for the analysis.", labels=["vehicle_id"])
+        windows = CounterMetricFamily("ridewatch_analysis_windows",
+                                      "Windows analysed: ok, or the reason one was set aside.",
+                                      labels=["reason"])
         try:
-            rows = self._rows()
+            with self.database.read() as session:
+                rows = session.execute(
+                    select(Vehicle.vehicle_id, AnalysisWork.pending_from,
+                           AnalysisWork.pending_until, AnalysisWork.pending_batches,
+                           DetectorStateRecord.analyzed_through)
+                    .outerjoin(AnalysisWork, AnalysisWork.vehicle_id == Vehicle.vehicle_id)
+                    .outerjoin(DetectorStateRecord,
+                               DetectorStateRecord.vehicle_id == Vehicle.vehicle_id)
+                    .order_by(Vehicle.vehicle_id)).all()
+                by_reason = session.execute(
+                    select(AnalysisWindowCount.reason, func.sum(AnalysisWindowCount.windows))
+                    .group_by(AnalysisWindowCount.reason)
+                    .order_by(AnalysisWindowCount.reason)).all()
         except Unavailable:
             up.add_metric([], 0.0)
             yield up
@@ -129,17 +164,9 @@ class AnalysisLagCollector:
             lag.add_metric([vehicle_id], analysis_lag_s(pending_from, pending_until,
                                                         analyzed_through))
             pending.add_metric([vehicle_id], float(batches or 0))
-        yield from (up, lag, pending)
-
-    def _rows(self):
-        with self.database.read() as session:
-            return session.execute(
-                select(Vehicle.vehicle_id, AnalysisWork.pending_from, AnalysisWork.pending_until,
-                       AnalysisWork.pending_batches, DetectorStateRecord.analyzed_through)
-                .outerjoin(AnalysisWork, AnalysisWork.vehicle_id == Vehicle.vehicle_id)
-                .outerjoin(DetectorStateRecord,
-                           DetectorStateRecord.vehicle_id == Vehicle.vehicle_id)
-                .order_by(Vehicle.vehicle_id)).all()
+        for reason, count in by_reason:
+            windows.add_metric([reason], float(count))
+        yield from (up, lag, pending, windows)
 
 
 class AlertsCollector:

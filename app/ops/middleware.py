@@ -27,6 +27,7 @@ from starlette.datastructures import Headers, MutableHeaders
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.api.body import has_body
+from app.api.errors import ERROR_CODE_STATE
 from app.ops.logging import REQUEST_ID
 from app.ops.metrics import Metrics
 
@@ -100,7 +101,8 @@ class RequestMiddleware:
         finally:
             duration_s = time.perf_counter() - started
             route = route_template(scope)
-            self.metrics.observe(scope["method"], route, status, duration_s)
+            self.metrics.observe(scope["method"], route, status, duration_s,
+                                 scope.get("state", {}).get(ERROR_CODE_STATE))
             log.info("request", extra={"fields": {
                 "method": scope["method"], "path": route, "status": status,
                 "duration_ms": round(1e3 * duration_s, 3)}})

@@ -17,6 +17,7 @@ import uuid
 import httpx
 import numpy as np
 import pytest
+from prometheus_client.parser import text_string_to_metric_families
 from sqlalchemy import select, text
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, upload_all
 from test_server import serving
@@ -270,6 +271,13 @@ def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, setti
         w.database.dispose()
 
 
+def _windows_by_reason(client) -> dict[str, float]:
+    """``ridewatch_analysis_windows_total`` from ``/metrics``: {reason: windows}."""
+    families = text_string_to_metric_families(client.get("/metrics", headers=ADMIN).text)
+    return {s.labels["reason"]: s.value for f in families for s in f.samples
+            if s.name == "ridewatch_analysis_windows_total"}
+
+
 @pytest.mark.slow
 def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_token, settings,
                                                              short_stream):
@@ -286,6 +294,11 @@ def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_toke
     starts = [(s - T0).total_seconds() for _, s, _ in stored]
     n = int((420 - 20) / WINDOW_S)  # whole windows from the end of the gap
     assert starts == [0.0] + [20.0 + WINDOW_S * k for k in range(n)]  # 0: the 10 s too short
+    with worker.database.read() as session:  # the metric's reference: the windows table
+        by_reason = dict(session.execute(text(
+            "SELECT reason, count(*) FROM analysis_windows GROUP BY reason")).all())
+    assert by_reason["too_short"] == 1 and sum(by_reason.values()) == n + 1
+    assert _windows_by_reason(client) == by_reason
     h = _health(client)
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(seconds=20 + n * WINDOW_S)
     assert h["corners"]["front_left"]["latest_window"]["usable"] is True
@@ -298,6 +311,8 @@ def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_toke
     assert h["late_batches"] == 0
     with worker.database.read() as session:
         assert window_starts(session, VEHICLE) == stored
+    # the metric counts analyses: the late batch's 0-20 s was analysed again, still too short
+    assert _windows_by_reason(client) == {**by_reason, "too_short": 2}
     far_future = dt.datetime.now(dt.timezone.utc) + dt.timedelta(days=10_000)
     apply_retention(worker.database, 1, now=far_future)
     with worker.database.read() as session:

@@ -18,7 +18,8 @@ from app.core.config import Settings
 from app.core.db import make_engine
 from app.core.errors import SchemaOutOfDate
 from app.main import create_app
-from app.models import AnalysedBatch, AnalysisWork, Base, Batch, Vehicle
+from app.models import (AnalysedBatch, AnalysisWindow, AnalysisWindowCount, AnalysisWork, Base,
+                        Batch, Vehicle)
 
 
 def test_models_and_migrations_agree(empty_database_url):
@@ -110,3 +111,28 @@ def test_late_batches_left_unanalysed_are_queued_for_the_worker(database_url):
     assert (work.pending_from, work.pending_until) == (t0 + dt.timedelta(minutes=1),
                                                       t0 + dt.timedelta(minutes=6))
     assert (work.pending_batches, work.version) == (2, 4)
+
+
+def test_window_counts_start_from_the_stored_windows(database_url):
+    """Revision 0010: the per-reason counters start at the windows already stored."""
+    command.downgrade(migrations.alembic_config(database_url), "0009")
+    engine = make_engine(database_url)
+    t0 = dt.datetime(2026, 12, 12, 10, tzinfo=dt.timezone.utc)
+    reasons = ["ok", "ok", "ok", "stationary", "no_speed"]
+    with engine.begin() as connection:
+        connection.execute(insert(Vehicle.__table__), [
+            {"vehicle_id": v, "profile": "p", "parameters": {}, "registered_at": t0}
+            for v in ("a", "b")])
+        connection.execute(insert(AnalysisWindow.__table__), [
+            {"vehicle_id": vehicle_id, "position": "front_left",
+             "started_at": t0 + dt.timedelta(minutes=k), "ended_at": t0 + dt.timedelta(
+                 minutes=k + 1), "detector_version": "v", "usable": reason == "ok",
+             "reason": reason, "analysed_by": "w", "analysed_at": t0}
+            for vehicle_id in ("a", "b") for k, reason in enumerate(reasons)
+            if vehicle_id == "a" or reason == "ok"])
+    migrations.upgrade(database_url)
+    with engine.connect() as connection:
+        counts = connection.execute(select(AnalysisWindowCount.__table__)).all()
+    engine.dispose()
+    assert sorted((c.vehicle_id, c.reason, c.windows) for c in counts) == [
+        ("a", "no_speed", 1), ("a", "ok", 3), ("a", "stationary", 1), ("b", "ok", 3)]

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import collections
 import datetime as dt
 import json
 import logging
+import platform
 import time
 import uuid
 
@@ -123,6 +125,33 @@ def test_metrics_count_uploads_and_report_analysis_lag(client, device_token, dat
     routes = {dict(labels).get("route") for name, labels in samples(
         client.get("/metrics", headers=ADMIN).text) if name == "ridewatch_http_requests_total"}
     assert "unmatched" in routes and not any(".." in r for r in routes)
+
+
+def test_metrics_count_rejected_uploads_by_code_and_carry_the_standard_collectors(
+        client, device_token):
+    """Each refused upload counts under its error body's code; the process and Python
+    collectors of prometheus_client are there (this process's own pid and Python version)."""
+    bad_field = make_batch(sequence=1)
+    bad_field["channels"][0]["sensor"] = "laser"
+    refused = [post_batch(client, None, make_batch(sequence=1)),
+               post_batch(client, device_token, bad_field),
+               post_batch(client, device_token, b"{not json"),
+               post_batch(client, device_token, make_batch(sequence=1),
+                          headers={"Content-Encoding": "br"})]
+    codes = [r.json()["error"]["code"] for r in refused]
+    assert [r.status_code for r in refused] == [401, 422, 415, 415]
+    assert post_batch(client, device_token, make_batch(sequence=1)).status_code == 201
+    scraped = samples(client.get("/metrics", headers=ADMIN).text)
+    rejected = {dict(labels)["code"]: value for (name, labels), value in scraped.items()
+                if name == "ridewatch_upload_rejections_total"}
+    assert rejected == dict(collections.Counter(codes))
+    assert scraped[("ridewatch_batches_total", (("outcome", "stored"),))] == 1
+    assert scraped[("process_resident_memory_bytes", ())] > 0
+    assert scraped[("process_cpu_seconds_total", ())] > 0
+    info = {dict(labels)["version"] for (name, labels), _ in scraped.items()
+            if name == "python_info"}
+    assert info == {platform.python_version()}
+    assert any(name == "python_gc_collections_total" for name, _ in scraped)
 
 
 def _state(session, vehicle_id: str, analyzed_through: dt.datetime, used: list[dict]) -> None:
