@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query
 
-from app.analysis import service
+from app.analysis import readback, service
 from app.analysis.schemas import FaultPage, FaultStatus, VehicleHealth
 from app.api.deps import Admin, ReadSession, Reader, WriteSession
 from app.api.errors import error_responses
@@ -18,7 +18,7 @@ router = APIRouter(prefix="/api/v1/vehicles", tags=["analysis"])
             responses=error_responses(401, 403, 404, 422, 503))
 def get_health(vehicle_id: str, _: Reader, session: ReadSession) -> VehicleHealth:
     """How far the data is analysed, the baseline, each corner's status and latest estimates."""
-    return service.health(session, vehicle_id)
+    return readback.health(session, vehicle_id)
 
 
 @router.get("/{vehicle_id}/faults", response_model=FaultPage, summary="A vehicle's faults",
@@ -28,7 +28,7 @@ def get_faults(vehicle_id: str, _: Reader, session: ReadSession,
                limit: Annotated[int, Query(ge=1, le=500)] = 50,
                cursor: str | None = None) -> FaultPage:
     """Newest first; filter by status; page on with `next_cursor`."""
-    return service.faults(session, vehicle_id, status, limit, cursor)
+    return readback.faults(session, vehicle_id, status, limit, cursor)
 
 
 @router.post("/{vehicle_id}/baseline/reset", response_model=VehicleHealth,

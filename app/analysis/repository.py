@@ -11,6 +11,7 @@ from sqlalchemy import and_, case, func, or_, select, true, update
 from sqlalchemy.orm import Session
 
 from app.analysis.assembly import UNJUDGED, BatchSpan, WindowSpan
+from app.analysis.rows import FaultRow, WindowRow
 from app.core.db import dialect_insert
 from app.ingest.repository import MAX_CHUNK_S
 from app.models import (AnalysedBatch, AnalysisWindow, AnalysisWindowCount, Batch, Chunk,
@@ -138,14 +139,14 @@ def late_batch_count(session: Session, vehicle_id: str) -> int:
         AnalysedBatch.vehicle_id == vehicle_id, AnalysedBatch.status == "late")).scalar_one()
 
 
-def upsert_windows(session: Session, rows: list[dict]) -> None:
+def upsert_windows(session: Session, rows: Sequence[WindowRow]) -> None:
     """Insert window rows. A judged one replaces a row stored under the same key (late data
     completing a ``dropout`` window; a re-analysis chunk redone); an ``UNJUDGED`` one (data
     missing) never replaces a stored row, which the data it lacked may have judged."""
     table = AnalysisWindow.__table__
     keys = ("vehicle_id", "position", "started_at", "detector_version")
-    judged = [r for r in rows if r["reason"] not in UNJUDGED]
-    unjudged = [r for r in rows if r["reason"] in UNJUDGED]
+    judged = [r.values() for r in rows if r.judged]
+    unjudged = [r.values() for r in rows if not r.judged]
     stmt = dialect_insert(session, AnalysisWindow)
     if judged:
         session.execute(stmt.on_conflict_do_update(
@@ -158,10 +159,10 @@ def upsert_windows(session: Session, rows: list[dict]) -> None:
     count_windows(session, rows)
 
 
-def count_windows(session: Session, rows: list[dict]) -> None:
+def count_windows(session: Session, rows: Sequence[WindowRow]) -> None:
     """Raise each vehicle's per-reason window counters by ``rows``, the windows analysed (an
     unjudged one that a stored row pre-empts included: it was analysed)."""
-    counts = collections.Counter((r["vehicle_id"], r["reason"]) for r in rows)
+    counts = collections.Counter((r.vehicle_id, r.reason) for r in rows)
     if not counts:
         return
     stmt = dialect_insert(session, AnalysisWindowCount)
@@ -172,12 +173,12 @@ def count_windows(session: Session, rows: list[dict]) -> None:
          for (vehicle_id, reason), n in sorted(counts.items())])
 
 
-def upsert_faults(session: Session, rows: list[dict]) -> None:
+def upsert_faults(session: Session, rows: Sequence[FaultRow]) -> None:
     """Insert faults or update them by (vehicle, key, version): estimate and evidence always;
     status only on resolution (an acknowledged fault stays acknowledged while open)."""
     table = Fault.__table__
     for row in rows:
-        stmt = dialect_insert(session, Fault).values(**row)
+        stmt = dialect_insert(session, Fault).values(**row.values())
         new = stmt.excluded
         session.execute(stmt.on_conflict_do_update(
             index_elements=[table.c.vehicle_id, table.c.fault_key, table.c.detector_version],

@@ -2,7 +2,7 @@
 
 It runs as a thread inside ``ridewatch serve`` (unless RIDEWATCH_WORKER_IN_PROCESS=false) and as
 ``ridewatch worker`` processes; any number may run against one database, the claims keep them
-off each other's vehicles (:mod:`app.analysis.service`). The thread inside ``serve`` also takes
+off each other's vehicles (:mod:`app.analysis.step`). The thread inside ``serve`` also takes
 over re-analysis jobs whose runner died (a killed ``serve``), when jobs run in the service
 (RIDEWATCH_REANALYSIS_IN_PROCESS), as the claims of dead workers are taken over.
 """
@@ -14,7 +14,7 @@ import threading
 import time
 
 from app.analysis.config import WorkerSettings
-from app.analysis.service import StepOutcome, analyse_next
+from app.analysis.step import StepOutcome, analyse_next
 from app.core.db import Database
 from app.jobs import service as jobs
 from app.jobs.config import ReanalysisSettings

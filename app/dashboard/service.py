@@ -15,11 +15,13 @@ from sqlalchemy.orm import Session
 
 from app.analysis import repository as analysis_repository
 from app.analysis.repository import OPEN_STATUSES
-from app.analysis.service import fault_out, notify_faults
+from app.analysis.readback import fault_out
+from app.analysis.service import notify_faults
 from app.auth.service import Principal
 from app.core.errors import Conflict, InvalidInput, NotFound
 from app.analysis.assembly import Run
-from app.analysis.service import read_run, vehicle_parameters
+from app.analysis.step import read_run
+from app.vehicles.service import vehicle_parameters
 from app.dashboard import repository, spectrum, transfer
 from app.dashboard.repository import FAULT_KINDS
 from app.dashboard.schemas import (RESOLUTIONS_S, TREND_QUANTITIES, Coverage, CoverageDay,

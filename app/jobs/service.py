@@ -3,13 +3,13 @@
 **Versions.** A job writes its windows and faults under its own version,
 ``DETECTOR_VERSION + "+r<job_id>"``, next to the results in use, which it never touches. A
 vehicle's *active version* is its detector state row's ``detector_version``: the online worker
-writes under it and the health and faults queries read it (:mod:`app.analysis.service`).
+writes under it and the health and faults queries read it (:mod:`app.analysis.readback`).
 
 **Tasks.** A vehicle is one task (its baseline and CUSUM chains are sequential in data time). A
 task carries keys only (database URL, job id, vehicle id) and reads its data itself, in chunks of
 ``CHUNK_WINDOWS`` windows planned exactly as the online worker plans them
 (:func:`app.analysis.assembly.plan_runs`) and analysed by the online worker's own step
-(:func:`app.analysis.service.analyse_runs`), so the same data and state give the same windows and
+(:func:`app.analysis.step.analyse_runs`), so the same data and state give the same windows and
 faults. Each chunk is ONE write transaction: its windows and faults (upserts keyed by vehicle,
 position or fault key, window start and version) and the task's state handed on (guarded by the
 task's chunk count). A job killed at any point resumes from the last stored chunk; a chunk
@@ -55,7 +55,8 @@ from sqlalchemy.orm import Session
 
 from app.analysis import repository as analysis
 from app.analysis.assembly import plan_runs
-from app.analysis.service import analyse_runs, read_run, Snapshot, vehicle_parameters
+from app.analysis.step import Snapshot, analyse_runs, read_run
+from app.vehicles.service import vehicle_parameters
 from app.core.db import Database
 from app.core.errors import Conflict, InvalidInput, NotFound
 from app.jobs import executors, repository
@@ -298,10 +299,10 @@ def reanalyse_vehicle(database_url: str, job_id: int, vehicle_id: str) -> TaskOu
             streams = [read_run(session, vehicle_id, channels, run) for run in runs]
         corners = sorted({p for _, p in channels if p is not None})
         result = analyse_runs(vehicle_id, runs, streams, corners, snapshot, params,
-                          f"reanalysis:{job_id}")
+                              f"reanalysis:{job_id}")
         n_windows = sum(r.n_windows for r in runs)
-        values = {"state": result.state_values["state"],
-                  "warm_start": result.state_values["warm_start"],
+        state = result.state_values()
+        values = {"state": state["state"], "warm_start": state["warm_start"],
                   "analyzed_through": result.cursor, "status": "pending" if more else "done"}
         with database.write() as session:
             if repository.store_chunk(session, job_id, vehicle_id, task.chunks, values, n_windows,

@@ -25,7 +25,7 @@ from app.models import Vehicle, utcnow
 from app.vehicles import repository
 from app.vehicles.schemas import (BatchStats, NodeOut, VehicleCreated, VehicleIn, VehicleList,
                                   VehicleOut, VehicleSummary, VehicleUpdate)
-from model.parameters import ParameterError, load_profile
+from model.parameters import ParameterError, VehicleParameters, load_profile
 
 #: The label of a vehicle's device tokens.
 _DEVICE_LABEL = "device token of {}"
@@ -44,6 +44,12 @@ def register(session: Session, vehicle: VehicleIn) -> VehicleCreated:
     token = auth.issue_token(session, "device", vehicle_id=vehicle.vehicle_id,
                              label=_DEVICE_LABEL.format(vehicle.vehicle_id))
     return VehicleCreated(vehicle_id=vehicle.vehicle_id, device_token=token)
+
+
+def vehicle_parameters(session: Session, vehicle_id: str) -> VehicleParameters:
+    """The vehicle's model parameters: its profile with its registered overrides."""
+    vehicle = repository.get_vehicle(session, vehicle_id)
+    return load_profile(vehicle.profile, vehicle.parameters)
 
 
 def describe(session: Session, vehicle_id: str) -> VehicleOut:

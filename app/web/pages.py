@@ -17,7 +17,7 @@ from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
-from app.analysis import service as analysis
+from app.analysis import readback as analysis
 from app.analysis.repository import OPEN_STATUSES
 from app.api.body import FORM, has_body, read_body
 from app.api.deps import DatabaseDep

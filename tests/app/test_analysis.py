@@ -22,7 +22,8 @@ from sqlalchemy import select, text
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, upload_all
 from test_server import serving
 
-from app.analysis import repository, service
+from app.analysis import repository, step
+from app.analysis.rows import FaultRow, fault_id
 from app.analysis.config import WorkerSettings
 from app.tools.demo import demo_drive
 from app.tools.gateway_sim import stream_batches
@@ -245,7 +246,7 @@ def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, setti
     a = _worker(settings.database_url, "stalled")
     b = _worker(settings.database_url, "taker", stale_after_s=1e-6)
     analysed, release = threading.Event(), threading.Event()
-    original = service.analyse_runs
+    original = step.analyse_runs
 
     def stalling(*args):
         result = original(*args)
@@ -254,7 +255,7 @@ def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, setti
             release.wait(30)
         return result
 
-    monkeypatch.setattr(service, "analyse_runs", stalling)
+    monkeypatch.setattr(step, "analyse_runs", stalling)
     outcome_a = []
     thread = threading.Thread(target=lambda: outcome_a.append(a.run_once()))
     thread.start()
@@ -364,12 +365,12 @@ def _as_utc(t) -> dt.datetime:
 def test_faults_page_newest_first_with_a_cursor(client, device_token, database):
     with database.write() as session:
         repository.upsert_faults(session, [
-            {"fault_id": service.fault_id(VEHICLE, f"k{i}"), "vehicle_id": VEHICLE,
-             "fault_key": f"k{i}", "kind": "damper_wear", "position": "front_left",
-             "status": "open" if i % 2 else "resolved",
-             "detected_at": T0 + dt.timedelta(minutes=i), "evidence_from": T0,
-             "resolved_at": None, "resolution": None, "estimate": {"damping_change_pct": -30.0},
-             "evidence": {}, "detector_version": "test", "updated_at": T0} for i in range(5)])
+            FaultRow(fault_id=fault_id(VEHICLE, f"k{i}"), vehicle_id=VEHICLE,
+                     fault_key=f"k{i}", kind="damper_wear", position="front_left",
+                     status="open" if i % 2 else "resolved",
+                     detected_at=T0 + dt.timedelta(minutes=i), evidence_from=T0,
+                     resolved_at=None, resolution=None, estimate={"damping_change_pct": -30.0},
+                     evidence={}, detector_version="test", updated_at=T0) for i in range(5)])
     seen, cursor = [], None
     while True:
         page = client.get(f"/api/v1/vehicles/{VEHICLE}/faults", headers=ADMIN,

@@ -19,7 +19,7 @@ import pytest
 from ingest_helpers import ADMIN, ADMIN_TOKEN, upload_all
 from sqlalchemy import select
 
-from app.analysis import service
+from app.analysis import step
 from app.analysis.assembly import UNJUDGED, BatchSpan, WindowSpan, from_data_s, plan_late_runs
 from app.analysis.config import WorkerSettings
 from app.analysis.worker import AnalysisWorker
@@ -92,7 +92,7 @@ def _ledger(database: Database) -> set[uuid.UUID]:
 
 def _judged_calls(monkeypatch) -> list[tuple[str, dt.datetime]]:
     """Every (corner, window start) the detectors judge from here on (data not missing)."""
-    judged, analyse = [], service.analyse_stream
+    judged, analyse = [], step.analyse_stream
 
     def spy(*args, **kwargs):
         analysis = analyse(*args, **kwargs)
@@ -100,7 +100,7 @@ def _judged_calls(monkeypatch) -> list[tuple[str, dt.datetime]]:
                       for p, r in results.items() if r.reason not in UNJUDGED)
         return analysis
 
-    monkeypatch.setattr(service, "analyse_stream", spy)
+    monkeypatch.setattr(step, "analyse_stream", spy)
     return judged
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from sqlalchemy import func, select, update
 
-from app.analysis import service as analysis
+from app.analysis import readback as analysis
 from app.analysis.config import WorkerSettings
 from app.tools.demo import demo_drive
 from app.analysis.worker import AnalysisWorker
