@@ -128,7 +128,7 @@ def test_spectra_of_all_segments_are_welchs_and_their_dof_welchs_formula():
     assert segments_dof(starts[::2], taper) == pytest.approx(starts[::2].size)
 
 
-@pytest.mark.parametrize("cutoff_cpm", [0.02, 1.0, np.inf])
+@pytest.mark.parametrize("cutoff_cpm", [0.02, 1.0, pytest.param(np.inf, marks=pytest.mark.slow)])
 def test_tracks_more_or_less_alike_than_assumed_do_not_bias_the_ratios(cutoff_cpm):
     """The coherency is fitted: tracks that decorrelate 5x sooner or 10x later than model.roads'
     default, or are identical, leave every ratio unbiased (mean of 10 windows within 3 standard

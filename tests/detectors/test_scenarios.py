@@ -64,6 +64,7 @@ def test_pressure_drop_found_sized_and_within_three_minutes(pressure_drop):
     assert abs(ev["current_body_frequency_hz"] / ev["baseline_body_frequency_hz"] - 1) < 0.03
 
 
+@pytest.mark.slow
 def test_reinflation_resolves_the_fault(pressure_drop):
     resolved = [f for s in pressure_drop.steps for f in s.resolved]
     assert [f.kind for f in resolved] == ["tyre_under_inflation"]

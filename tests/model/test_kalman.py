@@ -156,6 +156,7 @@ def test_decimated_model_is_the_source_rate_model_kept_every_qth_sample():
 
 # --- estimates against the truth ----------------------------------------------------------------
 
+@pytest.mark.slow
 def test_estimates_track_tyre_deflection_and_suspension_travel_at_the_instrumented_corner():
     """Smoothed estimates at 200 Hz: tyre deflection within 10 % of the truth's RMS (reached 6.7 %),
     suspension travel within 3 % (1.6 %); the filter's own standard deviation matches the actual
@@ -202,6 +203,7 @@ def test_ride_metrics_from_estimates_match_the_simulation():
 
 # --- consistency -------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_nis_is_consistent_with_the_true_model():
     """Mean NIS inside the two-sided 95 % chi-square band, at 200 Hz (decimated) and at the data rate."""
     y, _ = drive()
@@ -217,7 +219,8 @@ def test_nis_rejects_the_nominal_model_when_the_front_left_tyre_is_35_percent_so
     assert test.mean_nis > test.upper and test.p_value < 1e-6
 
 
-@pytest.mark.parametrize("fs_hz, target_hz", [(10000.0, 10000.0), (10000.0, 200.0), (1000.0, 100.0)])
+@pytest.mark.parametrize("fs_hz, target_hz", [pytest.param(10000.0, 10000.0, marks=pytest.mark.slow),
+                                               (10000.0, 200.0), (1000.0, 100.0)])
 def test_nis_is_consistent_from_100_hz_to_10_khz(fs_hz, target_hz):
     y, _ = drive(record_s=12.0, fs_hz=fs_hz)
     result = filter_window(y, fs_hz, SPEED_KMH, PARAMS, analysis_fs_hz=target_hz)

@@ -487,7 +487,8 @@ NONLINEAR_CASES = {
 
 
 @pytest.mark.parametrize("tyre_damping", [False, True])
-@pytest.mark.parametrize("cases", [("linear",), tuple(NONLINEAR_CASES)])
+@pytest.mark.parametrize("cases", [("linear",), pytest.param(tuple(NONLINEAR_CASES),
+                                                            marks=pytest.mark.slow)])
 def test_fast_path_equals_the_reference_force_balance(cases, tyre_damping):
     """5 s of a rough random road (class D, potholes, 90 km/h), faults ramping and stepping
     (matrices rebuilt per block), payload, plus a random mixed drive with corner offsets."""
