@@ -232,7 +232,7 @@ class AnalysisWork(Base):
     claimed_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
 
 
-# --- analysis (issue 5): windows, detector state, faults, the batch ledger ----------------
+# --- analysis: windows, detector state, faults, the batch ledger ---------------------------
 
 class AnalysisWindow(Base):
     """One analysis window at one corner: data times [started_at, ended_at), what was identified.
@@ -397,7 +397,7 @@ class RetentionMark(Base):
     updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
 
 
-# --- re-analysis (issue 7): jobs and their per-vehicle tasks ---------------------------------
+# --- re-analysis: jobs and their per-vehicle tasks -------------------------------------------
 
 class ReanalysisJob(Base):
     """A batch re-analysis of stored data (``app.jobs``), written under its own ``version``.

@@ -1,4 +1,4 @@
-"""Batch re-analysis of stored data (issue 7): jobs, per-vehicle tasks, versions, switch-over.
+"""Batch re-analysis of stored data: jobs, per-vehicle tasks, versions, switch-over.
 
 ``service`` holds the rules (plan, the per-vehicle task, switch-over, prune), ``executors`` runs
 the tasks on a local process pool or a Dask cluster, ``endpoints`` the admin API,

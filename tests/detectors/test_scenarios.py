@@ -1,5 +1,5 @@
 """Scenarios end to end (simulated sensor streams -> windows -> identification -> decisions):
-faults are found at the right corner, of the right kind and size, within issue 5's targets
+faults are found at the right corner, of the right kind and size, within the targets
 (35 % under-inflation within a minute of its onset, 20 % within 3 minutes, damper -30 % within
 5, spring -25 % within 10); payload, speed, road class and waviness never raise one;
 re-inflation resolves."""
