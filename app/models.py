@@ -149,8 +149,9 @@ class Batch(Base):
 
     ``fingerprint`` is the SHA-256 of the parsed, converted content. ``late``
     says a ``sequence`` of the same gateway at or above its own (a higher one, or
-    the same under another batch_id) was already stored when it arrived; ``gap_before`` counts the sequence numbers skipped between the
-    highest stored one and this batch at its arrival (0 when none).
+    the same under another batch_id) was already stored when it arrived; ``gap_before``
+    counts the sequence numbers skipped between the highest stored one and this batch at its
+    arrival (0 when none).
     """
 
     __tablename__ = "batches"
@@ -209,7 +210,8 @@ class Chunk(Base):
 
 
 class AnalysisWork(Base):
-    """A vehicle with stored data not yet analysed: the analysis worker's queue, one row per vehicle.
+    """A vehicle with stored data not yet analysed: the analysis worker's queue, one row per
+    vehicle.
 
     Ingestion upserts the row in the batch's own transaction, widening
     [``pending_from``, ``pending_until``) to the batch's data time and bumping

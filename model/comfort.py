@@ -3,12 +3,14 @@
 The vertical weighting W_k (Annex A) is a product of four analogue sections in
 p = j 2 pi f, with w_i = 2 pi f_i:
 
-    band limiting   H_h = 1 / (1 + sqrt(2) w1 / p + (w1 / p)^2)             f1 = 0.4 Hz
-                    H_l = 1 / (1 + sqrt(2) p / w2 + (p / w2)^2)             f2 = 100 Hz
-    a-v transition  H_t = (1 + p / w3) / (1 + p / (Q4 w4) + (p / w4)^2)     f3 = f4 = 12.5 Hz, Q4 = 0.63
+    band limiting   H_h = 1 / (1 + sqrt(2) w1 / p + (w1 / p)^2)          f1 = 0.4 Hz
+                    H_l = 1 / (1 + sqrt(2) p / w2 + (p / w2)^2)          f2 = 100 Hz
+    a-v transition  H_t = (1 + p / w3) / (1 + p / (Q4 w4) + (p / w4)^2)  f3 = f4 = 12.5 Hz,
+                                                                         Q4 = 0.63
     upward step     H_s = (w5 / w6)^2 (1 + p / (Q5 w5) + (p / w5)^2)
-                                     / (1 + p / (Q6 w6) + (p / w6)^2)       f5 = 2.37 Hz, f6 = 3.35 Hz,
-                                                                            Q5 = Q6 = 0.91
+                                     / (1 + p / (Q6 w6) + (p / w6)^2)    f5 = 2.37 Hz,
+                                                                         f6 = 3.35 Hz,
+                                                                         Q5 = Q6 = 0.91
 
 (The step must go from f5 = 2.37 to f6 = 3.35 Hz: with f5 = f6 it would be 1
 and the weighting would miss the standard's Table 3 by a factor 2 below 2 Hz.)
@@ -122,7 +124,8 @@ def rms(x, axis: int = -1) -> np.ndarray:
 
 
 def wk_rms(acc_ms2, fs_hz: float) -> np.ndarray:
-    """Full-record weighted RMS a_w = sqrt(mean(a_w(t)^2)), m/s^2 (ISO 2631-1 eq. 1); leading axes kept."""
+    """Full-record weighted RMS a_w = sqrt(mean(a_w(t)^2)), m/s^2 (ISO 2631-1 eq. 1); leading
+    axes kept."""
     return rms(wk_weight(acc_ms2, fs_hz))
 
 
@@ -145,7 +148,8 @@ def running_rms(x, fs_hz: float, integration_s: float = 1.0) -> np.ndarray:
 
 
 def mtvv(x, fs_hz: float, integration_s: float = 1.0) -> np.ndarray:
-    """Maximum transient vibration value, max over t0 of the running RMS (ISO 2631-1 eq. 3), units of x."""
+    """Maximum transient vibration value, max over t0 of the running RMS (ISO 2631-1 eq. 3),
+    units of x."""
     return running_rms(x, fs_hz, integration_s).max(axis=-1)
 
 
@@ -157,7 +161,8 @@ def vdv(x, fs_hz: float) -> np.ndarray:
 
 
 def crest_factor(x) -> np.ndarray:
-    """Crest factor max|x| / rms(x) along the last axis (ISO 2631-1 6.2.1: of the weighted signal)."""
+    """Crest factor max|x| / rms(x) along the last axis (ISO 2631-1 6.2.1: of the weighted
+    signal)."""
     x = np.asarray(x, dtype=float)
     return np.abs(x).max(axis=-1) / rms(x)
 
@@ -188,11 +193,13 @@ class ComfortBand:
 
 
 def comfort_band(rms_ms2: float) -> ComfortBand:
-    """ISO 2631-1 C.2.3 reaction to a weighted RMS ``rms_ms2`` (m/s^2, >= 0); bands are [low, high)."""
+    """ISO 2631-1 C.2.3 reaction to a weighted RMS ``rms_ms2`` (m/s^2, >= 0); bands are
+    [low, high)."""
     if not (np.isfinite(rms_ms2) and rms_ms2 >= 0):
         raise ParameterError("rms_ms2", f"must be a finite number >= 0, got {rms_ms2!r}")
     bands = tuple(name for name, low, high in COMFORT_BANDS if low <= rms_ms2 < high)
-    return ComfortBand(label=" to ".join((bands[0], bands[-1])) if len(bands) > 1 else bands[0], bands=bands)
+    label = " to ".join((bands[0], bands[-1])) if len(bands) > 1 else bands[0]
+    return ComfortBand(label=label, bands=bands)
 
 
 # --- one report -------------------------------------------------------------------------
@@ -251,7 +258,8 @@ def basic_method_limits(crest: float, mtvv_ratio: float, vdv_ratio: float) -> tu
                  for value, limit, name, section in checks if value > limit)
 
 
-def comfort_report(acc_ms2, fs_hz: float, window: tuple[float, float] | None = None) -> ComfortReport:
+def comfort_report(acc_ms2, fs_hz: float, window: tuple[float, float] | None = None
+                   ) -> ComfortReport:
     """Comfort report of ``acc_ms2`` ((n,) m/s^2 sampled at ``fs_hz``) over ``window``.
 
     The weighting runs over the whole record (so its start-up lies outside a later
@@ -267,7 +275,8 @@ def comfort_report(acc_ms2, fs_hz: float, window: tuple[float, float] | None = N
         t0, t1 = window
         i0, i1 = int(np.ceil(t0 * fs_hz - 1e-9)), int(np.ceil(t1 * fs_hz - 1e-9))
         if not 0 <= i0 < i1 <= acc.size:
-            raise ParameterError("window", f"{window!r} s is not inside the record of {acc.size / fs_hz} s")
+            raise ParameterError("window", f"{window!r} s is not inside the record of "
+                                           f"{acc.size / fs_hz} s")
     a_w = wk_weight(acc, fs_hz)[i0:i1]
     a_w_rms = float(rms(a_w))
     one_second = int(round(fs_hz))

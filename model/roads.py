@@ -84,9 +84,11 @@ class Bump:
             if not (np.isfinite(value) and value > 0):
                 raise ParameterError(name, f"must be a finite positive number, got {value!r}")
         if self.shape not in _SHAPES:
-            raise ParameterError("shape", f"unknown bump shape {self.shape!r}; known: {', '.join(_SHAPES)}")
+            raise ParameterError("shape", f"unknown bump shape {self.shape!r}; known: "
+                                          f"{', '.join(_SHAPES)}")
         if not 0.0 < self.ramp_fraction <= 0.5:
-            raise ParameterError("ramp_fraction", f"must lie in (0, 0.5], got {self.ramp_fraction!r}")
+            raise ParameterError("ramp_fraction",
+                                 f"must lie in (0, 0.5], got {self.ramp_fraction!r}")
 
     def duration_s(self, speed_kmh: float) -> float:
         """Time a wheel spends on the bump, L / v, s."""
@@ -102,7 +104,8 @@ def bump_profile(x_m, bump: Bump) -> tuple[np.ndarray, np.ndarray]:
     on = (xi >= 0.0) & (xi < 1.0)
     shape = _SHAPES[bump.shape]
     g, dg = shape(xi, bump.ramp_fraction) if bump.shape == "plateau" else shape(xi)
-    return np.where(on, bump.height_m * g, 0.0), np.where(on, bump.height_m / bump.length_m * dg, 0.0)
+    return (np.where(on, bump.height_m * g, 0.0),
+            np.where(on, bump.height_m / bump.length_m * dg, 0.0))
 
 
 #: The study's bumps (spec section 4): 0.5 m long, 50, 70 and 100 mm high.
@@ -153,7 +156,8 @@ def iso8608_gd_n0_m3(road_class: str | float) -> float:
             raise ParameterError("road_class", f"unknown ISO 8608 class {road_class!r}; known: A-H")
         return 16e-6 * 4.0 ** ISO8608_CLASSES.index(road_class.upper())
     if not (np.isfinite(road_class) and road_class > 0):
-        raise ParameterError("road_class", f"G_d(n0) must be a finite positive number, got {road_class!r}")
+        raise ParameterError("road_class",
+                             f"G_d(n0) must be a finite positive number, got {road_class!r}")
     return float(road_class)
 
 
@@ -162,7 +166,8 @@ def road_psd(n_cpm, road_class: str | float = "A", waviness: float = 2.0) -> np.
 
     ``n_cpm``: spatial frequency, cycles/m, any shape (> 0). ``road_class``: A-H or G_d(n0) in m^3.
     """
-    return iso8608_gd_n0_m3(road_class) * (np.asarray(n_cpm, dtype=float) / ISO8608_N0_CPM) ** -waviness
+    n_ratio = np.asarray(n_cpm, dtype=float) / ISO8608_N0_CPM
+    return iso8608_gd_n0_m3(road_class) * n_ratio ** -waviness
 
 
 def track_coherence(n_cpm, cutoff_cpm: float) -> np.ndarray:
@@ -294,5 +299,6 @@ def road_inputs_from_tracks(distance_m_of_t, tracks: RoadTracks, wheelbase_m: fl
 
 
 def _corners(track_axle: np.ndarray) -> np.ndarray:
-    """(track, axle, n) -> (4, n) corners: (front, left), (front, right), (rear, left), (rear, right)."""
+    """(track, axle, n) -> (4, n) corners: (front, left), (front, right), (rear, left),
+    (rear, right)."""
     return track_axle.transpose(1, 0, 2).reshape(4, -1)

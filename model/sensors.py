@@ -126,7 +126,8 @@ def envelopment_gain(n_cpm, contact_patch_m: float = CONTACT_PATCH_M) -> np.ndar
 
 
 def enveloped_tracks(tracks: RoadTracks, contact_patch_m: float = CONTACT_PATCH_M) -> RoadTracks:
-    """The tracks as the tyre feels them: Z(n) sinc(n L_p), slopes i 2 pi n Z(n) (periodic, exact)."""
+    """The tracks as the tyre feels them: Z(n) sinc(n L_p), slopes i 2 pi n Z(n) (periodic,
+    exact)."""
     n_points = tracks.z_m.shape[1]
     n_k = fft.rfftfreq(n_points, tracks.dx_m)
     Z = fft.rfft(tracks.z_m, axis=1) * envelopment_gain(n_k, contact_patch_m)
@@ -134,14 +135,16 @@ def enveloped_tracks(tracks: RoadTracks, contact_patch_m: float = CONTACT_PATCH_
                       dz_dx=fft.irfft(2j * np.pi * n_k * Z, n=n_points, axis=1))
 
 
-def speed_profile_kmh(t_s: np.ndarray, knots_s: Sequence[float], speeds_kmh: Sequence[float]) -> np.ndarray:
+def speed_profile_kmh(t_s: np.ndarray, knots_s: Sequence[float],
+                      speeds_kmh: Sequence[float]) -> np.ndarray:
     """Speed at ``t_s`` (n,) by linear interpolation between knots (km/h); constant beyond them."""
     return np.interp(t_s, np.asarray(knots_s, float), np.asarray(speeds_kmh, float))
 
 
 @dataclass(frozen=True, eq=False)
 class DriveRoad:
-    """Road segments as distance intervals [x0, x1) with their enveloped tracks (origin at ``lo``)."""
+    """Road segments as distance intervals [x0, x1) with their enveloped tracks (origin at
+    ``lo``)."""
 
     segments: tuple[tuple[RoadTracks, float, float, float], ...]  #: (tracks, lo, x0, x1)
     blend_m: float
@@ -171,14 +174,16 @@ def drive_road(t_s, x_m, roads: Sequence[RoadSegment], wheelbase_m: float, conta
     for road, x0, x1 in zip(roads, [-np.inf] + bounds, bounds + [np.inf]):
         lo, hi = max(x0 - blend_m, lo_all), min(x1 + blend_m, hi_all)
         if hi > lo:
-            tracks = synthesize_tracks(hi - lo + 1.0, road.road_class, road.waviness, seed=road.seed,
+            tracks = synthesize_tracks(hi - lo + 1.0, road.road_class, road.waviness,
+                                       seed=road.seed,
                                        coherence_cutoff_cpm=road.coherence_cutoff_cpm)
             segments.append((enveloped_tracks(tracks, contact_patch_m), lo, x0, x1))
     return DriveRoad(tuple(segments), blend_m)
 
 
 def _ramp(s_m: np.ndarray, blend_m: float) -> np.ndarray:
-    """0 before -blend/2, 1 after +blend/2, a cosine ramp between (weights of two roads sum to 1)."""
+    """0 before -blend/2, 1 after +blend/2, a cosine ramp between (weights of two roads sum
+    to 1)."""
     u = np.clip(s_m / blend_m + 0.5, 0.0, 1.0)
     return 0.5 - 0.5 * np.cos(np.pi * u)
 
@@ -212,7 +217,8 @@ def simulate_drive(params: VehicleParameters, duration_s: float,
     idx = [CORNERS.index(p) for p in positions]
     acc = np.empty((len(idx), n))
     dtps = np.empty((len(idx), n))
-    outputs = [f"body_acceleration_{p}" for p in positions] + [f"tyre_deflection_{p}" for p in positions]
+    outputs = ([f"body_acceleration_{p}" for p in positions]
+               + [f"tyre_deflection_{p}" for p in positions])
     phases = sorted(phases, key=lambda ph: ph.start_s)
     cuts = [0] + [min(n, int(round(ph.start_s * rate_hz))) for ph in phases[1:]] + [n]
     state = None  # set at the first sample: at rest on the road (q = K^-1 K_r z_r(0)), no step
@@ -242,7 +248,8 @@ def simulate_drive(params: VehicleParameters, duration_s: float,
     dtps = np.clip(dtps + noise.dtps_kpa_rthz * sd * rng.standard_normal(dtps.shape),
                    -noise.dtps_full_scale_kpa, noise.dtps_full_scale_kpa)
     t_speed = np.arange(int(round(duration_s * SPEED_RATE_HZ))) / SPEED_RATE_HZ
-    channels = [Channel("speed", None, SPEED_RATE_HZ, "km/h", np.round(np.interp(t_speed, t, v), 1))]
+    speed_kmh = np.round(np.interp(t_speed, t, v), 1)
+    channels = [Channel("speed", None, SPEED_RATE_HZ, "km/h", speed_kmh)]
     for k, p in enumerate(positions):
         channels += [Channel("accelerometer", p, rate_hz, "m/s2", acc[k]),
                      Channel("tyre_pressure", p, rate_hz, "kPa", dtps[k])]

@@ -227,7 +227,8 @@ def _bridge_short_holes(x: np.ndarray, max_len: int) -> np.ndarray:
     return x
 
 
-def run_stream(run: Run, channels: dict[tuple[str, str | None], list[ChannelSegment]]) -> SensorStream:
+def run_stream(run: Run, channels: dict[tuple[str, str | None], list[ChannelSegment]]
+               ) -> SensorStream:
     """The detectors' stream of a run's whole windows from each channel's stored segments.
 
     ``channels``: (sensor, position) -> segments over [run.start, run.analysed_until). A channel

@@ -52,7 +52,8 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
     require_vehicle(session, vehicle_id)
     record: DetectorStateRecord | None = repository.get_state(session, vehicle_id)
     state = DetectorState.from_dict(record.state) if record else DetectorState()
-    version = record.detector_version if record else None  # the active version (None: no analysis yet)
+    # the active version (None: no analysis yet)
+    version = record.detector_version if record else None
     b = state.baseline
     open_faults = repository.open_faults(session, vehicle_id, version)
     resolved = repository.list_faults(session, vehicle_id, "resolved", RESOLVED_LOOKED_AT, None,

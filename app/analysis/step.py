@@ -74,7 +74,8 @@ class Snapshot:
 
 def analyse_next(database: Database, worker_id: str, stale_after_s: float,
                  max_windows: int) -> StepOutcome | None:
-    """Claim the vehicle waiting longest and analyse its new data (module docstring); None if idle."""
+    """Claim the vehicle waiting longest and analyse its new data (module docstring); None if
+    idle."""
     with database.write() as session:
         claim = work.claim_next(session, worker_id, stale_after_s)
     if claim is None:
@@ -215,7 +216,7 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
                 state = step.state
             warm.update(analysis.warm_start)
             k += len(analysis.windows)
-            if k < run.n_windows:  # a window the detectors could not judge (data missing at its end)
+            if k < run.n_windows:  # a window the detectors could not judge (data missing at end)
                 start = run.start + dt.timedelta(seconds=k * WINDOW_S)
                 run_windows += unjudged_rows(vehicle_id, run_corners, start,
                                              start + dt.timedelta(seconds=WINDOW_S), "dropout",
@@ -254,7 +255,7 @@ def _from_window(stream, k: int):
     """The stream from its k-th window on."""
     if k == 0:
         return stream
-    chans = tuple(dataclasses.replace(c, samples=c.samples[int(round(k * WINDOW_S * c.sample_rate_hz)):])
+    chans = tuple(dataclasses.replace(c, samples=c.samples[round(k * WINDOW_S * c.sample_rate_hz):])
                   for c in stream.channels)
     return dataclasses.replace(stream, start_s=stream.start_s + k * WINDOW_S, channels=chans)
 

@@ -48,7 +48,8 @@ def error_responses(*statuses: int) -> dict[int, dict[str, Any]]:
 
 
 def json_path(loc: Sequence[str | int]) -> str:
-    """A pydantic location as a JSON path: ('channels', 1, 'samples', 407) -> channels[1].samples[407]."""
+    """A pydantic location as a JSON path: ('channels', 1, 'samples', 407) ->
+    channels[1].samples[407]."""
     path = ""
     for part in loc:
         path += f"[{part}]" if isinstance(part, int) else (f".{part}" if path else str(part))

@@ -263,7 +263,8 @@ def _chunk_end(prepared: PreparedBatch, chunk: PreparedChunk) -> dt.datetime:
 
 def _outcome(prepared: PreparedBatch, stored: bool, stored_fingerprint: str | None
              ) -> IngestResult | Conflict:
-    """Stored; else a duplicate if the stored batch of its id has its fingerprint; else a conflict."""
+    """Stored; else a duplicate if the stored batch of its id has its fingerprint; else a
+    conflict."""
     batch = prepared.batch
     if stored:
         return IngestResult(batch.batch_id, "stored", prepared.n_samples)

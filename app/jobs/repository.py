@@ -148,7 +148,8 @@ def carry_acknowledgements(session: Session, vehicle_id: str, old_version: str,
     detector key) stay acknowledged, by the same person at the same time."""
     old = Fault.__table__.alias("old")
     new = Fault.__table__
-    same = (select(old.c[c]).where(old.c.vehicle_id == vehicle_id, old.c.fault_key == new.c.fault_key,
+    same = (select(old.c[c]).where(old.c.vehicle_id == vehicle_id,
+                                   old.c.fault_key == new.c.fault_key,
                                    old.c.detector_version == old_version,
                                    old.c.acknowledged_at.is_not(None)).scalar_subquery()
             for c in ("acknowledged_by", "acknowledged_at"))

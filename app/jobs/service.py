@@ -38,8 +38,9 @@ faults in use. The job fails instead, and the results in use stay as they are.
 its detector state under the job's version (revision raised, so an online step computed on the
 old state is dropped and redone), keeps acknowledged the open faults acknowledged under the old
 version, queues the data after the job's end (``until``, or data stored since the job started)
-for the online worker, accounts the batches read in the ledger, and marks the job done. Until that commit every query
-reads the old version; after it, the new one. Old versions stay until :func:`prune`.
+for the online worker, accounts the batches read in the ledger, and marks the job done. Until
+that commit every query reads the old version; after it, the new one. Old versions stay until
+:func:`prune`.
 """
 
 from __future__ import annotations
@@ -182,7 +183,8 @@ def run_job(database_url: str, job_id: int, workers: int | None = None,
                 renewed[0] = time.monotonic()
             if on_progress is not None:
                 with database.read() as session:
-                    done, total, windows_done, windows_total, _ = repository.progress(session, job_id)
+                    done, total, windows_done, windows_total, _ = repository.progress(session,
+                                                                                      job_id)
                 on_progress(JobProgress(vehicles_done=done, vehicles_total=total,
                                         windows_done=windows_done, windows_total=windows_total))
 
