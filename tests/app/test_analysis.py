@@ -117,7 +117,8 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     assert fl["status"] == "fault" and fl["open_faults"] == ["tyre_under_inflation"]
     assert h["open_faults"] == 1
     # the current wheel hop sits below the baseline's (tyre stiffness falls with pressure)
-    assert fl["peaks"]["wheel_hop"]["frequency_hz"]["value"] < 0.97 * fl["baseline"]["wheel_hop_frequency_hz"]
+    assert (fl["peaks"]["wheel_hop"]["frequency_hz"]["value"]
+            < 0.97 * fl["baseline"]["wheel_hop_frequency_hz"])
     assert fl["current"]["tyre_stiffness_ratio"]["ci_high"] < fl["baseline"]["tyre_stiffness_ratio"]
     # the latest window carries its ride metrics from the Kalman filter (stored with the window)
     ride = fl["latest_window"]["ride"]
@@ -222,7 +223,8 @@ def test_two_workers_never_analyse_a_window_twice(client, device_token, settings
     upload_all(client, device_token, stream_batches(short_stream, VEHICLE, T0))
     workers = [_worker(settings.database_url, f"w{i}", max_windows_per_claim=1) for i in (1, 2)]
     outcomes: dict[str, list] = {}
-    threads = [threading.Thread(target=lambda w=w: outcomes.setdefault(w.worker_id, w.run_until_idle()))
+    threads = [threading.Thread(
+        target=lambda w=w: outcomes.setdefault(w.worker_id, w.run_until_idle()))
                for w in workers]
     for t in threads:
         t.start()

@@ -1,4 +1,5 @@
-"""Group commit: several batches in one transaction, each with its own outcome, on SQLite and PostgreSQL."""
+"""Group commit: several batches in one transaction, each with its own outcome, on SQLite and
+PostgreSQL."""
 
 from __future__ import annotations
 
@@ -103,7 +104,8 @@ def test_concurrent_uploads_answer_each_and_store_once(client, device_token, dat
     assert counts(database) == (3, 9)
     with database.read() as session:
         stored = session.execute(select(Chunk.samples).where(
-            Chunk.batch_id == uuid.UUID(batches[0]["batch_id"]), Chunk.node_id == "dtps-fl")).scalar_one()
+            Chunk.batch_id == uuid.UUID(batches[0]["batch_id"]), Chunk.node_id == "dtps-fl")
+        ).scalar_one()
     kept_first = np.frombuffer(stored, "<f4")[0] == np.float32(
         batches[0]["channels"][1]["samples"][0])
     by_content = {"original": statuses[0:2], "changed": statuses[6:8]}

@@ -154,7 +154,8 @@ def test_sql_metacharacters_in_every_string_field_are_stored_verbatim(client, da
 
 
 def test_nul_characters_are_refused_without_a_crash(client, device_token, batch):
-    """PostgreSQL cannot store NUL in text: the answer is 422 there (stored on SQLite), never 500."""
+    """PostgreSQL cannot store NUL in text: the answer is 422 there (stored on SQLite), never
+    500."""
     batch["gateway_id"] = "gw\x00-7"
     assert post_batch(client, device_token, batch).status_code in (201, 422)
     for path in ("/api/v1/vehicles/%00", "/api/v1/vehicles/a%00b/health",

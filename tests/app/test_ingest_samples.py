@@ -1,4 +1,5 @@
-"""Sample arrays: NumPy's type inference agrees with a per-element check on every mix of JSON values."""
+"""Sample arrays: NumPy's type inference agrees with a per-element check on every mix of JSON
+values."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from app.ingest.schemas import _samples_array
 
 #: Every JSON value a parsed sample array can hold; numbers near 0 and 1 (where booleans hide).
 JSON_VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(),
-                        st.sampled_from([0, 1, 0.0, 1.0, -0.0, 2**63, 2**64, 1.5e308, 2**1024, 10**400]),
+                        st.sampled_from([0, 1, 0.0, 1.0, -0.0, 2**63, 2**64, 1.5e308, 2**1024,
+                                         10**400]),
                         st.booleans(), st.none(), st.text(max_size=3),
                         st.lists(st.floats(), max_size=2), st.dictionaries(st.text(), st.none()))
 

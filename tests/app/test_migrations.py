@@ -52,7 +52,8 @@ def test_readiness_follows_the_schema(database_url):
     with TestClient(create_app(Settings(database_url=database_url))) as client:
         assert client.get("/livez").json() == {"status": "alive", "schema_revision": None}
         ready = client.get("/readyz")
-        assert ready.status_code == 200 and ready.json()["schema_revision"] == migrations.head_revision()
+        assert ready.status_code == 200
+        assert ready.json()["schema_revision"] == migrations.head_revision()
         command.downgrade(migrations.alembic_config(database_url), "base")
         response = client.get("/readyz")
         assert response.status_code == 503

@@ -92,7 +92,8 @@ def test_formatter_masks_credentials_and_refuses_unsafe_request_ids(client):
     assert line["message"] == "Authorization: Bearer *** then rwd_***"
     assert redact("no secret here") == "no secret here"
     response = client.get("/livez", headers={"X-Request-ID": "evil\"}\n{\"level\": \"x"})
-    assert response.headers["X-Request-ID"] != "evil" and len(response.headers["X-Request-ID"]) == 32
+    request_id = response.headers["X-Request-ID"]
+    assert request_id != "evil" and len(request_id) == 32
 
 
 def test_metrics_count_uploads_and_report_analysis_lag(client, device_token, database):

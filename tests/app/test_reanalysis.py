@@ -210,7 +210,8 @@ def test_a_job_killed_half_way_resumes_without_duplicates_or_gaps(
         resumed = _windows(database, vehicle_id, out.version)
         starts = [w[1] for w in resumed]
         assert starts == _grid(T0, n)  # no gap, nothing twice
-        _assert_same_windows(resumed, _windows(database, vehicle_id, service.job_version(reference)))
+        _assert_same_windows(resumed,
+                             _windows(database, vehicle_id, service.job_version(reference)))
         _assert_same_faults(_faults(database, vehicle_id, out.version),
                             _faults(database, vehicle_id, service.job_version(reference)))
         assert _health(database, vehicle_id).detector_version == out.version
@@ -276,7 +277,8 @@ def test_dask_local_cluster_gives_the_same_results_as_the_process_pool(
     pool = service.run_job(database_url, _job(database), workers=2)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                       dashboard_address=None) as cluster:
-        on_dask = service.run_job(database_url, _job(database), dask_address=cluster.scheduler_address)
+        on_dask = service.run_job(database_url, _job(database),
+                                  dask_address=cluster.scheduler_address)
     assert pool.summary.windows == on_dask.summary.windows == N + n_b
     for vehicle_id in ("car-a", "car-b"):
         _assert_same_windows(_windows(database, vehicle_id, on_dask.version),
@@ -284,7 +286,8 @@ def test_dask_local_cluster_gives_the_same_results_as_the_process_pool(
         _assert_same_faults(_faults(database, vehicle_id, on_dask.version),
                             _faults(database, vehicle_id, pool.version))
     with database.read() as session:
-        assert session.execute(select(func.count()).select_from(AnalysisWindow)).scalar_one() == 2 * (N + n_b)
+        stored = session.execute(select(func.count()).select_from(AnalysisWindow)).scalar_one()
+        assert stored == 2 * (N + n_b)
 
 
 @pytest.mark.slow
@@ -379,7 +382,8 @@ def test_the_command_line_runs_lists_and_prunes(database, database_url, short_dr
     assert "100.0 %" in err and f"windows {n}/{n}" in err  # the progress (a line per 10 %)
     assert main(base[:3] + ["--versions"]) == 0
     listed = [line.split() for line in capsys.readouterr().out.splitlines()[1:]]
-    assert listed == [["car-a", DETECTOR_VERSION, str(n), "0"], ["car-a", version, str(n), "0", "*"]]
+    assert listed == [["car-a", DETECTOR_VERSION, str(n), "0"],
+                      ["car-a", version, str(n), "0", "*"]]
     assert main(base[:3] + ["--prune"]) == 0
     assert f"pruned {n} windows and 0 faults" in capsys.readouterr().out
     assert _windows(database, "car-a", DETECTOR_VERSION) == []

@@ -70,7 +70,8 @@ def test_worker_sigkilled_mid_analysis_resumes_without_loss_or_repeat(settings, 
     try:
         first = _worker(settings.database_url)
         while not (_windows(database) and f":{first.pid}:" in (_claimed_by(database) or "")):
-            assert first.poll() is None, first.stdout.read().decode()  # pytest-timeout bounds a hang
+            # pytest-timeout bounds a hang
+            assert first.poll() is None, first.stdout.read().decode()
             time.sleep(0.01)
         first.send_signal(signal.SIGKILL)  # a step committed, the next one claimed and under way
         first.wait()

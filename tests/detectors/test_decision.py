@@ -16,7 +16,8 @@ from detectors.windows import WINDOW_S
 
 
 def _run_lengths(h: float, k: float, n_runs: int, rng) -> np.ndarray:
-    """Run length of S_n = max(0, S_{n-1} + x_n - k), x ~ N(0, 1), to S > h; vectorised over runs."""
+    """Run length of S_n = max(0, S_{n-1} + x_n - k), x ~ N(0, 1), to S > h; vectorised over
+    runs."""
     s = np.zeros(n_runs)
     length = np.zeros(n_runs, int)
     alive = np.ones(n_runs, bool)

@@ -20,8 +20,8 @@ def test_u_is_invariant_to_pressure_by_the_closed_forms():
     drop = np.linspace(1.0, 50.0, 50)
     log_kt = np.log(tyre_stiffness_ratio(drop, ZAFIRA_2001.tyre_carcass_share))
     p0 = ZAFIRA_2001.tyre_pressure_bar
-    log_gp = np.log([ZAFIRA_2001.dtps_gain_kpa_per_m(p0 * (1 - d / 100)) / ZAFIRA_2001.dtps_gain_kpa_per_m()
-                     for d in drop])
+    gain_at = ZAFIRA_2001.dtps_gain_kpa_per_m
+    log_gp = np.log([gain_at(p0 * (1 - d / 100)) / gain_at() for d in drop])
     assert np.all(np.abs(log_gp - log_kt) < 0.015 * np.abs(log_kt))
 
 

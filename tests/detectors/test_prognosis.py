@@ -164,7 +164,8 @@ def test_a_slow_leak_over_days_is_measured_from_the_drives():
     measured: 2 %/day within the rate's interval, significant, and the days to 20 % (five from
     the last drive, at 10 %) within theirs."""
     params, state, warm, end_s, x, sigma = ZAFIRA_2001, None, None, [], [], []
-    for day, (minutes, drop_pct) in enumerate([(11.0, 0.0)] + [(6.0, 2.0 * d) for d in range(1, 6)]):
+    days = [(11.0, 0.0)] + [(6.0, 2.0 * d) for d in range(1, 6)]
+    for day, (minutes, drop_pct) in enumerate(days):
         stream = simulate_drive(params, 60.0 * minutes, 60.0, rate_hz=200.0,
                                 roads=(RoadSegment(0.0, "C", 2.0, day),),
                                 phases=(Phase(0.0, Faults(tyre_pressure_drop_pct={

@@ -26,7 +26,8 @@ def _drive(road_class: str, noise: SensorNoise = SensorNoise()):
 @pytest.fixture(scope="module")
 def rough():
     noisy = analysis_windows(_drive("D"))
-    clean = analysis_windows(_drive("D", SensorNoise(accelerometer_ms2_rthz=1e-9, dtps_kpa_rthz=1e-9)))
+    quiet = SensorNoise(accelerometer_ms2_rthz=1e-9, dtps_kpa_rthz=1e-9)
+    clean = analysis_windows(_drive("D", quiet))
     metrics = [corner_ride_metrics(w, ZAFIRA_2001, identify_window(w, ZAFIRA_2001)["front_left"])
                for w in noisy]
     return metrics, clean
@@ -36,7 +37,8 @@ def test_comfort_and_tyre_deflection_agree_with_the_truth(rough):
     metrics, clean = rough
     g_p = ZAFIRA_2001.dtps_gain_kpa_per_m()
     for m, w in zip(metrics, clean):
-        truth_wk = comfort_report(w.acceleration_ms2["front_left"], w.rate_hz, (2.0, w.end_s - w.start_s))
+        truth_wk = comfort_report(w.acceleration_ms2["front_left"], w.rate_hz,
+                                  (2.0, w.end_s - w.start_s))
         assert m["comfort_wk_rms_ms2"] == pytest.approx(truth_wk.wk_rms_ms2, rel=0.02)
         truth_peak = np.max(np.abs(w.pressure_kpa["front_left"][400:])) / g_p
         # the filter runs at 50 Hz: sampled peaks fall up to ~20 % short of the 200 Hz truth
@@ -48,5 +50,6 @@ def test_comfort_and_tyre_deflection_agree_with_the_truth(rough):
 def test_a_smooth_road_never_comes_near_lift_off():
     w = analysis_windows(_drive("A"))[0]
     m = corner_ride_metrics(w, ZAFIRA_2001, identify_window(w, ZAFIRA_2001)["front_left"])
-    assert m["near_lift_off_s"] == 0.0 and m["min_contact_force_n"] > 0.5 * ZAFIRA_2001.static_corner_load_n[0]
+    assert m["near_lift_off_s"] == 0.0
+    assert m["min_contact_force_n"] > 0.5 * ZAFIRA_2001.static_corner_load_n[0]
     assert m["comfort_wk_rms_ms2"] < 0.3

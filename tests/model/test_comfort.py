@@ -25,7 +25,8 @@ ISO2631_TABLE3_WK = {
 
 
 def test_wk_matches_iso2631_table3():
-    """|W_k| within one unit of the table's last printed digit, and within 0.03 dB, at all 37 bands."""
+    """|W_k| within one unit of the table's last printed digit, and within 0.03 dB, at all 37
+    bands."""
     f_hz = np.array(list(ISO2631_TABLE3_WK))
     table = np.array([float(v) for v in ISO2631_TABLE3_WK.values()])
     unit = np.array([10.0 ** -len(v.partition(".")[2]) for v in ISO2631_TABLE3_WK.values()])

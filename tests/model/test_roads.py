@@ -38,7 +38,8 @@ def test_paper_bump_is_the_studys_half_period_sine(speed_kmh):
     z_r, _ = bump_inputs(t, bump, speed_kmh, WHEELBASE_M, t_front_s=t_front)
     tau = t - t_front
     on = (tau >= 0) & (tau < bump.length_m / v)
-    expected = np.where(on, bump.height_m / 2 * np.sin(2 * np.pi * v / (2 * bump.length_m) * tau), 0.0)
+    phase = 2 * np.pi * v / (2 * bump.length_m) * tau
+    expected = np.where(on, bump.height_m / 2 * np.sin(phase), 0.0)
     np.testing.assert_allclose(z_r[0], expected, atol=1e-12)
     assert z_r[0].max() == pytest.approx(bump.height_m / 2, rel=1e-6)
     support = t[z_r[0] > 0]
@@ -67,7 +68,8 @@ def test_axles_see_the_same_bump_rear_later_by_wheelbase_over_v(shape):
     ("plateau", 1.0, 1 - 0.2),          # trapezoid, ramps r L: area a L (1 - r)
 ])
 def test_bump_shapes_peak_area_and_analytic_slope(shape, peak, area):
-    """Peak (units of a) and area (units of a L) in closed form; slope against a central difference."""
+    """Peak (units of a) and area (units of a L) in closed form; slope against a central
+    difference."""
     bump = Bump(0.1, 0.6, shape, ramp_fraction=0.2)
     x = np.linspace(-0.2, 0.8, 200_001)
     z, dz_dx = bump_profile(x, bump)
@@ -98,7 +100,8 @@ def test_bad_bump_names_the_field(field, kwargs):
 # --- ISO 8608 -------------------------------------------------------------------------
 
 def test_class_geometric_means_are_iso8608s():
-    """ISO 8608 road classification table (geometric means of G_d(n0), 10^-6 m^3): A 16 ... H 262 144."""
+    """ISO 8608 road classification table (geometric means of G_d(n0), 10^-6 m^3): A 16 ...
+    H 262 144."""
     table = [16, 64, 256, 1024, 4096, 16384, 65536, 262144]
     assert [iso8608_gd_n0_m3(c) / 1e-6 for c in "ABCDEFGH"] == pytest.approx(table, rel=1e-12)
     assert road_psd(N0, "C") == pytest.approx(256e-6)
@@ -124,7 +127,8 @@ def test_welch_psd_of_both_tracks_matches_gd_over_the_band(long_tracks):
     for lo, hi in zip(edges[:-1], edges[1:]):
         sel = (n >= lo) & (n < hi)
         ratio = psd[:, sel].mean(axis=1) / road_psd(n[sel], "C").mean()
-        np.testing.assert_allclose(ratio, 1.0, atol=0.10, err_msg=f"band {lo:.3g}-{hi:.3g} cycles/m")
+        np.testing.assert_allclose(ratio, 1.0, atol=0.10,
+                                   err_msg=f"band {lo:.3g}-{hi:.3g} cycles/m")
 
 
 def _band_variance(gd_n0, w, n1, n2):
@@ -203,7 +207,8 @@ def test_constant_speed_is_the_time_shifted_track():
 
 
 def test_speed_ramp_maps_distance_and_rates():
-    """v = 20 -> 80 km/h linearly: x = v0 t + a t^2 / 2 (trapezoid exact), dz_r/dt vs finite differences."""
+    """v = 20 -> 80 km/h linearly: x = v0 t + a t^2 / 2 (trapezoid exact), dz_r/dt vs finite
+    differences."""
     tracks = synthesize_tracks(200.0, "C", seed=9)
     t = np.arange(60_000) / 10_000.0
     v_kmh = 20.0 + 10.0 * t
@@ -212,5 +217,6 @@ def test_speed_ramp_maps_distance_and_rates():
     z_r, dz_r = road_inputs_from_tracks(x, tracks, WHEELBASE_M, v_kmh)
     z_track, _ = tracks.at(x[20_000])
     np.testing.assert_allclose(z_r[:2, 20_000], z_track, atol=1e-15)
-    fd = np.gradient(z_r, t, axis=1)  # central differences lose (2 pi n v dt)^2 / 6 < 0.8 % at 5 cycles/m
+    # central differences lose (2 pi n v dt)^2 / 6 < 0.8 % at 5 cycles/m
+    fd = np.gradient(z_r, t, axis=1)
     assert np.sqrt(np.mean((fd - dz_r) ** 2)) / dz_r.std() < 0.005

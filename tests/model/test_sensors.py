@@ -97,7 +97,8 @@ def test_noise_level_and_clipping():
     s = simulate_drive(ZAFIRA_2001, 10.0, 0.0, rate_hz=800.0, noise=noise)  # parked: noise only
     a = s.channel("accelerometer", "front_left").samples
     assert a.std() == pytest.approx(0.01 * np.sqrt(400.0), rel=0.03)
-    loud = simulate_drive(ZAFIRA_2001, 10.0, 80.0, rate_hz=800.0, roads=[RoadSegment(0, "E")], noise=noise)
+    loud = simulate_drive(ZAFIRA_2001, 10.0, 80.0, rate_hz=800.0, roads=[RoadSegment(0, "E")],
+                          noise=noise)
     assert np.abs(loud.channel("accelerometer", "front_left").samples).max() == 1.5
 
 

@@ -25,7 +25,8 @@ def smooth_road(t):
 
 @pytest.mark.slow
 def test_exact_discretisation_matches_adaptive_integration():
-    """Second method: solve_ivp on x' = A x + B u with the road linear between samples (FOH's premise)."""
+    """Second method: solve_ivp on x' = A x + B u with the road linear between samples (FOH's
+    premise)."""
     t = np.arange(0, 4, 1 / FS_HZ)
     z, _ = smooth_road(t)
     sim = simulate(ZAFIRA_2001, t, z, outputs=["heave"])
@@ -96,7 +97,8 @@ def test_steady_state_sine_matches_frequency_response(f_hz, output):
     z[3] = 0.004 * np.sin(2 * np.pi * f_hz * t + 0.3)
     y = simulate(ZAFIRA_2001, t, z, outputs=[output])[output]
     tail = t > 8
-    basis = np.column_stack([np.sin(2 * np.pi * f_hz * t[tail]), np.cos(2 * np.pi * f_hz * t[tail])])
+    omega_t = 2 * np.pi * f_hz * t[tail]
+    basis = np.column_stack([np.sin(omega_t), np.cos(omega_t)])
     (a_s, a_c), *_ = np.linalg.lstsq(basis, y[tail], rcond=None)
     measured = a_s + 1j * a_c  # y = Im(measured e^{j w t}) with sin/cos coefficients
     H = frequency_response(state_space(ZAFIRA_2001), [f_hz], [output], ["z_r1", "z_r4"]).H[0, 0, 0]
@@ -117,7 +119,8 @@ def test_modal_frequencies_match_frequency_response_peaks_when_lightly_damped():
 
 
 def test_lift_off_reported_against_static_load_and_one_sided_tyre_never_pulls():
-    """A 10 cm step at the front wheels throws them off: the linear tyre pulls, the one-sided not."""
+    """A 10 cm step at the front wheels throws them off: the linear tyre pulls, the one-sided
+    not."""
     fs = 2000.0
     t = np.arange(0, 1.5, 1 / fs)
     z = np.zeros((4, t.size))

@@ -166,7 +166,8 @@ def test_payload_parallel_axis_and_static_balance():
     p = apply_faults(p0, Faults(payload_kg=200.0, payload_x_m=-1.0))
     assert p.m_s == 1490.0
     assert p.wheelbase_m == pytest.approx(p0.wheelbase_m)
-    assert p.static_corner_load_n.sum() - p0.static_corner_load_n.sum() == pytest.approx(200 * G_MS2)
+    added_n = p.static_corner_load_n.sum() - p0.static_corner_load_n.sum()
+    assert added_n == pytest.approx(200 * G_MS2)
     # moment of the masses about the old CG is unchanged by where we put the origin
     dx = p0.l1 - p.l1
     assert p.m_s * dx == pytest.approx(200.0 * -1.0)
