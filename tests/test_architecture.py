@@ -54,7 +54,7 @@ def _arrows(source: str, target: str) -> list[str]:
 def test_the_scan_sees_the_imports_it_checks():
     """The scan finds known arrows (a scan that read nothing would pass every rule below)."""
     assert "model.parameters" in IMPORTS["detectors.identification"]
-    assert any(_inside(name, "app.tools") for name in IMPORTS["app.cli.model_commands"])
+    assert any(_inside(name, "app.tools") for name in IMPORTS["app.cli.model"])
     assert "app.core.errors" in IMPORTS["app.api.errors"]
 
 

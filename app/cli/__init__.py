@@ -1,12 +1,17 @@
 """The `ridewatch` command line.
 
-Each command group lives in its own module with a ``register(subparsers)``
-function that adds its sub-commands; a sub-command sets ``func(args) -> int``.
+Each top-level command or group has its own module, named after it (``app.cli.model`` holds
+``ridewatch model ...``), with a ``register(subparsers)`` function that adds it; a command sets
+``func(args) -> int``. What several share is in small modules of their own: option types
+(:mod:`app.cli.options`), opening the database and calling a service on it
+(:mod:`app.cli.database`), printing a result, a table or a secret (:mod:`app.cli.output`) and
+the physics commands' vehicle and bump options (:mod:`app.cli.physics`). A module imports what
+a command needs inside the command, so that ``ridewatch --help`` loads little.
 
 Errors the user can fix print one line and exit 2: argparse's (an option's type or
 range, checked where the option is declared) and :class:`CLIError`, which commands
-raise for bad values, an unusable database URL or setting, a missing directory
-(:mod:`app.cli.database` for the database). Anything else is a bug and keeps its
+raise for bad values, an unusable database URL or setting, a missing directory, or a
+service's refusal (:mod:`app.cli.database`). Anything else is a bug and keeps its
 traceback (exit 1): a ``ValueError`` from deep inside is not taken for the user's.
 A reader that closes the pipe early (``| head``) ends the command with one line and
 exit 2. SIGTERM ends a command as Ctrl-C does, by an exception, so that what it
@@ -22,6 +27,7 @@ import os
 import signal
 import sys
 import threading
+from collections.abc import Callable
 
 # The numerics are many small matrices (14 states, 2 channels): BLAS threads only contend
 # with each other and with the service's workers. One thread per process unless set.
@@ -29,10 +35,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
-#: Modules under app.cli that contribute command groups, in help order.
-COMMAND_MODULES = ("model_commands", "service_commands", "admin_commands", "analysis_commands",
-                   "ops_commands", "reanalyze_commands", "export_commands",
-                   "notification_commands")
+#: The modules under app.cli of the top-level commands, each named after its command, in help
+#: order.
+COMMAND_MODULES = ("model", "simulate", "study", "validate", "bench", "serve", "db", "keys",
+                   "vehicles", "worker", "demo", "retention", "reanalyze", "export", "webhooks")
 
 
 class CLIError(Exception):
@@ -84,6 +90,16 @@ def _terminate(signum, _frame) -> None:
     as interrupted, with its cleanup done."""
     _received.append(signal.Signals(signum))
     raise Terminated(signum)
+
+
+def run_until_stopped(run_forever: Callable[[threading.Event], object]) -> None:
+    """``run_forever(stop)`` until SIGINT or SIGTERM sets ``stop``: a long-running loop (a
+    worker, a deliverer) ends after the step it is in, committed, instead of being interrupted
+    inside it."""
+    stop = threading.Event()
+    for s in STOP_SIGNALS:
+        signal.signal(s, lambda *_: stop.set())
+    run_forever(stop)
 
 
 def main(argv: list[str] | None = None) -> int:

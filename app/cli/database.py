@@ -1,15 +1,25 @@
-"""Opening the configured database from the command line, with one-line errors.
+"""Opening the configured database from the command line, and calling the services on it,
+with one-line errors.
 
 What an operator can get wrong before any command runs: a URL SQLAlchemy cannot parse or has
 no driver for, a SQLite file in a directory that does not exist, a server that does not
 answer, a schema behind the code, a ``RIDEWATCH_*`` setting out of range. Each becomes a
 :class:`~app.cli.CLIError` naming the cause. Only the first connection is checked this way:
 an error later in a command is the command's own, and keeps its traceback.
+
+A command calls a service as the admin API does, so that the rules and the messages are the
+same: :func:`validated` builds the service's input (pydantic's refusal names the field) and
+:func:`service_errors` turns the service's own refusal (a
+:class:`~app.core.errors.RidewatchError`: unknown vehicle, conflict, invalid value) into one
+line; nothing else is caught, so a bug inside a service keeps its traceback.
 """
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TypeVar
 
 from sqlalchemy import Engine
 from sqlalchemy.engine import URL, make_url
@@ -19,16 +29,23 @@ from sqlalchemy.exc import TimeoutError as PoolTimeout
 from app.cli import CLIError
 from app.core.config import Settings, get_settings
 
+#: Who the services record as acting from the command line.
+CLI_ACTOR = "ridewatch CLI"
 
-def settings() -> Settings:
-    """The process's settings; an invalid ``RIDEWATCH_*`` variable is a :class:`CLIError`."""
+T = TypeVar("T")
+
+
+def settings(kind: Callable[[], T] = get_settings) -> T:
+    """The process's settings (``kind``: a package's own settings class, e.g.
+    ``WorkerSettings``); an invalid ``RIDEWATCH_*`` variable is a :class:`CLIError` naming it."""
     from pydantic import ValidationError
 
     try:
-        return get_settings()
+        return kind()
     except ValidationError as exc:
         error = exc.errors()[0]
-        name = "RIDEWATCH_" + "_".join(str(p) for p in error["loc"]).upper()
+        prefix = getattr(kind, "model_config", Settings.model_config)["env_prefix"]
+        name = prefix.upper() + "_".join(str(p) for p in error["loc"]).upper()
         raise CLIError(f"{name}: {error['msg']}") from None
 
 
@@ -76,6 +93,53 @@ def open_database(url: str | None = None):
         database.dispose()
         raise CLIError(str(exc)) from None
     return database
+
+
+def validated(schema: type[T], data: dict) -> T:
+    """``data`` as the service input ``schema`` (a pydantic model); a refused value is a
+    :class:`CLIError` naming its field as the API's error body does."""
+    from pydantic import ValidationError
+
+    from app.api.errors import invalid_input
+
+    try:
+        return schema.model_validate(data)
+    except ValidationError as exc:
+        raise CLIError(invalid_input(exc.errors()).message) from None
+
+
+@contextlib.contextmanager
+def service_errors() -> Iterator[None]:
+    """A service's refusal (:class:`~app.core.errors.RidewatchError`) as a :class:`CLIError`:
+    ``field: message``, or the message where no field is to blame."""
+    from app.core.errors import RidewatchError
+
+    try:
+        yield
+    except RidewatchError as exc:
+        raise CLIError(f"{exc.field}: {exc.message}" if exc.field else exc.message) from None
+
+
+@contextlib.contextmanager
+def write() -> Iterator:
+    """A write transaction on the configured database, committed on leaving; the service's
+    refusals as one line."""
+    database = open_database()
+    try:
+        with service_errors(), database.write() as session:
+            yield session
+    finally:
+        database.dispose()
+
+
+def read(query: Callable[..., T]) -> T:
+    """``query(session)`` in a read transaction on the configured database."""
+    database = open_database()
+    try:
+        with database.read() as session:
+            return query(session)
+    finally:
+        database.dispose()
 
 
 def _parsed(url: str) -> URL:

@@ -2,7 +2,9 @@
 
 ``bounded(low, high, unit)`` takes a number in a physically meaningful range: argparse then
 answers ``argument --height-m: 70 is outside (0, 0.3] m`` and exits 2 before any work.
-``output_file``, ``output_directory`` and ``input_file`` check the directory or the file.
+``output_file``, ``output_directory`` and ``input_file`` check the directory or the file;
+``assignment`` reads ``NAME=NUMBER`` (``--param k_f=36000``). The ``--json`` options' help texts
+are here too, so that every command says the same of the same output.
 """
 
 from __future__ import annotations
@@ -12,6 +14,10 @@ import datetime as dt
 import math
 from collections.abc import Callable
 from pathlib import Path
+
+#: Help of a ``--json`` that prints one JSON object, or one per line for a list.
+JSON_OBJECT_HELP = "the result as one JSON object"
+JSON_LINES_HELP = "one JSON object per line"
 
 
 def bounded(low: float, high: float, unit: str = "", *, low_open: bool = True,
@@ -46,6 +52,26 @@ def number_list(low: float, high: float, unit: str = "") -> Callable[[str], list
         return values
 
     return parse
+
+
+#: The contract's range of a node's sample rate (``simulate drive``, ``demo``).
+NODE_RATE_HZ = bounded(100.0, 10_000.0, "Hz", low_open=False)
+
+
+def assignment(text: str) -> tuple[str, float]:
+    """``NAME=NUMBER`` -> (NAME, NUMBER): a parameter override or a node's sensitivity."""
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected NAME=NUMBER, got {text!r}")
+    return name.strip(), number(value, name.strip())
+
+
+def number(text: str, what: str) -> float:
+    """``text`` as a float; ``what`` names it in the refusal."""
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what} {text!r} is not a number") from None
 
 
 def output_file(text: str) -> Path:

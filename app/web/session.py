@@ -28,6 +28,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.auth.service import Principal, hash_token
+from app.core.errors import InvalidInput
 from app.models import Credential
 
 SESSION_COOKIE = "rw_session"
@@ -53,14 +54,14 @@ def session_secret(settings: WebSettings | None = None) -> bytes:
 
 
 def require_shared_secret(workers: int, settings: WebSettings | None = None) -> None:
-    """Refuse (:class:`ValueError`, one line) several worker processes without
+    """Refuse (:class:`InvalidInput`, one line) several worker processes without
     ``RIDEWATCH_SESSION_SECRET``: each would draw its own secret, and a session signed by one
     would be refused by the others (most sign-ins would fail)."""
     settings = settings or WebSettings()
     if workers > 1 and settings.session_secret is None:
-        raise ValueError(f"set RIDEWATCH_SESSION_SECRET (32+ characters) to serve with "
-                         f"{workers} workers: each would otherwise sign sessions with its own "
-                         f"random secret")
+        raise InvalidInput(f"set RIDEWATCH_SESSION_SECRET (32+ characters) to serve with "
+                           f"{workers} workers: each would otherwise sign sessions with its own "
+                           f"random secret")
 
 
 def _mac(secret: bytes, message: str) -> str:

@@ -47,9 +47,25 @@ def test_a_bad_database_url_is_one_line_naming_the_cause(url, cause):
 
 
 @pytest.mark.slow
-def test_an_invalid_setting_is_one_line_naming_the_variable():
-    line = one_line_error(run("keys", "list", env={"RIDEWATCH_DB_LOCK_TIMEOUT_S": "-1"}))
-    assert line.startswith("ridewatch keys: error: RIDEWATCH_DB_LOCK_TIMEOUT_S:")
+@pytest.mark.parametrize("argv, variable, value", [
+    (["keys", "list"], "RIDEWATCH_DB_LOCK_TIMEOUT_S", "-1"),
+    (["serve"], "RIDEWATCH_SESSION_SECRET", "too-short"),
+    (["worker", "--until-idle"], "RIDEWATCH_WORKER_POLL_INTERVAL_S", "0"),
+    (["retention", "apply"], "RIDEWATCH_RETENTION_DAYS", "many"),
+], ids=["service", "dashboard", "worker", "retention"])
+def test_an_invalid_setting_is_one_line_naming_the_variable(argv, variable, value):
+    """Each settings class a command reads (the service's, and the dashboard's, the worker's
+    and retention's own) is read through the same refusal, before any work."""
+    line = one_line_error(run(*argv, env={variable: value}))
+    assert line.startswith(f"ridewatch {argv[0]}: error: {variable}:")
+
+
+@pytest.mark.slow
+def test_serving_several_workers_without_a_shared_session_secret_is_one_line():
+    env = {k: v for k, v in os.environ.items() if k != "RIDEWATCH_SESSION_SECRET"}
+    result = subprocess.run([RIDEWATCH, "serve", "--workers", "2"], env=env,
+                            capture_output=True, text=True, cwd=tempfile.gettempdir())
+    assert "set RIDEWATCH_SESSION_SECRET (32+ characters)" in one_line_error(result)
 
 
 @pytest.mark.slow
@@ -85,17 +101,43 @@ def test_a_closed_pipe_is_one_line_not_a_traceback():
     assert one_line_error(result) == "ridewatch model: error: output closed early (broken pipe)"
 
 
+#: Bugs planted in a command: Python code run before ``main``, and the traceback's last line.
+BUGS = {
+    "ValueError in a command": (
+        "import app.cli.model as m\n"
+        "m.cmd_modes = lambda args: int('not a number')\n",
+        ["model", "modes"], "ValueError: invalid literal"),
+    "project error outside a service call": (
+        "import app.cli.model as m\n"
+        "from app.core.errors import NotFound\n"
+        "def cmd_modes(args):\n"
+        "    raise NotFound('no such mode')\n"
+        "m.cmd_modes = cmd_modes\n",
+        ["model", "modes"], "app.core.errors.NotFound: no such mode"),
+    "pydantic error inside a service": (
+        "from app.auth import service\n"
+        "from app.vehicles.schemas import VehicleIn\n"
+        "assert app.cli.main(['db', 'upgrade']) == 0\n"
+        "service.issue = lambda *args, **kwargs: VehicleIn.model_validate({})\n",
+        ["keys", "create", "--role", "reader"], "ValidationError: 2 validation errors for VehicleIn"),
+}
+
+
 @pytest.mark.slow
-def test_a_bug_keeps_its_traceback_and_exit_1():
-    """A ValueError from inside a command is not the user's: it is not dressed as a usage
-    error."""
-    code = ("import sys, app.cli.model_commands as m\n"
-            "m.cmd_modes = lambda args: int('not a number')\n"
-            "import app.cli\n"
-            "sys.exit(app.cli.main(['model', 'modes']))\n")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert result.returncode == 1
-    assert "Traceback" in result.stderr and "ValueError: invalid literal" in result.stderr
+@pytest.mark.parametrize("bug", BUGS)
+def test_a_bug_keeps_its_traceback_and_exit_1(bug, tmp_path):
+    """An exception from inside a command is not the user's: not a ValueError, not one of
+    the project's own errors that no service call raised, not a pydantic error a service
+    raised (pydantic's errors are ValueErrors; only the command's own input is read as
+    the user's)."""
+    plant, argv, last_line = BUGS[bug]
+    code = f"import sys\nimport app.cli\n{plant}sys.exit(app.cli.main({argv!r}))\n"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            env={**os.environ,
+                                 "RIDEWATCH_DATABASE_URL": f"sqlite:///{tmp_path / 'bug.db'}"})
+    assert result.returncode == 1, result.stderr
+    assert "Traceback" in result.stderr and last_line in result.stderr
+    assert "error:" not in result.stderr.splitlines()[-1]
 
 
 @pytest.mark.slow

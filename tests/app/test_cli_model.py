@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.cli.model_commands import read_record, study_rows
+from app.cli.study import study_rows
+from app.cli.validate import read_record
 from model.modal import modes, normal_modes
 from model.parameters import PROFILES, ZAFIRA_2001
 from model.study import bump_grid

@@ -65,3 +65,33 @@ def test_every_command_but_serve_offers_json():
     commands = dict(leaves(build_parser(), []))
     assert len(commands) > 30
     assert [name for name, options in commands.items() if "--json" not in options] == ["serve"]
+
+
+def test_each_top_level_command_has_a_module_named_after_it():
+    """``COMMAND_MODULES`` in help order, each module registering exactly its own command (a
+    group spread over modules, or a module holding two, fails here), and no module under
+    app/cli registers a command unlisted; modules share public names only."""
+    import ast
+    import importlib
+    from pathlib import Path
+
+    import app.cli
+    from app.cli import COMMAND_MODULES, Parser, build_parser
+
+    for name in COMMAND_MODULES:
+        subparsers = Parser(prog="ridewatch").add_subparsers()
+        importlib.import_module(f"app.cli.{name}").register(subparsers)
+        assert list(subparsers.choices) == [name]
+    (top,) = [a for a in build_parser()._actions if a.dest == "command"]
+    assert list(top.choices) == list(COMMAND_MODULES)
+    sources = {path.stem: ast.parse(path.read_text())
+               for path in Path(app.cli.__file__).parent.glob("*.py")}
+    registering = {name for name, tree in sources.items()
+                   if any(isinstance(node, ast.FunctionDef) and node.name == "register"
+                          for node in tree.body)}
+    assert registering == set(COMMAND_MODULES)
+    private = [f"{name}: from {node.module} import {alias.name}"
+               for name, tree in sources.items() for node in ast.walk(tree)
+               if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("app.")
+               for alias in node.names if alias.name.startswith("_")]
+    assert private == []

@@ -8,33 +8,30 @@ import datetime as dt
 import json
 import sys
 
-from app.cli import CLIError
 from app.cli.options import aware_time, output_file
 
 WHAT = ("samples", "windows", "faults")
 
 
 def cmd_export(args) -> int:
-    from app.cli.database import open_database, settings
-    from app.core.errors import RidewatchError
+    from app.cli.database import open_database, service_errors, settings
     from app.export import service
 
     database = open_database()
     try:
-        if args.what == "samples":
-            export = service.samples(database, args.vehicle_id, args.since, args.until,
-                                     args.format,
-                                     dt.timedelta(hours=settings().export_max_span_h))
-        else:
-            export = service.table(database, args.vehicle_id, args.what, args.since,
-                                   args.until, args.format)
-        path = args.out or output_file(export.filename)
-        size = 0
-        with open(path, "wb") as out:
-            for part in export.content:
-                size += out.write(part)
-    except RidewatchError as exc:
-        raise CLIError(f"{exc.field}: {exc.message}" if exc.field else exc.message) from None
+        with service_errors():
+            if args.what == "samples":
+                export = service.samples(database, args.vehicle_id, args.since, args.until,
+                                         args.format,
+                                         dt.timedelta(hours=settings().export_max_span_h))
+            else:
+                export = service.table(database, args.vehicle_id, args.what, args.since,
+                                       args.until, args.format)
+            path = args.out or output_file(export.filename)
+            size = 0
+            with open(path, "wb") as out:
+                for part in export.content:
+                    size += out.write(part)
     finally:
         database.dispose()
     summary = {"file": str(path), "what": args.what, "vehicle_id": args.vehicle_id,

@@ -1,11 +1,9 @@
-"""`ridewatch serve|db` commands: run the service and migrate its database."""
+"""`ridewatch serve`: the HTTP service (uvicorn), with an analysis worker and a webhook
+deliverer in threads of the same process unless they run apart."""
 
 from __future__ import annotations
 
-import json
-
-from app.cli import CLIError
-from app.cli.database import database_url, open_database, open_engine, settings
+from app.cli.database import database_url, open_database, service_errors, settings
 
 
 def cmd_serve(args) -> int:
@@ -16,18 +14,16 @@ def cmd_serve(args) -> int:
 
     from app.analysis.config import WorkerSettings
     from app.analysis.worker import start_thread
-    from app.webhooks import deliverer
     from app.ops.http_protocol import PROTOCOL_PATH, UVICORN_LOOP
     from app.ops.logging import log_config
     from app.ops.metrics import prepare_multiprocess
-    from app.web.session import require_shared_secret
+    from app.web.session import WebSettings, require_shared_secret
+    from app.webhooks import deliverer
 
-    try:
-        require_shared_secret(args.workers)
-    except ValueError as exc:  # a setting missing: the operator's to fix, in one line
-        raise CLIError(str(exc)) from None
+    with service_errors():  # a setting missing: the operator's to fix, in one line
+        require_shared_secret(args.workers, settings(WebSettings))
     open_database().dispose()  # refuse to start on a database that is unreachable or behind
-    worker_settings = WorkerSettings()
+    worker_settings = settings(WorkerSettings)
     worker = (start_thread(database_url(), worker_settings)
               if worker_settings.in_process else None)
     service_settings = settings()
@@ -50,32 +46,6 @@ def cmd_serve(args) -> int:
     return 0
 
 
-def cmd_db_upgrade(args) -> int:
-    from app.core import migrations
-
-    url = database_url()
-    engine = open_engine(url)
-    migrations.upgrade(url, args.revision)
-    revision = migrations.current_revision(engine)
-    print(json.dumps({"revision": revision}) if args.json else f"database at revision {revision}")
-    engine.dispose()
-    return 0
-
-
-def cmd_db_current(args) -> int:
-    from app.core import migrations
-
-    engine = open_engine(database_url())
-    current, head = migrations.current_revision(engine), migrations.head_revision()
-    engine.dispose()
-    if args.json:
-        print(json.dumps({"current": current, "head": head, "at_head": current == head}))
-    else:
-        print(f"current {current or 'none'}, head {head}"
-              + ("" if current == head else " (run `ridewatch db upgrade`)"))
-    return 0 if current == head else 1
-
-
 def register(subparsers) -> None:
     p = subparsers.add_parser("serve", help="run the HTTP service (uvicorn)")
     p.add_argument("--host", default="127.0.0.1")
@@ -87,13 +57,3 @@ def register(subparsers) -> None:
     p.add_argument("--limit-concurrency", type=int, default=1000, metavar="N",
                    help="answer 503 beyond N open connections and tasks per worker")
     p.set_defaults(func=cmd_serve)
-
-    db = subparsers.add_parser("db", help="database schema (Alembic migrations)")
-    dbsub = db.add_subparsers(dest="db_command", required=True)
-    p = dbsub.add_parser("upgrade", help="migrate RIDEWATCH_DATABASE_URL to the latest schema")
-    p.add_argument("--revision", default="head")
-    p.add_argument("--json", action="store_true", help="the revision as JSON")
-    p.set_defaults(func=cmd_db_upgrade)
-    p = dbsub.add_parser("current", help="the database's revision and the code's (exit 1 if behind)")
-    p.add_argument("--json", action="store_true", help="both revisions as JSON")
-    p.set_defaults(func=cmd_db_current)

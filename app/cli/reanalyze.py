@@ -1,4 +1,5 @@
-"""`ridewatch reanalyze`: batch re-analysis of stored data on a process pool or a Dask cluster."""
+"""`ridewatch reanalyze`: batch re-analysis of stored data on a process pool or a Dask
+cluster."""
 
 from __future__ import annotations
 
@@ -6,8 +7,8 @@ import json
 import sys
 import time
 
-from app.cli import CLIError
 from app.cli.options import aware_time
+from app.cli.output import print_result
 
 
 class ProgressBar:
@@ -42,10 +43,7 @@ class ProgressBar:
 
 
 def cmd_reanalyze(args) -> int:
-    from pydantic import ValidationError
-
-    from app.cli.database import database_url, open_database
-    from app.core.errors import RidewatchError
+    from app.cli.database import database_url, open_database, service_errors, validated
     from app.jobs import service
     from app.jobs.schemas import ReanalysisIn
 
@@ -54,41 +52,36 @@ def cmd_reanalyze(args) -> int:
     try:
         if args.versions:
             return _print_versions(database, args.vehicle, args.json)
-        if args.prune:
-            with database.write() as session:
-                windows, faults = service.prune(session, args.vehicle)
-            print(json.dumps({"windows": windows, "faults": faults}) if args.json else
-                  f"pruned {windows} windows and {faults} faults of versions no longer in use")
-            return 0
-        try:
-            request = ReanalysisIn(vehicles=args.vehicle, since=args.since, until=args.until,
-                                   rebaseline=args.rebaseline)
+        with service_errors():
+            if args.prune:
+                with database.write() as session:
+                    windows, faults = service.prune(session, args.vehicle)
+                print_result(args, {"windows": windows, "faults": faults},
+                             f"pruned {windows} windows and {faults} faults of versions no "
+                             "longer in use")
+                return 0
+            request = validated(ReanalysisIn, {"vehicles": args.vehicle, "since": args.since,
+                                               "until": args.until,
+                                               "rebaseline": args.rebaseline})
             with database.write() as session:
                 job = (service.create_job(session, request, "cli", resume=not args.new)
                        if args.job is None else service.job_status(session, args.job))
-        except ValidationError as exc:
-            raise CLIError(exc.errors()[0]["msg"]) from None
-        except RidewatchError as exc:
-            raise CLIError(exc.message) from None
     finally:
         database.dispose()
     what = "resuming" if job.status != "queued" else "running"
     print(f"job {job.job_id} ({job.version}): {what}", file=sys.stderr)
     bar = ProgressBar()
     try:
-        out = service.run_job(url, job.job_id, workers=args.workers, dask_address=args.dask,
-                              on_progress=bar)
-    except RidewatchError as exc:
-        raise CLIError(exc.message) from None
+        with service_errors():
+            out = service.run_job(url, job.job_id, workers=args.workers, dask_address=args.dask,
+                                  on_progress=bar)
     finally:
         bar.close()
-    if args.json:
-        print(out.model_dump_json())
-        return 0
     s = out.summary
-    print(f"job {out.job_id} done: {s.vehicles} vehicles ({s.switched} switched to {s.version}), "
-          f"{s.windows} windows, faults opened {s.faults_opened}, resolved "
-          f"{s.faults_resolved}; {s.wall_s:.1f} s wall, {s.cpu_s:.1f} s CPU")
+    print_result(args, out, f"job {out.job_id} done: {s.vehicles} vehicles ({s.switched} "
+                 f"switched to {s.version}), {s.windows} windows, faults opened "
+                 f"{s.faults_opened}, resolved {s.faults_resolved}; {s.wall_s:.1f} s wall, "
+                 f"{s.cpu_s:.1f} s CPU")
     return 0
 
 
