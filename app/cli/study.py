@@ -11,22 +11,24 @@ import numpy as np
 
 from app.cli.options import output_directory
 from app.cli.physics import add_vehicle_options, under_inflation_note, vehicle_parameters
+from model.parameters import CORNERS
 
+#: The ISO 2631-1 figures of a comfort point (model.metrics' names), at the CG and at the seat.
+COMFORT_FIGURES = ("wk_mtvv_ms2", "wk_vdv_ms175", "mtvv_ratio", "vdv_ratio",
+                   "additional_methods_required")
 #: The columns of bump_study.csv, one row per bump, speed and reading of the bump equation.
 STUDY_COLUMNS = ["bump", "reading", "height_m", "length_m", "shape", "road_peak_m", "speed_kmh",
-                 *[f"wheel_deflection_peak_{c}_m" for c in
-                   ("front_left", "front_right", "rear_left", "rear_right")],
-                 *[f"suspension_travel_peak_{c}_m" for c in
-                   ("front_left", "front_right", "rear_left", "rear_right")],
+                 *[f"{quantity}_{c}_m" for quantity in ("wheel_deflection_peak",
+                                                        "suspension_travel_peak")
+                   for c in CORNERS],
                  "body_acceleration_rms_ms2", "body_acceleration_wk_rms_ms2", "comfort",
-                 *[f"{where}_{q}" for where in ("cg", "seat")
-                   for q in ("wk_mtvv_ms2", "wk_vdv_ms175", "mtvv_ratio", "vdv_ratio",
-                             "additional_methods_required")],
+                 *[f"{where}_{q}" for where in ("cg", "seat") for q in COMFORT_FIGURES],
                  "seat", "seat_x_m", "seat_y_m", "seat_wk_rms_ms2", "seat_comfort",
                  "rms_window_s", "lift_off_corners"]
 
 
 def study_rows(grid) -> list[dict]:
+    """A row of :data:`STUDY_COLUMNS` per cell of :func:`model.study.bump_grid`."""
     rows = []
     for g in grid:
         m = g.metrics.as_dict()
@@ -40,9 +42,7 @@ def study_rows(grid) -> list[dict]:
                    comfort=m["comfort"], rms_window_s=m["rms_window_s"],
                    lift_off_corners=" ".join(c for c, v in m["lift_off"].items() if v))
         for where in ("cg", "seat"):
-            row.update({f"{where}_{q}": m[f"comfort_{where}"][q]
-                        for q in ("wk_mtvv_ms2", "wk_vdv_ms175", "mtvv_ratio", "vdv_ratio",
-                                  "additional_methods_required")})
+            row.update({f"{where}_{q}": m[f"comfort_{where}"][q] for q in COMFORT_FIGURES})
         seat = m["comfort_seat"]
         row.update(seat=seat["seat"], seat_x_m=seat["x_m"], seat_y_m=seat["y_m"],
                    seat_wk_rms_ms2=seat["wk_rms_ms2"], seat_comfort=seat["comfort"])

@@ -101,7 +101,8 @@ def test_a_closed_pipe_is_one_line_not_a_traceback():
     assert one_line_error(result) == "ridewatch model: error: output closed early (broken pipe)"
 
 
-#: Bugs planted in a command: Python code run before ``main``, and the traceback's last line.
+#: Bugs planted in a command: Python code run before ``main``, the command, and what the
+#: traceback says was raised.
 BUGS = {
     "ValueError in a command": (
         "import app.cli.model as m\n"
@@ -119,7 +120,8 @@ BUGS = {
         "from app.vehicles.schemas import VehicleIn\n"
         "assert app.cli.main(['db', 'upgrade']) == 0\n"
         "service.issue = lambda *args, **kwargs: VehicleIn.model_validate({})\n",
-        ["keys", "create", "--role", "reader"], "ValidationError: 2 validation errors for VehicleIn"),
+        ["keys", "create", "--role", "reader"],
+        "ValidationError: 2 validation errors for VehicleIn"),
 }
 
 
@@ -130,14 +132,14 @@ def test_a_bug_keeps_its_traceback_and_exit_1(bug, tmp_path):
     the project's own errors that no service call raised, not a pydantic error a service
     raised (pydantic's errors are ValueErrors; only the command's own input is read as
     the user's)."""
-    plant, argv, last_line = BUGS[bug]
+    plant, argv, raised = BUGS[bug]
     code = f"import sys\nimport app.cli\n{plant}sys.exit(app.cli.main({argv!r}))\n"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             env={**os.environ,
                                  "RIDEWATCH_DATABASE_URL": f"sqlite:///{tmp_path / 'bug.db'}"})
     assert result.returncode == 1, result.stderr
-    assert "Traceback" in result.stderr and last_line in result.stderr
-    assert "error:" not in result.stderr.splitlines()[-1]
+    assert "Traceback" in result.stderr and raised in result.stderr
+    assert f"ridewatch {argv[0]}: error:" not in result.stderr
 
 
 @pytest.mark.slow
