@@ -6,7 +6,8 @@ import pytest
 from fastapi.testclient import TestClient
 from ingest_helpers import ADMIN_TOKEN, ZAFIRA, make_batch, register
 
-from app.core.config import Settings
+from app.cli import main
+from app.core.config import Settings, get_settings
 from app.core.db import Database
 from app.main import create_app
 
@@ -38,3 +39,18 @@ def device_token(client) -> str:
 @pytest.fixture
 def batch() -> dict:
     return make_batch()
+
+
+@pytest.fixture
+def cli(database_url, monkeypatch, capsys):
+    """``cli(*argv) -> (status, stdout, stderr)`` on the test's database."""
+    monkeypatch.setenv("RIDEWATCH_DATABASE_URL", database_url)
+    get_settings.cache_clear()
+
+    def run(*argv: str) -> tuple[int, str, str]:
+        status = main(list(argv))
+        out, err = capsys.readouterr()
+        return status, out, err
+
+    yield run
+    get_settings.cache_clear()

@@ -4,28 +4,11 @@ from __future__ import annotations
 
 import json
 
-import pytest
 from fastapi.testclient import TestClient
 from ingest_helpers import make_batch, post_batch
 
-from app.cli import main
-from app.core.config import Settings, get_settings
+from app.core.config import Settings
 from app.main import create_app
-
-
-@pytest.fixture
-def cli(database_url, monkeypatch, capsys):
-    """``cli(*argv) -> (status, stdout, stderr)`` on the test's database."""
-    monkeypatch.setenv("RIDEWATCH_DATABASE_URL", database_url)
-    get_settings.cache_clear()
-
-    def run(*argv: str) -> tuple[int, str, str]:
-        status = main(list(argv))
-        out, err = capsys.readouterr()
-        return status, out, err
-
-    yield run
-    get_settings.cache_clear()
 
 
 def _add_zafira(cli) -> str:

@@ -10,7 +10,6 @@ import pytest
 from fastapi.testclient import TestClient
 from ingest_helpers import ADMIN, ADMIN_TOKEN
 from sqlalchemy import func, select
-from test_cli_admin import cli  # noqa: F401 - the fixture: (status, stdout, stderr) of a command
 
 from app.tools.demo import LoopbackServer
 from app.core.config import Settings
@@ -27,7 +26,7 @@ def _count(database, column, vehicle_id: str) -> int:
 
 
 @pytest.mark.slow
-def test_simulate_drive_and_worker_answer_json(cli, database, settings):  # noqa: F811
+def test_simulate_drive_and_worker_answer_json(cli, database, settings):
     """Two minutes at 100 Hz (the smallest rate the contract takes) in 10 s batches: the
     batches the JSON says are stored are the batches table's rows, the token it prints
     authenticates, and the worker's windows are the windows table's rows."""
@@ -54,7 +53,7 @@ def test_simulate_drive_and_worker_answer_json(cli, database, settings):  # noqa
 
 @pytest.mark.slow
 @pytest.mark.parametrize("database_url", ["sqlite"], indirect=True)
-def test_demo_json_is_what_the_api_reads_back(cli, database_url, tmp_path):  # noqa: F811
+def test_demo_json_is_what_the_api_reads_back(cli, database_url, tmp_path):
     """The shortest demo (11 min at 100 Hz, no figure work beyond one PNG): the health and the
     faults in its JSON are the API's for the vehicle, read afterwards from the same database;
     the progress is on stderr, nothing but the JSON on stdout."""

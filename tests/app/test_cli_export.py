@@ -10,7 +10,7 @@ import json
 import pytest
 from fastapi.testclient import TestClient
 from ingest_helpers import ADMIN, FIRST_STARTED_AT, make_batch, post_batch
-from test_cli_admin import _add_zafira, cli  # noqa: F401  (the fixture)
+from test_cli_admin import _add_zafira
 
 from app.cli import main
 from app.core.config import Settings
@@ -24,7 +24,7 @@ def test_version(capsys):
     assert capsys.readouterr().out.strip() == f"ridewatch {importlib.metadata.version('ridewatch')}"
 
 
-def test_export_writes_the_apis_file_and_says_so_as_json(cli, database_url, tmp_path):  # noqa: F811
+def test_export_writes_the_apis_file_and_says_so_as_json(cli, database_url, tmp_path):
     token = _add_zafira(cli)
     since, until = FIRST_STARTED_AT, FIRST_STARTED_AT + dt.timedelta(seconds=3)
     params = {"from": since.isoformat(), "to": until.isoformat()}
@@ -56,7 +56,7 @@ def test_export_writes_the_apis_file_and_says_so_as_json(cli, database_url, tmp_
     assert status == 2 and "--from" in err
 
 
-def test_result_commands_answer_json(cli):  # noqa: F811
+def test_result_commands_answer_json(cli):
     _add_zafira(cli)
     status, out, _ = cli("db", "current", "--json")
     assert status == 0 and json.loads(out)["at_head"] is True

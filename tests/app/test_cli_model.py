@@ -107,9 +107,9 @@ def test_simulate_bump_says_when_iso2631_wants_more_than_rms_and_where_the_seat_
 
 
 def test_frf_json_peaks_fall_with_tyre_stiffness(capsys):
-    out = run_json(capsys, ["model", "frf", "--output", "tyre_deflection_front_left", "--input", "front_axle",
-                            "--tyre-stiffness-scale", "1,0.8,0.65", "--f-min-hz", "3",
-                            "--f-max-hz", "15", "--json"])
+    out = run_json(capsys, ["model", "frf", "--output", "tyre_deflection_front_left",
+                            "--input", "front_axle", "--tyre-stiffness-scale", "1,0.8,0.65",
+                            "--f-min-hz", "3", "--f-max-hz", "15", "--json"])
     peaks = [c["peak_frequency_hz"] for c in out["curves"]]
     assert peaks[0] > peaks[1] > peaks[2]
     assert [round(c["pressure_drop_pct"], 1) for c in out["curves"]] == [0.0, 28.6, 50.0]
@@ -136,7 +136,8 @@ def test_study_bumps_writes_table_and_figures(tmp_path, capsys):
     pngs = sorted(p.name for p in tmp_path.glob("*.png"))
     assert {"road_profiles.png", "body_displacement.png", "wheel_displacements.png",
             "wheel_deflection.png", "suspension_travel.png", "body_acceleration.png",
-            "rms_body_acceleration_vs_speed.png", "transfer_functions_tyre_stiffness.png"} <= set(pngs)
+            "rms_body_acceleration_vs_speed.png",
+            "transfer_functions_tyre_stiffness.png"} <= set(pngs)
 
 
 @pytest.mark.slow
@@ -159,7 +160,8 @@ def test_validate_bump_on_a_model_made_record(tmp_path, capsys):
     from model.roads import Bump
     from model.study import simulate_bump
     from model.validation import compare
-    sim = simulate_bump(ZAFIRA_2001, Bump(0.05, 0.5), 8.0, outputs=("body_acceleration_front_left",))
+    sim = simulate_bump(ZAFIRA_2001, Bump(0.05, 0.5), 8.0,
+                        outputs=("body_acceleration_front_left",))
     rec = tmp_path / "rec.csv"
     a = sim["body_acceleration_front_left"]
     with open(rec, "w") as fh:

@@ -7,7 +7,6 @@ import datetime as dt
 import json
 
 import pytest
-from test_cli_admin import cli  # noqa: F401 - the fixture: (status, stdout, stderr) of a command
 from webhook_receiver import receiving
 
 from app.tools.bench.dashboard import seed_example
