@@ -10,6 +10,10 @@ and a named input is a combination of the four road displacements,
 (``front_axle``, ``rear_axle``), all four in phase (``all``), or a full-width
 road crossed at speed v, whose rear axle follows after ``tau = (l1 + l2) / v``
 (``road``: ``W = [1, 1, e^{-s tau}, e^{-s tau}]``).
+
+A corner's transfer functions (:func:`corner_response`) are those of quantities at one corner,
+``<quantity>_<corner>``, to the road under that wheel: what the detectors fit and read their
+peaks from, and what the dashboard and the demo draw.
 """
 
 from __future__ import annotations
@@ -19,8 +23,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .parameters import CORNERS
-from .system import OUTPUTS, StateSpace, output_name
+from .parameters import CORNERS, VehicleParameters
+from .system import OUTPUTS, StateSpace, output_name, state_space
 
 #: Named inputs: fixed weights on [z_r1, z_r2, z_r3, z_r4]; ``road`` is built per speed.
 INPUT_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
@@ -31,6 +35,8 @@ INPUT_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
     "all": (1.0, 1.0, 1.0, 1.0),
 }
 INPUTS = tuple(INPUT_WEIGHTS) + ("road",)
+#: The four road displacements, one under each wheel (:data:`CORNERS` order).
+ROAD_INPUTS = ("z_r1", "z_r2", "z_r3", "z_r4")
 
 
 @dataclass(frozen=True)
@@ -64,7 +70,7 @@ def input_weights(inputs: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
 
 def frequency_response(systems: StateSpace | Sequence[StateSpace], f_hz,
                        outputs: Sequence[str] | None = None,
-                       inputs: Sequence[str] = ("z_r1", "z_r2", "z_r3", "z_r4"),
+                       inputs: Sequence[str] = ROAD_INPUTS,
                        speed_kmh: float | None = None) -> FrequencyResponse:
     """Frequency response of one system or of several (same outputs) at once.
 
@@ -107,3 +113,17 @@ def _response(system: StateSpace, rows: list[int], s: np.ndarray, Wt: np.ndarray
     R = 1.0 / (s[:, None] - lam[None, :])  # (n_freq, 14)
     G = (R @ P.reshape(14, -1)).reshape((s.size,) + DW.shape) + DW
     return np.einsum("fotj,ft->foj", G, factors)
+
+
+def corner_response(params: VehicleParameters | Sequence[VehicleParameters], position: str,
+                    f_hz, quantities: Sequence[str],
+                    inputs: Sequence[str] | None = None) -> FrequencyResponse:
+    """The transfer functions of ``quantities`` at corner ``position`` (outputs
+    ``<quantity>_<position>``, e.g. ``tyre_deflection_front_left``) for one parameter set or
+    several (one batched :func:`frequency_response`), to the road displacement under that wheel
+    (``z_r1``..``z_r4``) or to ``inputs``. ``H`` (n_sets, n_freq, n_quantities, n_in)."""
+    sets = [params] if isinstance(params, VehicleParameters) else params
+    own_wheel = (f"z_r{CORNERS.index(position) + 1}",)
+    return frequency_response([state_space(p) for p in sets], f_hz,
+                              outputs=[f"{q}_{position}" for q in quantities],
+                              inputs=own_wheel if inputs is None else inputs)

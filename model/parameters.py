@@ -29,6 +29,7 @@ from .profiles import DESIGNED_PROFILES, DesignTargets, design
 
 #: Corner names in the order of the model's coordinates z_u1..z_u4.
 CORNERS: tuple[str, str, str, str] = ("front_left", "front_right", "rear_left", "rear_right")
+_CORNER_INDEX = {corner: i for i, corner in enumerate(CORNERS)}
 FRONT = (0, 1)
 REAR = (2, 3)
 #: Standard gravity, m/s^2.
@@ -262,14 +263,40 @@ class Faults:
     payload_kg: float = 0.0
     payload_x_m: float = 0.0
 
+    def __post_init__(self) -> None:
+        for name in ("tyre_pressure_drop_pct", "tyre_stiffness_scale", "damper_scale",
+                     "spring_scale"):
+            _check_corners(name, getattr(self, name))
 
-def _scaled(values: Quad, scale: Mapping[str, float], what: str) -> Quad:
-    out = list(values)
-    for corner, s in scale.items():
-        if corner not in CORNERS:
+
+def _check_corners(what: str, corners) -> None:
+    for corner in corners:
+        if corner not in _CORNER_INDEX:
             raise ParameterError(what, f"unknown corner {corner!r}; known: {', '.join(CORNERS)}")
-        out[CORNERS.index(corner)] *= s
-    return tuple(out)
+
+
+def scale_parameters(params: VehicleParameters,
+                     scales: Mapping[str, Mapping[str, float] | float]) -> VehicleParameters:
+    """``params`` with parameters multiplied, ``scales`` keyed by the attribute (symbol): for a
+    per-corner one (``k_t``, ``c``, ``k``, ``c_t``, ``m_u``) a mapping of corners
+    (:data:`CORNERS`) to factors, for a scalar one (``m_s``, ...) one factor.
+
+    The one place a vehicle's parameters are scaled: faults (:func:`apply_faults`), a corner's
+    identified ratios (the detectors' fit and the dashboard's transfer functions, through the
+    fault parameters' symbols of ``detectors.vocabulary``) and a profile off its nominal values.
+    """
+    changes = {}
+    for symbol, scale in scales.items():
+        values = getattr(params, symbol)
+        if type(values) is tuple:  # per corner (type(), not isinstance: the fit's inner loop)
+            _check_corners(symbol, scale)
+            out = list(values)
+            for corner, factor in scale.items():
+                out[_CORNER_INDEX[corner]] *= factor
+            changes[symbol] = tuple(out)
+        else:
+            changes[symbol] = values * scale
+    return params.replace(**changes)
 
 
 def apply_faults(params: VehicleParameters, faults: Faults) -> VehicleParameters:
@@ -282,22 +309,13 @@ def apply_faults(params: VehicleParameters, faults: Faults) -> VehicleParameters
     """
     tyre_scale = {c: float(tyre_stiffness_ratio(d, params.tyre_carcass_share))
                   for c, d in faults.tyre_pressure_drop_pct.items()}
-    k_t = _scaled(_scaled(params.k_t, tyre_scale, "tyre_pressure_drop_pct"),
-                  faults.tyre_stiffness_scale, "tyre_stiffness_scale")
-    changes: dict = {
-        "k_t": k_t,
-        "c": _scaled(params.c, faults.damper_scale, "damper_scale"),
-        "k": _scaled(params.k, faults.spring_scale, "spring_scale"),
-    }
-    if faults.payload_kg:
-        m_p, x_p = faults.payload_kg, faults.payload_x_m
-        if m_p < 0:
-            raise ParameterError("payload_kg", "must be >= 0")
-        dx = m_p * x_p / (params.m_s + m_p)
-        changes.update(
-            m_s=params.m_s + m_p,
-            l1=params.l1 - dx,
-            l2=params.l2 + dx,
-            I_p=params.I_p + params.m_s * dx**2 + m_p * (x_p - dx) ** 2,
-        )
-    return params.replace(**changes)
+    params = scale_parameters(scale_parameters(params, {"k_t": tyre_scale}), {
+        "k_t": faults.tyre_stiffness_scale, "c": faults.damper_scale, "k": faults.spring_scale})
+    if not faults.payload_kg:
+        return params
+    m_p, x_p = faults.payload_kg, faults.payload_x_m
+    if m_p < 0:
+        raise ParameterError("payload_kg", "must be >= 0")
+    dx = m_p * x_p / (params.m_s + m_p)
+    return params.replace(m_s=params.m_s + m_p, l1=params.l1 - dx, l2=params.l2 + dx,
+                          I_p=params.I_p + params.m_s * dx**2 + m_p * (x_p - dx) ** 2)

@@ -1,0 +1,48 @@
+"""A corner's transfer functions (model.frf.corner_response) against an independent reference:
+the state space solved frequency by frequency, ``H(s) = C (sI - A)^-1 (B_z + s B_v) + D_z +
+s D_v`` (numpy's dense solve, not the modal form), for sets scaled at one corner and with tyre
+damping (road rates as inputs)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from model.frf import ROAD_INPUTS, corner_response
+from model.parameters import CORNERS, ZAFIRA_2001, scale_parameters
+from model.system import state_space
+
+F_HZ = np.geomspace(0.3, 25.0, 60)
+SETS = (ZAFIRA_2001,
+        scale_parameters(ZAFIRA_2001, {"k_t": {"rear_left": 0.7}, "c": {"rear_left": 0.8}}),
+        ZAFIRA_2001.replace(c_t=(150.0,) * 4))
+
+
+def solved(params, position: str, quantities, inputs) -> np.ndarray:
+    """(n_freq, n_quantities, n_in) by a dense solve at each frequency."""
+    system = state_space(params)
+    rows = [system.outputs.index(f"{q}_{position}") for q in quantities]
+    wheels = [ROAD_INPUTS.index(name) for name in inputs]
+    rate = [w + 4 for w in wheels] if system.has_rate_inputs else None
+    out = []
+    for f in F_HZ:
+        s = 2j * np.pi * f
+        B, D = system.B[:, wheels], system.D[rows][:, wheels]
+        if rate:
+            B, D = B + s * system.B[:, rate], D + s * system.D[rows][:, rate]
+        out.append(system.C[rows] @ np.linalg.solve(s * np.eye(len(system.A)) - system.A, B) + D)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("position", CORNERS)
+def test_a_corners_response_is_the_state_space_solved(position):
+    quantities = ("body_acceleration", "tyre_deflection", "body_displacement")
+    fr = corner_response(SETS, position, F_HZ, quantities, ROAD_INPUTS)
+    assert fr.outputs == tuple(f"{q}_{position}" for q in quantities)
+    own = corner_response(SETS[1], position, F_HZ, quantities)
+    assert own.inputs == (ROAD_INPUTS[CORNERS.index(position)],)
+    for k, params in enumerate(SETS):
+        want = solved(params, position, quantities, ROAD_INPUTS)
+        scale = np.abs(want).max(axis=(0, 2))  # each output's peak
+        np.testing.assert_allclose(fr.H[k] / scale[:, None], want / scale[:, None], atol=1e-10)
+    np.testing.assert_allclose(own.H[0], fr.H[1][:, :, [CORNERS.index(position)]], rtol=1e-12)
