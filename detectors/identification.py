@@ -104,13 +104,13 @@ import scipy.optimize
 import scipy.signal
 import scipy.stats
 
-from model.frf import frequency_response
+from model.frf import ROAD_INPUTS, corner_response
 from model.modal import modes
-from model.parameters import CORNERS, VehicleParameters
+from model.parameters import VehicleParameters, scale_parameters
 from model.roads import ISO8608_N0_CPM, KMH_TO_MS
 from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
-from model.system import state_space
 
+from .vocabulary import FAULT_PARAMETERS
 from .windows import MIN_SEGMENTS, MIN_SPEED_KMH, SEGMENT_S, SENSORS, Window
 
 
@@ -131,6 +131,19 @@ class Theta(IntEnum):
 
 
 THETA_NAMES = tuple(name.lower() for name in Theta.__members__)
+
+
+def ratio_index(name: str) -> Theta:
+    """theta's entry of a ratio's log: ``"tyre_stiffness"``, ``"damper"``, ``"spring"``
+    (the vocabulary's parameters) or ``"sprung_mass"``."""
+    return Theta[f"LOG_{name.upper()}_RATIO"]
+
+
+#: (model symbol, theta index) of each fault parameter, and m_s's index: what
+#: :func:`corner_parameters` scales, looked up once (it runs in the fit's inner loop).
+_CORNER_SCALED = tuple((p.symbol, int(ratio_index(p.name))) for p in FAULT_PARAMETERS)
+_SPRUNG_MASS = int(Theta.LOG_SPRUNG_MASS_RATIO)
+
 #: The vehicle's own quantities come first: theta[:N_PHYSICAL] scales the profile.
 N_PHYSICAL = int(Theta.LOG_ROAD_GD_N0_M3)
 #: Weak Gaussian priors (mean, std), wide enough to let the data decide and keeping the Fisher
@@ -262,17 +275,17 @@ def measured_spectra(y: np.ndarray, rate_hz: float, speed_kmh: np.ndarray | None
 
 
 def corner_parameters(params: VehicleParameters, position: str, theta_physical) -> VehicleParameters:
-    """``params`` with k_t, c, k of ``position`` and m_s scaled by exp(theta[:4])."""
-    i = CORNERS.index(position)
-    r = np.exp(np.asarray(theta_physical, float))
+    """``params`` with the fault parameters (k_t, c, k) of ``position`` and m_s scaled by
+    exp(theta[:4])."""
+    r = np.exp(np.asarray(theta_physical, float)).tolist()
+    scales: dict = {symbol: {position: r[k]} for symbol, k in _CORNER_SCALED}
+    scales["m_s"] = r[_SPRUNG_MASS]
+    return scale_parameters(params, scales)
 
-    def scaled(values, s):
-        out = list(values)
-        out[i] *= s
-        return tuple(out)
 
-    return params.replace(k_t=scaled(params.k_t, r[0]), c=scaled(params.c, r[1]),
-                          k=scaled(params.k, r[2]), m_s=params.m_s * r[3])
+#: What a corner's nodes see (:data:`~detectors.windows.SENSORS` order): its body acceleration
+#: (accelerometer) and its tyre deflection (the DTPS, times g_p).
+CORNER_QUANTITIES = ("body_acceleration", "tyre_deflection")
 
 
 @dataclass(frozen=True)
@@ -285,10 +298,6 @@ class CornerModel:
     contact_patch_m: float = CONTACT_PATCH_M
     #: The corner's nodes (windows.SENSORS, in that order): both, or either alone.
     sensors: tuple[str, ...] = SENSORS
-
-    @property
-    def outputs(self) -> tuple[str, str]:
-        return (f"body_acceleration_{self.position}", f"tyre_deflection_{self.position}")
 
     @property
     def rows(self) -> list[int]:
@@ -310,8 +319,8 @@ class CornerModel:
 
 def _responses(model: CornerModel, theta_physical: np.ndarray, f_hz: np.ndarray) -> np.ndarray:
     """H (n_sets, n_f, 2, 4) for theta_physical (n_sets, 4): one batched FRF call."""
-    systems = [state_space(corner_parameters(model.params, model.position, th)) for th in theta_physical]
-    return frequency_response(systems, f_hz, outputs=model.outputs).H
+    sets = [corner_parameters(model.params, model.position, th) for th in theta_physical]
+    return corner_response(sets, model.position, f_hz, CORNER_QUANTITIES, ROAD_INPUTS).H
 
 
 @dataclass(frozen=True, eq=False)
@@ -530,11 +539,8 @@ def corner_peaks(params: VehicleParameters, position: str) -> dict[str, tuple[fl
     by a parabola; damping ratio: that of the mode (model.modal; body modes for the body peak,
     wheel modes for the wheel hop) whose undamped frequency is nearest to the peak.
     """
-    i = CORNERS.index(position)
     f = np.arange(0.3, 15.0, 0.01)
-    fr = frequency_response(state_space(params), f,
-                            outputs=[f"{q}_{position}" for q, _, _ in PEAKS.values()],
-                            inputs=(f"z_r{i + 1}",))
+    fr = corner_response(params, position, f, [q for q, _, _ in PEAKS.values()])
     mag = np.abs(fr.H[0, :, :, 0])
     all_modes = modes(params)
     out = {}
@@ -601,8 +607,8 @@ class CornerIdentification:
         return T @ np.asarray(self.theta), T @ np.asarray(self.covariance) @ T.T
 
     def log_ratio(self, name: str) -> tuple[float, float]:
-        """(log ratio, its std) of ``"tyre_stiffness"``, ``"damper"``, ``"spring"`` or ``"sprung_mass"``."""
-        k = Theta[f"LOG_{name.upper()}_RATIO"]
+        """(log ratio, its std) of a ratio (:func:`ratio_index`)."""
+        k = ratio_index(name)
         return self.theta[k], float(np.sqrt(self.covariance[k][k]))
 
     def to_dict(self) -> dict:

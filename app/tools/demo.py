@@ -178,26 +178,25 @@ def transfer_function_figure(health: dict, trend, onset_min: float | None, path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from detectors.identification import corner_parameters
-    from model.frf import frequency_response
-    from model.parameters import CORNERS, load_profile
-    from model.system import state_space
+    from app.dashboard.transfer import corner_parameters
+    from detectors.vocabulary import FAULT_PARAMETERS
+    from model.frf import corner_response
+    from model.parameters import load_profile
 
     corner = health["corners"][position]
     if not corner.get("baseline") or not corner.get("current"):
         return None
-    names = ("tyre_stiffness_ratio", "damper_ratio", "spring_ratio")
-    sets = {"baseline": [corner["baseline"][n] for n in names],
-            "current": [corner["current"][n]["value"] for n in names]}
+    sets = {"baseline": {p.name: corner["baseline"][p.ratio_column] for p in FAULT_PARAMETERS},
+            "current": {p.name: corner["current"][p.ratio_column]["value"]
+                        for p in FAULT_PARAMETERS}}
     params = load_profile()
     f = np.linspace(0.3, 20.0, 800)
-    i = CORNERS.index(position)
-    outputs = (f"tyre_deflection_{position}", f"body_acceleration_{position}")
-    fr = frequency_response([state_space(corner_parameters(params, position, np.log(r + [1.0])))
-                             for r in sets.values()], f, outputs=outputs, inputs=(f"z_r{i + 1}",))
+    fr = corner_response([corner_parameters(params, position, r) for r in sets.values()],
+                         position, f, ("tyre_deflection", "body_acceleration"))
     fig, axes = plt.subplots(3, 1, figsize=(8, 10))
     for s, (label, ratios) in enumerate(sets.items()):
-        legend = f"{label}: k_t x{ratios[0]:.3f}, c x{ratios[1]:.3f}, k x{ratios[2]:.3f}"
+        legend = f"{label}: " + ", ".join(f"{p.symbol} x{ratios[p.name]:.3f}"
+                                          for p in FAULT_PARAMETERS)
         style = "-" if label == "current" else "--"
         axes[0].plot(f, np.abs(fr.H[s, :, 0, 0]), style, label=legend)
         axes[1].plot(f, np.abs(fr.H[s, :, 1, 0]), style, label=legend)

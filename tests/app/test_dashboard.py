@@ -17,8 +17,9 @@ from app.auth.service import issue_token
 from app.tools.bench.dashboard import EXPECTED_INDEXES, bench_statements, explain, seed_example, \
     seed_fleet, uses_index
 from app.dashboard.grafana import REPORT_VIEWS, readonly_role_sql
+from app.dashboard.transfer import corner_parameters
 from app.models import Fault
-from model.parameters import ZAFIRA_2001
+from model.parameters import CORNERS, ZAFIRA_2001
 
 
 @pytest.fixture
@@ -136,6 +137,18 @@ def test_fault_detail_shows_the_evidence_and_the_shifted_wheel_hop(client, fleet
         f[low][np.argmax(np.array(body["current"])[low])], rel=step - 1)
     missing = client.get(f"/api/v1/faults/{uuid.uuid4()}", headers=reader)
     assert missing.status_code == 404
+
+
+def test_the_curves_scale_the_corner_by_the_named_ratios():
+    """The transfer functions' model: k_t, c, k of the corner times the ratios named by the
+    fault parameters (a missing one 1), every other parameter the profile's."""
+    got = corner_parameters(ZAFIRA_2001, "rear_left", {"tyre_stiffness": 0.8, "spring": 0.9})
+    i = CORNERS.index("rear_left")
+    for symbol, ratio in (("k_t", 0.8), ("c", 1.0), ("k", 0.9)):
+        want = list(getattr(ZAFIRA_2001, symbol))
+        want[i] *= ratio
+        assert getattr(got, symbol) == tuple(want)
+    assert got.replace(k_t=ZAFIRA_2001.k_t, k=ZAFIRA_2001.k) == ZAFIRA_2001
 
 
 @pytest.mark.slow

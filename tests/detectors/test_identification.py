@@ -12,10 +12,13 @@ import pytest
 import scipy.signal
 
 from detectors.identification import (MAX_SEGMENT_SCORE, CornerIdentification, CornerModel,
-                                      Theta, corner_peaks, fit_corner, identify_corner,
-                                      measured_spectra, segments_dof)
+                                      Theta, _responses, corner_parameters, corner_peaks,
+                                      fit_corner, identify_corner, measured_spectra,
+                                      segments_dof)
 from detectors.windows import SEGMENT_S, WINDOW_S, analysis_windows
-from model.parameters import ZAFIRA_2001, Faults, apply_faults, tyre_stiffness_ratio
+from model.frf import frequency_response
+from model.parameters import CORNERS, ZAFIRA_2001, Faults, apply_faults, tyre_stiffness_ratio
+from model.system import state_space
 from model.sensors import Phase, RoadSegment, SensorStream, simulate_drive
 
 FAULTS = Faults(tyre_pressure_drop_pct={"front_left": 15.0}, damper_scale={"front_left": 0.8},
@@ -99,6 +102,29 @@ def test_unusable_windows_are_refused_not_guessed():
     assert [r.reason for r in results] == [
         "too_slow" if w.end_s <= 60.0 else "standstill" for w in windows]
     assert all(not r.usable and r.theta is None for r in results)
+
+
+def test_the_fit_scales_the_corner_by_theta_and_reads_its_nodes():
+    """theta[:4] scales k_t, c, k of the corner and m_s by their exponentials, the rest is the
+    profile's; the fit's responses are the corner's body acceleration and tyre deflection to
+    the four road inputs of those parameters (the FRF formula written out)."""
+    theta = np.log([0.8, 1.1, 0.9, 1.05])
+    r = np.exp(theta).tolist()
+    got = corner_parameters(ZAFIRA_2001, "rear_right", theta)
+    i = CORNERS.index("rear_right")
+    for k, symbol in enumerate(("k_t", "c", "k")):
+        want = list(getattr(ZAFIRA_2001, symbol))
+        want[i] *= r[k]
+        assert getattr(got, symbol) == tuple(want)
+    assert got.m_s == ZAFIRA_2001.m_s * r[3]
+    assert got.replace(k_t=ZAFIRA_2001.k_t, c=ZAFIRA_2001.c, k=ZAFIRA_2001.k,
+                       m_s=ZAFIRA_2001.m_s) == ZAFIRA_2001
+    f = np.linspace(0.5, 20.0, 50)
+    H = _responses(CornerModel(ZAFIRA_2001, "rear_right"), np.stack([theta, 0 * theta]), f)
+    for k, params in enumerate((got, ZAFIRA_2001)):
+        want = frequency_response(state_space(params), f, outputs=[
+            "body_acceleration_rear_right", "tyre_deflection_rear_right"]).H[0]
+        np.testing.assert_allclose(H[k], want, rtol=1e-12)
 
 
 def test_result_round_trips_through_json(class_c):
