@@ -36,15 +36,15 @@ from typing import Mapping
 import numpy as np
 
 from .identification import GAIN_DRIFT, MONITORED, CornerIdentification, GainPrior, conditioned
+from .vocabulary import PARAMETER_NAMES, PEAK_COLUMNS, PEAKS, peak_column
+from .vocabulary import PEAK_QUANTITIES as _PER_PEAK
 
 #: Moving data that makes a baseline, s (gateway protocol: 10 minutes).
 BASELINE_MOVING_S = 600.0
-#: Parameters monitored per corner (log ratios of CornerIdentification.log_ratio).
-PARAMETERS = MONITORED[:3]
 #: Index of u in the monitored vector.
 _GAIN = MONITORED.index("dtps_gain_to_tyre")
-PEAK_QUANTITIES = ("wheel_hop_frequency_hz", "wheel_hop_damping_ratio", "body_frequency_hz",
-                   "body_damping_ratio")
+#: The peaks' quantities a baseline keeps (``peaks[position]``), by their window columns.
+PEAK_QUANTITIES = PEAK_COLUMNS
 
 
 @dataclass(frozen=True)
@@ -62,11 +62,9 @@ class ParameterBaseline:
 
 
 def peak_values(result: CornerIdentification) -> dict[str, float]:
-    """The evidence quantities (PEAK_QUANTITIES) of one identification."""
-    return {"wheel_hop_frequency_hz": result.wheel_hop.frequency_hz.value,
-            "wheel_hop_damping_ratio": result.wheel_hop.damping_ratio.value,
-            "body_frequency_hz": result.body.frequency_hz.value,
-            "body_damping_ratio": result.body.damping_ratio.value}
+    """The evidence quantities (:data:`PEAK_QUANTITIES`) of one identification."""
+    return {peak_column(peak, q): getattr(getattr(result, peak), q).value
+            for peak in PEAKS for q in _PER_PEAK}
 
 
 @dataclass(frozen=True)
@@ -159,7 +157,7 @@ def _corner_levels(samples) -> tuple[ParameterBaseline, dict[str, ParameterBasel
     cond = [conditioned(x, c, a, gain.log_ratio, prior_var) for x, c in zip(v, C)]
     x = np.array([xc for xc, _ in cond])
     sd = np.sqrt(np.array([np.diag(cc) for _, cc in cond]))
-    return gain, {name: robust_level(x[:, k], sd[:, k]) for k, name in enumerate(PARAMETERS)}
+    return gain, {name: robust_level(x[:, k], sd[:, k]) for k, name in enumerate(PARAMETER_NAMES)}
 
 
 def relearn(baseline: Baseline, position: str, parameters: tuple[str, ...],
@@ -172,7 +170,8 @@ def relearn(baseline: Baseline, position: str, parameters: tuple[str, ...],
     if position not in baseline.levels:
         return baseline
     before = baseline.relearning.get(position)
-    names = tuple(n for n in PARAMETERS if n in parameters or (before and n in before.parameters))
+    names = tuple(n for n in PARAMETER_NAMES
+                  if n in parameters or (before and n in before.parameters))
     return dataclasses.replace(
         baseline, relearning={**baseline.relearning, position: Relearning(names, from_s)},
         samples={**baseline.samples, position: ()},

@@ -77,13 +77,14 @@ import scipy.stats
 from model.parameters import VehicleParameters, pressure_drop_pct
 
 from .version import DETECTOR_VERSION
-from .baseline import PARAMETERS, Baseline, peak_values, relearn, update_baseline
+from .baseline import Baseline, peak_values, relearn, update_baseline
 from .identification import Z95, CornerIdentification
+from .vocabulary import BY_NAME, FAULT_PARAMETERS, PARAMETER_NAMES, SPRING, TYRE
 from .windows import WINDOW_S
 
 FALSE_ALARMS_PER_1000_H = 1.0
 #: One chain per fault parameter at each monitored corner.
-CHAINS_PER_CORNER = len(PARAMETERS)
+CHAINS_PER_CORNER = len(FAULT_PARAMETERS)
 #: A car instrumented at all four corners: the default of the budget's functions.
 FULL_CAR_CHAINS = 4 * CHAINS_PER_CORNER
 SHEWHART_SHARE = 0.5
@@ -92,11 +93,8 @@ K_REF = 0.5
 Z_CLIP = 4.0
 RESOLVE_LOG_ODDS = float(np.log(1000.0))
 TRACE_WINDOWS = 120
-FAULT_KINDS = {"tyre_stiffness": "tyre_under_inflation", "damper": "damper_wear",
-               "spring": "spring_weakening"}
-#: The contract's size of each kind of fault, in % from the baseline.
-QUANTITIES = {"tyre_stiffness": "pressure_drop_pct", "damper": "damping_change_pct",
-              "spring": "stiffness_change_pct"}
+#: Parameter -> the kind of fault its chain raises (the vocabulary's, as a mapping).
+FAULT_KINDS = {p.name: p.kind for p in FAULT_PARAMETERS}
 
 
 def siegmund_arl(h: float, k: float = K_REF) -> float:
@@ -207,10 +205,10 @@ class Step:
 
 
 def contract_quantity(name: str, log_ratio, params: VehicleParameters):
-    """The contract's size (:data:`QUANTITIES`) of log ratios to the baseline, and its
-    derivative dq/dy: pressure drop through k_t(p), or the change of c or k, in %."""
+    """The contract's size (the vocabulary's ``quantity``) of log ratios to the baseline, and
+    its derivative dq/dy: pressure drop through k_t(p), or the change of c or k, in %."""
     ratio = np.exp(log_ratio)
-    if name == "tyre_stiffness":
+    if name == TYRE.name:
         alpha = params.tyre_carcass_share
         return pressure_drop_pct(ratio, alpha), -100.0 * ratio / (1.0 - alpha)
     return 100.0 * (ratio - 1.0), 100.0 * ratio
@@ -220,19 +218,20 @@ def _estimate(name: str, log_ratio: float, std: float, params: VehicleParameters
     """The contract's estimate of a change of size exp(log_ratio) (std of the log ratio)."""
     ratio = float(np.exp(log_ratio))
     size, d_size = contract_quantity(name, log_ratio, params)
-    key = QUANTITIES[name]
+    parameter = BY_NAME[name]
     out = {"ratio_to_baseline": ratio, "ratio_ci_low": float(np.exp(log_ratio - Z95 * std)),
            "ratio_ci_high": float(np.exp(log_ratio + Z95 * std)),
-           key: float(size), f"{key}_std": float(abs(d_size) * std)}
-    if name == "tyre_stiffness":
-        out["stiffness_change_pct"] = 100.0 * (ratio - 1)
+           parameter.quantity: float(size), parameter.quantity_std: float(abs(d_size) * std)}
+    if parameter is TYRE:  # and the tyre's stiffness change, keyed as a stiffness change is
+        out[SPRING.quantity] = 100.0 * (ratio - 1)
     return out
 
 
 def _evidence(name: str, baseline: Baseline, position: str, result: CornerIdentification,
               mean_log: float) -> dict[str, float]:
     level = baseline.levels[position][name]
-    ev = {f"baseline_{name}_ratio": level.ratio, f"current_{name}_ratio": float(np.exp(mean_log))}
+    column = BY_NAME[name].ratio_column
+    ev = {f"baseline_{column}": level.ratio, f"current_{column}": float(np.exp(mean_log))}
     for q, v in peak_values(result).items():
         ev[f"baseline_{q}"] = baseline.peaks[position][q]
         ev[f"current_{q}"] = v
@@ -317,7 +316,7 @@ def step(state: DetectorState, results: Mapping[str, CornerIdentification], movi
         if not result.usable or position not in state.baseline.levels:
             continue
         relearning = state.baseline.relearning.get(position)
-        for name in PARAMETERS:
+        for name in PARAMETER_NAMES:
             if relearning is not None and name in relearning.parameters:
                 continue
             key = f"{position}/{name}"

@@ -110,7 +110,7 @@ from model.parameters import VehicleParameters, scale_parameters
 from model.roads import ISO8608_N0_CPM, KMH_TO_MS
 from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
 
-from .vocabulary import FAULT_PARAMETERS
+from .vocabulary import FAULT_PARAMETERS, PARAMETER_NAMES, RATIO_COLUMNS, SPRUNG_MASS_RATIO
 from .windows import MIN_SEGMENTS, MIN_SPEED_KMH, SEGMENT_S, SENSORS, Window
 
 
@@ -617,9 +617,8 @@ class CornerIdentification:
     @classmethod
     def from_dict(cls, d: dict) -> "CornerIdentification":
         d = dict(d)
-        for k in ("tyre_stiffness_ratio", "damper_ratio", "spring_ratio", "sprung_mass_ratio",
-                  "road_gd_n0_m3", "waviness", "dtps_gain_kpa_per_mm", "track_coherence_n0",
-                  "speed_kmh"):
+        for k in (*RATIO_COLUMNS, SPRUNG_MASS_RATIO, "road_gd_n0_m3", "waviness",
+                  "dtps_gain_kpa_per_mm", "track_coherence_n0", "speed_kmh"):
             if d.get(k) is not None:
                 d[k] = Estimate(**d[k])
         for k in ("body", "wheel_hop"):
@@ -1012,7 +1011,7 @@ class GainPrior:
 
 #: What the baseline and the decisions follow of each corner, in this order: the log ratios of
 #: the three fault parameters and u (:class:`GainPrior`), v = T theta (CornerIdentification.monitored).
-MONITORED = ("tyre_stiffness", "damper", "spring", "dtps_gain_to_tyre")
+MONITORED = (*PARAMETER_NAMES, "dtps_gain_to_tyre")
 #: u = a^T theta with a = e(log g_p) - e(log k_t ratio) (:class:`GainPrior`).
 GAIN_TO_TYRE = np.zeros(len(Theta))
 GAIN_TO_TYRE[Theta.LOG_DTPS_GAIN_KPA_PER_M] = 1.0

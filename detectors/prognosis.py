@@ -19,7 +19,7 @@ loss more. The baseline centre's own std ``sigma_b`` is common to every window: 
 
 What the line is good for (``status``):
 
-* ``reached``: ``a`` is past the limit ``q_h`` (:data:`LIMITS`): 0 days;
+* ``reached``: ``a`` is past the limit ``q_h`` (the vocabulary's ``limit_pct``): 0 days;
 * ``too_short``: the windows span under :data:`MIN_SPAN_DAYS`: a rate per day from one drive
   is an extrapolation, so no prediction;
 * ``not_steady``: a quadratic term is significant (|c| > :data:`Z_TREND` sd(c)): the change
@@ -58,13 +58,9 @@ import numpy as np
 from model.parameters import VehicleParameters
 
 from .baseline import ParameterBaseline
-from .decision import QUANTITIES, contract_quantity
+from .decision import contract_quantity
 from .identification import Z95
-
-#: The limits in the contract's units (:data:`~detectors.decision.QUANTITIES`), from the
-#: baseline: UN R141's tyre-pressure warning at 20 % low, and the damper and spring changes
-#: the service's targets call faults.
-LIMITS = {"tyre_stiffness": 20.0, "damper": -30.0, "spring": -25.0}
+from .vocabulary import BY_NAME, PARAMETER_NAMES, TYRE
 #: Fewest windows for a trend (a line through fewer says nothing about its scatter).
 MIN_WINDOWS = 10
 #: Shortest span of windows that gives a rate per day, days.
@@ -175,7 +171,7 @@ def days_to_limit(trend: Trend, limit: float, level_var: float | None = None
 
 def _log_ratio(name: str, q: np.ndarray, params: VehicleParameters) -> np.ndarray:
     """The inverse of :func:`~detectors.decision.contract_quantity`."""
-    if name == "tyre_stiffness":
+    if name == TYRE.name:
         alpha = params.tyre_carcass_share
         return np.log(alpha + (1.0 - alpha) * (1.0 - q / 100.0))
     return np.log1p(q / 100.0)
@@ -183,10 +179,11 @@ def _log_ratio(name: str, q: np.ndarray, params: VehicleParameters) -> np.ndarra
 
 def prognosis(name: str, t_days: np.ndarray, log_ratio: np.ndarray, log_std: np.ndarray,
               params: VehicleParameters, baseline_std: float = 0.0) -> Prognosis:
-    """The trend of parameter ``name`` (a :data:`LIMITS` key) from windows at ``t_days`` (0 at
-    the latest) with log ratios to the baseline and their stds, in the contract's units;
-    ``baseline_std``: the std of the baseline's centre (log ratio)."""
-    limit = LIMITS[name]
+    """The trend of parameter ``name`` (a fault parameter of :mod:`detectors.vocabulary`) from
+    windows at ``t_days`` (0 at the latest) with log ratios to the baseline and their stds, in
+    the contract's units; ``baseline_std``: the std of the baseline's centre (log ratio)."""
+    parameter = BY_NAME[name]
+    limit = parameter.limit_pct
     t_days, log_std = np.asarray(t_days, dtype=float), np.asarray(log_std, dtype=float)
     q, dq_dy = contract_quantity(name, np.asarray(log_ratio, dtype=float), params)
     first = fit_trend(t_days, q, np.abs(dq_dy) * log_std)
@@ -221,12 +218,12 @@ def prognosis(name: str, t_days: np.ndarray, log_ratio: np.ndarray, log_std: np.
         if status == "too_short":
             support["more_span_days"] = MIN_SPAN_DAYS - trend.span_days
     leak = {}
-    if name == "tyre_stiffness":
+    if parameter is TYRE:
         kpa_per_pct = params.tyre_pressure_bar  # 100 kPa/bar x p0 / 100 %
         leak = {"leak_kpa_per_day": trend.rate_per_day * kpa_per_pct,
                 "leak_kpa_per_day_std": float(np.sqrt(var_b)) * kpa_per_pct}
     return Prognosis(
-        quantity=QUANTITIES[name], status=status, now=float(now),
+        quantity=parameter.quantity, status=status, now=float(now),
         now_std=float(np.sqrt(now_var)), rate_per_day=trend.rate_per_day,
         rate_per_day_std=float(np.sqrt(var_b)), limit=limit, days_to_limit=days,
         days_to_limit_std=days_std, days_to_limit_ci=days_ci, windows=trend.windows,
@@ -239,7 +236,7 @@ def corner_prognoses(end_s: np.ndarray, log_ratios: Mapping[str, tuple[np.ndarra
     """A corner's prognoses from its usable windows ending at ``end_s`` (data time, s).
 
     ``log_ratios[name]``: the windows' log ratios to nominal and their stds (x_n, sigma_n) for
-    each :data:`LIMITS` parameter; ``levels``: the baseline's; ``since_s[name]``: only windows
+    each fault parameter; ``levels``: the baseline's; ``since_s[name]``: only windows
     ending after it count. Time 0 is the corner's latest window; a parameter with fewer than
     :data:`MIN_WINDOWS` windows gets none.
     """
@@ -263,8 +260,8 @@ AXLES = (("front_left", "front_right"), ("rear_left", "rear_right"))
 
 @dataclass(frozen=True)
 class BaselineWarning:
-    """A ready baseline that already reads a fault: at ``position``, ``name`` (a :data:`LIMITS`
-    key) is ``size`` in the contract's quantity (``quantity``; its 95 % interval
+    """A ready baseline that already reads a fault: at ``position``, ``name`` (a fault
+    parameter) is ``size`` in the contract's quantity (``quantity``; its 95 % interval
     ``size_ci``) from ``reference``: the profile (or its calibration), or the other corner of
     the axle."""
 
@@ -279,7 +276,7 @@ class BaselineWarning:
 def baseline_warnings(levels: Mapping[str, Mapping[str, ParameterBaseline]],
                       params: VehicleParameters) -> tuple[BaselineWarning, ...]:
     """What a ready baseline says about the car before any change: a corner whose learned level
-    is past a fault's limit (:data:`LIMITS`) with its whole 95 % interval, from the profile
+    is past a fault's limit (``limit_pct``) with its whole 95 % interval, from the profile
     (a tyre already 30 % low when the car was registered is learned as its healthy level, so
     later windows will never call it a fault) or from the other corner of its axle (both
     instrumented: the same tyres and parts, so a gap between them is a fault whatever the
@@ -288,13 +285,13 @@ def baseline_warnings(levels: Mapping[str, Mapping[str, ParameterBaseline]],
     out = []
 
     def check(position: str, name: str, reference: str, log_ratio: float, std: float) -> None:
-        limit = LIMITS[name]
+        limit = BY_NAME[name].limit_pct
         ends = [float(contract_quantity(name, log_ratio + z * std, params)[0])
                 for z in (-Z95, 0.0, Z95)]
         low, size, high = min(ends), ends[1], max(ends)
         past = low > limit if limit > 0 else high < limit  # the whole interval beyond it
         if past:
-            out.append(BaselineWarning(position, name, reference, QUANTITIES[name], size,
+            out.append(BaselineWarning(position, name, reference, BY_NAME[name].quantity, size,
                                        (low, high)))
 
     for position, corner in levels.items():
@@ -303,7 +300,7 @@ def baseline_warnings(levels: Mapping[str, Mapping[str, ParameterBaseline]],
     for pair in AXLES:
         if all(p in levels for p in pair):
             for position, other in (pair, pair[::-1]):
-                for name in LIMITS:
+                for name in PARAMETER_NAMES:
                     a, b = levels[position][name], levels[other][name]
                     check(position, name, other, a.log_ratio - b.log_ratio,
                           float(np.hypot(a.std, b.std)))

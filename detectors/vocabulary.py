@@ -19,7 +19,14 @@ spring         k      spring_weakening     stiffness_change_pct spring_ratio    
 * window columns: the identified ratio to the profile's nominal value and its std
   (``analysis_windows``), ``<parameter>_ratio`` and ``<parameter>_ratio_std``;
 * ``short``: how a person names the fault on the command line (``--fault tyre:35``), in the
-  gateway simulator and the benchmarks.
+  gateway simulator and the benchmarks;
+* ``loss_sign``: the quantity of a loss of x % is ``loss_sign * x`` (a tyre 35 % low reads
+  ``pressure_drop_pct`` +35, a damper that lost 30 % ``damping_change_pct`` -30);
+* ``limit_pct``: the size the service calls critical, in the quantity's units
+  (:mod:`detectors.prognosis` counts the days to it, :mod:`app.analysis.severity` grades by
+  it): UN R141's tyre-pressure warning at 20 % low, damping -30 %, spring stiffness -25 %;
+* ``changed``: what a person reads the size as a change of, ``changed`` ``change_pct(size)``
+  % (a pressure drop of +35 % is a pressure change of -35 %).
 
 The corner's two transfer-function peaks are named the same way: :data:`PEAKS` (``body``
 ~1 Hz, ``wheel_hop`` ~8-9 Hz) times :data:`PEAK_QUANTITIES`, columns ``<peak>_<quantity>``.
@@ -42,6 +49,9 @@ class FaultParameter:
     #: What a person reads: the fault, and its size's quantity.
     label: str
     quantity_label: str
+    changed: str
+    loss_sign: float
+    limit_pct: float
 
     @property
     def ratio_column(self) -> str:
@@ -57,20 +67,30 @@ class FaultParameter:
         """The estimate's key of the size's std, ``<quantity>_std``."""
         return f"{self.quantity}_std"
 
+    def change_pct(self, size: float) -> float:
+        """The change of :attr:`changed` a size in the quantity's units stands for, %."""
+        return -self.loss_sign * size
+
 
 TYRE = FaultParameter("tyre_stiffness", "k_t", "tyre_under_inflation", "pressure_drop_pct",
-                      "tyre", "tyre under-inflation", "pressure drop")
+                      "tyre", "tyre under-inflation", "pressure drop", "pressure",
+                      loss_sign=1.0, limit_pct=20.0)
 DAMPER = FaultParameter("damper", "c", "damper_wear", "damping_change_pct", "damper",
-                        "worn damper", "damping change")
+                        "worn damper", "damping change", "damping",
+                        loss_sign=-1.0, limit_pct=-30.0)
 SPRING = FaultParameter("spring", "k", "spring_weakening", "stiffness_change_pct", "spring",
-                        "weakened spring", "stiffness change")
+                        "weakened spring", "stiffness change", "stiffness",
+                        loss_sign=-1.0, limit_pct=-25.0)
 #: The fault parameters, in the order of the detectors' chains and every table.
 FAULT_PARAMETERS: tuple[FaultParameter, ...] = (TYRE, DAMPER, SPRING)
 BY_NAME = {p.name: p for p in FAULT_PARAMETERS}
 BY_KIND = {p.kind: p for p in FAULT_PARAMETERS}
 BY_SHORT = {p.short: p for p in FAULT_PARAMETERS}
+BY_QUANTITY = {p.quantity: p for p in FAULT_PARAMETERS}
 PARAMETER_NAMES = tuple(p.name for p in FAULT_PARAMETERS)
 FAULT_KIND_NAMES = tuple(p.kind for p in FAULT_PARAMETERS)
+QUANTITY_NAMES = tuple(p.quantity for p in FAULT_PARAMETERS)
+SHORT_NAMES = tuple(p.short for p in FAULT_PARAMETERS)
 
 #: The ratio the fit identifies besides the fault parameters (the load on the corner).
 SPRUNG_MASS_RATIO = "sprung_mass_ratio"
@@ -78,7 +98,7 @@ SPRUNG_MASS_RATIO = "sprung_mass_ratio"
 RATIO_COLUMNS = tuple(p.ratio_column for p in FAULT_PARAMETERS)
 
 #: The corner's transfer-function peaks and what is identified of each.
-PEAKS = ("wheel_hop", "body")
+PEAKS = ("body", "wheel_hop")
 PEAK_QUANTITIES = ("frequency_hz", "damping_ratio")
 
 
@@ -89,3 +109,7 @@ def peak_column(peak: str, quantity: str) -> str:
 
 #: The peak columns a window and a baseline hold, ``<peak>_<quantity>``.
 PEAK_COLUMNS = tuple(peak_column(peak, q) for peak in PEAKS for q in PEAK_QUANTITIES)
+#: The unit of each peak quantity, and of each peak column (frequencies first).
+PEAK_UNITS = {"frequency_hz": "Hz", "damping_ratio": "1"}
+PEAK_COLUMN_UNITS = {peak_column(peak, q): unit for q, unit in PEAK_UNITS.items()
+                     for peak in PEAKS}

@@ -9,8 +9,12 @@ from pydantic import BaseModel, Field
 
 from app.analysis.severity import Severity
 from app.schemas import Position
+from detectors.vocabulary import FAULT_KIND_NAMES, PARAMETER_NAMES, QUANTITY_NAMES
 
-FaultKind = Literal["tyre_under_inflation", "damper_wear", "spring_weakening"]
+#: The vocabulary's names as the API's enums (``Literal[a, b, c]`` from a tuple).
+FaultKind = Literal[FAULT_KIND_NAMES]
+FaultQuantity = Literal[QUANTITY_NAMES]
+FaultParameterName = Literal[PARAMETER_NAMES]
 FaultStatus = Literal["open", "acknowledged", "resolved"]
 
 
@@ -48,7 +52,7 @@ class WindowOut(BaseModel):
 class PrognosisOut(BaseModel):
     """A parameter's trend against the baseline and when it reaches the service's limit."""
 
-    quantity: Literal["pressure_drop_pct", "damping_change_pct", "stiffness_change_pct"]
+    quantity: FaultQuantity
     status: Literal["reached", "trend", "no_trend", "too_short", "not_steady"] = Field(
         description="reached: past the limit; trend: a significant steady trend towards it "
                     "(days_to_limit given); no_trend; too_short: the windows span under a day; "
@@ -110,7 +114,7 @@ class CornerHealth(BaseModel):
 
 class BaselineWarningOut(BaseModel):
     position: Position
-    parameter: Literal["tyre_stiffness", "damper", "spring"]
+    parameter: FaultParameterName
     reference: str = Field(description="`profile` (the registered profile or its calibration), "
                                        "or the other corner of the axle.")
     quantity: str = Field(description="pressure_drop_pct, damping_change_pct or "

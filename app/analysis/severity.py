@@ -1,7 +1,8 @@
 """A fault's severity, from its kind and size alone: ``critical`` at the service's limit.
 
-The limits are the prognosis's (:data:`detectors.prognosis.LIMITS`, in the contract's units),
-so "days to the limit" and "critical" speak of the same line:
+The limits are the vocabulary's (``limit_pct`` of :mod:`detectors.vocabulary`, in the
+contract's units), the prognosis's too, so "days to the limit" and "critical" speak of the same
+line:
 
 * tyre: a pressure drop of 20 % or more of the baseline's, UN Regulation No. 141's warning
   level for tyre-pressure monitoring systems (a tyre that low is one a car's own TPMS must
@@ -26,20 +27,18 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Literal
 
-from detectors.decision import FAULT_KINDS, QUANTITIES
-from detectors.prognosis import LIMITS
+from detectors.vocabulary import BY_KIND
 
 Severity = Literal["warning", "critical"]
 SEVERITIES: tuple[Severity, ...] = ("warning", "critical")
-#: Fault kind -> (the estimate's quantity, its limit).
-_LIMIT_OF_KIND = {kind: (QUANTITIES[name], LIMITS[name]) for name, kind in FAULT_KINDS.items()}
 
 
 def severity(kind: str, estimate: Mapping[str, float]) -> Severity:
     """``critical`` when the fault's size has reached its kind's limit (towards the limit's
     side: a drop of at least 20 %, a change of at most -30 % or -25 %), else ``warning``."""
-    quantity, limit = _LIMIT_OF_KIND[kind]
-    size = estimate.get(quantity)
+    parameter = BY_KIND[kind]
+    size = estimate.get(parameter.quantity)
     if size is None:
         return "warning"
-    return "critical" if size * (1.0 if limit > 0 else -1.0) >= abs(limit) else "warning"
+    loss, limit = parameter.loss_sign * size, parameter.loss_sign * parameter.limit_pct
+    return "critical" if loss >= limit else "warning"

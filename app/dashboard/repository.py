@@ -26,8 +26,8 @@ from app.dashboard.models import FaultAction
 from app.dashboard.schemas import TREND_QUANTITIES
 from app.models import (AnalysisWindow, Batch, Credential, DetectorStateRecord, Fault, Vehicle,
                         utcnow)
+from detectors.vocabulary import FAULT_KIND_NAMES
 
-FAULT_KINDS = ("tyre_under_inflation", "damper_wear", "spring_weakening")
 #: Status precedence, also the "status" sort order (most urgent first).
 STATUS_RANK = {"fault": 0, "no_recent_data": 1, "learning": 2, "ok": 3}
 #: 1970-01-05T00:00Z, a Monday: the origin of the buckets, s since the epoch.
@@ -70,7 +70,7 @@ def _fleet_subquery(now: dt.datetime, stale_after_s: float):
     """One row per vehicle: its counts, times and status (the status a CASE on the row)."""
     open_counts = (select(Fault.vehicle_id, func.count().label("n"),
                           *[func.sum(case((Fault.kind == k, 1), else_=0)).label(k)
-                            for k in FAULT_KINDS])
+                            for k in FAULT_KIND_NAMES])
                    .where(Fault.status.in_(OPEN_STATUSES),
                           _of_active_version(Fault.detector_version, Fault.vehicle_id))
                    .group_by(Fault.vehicle_id)
@@ -86,7 +86,7 @@ def _fleet_subquery(now: dt.datetime, stale_after_s: float):
                     func.coalesce(DetectorStateRecord.baseline_status, "learning")
                     .label("baseline_status"),
                     func.coalesce(open_counts.c.n, 0).label("open_faults"),
-                    *[func.coalesce(open_counts.c[k], 0).label(k) for k in FAULT_KINDS])
+                    *[func.coalesce(open_counts.c[k], 0).label(k) for k in FAULT_KIND_NAMES])
              .outerjoin(DetectorStateRecord,
                         DetectorStateRecord.vehicle_id == Vehicle.vehicle_id)
              .outerjoin(open_counts, open_counts.c.vehicle_id == Vehicle.vehicle_id)

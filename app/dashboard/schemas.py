@@ -7,8 +7,9 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
-from app.analysis.schemas import FaultKind, FaultOut
+from app.analysis.schemas import FaultKind, FaultOut, FaultParameterName
 from app.schemas import Position
+from detectors.vocabulary import PEAK_COLUMN_UNITS, RATIO_COLUMNS
 
 VehicleStatus = Literal["ok", "fault", "learning", "no_recent_data"]
 FleetSort = Literal["vehicle_id", "status", "open_faults", "last_data_at"]
@@ -17,11 +18,7 @@ RESOLUTIONS_S: dict[str, int] = {"1min": 60, "10min": 600, "hour": 3600, "day": 
                                   "week": 604800}
 Resolution = Literal["1min", "10min", "hour", "day", "week"]
 #: Identified quantities a trend carries (columns of the windows table), with units.
-TREND_QUANTITIES: dict[str, str] = {
-    "wheel_hop_frequency_hz": "Hz", "body_frequency_hz": "Hz",
-    "wheel_hop_damping_ratio": "1", "body_damping_ratio": "1",
-    "tyre_stiffness_ratio": "1", "damper_ratio": "1", "spring_ratio": "1",
-}
+TREND_QUANTITIES: dict[str, str] = {**PEAK_COLUMN_UNITS, **{c: "1" for c in RATIO_COLUMNS}}
 
 
 class FleetVehicle(BaseModel):
@@ -95,7 +92,7 @@ class TransferFunctions(BaseModel):
 
 
 class FaultDetail(FleetFault):
-    parameter: Literal["tyre_stiffness", "damper", "spring"]
+    parameter: FaultParameterName
     comparison: list[EvidenceRow] = Field(description="Baseline against current parameter ratio, "
                                                       "peak frequencies and damping ratios.")
     transfer_functions: TransferFunctions

@@ -21,7 +21,6 @@ from app.core.errors import Conflict, InvalidInput, NotFound
 from app.analysis.assembly import Run
 from app.analysis.service import read_run, vehicle_parameters
 from app.dashboard import repository, spectrum, transfer
-from app.dashboard.repository import FAULT_KINDS
 from app.dashboard.schemas import (RESOLUTIONS_S, TREND_QUANTITIES, Coverage, CoverageDay,
                                    EvidenceRow, FaultActionOut, FaultDetail, FleetFault,
                                    FleetFaultPage, FleetPage, FleetVehicle, SpectrumChannel,
@@ -29,19 +28,14 @@ from app.dashboard.schemas import (RESOLUTIONS_S, TREND_QUANTITIES, Coverage, Co
                                    WindowSpectrum, WindowSummary)
 from app.models import Fault, utcnow
 from app.vehicles.repository import get_vehicle
-from detectors.baseline import PARAMETERS
 from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
 from detectors.version import DETECTOR_VERSION
+from detectors.vocabulary import (BY_KIND, FAULT_KIND_NAMES, FAULT_PARAMETERS, PARAMETER_NAMES,
+                                  PEAK_COLUMN_UNITS)
 from detectors.windows import analysis_windows
 from model.parameters import CORNERS, load_profile
 
-#: The parameter each fault kind is a loss of.
-KIND_PARAMETER = {"tyre_under_inflation": "tyre_stiffness", "damper_wear": "damper",
-                  "spring_weakening": "spring"}
-#: Peak quantities of the evidence and their units.
-PEAK_UNITS = {"body_frequency_hz": "Hz", "wheel_hop_frequency_hz": "Hz",
-              "body_damping_ratio": "1", "wheel_hop_damping_ratio": "1"}
 #: Longest range a trend or coverage query may span.
 MAX_RANGE = dt.timedelta(days=400)
 
@@ -82,7 +76,7 @@ def fleet(session: Session, *, status: str | None = None, prefix: str | None = N
     page = rows[:limit]
     items = [FleetVehicle(vehicle_id=r.vehicle_id, profile=r.profile, status=r.status,
                           open_faults=r.open_faults,
-                          open_faults_by_kind={k: getattr(r, k) for k in FAULT_KINDS},
+                          open_faults_by_kind={k: getattr(r, k) for k in FAULT_KIND_NAMES},
                           last_data_at=r.last_data_at, last_received_at=r.last_received_at,
                           analyzed_through=r.analyzed_through,
                           baseline_status=r.baseline_status) for r in page]
@@ -130,7 +124,7 @@ def _baseline_ratios(session: Session, vehicle_id: str, position: str) -> dict[s
     record = analysis_repository.get_state(session, vehicle_id)
     levels = (DetectorState.from_dict(record.state).baseline.levels.get(position, {})
               if record else {})
-    return {name: levels[name].ratio if name in levels else 1.0 for name in PARAMETERS}
+    return {name: levels[name].ratio if name in levels else 1.0 for name in PARAMETER_NAMES}
 
 
 def fault_detail(session: Session, fault_id: uuid.UUID) -> FaultDetail:
@@ -140,14 +134,15 @@ def fault_detail(session: Session, fault_id: uuid.UUID) -> FaultDetail:
     parameter at its current level (``current_<parameter>_ratio`` of the evidence).
     """
     fault = _get_fault(session, fault_id)
-    name = KIND_PARAMETER[fault.kind]
+    parameter = BY_KIND[fault.kind]
+    name, column = parameter.name, parameter.ratio_column
     ev = fault.evidence
     baseline = _baseline_ratios(session, fault.vehicle_id, fault.position)
-    baseline[name] = ev.get(f"baseline_{name}_ratio", baseline[name])
+    baseline[name] = ev.get(f"baseline_{column}", baseline[name])
     current = dict(baseline)
-    current[name] = ev.get(f"current_{name}_ratio", baseline[name])
-    rows = [(f"{name}_ratio", "1", baseline[name], current[name])]
-    rows += [(q, u, ev[f"baseline_{q}"], ev[f"current_{q}"]) for q, u in PEAK_UNITS.items()
+    current[name] = ev.get(f"current_{column}", baseline[name])
+    rows = [(column, "1", baseline[name], current[name])]
+    rows += [(q, u, ev[f"baseline_{q}"], ev[f"current_{q}"]) for q, u in PEAK_COLUMN_UNITS.items()
              if f"baseline_{q}" in ev and f"current_{q}" in ev]
     comparison = [EvidenceRow(quantity=q, unit=u, baseline=b, current=c,
                               change_pct=100.0 * (c / b - 1.0) if b else float("nan"))
@@ -182,7 +177,7 @@ def corner_transfer(session: Session, vehicle_id: str, position: str) -> Transfe
     if window is None:
         return None
     baseline = _baseline_ratios(session, vehicle_id, position)
-    current = {name: getattr(window, f"{name}_ratio") or 1.0 for name in PARAMETERS}
+    current = {p.name: getattr(window, p.ratio_column) or 1.0 for p in FAULT_PARAMETERS}
     return _transfer_functions(session, vehicle_id, position, baseline, current)
 
 
@@ -369,5 +364,5 @@ def window_spectrum(session: Session, vehicle_id: str, position: str,
     return WindowSpectrum(vehicle_id=vehicle_id, position=position, started_at=row.started_at,
                           ended_at=row.ended_at, detector_version=version,
                           segments=found.segments, f_hz=found.f_hz.tolist(), channels=channels,
-                          ratios={name: getattr(row, f"{name}_ratio")
-                                  for name in ("tyre_stiffness", "damper", "spring")})
+                          ratios={p.name: getattr(row, p.ratio_column)
+                                  for p in FAULT_PARAMETERS})

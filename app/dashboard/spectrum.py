@@ -24,13 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detectors.identification import CornerModel, Theta, measured_spectra, model_spectrum
+from detectors.identification import CornerModel, measured_spectra, model_spectrum, ratio_index
+from detectors.vocabulary import PARAMETER_NAMES
 from detectors.windows import Window
 from model.parameters import VehicleParameters
 
 #: theta's entries the baseline curve replaces by the baseline's log ratios.
-BASELINE_THETA = {"tyre_stiffness": Theta.LOG_TYRE_STIFFNESS_RATIO,
-                  "damper": Theta.LOG_DAMPER_RATIO, "spring": Theta.LOG_SPRING_RATIO}
+BASELINE_THETA = {name: ratio_index(name) for name in PARAMETER_NAMES}
 
 
 @dataclass(frozen=True, eq=False)

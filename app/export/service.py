@@ -35,13 +35,13 @@ from app.analysis import repository as analysis_repository
 from app.analysis.severity import severity
 from app.core.db import Database
 from app.core.errors import NotFound
-from app.dashboard.service import KIND_PARAMETER, time_range
+from app.dashboard.service import time_range
 from app.export import repository
 from app.ingest.repository import SAMPLE_DTYPE
 from app.models import AnalysisWindow, Chunk, Fault
 from app.vehicles.repository import get_vehicle
-from detectors.decision import QUANTITIES
 from detectors.version import DETECTOR_VERSION
+from detectors.vocabulary import BY_KIND
 
 Format = Literal["csv", "parquet"]
 MEDIA_TYPES = {"csv": "text/csv; charset=utf-8", "parquet": "application/vnd.apache.parquet"}
@@ -186,13 +186,14 @@ def window_row(w: AnalysisWindow) -> dict:
 
 
 def fault_row(f: Fault) -> dict:
-    quantity = QUANTITIES[KIND_PARAMETER[f.kind]]
+    parameter = BY_KIND[f.kind]
     e = f.estimate
     return {"fault_id": str(f.fault_id), "kind": f.kind, "position": f.position,
             "status": f.status, "severity": severity(f.kind, e),
             "detected_at": f.detected_at, "evidence_from": f.evidence_from,
-            "resolved_at": f.resolved_at, "resolution": f.resolution, "quantity": quantity,
-            "size": e.get(quantity), "size_std": e.get(f"{quantity}_std"),
+            "resolved_at": f.resolved_at, "resolution": f.resolution,
+            "quantity": parameter.quantity, "size": e.get(parameter.quantity),
+            "size_std": e.get(parameter.quantity_std),
             **{k: e.get(k) for k in ("ratio_to_baseline", "ratio_ci_low", "ratio_ci_high")},
             "acknowledged_by": f.acknowledged_by, "acknowledged_at": f.acknowledged_at,
             "detector_version": f.detector_version}

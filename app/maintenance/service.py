@@ -32,13 +32,13 @@ from app.maintenance import repository
 from app.maintenance.schemas import MaintenanceEventIn, MaintenanceEventList, MaintenanceEventOut
 from app.models import MaintenanceEvent, utcnow
 from app.vehicles.repository import get_vehicle
-from detectors.decision import FAULT_KINDS, DetectorState, relearn_corner
+from detectors.decision import DetectorState, relearn_corner
+from detectors.vocabulary import DAMPER, SPRING, TYRE
 from model.parameters import CORNERS
 
-#: Kind -> the parameters it renews (None: the event touches no fault).
-RENEWS = {"tyre_inflated": ("tyre_stiffness",), "tyre_replaced": ("tyre_stiffness",),
-          "tyres_rotated": ("tyre_stiffness",), "damper_replaced": ("damper",),
-          "spring_replaced": ("spring",), "other": ()}
+#: Kind -> the fault parameters it renews (none: the event touches no fault).
+RENEWS = {"tyre_inflated": (TYRE,), "tyre_replaced": (TYRE,), "tyres_rotated": (TYRE,),
+          "damper_replaced": (DAMPER,), "spring_replaced": (SPRING,), "other": ()}
 #: Kinds done on every corner at once, without a position.
 WHOLE_CAR = ("tyres_rotated",)
 #: How far ahead of the server's clock ``at`` may lie (clocks a little apart).
@@ -79,7 +79,8 @@ def record(session: Session, vehicle_id: str, body: MaintenanceEventIn,
     _require_vehicle(session, vehicle_id)
     now = utcnow()
     at = _checked(body, now)
-    parameters = RENEWS[body.kind]
+    renewed = RENEWS[body.kind]
+    parameters = tuple(p.name for p in renewed)
     positions = list(CORNERS) if body.kind in WHOLE_CAR else [body.position]
     resolved = []
     if parameters:
@@ -93,7 +94,7 @@ def record(session: Session, vehicle_id: str, body: MaintenanceEventIn,
                 "baseline_progress_s": state.baseline.progress_s})
         resolved = repository.resolve_for_maintenance(
             session, vehicle_id, stored.detector_version if stored else None,
-            [FAULT_KINDS[name] for name in parameters], positions, at)
+            [p.kind for p in renewed], positions, at)
         notify_faults(session, vehicle_id, [("fault.resolved", f) for f in resolved])
     event = repository.add_event(session, {
         "vehicle_id": vehicle_id, "kind": body.kind, "position": body.position, "at": at,

@@ -53,11 +53,11 @@ from app.api.errors import error_responses
 from app.core.db import Database
 from app.core.errors import Unavailable
 from app.analysis.repository import OPEN_STATUSES
-from app.analysis.schemas import FaultKind
 from app.analysis.severity import SEVERITIES, severity
 from app.models import AnalysisWindowCount, AnalysisWork, DetectorStateRecord, Fault, Vehicle
 from app.webhooks import repository as webhook_repository
 from app.webhooks.schemas import DeliveryStatus
+from detectors.vocabulary import FAULT_KIND_NAMES
 from model.parameters import CORNERS
 
 MULTIPROCESS_ENV = "PROMETHEUS_MULTIPROC_DIR"
@@ -196,7 +196,7 @@ class AlertsCollector:
             return
         counts = collections.Counter((kind, position, severity(kind, estimate))
                                      for kind, position, estimate in open_rows)
-        for kind in typing.get_args(FaultKind):
+        for kind in FAULT_KIND_NAMES:
             for position in CORNERS:
                 for level in SEVERITIES:
                     faults.add_metric([kind, position, level], counts[kind, position, level])

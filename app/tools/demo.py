@@ -23,11 +23,11 @@ import httpx
 import numpy as np
 
 from app.tools.gateway_sim import DEFAULT_NODES, DriveSpec, FaultEvent, register_vehicle, simulate, upload_stream
+from detectors.vocabulary import BY_KIND, DAMPER, FAULT_PARAMETERS, SPRING, TYRE
 from model.sensors import SensorStream
 
-#: Default fault sizes, % (issue 5): tyre pressure drop (the study's 35 %), damping loss,
-#: stiffness loss.
-DEFAULT_SIZE_PCT = {"tyre": 35.0, "damper": 30.0, "spring": 25.0}
+#: Default fault sizes, %: tyre pressure drop (the study's 35 %), damping loss, stiffness loss.
+DEFAULT_SIZE_PCT = {TYRE.short: 35.0, DAMPER.short: 30.0, SPRING.short: 25.0}
 DEFAULT_FIGURE = "demo_transfer_functions.png"
 
 
@@ -79,7 +79,7 @@ class LoopbackServer:
         self.thread.join(10.0)
 
 
-def run_demo(database_url: str, minutes: float = 18.0, fault: str = "tyre",
+def run_demo(database_url: str, minutes: float = 18.0, fault: str = TYRE.short,
              size_pct: float | None = None, onset_min: float = 11.0, rate_hz: float = 1000.0,
              progress_every_min: float = 2.0, seed: int = 0,
              figure: str | Path | None = DEFAULT_FIGURE,
@@ -179,7 +179,6 @@ def transfer_function_figure(health: dict, trend, onset_min: float | None, path:
     import matplotlib.pyplot as plt
 
     from app.dashboard.transfer import corner_parameters
-    from detectors.vocabulary import FAULT_PARAMETERS
     from model.frf import corner_response
     from model.parameters import load_profile
 
@@ -239,7 +238,7 @@ def _progress_line(data_s: float, health: dict, started: dt.datetime) -> str:
     fl = health["corners"].get("front_left", {})
     current = fl.get("current") or {}
     peaks = fl.get("peaks") or {}
-    tyre = current.get("tyre_stiffness_ratio")
+    tyre = current.get(TYRE.ratio_column)
     hop = peaks.get("wheel_hop", {}).get("frequency_hz") if peaks else None
     return (f"  data {data_s / 60:5.1f} min | analysed through {_minutes(health['analyzed_through'], started):>8}"
             f" | baseline {b['status']} {b['progress_s']:.0f}/{b['required_s']:.0f} s"
@@ -256,9 +255,9 @@ def _report(health, faults, started, onset_min, fault, size_pct, timings, say) -
     if not faults:
         say("faults: none")
     for f in faults:
-        est = f["estimate"]
-        size = next((f"{k} {est[k]:+.1f} +- {est.get(k + '_std', 0):.1f}" for k in
-                     ("pressure_drop_pct", "damping_change_pct", "stiffness_change_pct") if k in est), "")
+        est, p = f["estimate"], BY_KIND[f["kind"]]
+        size = (f"{p.quantity} {est[p.quantity]:+.1f} +- {est.get(p.quantity_std, 0):.1f}"
+                if p.quantity in est else "")
         say(f"fault {f['kind']} at {f['position']} ({f['status']}): {size}; evidence from "
             f"{f['evidence_from']} ({_minutes(f['evidence_from'], started)}), detected at "
             f"{f['detected_at']} ({_minutes(f['detected_at'], started)}; onset at "

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import httpx
 import numpy as np
 
+from detectors.vocabulary import DAMPER, SHORT_NAMES, SPRING, TYRE
 from model.sensors import SensorStream
 
 DEFAULT_NODES = (
@@ -36,7 +37,8 @@ DEFAULT_NODES = (
     {"node_id": "dtps-fl", "sensor": "tyre_pressure", "position": "front_left", "sensitivity": 11.43},
     {"node_id": "can", "sensor": "speed"},
 )
-FAULT_KINDS = ("tyre", "damper", "spring")
+#: The faults a drive can carry, by the vocabulary's short names.
+FAULT_KINDS = SHORT_NAMES
 _BATCH_NAMESPACE = uuid.UUID("0b8f6f3e-5d1c-4f7e-9a55-2d2f4a1c9e10")
 
 
@@ -111,9 +113,9 @@ class DriveSpec:
             active = [f for f in self.faults if f.at_min <= t]
             of = lambda kind: {f.position: f.size_pct for f in active if f.kind == kind}  # noqa: E731
             phases.append(Phase(60.0 * t, Faults(
-                tyre_pressure_drop_pct=of("tyre"),
-                damper_scale={p: 1 - s / 100 for p, s in of("damper").items()},
-                spring_scale={p: 1 - s / 100 for p, s in of("spring").items()},
+                tyre_pressure_drop_pct=of(TYRE.short),
+                damper_scale={p: 1 - s / 100 for p, s in of(DAMPER.short).items()},
+                spring_scale={p: 1 - s / 100 for p, s in of(SPRING.short).items()},
                 payload_kg=payload, payload_x_m=self.payload_x_m)))
         return phases
 

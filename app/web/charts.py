@@ -11,10 +11,13 @@ from app.analysis.schemas import FaultOut
 from app.dashboard.schemas import TransferFunctions, Trend, WindowSpectrum
 from app.maintenance.schemas import MaintenanceEventOut
 from app.web.plots import Annotation, Series, line_chart
+from detectors.vocabulary import FAULT_PARAMETERS
 
 BASELINE, CURRENT, MEASURED = "#37474f", "#c62828", "#1565c0"
-RATIO_COLOURS = {"tyre_stiffness_ratio": ("tyre stiffness", "#1565c0"),
-                 "damper_ratio": ("damper", "#ef6c00"), "spring_ratio": ("spring", "#2e7d32")}
+#: Each fault parameter's ratio column -> its trend's label and colour.
+RATIO_COLOURS = {p.ratio_column: (p.name.replace("_", " "), colour)
+                 for p, colour in zip(FAULT_PARAMETERS, ("#1565c0", "#ef6c00", "#2e7d32"),
+                                      strict=True)}
 OUTPUT_TITLES = {"body_displacement": "Body displacement above the wheel",
                  "tyre_deflection": "Tyre deflection"}
 #: Room either side of a trend's first and last bucket, a fraction of the time span.

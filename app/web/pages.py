@@ -29,6 +29,7 @@ from app.maintenance import service as maintenance
 from app.models import utcnow
 from app.web import charts, session as sessions, view
 from app.web.session import LOGIN_COOKIE, LOGIN_TTL_S, SESSION_COOKIE, SESSION_TTL_S, WebSession
+from detectors import vocabulary
 from detectors.prognosis import MIN_WINDOWS
 from model.parameters import CORNERS
 
@@ -83,6 +84,8 @@ def _quantity(name: str) -> str:
 
 templates.env.filters.update(when=_when, ago=_ago, signed=_signed, quantity=_quantity,
                              span=_span, label=lambda s: str(s).replace("_", " ") if s else "")
+#: The templates name the fault parameters, kinds and quantities from the one table.
+templates.env.globals["vocabulary"] = vocabulary
 
 
 def _web_session(request: Request, database: DatabaseDep) -> WebSession | None:

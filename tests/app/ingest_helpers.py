@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as dt
 import gzip
 import json
+import re
 import uuid
 
 import numpy as np
@@ -87,3 +88,12 @@ def upload_all(client, token: str, batches) -> None:
     for batch in batches:
         response = post_batch(client, token, batch, compress=True)
         assert response.status_code == 201, response.text
+
+
+def sign_in(client) -> None:
+    """Sign the test client in to the dashboard with the admin token (its cookies kept)."""
+    form = client.get("/dashboard/login")
+    login_token = re.search(r'name="login_token" value="([^"]+)"', form.text).group(1)
+    signed_in = client.post("/dashboard/login", follow_redirects=False,
+                            data={"login_token": login_token, "api_key": ADMIN_TOKEN})
+    assert signed_in.status_code == 303, signed_in.text

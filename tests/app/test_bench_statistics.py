@@ -7,7 +7,10 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from app.tools.bench.statistics import CASES, Outcome, garwood_upper, table, wilson
+from app.tools.bench.statistics import (CASES, SECOND_SIM_KIND, Outcome, garwood_upper, table,
+                                        wilson)
+from detectors.vocabulary import FAULT_PARAMETERS
+from tests.support import second_sim
 
 
 def test_wilson_interval_matches_its_closed_form():
@@ -42,3 +45,11 @@ def test_table_counts_rates_and_percentiles():
     assert (row["false_alarms"], row["healthy_false_alarms"]) == (1, 1)
     assert row["monitored_vehicle_hours"] == pytest.approx(3.0)
     assert row["false_alarms_per_1000_h"] == pytest.approx(1000 / 3.0)
+
+
+def test_every_fault_parameter_has_its_kind_in_the_second_simulator():
+    """The translation into the second simulator's names covers its kinds and the table's
+    parameters, one to one."""
+    assert list(SECOND_SIM_KIND) == list(FAULT_PARAMETERS)
+    assert sorted(SECOND_SIM_KIND.values()) == sorted(second_sim.FAULT_KINDS)
+    assert {case.parameter for case in CASES} == set(FAULT_PARAMETERS)

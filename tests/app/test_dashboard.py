@@ -10,7 +10,7 @@ from collections import defaultdict
 
 import numpy as np
 import pytest
-from ingest_helpers import ADMIN, error_of
+from ingest_helpers import ADMIN, error_of, sign_in
 from sqlalchemy import create_engine, select, text
 
 from app.auth.service import issue_token
@@ -149,6 +149,30 @@ def test_the_curves_scale_the_corner_by_the_named_ratios():
         want[i] *= ratio
         assert getattr(got, symbol) == tuple(want)
     assert got.replace(k_t=ZAFIRA_2001.k_t, k=ZAFIRA_2001.k) == ZAFIRA_2001
+
+
+def test_the_pages_read_each_kinds_size(client, fleet, reader):
+    """The fault table reads a tyre's pressure drop as a pressure change (its sign turned, a
+    true minus) and a damper's change as it is, with the stds; the prognosis names each
+    quantity; the corner strip gives the three ratios of the corner's latest window."""
+    sign_in(client)
+    faults = {f["kind"]: f["estimate"] for f in client.get(
+        "/api/v1/faults", headers=reader).json()["items"]}
+    page = client.get("/dashboard/faults?status=resolved").text + client.get("/dashboard").text
+    tyre, damper = faults["tyre_under_inflation"], faults["damper_wear"]
+    minus = "\u2212"
+    assert (f"pressure {minus}{tyre['pressure_drop_pct']:.1f} ± "
+            f"{tyre['pressure_drop_pct_std']:.1f} %") in page
+    assert (f"damping {minus}{-damper['damping_change_pct']:.1f} ± "
+            f"{damper['damping_change_pct_std']:.1f} %") in page
+    vehicle = client.get("/dashboard/vehicles/zafira-001?position=front_left").text
+    for label in ("pressure drop", "damping change", "stiffness change"):
+        assert f"<td>{label} " in vehicle
+    current = client.get("/api/v1/vehicles/zafira-001/health",
+                         headers=reader).json()["corners"]["front_left"]["current"]
+    assert (f"tyre {current['tyre_stiffness_ratio']['value']:.2f} · damper "
+            f"{current['damper_ratio']['value']:.2f} · spring "
+            f"{current['spring_ratio']['value']:.2f}") in vehicle
 
 
 @pytest.mark.slow

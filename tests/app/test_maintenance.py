@@ -9,7 +9,7 @@ import datetime as dt
 import re
 
 import pytest
-from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, error_of, register, upload_all
+from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, error_of, register, sign_in, upload_all
 from sqlalchemy import text
 from test_analysis import T0, _worker
 from webhook_receiver import receiving
@@ -21,8 +21,9 @@ from app.tools.bench.dashboard import seed_example
 from app.core.config import Settings
 from app.tools.gateway_sim import stream_batches
 from app.webhooks.deliverer import Deliverer
-from detectors.baseline import PARAMETERS, Baseline, ParameterBaseline
+from detectors.baseline import Baseline, ParameterBaseline
 from detectors.decision import DetectorState, relearn_corner
+from detectors.vocabulary import PARAMETER_NAMES
 
 SECRET = "a-receiver-secret-0123456789"
 
@@ -71,7 +72,7 @@ def test_a_relearning_corner_loses_its_gain_prior_and_keeps_its_other_levels():
     """Detectors' relearn on a ready two-corner baseline: the corner is identified
     unconditioned while it learns (no u prior); its damper and spring levels stay."""
     level = ParameterBaseline(log_ratio=-0.01, std=0.01, tau=0.0, n_windows=20)
-    corner = {name: level for name in PARAMETERS}
+    corner = {name: level for name in PARAMETER_NAMES}
     ready = Baseline(status="ready", progress_s=600.0, levels={"front_left": corner,
                                                                "rear_left": corner},
                      gain_levels={"front_left": level, "rear_left": level})
@@ -184,19 +185,10 @@ def test_a_replaced_tyre_is_learned_anew_and_the_receiver_is_told(client, settin
     assert got[1]["fault"]["resolution"] == "maintenance"
 
 
-def _signed_in(client) -> None:
-    """Sign the test client in to the dashboard with the admin token (its cookies kept)."""
-    form = client.get("/dashboard/login")
-    login_token = re.search(r'name="login_token" value="([^"]+)"', form.text).group(1)
-    signed_in = client.post("/dashboard/login", follow_redirects=False,
-                            data={"login_token": login_token, "api_key": ADMIN_TOKEN})
-    assert signed_in.status_code == 303, signed_in.text
-
-
 def test_the_vehicle_page_marks_events_on_its_charts_and_shows_severity(client, fleet):
     _post(client, "zafira-001", kind="tyre_inflated", position="front_left",
           at=(fleet["now"] - dt.timedelta(hours=2)).isoformat())
-    _signed_in(client)
+    sign_in(client)
     page = client.get("/dashboard/vehicles/zafira-001?position=front_left&resolution=hour").text
     charts = re.findall(r"<svg.*?</svg>", page, flags=re.S)
     assert len(charts) >= 3

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from detectors.baseline import ParameterBaseline
-from detectors.decision import QUANTITIES
 from detectors.pipeline import analyse_stream
-from detectors.prognosis import (LIMITS, MIN_WINDOWS, baseline_warnings, corner_prognoses,
-                                 days_to_limit, fit_trend, prognosis)
+from detectors.prognosis import (MIN_WINDOWS, baseline_warnings, corner_prognoses, days_to_limit,
+                                 fit_trend, prognosis)
+from detectors.vocabulary import BY_NAME
 from model.parameters import ZAFIRA_2001, Faults, load_profile, tyre_stiffness_ratio
 from model.sensors import Phase, RoadSegment, simulate_drive
 
@@ -100,7 +100,7 @@ def test_suspension_wear_in_percent(name):
     -30 %) or five (spring, -25 %) days to go."""
     t = _times(np.random.default_rng(2))
     p = prognosis(name, t, np.log(0.8 - 0.01 * t), np.full(t.size, 0.01), PARAMS)
-    quantity, limit = QUANTITIES[name], LIMITS[name]
+    quantity, limit = BY_NAME[name].quantity, BY_NAME[name].limit_pct
     assert (p.quantity, p.limit) == (quantity, limit)
     assert p.now == pytest.approx(-20.0, abs=1e-9)
     assert p.rate_per_day == pytest.approx(-1.0, rel=1e-9)

@@ -40,6 +40,8 @@ from detectors.baseline import ParameterBaseline
 from detectors.decision import Baseline, DetectorState
 from detectors.identification import CornerIdentification, Estimate, Peak, corner_peaks
 from detectors.version import DETECTOR_VERSION
+from detectors.vocabulary import (DAMPER, FAULT_KIND_NAMES, FAULT_PARAMETERS, PARAMETER_NAMES,
+                                  PEAK_QUANTITIES, PEAKS, SPRING, TYRE, peak_column)
 from model.parameters import CORNERS, ZAFIRA_2001, pressure_drop_pct
 
 N_VEHICLES = 1000
@@ -48,6 +50,8 @@ WINDOWS_PER_DAY = 2
 BATCHES_PER_DAY = 2
 FAULT_EVERY_DAYS = 30
 REPEATS = 5
+#: The seeded windows' relative std of each fault parameter's ratio.
+RATIO_STD = {TYRE.name: 0.03, DAMPER.name: 0.04, SPRING.name: 0.03}
 #: The windows' unique key: its name on PostgreSQL (the naming convention's, cut to 63
 #: characters with a hash), and SQLite's automatic name for a unique constraint's index.
 WINDOWS_KEY = ("uq_analysis_windows_vehicle_id_position_started_at_dete_383b",
@@ -79,11 +83,11 @@ def _state(levels: dict[str, dict[str, float]], peaks: dict[str, dict[str, float
 def _peaks(ratios: dict[str, float], position: str) -> dict[str, float]:
     """Body and wheel-hop peak frequencies and damping ratios of the profile at these ratios."""
     peaks = corner_peaks(corner_parameters(ZAFIRA_2001, position, ratios), position)
-    return {f"{name}_{q}": peaks[name][i] for name in ("body", "wheel_hop")
-            for i, q in enumerate(("frequency_hz", "damping_ratio"))}
+    return {peak_column(name, q): peaks[name][i] for name in PEAKS
+            for i, q in enumerate(PEAK_QUANTITIES)}
 
 
-def _identification(position: str, at: dt.datetime, tyre_ratio: float,
+def _identification(position: str, at: dt.datetime, ratios: dict[str, float],
                     peaks: dict[str, float]) -> dict:
     """A usable window's identification (what the analysis worker stores), for the seed."""
     def est(value: float, rel_std: float) -> Estimate:
@@ -93,15 +97,14 @@ def _identification(position: str, at: dt.datetime, tyre_ratio: float,
         return Peak(est(peaks[f"{name}_frequency_hz"], 0.01), est(peaks[f"{name}_damping_ratio"],
                                                                     0.05), est(1.0, 0.1))
 
-    theta = (math.log(tyre_ratio), 0.0, 0.0, 0.0)
+    theta = (*(math.log(ratios[name]) for name in PARAMETER_NAMES), 0.0)
     return CornerIdentification(
         position=position, start_s=at.timestamp(), end_s=at.timestamp() + 60.0, usable=True,
         reason="ok", mean_speed_kmh=50.0, theta=theta,
         covariance=tuple(tuple(0.03**2 if i == j else 0.0 for j in range(4)) for i in range(4)),
-        tyre_stiffness_ratio=est(tyre_ratio, 0.03), damper_ratio=est(1.0, 0.04),
-        spring_ratio=est(1.0, 0.03), sprung_mass_ratio=est(1.0, 0.02),
-        road_gd_n0_m3=est(16e-6, 0.1), body=peak("body"),
-        wheel_hop=peak("wheel_hop")).to_dict()
+        **{p.ratio_column: est(ratios[p.name], RATIO_STD[p.name]) for p in FAULT_PARAMETERS},
+        sprung_mass_ratio=est(1.0, 0.02), road_gd_n0_m3=est(16e-6, 0.1),
+        **{name: peak(name) for name in PEAKS}).to_dict()
 
 
 def seed_example(database: Database, now: dt.datetime | None = None, days: int = 14,
@@ -119,7 +122,7 @@ def seed_example(database: Database, now: dt.datetime | None = None, days: int =
     now = (now or utcnow()).replace(minute=0, second=0, microsecond=0)
     start = now - dt.timedelta(days=days)
     step = dt.timedelta(days=1) / windows_per_day
-    healthy = {"tyre_stiffness": 1.0, "damper": 1.0, "spring": 1.0}
+    healthy = {name: 1.0 for name in PARAMETER_NAMES}
     base_peaks = {p: _peaks(healthy, p) for p in CORNERS}
     vehicles = ["zafira-001", "zafira-002", "zafira-003", "zafira-004"]
     windows, batches, tyre_fl = [], [], []
@@ -134,6 +137,7 @@ def seed_example(database: Database, now: dt.datetime | None = None, days: int =
                 if vehicle_id == "zafira-001" and position == "front_left":
                     tyre_fl.append((at, r))
                 peaks = base_peaks[position]
+                ratios = {**healthy, TYRE.name: r}
                 windows.append(dict(
                     vehicle_id=vehicle_id, position=position, started_at=at,
                     ended_at=at + dt.timedelta(seconds=60), detector_version=DETECTOR_VERSION,
@@ -144,10 +148,10 @@ def seed_example(database: Database, now: dt.datetime | None = None, days: int =
                     wheel_hop_damping_ratio_std=0.01,
                     body_frequency_hz=peaks["body_frequency_hz"], body_frequency_hz_std=0.02,
                     body_damping_ratio=peaks["body_damping_ratio"], body_damping_ratio_std=0.01,
-                    tyre_stiffness_ratio=r, tyre_stiffness_ratio_std=0.03,
-                    damper_ratio=1.0, damper_ratio_std=0.04, spring_ratio=1.0,
-                    spring_ratio_std=0.03, sprung_mass_ratio=1.0, road_gd_n0_m3=16e-6,
-                    identification=_identification(position, at, r, {
+                    **{p.ratio_column: ratios[p.name] for p in FAULT_PARAMETERS},
+                    **{p.ratio_std_column: RATIO_STD[p.name] for p in FAULT_PARAMETERS},
+                    sprung_mass_ratio=1.0, road_gd_n0_m3=16e-6,
+                    identification=_identification(position, at, ratios, {
                         **peaks, "wheel_hop_frequency_hz": peaks["wheel_hop_frequency_hz"]
                         * r ** 0.5}),
                     analysed_by="seed"))
@@ -167,29 +171,29 @@ def seed_example(database: Database, now: dt.datetime | None = None, days: int =
                 ended_at=at + dt.timedelta(seconds=60), n_samples=120000,
                 fingerprint="0" * 64, late=vehicle_id == "zafira-001" and hour % 24 == 7,
                 gap_before=gap, received_at=at + dt.timedelta(seconds=70)))
-    current = {**healthy, "tyre_stiffness": 0.8}
+    current = {**healthy, TYRE.name: 0.8}
     cur_peaks = _peaks(current, "front_left")
-    evidence = {"baseline_tyre_stiffness_ratio": 1.0, "current_tyre_stiffness_ratio": 0.8,
+    evidence = {f"baseline_{TYRE.ratio_column}": 1.0, f"current_{TYRE.ratio_column}": 0.8,
                 **{f"baseline_{q}": v for q, v in base_peaks["front_left"].items()},
                 **{f"current_{q}": v for q, v in cur_peaks.items()}}
     drop = float(pressure_drop_pct(0.8, ZAFIRA_2001.tyre_carcass_share))
     faults = [
         dict(fault_id=uuid.uuid5(uuid.NAMESPACE_URL, "zafira-001/tyre"), vehicle_id="zafira-001",
-             fault_key="front_left/tyre_stiffness/1", kind="tyre_under_inflation",
+             fault_key=f"front_left/{TYRE.name}/1", kind=TYRE.kind,
              position="front_left", status="open", detected_at=now - dt.timedelta(days=2),
              evidence_from=now - dt.timedelta(days=3),
              estimate={"ratio_to_baseline": 0.8, "ratio_ci_low": 0.77, "ratio_ci_high": 0.83,
-                       "pressure_drop_pct": drop, "pressure_drop_pct_std": 3.4,
-                       "stiffness_change_pct": -20.0},
+                       TYRE.quantity: drop, TYRE.quantity_std: 3.4, SPRING.quantity: -20.0},
              evidence=evidence, detector_version=DETECTOR_VERSION),
         dict(fault_id=uuid.uuid5(uuid.NAMESPACE_URL, "zafira-001/damper"),
-             vehicle_id="zafira-001", fault_key="rear_right/damper/1", kind="damper_wear",
+             vehicle_id="zafira-001", fault_key=f"rear_right/{DAMPER.name}/1", kind=DAMPER.kind,
              position="rear_right", status="resolved", detected_at=now - dt.timedelta(days=10),
              evidence_from=now - dt.timedelta(days=10, hours=1),
              resolved_at=now - dt.timedelta(days=8), resolution="returned_to_baseline",
              estimate={"ratio_to_baseline": 0.7, "ratio_ci_low": 0.62, "ratio_ci_high": 0.79,
-                       "damping_change_pct": -30.0, "damping_change_pct_std": 5.0},
-             evidence={"baseline_damper_ratio": 1.0, "current_damper_ratio": 0.7,
+                       DAMPER.quantity: -30.0, DAMPER.quantity_std: 5.0},
+             evidence={f"baseline_{DAMPER.ratio_column}": 1.0,
+                       f"current_{DAMPER.ratio_column}": 0.7,
                        **{f"baseline_{q}": v for q, v in base_peaks["rear_right"].items()},
                        **{f"current_{q}": v for q, v in base_peaks["rear_right"].items()}},
              detector_version=DETECTOR_VERSION),
@@ -291,12 +295,16 @@ def seed_fleet(engine: Engine, now: dt.datetime, n_vehicles: int = N_VEHICLES,
     per_vehicle_windows = days * windows_per_day * 4
     per_vehicle_batches = days * BATCHES_PER_DAY
     per_vehicle_faults = days // FAULT_EVERY_DAYS
-    kinds = "CASE i % 3 WHEN 0 THEN 'tyre_under_inflation' WHEN 1 THEN 'damper_wear' " \
-            "ELSE 'spring_weakening' END"
+    kinds = (f"CASE i % {len(FAULT_KIND_NAMES)} "
+             + "".join(f"WHEN {k} THEN '{kind}' " for k, kind in enumerate(FAULT_KIND_NAMES[:-1]))
+             + f"ELSE '{FAULT_KIND_NAMES[-1]}' END")
     corner = "CASE {x} WHEN 0 THEN 'front_left' WHEN 1 THEN 'front_right' " \
              "WHEN 2 THEN 'rear_left' ELSE 'rear_right' END"
     state = json.dumps(DetectorState().to_dict())
     window_step_s = 86400 // windows_per_day
+    ratio = {TYRE.name: "1.0 - (i % 11) * 0.001", DAMPER.name: "1.0", SPRING.name: "1.0"}
+    ratio_columns = ", ".join(f"{p.ratio_column}, {p.ratio_std_column}" for p in FAULT_PARAMETERS)
+    ratio_values = ", ".join(f"{ratio[p.name]}, {RATIO_STD[p.name]}" for p in FAULT_PARAMETERS)
     statements = [
         (_SERIES[d].format(n=n_vehicles) +
          f"INSERT INTO vehicles (vehicle_id, profile, parameters, registered_at) "
@@ -313,15 +321,13 @@ def seed_fleet(engine: Engine, now: dt.datetime, n_vehicles: int = N_VEHICLES,
          "INSERT INTO analysis_windows (vehicle_id, position, started_at, ended_at, "
          "detector_version, usable, reason, moving_s, mean_speed_kmh, wheel_hop_frequency_hz, "
          "wheel_hop_frequency_hz_std, wheel_hop_damping_ratio, body_frequency_hz, "
-         "body_frequency_hz_std, body_damping_ratio, tyre_stiffness_ratio, "
-         "tyre_stiffness_ratio_std, damper_ratio, damper_ratio_std, spring_ratio, "
-         "spring_ratio_std, analysed_by, analysed_at) "
+         f"body_frequency_hz_std, body_damping_ratio, {ratio_columns}, analysed_by, analysed_at) "
          f"SELECT {vid.format(x=f'i / {per_vehicle_windows}')}, {corner.format(x='i % 4')}, "
          f"{tm.format(x=f'{t0} + (i % {per_vehicle_windows}) / 4 * {window_step_s}')}, "
          f"{tm.format(x=f'{t0} + (i % {per_vehicle_windows}) / 4 * {window_step_s} + 60')}, "
          f"'{DETECTOR_VERSION}', {_TRUE[d]}, 'ok', 60.0, 50.0, "
          "8.9 + (i % 7) * 0.01, 0.1, 0.3, 1.2 + (i % 5) * 0.01, 0.02, 0.25, "
-         "1.0 - (i % 11) * 0.001, 0.03, 1.0, 0.04, 1.0, 0.03, 'seed', "
+         f"{ratio_values}, 'seed', "
          f"{tm.format(x=t0)} FROM seq"),
         (_SERIES[d].format(n=n_vehicles * per_vehicle_batches) +
          "INSERT INTO batches (batch_id, vehicle_id, gateway_id, sequence, started_at, ended_at, "
@@ -372,7 +378,7 @@ def measure(database_url: str, now: dt.datetime) -> dict:
     seed_s = time.perf_counter() - t
     out = {"seed_s": seed_s, "rows": counts, "queries": {}}
     with database.read() as session:
-        baseline_s = _median_s(session, text("SELECT avg(tyre_stiffness_ratio) "
+        baseline_s = _median_s(session, text(f"SELECT avg({TYRE.ratio_column}) "
                                              "FROM analysis_windows"))
         out["baseline_full_read_s"] = baseline_s
         for name, statement in bench_statements(now, "fleet-0421").items():

@@ -37,13 +37,13 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-FAULTS = (("tyre", 10.0), ("tyre", 20.0), ("tyre", 35.0), ("damper", 30.0), ("spring", 25.0))
-TARGET_MIN = {("tyre", 10.0): 10.0, ("tyre", 20.0): 3.0, ("tyre", 35.0): 1.0,
-              ("damper", 30.0): 5.0, ("spring", 25.0): 10.0}
+from detectors.vocabulary import BY_SHORT, DAMPER, SPRING, TYRE
+
+#: (short name, size %) -> the driving minutes its detection is targeted at.
+TARGET_MIN = {(TYRE.short, 10.0): 10.0, (TYRE.short, 20.0): 3.0, (TYRE.short, 35.0): 1.0,
+              (DAMPER.short, 30.0): 5.0, (SPRING.short, 25.0): 10.0}
+FAULTS = tuple(TARGET_MIN)
 FAULT_DRIVE_MIN = 12.0
-ESTIMATE_KEY = {"tyre": "pressure_drop_pct", "damper": "damping_change_pct",
-                "spring": "stiffness_change_pct"}
-KIND = {"tyre": "tyre_under_inflation", "damper": "damper_wear", "spring": "spring_weakening"}
 #: Case n's drive starts n days before yesterday 06:00 UTC (each case is a vehicle of its own).
 T0 = (dt.datetime.now(dt.timezone.utc) - dt.timedelta(days=1)).replace(hour=6, minute=0, second=0,
                                                                         microsecond=0)
@@ -141,15 +141,16 @@ def evaluate(case: Case, faults: list[dict]) -> dict:
         return {"false_alarms": len(faults), "monitored_h": (case.spec.minutes - ready) / 60}
     kind, size = case.fault
     before = [f for f in faults if at(f) <= case.onset_min]
-    hits = [f for f in faults if at(f) > case.onset_min and f["kind"] == KIND[kind]
+    parameter = BY_SHORT[kind]
+    hits = [f for f in faults if at(f) > case.onset_min and f["kind"] == parameter.kind
             and f["position"] == "front_left"]
     out = {"false_alarms": len(before) + len([f for f in faults if f not in before and f not in hits]),
            "monitored_h": (case.onset_min - ready) / 60, "detected": bool(hits)}
     if hits:
         first = min(hits, key=at)
         out["minutes_to_detect"] = _moving_min(case.spec, case.onset_min, at(first))
-        truth = size if kind == "tyre" else -size
-        out["size_error_pct"] = first["estimate"][ESTIMATE_KEY[kind]] - truth
+        out["size_error_pct"] = (first["estimate"][parameter.quantity]
+                                 - parameter.loss_sign * size)
     return out
 
 

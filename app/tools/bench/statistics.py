@@ -40,6 +40,8 @@ from pathlib import Path
 import numpy as np
 import scipy.stats
 
+from detectors.vocabulary import DAMPER, SPRING, TYRE, FaultParameter
+
 #: Driving minutes simulated after the onset (the longest target is 10).
 AFTER_ONSET_DRIVING_MIN = 12.0
 #: Driving seconds before the onset: the 10-minute baseline and one more minute.
@@ -51,10 +53,11 @@ SECOND_BATCH = 16
 
 @dataclass(frozen=True)
 class FaultCase:
-    """A fault injected at the front left: second_sim's kind, size (%), target (driving min)."""
+    """A fault injected at the front left: its parameter, size (% lost), target (driving
+    min)."""
 
     name: str
-    kind: str  #: "tyre_pressure" | "damper" | "spring"
+    parameter: FaultParameter
     size_pct: float
     target_min: float
     mix: str = "mixed"
@@ -63,22 +66,19 @@ class FaultCase:
 
 
 CASES = (
-    FaultCase("tyre -35 %", "tyre_pressure", 35.0, 1.0),
-    FaultCase("tyre -20 %", "tyre_pressure", 20.0, 3.0),
-    FaultCase("tyre -10 %", "tyre_pressure", 10.0, 10.0),
-    FaultCase("damper -30 %", "damper", 30.0, 5.0),
-    FaultCase("spring -25 %", "spring", 25.0, 10.0),
-    FaultCase("urban, tyre -35 %", "tyre_pressure", 35.0, 3.0, mix="urban"),
-    FaultCase("AC-coupled 0.3-0.5 Hz, tyre -20 %", "tyre_pressure", 20.0, 3.0, highpass_hz=0.4),
-    FaultCase("car 30 % off profile, tyre -20 %", "tyre_pressure", 20.0, 3.0, offset_pct=30.0),
+    FaultCase("tyre -35 %", TYRE, 35.0, 1.0),
+    FaultCase("tyre -20 %", TYRE, 20.0, 3.0),
+    FaultCase("tyre -10 %", TYRE, 10.0, 10.0),
+    FaultCase("damper -30 %", DAMPER, 30.0, 5.0),
+    FaultCase("spring -25 %", SPRING, 25.0, 10.0),
+    FaultCase("urban, tyre -35 %", TYRE, 35.0, 3.0, mix="urban"),
+    FaultCase("AC-coupled 0.3-0.5 Hz, tyre -20 %", TYRE, 20.0, 3.0, highpass_hz=0.4),
+    FaultCase("car 30 % off profile, tyre -20 %", TYRE, 20.0, 3.0, offset_pct=30.0),
 )
-#: The contract's kind, estimate key and sign of each second_sim fault kind.
-CONTRACT = {"tyre_pressure": ("tyre_under_inflation", "pressure_drop_pct", 1.0),
-            "damper": ("damper_wear", "damping_change_pct", -1.0),
-            "spring": ("spring_weakening", "stiffness_change_pct", -1.0)}
+#: Each fault parameter's kind in the second simulator, which is written from the spec alone
+#: and so names the faults its own way (tests/support/second_sim.FAULT_KINDS).
+SECOND_SIM_KIND = {TYRE: "tyre_pressure", DAMPER: "damper", SPRING: "spring"}
 HEALTHY_MIXES = ("mixed", "urban", "rural", "motorway")
-#: The project simulator's name of each second_sim fault kind (app.tools.gateway_sim.FaultEvent).
-PROJECT_KIND = {"tyre_pressure": "tyre", "damper": "damper", "spring": "spring"}
 
 
 def _second_sim():
@@ -114,9 +114,9 @@ def _outcome(simulator: str, case: FaultCase | None, analysis, t_s: np.ndarray,
     end = analysis.windows[-1].end_s
     if ready is None:
         return Outcome(simulator, case and case.name, None, None, 0, 0.0)
-    kind = CONTRACT[case.kind] if case else None
-    hits = [(t, f) for t, f in steps if case and f.kind == kind[0] and f.position == "front_left"
-            and t > onset_s]
+    parameter = case.parameter if case else None
+    hits = [(t, f) for t, f in steps if case and f.kind == parameter.kind
+            and f.position == "front_left" and t > onset_s]
     false = [f for t, f in steps if not any(f is g for _, g in hits)]
     monitored_until = onset_s if case else end
     monitored_h = max(0.0, monitored_until - ready) / 3600.0
@@ -126,7 +126,7 @@ def _outcome(simulator: str, case: FaultCase | None, analysis, t_s: np.ndarray,
     drive = lambda t: float(np.interp(t, t_s, driving_s))  # noqa: E731
     minutes = (drive(t_hit) - drive(onset_s)) / 60.0
     latest = next((f for f in analysis.state.open_faults if f.key == first.key), first)
-    error = latest.estimate[kind[1]] - kind[2] * case.size_pct
+    error = latest.estimate[parameter.quantity] - parameter.loss_sign * case.size_pct
     return Outcome(simulator, case.name, minutes, float(error), len(false), monitored_h)
 
 
@@ -153,7 +153,8 @@ def _second_batch(jobs: list[tuple[FaultCase | None, int, str]]) -> list[Outcome
         if case:
             onset = float(np.interp(ONSET_AFTER_DRIVING_S, driving, grid)) + float(
                 np.random.default_rng(seed + 2).uniform(0.0, 30.0))
-            v = dataclasses.replace(v, fault=ss.Fault(case.kind, "front_left", case.size_pct, onset))
+            v = dataclasses.replace(v, fault=ss.Fault(SECOND_SIM_KIND[case.parameter], "front_left",
+                                                     case.size_pct, onset))
             end = float(np.interp(np.interp(onset, grid, driving) + 60 * AFTER_ONSET_DRIVING_MIN,
                                   driving, grid))
         else:
@@ -190,7 +191,7 @@ def _project_vehicle(job: tuple[FaultCase | None, int, str]) -> list[Outcome]:
         end = float(np.interp(np.interp(onset, grid, driving) + 60 * AFTER_ONSET_DRIVING_MIN,
                               driving, grid))
         spec = dataclasses.replace(spec, minutes=end / 60.0, faults=(
-            FaultEvent(PROJECT_KIND[case.kind], case.size_pct, onset / 60.0),))
+            FaultEvent(case.parameter.short, case.size_pct, onset / 60.0),))
     params = load_profile()
     if case is None or case.offset_pct:  # a car off its profile at every corner
         rng_offset = np.random.default_rng(seed + 3)
