@@ -129,8 +129,20 @@ class VehicleParameters:
         return 1e3 * self.dtps_gain_kpa_per_mm * (p + p_atm) / (self.tyre_pressure_bar + p_atm)
 
     def replace(self, **changes) -> "VehicleParameters":
-        """A copy with some fields changed (validated again)."""
-        return dataclasses.replace(self, **changes)
+        """A copy with some fields changed (validated again). What :func:`dataclasses.replace`
+        does, without its keyword ``__init__``: the fit scales a corner (a copy) some 70 times a
+        window, and this takes 8 us where that takes 11 (6 of them the validation)."""
+        unknown = changes.keys() - _FIELD_NAMES
+        if unknown:
+            raise TypeError(f"VehicleParameters has no field {', '.join(sorted(unknown))}")
+        new = object.__new__(VehicleParameters)
+        new.__dict__.update(self.__dict__)
+        new.__dict__.update(changes)
+        new.__post_init__()
+        return new
+
+
+_FIELD_NAMES = frozenset(f.name for f in dataclasses.fields(VehicleParameters))
 
 
 def _require_positive(name: str, value: float) -> None:

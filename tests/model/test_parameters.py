@@ -53,3 +53,13 @@ def test_an_unknown_corner_is_refused_naming_the_field():
         scale_parameters(ZAFIRA_2001, {"c": {"front_middle": 0.5}})
     with pytest.raises(ParameterError, match="^damper_scale: unknown corner 'rear'"):
         Faults(damper_scale={"rear": 0.5})
+
+
+def test_a_copy_is_dataclasses_replace_validated_again():
+    changes = {"k_t": (1.5e5,) * 4, "m_s": 1200.0, "name": "copy"}
+    assert ZAFIRA_2001.replace(**changes) == dataclasses.replace(ZAFIRA_2001, **changes)
+    assert ZAFIRA_2001.replace().name == ZAFIRA_2001.name
+    with pytest.raises(ParameterError, match=r"^k\[rear_left\]: "):
+        ZAFIRA_2001.replace(k=(1.0, 1.0, -1.0, 1.0))
+    with pytest.raises(TypeError, match="no field k_tf"):
+        ZAFIRA_2001.replace(k_tf=1.0)
