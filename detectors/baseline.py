@@ -36,15 +36,12 @@ from typing import Mapping
 import numpy as np
 
 from .identification import GAIN_DRIFT, MONITORED, CornerIdentification, GainPrior, conditioned
-from .vocabulary import PARAMETER_NAMES, PEAK_COLUMNS, PEAKS, peak_column
-from .vocabulary import PEAK_QUANTITIES as _PER_PEAK
+from .vocabulary import PARAMETER_NAMES, PEAK_QUANTITIES, PEAKS, peak_column
 
 #: Moving data that makes a baseline, s (gateway protocol: 10 minutes).
 BASELINE_MOVING_S = 600.0
 #: Index of u in the monitored vector.
 _GAIN = MONITORED.index("dtps_gain_to_tyre")
-#: The peaks' quantities a baseline keeps (``peaks[position]``), by their window columns.
-PEAK_QUANTITIES = PEAK_COLUMNS
 
 
 @dataclass(frozen=True)
@@ -62,9 +59,9 @@ class ParameterBaseline:
 
 
 def peak_values(result: CornerIdentification) -> dict[str, float]:
-    """The evidence quantities (:data:`PEAK_QUANTITIES`) of one identification."""
+    """The evidence quantities (the vocabulary's ``PEAK_COLUMNS``) of one identification."""
     return {peak_column(peak, q): getattr(getattr(result, peak), q).value
-            for peak in PEAKS for q in _PER_PEAK}
+            for peak in PEAKS for q in PEAK_QUANTITIES}
 
 
 @dataclass(frozen=True)

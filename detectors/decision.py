@@ -93,8 +93,6 @@ K_REF = 0.5
 Z_CLIP = 4.0
 RESOLVE_LOG_ODDS = float(np.log(1000.0))
 TRACE_WINDOWS = 120
-#: Parameter -> the kind of fault its chain raises (the vocabulary's, as a mapping).
-FAULT_KINDS = {p.name: p.kind for p in FAULT_PARAMETERS}
 
 
 def siegmund_arl(h: float, k: float = K_REF) -> float:
@@ -290,7 +288,8 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
         return run, None, None
     mean, sum_w = _size(run)
     d_std = float(np.hypot(1 / np.sqrt(sum_w), level.std))
-    fault = Fault(key=f"{FAULT_KINDS[name]}:{position}:{start:.3f}", kind=FAULT_KINDS[name],
+    kind = BY_NAME[name].kind
+    fault = Fault(key=f"{kind}:{position}:{start:.3f}", kind=kind,
                   position=position, status="open", evidence_from_s=start,
                   detected_at_s=result.end_s, resolved_at_s=None,
                   estimate=_estimate(name, mean - level.log_ratio, d_std, params),

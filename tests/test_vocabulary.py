@@ -81,7 +81,6 @@ SPELLINGS = {s for p in FAULT_PARAMETERS for s in (p.kind, p.quantity, p.quantit
 LISTED = {s for p in FAULT_PARAMETERS for s in (p.name, p.short)}
 #: Files that still spell the table, each its owner's to move over (the analysis service and
 #: the command line are being split); a file that no longer does must leave the list.
-NOT_YET = {"app/analysis/service.py", "app/cli/analysis_commands.py", "app/cli/model_commands.py"}
 
 
 def _docs(tree: ast.AST) -> set[int]:
@@ -122,14 +121,17 @@ SOURCES = sorted(p for package in ("app", "detectors", "model") for pattern in (
                  for p in (ROOT / package).rglob(pattern) if p.name != "vocabulary.py")
 
 
-def test_the_scan_finds_a_spelling():
-    """The scan sees what it is for (a scan that found nothing would pass the rule below)."""
-    assert _spelled(ROOT / "app/analysis/service.py")
+def test_the_scan_finds_a_spelling(tmp_path):
+    """The scan sees what it is for (a scan that found nothing would pass the rule below), and
+    not in a docstring."""
+    source = tmp_path / "spells.py"
+    source.write_text('"""damper_wear in a docstring is fine."""\n'
+                      'KIND = "damper_wear"\nNAMES = ("tyre_stiffness", "spring")\n')
+    assert [line.split(": ")[0] for line in _spelled(source)] == ["spells.py:2", "spells.py:3"]
 
 
 def test_only_the_table_spells_the_vocabulary():
     """Every module and template takes the kinds, quantities, ratio columns and the lists of
     parameters from detectors.vocabulary (docstrings and API descriptions may name them)."""
     spelled = {str(p.relative_to(ROOT)): _spelled(p) for p in SOURCES}
-    assert {p: found for p, found in spelled.items() if found and p not in NOT_YET} == {}
-    assert {p for p in NOT_YET if not spelled[p]} == set()
+    assert {p: found for p, found in spelled.items() if found} == {}

@@ -7,6 +7,7 @@ import json
 import sys
 
 from app.cli.options import NODE_RATE_HZ, bounded, output_file
+from detectors.vocabulary import SHORT_NAMES, TYRE
 
 
 def cmd_demo(args) -> int:
@@ -29,7 +30,7 @@ def register(subparsers) -> None:
     p.add_argument("--minutes", type=bounded(11.0, 24 * 60.0, "min", low_open=False),
                    default=18.0,
                    help="minutes of driving simulated, [11, 1440] (10 of baseline, then the fault)")
-    p.add_argument("--fault", choices=["tyre", "damper", "spring", "none"], default="tyre",
+    p.add_argument("--fault", choices=[*SHORT_NAMES, "none"], default=TYRE.short,
                    help="front-left fault from minute 11 (after the 10-minute baseline)")
     p.add_argument("--size-pct", type=bounded(0.0, 99.0, "%"), default=None,
                    help="fault size, %% (default tyre 35, damper 30, spring 25)")

@@ -117,7 +117,8 @@ def cmd_profiles(args) -> int:
 def cmd_frf(args) -> int:
     from app.tools.figures import tyre_scale_label
     from model.frf import frequency_response
-    from model.parameters import pressure_drop_pct
+    from detectors.vocabulary import TYRE
+    from model.parameters import CORNERS, pressure_drop_pct, scale_parameters
     from model.system import state_space
     params = vehicle_parameters(args)
     if args.f_max_hz <= args.f_min_hz:
@@ -126,14 +127,15 @@ def cmd_frf(args) -> int:
         raise CLIError("--input road needs --speed-kmh (the rear axle's delay)")
     f = np.linspace(args.f_min_hz, args.f_max_hz, args.n_freq)
     scales = args.tyre_stiffness_scale
-    systems = [state_space(params.replace(k_t=tuple(s * k for k in params.k_t))) for s in scales]
+    systems = [state_space(scale_parameters(params, {TYRE.symbol: dict.fromkeys(CORNERS, s)}))
+               for s in scales]
     fr = frequency_response(systems, f, [args.output], [args.input], speed_kmh=args.speed_kmh)
     curves = []
     for i, s in enumerate(scales):
         h = fr.H[i, :, 0, 0]
         k = int(np.argmax(np.abs(h)))
         curves.append({"tyre_stiffness_scale": s,
-                       "pressure_drop_pct": float(pressure_drop_pct(s, params.tyre_carcass_share)),
+                       TYRE.quantity: float(pressure_drop_pct(s, params.tyre_carcass_share)),
                        "peak_frequency_hz": float(f[k]),
                        "peak_magnitude": float(abs(h[k])),
                        "magnitude": np.abs(h).tolist(), "phase_rad": np.angle(h).tolist()})
