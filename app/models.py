@@ -149,8 +149,9 @@ class Batch(Base):
 
     ``fingerprint`` is the SHA-256 of the parsed, converted content. ``late``
     says a ``sequence`` of the same gateway at or above its own (a higher one, or
-    the same under another batch_id) was already stored when it arrived; ``gap_before`` counts the sequence numbers skipped between the
-    highest stored one and this batch at its arrival (0 when none).
+    the same under another batch_id) was already stored when it arrived; ``gap_before``
+    counts the sequence numbers skipped between the highest stored one and this batch at its
+    arrival (0 when none).
     """
 
     __tablename__ = "batches"
@@ -209,7 +210,8 @@ class Chunk(Base):
 
 
 class AnalysisWork(Base):
-    """A vehicle with stored data not yet analysed: the analysis worker's queue, one row per vehicle.
+    """A vehicle with stored data not yet analysed: the analysis worker's queue, one row per
+    vehicle.
 
     Ingestion upserts the row in the batch's own transaction, widening
     [``pending_from``, ``pending_until``) to the batch's data time and bumping
@@ -232,7 +234,7 @@ class AnalysisWork(Base):
     claimed_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
 
 
-# --- analysis (issue 5): windows, detector state, faults, the batch ledger ----------------
+# --- analysis: windows, detector state, faults, the batch ledger ---------------------------
 
 class AnalysisWindow(Base):
     """One analysis window at one corner: data times [started_at, ended_at), what was identified.
@@ -280,6 +282,23 @@ class AnalysisWindow(Base):
     identification: Mapped[dict | None] = mapped_column(JSON)
     analysed_by: Mapped[str] = mapped_column(String(200))
     analysed_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class AnalysisWindowCount(Base):
+    """How many windows each vehicle has had analysed, by ``reason`` (``ok`` for usable ones).
+
+    A counter: raised for every window analysed (live analysis, late data, re-analysis), in the
+    transaction that writes the window, so it never counts one that was rolled back. One row per
+    vehicle and reason: a worker holds a vehicle's claim while it writes, so two workers never
+    wait on one row. ``/metrics`` sums it by reason (``ridewatch_analysis_windows_total``).
+    """
+
+    __tablename__ = "analysis_window_counts"
+
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), primary_key=True)
+    reason: Mapped[str] = mapped_column(String(32), primary_key=True)
+    windows: Mapped[int] = mapped_column(BigInteger)
 
 
 class DetectorStateRecord(Base):
@@ -380,7 +399,7 @@ class RetentionMark(Base):
     updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
 
 
-# --- re-analysis (issue 7): jobs and their per-vehicle tasks ---------------------------------
+# --- re-analysis: jobs and their per-vehicle tasks -------------------------------------------
 
 class ReanalysisJob(Base):
     """A batch re-analysis of stored data (``app.jobs``), written under its own ``version``.

@@ -105,13 +105,14 @@ import scipy.optimize
 import scipy.signal
 import scipy.stats
 
-from model.frf import frequency_response
+from model.frf import corner_response
 from model.modal import modes
-from model.parameters import CORNERS, VehicleParameters
+from model.parameters import CORNERS, VehicleParameters, scale_parameters
 from model.roads import ISO8608_N0_CPM, KMH_TO_MS
 from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
-from model.system import corner_geometry, state_space
+from model.system import corner_geometry
 
+from .vocabulary import FAULT_PARAMETERS, PARAMETER_NAMES, RATIO_COLUMNS, SPRUNG_MASS_RATIO
 from .windows import MIN_SEGMENTS, MIN_SPEED_KMH, SEGMENT_S, SENSORS, Window
 
 
@@ -132,6 +133,20 @@ class Theta(IntEnum):
 
 
 THETA_NAMES = tuple(name.lower() for name in Theta.__members__)
+
+
+def ratio_index(name: str) -> Theta:
+    """theta's entry of a ratio's log: ``"tyre_stiffness"``, ``"damper"``, ``"spring"``
+    (the vocabulary's parameters) or ``"sprung_mass"``."""
+    return Theta[f"LOG_{name.upper()}_RATIO"]
+
+
+#: (model symbol, theta index) of each fault parameter, and m_s's index: what
+#: :func:`corner_parameters` and :func:`_condensed_response` scale, looked up once (they run
+#: in the fit's inner loop).
+_CORNER_SCALED = tuple((p.symbol, int(ratio_index(p.name))) for p in FAULT_PARAMETERS)
+_SPRUNG_MASS = int(Theta.LOG_SPRUNG_MASS_RATIO)
+
 #: The vehicle's own quantities come first: theta[:N_PHYSICAL] scales the profile.
 N_PHYSICAL = int(Theta.LOG_ROAD_GD_N0_M3)
 #: Weak Gaussian priors (mean, std), wide enough to let the data decide and keeping the Fisher
@@ -281,17 +296,17 @@ def _welch_spectra(f_hz: np.ndarray, segments: np.ndarray, rate_hz: float,
 
 
 def corner_parameters(params: VehicleParameters, position: str, theta_physical) -> VehicleParameters:
-    """``params`` with k_t, c, k of ``position`` and m_s scaled by exp(theta[:4])."""
-    i = CORNERS.index(position)
-    r = np.exp(np.asarray(theta_physical, float))
+    """``params`` with the fault parameters (k_t, c, k) of ``position`` and m_s scaled by
+    exp(theta[:4])."""
+    r = np.exp(np.asarray(theta_physical, float)).tolist()
+    scales: dict = {symbol: {position: r[k]} for symbol, k in _CORNER_SCALED}
+    scales["m_s"] = r[_SPRUNG_MASS]
+    return scale_parameters(params, scales)
 
-    def scaled(values, s):
-        out = list(values)
-        out[i] *= s
-        return tuple(out)
 
-    return params.replace(k_t=scaled(params.k_t, r[0]), c=scaled(params.c, r[1]),
-                          k=scaled(params.k, r[2]), m_s=params.m_s * r[3])
+#: What a corner's nodes see (:data:`~detectors.windows.SENSORS` order): its body acceleration
+#: (accelerometer) and its tyre deflection (the DTPS, times g_p).
+CORNER_QUANTITIES = ("body_acceleration", "tyre_deflection")
 
 
 @dataclass(frozen=True)
@@ -304,10 +319,6 @@ class CornerModel:
     contact_patch_m: float = CONTACT_PATCH_M
     #: The corner's nodes (windows.SENSORS, in that order): both, or either alone.
     sensors: tuple[str, ...] = SENSORS
-
-    @property
-    def outputs(self) -> tuple[str, str]:
-        return (f"body_acceleration_{self.position}", f"tyre_deflection_{self.position}")
 
     @property
     def rows(self) -> list[int]:
@@ -329,22 +340,22 @@ class CornerModel:
 
 def _responses(model: CornerModel, theta_physical: np.ndarray, f_hz: np.ndarray) -> np.ndarray:
     """H (n_sets, n_f, 2, 4) for theta_physical (n_sets, 4): the response of the corner's
-    ``model.outputs`` (body acceleration, tyre deflection) to z_r1..z_r4 of
-    :func:`corner_parameters` at each set, as model.frf gives it for their state spaces, from
-    the equations of motion condensed onto the body (:func:`_condensed_response`), batched over
-    sets and frequencies."""
+    :data:`CORNER_QUANTITIES` to z_r1..z_r4 of :func:`corner_parameters` at each set, as
+    model.frf gives it for their state spaces, from the equations of motion condensed onto the
+    body (:func:`_condensed_response`), batched over sets and frequencies."""
     i = CORNERS.index(model.position)
     s = 2j * np.pi * np.asarray(f_hz, float)
-    T_i, wheel = _condensed_response(model.params, i, np.asarray(theta_physical, float), s)
-    return np.stack([s[:, None] ** 2 * T_i, wheel - np.eye(4)[i]], axis=-2)
+    body, wheel = _condensed_response(model.params, i, np.asarray(theta_physical, float), s)
+    H = {"body_acceleration": s[:, None] ** 2 * body, "tyre_deflection": wheel - np.eye(4)[i]}
+    return np.stack([H[q] for q in CORNER_QUANTITIES], axis=-2)
 
 
 def _condensed_response(params: VehicleParameters, i: int, theta_physical: np.ndarray,
                         s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(z_s,i (n_sets, n_f, 4), z_u,i (n_sets, n_f, 4)): the body's displacement above corner
     ``i`` and that wheel's displacement per metre of each road input z_r1..z_r4 at ``s`` (n_f,)
-    = j 2 pi f, for corner i's k_t, c, k and the sprung mass scaled by exp(theta_physical)
-    (n_sets, 4), as :func:`corner_parameters` scales them.
+    = j 2 pi f, for corner i's fault parameters (k_t, c, k) and the sprung mass scaled by
+    exp(theta_physical) (n_sets, 4), as :func:`corner_parameters` scales them.
 
     The wheels are coupled only through the body (model.system: ``K_uu``, ``C_uu`` and M
     diagonal), so each wheel's equation ``z_u,j q_u,j = z_t,j z_r,j + z_s,j (T q_b)_j`` solves
@@ -358,22 +369,20 @@ def _condensed_response(params: VehicleParameters, i: int, theta_physical: np.nd
     """
     n_sets = theta_physical.shape[0]
     r = np.exp(theta_physical)
-
-    def at_corner(name: str, ratio: np.ndarray) -> np.ndarray:
-        """(n_sets, 1, 4): the per-corner quantity with corner i's value scaled by ``ratio``."""
-        values = np.tile(params.corner_array(name), (n_sets, 1))
-        values[:, i] *= ratio
-        return values[:, None, :]
-
+    scaled = {}  # symbol -> (n_sets, 1, 4): corner i's value scaled by its ratio
+    for symbol, k in _CORNER_SCALED:
+        values = np.tile(params.corner_array(symbol), (n_sets, 1))
+        values[:, i] *= r[:, k]
+        scaled[symbol] = values[:, None, :]
     s_f = s[None, :, None]
-    z_s = at_corner("k", r[:, 2]) + s_f * at_corner("c", r[:, 1])
-    z_t = at_corner("k_t", r[:, 0]) + s_f * params.corner_array("c_t")
+    z_s = scaled["k"] + s_f * scaled["c"]
+    z_t = scaled["k_t"] + s_f * params.corner_array("c_t")
     wheel_and_tyre = s_f**2 * params.corner_array("m_u") + z_t
     z_u = wheel_and_tyre + z_s
     T = corner_geometry(params)
     M_b = np.zeros((n_sets, 1, 3, 3))
     M_b[:, 0] = np.diag([0.0, params.I_p, params.I_r])
-    M_b[:, 0, 0, 0] = params.m_s * r[:, 3]
+    M_b[:, 0, 0, 0] = params.m_s * r[:, _SPRUNG_MASS]
     T_outer = (T[:, :, None] * T[:, None, :]).reshape(4, 9)  # row j: T_j' T_j
     A_b = (s[None, :, None, None] ** 2 * M_b
            + ((z_s * wheel_and_tyre / z_u) @ T_outer).reshape(z_u.shape[:2] + (3, 3)))
@@ -637,11 +646,8 @@ def corner_peaks(params: VehicleParameters, position: str) -> dict[str, tuple[fl
     by a parabola; damping ratio: that of the mode (model.modal; body modes for the body peak,
     wheel modes for the wheel hop) whose undamped frequency is nearest to the peak.
     """
-    i = CORNERS.index(position)
     f = np.arange(0.3, 15.0, 0.01)
-    fr = frequency_response(state_space(params), f,
-                            outputs=[f"{q}_{position}" for q, _, _ in PEAKS.values()],
-                            inputs=(f"z_r{i + 1}",))
+    fr = corner_response(params, position, f, [q for q, _, _ in PEAKS.values()])
     mag = np.abs(fr.H[0, :, :, 0])
     all_modes = modes(params)
     out = {}
@@ -708,8 +714,8 @@ class CornerIdentification:
         return T @ np.asarray(self.theta), T @ np.asarray(self.covariance) @ T.T
 
     def log_ratio(self, name: str) -> tuple[float, float]:
-        """(log ratio, its std) of ``"tyre_stiffness"``, ``"damper"``, ``"spring"`` or ``"sprung_mass"``."""
-        k = Theta[f"LOG_{name.upper()}_RATIO"]
+        """(log ratio, its std) of a ratio (:func:`ratio_index`)."""
+        k = ratio_index(name)
         return self.theta[k], float(np.sqrt(self.covariance[k][k]))
 
     def to_dict(self) -> dict:
@@ -718,9 +724,8 @@ class CornerIdentification:
     @classmethod
     def from_dict(cls, d: dict) -> "CornerIdentification":
         d = dict(d)
-        for k in ("tyre_stiffness_ratio", "damper_ratio", "spring_ratio", "sprung_mass_ratio",
-                  "road_gd_n0_m3", "waviness", "dtps_gain_kpa_per_mm", "track_coherence_n0",
-                  "speed_kmh"):
+        for k in (*RATIO_COLUMNS, SPRUNG_MASS_RATIO, "road_gd_n0_m3", "waviness",
+                  "dtps_gain_kpa_per_mm", "track_coherence_n0", "speed_kmh"):
             if d.get(k) is not None:
                 d[k] = Estimate(**d[k])
         for k in ("body", "wheel_hop"):
@@ -1117,7 +1122,7 @@ class GainPrior:
 
 #: What the baseline and the decisions follow of each corner, in this order: the log ratios of
 #: the three fault parameters and u (:class:`GainPrior`), v = T theta (CornerIdentification.monitored).
-MONITORED = ("tyre_stiffness", "damper", "spring", "dtps_gain_to_tyre")
+MONITORED = (*PARAMETER_NAMES, "dtps_gain_to_tyre")
 #: u = a^T theta with a = e(log g_p) - e(log k_t ratio) (:class:`GainPrior`).
 GAIN_TO_TYRE = np.zeros(len(Theta))
 GAIN_TO_TYRE[Theta.LOG_DTPS_GAIN_KPA_PER_M] = 1.0

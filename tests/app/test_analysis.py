@@ -17,14 +17,16 @@ import uuid
 import httpx
 import numpy as np
 import pytest
+from prometheus_client.parser import text_string_to_metric_families
 from sqlalchemy import select, text
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, upload_all
 from test_server import serving
 
-from app.analysis import repository, service
+from app.analysis import repository, step
+from app.analysis.rows import FaultRow, fault_id
 from app.analysis.config import WorkerSettings
-from app.analysis.demo import demo_drive
-from app.gateway_sim import stream_batches
+from app.tools.demo import demo_drive
+from app.tools.gateway_sim import stream_batches
 from app.analysis.repository import window_starts
 from app.analysis.worker import AnalysisWorker
 from app.auth.service import issue_token
@@ -115,7 +117,8 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     assert fl["status"] == "fault" and fl["open_faults"] == ["tyre_under_inflation"]
     assert h["open_faults"] == 1
     # the current wheel hop sits below the baseline's (tyre stiffness falls with pressure)
-    assert fl["peaks"]["wheel_hop"]["frequency_hz"]["value"] < 0.97 * fl["baseline"]["wheel_hop_frequency_hz"]
+    assert (fl["peaks"]["wheel_hop"]["frequency_hz"]["value"]
+            < 0.97 * fl["baseline"]["wheel_hop_frequency_hz"])
     assert fl["current"]["tyre_stiffness_ratio"]["ci_high"] < fl["baseline"]["tyre_stiffness_ratio"]
     # the latest window carries its ride metrics from the Kalman filter (stored with the window)
     ride = fl["latest_window"]["ride"]
@@ -220,7 +223,8 @@ def test_two_workers_never_analyse_a_window_twice(client, device_token, settings
     upload_all(client, device_token, stream_batches(short_stream, VEHICLE, T0))
     workers = [_worker(settings.database_url, f"w{i}", max_windows_per_claim=1) for i in (1, 2)]
     outcomes: dict[str, list] = {}
-    threads = [threading.Thread(target=lambda w=w: outcomes.setdefault(w.worker_id, w.run_until_idle()))
+    threads = [threading.Thread(
+        target=lambda w=w: outcomes.setdefault(w.worker_id, w.run_until_idle()))
                for w in workers]
     for t in threads:
         t.start()
@@ -244,7 +248,7 @@ def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, setti
     a = _worker(settings.database_url, "stalled")
     b = _worker(settings.database_url, "taker", stale_after_s=1e-6)
     analysed, release = threading.Event(), threading.Event()
-    original = service.analyse_runs
+    original = step.analyse_runs
 
     def stalling(*args):
         result = original(*args)
@@ -253,7 +257,7 @@ def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, setti
             release.wait(30)
         return result
 
-    monkeypatch.setattr(service, "analyse_runs", stalling)
+    monkeypatch.setattr(step, "analyse_runs", stalling)
     outcome_a = []
     thread = threading.Thread(target=lambda: outcome_a.append(a.run_once()))
     thread.start()
@@ -268,6 +272,13 @@ def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, setti
     assert sum(o.windows for o in b.run_until_idle()) == 0  # A's data was re-queued: nothing new
     for w in (a, b):
         w.database.dispose()
+
+
+def _windows_by_reason(client) -> dict[str, float]:
+    """``ridewatch_analysis_windows_total`` from ``/metrics``: {reason: windows}."""
+    families = text_string_to_metric_families(client.get("/metrics", headers=ADMIN).text)
+    return {s.labels["reason"]: s.value for f in families for s in f.samples
+            if s.name == "ridewatch_analysis_windows_total"}
 
 
 @pytest.mark.slow
@@ -286,6 +297,11 @@ def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_toke
     starts = [(s - T0).total_seconds() for _, s, _ in stored]
     n = int((420 - 20) / WINDOW_S)  # whole windows from the end of the gap
     assert starts == [0.0] + [20.0 + WINDOW_S * k for k in range(n)]  # 0: the 10 s too short
+    with worker.database.read() as session:  # the metric's reference: the windows table
+        by_reason = dict(session.execute(text(
+            "SELECT reason, count(*) FROM analysis_windows GROUP BY reason")).all())
+    assert by_reason["too_short"] == 1 and sum(by_reason.values()) == n + 1
+    assert _windows_by_reason(client) == by_reason
     h = _health(client)
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(seconds=20 + n * WINDOW_S)
     assert h["corners"]["front_left"]["latest_window"]["usable"] is True
@@ -298,6 +314,8 @@ def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_toke
     assert h["late_batches"] == 0
     with worker.database.read() as session:
         assert window_starts(session, VEHICLE) == stored
+    # the metric counts analyses: the late batch's 0-20 s was analysed again, still too short
+    assert _windows_by_reason(client) == {**by_reason, "too_short": 2}
     far_future = dt.datetime.now(dt.timezone.utc) + dt.timedelta(days=10_000)
     apply_retention(worker.database, 1, now=far_future)
     with worker.database.read() as session:
@@ -349,12 +367,12 @@ def _as_utc(t) -> dt.datetime:
 def test_faults_page_newest_first_with_a_cursor(client, device_token, database):
     with database.write() as session:
         repository.upsert_faults(session, [
-            {"fault_id": service.fault_id(VEHICLE, f"k{i}"), "vehicle_id": VEHICLE,
-             "fault_key": f"k{i}", "kind": "damper_wear", "position": "front_left",
-             "status": "open" if i % 2 else "resolved",
-             "detected_at": T0 + dt.timedelta(minutes=i), "evidence_from": T0,
-             "resolved_at": None, "resolution": None, "estimate": {"damping_change_pct": -30.0},
-             "evidence": {}, "detector_version": "test", "updated_at": T0} for i in range(5)])
+            FaultRow(fault_id=fault_id(VEHICLE, f"k{i}"), vehicle_id=VEHICLE,
+                     fault_key=f"k{i}", kind="damper_wear", position="front_left",
+                     status="open" if i % 2 else "resolved",
+                     detected_at=T0 + dt.timedelta(minutes=i), evidence_from=T0,
+                     resolved_at=None, resolution=None, estimate={"damping_change_pct": -30.0},
+                     evidence={}, detector_version="test", updated_at=T0) for i in range(5)])
     seen, cursor = [], None
     while True:
         page = client.get(f"/api/v1/vehicles/{VEHICLE}/faults", headers=ADMIN,

@@ -1,6 +1,6 @@
 """The identification's fast paths against the formulas they replace (the second method each
 time): the corner's responses condensed onto the body against model.frf's modal form of the
-full state space; the road's spectrum summed over the speed quantiles from four products of the
+full state space and against the equations of motion solved directly; the road's spectrum summed over the speed quantiles from four products of the
 response against the tracks' outer products at each quantile; a window refitted without a
 segment from the periodograms taken once against its spectra measured again; the spectrum the
 window-spectrum page shows against the fit's."""
@@ -12,15 +12,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from detectors.identification import (MAX_SEGMENT_SCORE, CornerModel, _responses,
-                                      _road_terms, _spectra_and_derivatives, _track_products,
-                                      corner_parameters, fit_corner, identify_corner,
-                                      measured_spectra, model_spectrum)
+from detectors.identification import (CORNER_QUANTITIES, MAX_SEGMENT_SCORE, CornerModel,
+                                      _responses, _road_terms, _spectra_and_derivatives,
+                                      _track_products, corner_parameters, fit_corner,
+                                      identify_corner, measured_spectra, model_spectrum)
 from detectors.windows import analysis_windows
 from model.frf import frequency_response
 from model.parameters import CORNERS, PROFILES, ZAFIRA_2001
 from model.sensors import RoadSegment, simulate_drive
-from model.system import state_space
+from model.system import second_order, state_space
 
 MODEL = CornerModel(params=ZAFIRA_2001, position="front_left")
 
@@ -38,11 +38,34 @@ def test_condensed_responses_are_the_state_space_frf(params, position):
     f_hz = np.linspace(0.25, 25.0, 120)
     fast = _responses(model, theta_sets, f_hz)
     reference = np.stack([frequency_response(state_space(corner_parameters(params, position, t)),
-                                             f_hz, outputs=model.outputs).H[0]
+                                             f_hz, outputs=[f"{q}_{position}"
+                                                            for q in CORNER_QUANTITIES]).H[0]
                           for t in theta_sets])
     peak = np.abs(reference).max(axis=1, keepdims=True)  # each response's own scale
     assert fast.shape == reference.shape == (5, f_hz.size, 2, 4)
     assert np.max(np.abs(fast - reference) / peak) < 1e-11
+
+
+@pytest.mark.parametrize("position", CORNERS)
+def test_condensed_responses_solve_the_equations_of_motion(position):
+    """The same responses against ``(s^2 M + s C + K) q = (K_r + s C_r) z_r`` of model.system
+    solved directly (7x7, one step of iterative refinement): body acceleration ``s^2 T_i q_b``
+    and tyre deflection ``q_u,i - z_r,i`` to 1e-13 of each element (model.frf's modal form
+    is off by up to 4e-12 on the far wheels' small responses at 20 Hz)."""
+    params = PROFILES["generic-suv"].replace(c_t=(120.0, 80.0, 60.0, 40.0))
+    theta = np.log([0.8, 1.1, 0.9, 1.05])
+    f_hz = np.linspace(0.5, 20.0, 50)
+    s = 2j * np.pi * f_hz[:, None, None]
+    fast = _responses(CornerModel(params=params, position=position), theta[None], f_hz)[0]
+    system = second_order(corner_parameters(params, position, theta))
+    Z, forces = s**2 * system.M + s * system.C + system.K, system.K_r + s * system.C_r
+    q = np.linalg.solve(Z, forces)
+    q = q + np.linalg.solve(Z, forces - Z @ q)
+    i = CORNERS.index(position)
+    direct = {"body_acceleration": s[:, 0] ** 2 * np.einsum("a,faj->fj", system.T[i], q[:, :3]),
+              "tyre_deflection": q[:, 3 + i] - np.eye(4)[i]}
+    for k, quantity in enumerate(CORNER_QUANTITIES):
+        np.testing.assert_allclose(fast[:, k], direct[quantity], rtol=1e-13)
 
 
 def test_quantile_sums_from_four_products_are_the_tracks_outer_products():

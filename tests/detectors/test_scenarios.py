@@ -1,5 +1,5 @@
 """Scenarios end to end (simulated sensor streams -> windows -> identification -> decisions):
-faults are found at the right corner, of the right kind and size, within issue 5's targets
+faults are found at the right corner, of the right kind and size, within the targets
 (35 % under-inflation within a minute of its onset, 20 % within 3 minutes, damper -30 % within
 5, spring -25 % within 10); payload, speed, road class and waviness never raise one;
 re-inflation resolves."""
@@ -64,6 +64,7 @@ def test_pressure_drop_found_sized_and_within_three_minutes(pressure_drop):
     assert abs(ev["current_body_frequency_hz"] / ev["baseline_body_frequency_hz"] - 1) < 0.03
 
 
+@pytest.mark.slow
 def test_reinflation_resolves_the_fault(pressure_drop):
     resolved = [f for s in pressure_drop.steps for f in s.resolved]
     assert [f.kind for f in resolved] == ["tyre_under_inflation"]

@@ -1,7 +1,7 @@
 """``ridewatch demo``: a simulated car through the real service, end to end.
 
 Migrates the database, starts the service on loopback (uvicorn in a thread), registers a
-vehicle with front-left nodes, simulates a drive (:mod:`app.gateway_sim`: a healthy stretch
+vehicle with front-left nodes, simulates a drive (:mod:`app.tools.gateway_sim`: a healthy stretch
 long enough to learn the baseline, then a fault at the front left, by default the study's
 35 % tyre under-inflation), uploads it as a gateway does (10 s contract batches, gzip, device
 token, retries) over HTTP, runs the analysis worker after every window of data and prints
@@ -22,12 +22,12 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from app.gateway_sim import DEFAULT_NODES, DriveSpec, FaultEvent, register_vehicle, simulate, upload_stream
+from app.tools.gateway_sim import DEFAULT_NODES, DriveSpec, FaultEvent, register_vehicle, simulate, upload_stream
+from detectors.vocabulary import BY_KIND, DAMPER, FAULT_PARAMETERS, SPRING, TYRE
 from model.sensors import SensorStream
 
-#: Default fault sizes, % (issue 5): tyre pressure drop (the study's 35 %), damping loss,
-#: stiffness loss.
-DEFAULT_SIZE_PCT = {"tyre": 35.0, "damper": 30.0, "spring": 25.0}
+#: Default fault sizes, %: tyre pressure drop (the study's 35 %), damping loss, stiffness loss.
+DEFAULT_SIZE_PCT = {TYRE.short: 35.0, DAMPER.short: 30.0, SPRING.short: 25.0}
 DEFAULT_FIGURE = "demo_transfer_functions.png"
 
 
@@ -44,7 +44,7 @@ def demo_spec(minutes: float, fault: str, size_pct: float, onset_min: float, rat
 
 def demo_drive(minutes: float, fault: str, size_pct: float, onset_min: float, rate_hz: float,
                seed: int = 0) -> SensorStream:
-    """The demo's sensor stream (:func:`demo_spec` through :func:`app.gateway_sim.simulate`)."""
+    """The demo's sensor stream (:func:`demo_spec` through :func:`app.tools.gateway_sim.simulate`)."""
     return simulate(demo_spec(minutes, fault, size_pct, onset_min, rate_hz, seed))
 
 
@@ -79,7 +79,7 @@ class LoopbackServer:
         self.thread.join(10.0)
 
 
-def run_demo(database_url: str, minutes: float = 18.0, fault: str = "tyre",
+def run_demo(database_url: str, minutes: float = 18.0, fault: str = TYRE.short,
              size_pct: float | None = None, onset_min: float = 11.0, rate_hz: float = 1000.0,
              progress_every_min: float = 2.0, seed: int = 0,
              figure: str | Path | None = DEFAULT_FIGURE,
@@ -178,26 +178,24 @@ def transfer_function_figure(health: dict, trend, onset_min: float | None, path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from detectors.identification import corner_parameters
-    from model.frf import frequency_response
-    from model.parameters import CORNERS, load_profile
-    from model.system import state_space
+    from app.dashboard.transfer import corner_parameters
+    from model.frf import corner_response
+    from model.parameters import load_profile
 
     corner = health["corners"][position]
     if not corner.get("baseline") or not corner.get("current"):
         return None
-    names = ("tyre_stiffness_ratio", "damper_ratio", "spring_ratio")
-    sets = {"baseline": [corner["baseline"][n] for n in names],
-            "current": [corner["current"][n]["value"] for n in names]}
+    sets = {"baseline": {p.name: corner["baseline"][p.ratio_column] for p in FAULT_PARAMETERS},
+            "current": {p.name: corner["current"][p.ratio_column]["value"]
+                        for p in FAULT_PARAMETERS}}
     params = load_profile()
     f = np.linspace(0.3, 20.0, 800)
-    i = CORNERS.index(position)
-    outputs = (f"tyre_deflection_{position}", f"body_acceleration_{position}")
-    fr = frequency_response([state_space(corner_parameters(params, position, np.log(r + [1.0])))
-                             for r in sets.values()], f, outputs=outputs, inputs=(f"z_r{i + 1}",))
+    fr = corner_response([corner_parameters(params, position, r) for r in sets.values()],
+                         position, f, ("tyre_deflection", "body_acceleration"))
     fig, axes = plt.subplots(3, 1, figsize=(8, 10))
     for s, (label, ratios) in enumerate(sets.items()):
-        legend = f"{label}: k_t x{ratios[0]:.3f}, c x{ratios[1]:.3f}, k x{ratios[2]:.3f}"
+        legend = f"{label}: " + ", ".join(f"{p.symbol} x{ratios[p.name]:.3f}"
+                                          for p in FAULT_PARAMETERS)
         style = "-" if label == "current" else "--"
         axes[0].plot(f, np.abs(fr.H[s, :, 0, 0]), style, label=legend)
         axes[1].plot(f, np.abs(fr.H[s, :, 1, 0]), style, label=legend)
@@ -240,7 +238,7 @@ def _progress_line(data_s: float, health: dict, started: dt.datetime) -> str:
     fl = health["corners"].get("front_left", {})
     current = fl.get("current") or {}
     peaks = fl.get("peaks") or {}
-    tyre = current.get("tyre_stiffness_ratio")
+    tyre = current.get(TYRE.ratio_column)
     hop = peaks.get("wheel_hop", {}).get("frequency_hz") if peaks else None
     return (f"  data {data_s / 60:5.1f} min | analysed through {_minutes(health['analyzed_through'], started):>8}"
             f" | baseline {b['status']} {b['progress_s']:.0f}/{b['required_s']:.0f} s"
@@ -257,9 +255,9 @@ def _report(health, faults, started, onset_min, fault, size_pct, timings, say) -
     if not faults:
         say("faults: none")
     for f in faults:
-        est = f["estimate"]
-        size = next((f"{k} {est[k]:+.1f} +- {est.get(k + '_std', 0):.1f}" for k in
-                     ("pressure_drop_pct", "damping_change_pct", "stiffness_change_pct") if k in est), "")
+        est, p = f["estimate"], BY_KIND[f["kind"]]
+        size = (f"{p.quantity} {est[p.quantity]:+.1f} +- {est.get(p.quantity_std, 0):.1f}"
+                if p.quantity in est else "")
         say(f"fault {f['kind']} at {f['position']} ({f['status']}): {size}; evidence from "
             f"{f['evidence_from']} ({_minutes(f['evidence_from'], started)}), detected at "
             f"{f['detected_at']} ({_minutes(f['detected_at'], started)}; onset at "
