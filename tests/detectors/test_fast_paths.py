@@ -1,9 +1,10 @@
 """The identification's fast paths against the formulas they replace (the second method each
 time): the corner's responses condensed onto the body against model.frf's modal form of the
-full state space and against the equations of motion solved directly; the road's spectrum summed over the speed quantiles from four products of the
-response against the tracks' outer products at each quantile; a window refitted without a
-segment from the periodograms taken once against its spectra measured again; the spectrum the
-window-spectrum page shows against the fit's."""
+full state space and against the equations of motion solved directly; the road's spectrum
+summed over the speed quantiles from four products of the response against the tracks' outer
+products at each quantile; a window refitted without a segment from the periodograms taken
+once against its spectra measured again; the spectrum the window-spectrum page shows against
+the fit's."""
 
 from __future__ import annotations
 
