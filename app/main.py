@@ -15,24 +15,24 @@ from app import web
 from app.analysis.endpoints import router as analysis_router
 from app.api.body import DOCUMENTED_MODELS
 from app.api.errors import install_error_handlers
-from app.dashboard.endpoints import router as dashboard_router
-from app.export.endpoints import router as export_router
 from app.auth.endpoints import router as credentials_router
 from app.auth.service import hash_token
 from app.core import migrations
 from app.core.config import Settings, get_settings
 from app.core.db import Database
 from app.core.ratelimit import TokenBucket
+from app.dashboard.endpoints import router as dashboard_router
+from app.export.endpoints import router as export_router
 from app.health.endpoints import router as health_router
 from app.ingest.endpoints import router as ingest_router
-from app.maintenance.endpoints import router as maintenance_router
 from app.jobs.endpoints import router as jobs_router
+from app.maintenance.endpoints import router as maintenance_router
 from app.ops import metrics as ops_metrics
 from app.ops.middleware import RequestMiddleware
 from app.schemas import ErrorBody
 from app.vehicles.endpoints import router as vehicles_router
-from app.webhooks.endpoints import router as webhooks_router
 from app.web import docs
+from app.webhooks.endpoints import router as webhooks_router
 
 #: What the API is, shown at the top of /docs and /redoc.
 DESCRIPTION = """\

@@ -30,8 +30,8 @@ healthy because its tyre was pumped up).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping
 
 import numpy as np
 
@@ -116,7 +116,7 @@ class Baseline:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Baseline":
+    def from_dict(cls, d: dict) -> Baseline:
         d = dict(d)
         d["samples"] = {p: tuple((tuple(v), tuple(tuple(r) for r in c)) for v, c in ps)
                         for p, ps in d["samples"].items()}

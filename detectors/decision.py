@@ -67,8 +67,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping
 
 import numpy as np
 import scipy.optimize
@@ -76,9 +76,9 @@ import scipy.stats
 
 from model.parameters import VehicleParameters, pressure_drop_pct
 
-from .version import DETECTOR_VERSION
 from .baseline import Baseline, peak_values, relearn, update_baseline
 from .identification import Z95, CornerIdentification
+from .version import DETECTOR_VERSION
 from .vocabulary import BY_NAME, FAULT_PARAMETERS, PARAMETER_NAMES, SPRING, TYRE
 from .windows import WINDOW_S
 
@@ -122,7 +122,7 @@ def shewhart_threshold(margin: float = SHEWHART_TAIL_MARGIN, **budget) -> float:
     return float(-scipy.stats.norm.ppf(shewhart_tail_probability(**budget) / margin))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def thresholds(monitored_corners: int) -> tuple[float, float]:
     """(CUSUM h, Shewhart h_S) of a vehicle whose baseline monitors this many corners."""
     chains = CHAINS_PER_CORNER * monitored_corners
@@ -182,7 +182,7 @@ class DetectorState:
                 "chains": {k: dataclasses.asdict(c) for k, c in self.chains.items()}}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "DetectorState":
+    def from_dict(cls, d: dict) -> DetectorState:
         chains = {}
         for k, c in d["chains"].items():
             c = dict(c, trace=tuple(c["trace"]))

@@ -61,6 +61,7 @@ from .baseline import ParameterBaseline
 from .decision import contract_quantity
 from .identification import Z95
 from .vocabulary import BY_NAME, PARAMETER_NAMES, TYRE
+
 #: Fewest windows for a trend (a line through fewer says nothing about its scatter).
 MIN_WINDOWS = 10
 #: Shortest span of windows that gives a rate per day, days.

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from alembic import context
+
+import app.dashboard.models  # noqa: F401,E402  (fault_actions and the dashboard's indexes)
 from app.core.config import get_settings
 from app.core.db import make_engine
 from app.models import Base
-import app.dashboard.models  # noqa: F401,E402  (fault_actions and the dashboard's indexes)
 
 config = context.config
 target_metadata = Base.metadata

@@ -18,8 +18,8 @@ peaks from, and what the dashboard and the demo draw.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

@@ -21,8 +21,8 @@ Every measure is taken over one stated window ``[t0, t1]`` of the record.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 

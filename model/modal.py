@@ -74,9 +74,10 @@ def modes(params: VehicleParameters) -> list[Mode]:
     lam, vec = np.linalg.eig(state_space(params).A)
     out: list[Mode] = []
     oscillatory = lam.imag > 1e-9
-    for l, v in zip(lam[oscillatory], vec[:, oscillatory].T):
-        w_n = abs(l)
-        out.append(_mode(v[:7], masses, l.imag / (2 * np.pi), w_n, -l.real / w_n))
+    for eigenvalue, v in zip(lam[oscillatory], vec[:, oscillatory].T):
+        w_n = abs(eigenvalue)
+        out.append(_mode(v[:7], masses, eigenvalue.imag / (2 * np.pi), w_n,
+                         -eigenvalue.real / w_n))
     real_idx = np.flatnonzero(np.abs(lam.imag) <= 1e-9)
     if real_idx.size:
         out += _overdamped(lam[real_idx].real, vec[:7, real_idx].real, masses)

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Mapping
 
 import numpy as np
 
@@ -128,7 +128,7 @@ class VehicleParameters:
         p_atm = 1.01325
         return 1e3 * self.dtps_gain_kpa_per_mm * (p + p_atm) / (self.tyre_pressure_bar + p_atm)
 
-    def replace(self, **changes) -> "VehicleParameters":
+    def replace(self, **changes) -> VehicleParameters:
         """A copy with some fields changed (validated again). What :func:`dataclasses.replace`
         does, without its keyword ``__init__``: the fit scales a corner (a copy) some 70 times a
         window, and this takes 8 us where that takes 11 (6 of them the validation)."""

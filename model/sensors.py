@@ -30,8 +30,8 @@ seen by piezoelectric sensors and are not modelled).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 from scipy import fft

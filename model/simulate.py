@@ -39,8 +39,9 @@ force ``F_t = k_t (z_r - z_u) + c_t (dz_r - dz_u)`` falls below ``-F_static``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Literal, Mapping
+from typing import Literal
 
 import numpy as np
 import scipy.integrate
@@ -49,8 +50,15 @@ import scipy.linalg
 import scipy.signal
 
 from .parameters import CORNERS, ParameterError, VehicleParameters
-from .system import (StateSpace, acceleration_map, output_name, road_input_vector, second_order,
-                     state_space, suspension_selector)
+from .system import (
+    StateSpace,
+    acceleration_map,
+    output_name,
+    road_input_vector,
+    second_order,
+    state_space,
+    suspension_selector,
+)
 
 TyreContact = Literal["linear", "one-sided"]
 

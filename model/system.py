@@ -135,7 +135,7 @@ class StateSpace:
         """True when the road rates dz_r are inputs (some tyre damping c_t > 0)."""
         return len(self.inputs) == 8
 
-    def select(self, outputs: list[str] | tuple[str, ...]) -> "StateSpace":
+    def select(self, outputs: list[str] | tuple[str, ...]) -> StateSpace:
         """The same system keeping only the named outputs (aliases allowed)."""
         names = tuple(output_name(o) for o in outputs)
         rows = [self.outputs.index(n) for n in names]

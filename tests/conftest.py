@@ -15,8 +15,8 @@ import shutil
 
 import pytest
 
-from app.tools.postgres import ThrowawayPostgres, find_bindir
 from app.core import migrations
+from app.tools.postgres import ThrowawayPostgres, find_bindir
 
 DATABASES = ("sqlite", "postgresql")
 #: The suite's batches carry fixed data times (December 2026), which the service's data-time

@@ -12,8 +12,15 @@ import numpy as np
 from app.analysis.schemas import BaselineWarningOut, FaultKind, FaultOut, PrognosisOut
 from app.models import AnalysisWindow
 from detectors.identification import MONITORED, CornerIdentification, Theta, ratio_index
-from detectors.vocabulary import (FAULT_KIND_NAMES, FAULT_PARAMETERS, PARAMETER_NAMES,
-                                  PEAK_COLUMNS, QUANTITY_NAMES, RATIO_COLUMNS, SPRUNG_MASS_RATIO)
+from detectors.vocabulary import (
+    FAULT_KIND_NAMES,
+    FAULT_PARAMETERS,
+    PARAMETER_NAMES,
+    PEAK_COLUMNS,
+    QUANTITY_NAMES,
+    RATIO_COLUMNS,
+    SPRUNG_MASS_RATIO,
+)
 from model.parameters import CORNERS, ZAFIRA_2001
 
 

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query
 
 from app.analysis import readback, service
 from app.analysis.schemas import FaultPage, FaultStatus, VehicleHealth
-from app.api.deps import Admin, ReadSession, Reader, WriteSession
+from app.api.deps import Admin, Reader, ReadSession, WriteSession
 from app.api.errors import error_responses
 
 router = APIRouter(prefix="/api/v1/vehicles", tags=["analysis"])

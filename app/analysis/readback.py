@@ -17,9 +17,18 @@ from sqlalchemy.orm import Session
 
 from app.analysis import repository
 from app.analysis.assembly import from_data_s, to_data_s
-from app.analysis.schemas import (BaselineOut, BaselineWarningOut, CornerHealth, EstimateOut,
-                                  FaultOut, FaultPage, PeakOut, PrognosisOut, VehicleHealth,
-                                  WindowOut)
+from app.analysis.schemas import (
+    BaselineOut,
+    BaselineWarningOut,
+    CornerHealth,
+    EstimateOut,
+    FaultOut,
+    FaultPage,
+    PeakOut,
+    PrognosisOut,
+    VehicleHealth,
+    WindowOut,
+)
 from app.analysis.severity import severity
 from app.core.errors import InvalidInput, NotFound
 from app.models import AnalysisWindow, DetectorStateRecord, Fault
@@ -30,8 +39,15 @@ from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
 from detectors.prognosis import DAY_S, baseline_warnings, corner_prognoses
 from detectors.version import DETECTOR_VERSION
-from detectors.vocabulary import (BY_NAME, FAULT_PARAMETERS, PEAK_COLUMNS, PEAK_QUANTITIES,
-                                  PEAKS, RATIO_COLUMNS, SPRUNG_MASS_RATIO)
+from detectors.vocabulary import (
+    BY_NAME,
+    FAULT_PARAMETERS,
+    PEAK_COLUMNS,
+    PEAK_QUANTITIES,
+    PEAKS,
+    RATIO_COLUMNS,
+    SPRUNG_MASS_RATIO,
+)
 from detectors.windows import SENSORS, WINDOW_S
 from model.parameters import VehicleParameters
 

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import datetime as dt
 import collections
+import datetime as dt
 import uuid
 from collections.abc import Sequence
 
@@ -14,8 +14,17 @@ from app.analysis.assembly import UNJUDGED, BatchSpan, WindowSpan
 from app.analysis.rows import FaultRow, WindowRow
 from app.core.db import dialect_insert
 from app.ingest.repository import MAX_CHUNK_S
-from app.models import (AnalysedBatch, AnalysisWindow, AnalysisWindowCount, Batch, Chunk,
-                        DetectorStateRecord, Fault, Node, utcnow)
+from app.models import (
+    AnalysedBatch,
+    AnalysisWindow,
+    AnalysisWindowCount,
+    Batch,
+    Chunk,
+    DetectorStateRecord,
+    Fault,
+    Node,
+    utcnow,
+)
 
 OPEN_STATUSES = ("open", "acknowledged")
 

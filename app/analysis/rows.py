@@ -20,8 +20,13 @@ from app.models import AnalysisWindow
 from detectors.decision import Fault as DetectedFault
 from detectors.identification import CornerIdentification
 from detectors.version import DETECTOR_VERSION
-from detectors.vocabulary import (FAULT_PARAMETERS, PEAK_QUANTITIES, PEAKS, SPRUNG_MASS_RATIO,
-                                  peak_column)
+from detectors.vocabulary import (
+    FAULT_PARAMETERS,
+    PEAK_QUANTITIES,
+    PEAKS,
+    SPRUNG_MASS_RATIO,
+    peak_column,
+)
 
 _FAULT_NAMESPACE = uuid.UUID("6f1d0c3e-6a43-4d5e-9a55-2c8f0e9b1d27")
 #: Every column of ``analysis_windows`` a row fills (the id is the database's).

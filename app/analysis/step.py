@@ -46,6 +46,7 @@ from detectors.version import DETECTOR_VERSION
 from detectors.windows import WINDOW_S
 from model.parameters import VehicleParameters
 
+
 @dataclass(frozen=True)
 class StepOutcome:
     """What one worker step did for one vehicle."""

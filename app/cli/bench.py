@@ -9,7 +9,6 @@ import inspect
 from app.cli import CLIError
 from app.cli.options import bounded
 
-
 #: Size options of benchmarks; each is passed on to the benchmarks whose run() takes it.
 BENCH_SIZES = {"vehicles": (bounded(0, 100_000, integer=True),
                             "scenarios: vehicles per fault kind and size"),

@@ -9,8 +9,13 @@ import numpy as np
 
 from app.cli import CLIError
 from app.cli.options import bounded, number_list, output_file
-from app.cli.physics import (SPEED_KMH, add_vehicle_options, print_figures, under_inflation_note,
-                             vehicle_parameters)
+from app.cli.physics import (
+    SPEED_KMH,
+    add_vehicle_options,
+    print_figures,
+    under_inflation_note,
+    vehicle_parameters,
+)
 
 #: Frequencies of a response are those of a road input to a car body and wheels (the model
 #: holds nothing above a few hundred Hz). A tyre stiffness scale beyond 0-2 is not a tyre.
@@ -116,8 +121,8 @@ def cmd_profiles(args) -> int:
 
 def cmd_frf(args) -> int:
     from app.tools.figures import tyre_scale_label
-    from model.frf import frequency_response
     from detectors.vocabulary import TYRE
+    from model.frf import frequency_response
     from model.parameters import CORNERS, pressure_drop_pct, scale_parameters
     from model.system import state_space
     params = vehicle_parameters(args)

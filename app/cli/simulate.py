@@ -6,8 +6,13 @@ from __future__ import annotations
 from app.cli import CLIError
 from app.cli.options import NODE_RATE_HZ, aware_time, bounded
 from app.cli.output import print_result
-from app.cli.physics import (add_bump_options, add_vehicle_options, print_figures, road_bump,
-                             vehicle_parameters)
+from app.cli.physics import (
+    add_bump_options,
+    add_vehicle_options,
+    print_figures,
+    road_bump,
+    vehicle_parameters,
+)
 
 #: A seat lies on the body: within 5 m of its CG either way. Road dampers run 1:1 to about
 #: 4:1 rebound to compression; bump stops engage within a suspension's travel and are a few
@@ -108,15 +113,20 @@ def cmd_simulate_drive(args) -> int:
 
     import httpx
 
-    from app.tools.gateway_sim import (GatewayError, UploadStats, register_vehicle, simulate,
-                                       upload_stream)
+    from app.tools.gateway_sim import (
+        GatewayError,
+        UploadStats,
+        register_vehicle,
+        simulate,
+        upload_stream,
+    )
 
     if bool(args.token) == bool(args.register):
         raise CLIError("give either --token (a registered vehicle's device token, with "
                        "--vehicle-id) or --register ADMIN_KEY")
     if args.token and (not args.vehicle_id or args.vehicles != 1):
         raise CLIError("--token uploads one vehicle: give its --vehicle-id (and --vehicles 1)")
-    started = args.start or (dt.datetime.now(dt.timezone.utc).replace(microsecond=0)
+    started = args.start or (dt.datetime.now(dt.UTC).replace(microsecond=0)
                              - dt.timedelta(minutes=args.minutes))
     with httpx.Client(base_url=args.url, timeout=60.0) as client:
         for v in range(args.vehicles):

@@ -9,8 +9,13 @@ import numpy as np
 
 from app.cli import CLIError
 from app.cli.options import input_file
-from app.cli.physics import (add_bump_options, add_vehicle_options, print_figures, road_bump,
-                             vehicle_parameters)
+from app.cli.physics import (
+    add_bump_options,
+    add_vehicle_options,
+    print_figures,
+    road_bump,
+    vehicle_parameters,
+)
 
 
 def read_record(path: Path) -> tuple[np.ndarray, np.ndarray]:

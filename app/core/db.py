@@ -82,7 +82,7 @@ class Database:
                             else contextlib.nullcontext())
 
     @classmethod
-    def from_url(cls, database_url: str, lock_timeout_s: float = 5.0) -> "Database":
+    def from_url(cls, database_url: str, lock_timeout_s: float = 5.0) -> Database:
         return cls(make_engine(database_url, lock_timeout_s))
 
     @contextlib.contextmanager

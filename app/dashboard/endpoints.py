@@ -10,12 +10,21 @@ from fastapi import APIRouter, Query
 
 from app.analysis.schemas import FaultKind, FaultStatus
 from app.api.body import json_body, request_body
-from app.api.deps import Admin, ReadSession, Reader, WriteSession, admin
+from app.api.deps import Admin, Reader, ReadSession, WriteSession, admin
 from app.api.errors import error_responses
 from app.dashboard import service
-from app.dashboard.schemas import (Coverage, FaultActionIn, FaultDetail, FleetFaultPage,
-                                   FleetPage, FleetSort, Resolution, Trend, VehicleStatus,
-                                   WindowSpectrum)
+from app.dashboard.schemas import (
+    Coverage,
+    FaultActionIn,
+    FaultDetail,
+    FleetFaultPage,
+    FleetPage,
+    FleetSort,
+    Resolution,
+    Trend,
+    VehicleStatus,
+    WindowSpectrum,
+)
 from app.schemas import Position
 
 router = APIRouter(prefix="/api/v1", tags=["dashboard"])

@@ -15,8 +15,18 @@ import datetime as dt
 import uuid
 from collections.abc import Sequence
 
-from sqlalchemy import (BigInteger, ColumnElement, Select, and_, case, func, literal, or_,
-                        select, update)
+from sqlalchemy import (
+    BigInteger,
+    ColumnElement,
+    Select,
+    and_,
+    case,
+    func,
+    literal,
+    or_,
+    select,
+    update,
+)
 from sqlalchemy.ext.compiler import compiles
 from sqlalchemy.orm import Session
 from sqlalchemy.sql.functions import FunctionElement
@@ -24,8 +34,15 @@ from sqlalchemy.sql.functions import FunctionElement
 from app.analysis.repository import OPEN_STATUSES
 from app.dashboard.models import FaultAction
 from app.dashboard.schemas import TREND_QUANTITIES
-from app.models import (AnalysisWindow, Batch, Credential, DetectorStateRecord, Fault, Vehicle,
-                        utcnow)
+from app.models import (
+    AnalysisWindow,
+    Batch,
+    Credential,
+    DetectorStateRecord,
+    Fault,
+    Vehicle,
+    utcnow,
+)
 from detectors.vocabulary import FAULT_KIND_NAMES
 
 #: Status precedence, also the "status" sort order (most urgent first).

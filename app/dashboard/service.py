@@ -14,27 +14,47 @@ from collections.abc import Sequence
 from sqlalchemy.orm import Session
 
 from app.analysis import repository as analysis_repository
-from app.analysis.repository import OPEN_STATUSES
+from app.analysis.assembly import Run
 from app.analysis.readback import fault_out
+from app.analysis.repository import OPEN_STATUSES
 from app.analysis.service import notify_faults
+from app.analysis.step import read_run
 from app.auth.service import Principal
 from app.core.errors import Conflict, InvalidInput, NotFound
-from app.analysis.assembly import Run
-from app.analysis.step import read_run
-from app.vehicles.service import vehicle_parameters
 from app.dashboard import repository, spectrum, transfer
-from app.dashboard.schemas import (RESOLUTIONS_S, TREND_QUANTITIES, Coverage, CoverageDay,
-                                   EvidenceRow, FaultActionOut, FaultDetail, FleetFault,
-                                   FleetFaultPage, FleetPage, FleetVehicle, SpectrumChannel,
-                                   TransferCurve, TransferFunctions, Trend, TrendPoint,
-                                   WindowSpectrum, WindowSummary)
+from app.dashboard.schemas import (
+    RESOLUTIONS_S,
+    TREND_QUANTITIES,
+    Coverage,
+    CoverageDay,
+    EvidenceRow,
+    FaultActionOut,
+    FaultDetail,
+    FleetFault,
+    FleetFaultPage,
+    FleetPage,
+    FleetVehicle,
+    SpectrumChannel,
+    TransferCurve,
+    TransferFunctions,
+    Trend,
+    TrendPoint,
+    WindowSpectrum,
+    WindowSummary,
+)
 from app.models import Fault, utcnow
 from app.vehicles.repository import get_vehicle
+from app.vehicles.service import vehicle_parameters
 from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
 from detectors.version import DETECTOR_VERSION
-from detectors.vocabulary import (BY_KIND, FAULT_KIND_NAMES, FAULT_PARAMETERS, PARAMETER_NAMES,
-                                  PEAK_COLUMN_UNITS)
+from detectors.vocabulary import (
+    BY_KIND,
+    FAULT_KIND_NAMES,
+    FAULT_PARAMETERS,
+    PARAMETER_NAMES,
+    PEAK_COLUMN_UNITS,
+)
 from detectors.windows import analysis_windows
 from model.parameters import CORNERS, load_profile
 
@@ -254,7 +274,7 @@ def _duration(span: dt.timedelta) -> str:
 
 
 def _from_epoch(seconds: int) -> dt.datetime:
-    return dt.datetime.fromtimestamp(int(seconds), dt.timezone.utc)
+    return dt.datetime.fromtimestamp(int(seconds), dt.UTC)
 
 
 def trend(session: Session, vehicle_id: str, position: str, resolution: str,

@@ -54,7 +54,7 @@ PAGE_ROWS = 5000
 #: The longest range a window or fault export may span.
 MAX_TABLE_SPAN = dt.timedelta(days=400)
 RANGE_NAMES = ("from", "to")
-EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)
+EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
 TIME = pa.timestamp("us", tz="UTC")
 SAMPLE_SCHEMA = pa.schema([("timestamp", TIME), ("node_id", pa.string()),
                            ("sensor", pa.string()), ("position", pa.string()),

@@ -30,8 +30,7 @@ from starlette.datastructures import State
 from app.api.body import read_body, request_body
 from app.api.deps import bearer, device, get_database, get_settings
 from app.api.errors import error_responses, invalid_input
-from app.auth.service import (Principal, TokenCache, authenticate, read_generation,
-                              require_role)
+from app.auth.service import Principal, TokenCache, authenticate, read_generation, require_role
 from app.core.config import CONTRACT_MAX_BODY_BYTES
 from app.core.errors import RequestTimeout, Unavailable
 from app.ingest import repository, service

@@ -14,8 +14,7 @@ from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from sqlalchemy import (Row, bindparam, delete, func, insert, literal, select, union_all,
-                        update)
+from sqlalchemy import Row, bindparam, delete, func, insert, literal, select, union_all, update
 from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert

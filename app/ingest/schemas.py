@@ -14,8 +14,14 @@ import uuid
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import AwareDatetime, BaseModel, BeforeValidator, Field, WithJsonSchema
-from pydantic import PlainValidator
+from pydantic import (
+    AwareDatetime,
+    BaseModel,
+    BeforeValidator,
+    Field,
+    PlainValidator,
+    WithJsonSchema,
+)
 from pydantic_core import PydanticCustomError
 
 from app.ingest.units import ACCEPTED_UNITS

@@ -43,8 +43,7 @@ from app.auth.service import Principal
 from app.core.errors import Conflict, Forbidden, InvalidInput, RidewatchError
 from app.ingest import repository
 from app.ingest.repository import SAMPLE_DTYPE
-from app.ingest.schemas import (CLOCK_JITTER_S, DURATION_RANGE_S, MAX_SAMPLES, RATE_RANGE_HZ,
-                                BatchIn)
+from app.ingest.schemas import CLOCK_JITTER_S, DURATION_RANGE_S, MAX_SAMPLES, RATE_RANGE_HZ, BatchIn
 from app.ingest.units import STORED_UNIT, UnitError, factor_to_stored
 from app.vehicles.repository import vehicle_exists
 from app.work import repository as work
@@ -55,7 +54,7 @@ SAMPLE_RANGE = {"accelerometer": (-1000.0, 1000.0), "tyre_pressure": (-1000.0, 1
                 "speed": (0.0, 400.0)}
 #: Slack on duration comparisons, s (rounding of n / r).
 _DURATION_SLACK_S = 1e-9
-_EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)
+_EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
 
 
 @dataclass(frozen=True)
@@ -79,7 +78,7 @@ class PreparedBatch:
 
     @property
     def started_at(self) -> dt.datetime:
-        return self.batch.started_at.astimezone(dt.timezone.utc)
+        return self.batch.started_at.astimezone(dt.UTC)
 
     @property
     def ended_at(self) -> dt.datetime:
@@ -99,14 +98,14 @@ class DataTimeWindow:
 
     @classmethod
     def around(cls, now: dt.datetime, max_ahead_s: float, max_age_days: float
-               ) -> "DataTimeWindow":
+               ) -> DataTimeWindow:
         """``max_age_days`` behind ``now`` (buffered data) to ``max_ahead_s`` ahead (clock skew)."""
         return cls(now - dt.timedelta(days=max_age_days), now + dt.timedelta(seconds=max_ahead_s))
 
 
 #: No bound on data time: for loaders of recorded data that bypass the upload endpoint.
-ANY_DATA_TIME = DataTimeWindow(dt.datetime.min.replace(tzinfo=dt.timezone.utc),
-                               dt.datetime.max.replace(tzinfo=dt.timezone.utc))
+ANY_DATA_TIME = DataTimeWindow(dt.datetime.min.replace(tzinfo=dt.UTC),
+                               dt.datetime.max.replace(tzinfo=dt.UTC))
 
 
 @dataclass(frozen=True)

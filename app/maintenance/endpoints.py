@@ -8,7 +8,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query
 
 from app.api.body import json_body, request_body
-from app.api.deps import Admin, ReadSession, Reader, WriteSession, admin
+from app.api.deps import Admin, Reader, ReadSession, WriteSession, admin
 from app.api.errors import error_responses
 from app.dashboard.service import actor_name
 from app.maintenance import service

@@ -32,7 +32,7 @@ class JsonFormatter(logging.Formatter):
     """A log record as one line of JSON."""
 
     def format(self, record: logging.LogRecord) -> str:
-        line = {"ts": dt.datetime.fromtimestamp(record.created, dt.timezone.utc)
+        line = {"ts": dt.datetime.fromtimestamp(record.created, dt.UTC)
                 .isoformat(timespec="milliseconds").replace("+00:00", "Z"),
                 "level": record.levelname.lower(), "logger": record.name,
                 "message": redact(record.getMessage())}

@@ -33,27 +33,34 @@ summed over processes; prometheus_client has no multiprocess form of them).
 
 from __future__ import annotations
 
+import collections
 import datetime as dt
 import os
 import tempfile
 import typing
-import collections
 from pathlib import Path
 
 from fastapi import APIRouter, Request, Response
-from prometheus_client import (CONTENT_TYPE_LATEST, GC_COLLECTOR, PLATFORM_COLLECTOR,
-                               PROCESS_COLLECTOR, CollectorRegistry, Counter, Histogram,
-                               generate_latest)
+from prometheus_client import (
+    CONTENT_TYPE_LATEST,
+    GC_COLLECTOR,
+    PLATFORM_COLLECTOR,
+    PROCESS_COLLECTOR,
+    CollectorRegistry,
+    Counter,
+    Histogram,
+    generate_latest,
+)
 from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily
 from prometheus_client.multiprocess import MultiProcessCollector
 from sqlalchemy import func, select
 
+from app.analysis.repository import OPEN_STATUSES
+from app.analysis.severity import SEVERITIES, severity
 from app.api.deps import Reader
 from app.api.errors import error_responses
 from app.core.db import Database
 from app.core.errors import Unavailable
-from app.analysis.repository import OPEN_STATUSES
-from app.analysis.severity import SEVERITIES, severity
 from app.models import AnalysisWindowCount, AnalysisWork, DetectorStateRecord, Fault, Vehicle
 from app.webhooks import repository as webhook_repository
 from app.webhooks.schemas import DeliveryStatus

@@ -22,7 +22,14 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from app.tools.gateway_sim import DEFAULT_NODES, DriveSpec, FaultEvent, register_vehicle, simulate, upload_stream
+from app.tools.gateway_sim import (
+    DEFAULT_NODES,
+    DriveSpec,
+    FaultEvent,
+    register_vehicle,
+    simulate,
+    upload_stream,
+)
 from detectors.vocabulary import BY_KIND, DAMPER, FAULT_PARAMETERS, SPRING, TYRE
 from model.sensors import SensorStream
 
@@ -65,7 +72,7 @@ class LoopbackServer:
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}"
 
-    def __enter__(self) -> "LoopbackServer":
+    def __enter__(self) -> LoopbackServer:
         self.thread.start()
         deadline = time.monotonic() + 30.0
         while not self.server.started:
@@ -102,7 +109,7 @@ def run_demo(database_url: str, minutes: float = 18.0, fault: str = TYRE.short,
     admin = secrets.token_urlsafe(32)
     settings = Settings(database_url=database_url, admin_token=admin,
                         rate_limit_per_s=1000.0, rate_limit_burst=1000)
-    started = dt.datetime.now(dt.timezone.utc).replace(second=0, microsecond=0) \
+    started = dt.datetime.now(dt.UTC).replace(second=0, microsecond=0) \
         - dt.timedelta(minutes=minutes)
     vehicle_id = f"demo-{started:%Y%m%d-%H%M}-{secrets.token_hex(2)}"
     what = "healthy" if fault == "none" else f"{fault} fault of {size_pct:g} % at front_left from minute {onset_min:g}"

@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import textwrap
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
-from model.frf import FrequencyResponse  # noqa: E402
 from scipy.signal import find_peaks  # noqa: E402
 
+from model.frf import FrequencyResponse  # noqa: E402
 from model.parameters import CORNERS, pressure_drop_pct  # noqa: E402
 from model.simulate import Simulation  # noqa: E402
 from model.study import BUMP_READINGS, GridPoint  # noqa: E402

@@ -70,7 +70,7 @@ class FaultEvent:
             raise ValueError(f"fault size {self.size_pct!r} %: must lie in (0, 100)")
 
     @classmethod
-    def parse(cls, text: str) -> "FaultEvent":
+    def parse(cls, text: str) -> FaultEvent:
         """``KIND:SIZE@MINUTE`` (e.g. ``tyre:35@11``), optionally ``KIND:SIZE@MINUTE:POSITION``."""
         try:
             kind, rest = text.split(":", 1)
@@ -111,11 +111,12 @@ class DriveSpec:
         for t in times:
             payload = max(((m, kg) for m, kg in self.payloads if m <= t), default=(0.0, 0.0))[1]
             active = [f for f in self.faults if f.at_min <= t]
-            of = lambda kind: {f.position: f.size_pct for f in active if f.kind == kind}  # noqa: E731
+            size_pct = {kind: {f.position: f.size_pct for f in active if f.kind == kind}
+                        for kind in SHORT_NAMES}
             phases.append(Phase(60.0 * t, Faults(
-                tyre_pressure_drop_pct=of(TYRE.short),
-                damper_scale={p: 1 - s / 100 for p, s in of(DAMPER.short).items()},
-                spring_scale={p: 1 - s / 100 for p, s in of(SPRING.short).items()},
+                tyre_pressure_drop_pct=size_pct[TYRE.short],
+                damper_scale={p: 1 - s / 100 for p, s in size_pct[DAMPER.short].items()},
+                spring_scale={p: 1 - s / 100 for p, s in size_pct[SPRING.short].items()},
                 payload_kg=payload, payload_x_m=self.payload_x_m)))
         return phases
 

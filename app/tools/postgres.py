@@ -19,8 +19,8 @@ import os
 import shutil
 import signal
 import subprocess
-import threading
 import tempfile
+import threading
 from pathlib import Path
 
 import psycopg
@@ -52,7 +52,7 @@ class ThrowawayPostgres:
     def _run(self, *args: str) -> None:
         subprocess.run([*self._as_postgres, *args], check=True, capture_output=True, cwd="/")
 
-    def start(self) -> "ThrowawayPostgres":
+    def start(self) -> ThrowawayPostgres:
         if self._as_postgres:
             shutil.chown(self.root, "postgres", "postgres")
         self._run(str(self.bindir / "initdb"), "-D", str(self.data), "-A", "trust",
@@ -82,7 +82,7 @@ class ThrowawayPostgres:
             if in_main_thread:
                 signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
 
-    def __enter__(self) -> "ThrowawayPostgres":
+    def __enter__(self) -> ThrowawayPostgres:
         try:
             return self.start()
         except BaseException:  # interrupted or failed half-way: __exit__ will not run

@@ -16,7 +16,7 @@ from typing import Annotated
 from fastapi import APIRouter
 
 from app.api.body import json_body, request_body
-from app.api.deps import Admin, ReadSession, Reader, WriteSession, admin
+from app.api.deps import Admin, Reader, ReadSession, WriteSession, admin
 from app.api.errors import error_responses
 from app.auth.schemas import CredentialIssued
 from app.vehicles import service

@@ -23,8 +23,16 @@ from app.auth.schemas import CredentialIssued
 from app.core.errors import Conflict, InvalidInput, NotFound
 from app.models import Vehicle, utcnow
 from app.vehicles import repository
-from app.vehicles.schemas import (BatchStats, NodeOut, VehicleCreated, VehicleIn, VehicleList,
-                                  VehicleOut, VehicleSummary, VehicleUpdate)
+from app.vehicles.schemas import (
+    BatchStats,
+    NodeOut,
+    VehicleCreated,
+    VehicleIn,
+    VehicleList,
+    VehicleOut,
+    VehicleSummary,
+    VehicleUpdate,
+)
 from model.parameters import ParameterError, VehicleParameters, load_profile
 
 #: The label of a vehicle's device tokens.

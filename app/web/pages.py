@@ -27,7 +27,8 @@ from app.dashboard import service
 from app.dashboard.schemas import RESOLUTIONS_S
 from app.maintenance import service as maintenance
 from app.models import utcnow
-from app.web import charts, session as sessions, view
+from app.web import charts, view
+from app.web import session as sessions
 from app.web.session import LOGIN_COOKIE, LOGIN_TTL_S, SESSION_COOKIE, SESSION_TTL_S, WebSession
 from detectors import vocabulary
 from detectors.prognosis import MIN_WINDOWS

@@ -50,7 +50,7 @@ def _form_time(text: str, name: str) -> dt.datetime:
         value = dt.datetime.fromisoformat(text)
     except ValueError:
         raise ValueError(f"{name} is not a time (YYYY-MM-DDTHH:MM, UTC)") from None
-    return value.replace(tzinfo=dt.timezone.utc) if value.tzinfo is None else value
+    return value.replace(tzinfo=dt.UTC) if value.tzinfo is None else value
 
 
 def span(latest: dt.datetime, preset: str | None, from_text: str | None, to_text: str | None,

@@ -11,8 +11,15 @@ from app.api.deps import Admin, IntegerId, ReadSession, SettingsDep, WriteSessio
 from app.api.errors import error_responses
 from app.dashboard.service import actor_name
 from app.webhooks import service
-from app.webhooks.schemas import (DeliveryPage, DeliveryStatus, SilenceIn, SilenceOut,
-                                  WebhookCreated, WebhookIn, WebhookList)
+from app.webhooks.schemas import (
+    DeliveryPage,
+    DeliveryStatus,
+    SilenceIn,
+    SilenceOut,
+    WebhookCreated,
+    WebhookIn,
+    WebhookList,
+)
 
 router = APIRouter(prefix="/api/v1", tags=["webhooks"])
 #: The largest outbox id (a BIGINT).

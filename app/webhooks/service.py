@@ -28,8 +28,16 @@ from app.core.errors import InvalidInput, NotFound
 from app.models import utcnow
 from app.vehicles.repository import get_vehicle
 from app.webhooks import repository, targets
-from app.webhooks.schemas import (DeliveryOut, DeliveryPage, SilenceIn, SilenceOut,
-                                  WebhookCreated, WebhookIn, WebhookList, WebhookOut)
+from app.webhooks.schemas import (
+    DeliveryOut,
+    DeliveryPage,
+    SilenceIn,
+    SilenceOut,
+    WebhookCreated,
+    WebhookIn,
+    WebhookList,
+    WebhookOut,
+)
 
 #: Longest silence accepted: a maintenance window, not a way to switch notifications off.
 MAX_SILENCE = dt.timedelta(days=90)

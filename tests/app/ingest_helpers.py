@@ -11,7 +11,7 @@ import uuid
 import numpy as np
 
 ADMIN_TOKEN = "admin-token-for-tests-0123456789"
-FIRST_STARTED_AT = dt.datetime(2026, 12, 12, 10, 15, 30, tzinfo=dt.timezone.utc)
+FIRST_STARTED_AT = dt.datetime(2026, 12, 12, 10, 15, 30, tzinfo=dt.UTC)
 ADMIN = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
 #: The contract's example registration (sensitivities in pC/(m/s^2) and pC per 0.1 MPa).
 ZAFIRA = {
@@ -25,6 +25,14 @@ ZAFIRA = {
         {"node_id": "can", "sensor": "speed"},
     ],
 }
+
+
+def replay_settings(database_url: str):
+    """The service's test settings, with an upload rate a replayed drive stays within."""
+    from app.core.config import Settings
+
+    return Settings(database_url=database_url, admin_token=ADMIN_TOKEN, db_lock_timeout_s=1.0,
+                    rate_limit_per_s=1e4, rate_limit_burst=10_000)
 
 
 def register(client, body: dict) -> str:

@@ -17,29 +17,29 @@ import uuid
 import httpx
 import numpy as np
 import pytest
+from ingest_helpers import ADMIN, ZAFIRA, replay_settings, upload_all
 from prometheus_client.parser import text_string_to_metric_families
 from sqlalchemy import select, text
-from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, upload_all
 from test_server import serving
 
 from app.analysis import repository, step
-from app.analysis.rows import FaultRow, fault_id
 from app.analysis.config import WorkerSettings
-from app.tools.demo import demo_drive
-from app.tools.gateway_sim import stream_batches
 from app.analysis.repository import window_starts
+from app.analysis.rows import FaultRow, fault_id
 from app.analysis.worker import AnalysisWorker
 from app.auth.service import issue_token
 from app.core.config import Settings
 from app.core.db import Database
 from app.models import Chunk
 from app.ops.retention import apply_retention
+from app.tools.demo import demo_drive
+from app.tools.gateway_sim import stream_batches
 from detectors.pipeline import analyse_stream
 from detectors.windows import WINDOW_S
 from model.parameters import Faults, load_profile
 from model.sensors import Phase, SensorStream, simulate_drive
 
-T0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.timezone.utc)
+T0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.UTC)
 VEHICLE = ZAFIRA["vehicle_id"]
 ONSET_MIN = 11.0
 TYRE_DROP_PCT = 35.0
@@ -54,9 +54,7 @@ def _float32(stream: SensorStream) -> SensorStream:
 
 @pytest.fixture
 def settings(database_url) -> Settings:
-    """The service's test settings, with an upload rate a replayed drive stays within."""
-    return Settings(database_url=database_url, admin_token=ADMIN_TOKEN, db_lock_timeout_s=1.0,
-                    rate_limit_per_s=1e4, rate_limit_burst=10_000)
+    return replay_settings(database_url)
 
 
 @pytest.fixture(scope="module")
@@ -316,7 +314,7 @@ def test_gaps_split_the_stream_and_late_batches_are_recorded(client, device_toke
         assert window_starts(session, VEHICLE) == stored
     # the metric counts analyses: the late batch's 0-20 s was analysed again, still too short
     assert _windows_by_reason(client) == {**by_reason, "too_short": 2}
-    far_future = dt.datetime.now(dt.timezone.utc) + dt.timedelta(days=10_000)
+    far_future = dt.datetime.now(dt.UTC) + dt.timedelta(days=10_000)
     apply_retention(worker.database, 1, now=far_future)
     with worker.database.read() as session:
         kept = set(session.scalars(select(Chunk.batch_id).distinct()))
@@ -340,7 +338,7 @@ def test_late_batches_are_analysed_when_they_arrive_and_kept_until_then(
         before = {s for _, s, _ in window_starts(session, VEHICLE)}
     assert before == set(grid[:2] + grid[4:])
     upload_all(client, device_token, batches[6:12])
-    far_future = dt.datetime.now(dt.timezone.utc) + dt.timedelta(days=10_000)
+    far_future = dt.datetime.now(dt.UTC) + dt.timedelta(days=10_000)
     assert apply_retention(worker.database, 1, now=far_future).chunks == 3 * (len(batches) - 6)
     outcomes = worker.run_until_idle()
     assert sum(o.late_batches for o in outcomes) == 6
@@ -361,7 +359,7 @@ def test_late_batches_are_analysed_when_they_arrive_and_kept_until_then(
 def _as_utc(t) -> dt.datetime:
     """A timestamp read by raw SQL (a string on SQLite, naive or aware) as aware UTC."""
     t = dt.datetime.fromisoformat(t) if isinstance(t, str) else t
-    return t.replace(tzinfo=dt.timezone.utc) if t.tzinfo is None else t
+    return t.replace(tzinfo=dt.UTC) if t.tzinfo is None else t
 
 
 def test_faults_page_newest_first_with_a_cursor(client, device_token, database):

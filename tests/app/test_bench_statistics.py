@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from app.tools.bench.statistics import (CASES, SECOND_SIM_KIND, Outcome, garwood_upper, table,
-                                        wilson)
+from app.tools.bench.statistics import CASES, SECOND_SIM_KIND, Outcome, garwood_upper, table, wilson
 from detectors.vocabulary import FAULT_PARAMETERS
 from tests.support import second_sim
 

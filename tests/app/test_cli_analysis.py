@@ -11,10 +11,10 @@ from fastapi.testclient import TestClient
 from ingest_helpers import ADMIN, ADMIN_TOKEN
 from sqlalchemy import func, select
 
-from app.tools.demo import LoopbackServer
 from app.core.config import Settings
 from app.main import create_app
 from app.models import AnalysisWindow, Batch
+from app.tools.demo import LoopbackServer
 
 VEHICLE = "sim-json-1"
 

@@ -9,8 +9,8 @@ import json
 import pytest
 from webhook_receiver import receiving
 
-from app.tools.bench.dashboard import seed_example
 from app.models import utcnow
+from app.tools.bench.dashboard import seed_example
 
 SECRET = "a-receiver-secret-0123456789"
 

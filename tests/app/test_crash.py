@@ -13,10 +13,10 @@ import httpx
 import pytest
 from ingest_helpers import ADMIN, ZAFIRA, make_batch
 from sqlalchemy import func, select
+from test_server import serving
 
 from app.core.db import Database
 from app.models import Batch, Chunk
-from test_server import serving
 
 GATEWAYS, BATCHES_PER_GATEWAY = 3, 40
 

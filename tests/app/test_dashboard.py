@@ -14,11 +14,17 @@ from ingest_helpers import ADMIN, error_of, sign_in
 from sqlalchemy import create_engine, select, text
 
 from app.auth.service import issue_token
-from app.tools.bench.dashboard import EXPECTED_INDEXES, bench_statements, explain, seed_example, \
-    seed_fleet, uses_index
 from app.dashboard.grafana import REPORT_VIEWS, readonly_role_sql
 from app.dashboard.transfer import corner_parameters
 from app.models import Fault
+from app.tools.bench.dashboard import (
+    EXPECTED_INDEXES,
+    bench_statements,
+    explain,
+    seed_example,
+    seed_fleet,
+    uses_index,
+)
 from model.parameters import CORNERS, ZAFIRA_2001
 
 
@@ -68,16 +74,16 @@ def test_fleet_statuses_follow_their_precedence(client, fleet, reader):
 @pytest.mark.parametrize("sort", ["vehicle_id", "status", "open_faults", "last_data_at"])
 def test_fleet_pages_are_the_sorted_whole(client, fleet, reader, sort):
     """Keyset pages of 1 concatenate to the one-page answer, which is sorted by (key, id)."""
+    rank = {"fault": 0, "no_recent_data": 1, "learning": 2, "ok": 3}
+    key = {"vehicle_id": lambda v: v["vehicle_id"], "status": lambda v: rank[v["status"]],
+           "open_faults": lambda v: v["open_faults"],
+           "last_data_at": lambda v: v["last_data_at"] or ""}[sort]
     for descending in (False, True):
         whole = client.get("/api/v1/fleet", headers=reader,
                            params={"sort": sort, "descending": descending}).json()["items"]
         paged = _all_pages(client, "/api/v1/fleet", reader, sort=sort, descending=descending,
                            limit=1)
         assert paged == whole and len(whole) == 4
-        rank = {"fault": 0, "no_recent_data": 1, "learning": 2, "ok": 3}
-        key = {"vehicle_id": lambda v: v["vehicle_id"], "status": lambda v: rank[v["status"]],
-               "open_faults": lambda v: v["open_faults"],
-               "last_data_at": lambda v: v["last_data_at"] or ""}[sort]
         expected = sorted(whole, key=lambda v: (key(v), v["vehicle_id"]), reverse=descending)
         assert whole == expected
 
@@ -180,7 +186,7 @@ def test_acknowledge_then_resolve_records_who_and_when(client, database, fleet, 
     fault_id = fleet["open_fault_id"]
     url = f"/api/v1/faults/{fault_id}"
     assert client.post(f"{url}/acknowledge", headers=reader).status_code == 403
-    before = dt.datetime.now(dt.timezone.utc)
+    before = dt.datetime.now(dt.UTC)
     ack = client.post(f"{url}/acknowledge", headers=ADMIN, json={"note": "booked in"})
     assert ack.status_code == 200, ack.text
     body = ack.json()
@@ -216,7 +222,7 @@ def test_trend_buckets_equal_python_means(client, fleet, reader, resolution, wid
     body = client.get("/api/v1/vehicles/zafira-001/trends/front_left", headers=reader,
                       params={"resolution": resolution, "since": since.isoformat(),
                               "until": until.isoformat()}).json()
-    epoch = dt.datetime(1970, 1, 5, tzinfo=dt.timezone.utc)  # a Monday; day/hour align anyway
+    epoch = dt.datetime(1970, 1, 5, tzinfo=dt.UTC)  # a Monday; day/hour align anyway
     groups = defaultdict(list)
     for at, ratio in fleet["tyre_fl"]:
         groups[epoch + (at - epoch) // width * width].append(ratio)
@@ -261,7 +267,7 @@ def test_queries_are_served_by_their_indexes(database):
     """EXPLAIN names each query's index (PostgreSQL with sequential scans priced out, since a
     small table is cheaper to scan; the benchmark checks the plans on a seeded 1000-vehicle fleet
     without that)."""
-    now = dt.datetime(2026, 12, 13, tzinfo=dt.timezone.utc)
+    now = dt.datetime(2026, 12, 13, tzinfo=dt.UTC)
     seed_fleet(database.engine, now, n_vehicles=5, days=120, windows_per_day=2)
     with database.read() as session:
         if session.get_bind().dialect.name == "postgresql":

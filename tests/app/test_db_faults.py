@@ -18,13 +18,13 @@ from fastapi.testclient import TestClient
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, error_of, make_batch, post_batch, register
 from sqlalchemy import event, func, select
 
-from app.tools.postgres import ThrowawayPostgres
 from app.core import migrations
 from app.core.config import Settings
 from app.core.db import Database
-from app.tools.gateway_sim import UploadStats, upload
 from app.main import create_app
 from app.models import Batch, Chunk
+from app.tools.gateway_sim import UploadStats, upload
+from app.tools.postgres import ThrowawayPostgres
 
 RETRY_AFTER_S = 1
 SAMPLES_PER_BATCH = 2010  # make_batch: 2 channels of 1000 + speed 10

@@ -165,7 +165,7 @@ def _upload_within_the_default_clock_window(base: str) -> None:
     registered = httpx.post(f"{base}/api/v1/vehicles", json=ZAFIRA, headers=admin)
     assert registered.status_code == 201, registered.text
     device = {"Authorization": f"Bearer {registered.json()['device_token']}"}
-    now = dt.datetime.now(dt.timezone.utc)
+    now = dt.datetime.now(dt.UTC)
     for sequence, (started_at, status) in enumerate(((now - dt.timedelta(minutes=1), 201),
                                                      (now + dt.timedelta(days=1), 422)), 1):
         body = make_batch(sequence=sequence,

@@ -12,7 +12,6 @@ from __future__ import annotations
 import csv
 import datetime as dt
 import io
-import os
 import uuid
 from pathlib import Path
 
@@ -21,13 +20,19 @@ import numpy as np
 import psutil
 import pyarrow.parquet as pq
 import pytest
-from ingest_helpers import (ADMIN, ADMIN_TOKEN, FIRST_STARTED_AT, ZAFIRA, error_of, make_batch,
-                            post_batch)
+from ingest_helpers import (
+    ADMIN,
+    FIRST_STARTED_AT,
+    ZAFIRA,
+    error_of,
+    make_batch,
+    post_batch,
+)
 from sqlalchemy import select
 from test_server import serving
 
-from app.tools.bench.dashboard import seed_example
 from app.models import AnalysisWindow, Fault
+from app.tools.bench.dashboard import seed_example
 
 VEHICLE = ZAFIRA["vehicle_id"]
 URL = f"/api/v1/vehicles/{VEHICLE}"
@@ -103,7 +108,7 @@ def test_bad_ranges_and_formats_name_the_parameter(client, device_token):
 def test_windows_and_faults_as_files(client, database):
     """The seeded fleet (app.tools.bench.dashboard): every window of the range, a row each with the
     table's values; the two faults with their sizes in the contract's quantities."""
-    now = dt.datetime(2026, 12, 17, 13, 0, tzinfo=dt.timezone.utc)
+    now = dt.datetime(2026, 12, 17, 13, 0, tzinfo=dt.UTC)
     seeded = seed_example(database, now=now)
     params = {"from": _iso(now - dt.timedelta(days=15)), "to": _iso(now)}
     rows = _csv(client.get(f"{URL}/windows", params=params, headers=ADMIN))
@@ -133,7 +138,7 @@ def test_faults_export_carries_the_apis_severity(client, database):
     """Each exported fault's severity is the one `GET .../faults` gives it, in CSV and Parquet:
     the seeded damper (-30 % damping) is critical; the tyre, its drop set to 12 % (below the
     20 % limit), a warning."""
-    now = dt.datetime(2026, 12, 17, 13, 0, tzinfo=dt.timezone.utc)
+    now = dt.datetime(2026, 12, 17, 13, 0, tzinfo=dt.UTC)
     seeded = seed_example(database, now=now)
     with database.write() as session:
         tyre = session.get(Fault, uuid.UUID(seeded["open_fault_id"]))

@@ -15,10 +15,17 @@ import pytest
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, make_batch
 from test_server import serving
 
-from app.tools.gateway_sim import (DriveSpec, FaultEvent, GatewayError, UploadStats, register_vehicle,
-                             stream_batches, upload)
-from model.sensors import simulate_drive
+from app.tools.gateway_sim import (
+    DriveSpec,
+    FaultEvent,
+    GatewayError,
+    UploadStats,
+    register_vehicle,
+    stream_batches,
+    upload,
+)
 from model.parameters import load_profile
+from model.sensors import simulate_drive
 
 
 class Flaky(httpx.HTTPTransport):
@@ -102,7 +109,7 @@ def test_retry_rules_against_the_live_service(database_url):
 def test_batches_follow_the_contract():
     """Contiguous 10 s batches, sequence +1, stable batch_ids, all channels starting together."""
     stream = simulate_drive(load_profile(), 25.0, 50.0, rate_hz=200.0, seed=1)
-    t0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.timezone.utc)
+    t0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.UTC)
     batches = list(stream_batches(stream, "v", t0, first_sequence=7))
     again = list(stream_batches(stream, "v", t0, first_sequence=7))
     assert [b["sequence"] for b in batches] == [7, 8, 9]

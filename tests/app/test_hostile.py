@@ -17,6 +17,7 @@ import httpx
 import pytest
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, error_of, make_batch, post_batch, register
 from sqlalchemy import select, text
+from test_server import serving
 
 from app.api import body as body_module
 from app.auth import service as auth_service
@@ -24,7 +25,6 @@ from app.auth.service import hash_token
 from app.core.config import CONTRACT_MAX_BODY_BYTES
 from app.ingest.repository import missing_sequences
 from app.models import Batch, Chunk, Credential
-from test_server import serving
 
 SQLITE_ONLY = pytest.mark.parametrize("database_url", ["sqlite"], indirect=True)
 #: Strings that break naively built SQL, LIKE patterns, paths and JSON.

@@ -13,7 +13,7 @@ from ingest_helpers import ADMIN, ZAFIRA, error_of, make_batch, post_batch, regi
 from app.ingest.repository import read_channel
 from app.models import AnalysisWork, Batch
 
-T0 = dt.datetime(2026, 12, 12, 10, 15, 30, tzinfo=dt.timezone.utc)
+T0 = dt.datetime(2026, 12, 12, 10, 15, 30, tzinfo=dt.UTC)
 G_MS2 = 9.80665  # standard gravity (CGPM 1901), m/s^2
 
 

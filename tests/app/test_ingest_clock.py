@@ -10,21 +10,21 @@ from __future__ import annotations
 import datetime as dt
 
 import pytest
-from sqlalchemy import text
 from fastapi.testclient import TestClient
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, error_of, make_batch, post_batch, register
+from sqlalchemy import text
 
 from app.analysis.config import WorkerSettings
-from app.tools.demo import demo_drive
 from app.analysis.repository import window_starts
 from app.analysis.worker import AnalysisWorker
 from app.core.config import Settings
 from app.core.db import Database
-from app.tools.gateway_sim import rfc3339, stream_batches
 from app.ingest import repository, service
 from app.ingest.schemas import BatchIn
 from app.ingest.writer import commit_group
 from app.main import create_app
+from app.tools.demo import demo_drive
+from app.tools.gateway_sim import rfc3339, stream_batches
 from detectors.windows import WINDOW_S
 
 AHEAD_S, AGE_DAYS = 300.0, 30.0
@@ -45,7 +45,7 @@ def fleet_client(fleet_settings):
 
 
 def _now() -> dt.datetime:
-    return dt.datetime.now(dt.timezone.utc).replace(microsecond=0)
+    return dt.datetime.now(dt.UTC).replace(microsecond=0)
 
 
 def test_the_defaults_are_minutes_ahead_and_a_month_behind():
@@ -60,7 +60,7 @@ def test_the_defaults_are_minutes_ahead_and_a_month_behind():
                          ids=["2100", "a-day-ahead", "6-min-ahead", "31-days-old", "1970"])
 def test_a_batch_outside_the_window_is_422_naming_started_at(fleet_client, offset):
     token = register(fleet_client, ZAFIRA)
-    at = (dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc) if offset is None
+    at = (dt.datetime(1970, 1, 1, tzinfo=dt.UTC) if offset is None
           else _now() + offset)
     response = post_batch(fleet_client, token, make_batch(started_at=rfc3339(at)))
     assert response.status_code == 422, response.text

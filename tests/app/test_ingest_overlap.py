@@ -19,7 +19,7 @@ from app.ingest.schemas import BatchIn
 from app.ingest.writer import commit_group
 from app.models import AnalysisWork, Chunk
 
-T0 = dt.datetime(2026, 12, 12, 10, 15, 30, tzinfo=dt.timezone.utc)
+T0 = dt.datetime(2026, 12, 12, 10, 15, 30, tzinfo=dt.UTC)
 #: A car instrumented at two corners: more channels than the gateway puts in one batch.
 TWO_CORNERS = {**ZAFIRA, "vehicle_id": "zafira-4c", "nodes": ZAFIRA["nodes"] + [
     {"node_id": "vib-rr", "sensor": "accelerometer", "position": "rear_right",

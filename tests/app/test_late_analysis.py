@@ -25,20 +25,20 @@ from app.analysis.config import WorkerSettings
 from app.analysis.worker import AnalysisWorker
 from app.core.config import Settings
 from app.core.db import Database
-from app.tools.gateway_sim import stream_batches
 from app.models import AnalysedBatch, AnalysisWindow, Chunk, DetectorStateRecord
 from app.ops.retention import apply_retention
+from app.tools.gateway_sim import stream_batches
 from detectors.windows import WINDOW_S
 from model.parameters import CORNERS, load_profile
 from model.sensors import Channel, SensorStream, simulate_drive
 
-T0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.timezone.utc)
+T0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.UTC)
 VEHICLE = "four-corners"
 NODES = [{"node_id": f"{kind}-{p}", "sensor": sensor, "position": p, "sensitivity": 1.0}
          for p in CORNERS for kind, sensor in (("vib", "accelerometer"), ("dtps", "tyre_pressure"))
          ] + [{"node_id": "can", "sensor": "speed"}]
 DRIVE_S = 240.0
-FAR_FUTURE = dt.datetime.now(dt.timezone.utc) + dt.timedelta(days=10_000)
+FAR_FUTURE = dt.datetime.now(dt.UTC) + dt.timedelta(days=10_000)
 
 
 @pytest.fixture

@@ -15,10 +15,10 @@ from test_analysis import T0, _worker
 from webhook_receiver import receiving
 
 from app.analysis import repository as analysis_repository
-from app.tools.demo import demo_drive
 from app.auth.service import issue_token
-from app.tools.bench.dashboard import seed_example
 from app.core.config import Settings
+from app.tools.bench.dashboard import seed_example
+from app.tools.demo import demo_drive
 from app.tools.gateway_sim import stream_batches
 from app.webhooks.deliverer import Deliverer
 from detectors.baseline import Baseline, ParameterBaseline

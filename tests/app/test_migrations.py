@@ -18,8 +18,15 @@ from app.core.config import Settings
 from app.core.db import make_engine
 from app.core.errors import SchemaOutOfDate
 from app.main import create_app
-from app.models import (AnalysedBatch, AnalysisWindow, AnalysisWindowCount, AnalysisWork, Base,
-                        Batch, Vehicle)
+from app.models import (
+    AnalysedBatch,
+    AnalysisWindow,
+    AnalysisWindowCount,
+    AnalysisWork,
+    Base,
+    Batch,
+    Vehicle,
+)
 
 
 def test_models_and_migrations_agree(empty_database_url):
@@ -84,7 +91,7 @@ def test_late_batches_left_unanalysed_are_queued_for_the_worker(database_url):
     ledger, and its vehicle's work row is widened back to its data, so the worker analyses it."""
     command.downgrade(migrations.alembic_config(database_url), "0005")
     engine = make_engine(database_url)
-    t0 = dt.datetime(2026, 12, 12, 10, tzinfo=dt.timezone.utc)
+    t0 = dt.datetime(2026, 12, 12, 10, tzinfo=dt.UTC)
     late_id, analysed_id = uuid.uuid4(), uuid.uuid4()
     with engine.begin() as connection:
         connection.execute(insert(Vehicle.__table__), [{"vehicle_id": "v", "profile": "p",
@@ -118,7 +125,7 @@ def test_window_counts_start_from_the_stored_windows(database_url):
     """Revision 0010: the per-reason counters start at the windows already stored."""
     command.downgrade(migrations.alembic_config(database_url), "0009")
     engine = make_engine(database_url)
-    t0 = dt.datetime(2026, 12, 12, 10, tzinfo=dt.timezone.utc)
+    t0 = dt.datetime(2026, 12, 12, 10, tzinfo=dt.UTC)
     reasons = ["ok", "ok", "ok", "stationary", "no_speed"]
     with engine.begin() as connection:
         connection.execute(insert(Vehicle.__table__), [

@@ -15,6 +15,7 @@ import pytest
 from ingest_helpers import ADMIN, ADMIN_TOKEN, ZAFIRA, make_batch, post_batch
 from prometheus_client.parser import text_string_to_metric_families
 from sqlalchemy import delete, func, select
+from test_server import serving
 
 from app.analysis.repository import record_batches, save_state
 from app.auth.service import issue_token
@@ -23,7 +24,6 @@ from app.models import AnalysisWindow, Batch, Chunk, Fault
 from app.ops.logging import JsonFormatter, redact
 from app.ops.metrics import analysis_lag_s
 from app.ops.retention import apply_retention
-from test_server import serving
 
 
 def samples(text: str) -> dict[tuple[str, tuple], float]:
@@ -118,7 +118,7 @@ def test_metrics_count_uploads_and_report_analysis_lag(client, device_token, dat
     vehicle = (("vehicle_id", "zafira-001"),)
     assert scraped[("ridewatch_analysis_pending_batches", vehicle)] == 2
     assert scraped[("ridewatch_analysis_lag_seconds", vehicle)] == pytest.approx(11.0)
-    t0 = dt.datetime(2026, 12, 12, 10, 15, 30, tzinfo=dt.timezone.utc)
+    t0 = dt.datetime(2026, 12, 12, 10, 15, 30, tzinfo=dt.UTC)
     assert analysis_lag_s(t0, t0 + dt.timedelta(seconds=11), t0 + dt.timedelta(seconds=2)
                           ) == pytest.approx(9.0)
     assert analysis_lag_s(None, None, t0) == 0.0
@@ -169,7 +169,7 @@ def test_retention_deletes_old_analysed_samples_only(client, device_token, datab
     """Three batches: 40 days old (analysed), 39 days old but in no analysis (kept: a batch
     that arrived late, say, and waits for the worker), and 1 day old (kept: within 30 days).
     Windows, faults and batch rows stay."""
-    now = dt.datetime.now(dt.timezone.utc).replace(microsecond=0)
+    now = dt.datetime.now(dt.UTC).replace(microsecond=0)
     old, old_unanalysed, recent = (now - dt.timedelta(days=40), now - dt.timedelta(days=39),
                                    now - dt.timedelta(days=1))
     bodies = [make_batch(sequence=i + 1, seed=i, started_at=t.isoformat())
@@ -213,7 +213,7 @@ def test_retention_deletes_old_analysed_samples_only(client, device_token, datab
 
 
 def test_retention_deletes_in_bounded_transactions(client, device_token, database):
-    now = dt.datetime.now(dt.timezone.utc)
+    now = dt.datetime.now(dt.UTC)
     old = now - dt.timedelta(days=10)
     bodies = [make_batch(sequence=i + 1, seed=i,
                          started_at=(old + dt.timedelta(seconds=2 * i)).isoformat())
@@ -255,4 +255,4 @@ def test_the_migration_marks_batches_retention_deleted_in_part(client, device_to
     with database.read() as session:
         (mark,) = session.scalars(select(RetentionMark)).all()
     assert (mark.vehicle_id, mark.deleted_through) == (
-        "zafira-001", dt.datetime(2026, 12, 12, 10, 15, 31, tzinfo=dt.timezone.utc))
+        "zafira-001", dt.datetime(2026, 12, 12, 10, 15, 31, tzinfo=dt.UTC))

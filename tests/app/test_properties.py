@@ -90,7 +90,7 @@ def test_any_interleaving_and_duplication_stores_each_batch_once(device_token, d
                                              for i in group])
         for i, result in zip(group, results):
             outcomes[i].append(result.status)
-    for i, statuses in outcomes.items():
+    for statuses in outcomes.values():
         assert statuses[0] == "stored" and set(statuses[1:]) <= {"duplicate"}, statuses
     ids = [b.batch_id for i, b in enumerate(bodies) if i in outcomes]
     with database.read() as session:

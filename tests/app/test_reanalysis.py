@@ -18,18 +18,18 @@ from sqlalchemy import func, select, update
 
 from app.analysis import readback as analysis
 from app.analysis.config import WorkerSettings
-from app.tools.demo import demo_drive
 from app.analysis.worker import AnalysisWorker
-from app.tools.bench.reanalysis import register_vehicle, store_stream
 from app.core.db import Database
 from app.jobs import service
 from app.jobs.schemas import ReanalysisIn
 from app.models import AnalysisWindow, Batch, Chunk, DetectorStateRecord, Fault, utcnow
+from app.tools.bench.reanalysis import register_vehicle, store_stream
+from app.tools.demo import demo_drive
 from detectors.version import DETECTOR_VERSION
 from detectors.windows import WINDOW_S
 from model.sensors import SensorStream
 
-T0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.timezone.utc)
+T0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.UTC)
 ONSET_MIN = 11.0
 DRIVE_MIN = 19.0
 #: Analysis windows of the drive (and per minute).

@@ -90,11 +90,12 @@ def test_concurrent_duplicates_on_two_workers_store_once(database_url):
             barrier = threading.Barrier(per_round)
             statuses: list[int] = []
 
-            def send(base):
+            def send(base, barrier, statuses, body):
                 barrier.wait()
                 statuses.append(upload(base, token, body).status_code)
 
-            threads = [threading.Thread(target=send, args=((first, second)[i % 2],))
+            threads = [threading.Thread(target=send, args=((first, second)[i % 2], barrier,
+                                                           statuses, body))
                        for i in range(per_round)]
             for t in threads:
                 t.start()

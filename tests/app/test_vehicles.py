@@ -149,8 +149,8 @@ def test_recalibration_applies_to_the_next_uploads_after_the_check_interval(
     assert post_batch(client, device_token, batch).status_code == 201
     with database.read() as session:
         (segment,) = read_channel(session, "zafira-001", "accelerometer", "front_left",
-                                  dt.datetime(2026, 12, 12, 10, 20, tzinfo=dt.timezone.utc),
-                                  dt.datetime(2026, 12, 12, 10, 21, tzinfo=dt.timezone.utc))
+                                  dt.datetime(2026, 12, 12, 10, 20, tzinfo=dt.UTC),
+                                  dt.datetime(2026, 12, 12, 10, 21, tzinfo=dt.UTC))
     np.testing.assert_allclose(segment.samples, 1.0, rtol=1e-6)
 
 

@@ -13,17 +13,17 @@ import threading
 import httpx
 import pytest
 from fastapi.testclient import TestClient
-from prometheus_client.parser import text_string_to_metric_families
 from ingest_helpers import ADMIN, ADMIN_TOKEN, error_of
+from prometheus_client.parser import text_string_to_metric_families
 from sqlalchemy import update
 from test_server import RIDEWATCH, serving
 from webhook_receiver import receiving
 
 from app.auth.service import issue_token
-from app.tools.bench.dashboard import seed_example
 from app.core.config import Settings
 from app.main import create_app
 from app.models import WebhookDelivery, utcnow
+from app.tools.bench.dashboard import seed_example
 from app.webhooks import repository
 from app.webhooks.deliverer import Deliverer
 from app.webhooks.schemas import EVENTS

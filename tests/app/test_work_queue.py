@@ -8,7 +8,7 @@ from ingest_helpers import make_batch, post_batch
 
 from app.work.repository import claim_next, complete
 
-T0 = dt.datetime(2026, 12, 12, 10, 15, 30, tzinfo=dt.timezone.utc)
+T0 = dt.datetime(2026, 12, 12, 10, 15, 30, tzinfo=dt.UTC)
 
 
 def test_claim_complete_and_new_data_during_a_claim(client, device_token, database):

@@ -14,21 +14,20 @@ import time
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
-from ingest_helpers import ADMIN, ZAFIRA, register
+from ingest_helpers import ADMIN, ZAFIRA, register, replay_settings, upload_all
 from sqlalchemy import func, select, text
+from test_analysis import T0, VEHICLE, _float32
+from test_server import RIDEWATCH
 
 from app.core.db import Database
-from app.tools.gateway_sim import stream_batches
 from app.main import create_app
 from app.models import AnalysisWindow, AnalysisWork
+from app.tools.gateway_sim import stream_batches
 from detectors.baseline import BASELINE_MOVING_S
 from detectors.pipeline import analyse_stream
 from detectors.windows import WINDOW_S
 from model.parameters import load_profile
 from model.sensors import simulate_drive
-from ingest_helpers import upload_all
-from test_analysis import T0, VEHICLE, _float32, settings  # noqa: F401 - fixture
-from test_server import RIDEWATCH
 
 DRIVE_S = 900.0  # 15 min at 200 Hz: 30 windows
 N_WINDOWS = int(DRIVE_S / WINDOW_S)
@@ -58,6 +57,11 @@ def _windows(database: Database) -> int:
 def _claimed_by(database: Database) -> str | None:
     with database.read() as session:
         return session.scalar(select(AnalysisWork.claimed_by))
+
+
+@pytest.fixture
+def settings(database_url):
+    return replay_settings(database_url)
 
 
 @pytest.mark.slow

@@ -8,9 +8,18 @@ import pytest
 import scipy.stats
 
 from detectors.baseline import robust_level
-from detectors.decision import (CHAINS_PER_CORNER, K_REF, SHEWHART_SHARE,
-                                SHEWHART_TAIL_MARGIN, DetectorState, cusum_threshold,
-                                shewhart_tail_probability, siegmund_arl, step, thresholds)
+from detectors.decision import (
+    CHAINS_PER_CORNER,
+    K_REF,
+    SHEWHART_SHARE,
+    SHEWHART_TAIL_MARGIN,
+    DetectorState,
+    cusum_threshold,
+    shewhart_tail_probability,
+    siegmund_arl,
+    step,
+    thresholds,
+)
 from detectors.identification import CornerIdentification
 from detectors.windows import WINDOW_S
 

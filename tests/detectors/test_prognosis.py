@@ -10,8 +10,14 @@ import pytest
 
 from detectors.baseline import ParameterBaseline
 from detectors.pipeline import analyse_stream
-from detectors.prognosis import (MIN_WINDOWS, baseline_warnings, corner_prognoses, days_to_limit,
-                                 fit_trend, prognosis)
+from detectors.prognosis import (
+    MIN_WINDOWS,
+    baseline_warnings,
+    corner_prognoses,
+    days_to_limit,
+    fit_trend,
+    prognosis,
+)
 from detectors.vocabulary import BY_NAME
 from model.parameters import ZAFIRA_2001, Faults, load_profile, tyre_stiffness_ratio
 from model.sensors import Phase, RoadSegment, simulate_drive

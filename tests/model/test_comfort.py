@@ -6,8 +6,17 @@ import pytest
 from scipy import signal
 
 from model.comfort import (
-    comfort_band, comfort_report, crest_factor, mtvv, rms, running_rms, vdv, wk_response, wk_rms,
-    wk_sos, wk_weight,
+    comfort_band,
+    comfort_report,
+    crest_factor,
+    mtvv,
+    rms,
+    running_rms,
+    vdv,
+    wk_response,
+    wk_rms,
+    wk_sos,
+    wk_weight,
 )
 from model.parameters import ParameterError
 

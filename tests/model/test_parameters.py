@@ -7,8 +7,15 @@ import dataclasses
 
 import pytest
 
-from model.parameters import (CORNERS, ZAFIRA_2001, Faults, ParameterError, apply_faults,
-                              scale_parameters, tyre_stiffness_ratio)
+from model.parameters import (
+    CORNERS,
+    ZAFIRA_2001,
+    Faults,
+    ParameterError,
+    apply_faults,
+    scale_parameters,
+    tyre_stiffness_ratio,
+)
 
 
 def _by_hand(params, symbol: str, factors: dict[str, float]) -> tuple:

@@ -12,8 +12,16 @@ import numpy as np
 import pytest
 
 from model.modal import modes, normal_modes
-from model.parameters import (DEFAULT_PROFILE, G_MS2, PROFILE_DESCRIPTIONS, PROFILES, ZAFIRA_2001,
-                              ParameterError, designed_parameters, load_profile)
+from model.parameters import (
+    DEFAULT_PROFILE,
+    G_MS2,
+    PROFILE_DESCRIPTIONS,
+    PROFILES,
+    ZAFIRA_2001,
+    ParameterError,
+    designed_parameters,
+    load_profile,
+)
 from model.profiles import DESIGNED_PROFILES, ZAFIRA_A, design, parameter_ranges
 from model.system import second_order, state_space
 

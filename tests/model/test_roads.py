@@ -7,9 +7,21 @@ from scipy import signal
 
 from model.parameters import ParameterError
 from model.roads import (
-    BUMP_SHAPES, FIELD_BUMP, FIELD_BUMP_WIDTH_M, FIELD_SPEED_KMH, STUDY_BUMPS, STUDY_SPEEDS_KMH,
-    Bump, bump_inputs, bump_profile, distance_from_speed, iso8608_gd_n0_m3, road_inputs_from_tracks,
-    road_psd, synthesize_tracks, track_coherence,
+    BUMP_SHAPES,
+    FIELD_BUMP,
+    FIELD_BUMP_WIDTH_M,
+    FIELD_SPEED_KMH,
+    STUDY_BUMPS,
+    STUDY_SPEEDS_KMH,
+    Bump,
+    bump_inputs,
+    bump_profile,
+    distance_from_speed,
+    iso8608_gd_n0_m3,
+    road_inputs_from_tracks,
+    road_psd,
+    synthesize_tracks,
+    track_coherence,
 )
 
 WHEELBASE_M = 4.13  # l1 + l2 of the study's car

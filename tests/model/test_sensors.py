@@ -10,7 +10,7 @@ import scipy.signal
 from model.frf import frequency_response
 from model.parameters import ZAFIRA_2001, Faults, apply_faults
 from model.roads import KMH_TO_MS, road_psd, track_coherence
-from model.sensors import (Phase, RoadSegment, SensorNoise, envelopment_gain, simulate_drive)
+from model.sensors import Phase, RoadSegment, SensorNoise, envelopment_gain, simulate_drive
 from model.simulate import simulate
 from model.system import state_space
 
@@ -67,8 +67,8 @@ def test_dtps_gain_falls_with_absolute_pressure():
                        noise=QUIET)
     dp = s.channel("tyre_pressure", "front_left").samples
     # the same road through the plain simulator: tyre deflection of the faulted car
-    from model.sensors import drive_road
     from model.roads import distance_from_speed
+    from model.sensors import drive_road
     t = np.arange(dp.size) / 200.0
     x = distance_from_speed(t, 50.0)
     z_r, dz_r = drive_road(t, x, [RoadSegment(0.0)], ZAFIRA_2001.wheelbase_m, 0.2, 10.0).inputs(

@@ -9,8 +9,14 @@ from model.frf import frequency_response
 from model.metrics import METRIC_OUTPUTS
 from model.parameters import CORNERS, ZAFIRA_2001, ParameterError
 from model.roads import Bump, bump_inputs
-from model.simulate import (ONE_SIDED_ATOL, ONE_SIDED_RTOL, Nonlinear, bump_stop_force_n,
-                            damper_force_n, simulate)
+from model.simulate import (
+    ONE_SIDED_ATOL,
+    ONE_SIDED_RTOL,
+    Nonlinear,
+    bump_stop_force_n,
+    damper_force_n,
+    simulate,
+)
 from model.system import second_order, state_space, suspension_selector
 
 FS_HZ = 500.0
@@ -144,7 +150,7 @@ def test_one_sided_equals_linear_while_tyres_keep_contact():
     z, _ = smooth_road(t)
     lin = simulate(ZAFIRA_2001, t, z * 0.5)
     one = simulate(ZAFIRA_2001, t, z * 0.5, tyre_contact="one-sided")
-    assert not any(l.lifted for l in lin.lift_off.values())
+    assert not any(corner.lifted for corner in lin.lift_off.values())
     # (2.7e-5 here, states up to 5.7e-2; seen: 5e-7-8e-7.)
     assert np.max(np.abs(lin.x - one.x)) <= rk45_error_bound(lin)
 

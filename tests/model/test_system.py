@@ -5,8 +5,17 @@ import pytest
 
 from model.frf import frequency_response
 from model.modal import modes, normal_modes, undamped_modes
-from model.parameters import (CORNERS, G_MS2, ZAFIRA_2001, Faults, ParameterError, apply_faults,
-                              load_profile, pressure_drop_pct, tyre_stiffness_ratio)
+from model.parameters import (
+    CORNERS,
+    G_MS2,
+    ZAFIRA_2001,
+    Faults,
+    ParameterError,
+    apply_faults,
+    load_profile,
+    pressure_drop_pct,
+    tyre_stiffness_ratio,
+)
 from model.system import OUTPUTS, second_order, state_space
 
 

@@ -16,11 +16,11 @@ import pytest
 import uvicorn
 
 from app.auth.service import issue_token
-from app.tools.bench.dashboard import seed_example
 from app.core import migrations
 from app.core.config import Settings
 from app.core.db import Database
 from app.main import create_app
+from app.tools.bench.dashboard import seed_example
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu",

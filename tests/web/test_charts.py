@@ -93,7 +93,7 @@ def driven(served):
             "vehicle_id": "drive-001", "profile": "vauxhall-zafira-2001",
             "nodes": list(DEFAULT_NODES)}).json()["device_token"]
         stream = simulate_drive(load_profile(), 120.0, 60.0, rate_hz=200.0, seed=12)
-        start = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.timezone.utc)
+        start = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.UTC)
         for batch in stream_batches(stream, "drive-001", start):
             response = admin.post("/api/v1/ingest/batches",
                                   content=gzip.compress(json.dumps(batch).encode()),

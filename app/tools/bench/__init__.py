@@ -7,7 +7,7 @@ not tests and assert nothing about speed.
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 #: Benchmark name -> module under app.tools.bench.
 BENCHMARKS: dict[str, str] = {

@@ -29,19 +29,27 @@ from pathlib import Path
 from sqlalchemy import Engine, event, insert, text
 from sqlalchemy.orm import Session
 
-from app.tools.postgres import ThrowawayPostgres, find_bindir
 from app.core import migrations
 from app.core.db import Database
 from app.dashboard import repository
 from app.dashboard.transfer import corner_parameters
-from app.models import (AnalysisWindow, Batch, DetectorStateRecord, Fault, Node, Vehicle,
-                        utcnow)
+from app.models import AnalysisWindow, Batch, DetectorStateRecord, Fault, Node, Vehicle, utcnow
+from app.tools.postgres import ThrowawayPostgres, find_bindir
 from detectors.baseline import ParameterBaseline
 from detectors.decision import Baseline, DetectorState
 from detectors.identification import CornerIdentification, Estimate, Peak, corner_peaks
 from detectors.version import DETECTOR_VERSION
-from detectors.vocabulary import (DAMPER, FAULT_KIND_NAMES, FAULT_PARAMETERS, PARAMETER_NAMES,
-                                  PEAK_QUANTITIES, PEAKS, SPRING, TYRE, peak_column)
+from detectors.vocabulary import (
+    DAMPER,
+    FAULT_KIND_NAMES,
+    FAULT_PARAMETERS,
+    PARAMETER_NAMES,
+    PEAK_QUANTITIES,
+    PEAKS,
+    SPRING,
+    TYRE,
+    peak_column,
+)
 from model.parameters import CORNERS, ZAFIRA_2001, pressure_drop_pct
 
 N_VEHICLES = 1000
@@ -393,7 +401,7 @@ def measure(database_url: str, now: dt.datetime) -> dict:
 
 
 def run(json_output: bool = False) -> dict:
-    now = dt.datetime(2026, 12, 13, tzinfo=dt.timezone.utc)
+    now = dt.datetime(2026, 12, 13, tzinfo=dt.UTC)
     results = {}
     if find_bindir() is not None:  # first, so that a test can interrupt a run with it up
         with ThrowawayPostgres() as cluster:

@@ -45,9 +45,9 @@ from pathlib import Path
 
 import numpy as np
 
-from app.tools.postgres import ThrowawayPostgres, find_bindir
-from app.ops.http_protocol import UVICORN_HTTP, UVICORN_LOOP
 from app.core import migrations
+from app.ops.http_protocol import UVICORN_HTTP, UVICORN_LOOP
+from app.tools.postgres import ThrowawayPostgres, find_bindir
 
 DURATION_S = 10.0
 RATE_HZ = 1000.0

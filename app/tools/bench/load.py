@@ -54,7 +54,7 @@ FAST_RATE_HZ, SPEED_RATE_HZ = 1000.0, 10.0
 SAMPLES_PER_BATCH = int(2 * FAST_RATE_HZ + SPEED_RATE_HZ)
 CHANNELS_PER_BATCH = 3
 #: Data time of the first batches: a day ago, within the service's data-time window.
-T0 = dt.datetime.now(dt.timezone.utc).replace(microsecond=0) - dt.timedelta(days=1)
+T0 = dt.datetime.now(dt.UTC).replace(microsecond=0) - dt.timedelta(days=1)
 _NAMESPACE = uuid.UUID("3c2f7d1e-0b9a-4a51-8e6d-5f0a9c7b2e41")
 _NODES = [{"node_id": "vib-fl", "sensor": "accelerometer", "position": "front_left",
            "sensitivity": 3.770},
@@ -224,8 +224,8 @@ def _percentile_ms(values: list[float], q: float) -> float | None:
 
 def run(json_output: bool = False, minutes: float = 5.0, gateways: int = 200,
         workers: int = 2) -> dict:
-    from app.tools.postgres import ThrowawayPostgres
     from app.core import migrations
+    from app.tools.postgres import ThrowawayPostgres
 
     admin = secrets.token_urlsafe(32)
     with ThrowawayPostgres(durable=True) as cluster, tempfile.TemporaryDirectory() as tmp:

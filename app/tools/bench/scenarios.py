@@ -45,7 +45,7 @@ TARGET_MIN = {(TYRE.short, 10.0): 10.0, (TYRE.short, 20.0): 3.0, (TYRE.short, 35
 FAULTS = tuple(TARGET_MIN)
 FAULT_DRIVE_MIN = 12.0
 #: Case n's drive starts n days before yesterday 06:00 UTC (each case is a vehicle of its own).
-T0 = (dt.datetime.now(dt.timezone.utc) - dt.timedelta(days=1)).replace(hour=6, minute=0, second=0,
+T0 = (dt.datetime.now(dt.UTC) - dt.timedelta(days=1)).replace(hour=6, minute=0, second=0,
                                                                         microsecond=0)
 
 
@@ -185,10 +185,10 @@ def run(json_output: bool = False, vehicles: int = 3, hours: float | None = None
         return statistics.run(json_output, runs=runs, hours=50.0 if hours is None else hours,
                               seed=10_000 if seed == 1 else seed, simulators=simulators)
     hours = 4.0 if hours is None else hours
-    from app.tools.demo import LoopbackServer
     from app.core import migrations
     from app.core.config import Settings
     from app.main import create_app
+    from app.tools.demo import LoopbackServer
 
     all_cases = cases(vehicles, hours, seed)
     t_start = time.perf_counter()
