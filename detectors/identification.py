@@ -41,11 +41,11 @@ the detection hinges neither on the road, nor on ``g_p``, nor on how alike the t
 by 30 % at a tenfold cutoff), nor on the sensors' noise: the two white-noise densities are fitted
 as ratios to the specification's (model.sensors.SensorNoise). ``L`` plus weak priors on the
 coherency and the noise (:data:`NUISANCE_PRIOR`) is minimised by a trust-region Newton method
-with the Fisher information as Hessian (Fisher scoring) until the Newton decrement is below :data:`NEWTON_DECREMENT_TOL`; dS from central
-differences of the corner's responses (:func:`_condensed_response`, batched over the parameter
-sets); the covariance of theta is ``F^-1`` at the optimum. Modal
-peaks (frequency, damping ratio, FRF amplitude) of the fitted corner follow by the delta
-method.
+with the Fisher information as Hessian (Fisher scoring) until the Newton decrement is below
+:data:`NEWTON_DECREMENT_TOL`; dS from central differences of the corner's responses
+(:func:`_condensed_response`, batched over the parameter sets); the covariance of theta is
+``F^-1`` at the optimum. Modal peaks (frequency, damping ratio, FRF amplitude) of the fitted
+corner follow by the delta method.
 
 **Speed from the data** (a car without a speed channel, ``Window.speed_estimated``). The
 window's one speed v is fitted with theta, log v (km/h) as the last entry of the fitted vector
@@ -96,9 +96,9 @@ corner on the bench's drive, against about 4 with a speed channel (one core, on 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Mapping
 
 import numpy as np
 import scipy.optimize
@@ -295,7 +295,8 @@ def _welch_spectra(f_hz: np.ndarray, segments: np.ndarray, rate_hz: float,
                    duration_s=starts.size * SEGMENT_S)
 
 
-def corner_parameters(params: VehicleParameters, position: str, theta_physical) -> VehicleParameters:
+def corner_parameters(params: VehicleParameters, position: str,
+                      theta_physical) -> VehicleParameters:
     """``params`` with the fault parameters (k_t, c, k) of ``position`` and m_s scaled by
     exp(theta[:4])."""
     r = np.exp(np.asarray(theta_physical, float)).tolist()
@@ -444,7 +445,7 @@ class _TrackProducts:
 
     P: np.ndarray
 
-    def at_set(self, k: int) -> "_TrackProducts":
+    def at_set(self, k: int) -> _TrackProducts:
         """The products of the k-th of H's leading sets."""
         return _TrackProducts(self.P[:, k])
 
@@ -513,7 +514,8 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
     (:data:`LOG_SPEED`): theta then ends with log v (km/h) and dS/dlog v comes from central
     differences of the road's terms (H does not depend on v).
     """
-    steps = np.vstack([np.zeros(N_PHYSICAL), _FD_STEP * np.eye(N_PHYSICAL), -_FD_STEP * np.eye(N_PHYSICAL)])
+    steps = np.vstack([np.zeros(N_PHYSICAL), _FD_STEP * np.eye(N_PHYSICAL),
+                       -_FD_STEP * np.eye(N_PHYSICAL)])
     H = _responses(model, theta[:N_PHYSICAL] + steps, spectra.f_hz)  # (9, n_f, 2, 4)
     speed_fitted = terms is None
     if speed_fitted:
@@ -611,11 +613,11 @@ class Estimate:
     ci_high: float
 
     @classmethod
-    def normal(cls, value: float, std: float) -> "Estimate":
+    def normal(cls, value: float, std: float) -> Estimate:
         return cls(float(value), float(std), float(value - Z95 * std), float(value + Z95 * std))
 
     @classmethod
-    def log_normal(cls, log_value: float, log_std: float) -> "Estimate":
+    def log_normal(cls, log_value: float, log_std: float) -> Estimate:
         """exp of a normal log estimate: std by the delta method, CI exp(log +- 1.96 sd)."""
         v = float(np.exp(log_value))
         return cls(v, v * float(log_std), float(np.exp(log_value - Z95 * log_std)),
@@ -658,7 +660,8 @@ def corner_peaks(params: VehicleParameters, position: str) -> dict[str, tuple[fl
         shift = 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
         f_peak = f[j] + shift * (f[1] - f[0])
         amp = y1 - 0.25 * (y0 - y2) * shift
-        cands = [m for m in all_modes if (m.label in labels if labels else m.label not in PEAKS["body"][2])]
+        cands = [m for m in all_modes
+                 if (m.label in labels if labels else m.label not in PEAKS["body"][2])]
         nearest = min(cands, key=lambda m: abs(m.natural_frequency_hz - f_peak))
         out[name] = (float(f_peak), nearest.damping_ratio, float(amp))
     return out
@@ -708,7 +711,8 @@ class CornerIdentification:
         return np.asarray(self.fit_theta if self.fit_theta is not None else self.theta)
 
     def monitored(self) -> tuple[np.ndarray, np.ndarray]:
-        """(v, its covariance): v = T theta = [log k_t, c, k ratios, u] (:data:`MONITORED`), T C T^T."""
+        """(v, its covariance): v = T theta = [log k_t, c, k ratios, u] (:data:`MONITORED`),
+        T C T^T."""
         T = np.vstack([np.eye(len(Theta))[[Theta.LOG_TYRE_STIFFNESS_RATIO, Theta.LOG_DAMPER_RATIO,
                                            Theta.LOG_SPRING_RATIO]], GAIN_TO_TYRE])
         return T @ np.asarray(self.theta), T @ np.asarray(self.covariance) @ T.T
@@ -722,7 +726,7 @@ class CornerIdentification:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "CornerIdentification":
+    def from_dict(cls, d: dict) -> CornerIdentification:
         d = dict(d)
         for k in (*RATIO_COLUMNS, SPRUNG_MASS_RATIO, "road_gd_n0_m3", "waviness",
                   "dtps_gain_kpa_per_mm", "track_coherence_n0", "speed_kmh"):
@@ -787,7 +791,8 @@ def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
                                axis1=-2, axis2=-1))[:, model.rows]  # (n_f, r)
     meas = np.real(np.diagonal(spectra.S_hat, axis1=-2, axis2=-1))
     noise = _noise_psd(model, theta)[model.rows]
-    ratio = dict(zip(model.sensors, np.median(np.maximum(meas - noise, 1e-3 * meas) / unit, axis=0)))
+    ratio = dict(zip(model.sensors,
+                     np.median(np.maximum(meas - noise, 1e-3 * meas) / unit, axis=0)))
     # the accelerometer sees G_d, the DTPS g_p^2 G_d; without an accelerometer g_p is the profile's
     log_g = (0.5 * np.log(ratio["tyre_pressure"] / ratio["accelerometer"]) if len(ratio) == 2
              else np.log(model.params.dtps_gain_kpa_per_m()))
@@ -1096,7 +1101,8 @@ def conditioned(theta: np.ndarray, cov: np.ndarray, a: np.ndarray, mean: float,
     """N(theta, cov) conditioned on the pseudo-measurement ``a^T theta = mean +- sqrt(var)``
     (a Kalman update; exact for the quadratic approximation of the likelihood at its optimum):
 
-        g = cov a / (a^T cov a + var),   theta' = theta - g (a^T theta - mean),   cov' = cov - g a^T cov
+        g = cov a / (a^T cov a + var),   theta' = theta - g (a^T theta - mean),
+        cov' = cov - g a^T cov
     """
     g = cov @ a / (a @ cov @ a + var)
     return theta - g * (a @ theta - mean), cov - np.outer(g, a @ cov)
@@ -1121,7 +1127,8 @@ class GainPrior:
 
 
 #: What the baseline and the decisions follow of each corner, in this order: the log ratios of
-#: the three fault parameters and u (:class:`GainPrior`), v = T theta (CornerIdentification.monitored).
+#: the three fault parameters and u (:class:`GainPrior`), v = T theta
+#: (CornerIdentification.monitored).
 MONITORED = (*PARAMETER_NAMES, "dtps_gain_to_tyre")
 #: u = a^T theta with a = e(log g_p) - e(log k_t ratio) (:class:`GainPrior`).
 GAIN_TO_TYRE = np.zeros(len(Theta))

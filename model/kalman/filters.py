@@ -1,4 +1,5 @@
-"""Kalman filtering of a :class:`FilterModel`: filterpy's KalmanFilter (reference) and the fast path.
+"""Kalman filtering of a :class:`FilterModel`: filterpy's KalmanFilter (reference) and the fast
+path.
 
 Each sample ``k`` (prior ``x-``, posterior ``x+``)::
 
@@ -39,6 +40,7 @@ from filterpy.kalman import KalmanFilter
 
 from .discrete import FilterModel
 
+
 @dataclass(frozen=True, eq=False)
 class SteadyStateFilter:
     """The steady-state filter of ``model`` (shapes: n states, n_y channels, n_q quantities).
@@ -58,7 +60,8 @@ class SteadyStateFilter:
     quantity_covariance: np.ndarray
 
     def output_maps(self, estimates: bool) -> tuple[np.ndarray, np.ndarray]:
-        """(M_x, M_y): [e; C_q x+] = M_x x- + M_y y, with e = y - H x-, C_q x+ = C_q (I - K H) x- + C_q K y."""
+        """(M_x, M_y): [e; C_q x+] = M_x x- + M_y y, with e = y - H x-,
+        C_q x+ = C_q (I - K H) x- + C_q K y."""
         model = self.model
         M_x, M_y = -model.H, np.eye(model.H.shape[0])
         if estimates:
@@ -80,8 +83,9 @@ def steady_state(model: FilterModel) -> SteadyStateFilter:
     I_KH = np.eye(model.n_states) - K @ H
     P_post = I_KH @ P @ I_KH.T + K @ R @ K.T  # Joseph form
     _, log_det = np.linalg.slogdet(2 * np.pi * S)
-    return SteadyStateFilter(model=model, P_prior=P, P_post=P_post, K=K, F=Phi @ I_KH, S=S, S_inv=S_inv,
-                             log_det_2pi_S=float(log_det), quantity_covariance=model.C_q @ P_post @ model.C_q.T)
+    return SteadyStateFilter(model=model, P_prior=P, P_post=P_post, K=K, F=Phi @ I_KH, S=S,
+                             S_inv=S_inv, log_det_2pi_S=float(log_det),
+                             quantity_covariance=model.C_q @ P_post @ model.C_q.T)
 
 
 @dataclass(frozen=True)
@@ -107,7 +111,8 @@ MIN_CHUNK = 64
 
 def recursion(step: np.ndarray, readout: np.ndarray, u: np.ndarray,
               x0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """``x[k+1] = A x[k] + B u[k]``, ``out[k] = C x[k] + D u[k]`` over ``u`` (..., n_u, N) from ``x0`` (..., n).
+    """``x[k+1] = A x[k] + B u[k]``, ``out[k] = C x[k] + D u[k]`` over ``u`` (..., n_u, N) from
+    ``x0`` (..., n).
 
     ``step`` = [A, B] (n, n + n_u), ``readout`` = [C, D] (n_out, n + n_u); returns
     (out (..., n_out, N), x[N] (..., n)). All columns advance together, one
@@ -122,7 +127,8 @@ def recursion(step: np.ndarray, readout: np.ndarray, u: np.ndarray,
     lead, (n_u, n_samples) = u.shape[:-2], u.shape[-2:]
     n = step.shape[0]
     u3 = u.reshape((-1, n_u, n_samples))
-    x0 = np.zeros((u3.shape[0], n)) if x0 is None else np.broadcast_to(x0, lead + (n,)).reshape(-1, n)
+    x0 = (np.zeros((u3.shape[0], n)) if x0 is None
+          else np.broadcast_to(x0, lead + (n,)).reshape(-1, n))
     out = np.empty((u3.shape[0], readout.shape[0], n_samples))
     x_next = np.empty((u3.shape[0], n))
     for i in range(0, u3.shape[0], BLOCK_COLUMNS):
@@ -133,7 +139,8 @@ def recursion(step: np.ndarray, readout: np.ndarray, u: np.ndarray,
 
 def run_steady_state(ssf: SteadyStateFilter, y: np.ndarray, x0: np.ndarray | None = None,
                      estimates: bool = True, keep_states: bool = False) -> FilterRun:
-    """Run the steady-state filter over ``y`` (..., n_y, N) from prior state ``x0`` (..., n) (default 0).
+    """Run the steady-state filter over ``y`` (..., n_y, N) from prior state ``x0`` (..., n)
+    (default 0).
 
     :func:`recursion` with ``x-[k+1] = F x-[k] + Phi K y[k]`` and the readout
     ``[e; C_q x+] = M_x x- + M_y y`` (:meth:`SteadyStateFilter.output_maps`),
@@ -146,7 +153,8 @@ def run_steady_state(ssf: SteadyStateFilter, y: np.ndarray, x0: np.ndarray | Non
         M_x, M_y = np.vstack([M_x, np.eye(n)]), np.vstack([M_y, np.zeros((n, n_y))])
     out, x_next = recursion(np.hstack([ssf.F, model.Phi @ ssf.K]), np.hstack([M_x, M_y]), y, x0)
     n_q = model.C_q.shape[0] if estimates else 0
-    return FilterRun(innovations=out[..., :n_y, :], estimates=out[..., n_y:n_y + n_q, :] if estimates else None,
+    return FilterRun(innovations=out[..., :n_y, :],
+                     estimates=out[..., n_y:n_y + n_q, :] if estimates else None,
                      x_next=x_next, x_prior=out[..., n_y + n_q:, :] if keep_states else None)
 
 
@@ -169,7 +177,8 @@ def smoother_gains(ssf: SteadyStateFilter) -> SmootherGains:
     C_s = scipy.linalg.solve(ssf.P_prior, ssf.model.Phi @ ssf.P_post, assume_a="pos").T
     P = scipy.linalg.solve_discrete_lyapunov(C_s, ssf.P_post - C_s @ ssf.P_prior @ C_s.T)
     P = 0.5 * (P + P.T)
-    return SmootherGains(C_s=C_s, P_smooth=P, quantity_covariance=ssf.model.C_q @ P @ ssf.model.C_q.T)
+    return SmootherGains(C_s=C_s, P_smooth=P,
+                         quantity_covariance=ssf.model.C_q @ P @ ssf.model.C_q.T)
 
 
 def smooth_steady_state(ssf: SteadyStateFilter, run: FilterRun,
@@ -232,19 +241,20 @@ def lifted(step: np.ndarray, readout: np.ndarray, m: int) -> np.ndarray:
             impulse.append(C @ power @ B)
         power = A @ power
     for j in range(m):
-        for l in range(j + 1):
-            L[j * n_out:(j + 1) * n_out, n + l * n_u:n + (l + 1) * n_u] = impulse[j - l]
+        for k in range(j + 1):
+            L[j * n_out:(j + 1) * n_out, n + k * n_u:n + (k + 1) * n_u] = impulse[j - k]
     L[m * n_out:, :n] = power
     reach = B
-    for l in range(m - 1, -1, -1):  # x[m]'s share of u[l]: A^(m-1-l) B
-        L[m * n_out:, n + l * n_u:n + (l + 1) * n_u] = reach
+    for k in range(m - 1, -1, -1):  # x[m]'s share of u[k]: A^(m-1-k) B
+        L[m * n_out:, n + k * n_u:n + (k + 1) * n_u] = reach
         reach = A @ reach
     return L
 
 
 def _run_block(step: np.ndarray, readout: np.ndarray, y: np.ndarray, x0: np.ndarray,
                outputs: np.ndarray) -> np.ndarray:
-    """Streams y (S, n_y, N) from x0 (S, n): fills ``outputs`` (S, n_out, N), returns the state at N (S, n).
+    """Streams y (S, n_y, N) from x0 (S, n): fills ``outputs`` (S, n_out, N), returns the state
+    at N (S, n).
 
     ``step`` = [A, B] (n, n + n_u), ``readout`` = [C, D] (n_out, n + n_u). Column
     s * chunks + c of the work array is chunk c of stream s (a chunk's length a
@@ -259,7 +269,8 @@ def _run_block(step: np.ndarray, readout: np.ndarray, y: np.ndarray, x0: np.ndar
     """
     n_streams, n_u, n_samples = y.shape
     n, n_out = step.shape[0], readout.shape[0]
-    length = -(-n_samples // int(np.clip(BLOCK_COLUMNS // n_streams, 1, max(1, n_samples // MIN_CHUNK))))
+    wanted = int(np.clip(BLOCK_COLUMNS // n_streams, 1, max(1, n_samples // MIN_CHUNK)))
+    length = -(-n_samples // wanted)  # samples per chunk, for about ``wanted`` chunks
     m = min(lifted_steps(n, n_u, n_out), length)
     length = -(-length // m) * m
     chunks = -(-n_samples // length)  # every chunk holds samples
@@ -321,7 +332,8 @@ def _run_block(step: np.ndarray, readout: np.ndarray, y: np.ndarray, x0: np.ndar
 
 @dataclass(frozen=True)
 class ReferenceRun:
-    """filterpy's time-varying filter over N samples: priors, posteriors, innovations, S_k (and RTS smoothing)."""
+    """filterpy's time-varying filter over N samples: priors, posteriors, innovations, S_k (and
+    RTS smoothing)."""
 
     x_prior: np.ndarray  #: (n, N)
     x_post: np.ndarray  #: (n, N)
@@ -336,7 +348,8 @@ class ReferenceRun:
 
 def run_filterpy(model: FilterModel, y: np.ndarray, x0: np.ndarray | None = None,
                  P0: np.ndarray | None = None, smooth: bool = False) -> ReferenceRun:
-    """The reference: filterpy.kalman.KalmanFilter, update then predict at each sample of ``y`` (n_y, N).
+    """The reference: filterpy.kalman.KalmanFilter, update then predict at each sample of ``y``
+    (n_y, N).
 
     Starts from prior ``x0`` (n,) (default 0) and ``P0`` (n, n) (default: the
     state's stationary covariance, the exact prior of a stationary record).
@@ -359,4 +372,5 @@ def run_filterpy(model: FilterModel, y: np.ndarray, x0: np.ndarray | None = None
             P_post[k] = kf.P
         kf.predict()
     x_smooth = kf.rts_smoother(x_post.T.copy(), P_post)[0].T if smooth else None
-    return ReferenceRun(x_prior=x_prior, x_post=x_post, innovations=innovations, S=S, x_smooth=x_smooth)
+    return ReferenceRun(x_prior=x_prior, x_post=x_post, innovations=innovations, S=S,
+                        x_smooth=x_smooth)

@@ -13,10 +13,20 @@ import dataclasses
 import numpy as np
 import pytest
 
-from detectors.identification import (CORNER_QUANTITIES, MAX_SEGMENT_SCORE, CornerModel,
-                                      _responses, _road_terms, _spectra_and_derivatives,
-                                      _track_products, corner_parameters, fit_corner,
-                                      identify_corner, measured_spectra, model_spectrum)
+from detectors.identification import (
+    CORNER_QUANTITIES,
+    MAX_SEGMENT_SCORE,
+    CornerModel,
+    _responses,
+    _road_terms,
+    _spectra_and_derivatives,
+    _track_products,
+    corner_parameters,
+    fit_corner,
+    identify_corner,
+    measured_spectra,
+    model_spectrum,
+)
 from detectors.windows import analysis_windows
 from model.frf import frequency_response
 from model.parameters import CORNERS, PROFILES, ZAFIRA_2001

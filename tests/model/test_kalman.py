@@ -16,17 +16,36 @@ import scipy.stats
 from scipy import signal
 
 from model.comfort import wk_rms
+from model.kalman import (
+    AntiAlias,
+    RoadModel,
+    Sensors,
+    augmented_system,
+    decimate,
+    decimated,
+    decimation_factor,
+    envelope_tracks,
+    filter_model,
+    filter_window,
+    fit_parameters,
+    log_likelihood,
+    log_likelihood_grid,
+    ride_metrics,
+    road_block,
+    run_filterpy,
+    run_kalman,
+    run_steady_state,
+    speed_segments,
+    steady_state,
+    track_coherence,
+    track_psd_m3,
+    van_loan,
+    with_parameters,
+)
+from model.kalman.filters import BLOCK_COLUMNS, recursion, smooth_steady_state
 from model.parameters import ZAFIRA_2001, Faults, ParameterError, apply_faults
 from model.roads import distance_from_speed, road_inputs_from_tracks, road_psd, synthesize_tracks
 from model.simulate import simulate
-from model.kalman import (
-    AntiAlias, RoadModel, Sensors, augmented_system, decimate, decimated, decimation_factor, envelope_tracks,
-    filter_model,
-    filter_window, fit_parameters, log_likelihood, log_likelihood_grid, ride_metrics, road_block,
-    run_filterpy, run_kalman, run_steady_state, speed_segments, steady_state, track_coherence,
-    track_psd_m3, van_loan, with_parameters,
-)
-from model.kalman.filters import BLOCK_COLUMNS, recursion, smooth_steady_state
 
 PARAMS = ZAFIRA_2001
 SENSORS = Sensors()
@@ -35,11 +54,11 @@ SPEED_KMH = 60.0
 RECORD_S = 60.0
 SOFT_TYRE_SCALE = 0.65
 SOFT_TYRE = Faults(tyre_stiffness_scale={"front_left": SOFT_TYRE_SCALE})
-TRUTH = ("tyre_deflection_front_left", "suspension_travel_front_left", "body_acceleration_front_left",
-         "tyre_force_front_left")
+TRUTH = ("tyre_deflection_front_left", "suspension_travel_front_left",
+         "body_acceleration_front_left", "tyre_force_front_left")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def drive(tyre_scale: float = 1.0, speed_kmh=SPEED_KMH, record_s=RECORD_S, fs_hz=FS_NODE_HZ, seed=1,
           road_class="C", tyre_damping=0.0):
     """(y (2, N) at fs_hz with sensor noise, Simulation): the car on an enveloped ISO 8608 road.
@@ -55,11 +74,13 @@ def drive(tyre_scale: float = 1.0, speed_kmh=SPEED_KMH, record_s=RECORD_S, fs_hz
     else:
         speed = speed_kmh
     x = distance_from_speed(t, speed) + PARAMS.wheelbase_m + 1.0
-    tracks = synthesize_tracks(x[-1] + 10.0, road_class, 2.0, seed=seed, dx_m=0.005, band_cpm=(0.01, 50.0))
+    tracks = synthesize_tracks(x[-1] + 10.0, road_class, 2.0, seed=seed, dx_m=0.005,
+                               band_cpm=(0.01, 50.0))
     z_r, dz_r = road_inputs_from_tracks(x, envelope_tracks(tracks), PARAMS.wheelbase_m, speed)
     sim = simulate(params, t, z_r, dz_r, outputs=SENSORS.measurements + TRUTH)
     y = np.vstack([sim[m] for m in SENSORS.measurements])
-    noise = SENSORS.noise_std(fs_hz)[:, None] * np.random.default_rng(seed + 100).standard_normal(y.shape)
+    rng = np.random.default_rng(seed + 100)
+    noise = SENSORS.noise_std(fs_hz)[:, None] * rng.standard_normal(y.shape)
     return y + noise, sim
 
 
@@ -100,7 +121,8 @@ def test_van_loan_of_the_full_model_is_the_stationary_covariance_step(fs_hz):
 
 @pytest.mark.parametrize("waviness", [1.5, 2.0, 2.5])
 def test_road_shaping_psd_is_iso8608_in_the_band(waviness):
-    """Spatial PSD of one wheel's track within 10 % of G_d(n0) (n/n0)^-w over [5 n_min, n_max / 5]."""
+    """Spatial PSD of one wheel's track within 10 % of G_d(n0) (n/n0)^-w over
+    [5 n_min, n_max / 5]."""
     road = RoadModel(gd_n0_m3=256e-6, waviness=waviness)
     n = np.logspace(np.log10(0.05), np.log10(1.0), 200)
     ratio = track_psd_m3(road, n) / road_psd(n, 256e-6, waviness)
@@ -111,14 +133,16 @@ def test_road_shaping_psd_is_iso8608_in_the_band(waviness):
 def test_road_states_in_time_have_the_iso_spectrum_and_coherence(speed_kmh):
     """The time-domain road block at speed v: one-sided PSD of z_r1 equals G(f / v) / v of the
     spatial shaping filter (to 1e-9) and is within 10 % of ISO 8608 in the band; the coherence of
-    z_r1 and z_r2 is 1 / (1 + (n / n_c)^2) at n = f / v; the front and rear axles are independent."""
+    z_r1 and z_r2 is 1 / (1 + (n / n_c)^2) at n = f / v; the front and rear axles are
+    independent."""
     road = RoadModel()
     v = speed_kmh / 3.6
     block = road_block(road)
     f = np.logspace(np.log10(5 * 0.01 * v), np.log10(5.0 * v / 5), 60)
     s = 2j * np.pi * f
     # transfer from the four white inputs (intensity v) to the four wheels: C (s I - v A)^-1 B
-    T = np.array([block.C @ np.linalg.solve(si * np.eye(block.n_states) - v * block.A, block.B) for si in s])
+    T = np.array([block.C @ np.linalg.solve(si * np.eye(block.n_states) - v * block.A, block.B)
+                  for si in s])
     cross = 2 * v * np.einsum("fik,fjk->fij", T, T.conj())  # one-sided cross-spectral matrix
     psd = cross[:, 0, 0].real
     np.testing.assert_allclose(psd, track_psd_m3(road, f / v) / v, rtol=1e-9)
@@ -131,7 +155,8 @@ def test_road_states_in_time_have_the_iso_spectrum_and_coherence(speed_kmh):
 # --- decimation --------------------------------------------------------------------------------
 
 def test_decimation_factors():
-    assert [decimation_factor(fs) for fs in (100.0, 200.0, 500.0, 1000.0, 10000.0)] == [1, 1, 2, 5, 50]
+    rates_hz = (100.0, 200.0, 500.0, 1000.0, 10000.0)
+    assert [decimation_factor(fs) for fs in rates_hz] == [1, 1, 2, 5, 50]
 
 
 def test_decimated_model_is_the_source_rate_model_kept_every_qth_sample():
@@ -165,7 +190,8 @@ def test_estimates_track_tyre_deflection_and_suspension_travel_at_the_instrument
     y, sim = drive()
     result = filter_window(y, FS_NODE_HZ, SPEED_KMH, PARAMS)
     k = slice(result.burn_in, None)
-    for name, limit in (("tyre_deflection_front_left", 0.10), ("suspension_travel_front_left", 0.03)):
+    for name, limit in (("tyre_deflection_front_left", 0.10),
+                        ("suspension_travel_front_left", 0.03)):
         truth = sim[name][::5][k]
         assert rel_rms(result[name][k], truth) < limit
         error = np.sqrt(np.mean((result[name][k] - truth) ** 2))
@@ -176,13 +202,15 @@ def test_estimates_track_tyre_deflection_and_suspension_travel_at_the_instrument
         result["tyre_deflection_front_left"][k], truth)
     at_rate = run_kalman(y, FS_NODE_HZ, SPEED_KMH, PARAMS)
     k = slice(at_rate.burn_in, None)
-    assert rel_rms(at_rate["tyre_deflection_front_left"][k], sim["tyre_deflection_front_left"][k]) < 0.07
+    name = "tyre_deflection_front_left"
+    assert rel_rms(at_rate[name][k], sim[name][k]) < 0.07
 
 
 def test_ride_metrics_from_estimates_match_the_simulation():
-    """W_k RMS of the estimated strut-top acceleration within 2 % of that of the true one (model.comfort),
-    peak suspension travel and tyre deflection within 5 %; on a class E road at 80 km/h the time near
-    lift-off (contact force below 10 % of the static load) within 15 % of the true time."""
+    """W_k RMS of the estimated strut-top acceleration within 2 % of that of the true one
+    (model.comfort), peak suspension travel and tyre deflection within 5 %; on a class E road at
+    80 km/h the time near lift-off (contact force below 10 % of the static load) within 15 % of
+    the true time."""
     y, sim = drive()
     metrics = ride_metrics(filter_window(y, FS_NODE_HZ, SPEED_KMH, PARAMS))
     k0 = int(metrics.window_s[0] * FS_NODE_HZ)
@@ -205,7 +233,8 @@ def test_ride_metrics_from_estimates_match_the_simulation():
 
 @pytest.mark.slow
 def test_nis_is_consistent_with_the_true_model():
-    """Mean NIS inside the two-sided 95 % chi-square band, at 200 Hz (decimated) and at the data rate."""
+    """Mean NIS inside the two-sided 95 % chi-square band, at 200 Hz (decimated) and at the data
+    rate."""
     y, _ = drive()
     assert filter_window(y, FS_NODE_HZ, SPEED_KMH, PARAMS).nis_test().consistent
     assert run_kalman(y, FS_NODE_HZ, SPEED_KMH, PARAMS).nis_test().consistent
@@ -219,8 +248,9 @@ def test_nis_rejects_the_nominal_model_when_the_front_left_tyre_is_35_percent_so
     assert test.mean_nis > test.upper and test.p_value < 1e-6
 
 
-@pytest.mark.parametrize("fs_hz, target_hz", [pytest.param(10000.0, 10000.0, marks=pytest.mark.slow),
-                                               (10000.0, 200.0), (1000.0, 100.0)])
+@pytest.mark.parametrize("fs_hz, target_hz",
+                         [pytest.param(10000.0, 10000.0, marks=pytest.mark.slow),
+                          (10000.0, 200.0), (1000.0, 100.0)])
 def test_nis_is_consistent_from_100_hz_to_10_khz(fs_hz, target_hz):
     y, _ = drive(record_s=12.0, fs_hz=fs_hz)
     result = filter_window(y, fs_hz, SPEED_KMH, PARAMS, analysis_fs_hz=target_hz)
@@ -238,7 +268,8 @@ def test_tyre_damping_enters_through_the_road_rate_states():
 
 
 def test_speed_channel_segments_and_a_speed_change():
-    """40 then 80 km/h: two segments at model speeds within 0.5 %, the state carried across; NIS consistent."""
+    """40 then 80 km/h: two segments at model speeds within 0.5 %, the state carried across; NIS
+    consistent."""
     legs = ((30.0, 40.0), (30.0, 80.0))
     y, _ = drive(speed_kmh=legs)
     speed = np.concatenate([np.full(30000, 40.0), np.full(30000, 80.0)])
@@ -263,7 +294,8 @@ def test_log_likelihood_is_maximal_at_the_true_tyre_stiffness_and_damping():
                                  anti_alias=d.anti_alias)
         assert scales[np.argmax(ll)] == 1.0
     start = {"tyre_stiffness_scale_front_left": 1.15, "damper_scale_front_left": 0.85}
-    fit = fit_parameters(d.y, d.fs_hz, SPEED_KMH, PARAMS, start, anti_alias=d.anti_alias, confidence=0.99)
+    fit = fit_parameters(d.y, d.fs_hz, SPEED_KMH, PARAMS, start, anti_alias=d.anti_alias,
+                         confidence=0.99)
     assert fit.converged
     np.testing.assert_allclose(fit.values, [1.0, 1.0], atol=0.04)
     assert np.all((fit.ci_low < 1.0) & (1.0 < fit.ci_high))
@@ -277,11 +309,13 @@ def test_log_likelihood_is_maximal_at_the_true_tyre_stiffness_and_damping():
 
 @pytest.mark.slow
 def test_road_level_and_waviness_are_estimated_from_the_data():
-    """From a class B level and waviness 2.3 the fit finds the synthesis' class C level G_d(n0) = 256e-6 m^3
-    within 5 % and waviness 2 within 0.05, both inside their 99 % intervals."""
+    """From a class B level and waviness 2.3 the fit finds the synthesis' class C level
+    G_d(n0) = 256e-6 m^3 within 5 % and waviness 2 within 0.05, both inside their 99 %
+    intervals."""
     y, _ = drive()
     d = decimate(y, FS_NODE_HZ)
-    fit = fit_parameters(d.y, d.fs_hz, SPEED_KMH, PARAMS, {"road_gd_n0_m3": 64e-6, "road_waviness": 2.3},
+    fit = fit_parameters(d.y, d.fs_hz, SPEED_KMH, PARAMS,
+                         {"road_gd_n0_m3": 64e-6, "road_waviness": 2.3},
                          anti_alias=d.anti_alias, confidence=0.99)
     assert fit["road_gd_n0_m3"] == pytest.approx(256e-6, rel=0.05)
     assert fit["road_waviness"] == pytest.approx(2.0, abs=0.05)
@@ -299,18 +333,21 @@ def test_log_likelihood_is_the_gaussian_density_of_the_innovations():
     k0 = 400
     expected = sum(scipy.stats.multivariate_normal.logpdf(ref.innovations[:, k], cov=ref.S[k])
                    for k in range(k0, d.y.shape[1]))
-    ll = log_likelihood(d.y, d.fs_hz, SPEED_KMH, PARAMS, anti_alias=d.anti_alias, burn_in_s=k0 / d.fs_hz)
+    ll = log_likelihood(d.y, d.fs_hz, SPEED_KMH, PARAMS, anti_alias=d.anti_alias,
+                        burn_in_s=k0 / d.fs_hz)
     assert float(ll) == pytest.approx(expected, rel=1e-10)
     windows = np.stack([d.y, 0.5 * d.y, d.y[:, ::-1]])
     batch = log_likelihood(windows, d.fs_hz, SPEED_KMH, PARAMS, anti_alias=d.anti_alias)
-    one_by_one = [log_likelihood(w, d.fs_hz, SPEED_KMH, PARAMS, anti_alias=d.anti_alias) for w in windows]
+    one_by_one = [log_likelihood(w, d.fs_hz, SPEED_KMH, PARAMS, anti_alias=d.anti_alias)
+                  for w in windows]
     np.testing.assert_allclose(batch, one_by_one, rtol=1e-12)
 
 
 def test_named_parameters_change_the_model():
     params, road = with_parameters(PARAMS, RoadModel(), {
-        "tyre_stiffness_scale_front_left": 0.8, "damper_scale_rear_right": 0.7, "dtps_gain_scale": 0.9,
-        "road_gd_n0_m3": 1e-3, "road_waviness": 2.3, "road_coherence_cpm": 0.1})
+        "tyre_stiffness_scale_front_left": 0.8, "damper_scale_rear_right": 0.7,
+        "dtps_gain_scale": 0.9, "road_gd_n0_m3": 1e-3, "road_waviness": 2.3,
+        "road_coherence_cpm": 0.1})
     assert params.k_t[0] == pytest.approx(0.8 * PARAMS.k_t[0]) and params.k_t[1] == PARAMS.k_t[1]
     assert params.c[3] == pytest.approx(0.7 * PARAMS.c[3])
     assert params.dtps_gain_kpa_per_mm == pytest.approx(0.9 * PARAMS.dtps_gain_kpa_per_mm)
@@ -319,14 +356,15 @@ def test_named_parameters_change_the_model():
         with_parameters(PARAMS, RoadModel(), {"tyre_pressure": 2.0})
 
 
-# --- fast path against the reference ----------------------------------------------------------------
+# --- fast path against the reference ---------------------------------------------------------
 
 @pytest.mark.slow
 def test_fast_path_equals_filterpy():
-    """Started at the steady state, filterpy's KalmanFilter and the steady-state recursion agree over
-    the whole record (1e-9 of each quantity's RMS; filterpy's rts_smoother and ours to 1e-6); started
-    from the stationary prior, filterpy converges onto the fast path: the transient (the slowest
-    closed-loop mode, about 30 s at 60 km/h) decays until the instrumented corner agrees to 1e-6."""
+    """Started at the steady state, filterpy's KalmanFilter and the steady-state recursion agree
+    over the whole record (1e-9 of each quantity's RMS; filterpy's rts_smoother and ours to 1e-6);
+    started from the stationary prior, filterpy converges onto the fast path: the transient (the
+    slowest closed-loop mode, about 30 s at 60 km/h) decays until the instrumented corner agrees
+    to 1e-6."""
     y, _ = drive(record_s=20.0)
     d = decimate(y, FS_NODE_HZ)
     model = filter_model(PARAMS, SENSORS, RoadModel(), d.fs_hz, SPEED_KMH, d.anti_alias)
@@ -344,29 +382,32 @@ def test_fast_path_equals_filterpy():
     ref = run_filterpy(model, d.y)
     fast = run_steady_state(ssf, d.y)
     late = slice(-int(20 * d.fs_hz), None)  # the last 20 s of 240
-    corner = [model.quantities.index(q) for q in ("tyre_deflection_front_left", "suspension_travel_front_left")]
+    corner = [model.quantities.index(q)
+              for q in ("tyre_deflection_front_left", "suspension_travel_front_left")]
     diff = np.abs(fast.estimates[corner, late] - ref.estimates(model)[corner, late])
     assert np.max(diff / rms[corner]) < 1e-6
     innovation_diff = np.abs(fast.innovations[:, late] - ref.innovations[:, late])
     assert np.max(innovation_diff) < 1e-6 * np.abs(ref.innovations).max()
     early = slice(int(2 * d.fs_hz), int(22 * d.fs_hz))
-    assert np.max(np.abs(fast.estimates[corner, early] - ref.estimates(model)[corner, early]) / rms[corner]) > 1e-5
+    early_diff = np.abs(fast.estimates[corner, early] - ref.estimates(model)[corner, early])
+    assert np.max(early_diff / rms[corner]) > 1e-5
 
 
 @pytest.mark.slow
 def test_batched_streams_equal_single_runs_and_runs_chain():
-    """Many streams in one call (no chunks) = one stream (cut into chunks internally); a record split
-    in two and continued from x_next = the whole record."""
+    """Many streams in one call (no chunks) = one stream (cut into chunks internally); a record
+    split in two and continued from x_next = the whole record."""
     model = filter_model(PARAMS, SENSORS, RoadModel(), 200.0, 50.0)
     ssf = steady_state(model)
     y = np.random.default_rng(3).standard_normal((600, 2, 1500)) * np.array([[0.5], [0.2]])
     batch = run_steady_state(ssf, y)
     one = run_steady_state(ssf, y[7])
-    np.testing.assert_allclose(batch.estimates[7], one.estimates, rtol=0, atol=1e-12 * np.abs(one.estimates).max())
+    atol = 1e-12 * np.abs(one.estimates).max()
+    np.testing.assert_allclose(batch.estimates[7], one.estimates, rtol=0, atol=atol)
     first = run_steady_state(ssf, y[7, :, :777])
     second = run_steady_state(ssf, y[7, :, 777:], x0=first.x_next)
     joined = np.concatenate([first.estimates, second.estimates], axis=-1)
-    np.testing.assert_allclose(joined, one.estimates, rtol=0, atol=1e-12 * np.abs(one.estimates).max())
+    np.testing.assert_allclose(joined, one.estimates, rtol=0, atol=atol)
 
 
 @pytest.mark.parametrize("n, n_u, n_out", [(32, 2, 4), (9, 3, 2), (6, 2, 6 + 4)],

@@ -39,11 +39,13 @@ VEHICLES = 4
 REPEATS = 2
 HOURS = 1.0
 RATE_HZ = 1000.0
-T0 = dt.datetime(2026, 12, 1, 8, 0, tzinfo=dt.timezone.utc)
+T0 = dt.datetime(2026, 12, 1, 8, 0, tzinfo=dt.UTC)
 #: Front-left accelerometer and tyre-pressure nodes and the speed node (the contract's example).
 NODES = (
-    {"node_id": "vib-fl", "sensor": "accelerometer", "position": "front_left", "sensitivity": 3.770},
-    {"node_id": "dtps-fl", "sensor": "tyre_pressure", "position": "front_left", "sensitivity": 11.43},
+    {"node_id": "vib-fl", "sensor": "accelerometer", "position": "front_left",
+     "sensitivity": 3.770},
+    {"node_id": "dtps-fl", "sensor": "tyre_pressure", "position": "front_left",
+     "sensitivity": 11.43},
     {"node_id": "can", "sensor": "speed"},
 )
 BATCH_S = 10.0
@@ -94,10 +96,10 @@ def store_stream(database: Database, vehicle_id: str, stream: SensorStream,
 
 
 def run(json_output: bool = False) -> dict:
-    from app.tools.demo import demo_drive
     from app.core import migrations
     from app.jobs import service
     from app.jobs.schemas import ReanalysisIn
+    from app.tools.demo import demo_drive
 
     with tempfile.TemporaryDirectory() as tmp:
         url = f"sqlite:///{Path(tmp) / 'bench.db'}"
