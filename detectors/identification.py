@@ -43,7 +43,7 @@ as ratios to the specification's (model.sensors.SensorNoise). ``L`` plus weak pr
 coherency and the noise (:data:`NUISANCE_PRIOR`) is minimised by a trust-region Newton method
 with the Fisher information as Hessian (Fisher scoring) until the Newton decrement is below
 :data:`NEWTON_DECREMENT_TOL`; dS from central differences of the corner's responses
-(:func:`_condensed_response`, batched over the parameter sets); the covariance of theta is
+(:func:`model.frf.corner_response`, batched over the parameter sets); the covariance of theta is
 ``F^-1`` at the optimum. Modal peaks (frequency, damping ratio, FRF amplitude) of the fitted
 corner follow by the delta method.
 
@@ -105,12 +105,11 @@ import scipy.optimize
 import scipy.signal
 import scipy.stats
 
-from model.frf import corner_response
+from model.frf import ROAD_INPUTS, corner_response
 from model.modal import modes
 from model.parameters import CORNERS, VehicleParameters, scale_parameters
 from model.roads import ISO8608_N0_CPM, KMH_TO_MS
 from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
-from model.system import corner_geometry
 
 from .vocabulary import FAULT_PARAMETERS, PARAMETER_NAMES, RATIO_COLUMNS, SPRUNG_MASS_RATIO
 from .windows import MIN_SEGMENTS, MIN_SPEED_KMH, SEGMENT_S, SENSORS, Window
@@ -142,8 +141,8 @@ def ratio_index(name: str) -> Theta:
 
 
 #: (model symbol, theta index) of each fault parameter, and m_s's index: what
-#: :func:`corner_parameters` and :func:`_condensed_response` scale, looked up once (they run
-#: in the fit's inner loop).
+#: :func:`corner_parameters` and :func:`_responses` scale, looked up once (they run in the
+#: fit's inner loop).
 _CORNER_SCALED = tuple((p.symbol, int(ratio_index(p.name))) for p in FAULT_PARAMETERS)
 _SPRUNG_MASS = int(Theta.LOG_SPRUNG_MASS_RATIO)
 
@@ -341,56 +340,13 @@ class CornerModel:
 
 def _responses(model: CornerModel, theta_physical: np.ndarray, f_hz: np.ndarray) -> np.ndarray:
     """H (n_sets, n_f, 2, 4) for theta_physical (n_sets, 4): the response of the corner's
-    :data:`CORNER_QUANTITIES` to z_r1..z_r4 of :func:`corner_parameters` at each set, as
-    model.frf gives it for their state spaces, from the equations of motion condensed onto the
-    body (:func:`_condensed_response`), batched over sets and frequencies."""
-    i = CORNERS.index(model.position)
-    s = 2j * np.pi * np.asarray(f_hz, float)
-    body, wheel = _condensed_response(model.params, i, np.asarray(theta_physical, float), s)
-    H = {"body_acceleration": s[:, None] ** 2 * body, "tyre_deflection": wheel - np.eye(4)[i]}
-    return np.stack([H[q] for q in CORNER_QUANTITIES], axis=-2)
-
-
-def _condensed_response(params: VehicleParameters, i: int, theta_physical: np.ndarray,
-                        s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(z_s,i (n_sets, n_f, 4), z_u,i (n_sets, n_f, 4)): the body's displacement above corner
-    ``i`` and that wheel's displacement per metre of each road input z_r1..z_r4 at ``s`` (n_f,)
-    = j 2 pi f, for corner i's fault parameters (k_t, c, k) and the sprung mass scaled by
-    exp(theta_physical) (n_sets, 4), as :func:`corner_parameters` scales them.
-
-    The wheels are coupled only through the body (model.system: ``K_uu``, ``C_uu`` and M
-    diagonal), so each wheel's equation ``z_u,j q_u,j = z_t,j z_r,j + z_s,j (T q_b)_j`` solves
-    for its wheel and the 7-DOF equations condense onto q_b = [z_s, theta, phi]:
-
-        [s^2 M_b + T' diag(z_s (s^2 m_u + z_t) / z_u) T] q_b = T' diag(z_s z_t / z_u) z_r
-
-    with per corner the suspension's impedance z_s = k + s c, the tyre's z_t = k_t + s c_t and
-    the wheel's z_u = s^2 m_u + z_s + z_t: one 3x3 solve per set and frequency instead of a
-    state space and its eigen-decomposition per set.
-    """
-    n_sets = theta_physical.shape[0]
-    r = np.exp(theta_physical)
-    scaled = {}  # symbol -> (n_sets, 1, 4): corner i's value scaled by its ratio
-    for symbol, k in _CORNER_SCALED:
-        values = np.tile(params.corner_array(symbol), (n_sets, 1))
-        values[:, i] *= r[:, k]
-        scaled[symbol] = values[:, None, :]
-    s_f = s[None, :, None]
-    z_s = scaled["k"] + s_f * scaled["c"]
-    z_t = scaled["k_t"] + s_f * params.corner_array("c_t")
-    wheel_and_tyre = s_f**2 * params.corner_array("m_u") + z_t
-    z_u = wheel_and_tyre + z_s
-    T = corner_geometry(params)
-    M_b = np.zeros((n_sets, 1, 3, 3))
-    M_b[:, 0] = np.diag([0.0, params.I_p, params.I_r])
-    M_b[:, 0, 0, 0] = params.m_s * r[:, _SPRUNG_MASS]
-    T_outer = (T[:, :, None] * T[:, None, :]).reshape(4, 9)  # row j: T_j' T_j
-    A_b = (s[None, :, None, None] ** 2 * M_b
-           + ((z_s * wheel_and_tyre / z_u) @ T_outer).reshape(z_u.shape[:2] + (3, 3)))
-    q_b = np.linalg.solve(A_b, T.T * (z_s * z_t / z_u)[..., None, :])  # (n_sets, n_f, 3, 4)
-    body = np.einsum("a,sfaj->sfj", T[i], q_b)
-    wheel = (z_t[..., i, None] * np.eye(4)[i] + z_s[..., i, None] * body) / z_u[..., i, None]
-    return body, wheel
+    :data:`CORNER_QUANTITIES` to z_r1..z_r4 of :func:`corner_parameters` at each set
+    (:func:`model.frf.corner_response`, batched over sets and frequencies)."""
+    r = np.exp(np.asarray(theta_physical, float))
+    ratios = {symbol: r[:, k] for symbol, k in _CORNER_SCALED}
+    ratios["m_s"] = r[:, _SPRUNG_MASS]
+    return corner_response(model.params, model.position, f_hz, CORNER_QUANTITIES, ROAD_INPUTS,
+                           ratios=ratios).H
 
 
 @dataclass(frozen=True, eq=False)

@@ -18,13 +18,13 @@ peaks from, and what the dashboard and the demo draw.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from .parameters import CORNERS, VehicleParameters
-from .system import OUTPUTS, StateSpace, output_name, state_space
+from .parameters import CORNERS, VehicleParameters, scale_parameters
+from .system import OUTPUTS, StateSpace, corner_geometry, output_name, state_space
 
 #: Named inputs: fixed weights on [z_r1, z_r2, z_r3, z_r4]; ``road`` is built per speed.
 INPUT_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
@@ -115,15 +115,114 @@ def _response(system: StateSpace, rows: list[int], s: np.ndarray, Wt: np.ndarray
     return np.einsum("fotj,ft->foj", G, factors)
 
 
+#: The corner quantities :func:`corner_response` gives, from the body's displacement above the
+#: corner z_s,i, its wheel's z_u,i and the road under it z_r,i (each per metre of a road input)
+#: at s = j 2 pi f: (s, z_s, z_u, z_r) -> response.
+_CORNER_FORMS = {
+    "body_displacement": lambda s, z_s, z_u, z_r: z_s,
+    "body_velocity": lambda s, z_s, z_u, z_r: s * z_s,
+    "body_acceleration": lambda s, z_s, z_u, z_r: s**2 * z_s,
+    "wheel_displacement": lambda s, z_s, z_u, z_r: z_u,
+    "wheel_velocity": lambda s, z_s, z_u, z_r: s * z_u,
+    "wheel_acceleration": lambda s, z_s, z_u, z_r: s**2 * z_u,
+    "tyre_deflection": lambda s, z_s, z_u, z_r: z_u - z_r,
+    "suspension_travel": lambda s, z_s, z_u, z_r: z_s - z_u,
+}
+CORNER_RESPONSE_QUANTITIES = tuple(_CORNER_FORMS)
+
+
 def corner_response(params: VehicleParameters | Sequence[VehicleParameters], position: str,
-                    f_hz, quantities: Sequence[str],
-                    inputs: Sequence[str] | None = None) -> FrequencyResponse:
-    """The transfer functions of ``quantities`` at corner ``position`` (outputs
-    ``<quantity>_<position>``, e.g. ``tyre_deflection_front_left``) for one parameter set or
-    several (one batched :func:`frequency_response`), to the road displacement under that wheel
-    (``z_r1``..``z_r4``) or to ``inputs``. ``H`` (n_sets, n_freq, n_quantities, n_in)."""
-    sets = [params] if isinstance(params, VehicleParameters) else params
-    own_wheel = (f"z_r{CORNERS.index(position) + 1}",)
-    return frequency_response([state_space(p) for p in sets], f_hz,
-                              outputs=[f"{q}_{position}" for q in quantities],
-                              inputs=own_wheel if inputs is None else inputs)
+                    f_hz, quantities: Sequence[str], inputs: Sequence[str] | None = None,
+                    ratios: Mapping[str, Sequence[float] | np.ndarray] | None = None
+                    ) -> FrequencyResponse:
+    """The transfer functions of ``quantities`` (:data:`CORNER_RESPONSE_QUANTITIES`) at corner
+    ``position`` (outputs ``<quantity>_<position>``, e.g. ``tyre_deflection_front_left``) to the
+    road displacement under that wheel or to ``inputs`` (of ``z_r1``..``z_r4``), for several
+    parameter sets at once: ``params`` as given (one or several), or, with ``ratios``
+    ``{symbol: (n_sets,) factors}``, one ``params`` with the corner's value of each per-corner
+    symbol (``k_t``, ``c``, ``k``, ...) or the vehicle's scalar one (``m_s``) multiplied by
+    each set's factor: the sets :func:`model.parameters.scale_parameters` makes, without
+    building each. ``H`` (n_sets, n_freq, n_quantities, n_in).
+
+    The one place a corner's transfer functions are computed (the detectors' fit and peaks,
+    the dashboard, the demo), from the equations of motion condensed onto the body. The wheels
+    are coupled only through it (model.system: ``K_uu``, ``C_uu`` and M diagonal), so each
+    wheel's equation ``z_u,j q_u,j = z_t,j z_r,j + z_s,j (T q_b)_j`` solves for its wheel and
+    the 7-DOF equations become, for q_b = [z_s, theta, phi]::
+
+        [s^2 M_b + T' diag(z_s (s^2 m_u + z_t) / z_u) T] q_b = T' diag(z_s z_t / z_u) z_r
+
+    with per corner the suspension's impedance z_s = k + s c, the tyre's z_t = k_t + s c_t and
+    the wheel's z_u = s^2 m_u + z_s + z_t: one 3x3 solve per set and frequency, batched, where
+    the state space takes an eigen-decomposition per set. On :data:`MODAL_FROM_FREQUENCIES`
+    frequencies or more the modal form of the state space (:func:`frequency_response`) costs
+    less (the decomposition shared by every frequency) and is used instead; the two agree to
+    their round-off (tests/model/test_frf.py).
+    """
+    unknown = [q for q in quantities if q not in _CORNER_FORMS]
+    if unknown:
+        raise ValueError(f"corner quantities {unknown}: known {', '.join(_CORNER_FORMS)}")
+    i = CORNERS.index(position)
+    inputs = (ROAD_INPUTS[i],) if inputs is None else tuple(inputs)
+    columns = [ROAD_INPUTS.index(name) for name in inputs]
+    sets = [params] if isinstance(params, VehicleParameters) else list(params)
+    if np.size(f_hz) >= MODAL_FROM_FREQUENCIES:
+        if ratios is not None:
+            (base,) = sets
+            factors = {name: np.asarray(f, float) for name, f in ratios.items()}
+            sets = [scale_parameters(base, {name: {position: float(f[k])}
+                                            if name in _PER_CORNER else float(f[k])
+                                            for name, f in factors.items()})
+                    for k in range(len(next(iter(factors.values()))))]
+        return frequency_response([state_space(p) for p in sets], f_hz,
+                                  outputs=[f"{q}_{position}" for q in quantities],
+                                  inputs=inputs)
+    if ratios is None:
+        values = {name: np.stack([np.asarray(getattr(p, name), float) for p in sets])
+                  for name in (*_PER_CORNER, *_BODY)}
+        T = np.stack([corner_geometry(p) for p in sets])  # (n_sets, 4, 3)
+    else:
+        (base,) = sets
+        factors = {name: np.asarray(f, float) for name, f in ratios.items()}
+        n_sets = len(next(iter(factors.values())))
+        values = {name: np.tile(np.asarray(getattr(base, name), float),
+                                (n_sets,) + (1,) * np.ndim(getattr(base, name)))
+                  for name in (*_PER_CORNER, *_BODY)}
+        for name, factor in factors.items():
+            if name in _PER_CORNER:
+                values[name][:, i] *= factor
+            else:
+                values[name] = values[name] * factor
+        T = np.broadcast_to(corner_geometry(base), (n_sets, 4, 3))
+    s = 2j * np.pi * np.asarray(f_hz, float)
+    s_f = s[None, :, None]
+    z_s = values["k"][:, None] + s_f * values["c"][:, None]  # (n_sets, n_f, 4)
+    z_t = values["k_t"][:, None] + s_f * values["c_t"][:, None]
+    wheel_and_tyre = s_f**2 * values["m_u"][:, None] + z_t
+    z_u = wheel_and_tyre + z_s
+    M_b = np.zeros((len(values["m_s"]), 1, 3, 3))
+    for k, name in enumerate(_BODY):
+        M_b[:, 0, k, k] = values[name]
+    T_outer = (T[:, :, :, None] * T[:, :, None, :]).reshape(-1, 4, 9)  # row j: T_j' T_j
+    A_b = (s[None, :, None, None] ** 2 * M_b
+           + ((z_s * wheel_and_tyre / z_u) @ T_outer).reshape(z_u.shape[:2] + (3, 3)))
+    # the inputs asked for only: road j forces the body through corner j's column of T'
+    forcing = (np.swapaxes(T, 1, 2)[:, None, :, columns]
+               * (z_s * z_t / z_u)[:, :, None, columns])  # (n_sets, n_f, 3, n_in)
+    q_b = np.linalg.solve(A_b, forcing)
+    body = (T[:, None, None, i, :] @ q_b)[:, :, 0, :]  # T_i q_b: (n_sets, n_f, n_in)
+    road = np.eye(4)[i, columns]
+    wheel = (z_t[..., i, None] * road + z_s[..., i, None] * body) / z_u[..., i, None]
+    s_q = s[None, :, None]
+    H = np.stack([_CORNER_FORMS[q](s_q, body, wheel, road) for q in quantities], axis=-2)
+    return FrequencyResponse(f_hz=np.asarray(f_hz, float), H=H,
+                             outputs=tuple(f"{q}_{position}" for q in quantities),
+                             inputs=inputs)
+
+
+#: From this many frequencies on, :func:`corner_response` takes the modal form: measured, one
+#: set costs ~1.1 us a frequency condensed, ~0.5 us modal after a ~120 us decomposition.
+MODAL_FROM_FREQUENCIES = 200
+#: The per-corner parameters and the body's inertias (diagonal of M_b) the response depends on.
+_PER_CORNER = ("k", "c", "k_t", "c_t", "m_u")
+_BODY = ("m_s", "I_p", "I_r")

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from model.frf import ROAD_INPUTS, corner_response
+from model.frf import MODAL_FROM_FREQUENCIES, ROAD_INPUTS, corner_response
 from model.parameters import CORNERS, ZAFIRA_2001, scale_parameters
 from model.system import state_space
 
@@ -46,3 +46,25 @@ def test_a_corners_response_is_the_state_space_solved(position):
         scale = np.abs(want).max(axis=(0, 2))  # each output's peak
         np.testing.assert_allclose(fr.H[k] / scale[:, None], want / scale[:, None], atol=1e-10)
     np.testing.assert_allclose(own.H[0], fr.H[1][:, :, [CORNERS.index(position)]], rtol=1e-12)
+
+
+@pytest.mark.parametrize("position", CORNERS)
+def test_ratios_condensation_and_the_modal_form_give_one_response(position):
+    """Sets given as ratios equal the sets scale_parameters makes (the same arithmetic, to the
+    last bits); the condensed solve (few frequencies) equals the modal form (used from
+    MODAL_FROM_FREQUENCIES on) at the frequencies they share, to the modal form's round-off
+    (1e-10 of each response's peak, as above)."""
+    quantities = ("body_acceleration", "tyre_deflection", "suspension_travel")
+    ratios = {"k_t": [1.0, 0.7], "c": [1.0, 0.8], "k": [1.0, 1.1], "m_s": [1.0, 1.05]}
+    sets = [scale_parameters(ZAFIRA_2001, {name: {position: f[k]} if name != "m_s" else f[k]
+                                           for name, f in ratios.items()}) for k in range(2)]
+    many = np.geomspace(0.3, 25.0, MODAL_FROM_FREQUENCIES)
+    few = many[::10]
+    by_ratios = corner_response(ZAFIRA_2001, position, few, quantities, ROAD_INPUTS,
+                                ratios=ratios).H
+    by_sets = corner_response(sets, position, few, quantities, ROAD_INPUTS).H
+    np.testing.assert_allclose(by_ratios, by_sets, rtol=1e-14)
+    modal = corner_response(ZAFIRA_2001, position, many, quantities, ROAD_INPUTS,
+                            ratios=ratios).H[:, ::10]
+    scale = np.abs(modal).max(axis=1, keepdims=True)
+    np.testing.assert_allclose(by_ratios / scale, modal / scale, atol=1e-10)
