@@ -1,4 +1,8 @@
-"""Alembic environment: the service's metadata, batch mode on SQLite, an optional given connection."""
+"""Alembic environment: the service's metadata, batch mode on SQLite.
+
+A connection passed as ``config.attributes["connection"]`` (Alembic's recipe for sharing one)
+is used as it is; otherwise an engine is made from the URL.
+"""
 
 from __future__ import annotations
 

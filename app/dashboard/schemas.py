@@ -110,7 +110,8 @@ class TrendPoint(BaseModel):
     mean: dict[str, float | None] = Field(description="Mean of each quantity over the bucket's "
                                                       "usable windows.")
     mean_std: dict[str, float | None] = Field(description="Mean of the windows' own standard "
-                                                          "deviations (typical window uncertainty).")
+                                                          "deviations (typical window "
+                                                          "uncertainty).")
 
 
 class Trend(BaseModel):

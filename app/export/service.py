@@ -63,7 +63,8 @@ SAMPLE_SCHEMA = pa.schema([("timestamp", TIME), ("node_id", pa.string()),
 WINDOW_SKIPPED = {"id", "vehicle_id", "identification"}
 FAULT_SCHEMA = pa.schema([
     ("fault_id", pa.string()), ("kind", pa.string()), ("position", pa.string()),
-    ("status", pa.string()), ("severity", pa.string()), ("detected_at", TIME), ("evidence_from", TIME),
+    ("status", pa.string()), ("severity", pa.string()), ("detected_at", TIME),
+    ("evidence_from", TIME),
     ("resolved_at", TIME), ("resolution", pa.string()), ("quantity", pa.string()),
     ("size", pa.float64()), ("size_std", pa.float64()), ("ratio_to_baseline", pa.float64()),
     ("ratio_ci_low", pa.float64()), ("ratio_ci_high", pa.float64()),

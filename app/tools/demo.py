@@ -51,7 +51,8 @@ def demo_spec(minutes: float, fault: str, size_pct: float, onset_min: float, rat
 
 def demo_drive(minutes: float, fault: str, size_pct: float, onset_min: float, rate_hz: float,
                seed: int = 0) -> SensorStream:
-    """The demo's sensor stream (:func:`demo_spec` through :func:`app.tools.gateway_sim.simulate`)."""
+    """The demo's sensor stream (:func:`demo_spec` through
+    :func:`app.tools.gateway_sim.simulate`)."""
     return simulate(demo_spec(minutes, fault, size_pct, onset_min, rate_hz, seed))
 
 
@@ -112,7 +113,8 @@ def run_demo(database_url: str, minutes: float = 18.0, fault: str = TYRE.short,
     started = dt.datetime.now(dt.UTC).replace(second=0, microsecond=0) \
         - dt.timedelta(minutes=minutes)
     vehicle_id = f"demo-{started:%Y%m%d-%H%M}-{secrets.token_hex(2)}"
-    what = "healthy" if fault == "none" else f"{fault} fault of {size_pct:g} % at front_left from minute {onset_min:g}"
+    what = ("healthy" if fault == "none"
+            else f"{fault} fault of {size_pct:g} % at front_left from minute {onset_min:g}")
     say(f"simulating {minutes:g} min of driving at {rate_hz:g} Hz ({what}) ...")
     t0 = time.perf_counter()
     stream = demo_drive(minutes, fault, size_pct, onset_min, rate_hz, seed)
@@ -140,9 +142,11 @@ def run_demo(database_url: str, minutes: float = 18.0, fault: str = TYRE.short,
                 health = client.get(f"/api/v1/vehicles/{vehicle_id}/health", headers=auth).json()
                 fl = health["corners"].get("front_left", {})
                 window, peaks = fl.get("current_window"), fl.get("peaks")
-                if window and peaks and (not trend or trend[-1][0] != _drive_min(window["ended_at"], started)):
-                    hop = peaks["wheel_hop"]["frequency_hz"]
-                    trend.append((_drive_min(window["ended_at"], started), hop["value"], hop["std"]))
+                if window and peaks:
+                    window_min = _drive_min(window["ended_at"], started)
+                    if not trend or trend[-1][0] != window_min:
+                        hop = peaks["wheel_hop"]["frequency_hz"]
+                        trend.append((window_min, hop["value"], hop["std"]))
                 if k % per_progress == 0 or k == n_batches:
                     say(_progress_line(k * batch_s, health, started))
             clock["mark"] = time.perf_counter()
@@ -247,7 +251,8 @@ def _progress_line(data_s: float, health: dict, started: dt.datetime) -> str:
     peaks = fl.get("peaks") or {}
     tyre = current.get(TYRE.ratio_column)
     hop = peaks.get("wheel_hop", {}).get("frequency_hz") if peaks else None
-    return (f"  data {data_s / 60:5.1f} min | analysed through {_minutes(health['analyzed_through'], started):>8}"
+    analysed_through = _minutes(health["analyzed_through"], started)
+    return (f"  data {data_s / 60:5.1f} min | analysed through {analysed_through:>8}"
             f" | baseline {b['status']} {b['progress_s']:.0f}/{b['required_s']:.0f} s"
             f" | front_left {fl.get('status', '-')}"
             + (f", tyre k_t ratio {tyre['value']:.3f} +- {tyre['std']:.3f}" if tyre else "")

@@ -154,7 +154,8 @@ def study_figures(grid: list[GridPoint], frf: FrequencyResponse, frf_labels: Seq
         fig, ax = plt.subplots(1, len(by_bump), figsize=(4.5 * len(by_bump), 3.8), squeeze=False)
         for a, (b, pts) in zip(ax[0], by_bump.items()):
             for g in pts:
-                a.plot(g.simulation.t_s, scale * g.simulation[output], label=f"{g.speed_kmh:g} km/h")
+                a.plot(g.simulation.t_s, scale * g.simulation[output],
+                       label=f"{g.speed_kmh:g} km/h")
             a.set(title=f"bump {b}", xlabel="time [s]", ylabel=ylabel, xlim=_STUDY_TIME_AXIS_S)
             a.grid(alpha=0.3)
             a.legend(fontsize=7)

@@ -33,8 +33,10 @@ from detectors.vocabulary import DAMPER, SHORT_NAMES, SPRING, TYRE
 from model.sensors import SensorStream
 
 DEFAULT_NODES = (
-    {"node_id": "vib-fl", "sensor": "accelerometer", "position": "front_left", "sensitivity": 3.770},
-    {"node_id": "dtps-fl", "sensor": "tyre_pressure", "position": "front_left", "sensitivity": 11.43},
+    {"node_id": "vib-fl", "sensor": "accelerometer", "position": "front_left",
+     "sensitivity": 3.770},
+    {"node_id": "dtps-fl", "sensor": "tyre_pressure", "position": "front_left",
+     "sensitivity": 11.43},
     {"node_id": "can", "sensor": "speed"},
 )
 #: The faults a drive can carry, by the vocabulary's short names.
@@ -129,7 +131,8 @@ def simulate(spec: DriveSpec, params=None) -> SensorStream:
     knots = np.array(spec.speed_knots, float)
     if knots[-1, 0] < spec.minutes:  # hold the last speed to the end
         knots = np.vstack([knots, [spec.minutes, knots[-1, 1]]])
-    roads = [RoadSegment(60.0 * m, c, w, spec.seed + 1 + k) for k, (m, c, w) in enumerate(spec.roads)]
+    roads = [RoadSegment(60.0 * m, c, w, spec.seed + 1 + k)
+             for k, (m, c, w) in enumerate(spec.roads)]
     base = SensorNoise()
     noise = SensorNoise(accelerometer_ms2_rthz=base.accelerometer_ms2_rthz * spec.noise_scale,
                         dtps_kpa_rthz=base.dtps_kpa_rthz * spec.noise_scale)
@@ -164,7 +167,8 @@ def stream_batches(stream: SensorStream, vehicle_id: str, started_at: dt.datetim
             if c.position is not None:
                 channel["position"] = c.position
             channels.append(channel)
-        yield {"batch_id": str(uuid.uuid5(_BATCH_NAMESPACE, f"{vehicle_id}/{gateway_id}/{sequence}")),
+        batch_id = uuid.uuid5(_BATCH_NAMESPACE, f"{vehicle_id}/{gateway_id}/{sequence}")
+        yield {"batch_id": str(batch_id),
                "vehicle_id": vehicle_id, "gateway_id": gateway_id, "sequence": sequence,
                "started_at": rfc3339(started_at + dt.timedelta(seconds=b * batch_s)),
                "channels": channels}
@@ -225,11 +229,13 @@ def register_vehicle(client: httpx.Client, admin_token: str, vehicle_id: str,
                      nodes: Sequence[dict] = DEFAULT_NODES,
                      profile: str = "vauxhall-zafira-2001") -> str:
     """Register a vehicle (admin key); returns its device token."""
-    response = client.post("/api/v1/vehicles", headers={"Authorization": f"Bearer {admin_token}"},
-                           json={"vehicle_id": vehicle_id, "profile": profile, "nodes": list(nodes)})
+    response = client.post("/api/v1/vehicles",
+                           headers={"Authorization": f"Bearer {admin_token}"},
+                           json={"vehicle_id": vehicle_id, "profile": profile,
+                                 "nodes": list(nodes)})
     if response.status_code != 201:
-        raise GatewayError(f"registering {vehicle_id}: {response.status_code} {response.text[:300]}",
-                           response.status_code, response.text)
+        raise GatewayError(f"registering {vehicle_id}: {response.status_code} "
+                           f"{response.text[:300]}", response.status_code, response.text)
     return response.json()["device_token"]
 
 

@@ -91,7 +91,8 @@ def _key_tag(secret: bytes, token_hash: str) -> str:
     return _mac(secret, f"key:{token_hash}")[:32]
 
 
-def _stored_hash(session: Session, principal: Principal, admin_token_hash: str | None) -> str | None:
+def _stored_hash(session: Session, principal: Principal,
+                 admin_token_hash: str | None) -> str | None:
     if principal.credential_id is None:
         return admin_token_hash if principal.role == "admin" else None
     return session.execute(select(Credential.token_hash).where(

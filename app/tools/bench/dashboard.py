@@ -134,12 +134,13 @@ def seed_example(database: Database, now: dt.datetime | None = None, days: int =
     base_peaks = {p: _peaks(healthy, p) for p in CORNERS}
     vehicles = ["zafira-001", "zafira-002", "zafira-003", "zafira-004"]
     windows, batches, tyre_fl = [], [], []
+    fade_start = now - dt.timedelta(days=3)
     for vehicle_id in ("zafira-001", "zafira-002"):
         for k in range(days * windows_per_day):
             at = start + k * step
-            fading = vehicle_id == "zafira-001" and at >= now - dt.timedelta(days=3)
-            ratio = 1.0 - 0.2 * min(1.0, (at - (now - dt.timedelta(days=3))) / dt.timedelta(days=1)) \
-                if fading else 1.0
+            fading = vehicle_id == "zafira-001" and at >= fade_start
+            ratio = (1.0 - 0.2 * min(1.0, (at - fade_start) / dt.timedelta(days=1)) if fading
+                     else 1.0)
             for position in CORNERS:
                 r = ratio if position == "front_left" else 1.0
                 if vehicle_id == "zafira-001" and position == "front_left":
@@ -303,6 +304,7 @@ def seed_fleet(engine: Engine, now: dt.datetime, n_vehicles: int = N_VEHICLES,
     per_vehicle_windows = days * windows_per_day * 4
     per_vehicle_batches = days * BATCHES_PER_DAY
     per_vehicle_faults = days // FAULT_EVERY_DAYS
+    fault_evidence_from = f"{t0} + (i % {per_vehicle_faults} + 1) * {FAULT_EVERY_DAYS * 86400}"
     kinds = (f"CASE i % {len(FAULT_KIND_NAMES)} "
              + "".join(f"WHEN {k} THEN '{kind}' " for k, kind in enumerate(FAULT_KIND_NAMES[:-1]))
              + f"ELSE '{FAULT_KIND_NAMES[-1]}' END")
@@ -351,8 +353,8 @@ def seed_fleet(engine: Engine, now: dt.datetime, n_vehicles: int = N_VEHICLES,
          "detected_at, evidence_from, estimate, evidence, detector_version, updated_at) "
          f"SELECT {_UUID[d]}, {vid.format(x=f'i / {per_vehicle_faults}')}, 'k' || i, {kinds}, "
          f"{corner.format(x='i % 4')}, CASE WHEN i % 10 = 0 THEN 'open' ELSE 'resolved' END, "
-         f"{tm.format(x=f'{t0} + (i % {per_vehicle_faults} + 1) * {FAULT_EVERY_DAYS * 86400} + i % 86400')}, "
-         f"{tm.format(x=f'{t0} + (i % {per_vehicle_faults} + 1) * {FAULT_EVERY_DAYS * 86400}')}, "
+         f"{tm.format(x=f'{fault_evidence_from} + i % 86400')}, "
+         f"{tm.format(x=fault_evidence_from)}, "
          f"'{{}}', '{{}}', '{DETECTOR_VERSION}', {tm.format(x=t0)} FROM seq"),
     ]
     with engine.begin() as connection:

@@ -1,7 +1,7 @@
 """Load: simulated gateways posting 1 s batches to `ridewatch serve --workers 2` on PostgreSQL.
 
-``ridewatch bench load`` (or ``python -m app.tools.bench.load --minutes M --gateways N``): a throwaway
-PostgreSQL cluster with its durable defaults (fsync on), the service as a real
+``ridewatch bench load`` (or ``python -m app.tools.bench.load --minutes M --gateways N``): a
+throwaway PostgreSQL cluster with its durable defaults (fsync on), the service as a real
 ``ridewatch serve --workers 2`` subprocess on 127.0.0.1 only, with
 ``RIDEWATCH_WORKER_IN_PROCESS=false`` (no analysis thread competing with the uploads: analysis
 runs in `ridewatch worker` processes in production and is not measured here). Each of N gateways
@@ -312,8 +312,8 @@ def _print(f: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m app.tools.bench.load", description=__doc__.split(
-        "\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m app.tools.bench.load",
+                                     description=__doc__.split("\n")[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--minutes", type=float, default=5.0)
     parser.add_argument("--gateways", type=int, default=200)

@@ -64,8 +64,8 @@ def run(json_output: bool = False) -> dict:
     if json_output:
         print(json.dumps(figures, indent=2))
     else:
-        print(f"FRF, {len(ss.outputs)} outputs x {len(ss.inputs)} inputs x {f_hz.size} frequencies: "
-              f"ours {1e3 * t_ours:.2f} ms, python-control {1e3 * t_ref:.2f} ms -> "
+        print(f"FRF, {len(ss.outputs)} outputs x {len(ss.inputs)} inputs x {f_hz.size} "
+              f"frequencies: ours {1e3 * t_ours:.2f} ms, python-control {1e3 * t_ref:.2f} ms -> "
               f"{t_ref / t_ours:.1f}x faster; max difference {max_rel:.1e} of each pair's peak")
         print(f"simulation of 10 min ISO 8608 class C at 1 kHz (road synthesis included): "
               f"{min(cpu):.3f} s CPU (best of 3)")

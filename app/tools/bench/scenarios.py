@@ -135,7 +135,11 @@ def _wait_analysed(client, auth, cases_: list[Case], deadline_s: float) -> None:
 
 def evaluate(case: Case, faults: list[dict]) -> dict:
     """One vehicle's outcome: detection, driving minutes to it, size error, false alarms."""
-    at = lambda f: (dt.datetime.fromisoformat(f["detected_at"]) - case.started_at).total_seconds() / 60  # noqa: E731
+    def at(fault: dict) -> float:
+        """Minutes from the drive's start to the fault's detection."""
+        detected_at = dt.datetime.fromisoformat(fault["detected_at"])
+        return (detected_at - case.started_at).total_seconds() / 60
+
     ready = 10.0
     if case.fault is None:
         return {"false_alarms": len(faults), "monitored_h": (case.spec.minutes - ready) / 60}
@@ -144,7 +148,8 @@ def evaluate(case: Case, faults: list[dict]) -> dict:
     parameter = BY_SHORT[kind]
     hits = [f for f in faults if at(f) > case.onset_min and f["kind"] == parameter.kind
             and f["position"] == "front_left"]
-    out = {"false_alarms": len(before) + len([f for f in faults if f not in before and f not in hits]),
+    elsewhere = [f for f in faults if f not in before and f not in hits]
+    out = {"false_alarms": len(before) + len(elsewhere),
            "monitored_h": (case.onset_min - ready) / 60, "detected": bool(hits)}
     if hits:
         first = min(hits, key=at)
@@ -167,7 +172,8 @@ def table(results: list[tuple[Case, dict]]) -> dict:
             "median_min": float(np.median(times)) if times else None,
             "worst_min": float(np.max(times)) if times else None,
             "size_error_median_pct": float(np.median(errors)) if errors else None,
-            "size_error_worst_pct": float(errors[int(np.argmax(np.abs(errors)))]) if errors else None}
+            "size_error_worst_pct": (float(errors[int(np.argmax(np.abs(errors)))])
+                                     if errors else None)}
     hours = sum(r["monitored_h"] for _, r in results)
     alarms = sum(r["false_alarms"] for _, r in results)
     healthy_h = sum(r["monitored_h"] for c, r in results if c.fault is None)
@@ -225,8 +231,8 @@ def run(json_output: bool = False, vehicles: int = 3, hours: float | None = None
     if json_output:
         print(json.dumps(figures, indent=2))
     else:
-        print(f"{figures['vehicles']} vehicles, {figures['driven_vehicle_hours']:.1f} vehicle-hours "
-              f"driven over HTTP in {figures['wall_s']:.0f} s wall")
+        print(f"{figures['vehicles']} vehicles, {figures['driven_vehicle_hours']:.1f} "
+              f"vehicle-hours driven over HTTP in {figures['wall_s']:.0f} s wall")
         print(f"{'fault':<12} {'runs':>4} {'found':>5} {'in target':>10} {'median min':>10} "
               f"{'worst min':>9} {'size err median/worst (pts)':>28}")
         for name, r in figures["faults"].items():
@@ -235,6 +241,7 @@ def run(json_output: bool = False, vehicles: int = 3, hours: float | None = None
                   f"{r['runs']} <={r['target_min']:g} {fmt(r['median_min']):>8} "
                   f"{fmt(r['worst_min']):>9} {fmt(r['size_error_median_pct']):>14} / "
                   f"{fmt(r['size_error_worst_pct'])}")
-        print(f"false alarms: {figures['false_alarms']} in {figures['monitored_vehicle_hours']:.1f} "
-              f"monitored vehicle-hours ({figures['healthy_vehicle_hours']:.1f} on healthy vehicles)")
+        print(f"false alarms: {figures['false_alarms']} in "
+              f"{figures['monitored_vehicle_hours']:.1f} monitored vehicle-hours "
+              f"({figures['healthy_vehicle_hours']:.1f} on healthy vehicles)")
     return figures

@@ -141,10 +141,12 @@ def _second_batch(jobs: list[tuple[FaultCase | None, int, str]]) -> list[Outcome
     ss, adapter = _second_sim()
     vehicles, onsets, durations = [], [], []
     for case, seed, mix in jobs:
-        sensors = (ss.SensorConfig(highpass_hz=case.highpass_hz,
-                                   dtps_gain_factor=float(np.random.default_rng(seed).uniform(0.7, 1.4)),
-                                   noise_factor=float(np.random.default_rng(seed + 1).uniform(0.5, 3.0)))
-                   if case and case.highpass_hz else None)
+        sensors = None
+        if case and case.highpass_hz:
+            gain_factor = float(np.random.default_rng(seed).uniform(0.7, 1.4))
+            noise_factor = float(np.random.default_rng(seed + 1).uniform(0.5, 3.0))
+            sensors = ss.SensorConfig(highpass_hz=case.highpass_hz,
+                                      dtps_gain_factor=gain_factor, noise_factor=noise_factor)
         offset = case.offset_pct if case else float(np.random.default_rng(seed).uniform(0, 30))
         v = ss.random_vehicle(seed, case.mix if case else mix, 3 * 3600.0, offset_pct=offset,
                               sensors=sensors)
@@ -213,7 +215,9 @@ def wilson(k: int, n: int) -> tuple[float, float]:
 
 def garwood_upper(k: int, exposure: float) -> float:
     """Exact 95 % upper bound (two-sided) of a Poisson rate with k events over ``exposure``."""
-    return float(scipy.stats.chi2.ppf(0.975, 2 * (k + 1)) / 2 / exposure) if exposure else float("inf")
+    if not exposure:
+        return float("inf")
+    return float(scipy.stats.chi2.ppf(0.975, 2 * (k + 1)) / 2 / exposure)
 
 
 def table(outcomes: list[Outcome]) -> dict:
@@ -236,7 +240,8 @@ def table(outcomes: list[Outcome]) -> dict:
                 "median_min": float(np.median(times)) if times.size else None,
                 "p95_min": float(np.percentile(times, 95)) if times.size else None,
                 "size_error_median_pct": float(np.median(errors)) if errors.size else None,
-                "size_error_worst_pct": float(errors[np.argmax(np.abs(errors))]) if errors.size else None}
+                "size_error_worst_pct": (float(errors[np.argmax(np.abs(errors))])
+                                         if errors.size else None)}
         alarms = sum(o.false_alarms for o in mine)
         hours = sum(o.monitored_h for o in mine)
         healthy = [o for o in mine if o.case is None]
@@ -250,9 +255,11 @@ def table(outcomes: list[Outcome]) -> dict:
 
 
 def _jobs(runs: int, hours: float, seed: int) -> list[tuple[FaultCase | None, int, str]]:
-    jobs = [(case, seed + 1000 * k + r, case.mix) for k, case in enumerate(CASES) for r in range(runs)]
+    jobs = [(case, seed + 1000 * k + r, case.mix)
+            for k, case in enumerate(CASES) for r in range(runs)]
     n_healthy = int(np.ceil(hours * 60.0 / HEALTHY_DRIVE_MIN))
-    jobs += [(None, seed + 100_000 + r, HEALTHY_MIXES[r % len(HEALTHY_MIXES)]) for r in range(n_healthy)]
+    jobs += [(None, seed + 100_000 + r, HEALTHY_MIXES[r % len(HEALTHY_MIXES)])
+             for r in range(n_healthy)]
     return jobs
 
 
@@ -262,7 +269,8 @@ def run(json_output: bool = False, runs: int = 20, hours: float = 50.0, seed: in
     chosen = [s.strip() for s in simulators.split(",") if s.strip()]
     unknown = set(chosen) - {"second", "project"}
     if unknown:
-        raise ValueError(f"--simulators: unknown {', '.join(sorted(unknown))}; known: second, project")
+        raise ValueError(f"--simulators: unknown {', '.join(sorted(unknown))}; "
+                         "known: second, project")
     jobs = _jobs(runs, hours, seed)
     tasks = []
     if "second" in chosen:  # batches of similar drives: faults by case, healthy by mix
@@ -297,8 +305,8 @@ def report(figures: dict) -> str:
     fmt = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
     lines = []
     for simulator, f in figures["simulators"].items():
-        lines += [f"**{simulator} simulator** ({figures['runs_per_case']} runs per case, seeds from "
-                  f"{figures['seed']})", "",
+        lines += [f"**{simulator} simulator** ({figures['runs_per_case']} runs per case, "
+                  f"seeds from {figures['seed']})", "",
                   "| case | target (min) | within target | 95 % CI | median / p95 (min) "
                   "| size error median / worst (pts) |", "|---|---|---|---|---|---|"]
         for name, r in f["faults"].items():
