@@ -46,7 +46,8 @@ _GAIN = MONITORED.index("dtps_gain_to_tyre")
 
 @dataclass(frozen=True)
 class ParameterBaseline:
-    """Healthy level of one log ratio: centre, std of the centre, extra scatter tau, windows used."""
+    """Healthy level of one log ratio: centre, std of the centre, extra scatter tau and the
+    windows used."""
 
     log_ratio: float
     std: float
@@ -74,6 +75,10 @@ class Relearning:
     started_s: float | None = None
 
 
+#: One window's monitored vector v (4,) and its covariance C (4, 4), unconditioned, as stored.
+MonitoredSample = tuple[tuple[float, ...], tuple[tuple[float, ...], ...]]
+
+
 @dataclass(frozen=True)
 class Baseline:
     """Learning samples, then the frozen per-corner levels (see module docstring).
@@ -87,8 +92,7 @@ class Baseline:
     progress_s: float = 0.0
     started_s: float | None = None  #: data time of the first window used
     ready_s: float | None = None  #: data time at which it became ready
-    samples: Mapping[str, tuple[tuple[tuple[float, ...], tuple[tuple[float, ...], ...]], ...]] = field(
-        default_factory=dict)
+    samples: Mapping[str, tuple[MonitoredSample, ...]] = field(default_factory=dict)
     peak_samples: Mapping[str, Mapping[str, tuple[float, ...]]] = field(default_factory=dict)
     levels: Mapping[str, Mapping[str, ParameterBaseline]] = field(default_factory=dict)
     gain_levels: Mapping[str, ParameterBaseline] = field(default_factory=dict)
@@ -107,12 +111,14 @@ class Baseline:
     def gain_priors(self) -> dict[str, GainPrior]:
         """Position -> the corner's prior on u, for the corners a ready baseline monitors and
         is not relearning."""
-        return {p: GainPrior(level.log_ratio, float(np.sqrt(level.std**2 + level.tau**2 + GAIN_DRIFT**2)))
+        return {p: GainPrior(level.log_ratio,
+                             float(np.sqrt(level.std**2 + level.tau**2 + GAIN_DRIFT**2)))
                 for p, level in self.gain_levels.items() if p not in self.relearning}
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
-        d["samples"] = {p: [[list(v), [list(r) for r in c]] for v, c in ps] for p, ps in self.samples.items()}
+        d["samples"] = {p: [[list(v), [list(r) for r in c]] for v, c in ps]
+                        for p, ps in self.samples.items()}
         return d
 
     @classmethod
@@ -120,8 +126,10 @@ class Baseline:
         d = dict(d)
         d["samples"] = {p: tuple((tuple(v), tuple(tuple(r) for r in c)) for v, c in ps)
                         for p, ps in d["samples"].items()}
-        d["peak_samples"] = {p: {k: tuple(v) for k, v in ps.items()} for p, ps in d["peak_samples"].items()}
-        d["levels"] = {p: {k: ParameterBaseline(**v) for k, v in ps.items()} for p, ps in d["levels"].items()}
+        d["peak_samples"] = {p: {k: tuple(v) for k, v in ps.items()}
+                             for p, ps in d["peak_samples"].items()}
+        d["levels"] = {p: {k: ParameterBaseline(**v) for k, v in ps.items()}
+                       for p, ps in d["levels"].items()}
         d["gain_levels"] = {p: ParameterBaseline(**v) for p, v in d.get("gain_levels", {}).items()}
         d["relearning"] = {p: Relearning(**dict(v, parameters=tuple(v["parameters"])))
                            for p, v in d.get("relearning", {}).items()}
@@ -137,7 +145,8 @@ def robust_level(x: np.ndarray, sigma: np.ndarray) -> ParameterBaseline:
     w = 1.0 / sigma**2
     xw = np.sum(w * x) / np.sum(w)
     q = np.sum(w * (x - xw) ** 2)
-    tau2 = max(0.0, (q - (x.size - 1)) / (np.sum(w) - np.sum(w**2) / np.sum(w))) if x.size > 1 else 0.0
+    tau2 = (max(0.0, (q - (x.size - 1)) / (np.sum(w) - np.sum(w**2) / np.sum(w)))
+            if x.size > 1 else 0.0)
     ws = 1.0 / (sigma**2 + tau2)
     return ParameterBaseline(log_ratio=float(np.sum(ws * x) / np.sum(ws)),
                              std=float(1.0 / np.sqrt(np.sum(ws))), tau=float(np.sqrt(tau2)),
@@ -181,7 +190,8 @@ def _add_samples(baseline: Baseline, usable: Mapping[str, CornerIdentification])
     peak_samples = {p: dict(v) for p, v in baseline.peak_samples.items()}
     for p, r in usable.items():
         v, c = r.monitored()
-        samples[p] = samples.get(p, ()) + ((tuple(map(float, v)), tuple(tuple(map(float, row)) for row in c)),)
+        sample = (tuple(map(float, v)), tuple(tuple(map(float, row)) for row in c))
+        samples[p] = samples.get(p, ()) + (sample,)
         peak_samples.setdefault(p, {})
         for name, value in peak_values(r).items():
             peak_samples[p][name] = peak_samples[p].get(name, ()) + (value,)
@@ -229,7 +239,8 @@ def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentificati
     if not usable:
         return baseline
     samples, peak_samples = _add_samples(baseline, usable)
-    start = baseline.started_s if baseline.started_s is not None else min(r.start_s for r in usable.values())
+    start = (baseline.started_s if baseline.started_s is not None
+             else min(r.start_s for r in usable.values()))
     progress = baseline.progress_s + moving_s
     if progress < BASELINE_MOVING_S:
         return dataclasses.replace(baseline, progress_s=progress, started_s=start, samples=samples,

@@ -96,7 +96,8 @@ TRACE_WINDOWS = 120
 
 
 def siegmund_arl(h: float, k: float = K_REF) -> float:
-    """In-control ARL of a one-sided CUSUM on N(0,1) increments: (e^{2kb} - 2kb - 1)/(2k^2), b = h + 1.166."""
+    """In-control ARL of a one-sided CUSUM on N(0,1) increments (Siegmund):
+    (e^{2kb} - 2kb - 1)/(2k^2), b = h + 1.166."""
     b = h + 1.166
     return (np.exp(2 * k * b) - 2 * k * b - 1) / (2 * k**2)
 
@@ -212,7 +213,8 @@ def contract_quantity(name: str, log_ratio, params: VehicleParameters):
     return 100.0 * (ratio - 1.0), 100.0 * ratio
 
 
-def _estimate(name: str, log_ratio: float, std: float, params: VehicleParameters) -> dict[str, float]:
+def _estimate(name: str, log_ratio: float, std: float,
+              params: VehicleParameters) -> dict[str, float]:
     """The contract's estimate of a change of size exp(log_ratio) (std of the log ratio)."""
     ratio = float(np.exp(log_ratio))
     size, d_size = contract_quantity(name, log_ratio, params)
@@ -240,10 +242,12 @@ def _with_window(chain: Chain, w: float, x: float, restart_size: bool = False) -
     """The run with one more window (weight w, log ratio x): a run's first window is held back
     (``first_*``), later ones enter the size's sums; ``restart_size``: this window alone."""
     if restart_size:
-        return dataclasses.replace(chain, run_sum_w=w, run_sum_wx=w * x, run_windows=chain.run_windows + 1)
+        return dataclasses.replace(chain, run_sum_w=w, run_sum_wx=w * x,
+                                   run_windows=chain.run_windows + 1)
     if chain.run_windows == 0:
         return dataclasses.replace(chain, first_w=w, first_wx=w * x, run_windows=1)
-    return dataclasses.replace(chain, run_sum_w=chain.run_sum_w + w, run_sum_wx=chain.run_sum_wx + w * x,
+    return dataclasses.replace(chain, run_sum_w=chain.run_sum_w + w,
+                               run_sum_wx=chain.run_sum_wx + w * x,
                                run_windows=chain.run_windows + 1)
 
 
@@ -256,7 +260,8 @@ def _size(chain: Chain) -> tuple[float, float]:
 
 def _advance(chain: Chain, name: str, position: str, result: CornerIdentification,
              baseline: Baseline, params: VehicleParameters):
-    """One window through one chain -> (chain, event) with event None/"opened"/"updated"/"resolved"."""
+    """One window through one chain -> (chain, fault, event): event "opened", "updated" or
+    "resolved" with the fault it concerns, or None with None."""
     h, h_shewhart = thresholds(len(baseline.levels))
     level = baseline.levels[position][name]
     x, sigma = result.log_ratio(name)
@@ -274,7 +279,8 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
         fault = dataclasses.replace(chain.fault, estimate=_estimate(name, d_log, d_std, params),
                                     evidence=_evidence(name, baseline, position, result, mean))
         if resolve > RESOLVE_LOG_ODDS:
-            return Chain(), dataclasses.replace(fault, status="resolved", resolved_at_s=result.end_s), "resolved"
+            resolved = dataclasses.replace(fault, status="resolved", resolved_at_s=result.end_s)
+            return Chain(), resolved, "resolved"
         return dataclasses.replace(run, resolve=resolve, fault=fault), fault, "updated"
     k = K_REF + 2 * level.std / s
     s_new = max(0.0, float(chain.s - z - k))
@@ -282,8 +288,8 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
     if s_new == 0.0 and not shewhart:
         return Chain(), None, None
     start = chain.run_start_s if chain.run_start_s is not None else result.start_s
-    run = dataclasses.replace(_with_window(chain, w, x, restart_size=shewhart), s=s_new, run_start_s=start,
-                              trace=(chain.trace + (s_new,))[-TRACE_WINDOWS:])
+    run = dataclasses.replace(_with_window(chain, w, x, restart_size=shewhart), s=s_new,
+                              run_start_s=start, trace=(chain.trace + (s_new,))[-TRACE_WINDOWS:])
     if s_new <= h and not shewhart:
         return run, None, None
     mean, sum_w = _size(run)

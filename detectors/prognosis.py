@@ -142,7 +142,8 @@ def fit_trend(t_days: np.ndarray, q: np.ndarray, q_std: np.ndarray) -> Trend:
     line = np.column_stack([np.ones_like(t_days), t_days])
     beta, covariance, chi2_reduced = _wls(line, q, w)
     c, c_cov, _ = _wls(np.column_stack([line, t_days**2]), q, w)
-    return Trend(float(beta[0]), float(beta[1]), tuple(map(tuple, covariance.tolist())),
+    (var_a, cov_ab), (cov_ba, var_b) = covariance.tolist()
+    return Trend(float(beta[0]), float(beta[1]), ((var_a, cov_ab), (cov_ba, var_b)),
                  int(t_days.size), float(np.ptp(t_days)), chi2_reduced,
                  float(c[2] / np.sqrt(c_cov[2, 2])))
 
@@ -201,6 +202,7 @@ def prognosis(name: str, t_days: np.ndarray, log_ratio: np.ndarray, log_std: np.
         now = float(np.sum(w * q[recent]) / np.sum(w))
         chi2_recent = float(w @ (q[recent] - now) ** 2) / max(1, w.size - 1)
         now_var = max(1.0, chi2_recent) / float(np.sum(w)) + base_var
+    status: Status
     if (now - limit) * np.sign(limit) >= 0:
         status, found = "reached", (0.0, 0.0, (0.0, 0.0))
     elif trend.span_days < MIN_SPAN_DAYS:

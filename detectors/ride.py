@@ -33,7 +33,7 @@ import scipy.signal
 from model.kalman import RoadModel, Sensors, ride_metrics, run_kalman
 from model.parameters import VehicleParameters
 
-from .identification import CornerIdentification, corner_parameters
+from .identification import CornerIdentification, Theta, corner_parameters
 from .windows import Window
 
 #: Rate the filter runs at, Hz (the window's 200 Hz decimated by 4: ride content is below 20 Hz).
@@ -59,12 +59,18 @@ def corner_ride_metrics(window: Window, params: VehicleParameters,
     """The module's metrics at ``result.position`` for a usable identification, else None."""
     if not result.usable:
         return None
+    # a usable identification carries its fit, its speed and every estimate (identify_corner)
+    assert (result.theta is not None and result.mean_speed_kmh is not None
+            and result.dtps_gain_kpa_per_mm is not None and result.road_gd_n0_m3 is not None
+            and result.waviness is not None)
     p = result.position
-    theta = [_rounded(result.theta[0], RATIO_GRID), _rounded(result.theta[1], RATIO_GRID), 0.0, 0.0]
-    vehicle = corner_parameters(params, p, theta).replace(
-        dtps_gain_kpa_per_mm=float(np.exp(_rounded(np.log(result.dtps_gain_kpa_per_mm.value), RATIO_GRID))))
-    road = RoadModel(gd_n0_m3=float(np.exp(_rounded(np.log(result.road_gd_n0_m3.value), ROAD_GRID))),
-                     waviness=float(np.clip(_rounded(result.waviness.value, WAVINESS_GRID), *_WAVINESS_RANGE)))
+    theta = [_rounded(result.theta[Theta.LOG_TYRE_STIFFNESS_RATIO], RATIO_GRID),
+             _rounded(result.theta[Theta.LOG_DAMPER_RATIO], RATIO_GRID), 0.0, 0.0]
+    g_p = float(np.exp(_rounded(np.log(result.dtps_gain_kpa_per_mm.value), RATIO_GRID)))
+    vehicle = corner_parameters(params, p, theta).replace(dtps_gain_kpa_per_mm=g_p)
+    waviness = float(np.clip(_rounded(result.waviness.value, WAVINESS_GRID), *_WAVINESS_RANGE))
+    gd_n0_m3 = float(np.exp(_rounded(np.log(result.road_gd_n0_m3.value), ROAD_GRID)))
+    road = RoadModel(gd_n0_m3=gd_n0_m3, waviness=waviness)
     factor = int(round(window.rate_hz / KALMAN_RATE_HZ))
     sensors = window.sensors_at(p)
     y = scipy.signal.decimate(np.stack([window.channel(sensor, p) for sensor in sensors]),
@@ -80,5 +86,6 @@ def corner_ride_metrics(window: Window, params: VehicleParameters,
             "suspension_travel_peak_m": m.suspension_travel_peak_m[p],
             "tyre_deflection_peak_m": m.tyre_deflection_peak_m[p],
             "dynamic_load_coefficient": m.dynamic_load_coefficient[p],
-            "near_lift_off_s": m.near_lift_off_s[p], "min_contact_force_n": m.min_contact_force_n[p],
+            "near_lift_off_s": m.near_lift_off_s[p],
+            "min_contact_force_n": m.min_contact_force_n[p],
             "nis_mean": float(kf.nis[kf.burn_in:].mean())}

@@ -26,10 +26,16 @@ import numpy as np
 from .parameters import CORNERS, VehicleParameters, scale_parameters
 from .system import OUTPUTS, StateSpace, corner_geometry, output_name, state_space
 
+
+def _one_corner(i: int) -> tuple[float, float, float, float]:
+    """Weight 1 on corner i's road input, 0 on the others'."""
+    return float(i == 0), float(i == 1), float(i == 2), float(i == 3)
+
+
 #: Named inputs: fixed weights on [z_r1, z_r2, z_r3, z_r4]; ``road`` is built per speed.
 INPUT_WEIGHTS: dict[str, tuple[float, float, float, float]] = {
-    **{f"z_r{i + 1}": tuple(float(i == j) for j in range(4)) for i in range(4)},
-    **{f"road_{c}": tuple(float(i == j) for j in range(4)) for i, c in enumerate(CORNERS)},
+    **{f"z_r{i + 1}": _one_corner(i) for i in range(4)},
+    **{f"road_{c}": _one_corner(i) for i, c in enumerate(CORNERS)},
     "front_axle": (1.0, 1.0, 0.0, 0.0),
     "rear_axle": (0.0, 0.0, 1.0, 1.0),
     "all": (1.0, 1.0, 1.0, 1.0),

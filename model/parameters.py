@@ -301,6 +301,9 @@ def scale_parameters(params: VehicleParameters,
     for symbol, scale in scales.items():
         values = getattr(params, symbol)
         if type(values) is tuple:  # per corner (type(), not isinstance: the fit's inner loop)
+            if isinstance(scale, int | float):
+                raise ParameterError(symbol, "a parameter per corner: give a factor by corner, "
+                                             f"not one number ({scale!r})")
             _check_corners(symbol, scale)
             out = list(values)
             for corner, factor in scale.items():

@@ -28,6 +28,7 @@ independent at short ones), see :func:`track_coherence`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,26 +43,28 @@ KMH_TO_MS = 1.0 / 3.6
 # --- speed bumps ----------------------------------------------------------------------
 
 
-def _paper(xi):
+def _paper(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * np.sin(np.pi * xi), 0.5 * np.pi * np.cos(np.pi * xi)
 
 
-def _half_sine(xi):
+def _half_sine(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.sin(np.pi * xi), np.pi * np.cos(np.pi * xi)
 
 
-def _haversine(xi):
+def _haversine(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (1.0 - np.cos(2 * np.pi * xi)), np.pi * np.sin(2 * np.pi * xi)
 
 
-def _plateau(xi, r):
+def _plateau(xi: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
     g = np.minimum(np.minimum(xi, 1.0 - xi) / r, 1.0)
     slope = (xi < r) / r - (xi > 1.0 - r) / r
     return g, slope
 
 
-#: Normalised bump shapes xi -> (g(xi), dg/dxi) on 0 <= xi < 1.
-_SHAPES = {"paper": _paper, "half_sine": _half_sine, "haversine": _haversine, "plateau": _plateau}
+#: Normalised bump shapes xi -> (g(xi), dg/dxi) on 0 <= xi < 1 (``plateau`` also takes its
+#: ramp fraction).
+_SHAPES: dict[str, Callable[..., tuple[np.ndarray, np.ndarray]]] = {
+    "paper": _paper, "half_sine": _half_sine, "haversine": _haversine, "plateau": _plateau}
 BUMP_SHAPES: tuple[str, ...] = tuple(_SHAPES)
 
 

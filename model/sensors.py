@@ -209,7 +209,7 @@ def simulate_drive(params: VehicleParameters, duration_s: float,
             raise ValueError(f"positions: unknown corner {p!r}; known: {', '.join(CORNERS)}")
     n = int(round(duration_s * rate_hz))
     t = np.arange(n) / rate_hz
-    v = (np.full(n, float(speed_kmh)) if np.isscalar(speed_kmh)
+    v = (np.full(n, float(speed_kmh)) if isinstance(speed_kmh, int | float | np.number)
          else speed_profile_kmh(t, *speed_kmh))
     x = distance_from_speed(t, v)
     road = drive_road(t, x, roads, params.wheelbase_m, contact_patch_m, blend_m)
@@ -248,8 +248,8 @@ def simulate_drive(params: VehicleParameters, duration_s: float,
     dtps = np.clip(dtps + noise.dtps_kpa_rthz * sd * rng.standard_normal(dtps.shape),
                    -noise.dtps_full_scale_kpa, noise.dtps_full_scale_kpa)
     t_speed = np.arange(int(round(duration_s * SPEED_RATE_HZ))) / SPEED_RATE_HZ
-    speed_kmh = np.round(np.interp(t_speed, t, v), 1)
-    channels = [Channel("speed", None, SPEED_RATE_HZ, "km/h", speed_kmh)]
+    speed_samples_kmh = np.round(np.interp(t_speed, t, v), 1)
+    channels = [Channel("speed", None, SPEED_RATE_HZ, "km/h", speed_samples_kmh)]
     for k, p in enumerate(positions):
         channels += [Channel("accelerometer", p, rate_hz, "m/s2", acc[k]),
                      Channel("tyre_pressure", p, rate_hz, "kPa", dtps[k])]

@@ -62,6 +62,12 @@ def test_an_unknown_corner_is_refused_naming_the_field():
         Faults(damper_scale={"rear": 0.5})
 
 
+def test_one_number_for_a_parameter_per_corner_is_refused_naming_the_field():
+    """Not a TypeError from iterating a float: the field and what it takes."""
+    with pytest.raises(ParameterError, match=r"^k_t: a parameter per corner: .*\(0\.9\)"):
+        scale_parameters(ZAFIRA_2001, {"k_t": 0.9})
+
+
 def test_a_copy_is_dataclasses_replace_validated_again():
     changes = {"k_t": (1.5e5,) * 4, "m_s": 1200.0, "name": "copy"}
     assert ZAFIRA_2001.replace(**changes) == dataclasses.replace(ZAFIRA_2001, **changes)
