@@ -34,13 +34,16 @@ def test_garwood_upper_bound_is_the_exact_poisson_one():
 def test_table_counts_rates_and_percentiles():
     case = CASES[1]  # tyre -20 %, target 3 min
     minutes = [1.0, 2.0, 2.5, 4.0, None]
-    outcomes = [Outcome("second", case.name, m, None if m is None else 1.5, 0, 0.2) for m in minutes]
-    outcomes += [Outcome("second", None, None, None, 1, 1.0), Outcome("second", None, None, None, 0, 1.0)]
+    outcomes = [Outcome("second", case.name, m, None if m is None else 1.5, 0, 0.2)
+                for m in minutes]
+    outcomes += [Outcome("second", None, None, None, 1, 1.0),
+                 Outcome("second", None, None, None, 0, 1.0)]
     row = table(outcomes)["second"]
     r = row["faults"][case.name]
     assert (r["runs"], r["detected"], r["within_target"]) == (5, 4, 3)
     assert r["rate_within_ci95"] == wilson(3, 5)
-    assert r["median_min"] == pytest.approx(2.25) and r["p95_min"] == pytest.approx(np.percentile([1, 2, 2.5, 4], 95))
+    assert r["median_min"] == pytest.approx(2.25)
+    assert r["p95_min"] == pytest.approx(np.percentile([1, 2, 2.5, 4], 95))
     assert (row["false_alarms"], row["healthy_false_alarms"]) == (1, 1)
     assert row["monitored_vehicle_hours"] == pytest.approx(3.0)
     assert row["false_alarms_per_1000_h"] == pytest.approx(1000 / 3.0)

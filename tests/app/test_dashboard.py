@@ -280,7 +280,8 @@ def test_queries_are_served_by_their_indexes(database):
 def test_report_views_and_a_select_only_role(database, fleet):
     with database.read() as session:
         rows = {r.vehicle_id: r for r in session.execute(text("SELECT * FROM report_fleet_status"))}
-        assert rows["zafira-001"].open_faults == 1 and rows["zafira-003"].baseline_status == "learning"
+        assert rows["zafira-001"].open_faults == 1
+        assert rows["zafira-003"].baseline_status == "learning"
         days = session.execute(text("SELECT sum(sequence_gaps) FROM report_coverage_daily "
                                     "WHERE vehicle_id = 'zafira-001'")).scalar_one()
         assert days == 2 * 14
@@ -300,7 +301,8 @@ def test_report_views_and_a_select_only_role(database, fleet):
             assert c.execute(text("SELECT count(*) FROM report_faults")).scalar_one() == 2
         for forbidden in ("SELECT * FROM credentials", "SELECT * FROM faults",
                           "DELETE FROM report_faults"):
-            with engine.connect() as c, pytest.raises(Exception, match="permission denied|read-only"):
+            with (engine.connect() as c,
+                  pytest.raises(Exception, match="permission denied|read-only")):
                 c.execute(text(forbidden))
     finally:
         engine.dispose()

@@ -30,8 +30,9 @@ from model.sensors import simulate_drive
 
 class Flaky(httpx.HTTPTransport):
     """Plays ``script`` before each request: an int answers that status without reaching the
-    service, ``"refused"`` raises a connect error, ``"lost"`` forwards the request but raises a read error instead of its answer
-    (committed, the answer lost), None forwards normally. Counts the requests it saw."""
+    service, ``"refused"`` raises a connect error, ``"lost"`` forwards the request but raises a
+    read error instead of its answer (committed, the answer lost), None forwards normally.
+    Counts the requests it saw."""
 
     def __init__(self, script: list, retry_after: str | None = "0"):
         super().__init__()

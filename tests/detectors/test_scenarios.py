@@ -93,7 +93,8 @@ def test_large_under_inflation_is_found_in_the_first_whole_window():
 @pytest.mark.parametrize("faults, kind, key, size_pct, within_s", [
     (Faults(damper_scale={"front_left": 0.7}), "damper_wear", "damping_change_pct", -30.0, 300.0),
     # the body modes are known to ~9 % a window (spring) against ~3 % (damper): slower
-    (Faults(spring_scale={"front_left": 0.75}), "spring_weakening", "stiffness_change_pct", -25.0, 600.0),
+    (Faults(spring_scale={"front_left": 0.75}), "spring_weakening", "stiffness_change_pct",
+     -25.0, 600.0),
 ])
 @pytest.mark.slow
 def test_damper_wear_and_spring_weakening_are_told_apart(faults, kind, key, size_pct, within_s):
@@ -101,7 +102,8 @@ def test_damper_wear_and_spring_weakening_are_told_apart(faults, kind, key, size
     opened = _opened(a)
     assert [(f.kind, f.position) for f in opened] == [(kind, "front_left")]
     assert opened[0].detected_at_s <= ONSET_S + within_s
-    assert opened[0].estimate[key] == pytest.approx(size_pct, abs=3 * opened[0].estimate[f"{key}_std"] + 2)
+    estimate = opened[0].estimate
+    assert estimate[key] == pytest.approx(size_pct, abs=3 * estimate[f"{key}_std"] + 2)
 
 
 @pytest.mark.slow

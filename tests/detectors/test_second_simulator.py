@@ -33,7 +33,8 @@ def _vehicle(seed: int, fault):
     vehicle = ss.VehicleConfig(seed=seed, speed=speed, road=ROAD, payload_kg=150.0,
                                sensors=ss.SensorConfig(dtps_gain_factor=0.8))
     if fault:
-        vehicle = dataclasses.replace(vehicle, fault=ss.Fault(fault[0], "front_left", fault[1], onset))
+        vehicle = dataclasses.replace(vehicle,
+                                      fault=ss.Fault(fault[0], "front_left", fault[1], onset))
     return vehicle, onset, end
 
 

@@ -22,7 +22,8 @@ def drive():
 
 
 def _with(stream, sensor, change):
-    chans = tuple(dataclasses.replace(c, samples=change(c.samples.copy())) if c.sensor == sensor else c
+    chans = tuple(dataclasses.replace(c, samples=change(c.samples.copy()))
+                  if c.sensor == sensor else c
                   for c in stream.channels)
     return SensorStream(stream.start_s, chans)
 
@@ -59,7 +60,8 @@ def _set(i0, i1, value):
 @pytest.mark.parametrize("sensor, change, reason", [
     ("accelerometer", _set(70000, 70100, np.nan), "dropout"),
     ("tyre_pressure", _set(70000, 71000, 0.25), "flatline"),
-    ("accelerometer", lambda x: np.concatenate([x[:60000], np.clip(x[60000:], -2.5, 2.5)]), "clipped"),
+    ("accelerometer", lambda x: np.concatenate([x[:60000], np.clip(x[60000:], -2.5, 2.5)]),
+     "clipped"),
     # a bump every 3 s from 60 s on: no 8 s segment of the second window is free of one
     ("accelerometer", lambda x: x + 40 * np.exp(-((np.arange(x.size) % 3000 - 1500) / 30.0) ** 2)
      * (np.arange(x.size) >= 60000), "transient"),
@@ -104,7 +106,8 @@ def test_stops_and_ramps_leave_the_moving_segments_usable():
 
 def test_short_stream_marks_its_last_window(drive):
     short = SensorStream(drive.start_s, tuple(
-        Channel(c.sensor, c.position, c.sample_rate_hz, c.unit, c.samples[: int(90 * c.sample_rate_hz)])
+        Channel(c.sensor, c.position, c.sample_rate_hz, c.unit,
+                c.samples[: int(90 * c.sample_rate_hz)])
         for c in drive.channels))
     assert _reasons(short) == ["ok", "too_short"]
 
