@@ -299,12 +299,14 @@ class AnalysisWindow(Base):
 
 
 class AnalysisWindowCount(Base):
-    """How many windows each vehicle has had analysed, by ``reason`` (``ok`` for usable ones).
+    """How many windows the online analysis has analysed for each vehicle, by ``reason``
+    (``ok`` for usable ones).
 
-    A counter: raised for every window analysed (live analysis, late data, re-analysis), in the
-    transaction that writes the window, so it never counts one that was rolled back. One row per
-    vehicle and reason: a worker holds a vehicle's claim while it writes, so two workers never
-    wait on one row. ``/metrics`` sums it by reason (``ridewatch_analysis_windows_total``).
+    A counter: raised for every window a worker step analyses (new data and late data; not a
+    re-analysis, which writes the history again under its own version), in the transaction
+    that writes the window, so it never counts one that was rolled back. One row per vehicle and
+    reason: a worker holds the vehicle's claim while it writes, so two workers never wait on
+    one row. ``/metrics`` sums it by reason (``ridewatch_analysis_windows_total``).
     """
 
     __tablename__ = "analysis_window_counts"

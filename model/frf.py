@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .parameters import CORNERS, VehicleParameters, scale_parameters
+from .parameters import CORNERS, ParameterError, VehicleParameters, scale_parameters
 from .system import OUTPUTS, StateSpace, corner_geometry, output_name, state_space
 
 
@@ -167,29 +167,31 @@ def corner_response(params: VehicleParameters | Sequence[VehicleParameters], pos
     """
     unknown = [q for q in quantities if q not in _CORNER_FORMS]
     if unknown:
-        raise ValueError(f"corner quantities {unknown}: known {', '.join(_CORNER_FORMS)}")
+        raise ParameterError("quantities", f"{unknown}: known {', '.join(_CORNER_FORMS)}")
     i = CORNERS.index(position)
     inputs = (ROAD_INPUTS[i],) if inputs is None else tuple(inputs)
+    if not set(inputs) <= set(ROAD_INPUTS):
+        raise ParameterError("inputs", f"{inputs}: a corner's response is to {ROAD_INPUTS}")
     columns = [ROAD_INPUTS.index(name) for name in inputs]
+    f_hz = np.atleast_1d(np.asarray(f_hz, float))
     sets = [params] if isinstance(params, VehicleParameters) else list(params)
-    if np.size(f_hz) >= MODAL_FROM_FREQUENCIES:
-        if ratios is not None:
-            (base,) = sets
-            factors = {name: np.asarray(f, float) for name, f in ratios.items()}
-            sets = [scale_parameters(base, {name: {position: float(f[k])}
-                                            if name in _PER_CORNER else float(f[k])
-                                            for name, f in factors.items()})
-                    for k in range(len(next(iter(factors.values()))))]
+    factors = None if ratios is None else _checked_ratios(sets, ratios)
+    if f_hz.size >= MODAL_FROM_FREQUENCIES:
+        if factors is not None:
+            n_sets = len(next(iter(factors.values())))
+            sets = [scale_parameters(sets[0], {name: {position: float(f[k])}
+                                               if name in _PER_CORNER else float(f[k])
+                                               for name, f in factors.items()})
+                    for k in range(n_sets)]
         return frequency_response([state_space(p) for p in sets], f_hz,
                                   outputs=[f"{q}_{position}" for q in quantities],
                                   inputs=inputs)
-    if ratios is None:
+    if factors is None:
         values = {name: np.stack([np.asarray(getattr(p, name), float) for p in sets])
                   for name in (*_PER_CORNER, *_BODY)}
         T = np.stack([corner_geometry(p) for p in sets])  # (n_sets, 4, 3)
     else:
-        (base,) = sets
-        factors = {name: np.asarray(f, float) for name, f in ratios.items()}
+        base = sets[0]
         n_sets = len(next(iter(factors.values())))
         values = {name: np.tile(np.asarray(getattr(base, name), float),
                                 (n_sets,) + (1,) * np.ndim(getattr(base, name)))
@@ -224,6 +226,24 @@ def corner_response(params: VehicleParameters | Sequence[VehicleParameters], pos
     return FrequencyResponse(f_hz=np.asarray(f_hz, float), H=H,
                              outputs=tuple(f"{q}_{position}" for q in quantities),
                              inputs=inputs)
+
+
+def _checked_ratios(sets: list[VehicleParameters],
+                    ratios: Mapping[str, Sequence[float] | np.ndarray]) -> dict[str, np.ndarray]:
+    """``ratios`` as arrays of one length, of finite positive factors of the parameters the
+    response depends on, for one parameter set."""
+    if len(sets) != 1:
+        raise ParameterError("ratios", "scale one parameter set, not a list of them")
+    factors = {name: np.atleast_1d(np.asarray(f, float)) for name, f in ratios.items()}
+    unknown = set(factors) - {*_PER_CORNER, *_BODY}
+    if unknown:
+        raise ParameterError("ratios", f"{sorted(unknown)}: a corner's response depends on "
+                                       f"{', '.join((*_PER_CORNER, *_BODY))}")
+    if not factors or len({f.size for f in factors.values()}) != 1:
+        raise ParameterError("ratios", "give each parameter one factor per set, as many sets")
+    if not all(np.all(np.isfinite(f) & (f > 0)) for f in factors.values()):
+        raise ParameterError("ratios", "factors must be finite and positive")
+    return factors
 
 
 #: From this many frequencies on, :func:`corner_response` takes the modal form: measured, one

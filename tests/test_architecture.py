@@ -7,6 +7,8 @@ a deferred import inside a function counts too), not by importing the modules.""
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -74,6 +76,28 @@ SERVICE_CORE = sorted({module.split(".")[1] for module in IMPORTS
 def test_the_service_core_imports_neither_the_cli_nor_the_tools(package):
     assert _arrows(f"app.{package}", "app.cli") == []
     assert _arrows(f"app.{package}", "app.tools") == []
+
+
+def test_the_app_package_itself_and_string_imports_keep_the_rule():
+    """``app/__init__.py`` imports neither; no service module imports by name at run time
+    (``importlib.import_module``), which the scan above could not see."""
+    assert [name for name in IMPORTS["app"] if _inside(name, "app.cli")
+            or _inside(name, "app.tools")] == []
+    by_name = sorted(module for module, names in IMPORTS.items()
+                     if _inside(module, "app") and not _inside(module, "app.cli")
+                     and not _inside(module, "app.tools")
+                     and ("importlib" in names or "importlib.import_module" in names))
+    assert by_name == []
+
+
+def test_building_the_command_line_loads_no_tooling():
+    """``ridewatch serve`` and ``worker`` build the whole parser: it must not import
+    app.tools (each command imports what it runs when it runs)."""
+    probe = ("import sys; from app.cli import build_parser; build_parser(); "
+             "print(sorted(m for m in sys.modules if m.startswith('app.tools')))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout
+    assert out.strip() == "[]"
 
 
 def test_the_service_core_is_what_the_layout_names():

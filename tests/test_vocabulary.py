@@ -86,8 +86,6 @@ SPELLINGS = {s for p in FAULT_PARAMETERS for s in (p.kind, p.quantity, p.quantit
                                                    p.ratio_column, p.ratio_std_column)}
 #: Names whose lists only the table may write out: the parameters and their short names.
 LISTED = {s for p in FAULT_PARAMETERS for s in (p.name, p.short)}
-#: Files that still spell the table, each its owner's to move over (the analysis service and
-#: the command line are being split); a file that no longer does must leave the list.
 
 
 def _docs(tree: ast.AST) -> set[int]:

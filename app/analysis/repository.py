@@ -25,6 +25,7 @@ from app.models import (
     Node,
     utcnow,
 )
+from detectors.vocabulary import FAULT_PARAMETERS
 
 OPEN_STATUSES = ("open", "acknowledged")
 
@@ -165,12 +166,13 @@ def upsert_windows(session: Session, rows: Sequence[WindowRow]) -> None:
     if unjudged:
         session.execute(stmt.on_conflict_do_nothing(
             index_elements=[table.c[k] for k in keys]), unjudged)
-    count_windows(session, rows)
 
 
 def count_windows(session: Session, rows: Sequence[WindowRow]) -> None:
-    """Raise each vehicle's per-reason window counters by ``rows``, the windows analysed (an
-    unjudged one that a stored row pre-empts included: it was analysed)."""
+    """Raise each vehicle's per-reason window counters by ``rows``, the windows the online
+    analysis judged in a step (an unjudged one that a stored row pre-empts included: it was
+    analysed); a re-analysis, which writes the history again under its own version, counts
+    none."""
     counts = collections.Counter((r.vehicle_id, r.reason) for r in rows)
     if not counts:
         return
@@ -253,12 +255,12 @@ def latest_window(session: Session, vehicle_id: str, position: str,
 def trend_windows(session: Session, vehicle_id: str, position: str, detector_version: str | None,
                   since: dt.datetime, limit: int) -> list[tuple]:
     """The corner's latest ``limit`` usable windows starting at or after ``since``, newest
-    first: rows of (ended_at, tyre_stiffness_ratio, _std, damper_ratio, _std, spring_ratio,
-    _std)."""
+    first: rows of ended_at and each fault parameter's ratio column and its std."""
     w = AnalysisWindow
+    ratios = [getattr(w, column) for p in FAULT_PARAMETERS
+              for column in (p.ratio_column, p.ratio_std_column)]
     return list(session.execute(
-        select(w.ended_at, w.tyre_stiffness_ratio, w.tyre_stiffness_ratio_std, w.damper_ratio,
-               w.damper_ratio_std, w.spring_ratio, w.spring_ratio_std)
+        select(w.ended_at, *ratios)
         .where(w.vehicle_id == vehicle_id, w.position == position, w.usable.is_(True),
                _of_version(w.detector_version, detector_version), w.started_at >= since)
         .order_by(w.started_at.desc()).limit(limit)))

@@ -103,6 +103,7 @@ def analyse_next(database: Database, worker_id: str, stale_after_s: float,
             work.complete(session, claim)
             return StepOutcome(vehicle_id, stored=False)
         repository.upsert_windows(session, result.windows)
+        repository.count_windows(session, result.windows)
         repository.upsert_faults(session, result.faults)
         notify_faults(session, vehicle_id, result.events)
         repository.record_batches(session, vehicle_id, result.analysed_batches, "analysed")

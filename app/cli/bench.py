@@ -9,6 +9,10 @@ import inspect
 from app.cli import CLIError
 from app.cli.options import bounded
 
+#: The benchmarks, each a module of app.tools.bench by that name (imported only to run it, so
+#: that building the command line loads no tooling).
+BENCHMARKS = ("model", "kalman", "ingest", "detectors", "reanalysis", "dashboard", "scenarios",
+              "load")
 #: Size options of benchmarks; each is passed on to the benchmarks whose run() takes it.
 BENCH_SIZES = {"vehicles": (bounded(0, 100_000, integer=True),
                             "scenarios: vehicles per fault kind and size"),
@@ -22,9 +26,8 @@ BENCH_SIZES = {"vehicles": (bounded(0, 100_000, integer=True),
 
 def run_bench(name: str, json_output: bool = False, **sizes) -> dict:
     """Run one benchmark by name and return its figures; ``sizes`` it does not take are refused."""
-    from app.tools.bench import BENCHMARKS
     try:
-        bench = importlib.import_module(BENCHMARKS[name]).run
+        bench = importlib.import_module(f"app.tools.bench.{name}").run
     except ModuleNotFoundError as exc:  # the baselines are dev dependencies (python-control)
         raise CLIError(f"benchmark {name!r} needs {exc.name!r}: "
                        "pip install -e '.[dev]'") from None
@@ -43,7 +46,6 @@ def cmd_bench(args) -> int:
 
 
 def register(subparsers) -> None:
-    from app.tools.bench import BENCHMARKS
     bench = subparsers.add_parser("bench", help="benchmarks (figures, not tests)")
     bench.add_argument("name", choices=sorted(BENCHMARKS))
     bench.add_argument("--json", action="store_true")

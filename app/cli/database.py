@@ -133,10 +133,11 @@ def write() -> Iterator:
 
 
 def read(query: Callable[..., T]) -> T:
-    """``query(session)`` in a read transaction on the configured database."""
+    """``query(session)`` in a read transaction on the configured database; the service's
+    refusals as one line."""
     database = open_database()
     try:
-        with database.read() as session:
+        with service_errors(), database.read() as session:
             return query(session)
     finally:
         database.dispose()

@@ -6,14 +6,17 @@
 * ``ridewatch_http_request_duration_seconds{method, route}``: latency histogram.
 * ``ridewatch_batches_total{outcome}``: uploads answered ``stored`` (201) or ``duplicate`` (200).
 * ``ridewatch_upload_rejections_total{code}``: uploads refused, by the error body's ``code``
-  (``invalid_input``, ``unauthorized``, ``payload_too_large``, ``overloaded``, ...).
+  (:mod:`app.core.errors`: ``unauthorized``, ``forbidden``, ``invalid``, ``conflict``,
+  ``payload_too_large``, ``unsupported_media_type``, ``request_timeout``, ``rate_limited``,
+  ``unavailable``; ``http_<status>`` for an answer without one).
 * ``ridewatch_analysis_lag_seconds{vehicle_id}``: data time stored but not yet analysed,
   ``pending_until - analyzed_through`` (0 when nothing is pending), and
   ``ridewatch_analysis_pending_batches{vehicle_id}``: batches waiting for the analysis;
   both read from the database at scrape time, so they are the fleet's, not one process's.
-* ``ridewatch_analysis_windows_total{reason}``: windows analysed, ``ok`` (usable) or the reason
-  one was set aside (``stationary``, ``no_speed``, ``transient``, ...; :mod:`detectors.windows`),
-  summed over the fleet from ``analysis_window_counts`` at scrape time.
+* ``ridewatch_analysis_windows_total{reason}``: windows the online analysis analysed, ``ok``
+  (usable) or the reason one was set aside (``stationary``, ``no_speed``, ``transient``, ...;
+  :mod:`detectors.windows`), summed over the fleet from ``analysis_window_counts`` at scrape
+  time (a re-analysis job counts none).
 * ``ridewatch_database_up``: 1 if that read succeeded.
 * ``ridewatch_open_faults{kind, position, severity}``: open and acknowledged faults of each
   vehicle's active version, every combination present (0 when none), no per-vehicle label;

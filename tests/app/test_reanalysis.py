@@ -22,7 +22,15 @@ from app.analysis.worker import AnalysisWorker
 from app.core.db import Database
 from app.jobs import service
 from app.jobs.schemas import ReanalysisIn
-from app.models import AnalysisWindow, Batch, Chunk, DetectorStateRecord, Fault, utcnow
+from app.models import (
+    AnalysisWindow,
+    AnalysisWindowCount,
+    Batch,
+    Chunk,
+    DetectorStateRecord,
+    Fault,
+    utcnow,
+)
 from app.tools.bench.reanalysis import register_vehicle, store_stream
 from app.tools.demo import demo_drive
 from detectors.version import DETECTOR_VERSION
@@ -155,6 +163,9 @@ def test_a_reanalysis_reproduces_the_online_results_and_switches_over_when_done(
         (fault,) = analysis.faults(session, "car-a", None, 50, None).items
     assert fault.detector_version == version and fault.kind == "tyre_under_inflation"
     assert len(_windows(database, "car-a", DETECTOR_VERSION)) == N  # the old one stays
+    with database.read() as session:  # the windows metric counts the online analysis only
+        counted = session.scalar(select(func.sum(AnalysisWindowCount.windows)))
+    assert counted == N
 
     with database.write() as session:
         assert service.prune(session) == (N, 1)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from model.frf import MODAL_FROM_FREQUENCIES, ROAD_INPUTS, corner_response
-from model.parameters import CORNERS, ZAFIRA_2001, scale_parameters
+from model.parameters import CORNERS, ZAFIRA_2001, ParameterError, scale_parameters
 from model.system import state_space
 
 F_HZ = np.geomspace(0.3, 25.0, 60)
@@ -68,3 +68,16 @@ def test_ratios_condensation_and_the_modal_form_give_one_response(position):
                             ratios=ratios).H[:, ::10]
     scale = np.abs(modal).max(axis=1, keepdims=True)
     np.testing.assert_allclose(by_ratios / scale, modal / scale, atol=1e-10)
+
+
+@pytest.mark.parametrize("ratios, field", [
+    ({"l1": [1.0, 1.1]}, "ratios"),  # not a parameter the corner's response depends on
+    ({"k_t": [1.0, -0.5]}, "ratios"),  # a negative stiffness
+    ({"k_t": [1.0, 0.9], "c": [1.0]}, "ratios"),  # sets of different counts
+])
+@pytest.mark.parametrize("n_freq", [20, MODAL_FROM_FREQUENCIES])
+def test_bad_ratios_are_refused_alike_either_side_of_the_modal_switch(ratios, field, n_freq):
+    with pytest.raises(ParameterError) as refused:
+        corner_response(ZAFIRA_2001, "front_left", np.linspace(1, 20, n_freq),
+                        ("tyre_deflection",), ratios=ratios)
+    assert refused.value.field == field

@@ -9,19 +9,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-#: Benchmark name -> module under app.tools.bench.
-BENCHMARKS: dict[str, str] = {
-    "model": "app.tools.bench.model",
-    "kalman": "app.tools.bench.kalman",
-    "ingest": "app.tools.bench.ingest",
-    "detectors": "app.tools.bench.detectors",
-    "reanalysis": "app.tools.bench.reanalysis",
-    "dashboard": "app.tools.bench.dashboard",
-    "scenarios": "app.tools.bench.scenarios",
-    "load": "app.tools.bench.load",
-}
-
-
 def best_of(fn: Callable[[], object], repeats: int = 5,
             clock: Callable[[], float] = time.perf_counter) -> float:
     """The shortest of ``repeats`` timings of ``fn()`` on ``clock`` (wall by default), s."""
