@@ -107,7 +107,7 @@ import scipy.stats
 
 from model.frf import ROAD_INPUTS, corner_response
 from model.modal import modes
-from model.parameters import CORNERS, VehicleParameters, scale_parameters
+from model.parameters import VehicleParameters, scale_parameters
 from model.roads import ISO8608_N0_CPM, KMH_TO_MS
 from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
 

@@ -40,7 +40,8 @@ class StreamAnalysis:
 def analyse_stream(stream, params: VehicleParameters, state: DetectorState | None = None,
                    warm_start: dict[str, CornerIdentification] | None = None,
                    noise: SensorNoise = SensorNoise(), ride: bool = True) -> StreamAnalysis:
-    """Windows of ``stream`` (complete ones only) through :func:`identify_window` and :func:`step`."""
+    """Windows of ``stream`` (complete ones only) through :func:`identify_window` and
+    :func:`step`."""
     state = state or DetectorState()
     warm = dict(warm_start or {})
     windows, results, steps = [], [], []

@@ -5,9 +5,9 @@ under 2 % (Au's law ``sqrt(zeta / (2 pi f T))`` = 1.8 % at zeta 0.44, f 7 Hz, T 
 stiffness ratio to about 4 %, so that a 35 % under-inflation, -24 % of k_t, stands 7 standard
 deviations out in one window) and the body modes near 1 Hz to several percent, short enough
 that speed and road stay roughly steady and that a large fault is confirmed within a minute of
-its onset (the window that straddles the onset, then one whole window). Each channel is low-pass filtered and resampled
-to ``ANALYSIS_RATE_HZ`` = 200 Hz (polyphase FIR, ``scipy.signal.resample_poly``): the fit uses
-0.5-20 Hz only.
+its onset (the window that straddles the onset, then one whole window). Each channel is
+low-pass filtered and resampled to ``ANALYSIS_RATE_HZ`` = 200 Hz (polyphase FIR,
+``scipy.signal.resample_poly``): the fit uses 0.5-20 Hz only.
 
 **Segments.** The identification averages Welch segments of ``SEGMENT_S`` = 8 s (hop 4 s:
 six in a window). Stop-and-go driving is the rule in town, so a window is not refused for its
@@ -76,9 +76,9 @@ estimated speed is below 12 km/h (``too_slow``) or not determined (``no_speed``)
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Mapping
 
 import numpy as np
 import scipy.signal
@@ -288,7 +288,8 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
     speed_known = any(ch.sensor == "speed" for ch in stream.channels)
     speed_ch = (stream.channel("speed") if speed_known
                 else Channel("speed", None, NO_SPEED_RATE_HZ, "km/h", np.array([np.nan])))
-    speed = _blocks(np.asarray(speed_ch.samples, float), speed_ch.sample_rate_hz, n_windows, window_s)
+    speed = _blocks(np.asarray(speed_ch.samples, float), speed_ch.sample_rate_hz, n_windows,
+                    window_s)
     have = {(ch.sensor, ch.position) for ch in stream.channels}
     raw, decimated = [], {}
     for p in stream.positions:
@@ -319,7 +320,8 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
             start_s=start, end_s=start + window_s, rate_hz=analysis_rate_hz,
             acceleration_ms2={p: y[w] for (sensor, p), y in decimated.items()
                               if sensor == "accelerometer"},
-            pressure_kpa={p: y[w] for (sensor, p), y in decimated.items() if sensor == "tyre_pressure"},
+            pressure_kpa={p: y[w] for (sensor, p), y in decimated.items()
+                          if sensor == "tyre_pressure"},
             speed_kmh=speed[w][np.isfinite(speed[w])], analysis_speed_kmh=analysis_speed[w],
             segment_starts=tuple(int(i) for i in starts[used[w]]), usable=reason[w] == "ok",
             reason=str(reason[w]), moving_s=float(moving_s[w]), speed_estimated=not speed_known))

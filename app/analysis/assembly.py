@@ -34,8 +34,8 @@ from __future__ import annotations
 
 import datetime as dt
 import math
-from dataclasses import dataclass
 from collections.abc import Mapping, Sequence, Set
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -44,7 +44,7 @@ from app.ingest.schemas import CLOCK_JITTER_S
 from detectors.windows import WINDOW_S
 from model.sensors import SPEED_RATE_HZ, Channel, SensorStream
 
-EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)
+EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
 #: Largest step between one batch's data end and the next one's start spliced back to back, s.
 SPLICE_TOLERANCE_S = CLOCK_JITTER_S
 #: Data time beyond a gap after which the gap is taken as final, s.

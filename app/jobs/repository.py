@@ -9,8 +9,17 @@ from sqlalchemy import and_, delete, func, literal, or_, select, union_all, upda
 from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert
-from app.models import (AnalysedBatch, AnalysisWindow, Batch, DetectorStateRecord, Fault,
-                        ReanalysisJob, ReanalysisTask, RetentionMark, utcnow)
+from app.models import (
+    AnalysedBatch,
+    AnalysisWindow,
+    Batch,
+    DetectorStateRecord,
+    Fault,
+    ReanalysisJob,
+    ReanalysisTask,
+    RetentionMark,
+    utcnow,
+)
 
 UNFINISHED = ("queued", "running", "failed")
 

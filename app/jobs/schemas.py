@@ -32,7 +32,7 @@ class ReanalysisIn(StrictModel):
         return value
 
     @model_validator(mode="after")
-    def _ordered(self) -> "ReanalysisIn":
+    def _ordered(self) -> ReanalysisIn:
         if self.since and self.until and self.until <= self.since:
             raise ValueError("until must be after since")
         return self

@@ -57,7 +57,6 @@ from sqlalchemy.orm import Session
 from app.analysis import repository as analysis
 from app.analysis.assembly import plan_runs
 from app.analysis.step import Snapshot, analyse_runs, read_run
-from app.vehicles.service import vehicle_parameters
 from app.core.db import Database
 from app.core.errors import Conflict, InvalidInput, NotFound
 from app.jobs import executors, repository
@@ -65,6 +64,7 @@ from app.jobs.config import ReanalysisSettings
 from app.jobs.schemas import JobOut, JobProgress, JobSummary, ReanalysisIn
 from app.models import ReanalysisJob, ReanalysisTask, utcnow
 from app.vehicles.repository import vehicle_exists
+from app.vehicles.service import vehicle_parameters
 from app.work import repository as work
 from app.work.repository import runner_id
 from detectors.baseline import Baseline

@@ -18,16 +18,47 @@ Typical use::
     result["tyre_deflection_front_left"], result.nis_test().consistent, result.log_likelihood
 """
 
-from .discrete import (QUANTITIES, AntiAlias, FilterModel, Sensors, augmented_system, decimated, filter_model,
-                       van_loan)
-from .filters import (FilterRun, ReferenceRun, SmootherGains, SteadyStateFilter, recursion, run_filterpy,
-                      run_steady_state, smooth_steady_state, smoother_gains, steady_state)
-from .likelihood import (PARAMETER_NAMES, LikelihoodFit, fit_parameters, log_likelihood_grid,
-                         with_parameters)
+from .discrete import (
+    QUANTITIES,
+    AntiAlias,
+    FilterModel,
+    Sensors,
+    augmented_system,
+    decimated,
+    filter_model,
+    van_loan,
+)
+from .filters import (
+    FilterRun,
+    ReferenceRun,
+    SmootherGains,
+    SteadyStateFilter,
+    recursion,
+    run_filterpy,
+    run_steady_state,
+    smooth_steady_state,
+    smoother_gains,
+    steady_state,
+)
+from .likelihood import (
+    PARAMETER_NAMES,
+    LikelihoodFit,
+    fit_parameters,
+    log_likelihood_grid,
+    with_parameters,
+)
 from .resample import ANALYSIS_FS_HZ, Decimated, decimate, decimation_factor
 from .road import RoadModel, envelope_tracks, road_block, track_coherence, track_psd_m3
-from .window import (EstimatedRideMetrics, KalmanResult, NisTest, filter_window, log_likelihood,
-                     ride_metrics, run_kalman, speed_segments)
+from .window import (
+    EstimatedRideMetrics,
+    KalmanResult,
+    NisTest,
+    filter_window,
+    log_likelihood,
+    ride_metrics,
+    run_kalman,
+    speed_segments,
+)
 
 __all__ = [
     "ANALYSIS_FS_HZ", "PARAMETER_NAMES", "QUANTITIES", "AntiAlias", "Decimated",

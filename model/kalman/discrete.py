@@ -83,7 +83,8 @@ class Sensors:
         for field_name in ("accelerometers", "dtps"):
             for corner in getattr(self, field_name):
                 if corner not in CORNERS:
-                    raise ParameterError(field_name, f"unknown corner {corner!r}; known: {', '.join(CORNERS)}")
+                    raise ParameterError(field_name, f"unknown corner {corner!r}; "
+                                                     f"known: {', '.join(CORNERS)}")
         if not (self.accelerometers or self.dtps):
             raise ParameterError("sensors", "a vehicle needs at least one sensor")
         for field_name in ("accelerometer_noise_ms2_rthz", "dtps_noise_kpa_rthz"):
@@ -103,13 +104,15 @@ class Sensors:
                         + [self.dtps_noise_kpa_rthz] * len(self.dtps))
 
     def noise_std(self, fs_hz: float) -> np.ndarray:
-        """Per-sample noise std of each channel sampled at ``fs_hz``: sigma = d sqrt(fs / 2), (n_y,)."""
+        """Per-sample noise std of each channel sampled at ``fs_hz``: sigma = d sqrt(fs / 2),
+        (n_y,)."""
         return self.noise_density() * np.sqrt(fs_hz / 2.0)
 
 
 @dataclass(frozen=True)
 class AntiAlias:
-    """The decimator's low-pass: a digital Butterworth of ``order`` at ``cutoff_hz`` run at ``source_fs_hz``.
+    """The decimator's low-pass: a digital Butterworth of ``order`` at ``cutoff_hz`` run at
+    ``source_fs_hz``.
 
     :func:`model.kalman.resample.decimate` filters the stream with it and keeps
     every ``factor``-th output, one source sample late (the strictly causal
@@ -124,12 +127,13 @@ class AntiAlias:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.source_fs_hz) and self.source_fs_hz > 0):
-            raise ParameterError("source_fs_hz", f"must be a finite positive number, got {self.source_fs_hz!r}")
+            raise ParameterError("source_fs_hz",
+                                 f"must be a finite positive number, got {self.source_fs_hz!r}")
         if not (isinstance(self.factor, int) and self.factor >= 2):
             raise ParameterError("factor", f"must be an integer >= 2, got {self.factor!r}")
         if not (np.isfinite(self.cutoff_hz) and 0 < self.cutoff_hz < 0.5 * self.source_fs_hz):
-            raise ParameterError("cutoff_hz",
-                                 f"must lie in (0, {0.5 * self.source_fs_hz}), got {self.cutoff_hz!r}")
+            raise ParameterError("cutoff_hz", f"must lie in (0, {0.5 * self.source_fs_hz}), "
+                                              f"got {self.cutoff_hz!r}")
 
     @property
     def fs_hz(self) -> float:
@@ -141,7 +145,8 @@ class AntiAlias:
         return signal.butter(self.order, self.cutoff_hz, fs=self.source_fs_hz)
 
     def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(A, B, C) of G(z) = z^-1 H(z) for one channel: states [s_H; o], o[j+1] = C_H s_H + D_H u."""
+        """(A, B, C) of G(z) = z^-1 H(z) for one channel: states [s_H; o],
+        o[j+1] = C_H s_H + D_H u."""
         A_h, B_h, C_h, D_h = signal.tf2ss(*self.ba())
         m = A_h.shape[0]
         A = np.zeros((m + 1, m + 1))
@@ -166,7 +171,8 @@ class AugmentedSystem:
     outputs: tuple[str, ...]
 
 
-def augmented_system(params: VehicleParameters, road: RoadModel, speed_kmh: float) -> AugmentedSystem:
+def augmented_system(params: VehicleParameters, road: RoadModel,
+                     speed_kmh: float) -> AugmentedSystem:
     """The vehicle driven by the four wheels' road at ``speed_kmh`` (module docstring)."""
     v_ms = max(speed_kmh, MIN_SPEED_KMH) * KMH_TO_MS
     vehicle = state_space(params)
@@ -177,7 +183,8 @@ def augmented_system(params: VehicleParameters, road: RoadModel, speed_kmh: floa
     G = np.vstack([np.zeros((N_STATES, 4)), block.B])
     C = np.hstack([vehicle.C, vehicle.D @ C_u])
     states = STATES + block.states
-    return AugmentedSystem(A=A, G=G, Qc=v_ms * np.eye(4), C=C, states=states, outputs=vehicle.outputs)
+    return AugmentedSystem(A=A, G=G, Qc=v_ms * np.eye(4), C=C, states=states,
+                           outputs=vehicle.outputs)
 
 
 def van_loan(A: np.ndarray, W: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -235,12 +242,14 @@ RESIDUAL_NOISE_SHARE = 1e-4
 
 def decimated(Phi: np.ndarray, Q: np.ndarray, H: np.ndarray, noise_var: np.ndarray,
               anti_alias: AntiAlias) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The model at the source rate seen through the decimator: (Phi_q, Q_q, H_q) at the decimated rate.
+    """The model at the source rate seen through the decimator: (Phi_q, Q_q, H_q) at the
+    decimated rate.
 
     Source-rate state [x; s] with the low-pass G fed by each channel y = H x + v
     (v white, variances ``noise_var``)::
 
-        [x; s][j+1] = A [x; s][j] + w,  A = [[Phi, 0], [B_G H, A_G]],  Q_a = diag(Q, B_G diag(noise_var) B_G')
+        [x; s][j+1] = A [x; s][j] + w,  A = [[Phi, 0], [B_G H, A_G]],
+        Q_a = diag(Q, B_G diag(noise_var) B_G')
 
     kept every q-th sample: Phi_q = A^q, Q_q = sum_{i<q} A^i Q_a A^i', H_q = [0, C_G].
     """
@@ -258,8 +267,9 @@ def decimated(Phi: np.ndarray, Q: np.ndarray, H: np.ndarray, noise_var: np.ndarr
 
 
 @lru_cache(maxsize=512)
-def filter_model(params: VehicleParameters, sensors: Sensors = Sensors(), road: RoadModel = RoadModel(),
-                 fs_hz: float = 200.0, speed_kmh: float = 60.0, anti_alias: AntiAlias | None = None,
+def filter_model(params: VehicleParameters, sensors: Sensors = Sensors(),
+                 road: RoadModel = RoadModel(), fs_hz: float = 200.0, speed_kmh: float = 60.0,
+                 anti_alias: AntiAlias | None = None,
                  quantities: tuple[str, ...] = QUANTITIES) -> FilterModel:
     """The discrete model of ``params`` with ``sensors`` on ``road`` at ``fs_hz`` and ``speed_kmh``.
 
@@ -274,7 +284,8 @@ def filter_model(params: VehicleParameters, sensors: Sensors = Sensors(), road: 
     if not (np.isfinite(speed_kmh) and speed_kmh >= 0):
         raise ParameterError("speed_kmh", f"must be a finite number >= 0, got {speed_kmh!r}")
     if anti_alias is not None and not np.isclose(anti_alias.fs_hz, fs_hz):
-        raise ParameterError("anti_alias", f"decimates to {anti_alias.fs_hz} Hz, not to fs_hz = {fs_hz}")
+        raise ParameterError("anti_alias",
+                             f"decimates to {anti_alias.fs_hz} Hz, not to fs_hz = {fs_hz}")
     system = augmented_system(params, road, speed_kmh)
     rows = {name: i for i, name in enumerate(system.outputs)}
     for name in quantities:
@@ -289,13 +300,15 @@ def filter_model(params: VehicleParameters, sensors: Sensors = Sensors(), road: 
         R = np.diag(sensors.noise_std(fs_hz) ** 2)
     else:
         Phi, Q = van_loan(system.A, W, 1.0 / anti_alias.source_fs_hz)
-        Phi, Q, H = decimated(Phi, Q, H, sensors.noise_std(anti_alias.source_fs_hz) ** 2, anti_alias)
+        Phi, Q, H = decimated(Phi, Q, H, sensors.noise_std(anti_alias.source_fs_hz) ** 2,
+                              anti_alias)
         n_g = (Phi.shape[0] - C_q.shape[1]) // H.shape[0]
         C_q = np.hstack([C_q, np.zeros((C_q.shape[0], Phi.shape[0] - C_q.shape[1]))])
         states += tuple(f"anti_alias_{m}_{j}" for m in sensors.measurements for j in range(n_g))
         R = np.diag(RESIDUAL_NOISE_SHARE * sensors.noise_std(fs_hz) ** 2)
     for a in (Phi, Q, H, R, C_q):
         a.setflags(write=False)
-    return FilterModel(Phi=Phi, Q=Q, H=H, R=R, C_q=C_q, states=states, measurements=sensors.measurements,
-                       quantities=tuple(quantities), fs_hz=float(fs_hz), speed_kmh=float(speed_kmh),
+    return FilterModel(Phi=Phi, Q=Q, H=H, R=R, C_q=C_q, states=states,
+                       measurements=sensors.measurements, quantities=tuple(quantities),
+                       fs_hz=float(fs_hz), speed_kmh=float(speed_kmh),
                        anti_alias=anti_alias, params=params, sensors=sensors, road=road)

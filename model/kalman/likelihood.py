@@ -1,4 +1,5 @@
-"""Maximum likelihood over a few named model parameters, with confidence intervals from the curvature.
+"""Maximum likelihood over a few named model parameters, with confidence intervals from the
+curvature.
 
 Named parameters (values in natural units)::
 
@@ -21,8 +22,8 @@ approximations (independent rear tracks) make it somewhat optimistic.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Mapping, Sequence
 
 import numpy as np
 import scipy.optimize
@@ -40,8 +41,10 @@ _SCALES = {"tyre_stiffness_scale": "tyre_stiffness_scale", "damper_scale": "damp
 PARAMETER_NAMES: tuple[str, ...] = (
     tuple(f"{s}_{c}" for s in _SCALES for c in CORNERS)
     + ("dtps_gain_scale", "payload_kg", "road_gd_n0_m3", "road_waviness", "road_coherence_cpm"))
-_ROAD_FIELDS = {"road_gd_n0_m3": "gd_n0_m3", "road_waviness": "waviness", "road_coherence_cpm": "coherence_cpm"}
-_LINEAR = {"payload_kg": 1.0, "road_waviness": 2e-3}  # parameter -> central-difference step in theta
+_ROAD_FIELDS = {"road_gd_n0_m3": "gd_n0_m3", "road_waviness": "waviness",
+                "road_coherence_cpm": "coherence_cpm"}
+#: Parameters fitted in natural units (the rest in log), each with its central-difference step.
+_LINEAR = {"payload_kg": 1.0, "road_waviness": 2e-3}
 _LOG_STEP = 2e-3
 #: Default search bounds in natural units.
 BOUNDS: Mapping[str, tuple[float, float]] = {
@@ -91,7 +94,8 @@ def log_likelihood_grid(y, fs_hz: float, speed_kmh, params: VehicleParameters,
 
 @dataclass(frozen=True)
 class LikelihoodFit:
-    """Maximum-likelihood values of ``names`` with ``confidence`` intervals from the observed information.
+    """Maximum-likelihood values of ``names`` with ``confidence`` intervals from the observed
+    information.
 
     ``std`` and the interval are nan when the Hessian at the maximum is not positive definite.
     """
@@ -113,7 +117,8 @@ class LikelihoodFit:
     def as_dict(self) -> dict:
         """A JSON-ready dict: name -> {value, std, ci_low, ci_high}."""
         return {n: {"value": float(v), "std": float(s), "ci_low": float(lo), "ci_high": float(hi)}
-                for n, v, s, lo, hi in zip(self.names, self.values, self.std, self.ci_low, self.ci_high)}
+                for n, v, s, lo, hi in zip(self.names, self.values, self.std, self.ci_low,
+                                           self.ci_high)}
 
 
 def _to_theta(name: str, value: float) -> float:
@@ -124,12 +129,14 @@ def _from_theta(name: str, theta: float) -> float:
     return theta if name in _LINEAR else float(np.exp(theta))
 
 
-def fit_parameters(y, fs_hz: float, speed_kmh, params: VehicleParameters, initial: Mapping[str, float],
-                   sensors: Sensors = Sensors(), road: RoadModel = RoadModel(), *,
+def fit_parameters(y, fs_hz: float, speed_kmh, params: VehicleParameters,
+                   initial: Mapping[str, float], sensors: Sensors = Sensors(),
+                   road: RoadModel = RoadModel(), *,
                    anti_alias: AntiAlias | None = None, burn_in_s: float = BURN_IN_S,
                    bounds: Mapping[str, tuple[float, float]] | None = None,
                    confidence: float = 0.95) -> LikelihoodFit:
-    """Maximise log L of window ``y`` (n_y, N) over the parameters named in ``initial`` (their start values).
+    """Maximise log L of window ``y`` (n_y, N) over the parameters named in ``initial`` (their
+    start values).
 
     scipy.optimize.minimize (L-BFGS-B, bounded) on -log L / N in theta, then
     the Hessian of -log L by central differences (steps 2e-3 in log for the
@@ -156,19 +163,22 @@ def fit_parameters(y, fs_hz: float, speed_kmh, params: VehicleParameters, initia
     hessian = _hessian(neg_ll, opt.x, steps)
     cov = np.linalg.inv(hessian)
     # a Hessian that is not positive definite (a flat or bounded direction) gives no interval
-    sigma = np.sqrt(np.diag(cov)) if np.linalg.eigvalsh(hessian).min() > 0 else np.full(len(names), np.nan)
+    sigma = (np.sqrt(np.diag(cov)) if np.linalg.eigvalsh(hessian).min() > 0
+             else np.full(len(names), np.nan))
     z = scipy.stats.norm.ppf(0.5 + confidence / 2)
     values = np.array([_from_theta(n, t) for n, t in zip(names, opt.x)])
     low = np.array([_from_theta(n, t - z * s) for n, t, s in zip(names, opt.x, sigma)])
     high = np.array([_from_theta(n, t + z * s) for n, t, s in zip(names, opt.x, sigma)])
     std = np.where([n in _LINEAR for n in names], sigma, values * sigma)
-    return LikelihoodFit(names=names, values=values, std=std, ci_low=low, ci_high=high, theta_covariance=cov,
-                         log_likelihood=-opt.fun * n_samples, confidence=confidence,
+    return LikelihoodFit(names=names, values=values, std=std, ci_low=low, ci_high=high,
+                         theta_covariance=cov, log_likelihood=-opt.fun * n_samples,
+                         confidence=confidence,
                          converged=bool(opt.success), n_evaluations=evaluations)
 
 
 def _hessian(f, x: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """Central-difference Hessian of f at x with steps h: (f(x + a) - f(x + b) - ...) / (4 h_i h_j)."""
+    """Central-difference Hessian of f at x with steps h:
+    (f(x + a) - f(x + b) - ...) / (4 h_i h_j)."""
     k = x.size
     H = np.empty((k, k))
     f0 = f(x)

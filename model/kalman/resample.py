@@ -41,7 +41,8 @@ CUTOFF_SHARE = 0.4
 
 @dataclass(frozen=True)
 class Decimated:
-    """A stream at the analysis rate: ``y`` (..., N'), its rate, and the low-pass it went through."""
+    """A stream at the analysis rate: ``y`` (..., N'), its rate, and the low-pass it went
+    through."""
 
     y: np.ndarray
     fs_hz: float
@@ -54,12 +55,14 @@ def decimation_factor(fs_hz: float, target_fs_hz: float = ANALYSIS_FS_HZ) -> int
     if not (np.isfinite(fs_hz) and fs_hz > 0):
         raise ParameterError("fs_hz", f"must be a finite positive number, got {fs_hz!r}")
     if not (np.isfinite(target_fs_hz) and target_fs_hz > 0):
-        raise ParameterError("target_fs_hz", f"must be a finite positive number, got {target_fs_hz!r}")
+        raise ParameterError("target_fs_hz",
+                             f"must be a finite positive number, got {target_fs_hz!r}")
     return max(1, int(np.floor(fs_hz / target_fs_hz * (1 + 1e-9))))
 
 
 def decimate(y, fs_hz: float, target_fs_hz: float = ANALYSIS_FS_HZ) -> Decimated:
-    """Low-pass ``y`` (..., N) sampled at ``fs_hz`` and keep every q-th sample (time on the last axis).
+    """Low-pass ``y`` (..., N) sampled at ``fs_hz`` and keep every q-th sample (time on the last
+    axis).
 
     y_lp = lfilter(b, a, y) from rest (Butterworth, order 2, at 0.4 fs / q), and the
     k-th kept sample is y_lp[k q - 1] (0 for k = 0): the output of the strictly

@@ -72,17 +72,21 @@ class RoadModel:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.gd_n0_m3) and self.gd_n0_m3 > 0):
-            raise ParameterError("gd_n0_m3", f"must be a finite positive number, got {self.gd_n0_m3!r}")
+            raise ParameterError("gd_n0_m3",
+                                 f"must be a finite positive number, got {self.gd_n0_m3!r}")
         if not (np.isfinite(self.waviness) and 1.0 <= self.waviness <= 3.0):
             raise ParameterError("waviness", f"must lie in [1, 3], got {self.waviness!r}")
         n_min, n_max = self.band_cpm
         if not 0 < n_min < ISO8608_N0_CPM < n_max:
-            raise ParameterError("band_cpm", f"need 0 < n_min < n0 = 0.1 < n_max, got {self.band_cpm!r}")
-        if self.coherence_cpm is not None and not (np.isfinite(self.coherence_cpm) and self.coherence_cpm > 0):
-            raise ParameterError("coherence_cpm", f"must be None or a positive number, got {self.coherence_cpm!r}")
+            raise ParameterError("band_cpm",
+                                 f"need 0 < n_min < n0 = 0.1 < n_max, got {self.band_cpm!r}")
+        if self.coherence_cpm is not None and not (np.isfinite(self.coherence_cpm)
+                                                   and self.coherence_cpm > 0):
+            raise ParameterError("coherence_cpm",
+                                 f"must be None or a positive number, got {self.coherence_cpm!r}")
 
     @classmethod
-    def of_class(cls, road_class: str, waviness: float = 2.0) -> "RoadModel":
+    def of_class(cls, road_class: str, waviness: float = 2.0) -> RoadModel:
         """The geometric-mean level of an ISO 8608 class (A-H)."""
         return cls(gd_n0_m3=iso8608_gd_n0_m3(road_class), waviness=waviness)
 
@@ -177,7 +181,8 @@ def road_block(road: RoadModel) -> RoadBlock:
     A = scipy.linalg.block_diag(*(c[0] for c in components))
     B = scipy.linalg.block_diag(*(c[1] for c in components))
     C = mix @ scipy.linalg.block_diag(*(c[2] for c in components))
-    states = tuple(f"road_{name}_{j}" for name, c in zip(names, components) for j in range(c[0].shape[0]))
+    states = tuple(f"road_{name}_{j}" for name, c in zip(names, components)
+                   for j in range(c[0].shape[0]))
     return RoadBlock(A=A, B=B, C=C, states=states)
 
 
@@ -195,7 +200,9 @@ def track_psd_m3(road: RoadModel, n_cpm) -> np.ndarray:
 def track_coherence(road: RoadModel, n_cpm) -> np.ndarray:
     """Left-right coherence of one axle's tracks, 1 / (1 + (n / n_c)^2) (0 without coherence)."""
     n = np.asarray(n_cpm, dtype=float)
-    return np.zeros_like(n) if road.coherence_cpm is None else 1.0 / (1.0 + (n / road.coherence_cpm) ** 2)
+    if road.coherence_cpm is None:
+        return np.zeros_like(n)
+    return 1.0 / (1.0 + (n / road.coherence_cpm) ** 2)
 
 
 def envelope_tracks(tracks: RoadTracks, road: RoadModel = RoadModel()) -> RoadTracks:

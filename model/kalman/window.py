@@ -1,4 +1,5 @@
-"""One analysis window through the filter: estimates, innovations, NIS, log-likelihood, ride metrics.
+"""One analysis window through the filter: estimates, innovations, NIS, log-likelihood, ride
+metrics.
 
 Speed comes from the speed channel: its mean over blocks of :data:`SPEED_BLOCK_S`
 is rounded to a geometric grid of ratio :data:`SPEED_BIN_RATIO` (model speed
@@ -20,8 +21,8 @@ not from the data's state). ``e' S^-1 e`` is the normalised innovation squared
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 import scipy.stats
@@ -30,7 +31,13 @@ from model.comfort import ComfortReport, comfort_report
 from model.parameters import CORNERS, Faults, ParameterError, VehicleParameters, apply_faults
 
 from .discrete import MIN_SPEED_KMH, QUANTITIES, AntiAlias, Sensors, filter_model
-from .filters import SteadyStateFilter, run_steady_state, smooth_steady_state, smoother_gains, steady_state
+from .filters import (
+    SteadyStateFilter,
+    run_steady_state,
+    smooth_steady_state,
+    smoother_gains,
+    steady_state,
+)
 from .resample import ANALYSIS_FS_HZ, decimate
 from .road import RoadModel
 
@@ -46,7 +53,8 @@ LIFT_OFF_MARGIN = 0.1
 
 def speed_segments(speed_kmh, n_samples: int, fs_hz: float,
                    bin_ratio: float = SPEED_BIN_RATIO) -> tuple[np.ndarray, np.ndarray]:
-    """Piecewise-constant model speed: (boundaries (n_seg + 1,) sample indices, speeds (n_seg,) km/h).
+    """Piecewise-constant model speed: (boundaries (n_seg + 1,) sample indices, speeds (n_seg,)
+    km/h).
 
     A scalar speed is one segment at that speed. An array (n_samples,) is averaged
     per block of SPEED_BLOCK_S, rounded to v_min r^round(log(v / v_min) / log r)
@@ -56,7 +64,8 @@ def speed_segments(speed_kmh, n_samples: int, fs_hz: float,
     if v.ndim == 0:
         return np.array([0, n_samples]), np.array([float(v)])
     if v.shape != (n_samples,):
-        raise ParameterError("speed_kmh", f"must be a scalar or have shape ({n_samples},), got {v.shape}")
+        raise ParameterError("speed_kmh",
+                             f"must be a scalar or have shape ({n_samples},), got {v.shape}")
     if not np.all(np.isfinite(v)) or np.any(v < 0):
         raise ParameterError("speed_kmh", "must be finite and >= 0")
     block = max(1, int(round(SPEED_BLOCK_S * fs_hz)))
@@ -141,13 +150,15 @@ class KalmanResult:
 
 def _segment_filters(params, sensors, road, fs_hz, speed_kmh, n_samples, anti_alias, quantities):
     bounds, speeds = speed_segments(speed_kmh, n_samples, fs_hz)
-    return bounds, speeds, [steady_state(filter_model(params, sensors, road, fs_hz, float(v), anti_alias,
-                                                      tuple(quantities))) for v in speeds]
+    return bounds, speeds, [steady_state(filter_model(params, sensors, road, fs_hz, float(v),
+                                                      anti_alias, tuple(quantities)))
+                            for v in speeds]
 
 
-def _run_segments(filters: list[SteadyStateFilter], bounds: np.ndarray, y: np.ndarray, estimates: bool,
-                  smooth: bool = False):
-    """Innovations (..., n_y, N), NIS (..., N), per-sample log-likelihood (..., N), estimates or None.
+def _run_segments(filters: list[SteadyStateFilter], bounds: np.ndarray, y: np.ndarray,
+                  estimates: bool, smooth: bool = False):
+    """Innovations (..., n_y, N), NIS (..., N), per-sample log-likelihood (..., N), estimates or
+    None.
 
     Segments run forward with the state carried over; with ``smooth`` the RTS
     pass then runs backward over them, the smoothed state carried back.
@@ -176,8 +187,9 @@ def _run_segments(filters: list[SteadyStateFilter], bounds: np.ndarray, y: np.nd
 def _checked(y: np.ndarray, sensors: Sensors) -> np.ndarray:
     y = np.asarray(y, dtype=float)
     if y.ndim < 2 or y.shape[-2] != len(sensors.measurements):
-        raise ParameterError("y", f"must have shape (..., {len(sensors.measurements)}, N) for channels "
-                                  f"{', '.join(sensors.measurements)}; got {y.shape}")
+        raise ParameterError("y", f"must have shape (..., {len(sensors.measurements)}, N) "
+                                  f"for channels {', '.join(sensors.measurements)}; "
+                                  f"got {y.shape}")
     if not np.all(np.isfinite(y)):
         raise ParameterError("y", "holds non-finite samples")
     return y
@@ -187,8 +199,9 @@ def run_kalman(y, fs_hz: float, speed_kmh, params: VehicleParameters, sensors: S
                road: RoadModel = RoadModel(), *, faults: Faults | None = None,
                anti_alias: AntiAlias | None = None, burn_in_s: float = BURN_IN_S,
                quantities: tuple[str, ...] = QUANTITIES, smooth: bool = True) -> KalmanResult:
-    """Filter one window ``y`` (n_y, N) sampled at ``fs_hz`` (channels in ``sensors.measurements`` order,
-    m/s^2 and kPa) at ``speed_kmh`` (scalar or (N,) km/h) with the model of ``params`` (+ ``faults``).
+    """Filter one window ``y`` (n_y, N) sampled at ``fs_hz`` (channels in
+    ``sensors.measurements`` order, m/s^2 and kPa) at ``speed_kmh`` (scalar or (N,) km/h) with
+    the model of ``params`` (+ ``faults``).
 
     ``anti_alias``: the low-pass the data went through (from :func:`decimate`), or None.
     ``smooth``: estimates and their covariance from the steady RTS smoother (the
@@ -199,7 +212,8 @@ def run_kalman(y, fs_hz: float, speed_kmh, params: VehicleParameters, sensors: S
     """
     y = _checked(y, sensors)
     if y.ndim != 2:
-        raise ParameterError("y", f"one window of shape (n_y, N); got {y.shape} (use log_likelihood for batches)")
+        raise ParameterError("y", f"one window of shape (n_y, N); got {y.shape} "
+                                  "(use log_likelihood for batches)")
     model_params = params if faults is None else apply_faults(params, faults)
     n = y.shape[-1]
     bounds, speeds, filters = _segment_filters(model_params, sensors, road, fs_hz, speed_kmh, n,
@@ -208,27 +222,32 @@ def run_kalman(y, fs_hz: float, speed_kmh, params: VehicleParameters, sensors: S
     cov = np.stack([(smoother_gains(f) if smooth else f).quantity_covariance for f in filters])
     std = np.repeat(np.sqrt(np.diagonal(cov, axis1=1, axis2=2)).T, np.diff(bounds), axis=1)
     burn_in = min(int(round(burn_in_s * fs_hz)), n - 1)
-    return KalmanResult(fs_hz=float(fs_hz), quantities=tuple(quantities), measurements=sensors.measurements,
-                        estimates=est, std=std, covariance=cov, innovations=e,
+    return KalmanResult(fs_hz=float(fs_hz), quantities=tuple(quantities),
+                        measurements=sensors.measurements, estimates=est, std=std,
+                        covariance=cov, innovations=e,
                         innovation_covariance=np.stack([f.S for f in filters]), nis=nis,
                         log_likelihood=float(ll[burn_in:].sum()), burn_in=burn_in, segments=bounds,
                         segment_speed_kmh=speeds, smoothed=smooth, params=model_params)
 
 
-def filter_window(y, fs_hz: float, speed_kmh, params: VehicleParameters, sensors: Sensors = Sensors(),
-                  road: RoadModel = RoadModel(), *, faults: Faults | None = None,
+def filter_window(y, fs_hz: float, speed_kmh, params: VehicleParameters,
+                  sensors: Sensors = Sensors(), road: RoadModel = RoadModel(), *,
+                  faults: Faults | None = None,
                   analysis_fs_hz: float = ANALYSIS_FS_HZ, burn_in_s: float = BURN_IN_S,
                   quantities: tuple[str, ...] = QUANTITIES, smooth: bool = True) -> KalmanResult:
-    """:func:`run_kalman` on a raw window at the sensors' rate, decimated to ``analysis_fs_hz`` first."""
+    """:func:`run_kalman` on a raw window at the sensors' rate, decimated to
+    ``analysis_fs_hz`` first."""
     d = decimate(_checked(y, sensors), fs_hz, analysis_fs_hz)
     speed = np.asarray(speed_kmh, dtype=float)
     speed = speed if speed.ndim == 0 else speed[::d.factor]
-    return run_kalman(d.y, d.fs_hz, speed, params, sensors, road, faults=faults, anti_alias=d.anti_alias,
-                      burn_in_s=burn_in_s, quantities=quantities, smooth=smooth)
+    return run_kalman(d.y, d.fs_hz, speed, params, sensors, road, faults=faults,
+                      anti_alias=d.anti_alias, burn_in_s=burn_in_s, quantities=quantities,
+                      smooth=smooth)
 
 
-def log_likelihood(y, fs_hz: float, speed_kmh, params: VehicleParameters, sensors: Sensors = Sensors(),
-                   road: RoadModel = RoadModel(), *, faults: Faults | None = None,
+def log_likelihood(y, fs_hz: float, speed_kmh, params: VehicleParameters,
+                   sensors: Sensors = Sensors(), road: RoadModel = RoadModel(), *,
+                   faults: Faults | None = None,
                    anti_alias: AntiAlias | None = None, burn_in_s: float = BURN_IN_S) -> np.ndarray:
     """log L of each window of ``y`` (..., n_y, N) under the model: shape (...,) (module docstring).
 
@@ -237,8 +256,8 @@ def log_likelihood(y, fs_hz: float, speed_kmh, params: VehicleParameters, sensor
     """
     y = _checked(y, sensors)
     model_params = params if faults is None else apply_faults(params, faults)
-    bounds, _, filters = _segment_filters(model_params, sensors, road, fs_hz, speed_kmh, y.shape[-1],
-                                          anti_alias, ())
+    bounds, _, filters = _segment_filters(model_params, sensors, road, fs_hz, speed_kmh,
+                                          y.shape[-1], anti_alias, ())
     _, _, ll, _ = _run_segments(filters, bounds, y, estimates=False)
     return ll[..., int(round(burn_in_s * fs_hz)):].sum(axis=-1)
 
@@ -266,8 +285,10 @@ class EstimatedRideMetrics:
     lift_off_margin: float
 
 
-def ride_metrics(result: KalmanResult, lift_off_margin: float = LIFT_OFF_MARGIN) -> EstimatedRideMetrics:
-    """Metrics of ``result`` (run with the default :data:`QUANTITIES`) over the samples after the burn-in.
+def ride_metrics(result: KalmanResult,
+                 lift_off_margin: float = LIFT_OFF_MARGIN) -> EstimatedRideMetrics:
+    """Metrics of ``result`` (run with the default :data:`QUANTITIES`) over the samples after the
+    burn-in.
 
     W_k weighting (model.comfort) runs over the whole window, so its start-up
     falls in the burn-in.

@@ -11,15 +11,24 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from detectors.identification import (MAX_SEGMENT_SCORE, CornerIdentification, CornerModel,
-                                      Theta, _responses, corner_parameters, corner_peaks,
-                                      fit_corner, identify_corner, measured_spectra,
-                                      segments_dof)
+from detectors.identification import (
+    MAX_SEGMENT_SCORE,
+    CornerIdentification,
+    CornerModel,
+    Theta,
+    _responses,
+    corner_parameters,
+    corner_peaks,
+    fit_corner,
+    identify_corner,
+    measured_spectra,
+    segments_dof,
+)
 from detectors.windows import SEGMENT_S, WINDOW_S, analysis_windows
 from model.frf import frequency_response
 from model.parameters import CORNERS, ZAFIRA_2001, Faults, apply_faults, tyre_stiffness_ratio
-from model.system import state_space
 from model.sensors import Phase, RoadSegment, SensorStream, simulate_drive
+from model.system import state_space
 
 FAULTS = Faults(tyre_pressure_drop_pct={"front_left": 15.0}, damper_scale={"front_left": 0.8},
                 spring_scale={"front_left": 0.9}, payload_kg=150.0)
@@ -68,7 +77,8 @@ def test_recovers_true_ratios_within_stated_ci(class_c):
     # the standardised errors have about unit spread (stds neither over- nor under-stated)
     assert np.all((z.std(axis=0) > 0.6) & (z.std(axis=0) < 1.5))
     f = class_c[0]
-    assert f.tyre_stiffness_ratio.ci_low < f.tyre_stiffness_ratio.value < f.tyre_stiffness_ratio.ci_high
+    ratio = f.tyre_stiffness_ratio
+    assert ratio.ci_low < ratio.value < ratio.ci_high
 
 
 def test_wheel_hop_scatter_is_at_aus_floor(class_c):
@@ -139,7 +149,8 @@ def test_result_round_trips_through_json(class_c):
 def test_spectra_of_all_segments_are_welchs_and_their_dof_welchs_formula():
     """Second method: the mean of the segments' periodograms is scipy's Welch estimate (Hann,
     50 % overlap) when every segment is used; segments_dof gives Welch's K_eff for contiguous
-    segments (K / (1 + 2 (1 - 1/K) rho_1), rho_1 = 1/36 for Hann at 50 %) and K for disjoint ones."""
+    segments (K / (1 + 2 (1 - 1/K) rho_1), rho_1 = 1/36 for Hann at 50 %) and K for disjoint
+    ones."""
     rng = np.random.default_rng(0)
     rate, n = 200.0, 6000
     y = rng.standard_normal((2, n))

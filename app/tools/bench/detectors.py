@@ -22,7 +22,8 @@ def run(json_output: bool = False) -> dict:
     duration_s = 1200.0
     c0 = time.process_time()
     stream = simulate_drive(ZAFIRA_2001, duration_s, ([0, 400, 800, 1200], [30, 80, 50, 60]),
-                            rate_hz=1000.0, roads=[RoadSegment(0, "B"), RoadSegment(600, "D", 2.5, 1)])
+                            rate_hz=1000.0,
+                            roads=[RoadSegment(0, "B"), RoadSegment(600, "D", 2.5, 1)])
     sim_cpu = time.process_time() - c0
     c0 = time.process_time()
     windows = analysis_windows(stream)

@@ -46,7 +46,8 @@ def _stream() -> np.ndarray:
     sensors = Sensors()
     t = np.arange(int(RECORD_S * FS_HZ)) / FS_HZ
     x = distance_from_speed(t, SPEED_KMH) + ZAFIRA_2001.wheelbase_m + 1.0
-    tracks = envelope_tracks(synthesize_tracks(x[-1] + 10.0, "C", seed=1, dx_m=0.005, band_cpm=(0.01, 50.0)))
+    tracks = envelope_tracks(synthesize_tracks(x[-1] + 10.0, "C", seed=1, dx_m=0.005,
+                                               band_cpm=(0.01, 50.0)))
     z_r, dz_r = road_inputs_from_tracks(x, tracks, ZAFIRA_2001.wheelbase_m, SPEED_KMH)
     sim = simulate(ZAFIRA_2001, t, z_r, dz_r, outputs=sensors.measurements)
     y = np.vstack([sim[m] for m in sensors.measurements])
@@ -55,7 +56,14 @@ def _stream() -> np.ndarray:
 
 def measure() -> dict:
     """The figures, measured in this process (run it with one BLAS thread)."""
-    from model.kalman import Sensors, decimate, filter_model, run_filterpy, run_steady_state, steady_state
+    from model.kalman import (
+        Sensors,
+        decimate,
+        filter_model,
+        run_filterpy,
+        run_steady_state,
+        steady_state,
+    )
     from model.parameters import ZAFIRA_2001
 
     y = _stream()
@@ -79,7 +87,8 @@ def measure() -> dict:
     d = decimate(y, FS_HZ)
     fleet_model = filter_model(ZAFIRA_2001, Sensors(), fs_hz=d.fs_hz, speed_kmh=SPEED_KMH,
                                anti_alias=d.anti_alias,
-                               quantities=("tyre_deflection_front_left", "suspension_travel_front_left"))
+                               quantities=("tyre_deflection_front_left",
+                                           "suspension_travel_front_left"))
     fleet_ssf = steady_state(fleet_model)
     n_win = int(FLEET_WINDOW_S * d.fs_hz)
     starts = np.random.default_rng(3).integers(0, d.y.shape[1] - n_win, FLEET_WINDOWS)
@@ -95,14 +104,17 @@ def measure() -> dict:
         "states": model.n_states, "model_build_s": build_s,
         "filterpy_us_per_sample": 1e6 * per_sample_ref, "fast_us_per_sample": 1e6 * per_sample_fast,
         "speedup_vs_filterpy": per_sample_ref / per_sample_fast,
-        "max_abs_state_diff": float(diff.max()), "max_rel_state_diff": float(np.max(diff / rms[:, None])),
-        "fleet_windows": FLEET_WINDOWS, "fleet_window_samples": n_win, "fleet_states": fleet_model.n_states,
+        "max_abs_state_diff": float(diff.max()),
+        "max_rel_state_diff": float(np.max(diff / rms[:, None])),
+        "fleet_windows": FLEET_WINDOWS, "fleet_window_samples": n_win,
+        "fleet_states": fleet_model.n_states,
         "fleet_cpu_s": t_fleet, "fleet_samples_per_s": FLEET_WINDOWS * n_win / t_fleet,
     }
 
 
 def run(json_output: bool = False) -> dict:
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+           "MKL_NUM_THREADS": "1"}
     child = subprocess.run([sys.executable, "-m", "app.tools.bench.kalman"], env=env, check=True,
                            capture_output=True, text=True)
     figures = json.loads(child.stdout)
@@ -110,12 +122,15 @@ def run(json_output: bool = False) -> dict:
         print(json.dumps(figures, indent=2))
     else:
         f = figures
-        print(f"one {FS_HZ:.0f} Hz stream, {f['states']} states (model built in {1e3 * f['model_build_s']:.0f} ms): "
-              f"filterpy {f['filterpy_us_per_sample']:.1f} us/sample, fast path {f['fast_us_per_sample']:.3f} "
-              f"us/sample -> {f['speedup_vs_filterpy']:.0f}x faster")
+        print(f"one {FS_HZ:.0f} Hz stream, {f['states']} states "
+              f"(model built in {1e3 * f['model_build_s']:.0f} ms): "
+              f"filterpy {f['filterpy_us_per_sample']:.1f} us/sample, "
+              f"fast path {f['fast_us_per_sample']:.3f} us/sample "
+              f"-> {f['speedup_vs_filterpy']:.0f}x faster")
         print(f"  same estimates: max |x+ fast - x+ filterpy| = {f['max_abs_state_diff']:.1e} "
               f"({f['max_rel_state_diff']:.1e} of the state's RMS) over {REFERENCE_S:.0f} s")
-        print(f"fleet batch, {f['fleet_windows']} windows x {f['fleet_window_samples']} samples at 200 Hz, "
+        print(f"fleet batch, {f['fleet_windows']} windows x {f['fleet_window_samples']} "
+              "samples at 200 Hz, "
               f"{f['fleet_states']} states: {f['fleet_samples_per_s'] / 1e6:.1f} million samples/s "
               f"on one core ({f['fleet_cpu_s']:.2f} s CPU)")
     return figures
