@@ -193,6 +193,7 @@ def smooth_steady_state(ssf: SteadyStateFilter, run: FilterRun,
     C_s = smoother_gains(ssf).C_s
     C_q = ssf.model.C_q
     x_prior = run.x_prior
+    assert x_prior is not None, "smoothing needs the priors: run with keep_states=True"
     x_post = x_prior + ssf.K @ run.innovations
     x_prior_next = np.concatenate([x_prior[..., 1:], run.x_next[..., None]], axis=-1)
     u = (x_post - C_s @ x_prior_next)[..., ::-1]
@@ -368,7 +369,7 @@ def run_filterpy(model: FilterModel, y: np.ndarray, x0: np.ndarray | None = None
         x_prior[:, k] = kf.x[:, 0]
         kf.update(y[:, k])
         x_post[:, k], innovations[:, k], S[k] = kf.x[:, 0], kf.y[:, 0], kf.S
-        if smooth:
+        if P_post is not None:
             P_post[k] = kf.P
         kf.predict()
     x_smooth = kf.rts_smoother(x_post.T.copy(), P_post)[0].T if smooth else None

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import scipy.optimize
@@ -56,8 +57,10 @@ BOUNDS: Mapping[str, tuple[float, float]] = {
 def with_parameters(params: VehicleParameters, road: RoadModel,
                     values: Mapping[str, float]) -> tuple[VehicleParameters, RoadModel]:
     """``params`` and ``road`` with the named ``values`` applied (module docstring)."""
-    scales: dict[str, dict[str, float]] = {f: {} for f in _SCALES.values()}
-    payload, road_changes = 0.0, {}
+    # keyword arguments by field name: Any, as mypy cannot tell which field a ** entry fills
+    scales: dict[str, Any] = {f: {} for f in _SCALES.values()}
+    road_changes: dict[str, Any] = {}
+    payload = 0.0
     for name, value in values.items():
         if name not in PARAMETER_NAMES:
             raise ParameterError(name, f"unknown parameter; known: {', '.join(PARAMETER_NAMES)}")

@@ -156,14 +156,14 @@ def balanced_ss(zeros, poles, gain) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return A_b, np.real(B) / t[:, None], np.real(C) * t[None, :]
 
 
-def _coherence_factors(road: RoadModel) -> tuple[tuple, tuple]:
+def _coherence_factors(coherence_cpm: float) -> tuple[tuple, tuple]:
     """zpk of F_sum, F_diff with |F_sum|^2 = (1 + gamma) / 2, |F_diff|^2 = (1 - gamma) / 2.
 
     F_diff = (1/sqrt 2) s / (s + w_c), F_sum = (1/sqrt 2)(s + sqrt 2 w_c) / (s + w_c),
-    w_c = 2 pi n_c: then |F_sum|^2 + |F_diff|^2 = 1 and the coherence
+    w_c = 2 pi n_c (``coherence_cpm``): then |F_sum|^2 + |F_diff|^2 = 1 and the coherence
     |F_sum|^2 - |F_diff|^2 = 1 / (1 + (n / n_c)^2).
     """
-    w_c = 2 * np.pi * road.coherence_cpm
+    w_c = 2 * np.pi * coherence_cpm
     return ((np.array([-np.sqrt(2) * w_c]), np.array([-w_c]), 1 / np.sqrt(2)),
             (np.array([0.0]), np.array([-w_c]), 1 / np.sqrt(2)))
 
@@ -171,11 +171,12 @@ def _coherence_factors(road: RoadModel) -> tuple[tuple, tuple]:
 def road_block(road: RoadModel) -> RoadBlock:
     """The shaping filters of the four wheels' road as one balanced state space."""
     zeros, poles, gain = _zpk(road)
+    mix: np.ndarray  # (4, 4): the four wheels' road from the components' outputs
     if road.coherence_cpm is None:
         components, mix, names = [balanced_ss(zeros, poles, gain)] * 4, np.eye(4), CORNERS
     else:
         axle = [balanced_ss(np.concatenate([zeros, z]), np.concatenate([poles, p]), gain * k)
-                for z, p, k in _coherence_factors(road)]
+                for z, p, k in _coherence_factors(road.coherence_cpm)]
         components, mix = axle * 2, np.kron(np.eye(2), [[1.0, 1.0], [1.0, -1.0]])
         names = ("front_sum", "front_difference", "rear_sum", "rear_difference")
     A = scipy.linalg.block_diag(*(c[0] for c in components))
