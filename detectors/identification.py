@@ -99,6 +99,7 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import TypedDict
 
 import numpy as np
 import scipy.optimize
@@ -155,9 +156,9 @@ N_PHYSICAL = int(Theta.LOG_ROAD_GD_N0_M3)
 #: sensors' noise densities to the specification's (std 1.5: a factor 4.5 either way). Noise
 #: held at the specification's read a node 2x noisier on a smooth road at 30 km/h as a tyre
 #: 20 % softer (the extra white noise flattens the wheel-hop peak).
-NUISANCE_PRIOR = {Theta.COHERENCE_ETA_N0: (0.0, 2.0), Theta.COHERENCE_SLOPE: (1.0, 2.0),
-                  Theta.LOG_ACCELEROMETER_NOISE_RATIO: (0.0, 1.5),
-                  Theta.LOG_DTPS_NOISE_RATIO: (0.0, 1.5)}
+NUISANCE_PRIOR: dict[int, tuple[float, float]] = {
+    Theta.COHERENCE_ETA_N0: (0.0, 2.0), Theta.COHERENCE_SLOPE: (1.0, 2.0),
+    Theta.LOG_ACCELEROMETER_NOISE_RATIO: (0.0, 1.5), Theta.LOG_DTPS_NOISE_RATIO: (0.0, 1.5)}
 #: A segment whose score statistic against its window's fit exceeds this is left out and the
 #: window refitted (:func:`segment_scores`): at theta's 11 degrees of freedom (12 where the
 #: speed is fitted too).
@@ -367,7 +368,7 @@ def _road_terms(model: CornerModel, f_hz: np.ndarray, speeds_kmh) -> _RoadTerms:
                       delay=np.exp(-2j * np.pi * f_hz[None, :] * model.params.wheelbase_m / v))
 
 
-def coherence(log_n: np.ndarray, eta_n0: float, slope: float) -> np.ndarray:
+def coherence(log_n: np.ndarray | float, eta_n0: float, slope: float) -> np.ndarray:
     """Left/right coherency gamma(n) = exp(-exp(eta_n0 + slope log(n/n0))) in (0, 1).
 
     A stretched exponential ``exp(-(n/n_c)^slope)``, ``eta_n0 = slope log(n0/n_c)``: model.roads'
@@ -378,7 +379,7 @@ def coherence(log_n: np.ndarray, eta_n0: float, slope: float) -> np.ndarray:
     return np.exp(-_coherence_exponent(log_n, eta_n0, slope))
 
 
-def _coherence_exponent(log_n: np.ndarray, eta_n0: float, slope: float) -> np.ndarray:
+def _coherence_exponent(log_n: np.ndarray | float, eta_n0: float, slope: float) -> np.ndarray:
     """exp(eta) = -log(gamma), eta capped at 50 (gamma = exp(-e^50) is 0 in float64)."""
     return np.exp(np.minimum(eta_n0 + slope * log_n, 50.0))
 
@@ -409,12 +410,18 @@ class _TrackProducts:
                  delay: np.ndarray) -> np.ndarray:
         """sum_q w_same_q (h_L h_L^H + h_R h_R^H)_q + w_cross_q (h_L h_R^H + h_R h_L^H)_q,
         (..., n_f, 2, 2), for real weights (n_q, n_f) (None: 0) and delays d_q (n_q, n_f)."""
-        out = 0.0
-        for w, (zero, one) in ((w_same, self.P[:2]), (w_cross, self.P[2:])):
-            if w is not None:
-                w_0, w_1 = w.sum(axis=0)[:, None, None], (w * delay).sum(axis=0)[:, None, None]
-                out = out + w_0 * zero + w_1 * one + np.conj(w_1 * np.swapaxes(one, -1, -2))
-        return out
+        same = 0.0 if w_same is None else _plus_weighted_pair(0.0, w_same, self.P[:2], delay)
+        return _plus_weighted_pair(same, w_cross, self.P[2:], delay)
+
+
+def _plus_weighted_pair(out: np.ndarray | float, w: np.ndarray, pair: np.ndarray,
+                        delay: np.ndarray) -> np.ndarray:
+    """``out`` + sum_q w_q (zero + d_q one + (d_q one)^H) of one pair of :class:`_TrackProducts`
+    (same or cross: ``pair`` (2, ..., n_f, 2, 2)), real weights and delays (n_q, n_f). Summed
+    left to right from ``out``: the rounding that the detectors' pinned results have."""
+    zero, one = pair
+    w_0, w_1 = w.sum(axis=0)[:, None, None], (w * delay).sum(axis=0)[:, None, None]
+    return out + w_0 * zero + w_1 * one + np.conj(w_1 * np.swapaxes(one, -1, -2))
 
 
 def _track_products(H: np.ndarray) -> _TrackProducts:
@@ -474,7 +481,7 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
                        -_FD_STEP * np.eye(N_PHYSICAL)])
     H = _responses(model, theta[:N_PHYSICAL] + steps, spectra.f_hz)  # (9, n_f, 2, 4)
     speed_fitted = terms is None
-    if speed_fitted:
+    if terms is None:
         terms = _road_terms(model, spectra.f_hz, np.exp(theta[LOG_SPEED:]))
     road = _road_response(_track_products(H), terms, theta)
     at_theta, a, gamma, scale = road.products.at_set(0), road.a, road.gamma, road.scale
@@ -589,9 +596,11 @@ class Peak:
     amplitude: Estimate
 
 
+#: The body modes' labels (model.modal): the body peak's modes; the wheel hop's are the others.
+BODY_MODES = ("heave", "pitch", "roll")
 #: Peaks of the corner's own-wheel FRFs: (output quantity, search band Hz, modal labels).
 PEAKS = {
-    "body": ("body_displacement", (0.3, 3.0), ("heave", "pitch", "roll")),
+    "body": ("body_displacement", (0.3, 3.0), BODY_MODES),
     "wheel_hop": ("tyre_deflection", (3.0, 15.0), None),
 }
 
@@ -617,7 +626,7 @@ def corner_peaks(params: VehicleParameters, position: str) -> dict[str, tuple[fl
         f_peak = f[j] + shift * (f[1] - f[0])
         amp = y1 - 0.25 * (y0 - y2) * shift
         cands = [m for m in all_modes
-                 if (m.label in labels if labels else m.label not in PEAKS["body"][2])]
+                 if (m.label in labels if labels else m.label not in BODY_MODES)]
         nearest = min(cands, key=lambda m: abs(m.natural_frequency_hz - f_peak))
         out[name] = (float(f_peak), nearest.damping_ratio, float(amp))
     return out
@@ -676,7 +685,9 @@ class CornerIdentification:
     def log_ratio(self, name: str) -> tuple[float, float]:
         """(log ratio, its std) of a ratio (:func:`ratio_index`)."""
         k = ratio_index(name)
-        return self.theta[k], float(np.sqrt(self.covariance[k][k]))
+        theta, cov = self.theta, self.covariance
+        assert theta is not None and cov is not None, "only a usable window has a fit"
+        return theta[k], float(np.sqrt(cov[k][k]))
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -718,7 +729,13 @@ class CornerFit:
     @property
     def speed_kmh(self) -> float | None:
         """The fitted speed (theta's :data:`LOG_SPEED` entry), None where it was measured."""
-        return float(np.exp(self.theta[LOG_SPEED])) if self.theta.size > LOG_SPEED else None
+        return self.fitted_speed_kmh if self.theta.size > LOG_SPEED else None
+
+    @property
+    def fitted_speed_kmh(self) -> float:
+        """:attr:`speed_kmh` of a fit known to have fitted it (the speed fits' own)."""
+        assert self.theta.size > LOG_SPEED, "the speed was measured, not fitted"
+        return float(np.exp(self.theta[LOG_SPEED]))
 
 
 def _start_theta(start: np.ndarray | None) -> np.ndarray:
@@ -822,8 +839,10 @@ def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = 
                                                                   [speed_start_kmh]), start),
                        np.log(speed_start_kmh))
         terms = None
-    prior = {**NUISANCE_PRIOR, **{k: (x0[k], HELD_STD) for k in model.held},
-             **({} if terms is not None else {LOG_SPEED: SPEED_PRIOR})}
+    prior: dict[int, tuple[float, float]] = {**NUISANCE_PRIOR,
+                                             **{k: (x0[k], HELD_STD) for k in model.held}}
+    if terms is None:
+        prior[LOG_SPEED] = SPEED_PRIOR
     prior_index = np.array(list(prior), int)
     prior_mean, prior_std = np.array(list(prior.values())).T
     cache: dict[bytes, tuple] = {}
@@ -889,8 +908,16 @@ def _peak_estimates(params: VehicleParameters, position: str, theta: np.ndarray,
     return out
 
 
-def _identification(base: dict, speed_kmh: float, theta: np.ndarray, cov: np.ndarray, nll: float,
-                    iterations: int, params: VehicleParameters,
+class _WindowFields(TypedDict):
+    """The fields of :class:`CornerIdentification` every result of a window has."""
+
+    position: str
+    start_s: float
+    end_s: float
+
+
+def _identification(base: _WindowFields, speed_kmh: float | None, theta: np.ndarray,
+                    cov: np.ndarray, nll: float, iterations: int, params: VehicleParameters,
                     fit_theta: np.ndarray | None) -> CornerIdentification:
     """The usable result of theta and its covariance: named estimates and peaks derive from them.
     Where theta ends with the fitted log speed (:data:`LOG_SPEED`), the speed is reported
@@ -898,11 +925,11 @@ def _identification(base: dict, speed_kmh: float, theta: np.ndarray, cov: np.nda
     sd = np.sqrt(np.maximum(np.diag(cov), 0))
     speed = None
     if theta.size > LOG_SPEED:
-        speed = Estimate.log_normal(theta[LOG_SPEED], sd[LOG_SPEED])
+        speed = Estimate.log_normal(float(theta[LOG_SPEED]), float(sd[LOG_SPEED]))
         speed_kmh, theta, cov = speed.value, theta[:LOG_SPEED], cov[:LOG_SPEED, :LOG_SPEED]
         fit_theta = None if fit_theta is None else fit_theta[:LOG_SPEED]
     peaks = _peak_estimates(params, base["position"], theta, cov)
-    ratio = lambda k: Estimate.log_normal(theta[k], sd[k])  # noqa: E731
+    ratio = lambda k: Estimate.log_normal(float(theta[k]), float(sd[k]))  # noqa: E731
     g_p = ratio(Theta.LOG_DTPS_GAIN_KPA_PER_M)
     eta = Estimate.normal(theta[Theta.COHERENCE_ETA_N0], sd[Theta.COHERENCE_ETA_N0])
     gamma_n0 = float(coherence(0.0, eta.value, 0.0))
@@ -937,12 +964,12 @@ def _speed_fit(model: CornerModel, spectra: Spectra, reference: np.ndarray,
                               for v in speed_starts_kmh(model, spectra, reference, reference_kmh)],
                       key=lambda f: f.neg_log_likelihood)
         best = fits[0]
-        if abs(np.log(best.speed_kmh / reference_kmh)) <= SPEED_REFERENCE_SHIFT:
+        if abs(np.log(best.fitted_speed_kmh / reference_kmh)) <= SPEED_REFERENCE_SHIFT:
             break
-        reference, reference_kmh = best.theta[:LOG_SPEED], best.speed_kmh
+        reference, reference_kmh = best.theta[:LOG_SPEED], best.fitted_speed_kmh
     far = 3.0 * np.sqrt(abs(best.covariance[LOG_SPEED, LOG_SPEED]))
     rivals = [f.neg_log_likelihood for f in fits[1:]
-              if abs(np.log(f.speed_kmh / best.speed_kmh)) > far]
+              if abs(np.log(f.fitted_speed_kmh / best.fitted_speed_kmh)) > far]
     return dataclasses.replace(best, speed_margin_nll=min(rivals, default=np.inf)
                                - best.neg_log_likelihood)
 
@@ -996,10 +1023,11 @@ def _speed_reason(fit: CornerFit) -> str:
     (:data:`SPEED_AMBIGUITY_NLL`) or it lies above the search's range, ``too_slow`` below
     ``MIN_SPEED_KMH`` (what a measured speed that low gives)."""
     log_std = np.sqrt(fit.covariance[LOG_SPEED, LOG_SPEED])
+    assert fit.speed_margin_nll is not None, "a speed fit has its margin (_speed_fit)"
     if (not log_std <= MAX_LOG_SPEED_STD or fit.speed_margin_nll < SPEED_AMBIGUITY_NLL
-            or fit.speed_kmh > SPEED_SEARCH_KMH[1]):
+            or fit.fitted_speed_kmh > SPEED_SEARCH_KMH[1]):
         return "no_speed"
-    return "too_slow" if fit.speed_kmh < MIN_SPEED_KMH else "ok"
+    return "too_slow" if fit.fitted_speed_kmh < MIN_SPEED_KMH else "ok"
 
 
 def identify_corner(window: Window, params: VehicleParameters, position: str,
@@ -1016,18 +1044,19 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
     (``window.speed_estimated``) has it fitted with theta (module docstring) at a corner with
     both nodes; a corner with one is ``no_speed`` (detectors.windows).
     """
-    base = dict(position=position, start_s=window.start_s, end_s=window.end_s)
+    base = _WindowFields(position=position, start_s=window.start_s, end_s=window.end_s)
     if not window.usable:
         return CornerIdentification(usable=False, reason=window.reason, **base)
     model = CornerModel(params=params, position=position, noise=noise,
                         sensors=window.sensors_at(position))
     if window.speed_estimated and model.held:
         return CornerIdentification(usable=False, reason="no_speed", **base)
-    warm = warm_start is not None and warm_start.usable
-    start = warm_start.warm_theta if warm else None
+    warm = warm_start if warm_start is not None and warm_start.usable else None
+    start = None if warm is None else warm.warm_theta
+    reference_kmh = REFERENCE_SPEED_KMH if warm is None else warm.mean_speed_kmh
+    assert reference_kmh is not None, "a usable result has its window's speed"
     speed = None if window.speed_estimated else float(np.mean(window.speed_kmh))
-    fit = _consistent_fit(model, window, start,
-                          warm_start.mean_speed_kmh if warm else REFERENCE_SPEED_KMH)
+    fit = _consistent_fit(model, window, start, reference_kmh)
     if fit is None:
         return CornerIdentification(usable=False, reason="transient", mean_speed_kmh=speed, **base)
     sd = np.sqrt(np.maximum(np.diag(fit.covariance), 0))

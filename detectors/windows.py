@@ -209,14 +209,15 @@ def moving_from_data(decimated: Mapping[tuple[str, str], np.ndarray], rate_hz: f
     floor = {"accelerometer": noise.accelerometer_ms2_rthz, "tyre_pressure": noise.dtps_kpa_rthz}
     n = next(iter(decimated.values())).shape[1]
     starts, n_block = _block_starts(n, rate_hz)
-    moving = True
+    above_floor = []
     for (sensor, _), y in decimated.items():
         # one-sided periodogram of white noise of density d: d^2 in expectation
         f, P = scipy.signal.periodogram(_segments(y, starts, n_block), fs=rate_hz, window="hann",
                                         detrend="constant", axis=-1)
         band = (f >= MOVING_BAND_HZ[0]) & (f <= MOVING_BAND_HZ[1])
         median = np.median(P[..., band], axis=-1)
-        moving = moving & (median >= MOVING_NOISE_RATIO * floor[sensor] ** 2)
+        above_floor.append(median >= MOVING_NOISE_RATIO * floor[sensor] ** 2)
+    moving = np.logical_and.reduce(above_floor)
     covered = np.zeros((moving.shape[0], n), bool)
     for b, i in enumerate(starts):
         covered[:, i:i + n_block] |= moving[:, b:b + 1]
