@@ -5,9 +5,9 @@ under 2 % (Au's law ``sqrt(zeta / (2 pi f T))`` = 1.8 % at zeta 0.44, f 7 Hz, T 
 stiffness ratio to about 4 %, so that a 35 % under-inflation, -24 % of k_t, stands 7 standard
 deviations out in one window) and the body modes near 1 Hz to several percent, short enough
 that speed and road stay roughly steady and that a large fault is confirmed within a minute of
-its onset (the window that straddles the onset, then one whole window). Each channel is low-pass filtered and resampled
-to ``ANALYSIS_RATE_HZ`` = 200 Hz (polyphase FIR, ``scipy.signal.resample_poly``): the fit uses
-0.5-20 Hz only.
+its onset (the window that straddles the onset, then one whole window). Each channel is
+low-pass filtered and resampled to ``ANALYSIS_RATE_HZ`` = 200 Hz (polyphase FIR,
+``scipy.signal.resample_poly``): the fit uses 0.5-20 Hz only.
 
 **Segments.** The identification averages Welch segments of ``SEGMENT_S`` = 8 s (hop 4 s:
 six in a window). Stop-and-go driving is the rule in town, so a window is not refused for its
@@ -76,9 +76,9 @@ estimated speed is below 12 km/h (``too_slow``) or not determined (``no_speed``)
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Mapping
 
 import numpy as np
 import scipy.signal
@@ -209,14 +209,15 @@ def moving_from_data(decimated: Mapping[tuple[str, str], np.ndarray], rate_hz: f
     floor = {"accelerometer": noise.accelerometer_ms2_rthz, "tyre_pressure": noise.dtps_kpa_rthz}
     n = next(iter(decimated.values())).shape[1]
     starts, n_block = _block_starts(n, rate_hz)
-    moving = True
+    above_floor = []
     for (sensor, _), y in decimated.items():
         # one-sided periodogram of white noise of density d: d^2 in expectation
         f, P = scipy.signal.periodogram(_segments(y, starts, n_block), fs=rate_hz, window="hann",
                                         detrend="constant", axis=-1)
         band = (f >= MOVING_BAND_HZ[0]) & (f <= MOVING_BAND_HZ[1])
         median = np.median(P[..., band], axis=-1)
-        moving = moving & (median >= MOVING_NOISE_RATIO * floor[sensor] ** 2)
+        above_floor.append(median >= MOVING_NOISE_RATIO * floor[sensor] ** 2)
+    moving = np.logical_and.reduce(above_floor)
     covered = np.zeros((moving.shape[0], n), bool)
     for b, i in enumerate(starts):
         covered[:, i:i + n_block] |= moving[:, b:b + 1]
@@ -288,7 +289,8 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
     speed_known = any(ch.sensor == "speed" for ch in stream.channels)
     speed_ch = (stream.channel("speed") if speed_known
                 else Channel("speed", None, NO_SPEED_RATE_HZ, "km/h", np.array([np.nan])))
-    speed = _blocks(np.asarray(speed_ch.samples, float), speed_ch.sample_rate_hz, n_windows, window_s)
+    speed = _blocks(np.asarray(speed_ch.samples, float), speed_ch.sample_rate_hz, n_windows,
+                    window_s)
     have = {(ch.sensor, ch.position) for ch in stream.channels}
     raw, decimated = [], {}
     for p in stream.positions:
@@ -319,7 +321,8 @@ def analysis_windows(stream, window_s: float = WINDOW_S,
             start_s=start, end_s=start + window_s, rate_hz=analysis_rate_hz,
             acceleration_ms2={p: y[w] for (sensor, p), y in decimated.items()
                               if sensor == "accelerometer"},
-            pressure_kpa={p: y[w] for (sensor, p), y in decimated.items() if sensor == "tyre_pressure"},
+            pressure_kpa={p: y[w] for (sensor, p), y in decimated.items()
+                          if sensor == "tyre_pressure"},
             speed_kmh=speed[w][np.isfinite(speed[w])], analysis_speed_kmh=analysis_speed[w],
             segment_starts=tuple(int(i) for i in starts[used[w]]), usable=reason[w] == "ok",
             reason=str(reason[w]), moving_s=float(moving_s[w]), speed_estimated=not speed_known))

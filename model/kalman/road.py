@@ -72,17 +72,21 @@ class RoadModel:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.gd_n0_m3) and self.gd_n0_m3 > 0):
-            raise ParameterError("gd_n0_m3", f"must be a finite positive number, got {self.gd_n0_m3!r}")
+            raise ParameterError("gd_n0_m3",
+                                 f"must be a finite positive number, got {self.gd_n0_m3!r}")
         if not (np.isfinite(self.waviness) and 1.0 <= self.waviness <= 3.0):
             raise ParameterError("waviness", f"must lie in [1, 3], got {self.waviness!r}")
         n_min, n_max = self.band_cpm
         if not 0 < n_min < ISO8608_N0_CPM < n_max:
-            raise ParameterError("band_cpm", f"need 0 < n_min < n0 = 0.1 < n_max, got {self.band_cpm!r}")
-        if self.coherence_cpm is not None and not (np.isfinite(self.coherence_cpm) and self.coherence_cpm > 0):
-            raise ParameterError("coherence_cpm", f"must be None or a positive number, got {self.coherence_cpm!r}")
+            raise ParameterError("band_cpm",
+                                 f"need 0 < n_min < n0 = 0.1 < n_max, got {self.band_cpm!r}")
+        if self.coherence_cpm is not None and not (np.isfinite(self.coherence_cpm)
+                                                   and self.coherence_cpm > 0):
+            raise ParameterError("coherence_cpm",
+                                 f"must be None or a positive number, got {self.coherence_cpm!r}")
 
     @classmethod
-    def of_class(cls, road_class: str, waviness: float = 2.0) -> "RoadModel":
+    def of_class(cls, road_class: str, waviness: float = 2.0) -> RoadModel:
         """The geometric-mean level of an ISO 8608 class (A-H)."""
         return cls(gd_n0_m3=iso8608_gd_n0_m3(road_class), waviness=waviness)
 
@@ -152,14 +156,14 @@ def balanced_ss(zeros, poles, gain) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return A_b, np.real(B) / t[:, None], np.real(C) * t[None, :]
 
 
-def _coherence_factors(road: RoadModel) -> tuple[tuple, tuple]:
+def _coherence_factors(coherence_cpm: float) -> tuple[tuple, tuple]:
     """zpk of F_sum, F_diff with |F_sum|^2 = (1 + gamma) / 2, |F_diff|^2 = (1 - gamma) / 2.
 
     F_diff = (1/sqrt 2) s / (s + w_c), F_sum = (1/sqrt 2)(s + sqrt 2 w_c) / (s + w_c),
-    w_c = 2 pi n_c: then |F_sum|^2 + |F_diff|^2 = 1 and the coherence
+    w_c = 2 pi n_c (``coherence_cpm``): then |F_sum|^2 + |F_diff|^2 = 1 and the coherence
     |F_sum|^2 - |F_diff|^2 = 1 / (1 + (n / n_c)^2).
     """
-    w_c = 2 * np.pi * road.coherence_cpm
+    w_c = 2 * np.pi * coherence_cpm
     return ((np.array([-np.sqrt(2) * w_c]), np.array([-w_c]), 1 / np.sqrt(2)),
             (np.array([0.0]), np.array([-w_c]), 1 / np.sqrt(2)))
 
@@ -167,17 +171,19 @@ def _coherence_factors(road: RoadModel) -> tuple[tuple, tuple]:
 def road_block(road: RoadModel) -> RoadBlock:
     """The shaping filters of the four wheels' road as one balanced state space."""
     zeros, poles, gain = _zpk(road)
+    mix: np.ndarray  # (4, 4): the four wheels' road from the components' outputs
     if road.coherence_cpm is None:
         components, mix, names = [balanced_ss(zeros, poles, gain)] * 4, np.eye(4), CORNERS
     else:
         axle = [balanced_ss(np.concatenate([zeros, z]), np.concatenate([poles, p]), gain * k)
-                for z, p, k in _coherence_factors(road)]
+                for z, p, k in _coherence_factors(road.coherence_cpm)]
         components, mix = axle * 2, np.kron(np.eye(2), [[1.0, 1.0], [1.0, -1.0]])
         names = ("front_sum", "front_difference", "rear_sum", "rear_difference")
     A = scipy.linalg.block_diag(*(c[0] for c in components))
     B = scipy.linalg.block_diag(*(c[1] for c in components))
     C = mix @ scipy.linalg.block_diag(*(c[2] for c in components))
-    states = tuple(f"road_{name}_{j}" for name, c in zip(names, components) for j in range(c[0].shape[0]))
+    states = tuple(f"road_{name}_{j}" for name, c in zip(names, components)
+                   for j in range(c[0].shape[0]))
     return RoadBlock(A=A, B=B, C=C, states=states)
 
 
@@ -195,7 +201,9 @@ def track_psd_m3(road: RoadModel, n_cpm) -> np.ndarray:
 def track_coherence(road: RoadModel, n_cpm) -> np.ndarray:
     """Left-right coherence of one axle's tracks, 1 / (1 + (n / n_c)^2) (0 without coherence)."""
     n = np.asarray(n_cpm, dtype=float)
-    return np.zeros_like(n) if road.coherence_cpm is None else 1.0 / (1.0 + (n / road.coherence_cpm) ** 2)
+    if road.coherence_cpm is None:
+        return np.zeros_like(n)
+    return 1.0 / (1.0 + (n / road.coherence_cpm) ** 2)
 
 
 def envelope_tracks(tracks: RoadTracks, road: RoadModel = RoadModel()) -> RoadTracks:
