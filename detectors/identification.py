@@ -107,7 +107,7 @@ import scipy.signal
 import scipy.stats
 
 from model.frf import ROAD_INPUTS, corner_response
-from model.modal import modes
+from model.modal import BODY_MODES, modes
 from model.parameters import VehicleParameters, scale_parameters
 from model.roads import ISO8608_N0_CPM, KMH_TO_MS
 from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
@@ -596,8 +596,6 @@ class Peak:
     amplitude: Estimate
 
 
-#: The body modes' labels (model.modal): the body peak's modes; the wheel hop's are the others.
-BODY_MODES = ("heave", "pitch", "roll")
 #: Peaks of the corner's own-wheel FRFs: (output quantity, search band Hz, modal labels).
 PEAKS = {
     "body": ("body_displacement", (0.3, 3.0), BODY_MODES),

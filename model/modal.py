@@ -33,7 +33,8 @@ import scipy.linalg
 from .parameters import CORNERS, VehicleParameters
 from .system import second_order, state_space
 
-_BODY = ("heave", "pitch", "roll")
+#: The labels of the body modes (the others are the wheels').
+BODY_MODES = ("heave", "pitch", "roll")
 _AXLES = {"front": (0, 1), "rear": (2, 3)}
 
 
@@ -54,7 +55,7 @@ def label_mode(shape: np.ndarray, masses: np.ndarray) -> str:
     energy = np.abs(shape) ** 2 * masses
     energy = energy / energy.sum()
     if energy[:3].sum() >= energy[3:].sum():
-        return _BODY[int(np.argmax(energy[:3]))]
+        return BODY_MODES[int(np.argmax(energy[:3]))]
     wheels = energy[3:] / energy[3:].sum()
     main = int(np.argmax(wheels))
     for axle, (a, b) in _AXLES.items():

@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+
 def best_of(fn: Callable[[], object], repeats: int = 5,
             clock: Callable[[], float] = time.perf_counter) -> float:
     """The shortest of ``repeats`` timings of ``fn()`` on ``clock`` (wall by default), s."""
