@@ -226,6 +226,7 @@ def test_vehicles_register_with_every_profile_and_refuse_an_unknown_one(database
         get_settings.cache_clear()
 
 
+@pytest.mark.slow
 def test_simulate_bump_nonlinear_options_off_equal_the_linear_run_and_on_change_it(capsys):
     """Each option at its neutral value gives the default run's numbers exactly; each switched
     on changes them (the physics of each is tested in tests/model/test_simulate.py)."""

@@ -22,6 +22,7 @@ def _loopback_webhooks(monkeypatch):
     monkeypatch.setenv("RIDEWATCH_WEBHOOK_ALLOW_PRIVATE", "true")
 
 
+@pytest.mark.slow
 def test_webhooks_and_maintenance_from_the_command_line(cli, database):
     fleet = seed_example(database)
     with receiving() as receiver:

@@ -203,6 +203,7 @@ def test_a_failing_receiver_is_retried_with_backoff_until_it_heals(
         assert len(receiver.received) == 4 and len(ids) == 1  # the same delivery each time
 
 
+@pytest.mark.slow
 def test_a_vehicles_notifications_wait_behind_its_failing_one(client, database, settings,
                                                               fleet):
     with receiving(answers=[500]) as receiver:
@@ -217,6 +218,7 @@ def test_a_vehicles_notifications_wait_behind_its_failing_one(client, database, 
             "fault.acknowledged", "fault.acknowledged", "fault.resolved"]
 
 
+@pytest.mark.slow
 def test_redirects_are_not_followed(client, database, settings, fleet):
     with receiving() as elsewhere, receiving(answers=[302], location=elsewhere.url) as receiver:
         webhook_id = _create(client, receiver.url)

@@ -71,6 +71,7 @@ def _u(fits):
     return v[:, 3], v[:, 0]
 
 
+@pytest.mark.slow
 def test_no_fault_moves_u_and_the_prior_sharpens_k_t(healthy, low_tyre, low_tyre_windows):
     """Measured: u of a 35 % low tyre equals the healthy one's within 3 standard errors while
     k_t falls by 0.28 in log; conditioned on the healthy baseline's u, the k_t stds shrink and
@@ -92,6 +93,7 @@ def test_no_fault_moves_u_and_the_prior_sharpens_k_t(healthy, low_tyre, low_tyre
         assert abs(c.theta[0] - f.theta[0]) < 1.5 * np.sqrt(f.covariance[0][0])
 
 
+@pytest.mark.slow
 def test_the_baseline_round_trips_with_its_gain_levels(healthy):
     baseline = Baseline()
     for f in healthy:

@@ -81,6 +81,7 @@ def test_recovers_true_ratios_within_stated_ci(class_c):
     assert ratio.ci_low < ratio.value < ratio.ci_high
 
 
+@pytest.mark.slow
 def test_wheel_hop_scatter_is_at_aus_floor(class_c):
     """Au's law: var f / f^2 >= zeta / (2 pi f T); the MLE comes close to it."""
     truth = corner_peaks(apply_faults(ZAFIRA_2001, FAULTS), "front_left")["wheel_hop"]

@@ -47,6 +47,7 @@ def test_exact_discretisation_matches_adaptive_integration():
     assert np.max(np.abs(sim.x - ref.y) / scale) < 1e-6
 
 
+@pytest.mark.slow
 def test_tyre_damping_rate_inputs_converge_with_sampling():
     """With c_t > 0 the rate input enters too; the FOH error on a smooth road falls as h^2."""
     p = ZAFIRA_2001.replace(c_t=(150.0,) * 4)
@@ -124,6 +125,7 @@ def test_modal_frequencies_match_frequency_response_peaks_when_lightly_damped():
     assert f_peak == pytest.approx(hop.natural_frequency_hz, rel=5e-3)
 
 
+@pytest.mark.slow
 def test_lift_off_reported_against_static_load_and_one_sided_tyre_never_pulls():
     """A 10 cm step at the front wheels throws them off: the linear tyre pulls, the one-sided
     not."""
@@ -211,6 +213,7 @@ def test_a_bump_stop_that_is_never_reached_leaves_the_integration_at_the_linear_
     assert np.max(np.abs(far.x - lin.x)) <= rk45_error_bound(lin)
 
 
+@pytest.mark.slow
 def test_bump_stop_force_only_beyond_its_clearance_and_newton_on_the_body():
     """F_b = k_b max(d - clearance, 0): the car is the linear one until a corner's compression
     first reaches the clearance, and less compressed after; the body's heave acceleration is
