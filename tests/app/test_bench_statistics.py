@@ -55,3 +55,12 @@ def test_every_fault_parameter_has_its_kind_in_the_second_simulator():
     assert list(SECOND_SIM_KIND) == list(FAULT_PARAMETERS)
     assert sorted(SECOND_SIM_KIND.values()) == sorted(second_sim.FAULT_KINDS)
     assert {case.parameter for case in CASES} == set(FAULT_PARAMETERS)
+
+
+def test_the_bench_finds_the_second_simulator_of_its_source_checkout():
+    """The bench lives in app/tools/bench; the simulator it drives is the checkout's own
+    tests/support/second_sim.py, wherever the package sits inside the checkout."""
+    from app.tools.bench.statistics import _second_sim
+    simulator, adapter = _second_sim()
+    assert simulator is second_sim
+    assert adapter.__name__ == "tests.support.second_sim_stream"

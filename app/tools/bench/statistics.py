@@ -83,7 +83,7 @@ HEALTHY_MIXES = ("mixed", "urban", "rural", "motorway")
 
 def _second_sim():
     """tests/support's simulator and adapter (a source checkout's, beside app/)."""
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[len(__name__.split(".")) - 1]
     if not (root / "tests" / "support" / "second_sim.py").exists():
         raise ValueError("the second simulator lives in the source checkout's tests/support")
     if str(root) not in sys.path:
