@@ -1,58 +1,74 @@
-"""Fault decisions per corner and parameter against the healthy baseline: CUSUM + Shewhart.
+"""Fault decisions per corner and parameter against the healthy baseline: CUSUM + scan.
 
 For each corner and parameter (tyre stiffness, damper, spring; log ratios ``x_n`` with stds
 ``sigma_n`` from the identification) and the baseline level ``mu_b`` (std ``sigma_b``, extra
-scatter ``tau``), each usable window gives the standardised deviation
+scatter ``tau``), each usable window gives the deviation ``y_n = x_n - mu_b`` with std
+``s_n = sqrt(sigma_n^2 + tau^2)``; the baseline's own error ``e_b ~ N(0, sigma_b^2)`` is common
+to every y. A fault is a *loss* of stiffness or damping, so every rule is one-sided (low):
 
-    z_n = (x_n - mu_b) / s_n,    s_n = sqrt(sigma_n^2 + tau^2).
-
-A fault is a *loss* of stiffness or damping, so both rules are one-sided (low):
-
-* **CUSUM** (small, lasting changes) on z clipped to +-``Z_CLIP`` (so that one odd window adds
-  at most 4 to it):
+* **CUSUM** (small, lasting changes) on ``z_n = y_n / s_n`` clipped to +-``Z_CLIP`` (so that one
+  odd window adds at most 4 to it):
 
       S_n = max(0, S_{n-1} - clip(z_n) - k_n),   k_n = K_REF + 2 sigma_b / s_n,   alarm when S_n > h
 
   (the reference ``K_REF`` = 0.5 targets shifts of one standard deviation and more; the
   ``2 sigma_b / s_n`` term absorbs an error of the baseline's own centre up to two of its
   standard deviations, which would otherwise bias every later z alike).
-* **Shewhart** (large changes, one window): alarm when
+* **Scan** (a generalised likelihood ratio over the fault's unknown size and onset): for each
+  run length L of ``SCAN_LENGTHS`` the last L windows' weighted mean against the baseline,
 
-      z*_n = (x_n - mu_b) / sqrt(s_n^2 + sigma_b^2) < -h_S
+      A_L = sum w_i,   B_L = sum w_i y_i   (w_i = 1 / s_i^2, the last L windows),
+      zeta_L = (B_L / A_L) / sqrt(1 / A_L + sigma_b^2),
 
-  (unclipped; the baseline's error enters the one window's variance).
+  is exactly N(0, 1) on a healthy corner: ``y ~ N(delta 1, D + sigma_b^2 1 1^T)``, and by
+  Sherman-Morrison the likelihood ratio of a shift delta, maximised over delta, is
+  ``zeta_L^2 / 2`` (the baseline's error enters once, not as a margin on every window). L = 1
+  is the one-window (Shewhart) test: alarm when ``zeta_1 < -h_1``; longer runs alarm when
+  ``min_{L >= 2} zeta_L < -h_L``. A step of d window-stds stands ``d sqrt(L) / sqrt(1 + L
+  sigma_b^2 / s^2)`` out after L windows: a 20 % under-inflation (about 3.5 stds a window on
+  clean data) passes in three windows, where the CUSUM, whose increment is capped at
+  ``Z_CLIP - k_n`` a window, takes five. The lengths grow by at most 1.5, so a run of any length
+  m is within a factor 1.5 of a tested one, which keeps at least ``sqrt(1 / 1.5)`` = 82 % of its
+  zeta; the longest, 128 windows, is an hour of data.
 
 **False-alarm budget and thresholds.** ``FALSE_ALARMS_PER_1000_H`` = B = 1 false alarm per
 1000 vehicle-hours, shared by the vehicle's C chains, ``CHAINS_PER_CORNER`` = 3 per monitored
 corner (C = 3 for the usual front-left pair of nodes, 12 for a car instrumented at all four
-corners), at ``W = 3600 / WINDOW_S`` = 120 windows an hour, and split between the rules:
-``SHEWHART_SHARE`` = 1/2 to the Shewhart rule, the rest to the CUSUM (a union bound: the
-vehicle's false-alarm rate is at most the sum of the two).
+corners), at ``W = 3600 / WINDOW_S`` = 120 windows an hour, and split between the three tests
+by ``BUDGET_SHARES`` (a union bound: the vehicle's false-alarm rate is at most the sum):
 
 * CUSUM: each chain needs an in-control average run length
-  ``ARL0 = C W 1000 / (B (1 - share))`` (2 880 000 windows at C = 12). Siegmund's
+  ``ARL0 = C W 1000 / (B share)`` (4 320 000 windows at C = 12). Siegmund's
   approximation for N(0, 1) increments ``ARL0(h) = (exp(2 k b) - 2 k b - 1) / (2 k^2)``,
-  ``b = h + 1.166``, solved for h gives the threshold (:func:`thresholds`: 11.6 at C = 3, 13.0
+  ``b = h + 1.166``, solved for h gives the threshold (:func:`thresholds`: 12.0 at C = 3, 13.4
   at C = 12, k = 0.5). Clipping only shortens the increments' tails and ``k_n >= K_REF``, so
   the true ARL0 is longer still.
-* Shewhart: a chain-window may exceed with probability ``p = share B / (1000 C W)``
-  (3.5e-7 at C = 12), and ``h_S = Phi^-1(1 - p / SHEWHART_TAIL_MARGIN)`` (5.14 at C = 3, 5.39
-  at C = 12) with a margin of
-  ``SHEWHART_TAIL_MARGIN`` = 10 on the tail probability: the Gaussian tail of z* is checked on
-  simulated healthy drives (tests/detectors, ``ridewatch bench scenarios``) only to about
-  3.5 sigma; beyond, the budget still holds if the real tail at h_S is up to 10 times the
-  Gaussian one (5.0 would be the Gaussian threshold without margin).
+* One window: a chain-window may exceed with probability ``p = share B / (1000 C W)``
+  (2.3e-7 at C = 12), and ``h_1 = Phi^-1(1 - p / ONE_WINDOW_TAIL_MARGIN)`` (5.21 at C = 3, 5.46
+  at C = 12) with a margin of ``ONE_WINDOW_TAIL_MARGIN`` = 10 on the tail probability: the
+  Gaussian tail of one window's z is checked on simulated healthy drives (tests/detectors,
+  ``ridewatch bench scenarios``) only to about 3.5 sigma; beyond, the budget still holds if the
+  real tail at h_1 is up to 10 times the Gaussian one.
+* Longer runs: the same p, split evenly (Bonferroni) over the 13 lengths ``L >= 2``:
+  ``h_L = Phi^-1(1 - p / 13)`` (5.26 at C = 3, 5.51 at C = 12). Every chain-window raises at
+  most one alarm, so bounding each window's exceedance bounds the rate however strongly the
+  zeta_L are correlated (adjacent lengths by ``sqrt(2/3)`` to ``sqrt(1/2)``, so the bound is
+  close: tests/detectors measures it). No tail margin: a mean over two or more windows has a
+  thinner tail than one window.
 
-With ``WINDOW_S`` = 30 s a 35 % under-inflation (-24 % of k_t, about 7 s_n) passes h_S in the
-first whole window after its onset: detected within a minute; smaller faults accumulate in
-the CUSUM (at most 4 - k_n a window: four windows or more, two minutes).
+With ``WINDOW_S`` = 30 s a 35 % under-inflation (-24 % of k_t, about 6 s_n) passes h_1 in the
+first whole window after its onset most of the time and the two-window scan in the next:
+detected within a minute or two; a 20 % one passes the scan in three windows; smaller faults
+accumulate in the CUSUM and the long runs of the scan.
 
-A run starts when S leaves 0 (or with a Shewhart alarm): ``evidence_from`` is the start of its
-first window and ``detected_at`` the end of the window that raised the alarm. The fault's size
-is the inverse-variance mean of the log ratios of the run's windows against the baseline,
-**without the run's first window** once there are others (that window usually straddles the
-onset, so it holds only part of the change and would bias the size towards zero), and from
-the alarm window on after a Shewhart alarm (a step: the windows before it predate it). It is
+A CUSUM run starts when S leaves 0: ``evidence_from`` is the start of its first window and
+``detected_at`` the end of the window that raised the alarm. The fault's size is the
+inverse-variance mean of the log ratios of the run's windows against the baseline, **without
+the run's first window** once there are others (that window usually straddles the onset, so it
+holds only part of the change and would bias the size towards zero). A scan alarm's size is the
+L windows' that raised it (the one window after a one-window alarm: a step, the windows before it
+predate it); its evidence starts with them, or with the CUSUM's run where that started earlier
+(Page's estimate of the change point). It is
 updated while the fault stays open. It resolves when the windows favour the baseline over the
 fault's level by Wald's odds of 1000:1: ``R_n = max(0, R_{n-1} + l_n)``,
 ``l_n = clip(((z_n - m)^2 - z_n^2) / 2, +-Z_CLIP)`` (z_n unclipped here), ``m`` the fault level in
@@ -76,7 +92,7 @@ import scipy.stats
 
 from model.parameters import VehicleParameters, pressure_drop_pct
 
-from .baseline import Baseline, peak_values, relearn, update_baseline
+from .baseline import Baseline, ParameterBaseline, peak_values, relearn, update_baseline
 from .identification import Z95, CornerIdentification
 from .version import DETECTOR_VERSION
 from .vocabulary import BY_NAME, FAULT_PARAMETERS, PARAMETER_NAMES, SPRING, TYRE
@@ -87,8 +103,11 @@ FALSE_ALARMS_PER_1000_H = 1.0
 CHAINS_PER_CORNER = len(FAULT_PARAMETERS)
 #: A car instrumented at all four corners: the default of the budget's functions.
 FULL_CAR_CHAINS = 4 * CHAINS_PER_CORNER
-SHEWHART_SHARE = 0.5
-SHEWHART_TAIL_MARGIN = 10.0
+#: The budget's shares (module docstring): the CUSUM, the one-window test, the scan's longer runs.
+CUSUM_SHARE = ONE_WINDOW_SHARE = SCAN_SHARE = 1.0 / 3.0
+ONE_WINDOW_TAIL_MARGIN = 10.0
+#: Run lengths (windows) of the scan, each at most 1.5 times the one before.
+SCAN_LENGTHS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128)
 K_REF = 0.5
 Z_CLIP = 4.0
 RESOLVE_LOG_ODDS = float(np.log(1000.0))
@@ -104,30 +123,51 @@ def siegmund_arl(h: float, k: float = K_REF) -> float:
 
 def cusum_threshold(false_alarms_per_1000_h: float = FALSE_ALARMS_PER_1000_H,
                     chains: int = FULL_CAR_CHAINS, window_s: float = WINDOW_S,
-                    k: float = K_REF, share: float = 1.0 - SHEWHART_SHARE) -> float:
+                    k: float = K_REF, share: float = CUSUM_SHARE) -> float:
     """h such that ``chains`` CUSUMs over windows of ``window_s`` spend ``share`` of the budget:
     ARL0(h) = chains * 1000 / (budget * share) * 3600 / window_s."""
     arl0 = chains * (1000.0 / (false_alarms_per_1000_h * share)) * 3600.0 / window_s
     return float(scipy.optimize.brentq(lambda h: siegmund_arl(h, k) - arl0, 0.0, 100.0))
 
 
-def shewhart_tail_probability(false_alarms_per_1000_h: float = FALSE_ALARMS_PER_1000_H,
-                              chains: int = FULL_CAR_CHAINS, window_s: float = WINDOW_S,
-                              share: float = SHEWHART_SHARE) -> float:
+def exceedance_probability(false_alarms_per_1000_h: float = FALSE_ALARMS_PER_1000_H,
+                           chains: int = FULL_CAR_CHAINS, window_s: float = WINDOW_S,
+                           share: float = ONE_WINDOW_SHARE) -> float:
     """p: exceedances allowed per chain-window, share * budget / (1000 h * chains * windows/h)."""
     return share * false_alarms_per_1000_h / 1000.0 / (chains * 3600.0 / window_s)
 
 
-def shewhart_threshold(margin: float = SHEWHART_TAIL_MARGIN, **budget) -> float:
-    """h_S = Phi^-1(1 - p / margin) (module docstring); ``budget``: shewhart_tail_probability's."""
-    return float(-scipy.stats.norm.ppf(shewhart_tail_probability(**budget) / margin))
+def one_window_threshold(margin: float = ONE_WINDOW_TAIL_MARGIN, **budget) -> float:
+    """h_1 = Phi^-1(1 - p / margin) (module docstring); ``budget``: exceedance_probability's."""
+    budget.setdefault("share", ONE_WINDOW_SHARE)
+    return float(-scipy.stats.norm.ppf(exceedance_probability(**budget) / margin))
+
+
+def scan_threshold(**budget) -> float:
+    """h_L = Phi^-1(1 - p / n) for each of the n scan lengths L >= 2 (module docstring)."""
+    budget.setdefault("share", SCAN_SHARE)
+    longer = len(SCAN_LENGTHS) - 1
+    return float(-scipy.stats.norm.ppf(exceedance_probability(**budget) / longer))
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """A vehicle's alarm thresholds: CUSUM h, one window h_1, longer scan runs h_L."""
+
+    cusum: float
+    one_window: float
+    scan: float
+
+    def scan_limit(self, length: int) -> float:
+        return self.one_window if length == 1 else self.scan
 
 
 @functools.cache
-def thresholds(monitored_corners: int) -> tuple[float, float]:
-    """(CUSUM h, Shewhart h_S) of a vehicle whose baseline monitors this many corners."""
+def thresholds(monitored_corners: int) -> Thresholds:
+    """The thresholds of a vehicle whose baseline monitors this many corners."""
     chains = CHAINS_PER_CORNER * monitored_corners
-    return cusum_threshold(chains=chains), shewhart_threshold(chains=chains)
+    return Thresholds(cusum_threshold(chains=chains), one_window_threshold(chains=chains),
+                      scan_threshold(chains=chains))
 
 
 @dataclass(frozen=True)
@@ -150,7 +190,8 @@ class Fault:
 
 @dataclass(frozen=True)
 class Chain:
-    """CUSUM state of one corner and parameter; ``run_*`` accumulate since the run started."""
+    """CUSUM and scan state of one corner and parameter; ``run_*`` accumulate since the run
+    started, ``recent`` holds the scan's windows (start, w = 1/s^2, w x) while no fault is open."""
 
     s: float = 0.0
     run_start_s: float | None = None
@@ -162,6 +203,7 @@ class Chain:
     resolve: float = 0.0
     fault: Fault | None = None
     trace: tuple[float, ...] = ()  #: S of the run's last TRACE_WINDOWS windows (for figures)
+    recent: tuple[tuple[float, float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -186,7 +228,8 @@ class DetectorState:
     def from_dict(cls, d: dict) -> DetectorState:
         chains = {}
         for k, c in d["chains"].items():
-            c = dict(c, trace=tuple(c["trace"]))
+            c = dict(c, trace=tuple(c["trace"]),
+                     recent=tuple(tuple(r) for r in c.get("recent", ())))
             c["fault"] = Fault(**c["fault"]) if c["fault"] is not None else None
             chains[k] = Chain(**c)
         return cls(baseline=Baseline.from_dict(d["baseline"]), chains=chains,
@@ -238,12 +281,9 @@ def _evidence(name: str, baseline: Baseline, position: str, result: CornerIdenti
     return ev
 
 
-def _with_window(chain: Chain, w: float, x: float, restart_size: bool = False) -> Chain:
-    """The run with one more window (weight w, log ratio x): a run's first window is held back
-    (``first_*``), later ones enter the size's sums; ``restart_size``: this window alone."""
-    if restart_size:
-        return dataclasses.replace(chain, run_sum_w=w, run_sum_wx=w * x,
-                                   run_windows=chain.run_windows + 1)
+def _with_window(chain: Chain, w: float, x: float) -> Chain:
+    """The run with one more window (weight w, log ratio x): a CUSUM run's first window is held
+    back (``first_*``), later ones enter the size's sums."""
     if chain.run_windows == 0:
         return dataclasses.replace(chain, first_w=w, first_wx=w * x, run_windows=1)
     return dataclasses.replace(chain, run_sum_w=chain.run_sum_w + w,
@@ -258,11 +298,25 @@ def _size(chain: Chain) -> tuple[float, float]:
     return chain.run_sum_wx / chain.run_sum_w, chain.run_sum_w
 
 
+def _scan_alarm(recent: tuple[tuple[float, float, float], ...], level: ParameterBaseline,
+                limits: Thresholds) -> int | None:
+    """The run length L of ``SCAN_LENGTHS`` whose zeta_L (module docstring) is furthest past its
+    threshold, or None when none is past."""
+    w = np.array([r[1] for r in reversed(recent)])
+    wx = np.array([r[2] for r in reversed(recent)])
+    lengths = np.array([n for n in SCAN_LENGTHS if n <= w.size])
+    a, b = np.cumsum(w)[lengths - 1], np.cumsum(wx)[lengths - 1]
+    zeta = (b / a - level.log_ratio) / np.sqrt(1.0 / a + level.std**2)
+    margin = zeta + np.array([limits.scan_limit(int(n)) for n in lengths])
+    worst = int(np.argmin(margin))
+    return int(lengths[worst]) if margin[worst] < 0.0 else None
+
+
 def _advance(chain: Chain, name: str, position: str, result: CornerIdentification,
              baseline: Baseline, params: VehicleParameters):
     """One window through one chain -> (chain, fault, event): event "opened", "updated" or
     "resolved" with the fault it concerns, or None with None."""
-    h, h_shewhart = thresholds(len(baseline.levels))
+    limits = thresholds(len(baseline.levels))
     level = baseline.levels[position][name]
     x, sigma = result.log_ratio(name)
     s = np.hypot(sigma, level.tau)
@@ -282,16 +336,27 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
             resolved = dataclasses.replace(fault, status="resolved", resolved_at_s=result.end_s)
             return Chain(), resolved, "resolved"
         return dataclasses.replace(run, resolve=resolve, fault=fault), fault, "updated"
+    recent = (chain.recent + ((result.start_s, w, w * x),))[-SCAN_LENGTHS[-1]:]
     k = K_REF + 2 * level.std / s
     s_new = max(0.0, float(chain.s - z - k))
-    shewhart = (x - level.log_ratio) / np.hypot(s, level.std) < -h_shewhart
-    if s_new == 0.0 and not shewhart:
-        return Chain(), None, None
-    start = chain.run_start_s if chain.run_start_s is not None else result.start_s
-    run = dataclasses.replace(_with_window(chain, w, x, restart_size=shewhart), s=s_new,
-                              run_start_s=start, trace=(chain.trace + (s_new,))[-TRACE_WINDOWS:])
-    if s_new <= h and not shewhart:
-        return run, None, None
+    trace = (chain.trace + (s_new,))[-TRACE_WINDOWS:]
+    cusum_start = chain.run_start_s if chain.run_start_s is not None else result.start_s
+    length = _scan_alarm(recent, level, limits)
+    if length is not None:  # the size is the L windows' that raised it; the evidence starts
+        # at Page's change point (the CUSUM's run) if that is earlier: the window straddling
+        # an onset holds part of the change, too little to be one of the L
+        start = min(recent[-length][0], cusum_start if s_new > 0.0 else np.inf)
+        run = Chain(s=s_new, run_start_s=start, run_sum_w=sum(r[1] for r in recent[-length:]),
+                    run_sum_wx=sum(r[2] for r in recent[-length:]), run_windows=length,
+                    trace=trace, recent=recent)
+    elif s_new == 0.0:
+        return Chain(recent=recent), None, None
+    else:
+        start = cusum_start
+        run = dataclasses.replace(_with_window(chain, w, x), s=s_new, run_start_s=start,
+                                  trace=trace, recent=recent)
+        if s_new <= limits.cusum:
+            return run, None, None
     mean, sum_w = _size(run)
     d_std = float(np.hypot(1 / np.sqrt(sum_w), level.std))
     kind = BY_NAME[name].kind

@@ -1,5 +1,7 @@
 """CUSUM threshold against a Monte Carlo run length (Siegmund's approximation checked by a
-second method), the budget's arithmetic, robust baseline levels, no decisions while learning."""
+second method), the scan's normalisation and Bonferroni bound by Monte Carlo, the budget's
+arithmetic, the scan's detection delay and run against closed forms, robust baseline levels, no
+decisions while learning."""
 
 from __future__ import annotations
 
@@ -7,21 +9,27 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from detectors.baseline import robust_level
+from detectors.baseline import Baseline, ParameterBaseline, robust_level
 from detectors.decision import (
     CHAINS_PER_CORNER,
+    CUSUM_SHARE,
     K_REF,
-    SHEWHART_SHARE,
-    SHEWHART_TAIL_MARGIN,
+    ONE_WINDOW_SHARE,
+    ONE_WINDOW_TAIL_MARGIN,
+    SCAN_LENGTHS,
+    SCAN_SHARE,
     DetectorState,
     cusum_threshold,
-    shewhart_tail_probability,
+    exceedance_probability,
+    scan_threshold,
     siegmund_arl,
     step,
     thresholds,
 )
-from detectors.identification import CornerIdentification
+from detectors.identification import THETA_NAMES, CornerIdentification, Estimate, Peak, ratio_index
+from detectors.vocabulary import PARAMETER_NAMES, PEAK_QUANTITIES, PEAKS, TYRE, peak_column
 from detectors.windows import WINDOW_S
+from model.parameters import load_profile
 
 
 def _run_lengths(h: float, k: float, n_runs: int, rng) -> np.ndarray:
@@ -47,36 +55,151 @@ def test_siegmund_arl_matches_monte_carlo(h):
 
 
 @pytest.mark.parametrize("corners", [1, 4])
-def test_threshold_spends_one_false_alarm_per_1000_vehicle_hours(corners):
-    """Per vehicle: its chains (3 per monitored corner) share the budget, whatever the layout."""
+def test_thresholds_spend_one_false_alarm_per_1000_vehicle_hours(corners):
+    """Per vehicle: its chains (3 per monitored corner) share the budget, whatever the layout,
+    and the CUSUM, the one-window test and the scan's longer runs add up to it (union bound)."""
     windows_per_hour = 3600 / WINDOW_S
     chains = CHAINS_PER_CORNER * corners
-    h, h_shewhart = thresholds(corners)
-    arl0 = siegmund_arl(h)
-    assert arl0 == pytest.approx(chains * 1000 / (1 - SHEWHART_SHARE) * windows_per_hour, rel=1e-6)
-    # the two rules' shares add up to the budget (union bound), per vehicle-hour
-    tail = scipy.stats.norm.cdf(-h_shewhart) * SHEWHART_TAIL_MARGIN
-    per_hour = chains * windows_per_hour * (1 / arl0 + tail)
+    limits = thresholds(corners)
+    arl0 = siegmund_arl(limits.cusum)
+    assert arl0 == pytest.approx(chains * 1000 / CUSUM_SHARE * windows_per_hour, rel=1e-6)
+    one_window = scipy.stats.norm.cdf(-limits.one_window) * ONE_WINDOW_TAIL_MARGIN
+    longer = scipy.stats.norm.cdf(-limits.scan) * (len(SCAN_LENGTHS) - 1)
+    per_hour = chains * windows_per_hour * (1 / arl0 + one_window + longer)
     assert per_hour == pytest.approx(1e-3, rel=1e-6)
-    # a larger budget or fewer chains means a lower threshold
-    assert cusum_threshold(10.0, chains=chains) < h
-    assert thresholds(1)[0] < thresholds(4)[0] and thresholds(1)[1] < thresholds(4)[1]
+    assert CUSUM_SHARE + ONE_WINDOW_SHARE + SCAN_SHARE == pytest.approx(1.0)
+    # a larger budget or fewer chains means lower thresholds
+    assert cusum_threshold(10.0, chains=chains) < limits.cusum
+    assert scan_threshold(false_alarms_per_1000_h=10.0, chains=chains) < limits.scan
+    assert all(a < b for a, b in zip(vars(thresholds(1)).values(), vars(thresholds(4)).values()))
 
 
-def test_shewhart_threshold_matches_its_tail_by_monte_carlo():
-    """P(z < -h_S) for z ~ N(0, 1) by importance sampling (z ~ N(-h_S, 1), weights
-    exp(h_S^2 / 2 + h_S z)) against p / margin: a second method for Phi^-1."""
+def test_one_window_threshold_matches_its_tail_by_monte_carlo():
+    """P(z < -h_1) for z ~ N(0, 1) by importance sampling (z ~ N(-h_1, 1), weights
+    exp(h_1^2 / 2 + h_1 z)) against p / margin: a second method for Phi^-1."""
     rng = np.random.default_rng(3)
-    h_shewhart = thresholds(4)[1]
-    z = rng.standard_normal(200_000) - h_shewhart
-    weights = np.exp(h_shewhart**2 / 2 + h_shewhart * z)
-    p_hat = np.mean(weights * (z < -h_shewhart))
-    assert p_hat == pytest.approx(shewhart_tail_probability() / SHEWHART_TAIL_MARGIN, rel=0.02)
-    # plain Monte Carlo at the Gaussian threshold of a 1000 x larger budget (p ~ 3.5e-4)
+    h_1 = thresholds(4).one_window
+    z = rng.standard_normal(200_000) - h_1
+    weights = np.exp(h_1**2 / 2 + h_1 * z)
+    p_hat = np.mean(weights * (z < -h_1))
+    assert p_hat == pytest.approx(exceedance_probability() / ONE_WINDOW_TAIL_MARGIN, rel=0.02)
+    # plain Monte Carlo at the Gaussian threshold of a 1000 x larger budget (p ~ 2.3e-4)
     x = rng.standard_normal(2_000_000)
-    p_big = shewhart_tail_probability(false_alarms_per_1000_h=1000.0)
+    p_big = exceedance_probability(false_alarms_per_1000_h=1000.0)
     h_big = -scipy.stats.norm.ppf(p_big)
     assert np.mean(x < -h_big) == pytest.approx(p_big, rel=4 / np.sqrt(p_big * x.size))
+
+
+def _zeta(y: np.ndarray, s: np.ndarray, sigma_b: float) -> np.ndarray:
+    """zeta_L (detectors.decision's docstring) of every window n and length L: (n, L) array,
+    NaN where L > n + 1; written from the formula, apart from the module's code."""
+    w = 1 / s**2
+    cw = np.concatenate([[0.0], np.cumsum(w)])
+    cwy = np.concatenate([[0.0], np.cumsum(w * y)])
+    n = np.arange(1, y.size + 1)[:, None]
+    lengths = np.array(SCAN_LENGTHS)[None, :]
+    first = np.clip(n - lengths, 0, None)
+    a = cw[n] - cw[first]
+    b = cwy[n] - cwy[first]
+    zeta = (b / a) / np.sqrt(1 / a + sigma_b**2)
+    return np.where(lengths <= n, zeta, np.nan)
+
+
+def test_scan_statistic_is_standard_normal_with_the_baselines_own_error():
+    """Healthy windows with a common baseline error e_b ~ N(0, sigma_b^2): zeta_L has unit
+    variance at every length (the Sherman-Morrison normalisation), where dividing by the run's
+    own std alone, sqrt(1 / A_L), would give sqrt(1 + L sigma_b^2 / s^2)."""
+    rng = np.random.default_rng(11)
+    runs, n, s, sigma_b = 4000, 128, 0.04, 0.01
+    e_b = rng.normal(0.0, sigma_b, (runs, 1))
+    y = rng.normal(0.0, s, (runs, n)) - e_b  # y = x - mu_b, mu_b = truth + e_b
+    w = 1 / s**2
+    for length in (1, 8, 128):
+        a = length * w
+        zeta = (y[:, -length:].sum(axis=1) * w / a) / np.sqrt(1 / a + sigma_b**2)
+        # var of a sample variance of `runs` N(0, 1): 2 / (runs - 1); 4 of its stds
+        assert zeta.var() == pytest.approx(1.0, abs=4 * np.sqrt(2 / (runs - 1)))
+
+
+def test_scan_bonferroni_bound_holds_and_is_close_by_monte_carlo():
+    """At a budget 1000 times the real one (h_L ~ 3.8, so that exceedances are countable), the
+    per-window probability that any length L >= 2 passes h_L, on independent N(0, 1) windows,
+    is at most the share's p (the bound the thresholds are built on) and not far below it
+    (the lengths' zeta are correlated by sqrt(2/3) to sqrt(1/2): Bonferroni is nearly tight)."""
+    rng = np.random.default_rng(5)
+    budget = {"false_alarms_per_1000_h": 1000.0, "chains": CHAINS_PER_CORNER}
+    h_scan = scan_threshold(**budget)
+    p = exceedance_probability(share=SCAN_SHARE, **budget)
+    y = rng.standard_normal(600_000)
+    zeta = _zeta(y, np.ones_like(y), 0.0)[SCAN_LENGTHS[-1]:, 1:]
+    rate = np.mean((zeta < -h_scan).any(axis=1))
+    # the exceedances cluster (neighbouring windows share data): a generous 5-sigma allowance
+    # on the count, sqrt(count * cluster size ~ 10)
+    count = p * zeta.shape[0]
+    assert rate <= p * (1 + 5 * np.sqrt(10 / count))
+    assert rate >= 0.5 * p
+
+
+def _result(start_s: float, log_tyre: float, sigma: float) -> CornerIdentification:
+    """A usable front-left window with only the ratios' entries of theta filled."""
+    theta = np.zeros(len(THETA_NAMES))
+    theta[ratio_index(TYRE.name)] = log_tyre
+    cov = np.diag(np.full(len(THETA_NAMES), sigma**2))
+    est = Estimate.normal(1.0, 0.1)
+    return CornerIdentification(
+        position="front_left", start_s=start_s, end_s=start_s + WINDOW_S, usable=True,
+        reason="ok", theta=tuple(theta), covariance=tuple(map(tuple, cov)),
+        body=Peak(est, est, est), wheel_hop=Peak(est, est, est))
+
+
+def _ready_state(sigma_b: float) -> DetectorState:
+    levels = {name: ParameterBaseline(0.0, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
+    peaks = {peak_column(p, q): 1.0 for p in PEAKS for q in PEAK_QUANTITIES}
+    baseline = Baseline(status="ready", ready_s=0.0, levels={"front_left": levels},
+                        peaks={"front_left": peaks})
+    return DetectorState(baseline=baseline)
+
+
+def test_scan_finds_a_step_when_its_closed_form_passes_and_sizes_it_from_its_run():
+    """Windows exactly at the baseline, then a step of d = 3.5 window-stds: the scan's zeta_L
+    after L windows is d sqrt(L) / sqrt(1 + L sigma_b^2 / s^2) (below h_L at L = 2, past it at
+    L = 3), so the fault opens on the step's third window, its evidence starts at the step and
+    its size is the step (the CUSUM alone, at most Z_CLIP - k a window, would need five)."""
+    s, sigma_b, d = 0.04, 0.01, 3.5
+    limits = thresholds(1)
+    closed = [d * np.sqrt(n) / np.sqrt(1 + n * sigma_b**2 / s**2) for n in (2, 3)]
+    assert closed[0] < limits.scan < closed[1]
+    state, params = _ready_state(sigma_b), load_profile()
+    opened = []
+    for n in range(12):
+        step_on = n >= 6
+        out = step(state, {"front_left": _result(WINDOW_S * n, -d * s if step_on else 0.0, s)},
+                   moving_s=WINDOW_S, params=params)
+        state = out.state
+        opened += [(n, f) for f in out.opened]
+    assert [(n, f.kind) for n, f in opened] == [(8, TYRE.kind)]
+    fault = opened[0][1]
+    assert fault.evidence_from_s == 6 * WINDOW_S
+    assert fault.estimate["ratio_to_baseline"] == pytest.approx(np.exp(-d * s), rel=1e-12)
+
+
+def test_scan_state_survives_the_stored_round_trip():
+    """A chain's scan windows are part of the stored state: a stream analysed in two pieces
+    through to_dict / from_dict decides as one pass does."""
+    s, params = 0.04, load_profile()
+    drift = [0.0] * 4 + [-3.0 * s] * 6  # zeta_4 = 6 / sqrt(1 + 4 / 16) = 5.4 > h_L
+    one = two = _ready_state(0.01)
+    opened_one, opened_two = [], []
+    for n, y in enumerate(drift):
+        window = {"front_left": _result(WINDOW_S * n, y, s)}
+        a = step(one, window, WINDOW_S, params)
+        one = a.state
+        opened_one += [f.key for f in a.opened]
+        b = step(DetectorState.from_dict(two.to_dict()), window, WINDOW_S, params)
+        two = b.state
+        opened_two += [f.key for f in b.opened]
+    assert opened_one == opened_two and len(opened_one) == 1
+    assert one.to_dict() == two.to_dict()
 
 
 def test_robust_level_ignores_an_outlier_and_finds_extra_scatter():

@@ -74,7 +74,7 @@ def test_reinflation_resolves_the_fault(pressure_drop):
 
 @pytest.mark.slow
 def test_large_under_inflation_is_found_in_the_first_whole_window():
-    """35 %: about 7 standard deviations in one window, past the Shewhart threshold. The onset
+    """35 %: about 7 standard deviations in one window, past the one-window threshold. The onset
     falls inside a window; the next whole window confirms it, within a minute of the onset.
     The size leaves out the straddling window: within 2.5 of its stated standard deviations
     at the alarm (one window), and within the issue's +-5 points three windows later."""
