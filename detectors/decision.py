@@ -71,8 +71,14 @@ predate it); its evidence starts with them, or with the CUSUM's run where that s
 (Page's estimate of the change point). It is
 updated while the fault stays open. It resolves when the windows favour the baseline over the
 fault's level by Wald's odds of 1000:1: ``R_n = max(0, R_{n-1} + l_n)``,
-``l_n = clip(((z_n - m)^2 - z_n^2) / 2, +-Z_CLIP)`` (z_n unclipped here), ``m`` the fault level in
-units of ``s_n``, resolved when ``R_n > log 1000``; the chain then starts afresh.
+``l_n = clip(((z_n - m)^2 - z_n^2) / 2, +-RESOLVE_CLIP)`` (z_n unclipped here), ``m`` the fault
+level in units of ``s_n``, resolved when ``R_n > log 1000``; the chain then starts afresh. One
+window adds at most ``RESOLVE_CLIP`` = 2 to R, so a resolution takes four windows (two minutes)
+that favour the baseline: a pair of outlying windows does not resolve a fault that is still there
+(on the second simulator's development drives, 3 of 96 faults still present were resolved with
+a clip of 4, 1 with 2), and a fault sized large from the few windows that raised it
+(the scan alarms when they happen to be extreme) is not resolved by two windows nearer its
+true level.
 
 Payload, speed and road are nuisance parameters of the identification, not chains: they never
 raise a fault. No decision is taken while the baseline is learning, nor on a parameter its
@@ -110,6 +116,7 @@ ONE_WINDOW_TAIL_MARGIN = 10.0
 SCAN_LENGTHS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128)
 K_REF = 0.5
 Z_CLIP = 4.0
+RESOLVE_CLIP = 2.0
 RESOLVE_LOG_ODDS = float(np.log(1000.0))
 TRACE_WINDOWS = 120
 
@@ -327,7 +334,7 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
         run = _with_window(chain, w, x)
         mean, sum_w = _size(run)
         m = (mean - level.log_ratio) / s
-        llr = float(np.clip(((z_raw - m) ** 2 - z_raw**2) / 2, -Z_CLIP, Z_CLIP))
+        llr = float(np.clip(((z_raw - m) ** 2 - z_raw**2) / 2, -RESOLVE_CLIP, RESOLVE_CLIP))
         resolve = max(0.0, chain.resolve + llr)
         d_log, d_std = mean - level.log_ratio, float(np.hypot(1 / np.sqrt(sum_w), level.std))
         fault = dataclasses.replace(chain.fault, estimate=_estimate(name, d_log, d_std, params),

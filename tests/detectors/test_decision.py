@@ -183,6 +183,22 @@ def test_scan_finds_a_step_when_its_closed_form_passes_and_sizes_it_from_its_run
     assert fault.estimate["ratio_to_baseline"] == pytest.approx(np.exp(-d * s), rel=1e-12)
 
 
+def test_two_outlying_windows_do_not_resolve_a_fault_that_four_returned_ones_do():
+    """A 35 % fault (6 window-stds) raised, then two windows back at the baseline amid windows at
+    the fault's level: each adds at most RESOLVE_CLIP = 2 to the resolution's log-odds (4.6 <
+    log 1000), so the fault stays open; four windows back at the baseline resolve it on the
+    fourth (8 > 6.9), the returned tyre of a re-inflation."""
+    s, params = 0.04, load_profile()
+    levels = [0.0] * 2 + [-6 * s] * 3 + [0.0] * 2 + [-6 * s] * 3 + [0.0] * 4
+    state = _ready_state(0.005)
+    events = []
+    for n, y in enumerate(levels):
+        out = step(state, {"front_left": _result(WINDOW_S * n, y, s)}, WINDOW_S, params)
+        state = out.state
+        events += [(n, "opened") for _ in out.opened] + [(n, "resolved") for _ in out.resolved]
+    assert events == [(2, "opened"), (13, "resolved")]
+
+
 def test_scan_state_survives_the_stored_round_trip():
     """A chain's scan windows are part of the stored state: a stream analysed in two pieces
     through to_dict / from_dict decides as one pass does."""
