@@ -34,8 +34,9 @@ to every y. A fault is a *loss* of stiffness or damping, so every rule is one-si
 **False-alarm budget and thresholds.** ``FALSE_ALARMS_PER_1000_H`` = B = 1 false alarm per
 1000 vehicle-hours, shared by the vehicle's C chains, ``CHAINS_PER_CORNER`` = 3 per monitored
 corner (C = 3 for the usual front-left pair of nodes, 12 for a car instrumented at all four
-corners), at ``W = 3600 / WINDOW_S`` = 120 windows an hour, and split between the three tests
-by ``BUDGET_SHARES`` (a union bound: the vehicle's false-alarm rate is at most the sum):
+corners), at ``W = 3600 / WINDOW_S`` = 120 windows an hour, and split between the three tests,
+a third each (``CUSUM_SHARE``, ``ONE_WINDOW_SHARE``, ``SCAN_SHARE``; a union bound: the vehicle's
+false-alarm rate is at most the sum):
 
 * CUSUM: each chain needs an in-control average run length
   ``ARL0 = C W 1000 / (B share)`` (4 320 000 windows at C = 12). Siegmund's
