@@ -7,7 +7,8 @@ instrumented corner i the nodes send, at ``rate_hz`` (200-1000 Hz; spec section 
 * accelerometer: ``a_i = ddz_si + n_a``  (m/s^2), the body's vertical acceleration above corner i;
 * DTPS: ``dp_i = g_p(p_i) (z_ri - z_ui) + n_p``  (kPa), ``g_p`` from
   :meth:`VehicleParameters.dtps_gain_kpa_per_m` at the tyre's actual pressure, so it falls a
-  little with pressure loss;
+  little with pressure loss; with one-sided tyres a wheel in the air reads its free tyre,
+  ``z_ui - z_ri`` at most the static deflection ``F_static / k_t``;
 
 and the CAN speed at 10 Hz (km/h). Sensor noise is white with the one-sided densities of
 :class:`SensorNoise`, and every channel clips at its full scale.
@@ -30,7 +31,7 @@ seen by piezoelectric sensors and are not modelled).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,15 +39,18 @@ from scipy import fft
 
 from .parameters import CORNERS, Faults, VehicleParameters, apply_faults
 from .roads import KMH_TO_MS, RoadTracks, distance_from_speed, synthesize_tracks
-from .simulate import simulate
+from .simulate import LINEAR, Nonlinear, TyreContact, simulate
 from .system import second_order
 
 #: Contact-patch length of the tyre's envelopment filter, m.
 CONTACT_PATCH_M = 0.2
 #: Rate of the CAN speed channel, Hz.
 SPEED_RATE_HZ = 10.0
-#: Longest stretch simulated in one piece (bounds memory on long drives), s.
+#: Longest stretch simulated in one piece (bounds memory on long drives), s: the linear
+#: recursion's cost is per sample, the nonlinear integration's mostly per chunk of
+#: :mod:`model.fixed_step` (a pass costs about as much for 20 minutes as for 5).
 _CHUNK_S = 300.0
+_NONLINEAR_CHUNK_S = 1200.0
 
 
 @dataclass(frozen=True)
@@ -101,10 +105,13 @@ class Channel:
 
 @dataclass(frozen=True, eq=False)
 class SensorStream:
-    """A vehicle's channels, all starting at the data time ``start_s`` (s, any epoch)."""
+    """A vehicle's channels, all starting at the data time ``start_s`` (s, any epoch), and how
+    long each tyre was off the road (contact force ``F_static + F_t <= 0``; a linear tyre
+    pulls then, a one-sided one flies), s by corner (:class:`model.simulate.LiftOff`)."""
 
     start_s: float
     channels: tuple[Channel, ...]
+    lift_off_s: Mapping[str, float] = field(default_factory=dict)
 
     def channel(self, sensor: str, position: str | None = None) -> Channel:
         """The channel of ``sensor`` at ``position``; KeyError if the car has none."""
@@ -194,12 +201,17 @@ def simulate_drive(params: VehicleParameters, duration_s: float,
                    phases: Sequence[Phase] = (Phase(0.0),),
                    positions: Sequence[str] = ("front_left",), rate_hz: float = 1000.0,
                    noise: SensorNoise = SensorNoise(), contact_patch_m: float = CONTACT_PATCH_M,
-                   blend_m: float = 10.0, seed: int = 0, start_s: float = 0.0) -> SensorStream:
+                   blend_m: float = 10.0, seed: int = 0, start_s: float = 0.0,
+                   tyre_contact: TyreContact = "linear",
+                   nonlinear: Nonlinear = LINEAR) -> SensorStream:
     """Simulate the sensor stream of a drive (module docstring).
 
     ``speed_kmh``: a constant, or knots ``(times_s, speeds_kmh)`` interpolated linearly.
     ``roads``/``phases``: piecewise over drive time (the first should start at 0).
-    ``positions``: instrumented corners (an accelerometer and a DTPS each). Returns a
+    ``positions``: instrumented corners (an accelerometer and a DTPS each).
+    ``tyre_contact``, ``nonlinear``: the options of :func:`model.simulate.simulate`; with
+    either on, the drive is integrated by fixed-step RK4 (``integrator="rk4"``), else by the
+    exact linear recursion. Tyre damping is the profile's ``c_t``. Returns a
     :class:`SensorStream` with channels in m/s2, kPa and km/h; data time starts at ``start_s``.
     """
     if not 100.0 <= rate_hz <= 10000.0:
@@ -221,7 +233,10 @@ def simulate_drive(params: VehicleParameters, duration_s: float,
                + [f"tyre_deflection_{p}" for p in positions])
     phases = sorted(phases, key=lambda ph: ph.start_s)
     cuts = [0] + [min(n, int(round(ph.start_s * rate_hz))) for ph in phases[1:]] + [n]
+    lift_off_s = dict.fromkeys(CORNERS, 0.0)  # pieces share a sample: counted twice, 1/rate_hz
     state = None  # set at the first sample: at rest on the road (q = K^-1 K_r z_r(0)), no step
+    piece = int((_CHUNK_S if tyre_contact == "linear" and not nonlinear.active
+                 else _NONLINEAR_CHUNK_S) * rate_hz)
     for ph, a, b in zip(phases, cuts[:-1], cuts[1:]):
         if a >= b:  # a phase that starts at or after the end of the drive
             continue
@@ -229,17 +244,25 @@ def simulate_drive(params: VehicleParameters, duration_s: float,
         drop = np.array([ph.faults.tyre_pressure_drop_pct.get(p, 0.0) for p in positions])
         g_p = np.array([params.dtps_gain_kpa_per_m(params.tyre_pressure_bar * (1 - d / 100))
                         for d in drop])
-        for c0 in range(a, b, int(_CHUNK_S * rate_hz)):  # chunks share their boundary sample
-            c1 = min(c0 + int(_CHUNK_S * rate_hz), b)
+        # z_u - z_r of an unloaded tyre: its static deflection F_static / k_t
+        free_m = (vehicle.static_corner_load_n / vehicle.corner_array("k_t"))[idx]
+        for c0 in range(a, b, piece):  # pieces share their boundary sample
+            c1 = min(c0 + piece, b)
             sl = slice(c0, c1 + 1 if c1 < n else c1)
             z_r, dz_r = road.inputs(x[sl], v[sl], vehicle.wheelbase_m)
             if state is None:
                 sys2 = second_order(vehicle)
                 state = np.concatenate([np.linalg.solve(sys2.K, sys2.K_r @ z_r[:, 0]), np.zeros(7)])
-            sim = simulate(vehicle, t[sl], z_r, dz_r, outputs=outputs, x0=state)
+            sim = simulate(vehicle, t[sl], z_r, dz_r, outputs=outputs, x0=state,
+                           tyre_contact=tyre_contact, nonlinear=nonlinear, integrator="rk4")
             acc[:, sl] = [sim[f"body_acceleration_{p}"] for p in positions]
-            dtps[:, sl] = -g_p[:, None] * np.array([sim[f"tyre_deflection_{p}"] for p in positions])
+            deflection = np.array([sim[f"tyre_deflection_{p}"] for p in positions])
+            if tyre_contact == "one-sided":  # a tyre in the air keeps its free shape
+                deflection = np.minimum(deflection, free_m[:, None])
+            dtps[:, sl] = -g_p[:, None] * deflection
             state = sim.x[:, -1] if c1 < n else state
+            for c in CORNERS:
+                lift_off_s[c] += sim.lift_off[c].time_without_contact_s
 
     rng = np.random.default_rng(seed)
     sd = np.sqrt(rate_hz / 2.0)
@@ -253,4 +276,4 @@ def simulate_drive(params: VehicleParameters, duration_s: float,
     for k, p in enumerate(positions):
         channels += [Channel("accelerometer", p, rate_hz, "m/s2", acc[k]),
                      Channel("tyre_pressure", p, rate_hz, "kPa", dtps[k])]
-    return SensorStream(start_s=start_s, channels=tuple(channels))
+    return SensorStream(start_s=start_s, channels=tuple(channels), lift_off_s=lift_off_s)

@@ -28,8 +28,10 @@ the same code path):
 
 Each adds a suspension force ``f`` (positive pushing body up and wheel down, as
 ``F_s``) to the linear one, a generalised force ``-S' f`` (:mod:`model.system`).
-The equations become piecewise linear and are integrated by
-``scipy.integrate.solve_ivp`` with the road interpolated linearly; acceleration
+The equations become piecewise linear and are integrated with the road interpolated
+linearly, by ``scipy.integrate.solve_ivp`` (``integrator="rk45"``, adaptive, for short records
+such as a bump crossing) or by fixed-step RK4 with chunks side by side
+(``integrator="rk4"``, :mod:`model.fixed_step`, for drives of many minutes); acceleration
 outputs include the extra forces. Tyre damping is a profile setting (``c_t``),
 linear, handled by the exact discretisation.
 
@@ -49,6 +51,7 @@ import scipy.interpolate
 import scipy.linalg
 import scipy.signal
 
+from . import fixed_step
 from .parameters import CORNERS, ParameterError, VehicleParameters
 from .system import (
     StateSpace,
@@ -61,6 +64,7 @@ from .system import (
 )
 
 TyreContact = Literal["linear", "one-sided"]
+Integrator = Literal["rk45", "rk4"]
 
 
 @dataclass(frozen=True)
@@ -89,6 +93,11 @@ class Nonlinear:
 
 
 LINEAR = Nonlinear()
+
+
+def with_tyre_damping(params: VehicleParameters, c_t_ns_per_m: float | None) -> VehicleParameters:
+    """``params`` with tyre damping ``c_t`` at every corner (None: the profile's own)."""
+    return params if c_t_ns_per_m is None else params.replace(c_t=(float(c_t_ns_per_m),) * 4)
 
 
 def damper_force_n(c_ns_per_m, compression_rate_ms, rebound_ratio: float) -> np.ndarray:
@@ -161,12 +170,13 @@ class Simulation:
 def simulate(params: VehicleParameters, t_s: np.ndarray, z_r: np.ndarray,
              dz_r: np.ndarray | None = None, outputs: tuple[str, ...] | list[str] = (),
              tyre_contact: TyreContact = "linear", x0: np.ndarray | None = None,
-             nonlinear: Nonlinear = LINEAR) -> Simulation:
+             nonlinear: Nonlinear = LINEAR, integrator: Integrator = "rk45") -> Simulation:
     """Simulate from equilibrium (or ``x0``) on road ``z_r`` (4, n) sampled at uniform ``t_s``.
 
     ``dz_r`` (4, n) road rates are needed where tyre damping is non-zero.
     ``outputs``: names to compute (aliases allowed); tyre forces are always
-    computed, for lift-off. ``tyre_contact`` and ``nonlinear``: module docstring.
+    computed, for lift-off. ``tyre_contact``, ``nonlinear`` and ``integrator`` (used only
+    where an option makes the equations nonlinear): module docstring.
     """
     t_s = np.asarray(t_s, dtype=float)
     z_r = np.asarray(z_r, dtype=float)
@@ -180,6 +190,8 @@ def simulate(params: VehicleParameters, t_s: np.ndarray, z_r: np.ndarray,
     x0 = np.zeros(14) if x0 is None else np.asarray(x0, dtype=float)
     if tyre_contact not in ("linear", "one-sided"):
         raise ValueError(f"tyre_contact must be 'linear' or 'one-sided', got {tyre_contact!r}")
+    if integrator not in ("rk45", "rk4"):
+        raise ValueError(f"integrator must be 'rk45' or 'rk4', got {integrator!r}")
     names = tuple(dict.fromkeys([output_name(o) for o in outputs]
                                 + [f"tyre_force_{c}" for c in CORNERS]))
     sel = system.select(names)
@@ -188,10 +200,11 @@ def simulate(params: VehicleParameters, t_s: np.ndarray, z_r: np.ndarray,
         y = sel.C @ x + sel.D @ u
     else:
         forces = _ExtraForces(system, tyre_contact == "one-sided", nonlinear)
-        x = _simulate_nonlinear(system, t_s, u, x0, forces)
+        x = (_simulate_nonlinear(system, t_s, u, x0, forces) if integrator == "rk45"
+             else _simulate_fixed_step(system, u, x0, dt, forces))
         # accelerations see the extra forces: q'' gains M^-1 Q(x, u)
         y = (sel.C @ x + sel.D @ u
-             + acceleration_map(params, names) @ (forces.generalised(x, u) * forces.m_inv[:, None]))
+             + acceleration_map(params, names) @ forces.accelerations(x, u))
     out = dict(zip(names, y))
     static = params.static_corner_load_n
     if tyre_contact == "one-sided":  # the force the road really exerts
@@ -247,18 +260,29 @@ class _ExtraForces:
         self.with_rates = system.has_rate_inputs
 
     def generalised(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Q (7, n) for states x (14, n) and inputs u (n_in, n)."""
+        """Q (7, n) for states x (14, n) and inputs u (n_in, n).
+
+        A term whose option is off is zero and not computed (a long drive evaluates this
+        some ten million times).
+        """
         q, dq = x[:7], x[7:]
-        d, v = self.S @ q, self.S @ dq
-        f_s = (damper_force_n(self.c, v, self.nl.damper_rebound_ratio) - self.c * v
-               + bump_stop_force_n(d, self.nl.bump_stop_clearance_m,
-                                   self.nl.bump_stop_stiffness_n_per_m))
+        f_s = np.zeros((4, x.shape[1]))
+        if self.nl.damper_rebound_ratio != 1.0:
+            v = self.S @ dq
+            f_s += damper_force_n(self.c, v, self.nl.damper_rebound_ratio) - self.c * v
+        if self.nl.bump_stop_stiffness_n_per_m > 0 and np.isfinite(self.nl.bump_stop_clearance_m):
+            f_s += bump_stop_force_n(self.S @ q, self.nl.bump_stop_clearance_m,
+                                     self.nl.bump_stop_stiffness_n_per_m)
         Q = -self.S.T @ f_s
         if self.one_sided:
             dz_r = u[4:] if self.with_rates else 0.0
             f_t = self.k_t * (u[:4] - q[3:]) + self.c_t * (dz_r - dq[3:])
             Q[3:] += np.maximum(f_t, -self.static) - f_t
         return Q
+
+    def accelerations(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """M^-1 Q (7, n): what the extra forces add to q''."""
+        return self.m_inv[:, None] * self.generalised(x, u)
 
 
 def _simulate_nonlinear(system: StateSpace, t_s: np.ndarray, u: np.ndarray, x0: np.ndarray,
@@ -270,7 +294,7 @@ def _simulate_nonlinear(system: StateSpace, t_s: np.ndarray, u: np.ndarray, x0: 
     def rhs(t, x):
         ut = u_of_t(t)
         ddq = system.A[7:] @ x + system.B[7:] @ ut
-        ddq += forces.m_inv * forces.generalised(x[:, None], ut[:, None])[:, 0]
+        ddq += forces.accelerations(x[:, None], ut[:, None])[:, 0]
         return np.concatenate([x[7:], ddq])
 
     dt = t_s[1] - t_s[0]
@@ -279,6 +303,26 @@ def _simulate_nonlinear(system: StateSpace, t_s: np.ndarray, u: np.ndarray, x0: 
     if not sol.success:  # pragma: no cover - solver failure is a bug to see
         raise RuntimeError(f"nonlinear integration failed: {sol.message}")
     return sol.y
+
+
+def _simulate_fixed_step(system: StateSpace, u: np.ndarray, x0: np.ndarray, dt_s: float,
+                         forces: _ExtraForces) -> np.ndarray:
+    """The same equations by fixed-step RK4, chunks side by side (:mod:`model.fixed_step`).
+
+    The step resolves the fastest of the linear modes and a wheel on its tyre, spring and
+    bump stop, sqrt((k + k_t + k_b) / m_u); the chunks start from the linear solution.
+    """
+    params = system.params
+    lam = np.linalg.eigvals(system.A)
+    k_b = forces.nl.bump_stop_stiffness_n_per_m if forces.nl.active else 0.0
+    wheel = np.sqrt((params.corner_array("k") + params.corner_array("k_t") + k_b)
+                    / np.asarray(params.m_u, float))
+    n_sub = fixed_step.substeps(dt_s, max(float(np.abs(lam).max()), float(wheel.max())))
+    chunk = fixed_step.chunk_samples(dt_s, float(-lam.real.max()), u.shape[1])
+    x, _ = fixed_step.integrate(system.A, system.B, forces.accelerations, u, x0,
+                                _simulate_linear(discretize(system, dt_s), u, x0), dt_s,
+                                n_sub, chunk)
+    return x
 
 
 def _lift_off(t_s: np.ndarray, tyre_force_n: np.ndarray, static_n: float, dt_s: float) -> LiftOff:
