@@ -8,20 +8,19 @@ from app.cli.options import NODE_RATE_HZ, aware_time, bounded
 from app.cli.output import print_result
 from app.cli.physics import (
     add_bump_options,
+    add_nonlinear_options,
+    add_tyre_contact_option,
     add_vehicle_options,
+    nonlinear_options,
+    nonlinear_payload,
     print_figures,
     road_bump,
+    tyre_damped,
     vehicle_parameters,
 )
 
-#: A seat lies on the body: within 5 m of its CG either way. Road dampers run 1:1 to about
-#: 4:1 rebound to compression; bump stops engage within a suspension's travel and are a few
-#: times to a hundred times its spring; a tyre's damping is a few hundred N s/m.
+#: A seat lies on the body: within 5 m of its CG either way.
 SEAT_OFFSET_M = bounded(-5.0, 5.0, "m", low_open=False)
-DAMPER_RATIO = bounded(0.2, 5.0, low_open=False)
-BUMP_STOP_CLEARANCE_M = bounded(0.0, 0.3, "m", low_open=False)
-BUMP_STOP_STIFFNESS = bounded(0.0, 1e7, "N/m", low_open=False)
-TYRE_DAMPING = bounded(0.0, 1e4, "N s/m", low_open=False)
 #: The contract's range of a batch's duration; ISO 8608's waviness.
 BATCH_S = bounded(0.5, 60.0, "s", low_open=False)
 WAVINESS = bounded(1.0, 4.0, low_open=False)
@@ -29,14 +28,8 @@ WAVINESS = bounded(1.0, 4.0, low_open=False)
 
 def cmd_simulate_bump(args) -> int:
     from model.metrics import Seat
-    from model.simulate import Nonlinear
     from model.study import bump_metrics, simulate_bump
-    params = vehicle_parameters(args)
-    if args.tyre_damping_ns_per_m is not None:
-        params = params.replace(c_t=(args.tyre_damping_ns_per_m,) * 4)
-    nonlinear = Nonlinear(damper_rebound_ratio=args.damper_rebound_ratio,
-                          bump_stop_clearance_m=args.bump_stop_clearance_m,
-                          bump_stop_stiffness_n_per_m=args.bump_stop_stiffness_n_per_m)
+    params, nonlinear = tyre_damped(args, vehicle_parameters(args)), nonlinear_options(args)
     bump = road_bump(args)
     sim = simulate_bump(params, bump, args.speed_kmh, fs_hz=args.fs_hz,
                         tyre_contact=args.tyre_contact, nonlinear=nonlinear)
@@ -44,12 +37,8 @@ def cmd_simulate_bump(args) -> int:
         args.seat_x_m or 0.0, args.seat_y_m or 0.0, "seat")
     m = bump_metrics(sim, seat).as_dict()
     payload = {"bump": {"height_m": bump.height_m, "length_m": bump.length_m, "shape": args.shape},
-               "speed_kmh": args.speed_kmh, "tyre_contact": args.tyre_contact,
-               "tyre_damping_ns_per_m": params.c_t[0],
-               "nonlinear": {"damper_rebound_ratio": nonlinear.damper_rebound_ratio,
-                             "bump_stop_clearance_m": nonlinear.bump_stop_clearance_m,
-                             "bump_stop_stiffness_n_per_m": nonlinear.bump_stop_stiffness_n_per_m,
-                             "active": nonlinear.active}, **m}
+               "speed_kmh": args.speed_kmh,
+               **nonlinear_payload(args.tyre_contact, params.c_t[0], nonlinear), **m}
     if args.plot:
         from app.tools.figures import plot_bump_response
         plot_bump_response(sim, f"{bump.length_m} m x {bump.height_m * 1e3:.0f} mm {args.shape} "
@@ -105,7 +94,9 @@ def drive_spec(args, seed: int):
     if any(c not in "ABCDEFGH" or len(c) != 1 for _, c, _ in roads):
         raise CLIError(f"--road-class {args.road_class!r}: ISO 8608 classes A-H")
     return DriveSpec(minutes=args.minutes, speed_knots=speeds, roads=roads, payloads=payloads,
-                     faults=faults, rate_hz=args.rate_hz, seed=seed, noise_scale=args.noise_scale)
+                     faults=faults, rate_hz=args.rate_hz, seed=seed, noise_scale=args.noise_scale,
+                     tyre_contact=args.tyre_contact, nonlinear=nonlinear_options(args),
+                     tyre_damping_ns_per_m=args.tyre_damping_ns_per_m)
 
 
 def cmd_simulate_drive(args) -> int:
@@ -142,14 +133,20 @@ def cmd_simulate_drive(args) -> int:
                                       stats=UploadStats(), max_attempts=args.max_attempts)
             except (GatewayError, httpx.TransportError) as exc:
                 raise CLIError(str(exc)) from None
+            lifted = {c: s for c, s in stream.lift_off_s.items() if s > 0}
             print_result(args, {
                 "vehicle_id": vehicle_id, "minutes": spec.minutes, "rate_hz": spec.rate_hz,
                 "stored": stats.stored, "duplicate": stats.duplicate, "retries": stats.retries,
                 "retry_causes": dict(stats.retry_causes),
-                "device_token": token if args.register else None},
+                "device_token": token if args.register else None,
+                **nonlinear_payload(spec.tyre_contact, spec.vehicle().c_t[0],
+                                    spec.nonlinear),
+                "lift_off_s": dict(stream.lift_off_s)},
                 f"{vehicle_id}: {spec.minutes:g} min at {spec.rate_hz:g} Hz, {stats.stored} "
                 f"batches stored, {stats.duplicate} duplicates, {stats.retries} retries "
                 f"{stats.retry_causes or ''}".rstrip()
+                + (f"; lift-off {', '.join(f'{c} {s:.2f} s' for c, s in lifted.items())}"
+                   if lifted else "")
                 + (f"; device token {token}" if args.register else ""))
     return 0
 
@@ -160,14 +157,7 @@ def register(subparsers) -> None:
     p = ssub.add_parser("bump", help="one crossing of a full-width speed bump")
     add_vehicle_options(p)
     add_bump_options(p)
-    p.add_argument("--damper-rebound-ratio", type=DAMPER_RATIO, default=1.0,
-                   help="rebound / compression damping, mean rate kept (1 = linear), [0.2, 5]")
-    p.add_argument("--bump-stop-clearance-m", type=BUMP_STOP_CLEARANCE_M, default=0.05,
-                   help="suspension compression from static before the bump stop, m")
-    p.add_argument("--bump-stop-stiffness-n-per-m", type=BUMP_STOP_STIFFNESS, default=0.0,
-                   help="bump-stop spring rate, N/m (0 = no bump stop)")
-    p.add_argument("--tyre-damping-ns-per-m", type=TYRE_DAMPING,
-                   help="tyre damping c_t at every corner, N s/m (default: the profile's)")
+    add_nonlinear_options(p)
     p.add_argument("--seat-x-m", type=SEAT_OFFSET_M,
                    help="comfort seat forward of the CG, m (default: the driver's, 1.4 m behind "
                         "the front axle)")
@@ -199,6 +189,8 @@ def register(subparsers) -> None:
                    help="accelerometer and DTPS rate, [100, 10000]")
     p.add_argument("--noise-scale", type=bounded(0.0, 100.0, low_open=False), default=1.0,
                    help="sensor noise x the spec's, [0, 100]")
+    add_tyre_contact_option(p)
+    add_nonlinear_options(p)
     p.add_argument("--batch-s", type=BATCH_S, default=10.0,
                    help="seconds of data per batch, [0.5, 60]")
     p.add_argument("--first-sequence", type=bounded(0, 2**62, low_open=False, integer=True),

@@ -10,7 +10,16 @@ from pathlib import Path
 import numpy as np
 
 from app.cli.options import output_directory
-from app.cli.physics import add_vehicle_options, under_inflation_note, vehicle_parameters
+from app.cli.physics import (
+    add_nonlinear_options,
+    add_tyre_contact_option,
+    add_vehicle_options,
+    nonlinear_options,
+    nonlinear_payload,
+    tyre_damped,
+    under_inflation_note,
+    vehicle_parameters,
+)
 from model.parameters import CORNERS
 
 #: The ISO 2631-1 figures of a comfort point (model.metrics' names), at the CG and at the seat.
@@ -53,11 +62,14 @@ def study_rows(grid) -> list[dict]:
 def cmd_study_bumps(args) -> int:
     from app.tools.figures import study_figures, tyre_scale_label
     from model.study import bump_grid, frf_tyre_stiffness_scales, tyre_stiffness_frf
-    params = vehicle_parameters(args)
+    params, nonlinear = tyre_damped(args, vehicle_parameters(args)), nonlinear_options(args)
+    options = nonlinear_payload(args.tyre_contact, params.c_t[0], nonlinear)
     out = args.out
     print(f"simulating the study grid (3 bumps x 5 speeds x 2 readings of the bump equation, "
-          f"{args.tyre_contact} tyres)...", file=sys.stderr)
-    grid = bump_grid(params, tyre_contact=args.tyre_contact)
+          f"{args.tyre_contact} tyres"
+          + (f", nonlinear options {options['nonlinear']}" if nonlinear.active else "")
+          + ")...", file=sys.stderr)
+    grid = bump_grid(params, tyre_contact=args.tyre_contact, nonlinear=nonlinear)
     rows = study_rows(grid)
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "bump_study.csv", "w", newline="") as fh:
@@ -86,7 +98,7 @@ def cmd_study_bumps(args) -> int:
     print(f"wrote {out / 'bump_study.csv'}, {out / 'transfer_functions.csv'} and "
           f"{len(paths)} figures in {out}/", file=sys.stderr)
     if args.json:
-        print(json.dumps({"rows": rows, "table": str(out / "bump_study.csv"),
+        print(json.dumps({"rows": rows, **options, "table": str(out / "bump_study.csv"),
                           "transfer_functions": str(out / "transfer_functions.csv"),
                           "figures": [str(p) for p in paths]}, indent=2))
     return 0
@@ -126,7 +138,8 @@ def register(subparsers) -> None:
     add_vehicle_options(p)
     p.add_argument("--out", type=output_directory, default=Path("study"),
                    help="output directory (created)")
-    p.add_argument("--tyre-contact", choices=["linear", "one-sided"], default="linear")
+    add_tyre_contact_option(p)
+    add_nonlinear_options(p)
     p.add_argument("--json", action="store_true",
                    help="the table's rows (bump_study.csv's columns) and the files as JSON")
     p.set_defaults(func=cmd_study_bumps)

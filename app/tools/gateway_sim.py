@@ -3,8 +3,9 @@
 Used by ``ridewatch demo``, ``ridewatch simulate drive`` and ``ridewatch bench scenarios``.
 
 * **Drive** (:class:`DriveSpec` -> :func:`simulate`): a speed profile (knots, km/h), ISO 8608
-  road segments, payload changes and faults at chosen drive times, through
-  :func:`model.sensors.simulate_drive` (front-left accelerometer and DTPS, CAN speed).
+  road segments, payload changes and faults at chosen drive times, the nonlinear options of
+  :mod:`model.simulate` (one-sided tyres, an asymmetric damper, bump stops, tyre damping),
+  through :func:`model.sensors.simulate_drive` (front-left accelerometer and DTPS, CAN speed).
 * **Batches** (:func:`stream_batches`): ``batch_s`` of every channel per batch, all starting
   together at ``started_at``; ``sequence`` +1 per batch of the gateway; ``batch_id`` a UUID
   derived from (vehicle, gateway, sequence), so a retry reuses it.
@@ -31,6 +32,7 @@ import numpy as np
 
 from detectors.vocabulary import DAMPER, SHORT_NAMES, SPRING, TYRE
 from model.sensors import SensorStream
+from model.simulate import LINEAR, Nonlinear, TyreContact, with_tyre_damping
 
 DEFAULT_NODES = (
     {"node_id": "vib-fl", "sensor": "accelerometer", "position": "front_left",
@@ -90,7 +92,9 @@ class DriveSpec:
     ``speed_knots``: (minute, km/h) interpolated linearly (0 km/h: stopped); ``roads``:
     (minute, ISO 8608 class, waviness) from then on; ``payloads``: (minute, kg) carried from
     then on (at ``payload_x_m`` forward of the CG); ``faults``: :class:`FaultEvent` (each lasts
-    to the end of the drive). ``rate_hz``: accelerometer and DTPS node rate.
+    to the end of the drive). ``rate_hz``: accelerometer and DTPS node rate. ``tyre_contact``,
+    ``nonlinear`` and ``tyre_damping_ns_per_m`` (None: the profile's): the car's nonlinear
+    options, all off by default.
     """
 
     minutes: float
@@ -102,6 +106,15 @@ class DriveSpec:
     seed: int = 0
     payload_x_m: float = 0.0
     noise_scale: float = 1.0
+    tyre_contact: TyreContact = "linear"
+    nonlinear: Nonlinear = LINEAR
+    tyre_damping_ns_per_m: float | None = None
+
+    def vehicle(self, params=None):
+        """The car driven: ``params`` (default: the default profile) with the drive's tyre
+        damping."""
+        from model.parameters import load_profile
+        return with_tyre_damping(params or load_profile(), self.tyre_damping_ns_per_m)
 
     def phases(self):
         """model.sensors.Phase list: at each payload or fault time, everything active so far."""
@@ -124,8 +137,8 @@ class DriveSpec:
 
 
 def simulate(spec: DriveSpec, params=None) -> SensorStream:
-    """The drive's sensor stream (front-left nodes, data time from 0)."""
-    from model.parameters import load_profile
+    """The drive's sensor stream (front-left nodes, data time from 0) of ``spec.vehicle(params)``.
+    """
     from model.sensors import RoadSegment, SensorNoise, simulate_drive
 
     knots = np.array(spec.speed_knots, float)
@@ -136,9 +149,10 @@ def simulate(spec: DriveSpec, params=None) -> SensorStream:
     base = SensorNoise()
     noise = SensorNoise(accelerometer_ms2_rthz=base.accelerometer_ms2_rthz * spec.noise_scale,
                         dtps_kpa_rthz=base.dtps_kpa_rthz * spec.noise_scale)
-    return simulate_drive(params or load_profile(), 60.0 * spec.minutes,
+    return simulate_drive(spec.vehicle(params), 60.0 * spec.minutes,
                           (60.0 * knots[:, 0], knots[:, 1]), roads=roads, phases=spec.phases(),
-                          rate_hz=spec.rate_hz, noise=noise, seed=spec.seed)
+                          rate_hz=spec.rate_hz, noise=noise, seed=spec.seed,
+                          tyre_contact=spec.tyre_contact, nonlinear=spec.nonlinear)
 
 
 # --- batches and upload ----------------------------------------------------------------------
