@@ -251,33 +251,37 @@ class _ExtraForces:
     def __init__(self, system: StateSpace, one_sided: bool, nonlinear: Nonlinear):
         params = system.params
         self.S = suspension_selector(params)  # (4, 7): d = S q, compression z_u - z_s,corner
+        self.minus_S_T = -self.S.T
         self.m_inv = 1.0 / np.diag(second_order(params).M)
-        self.static = params.static_corner_load_n[:, None]
+        self.minus_static = -params.static_corner_load_n[:, None]
         self.k_t = params.corner_array("k_t")[:, None]
         self.c_t = params.corner_array("c_t")[:, None]
         self.c = params.corner_array("c")[:, None]
         self.one_sided, self.nl = one_sided, nonlinear
         self.with_rates = system.has_rate_inputs
+        # the terms whose options are on; the others are zero and never computed (a long drive
+        # evaluates the forces some ten million times)
+        self.asymmetric = nonlinear.damper_rebound_ratio != 1.0
+        self.stop = (nonlinear.bump_stop_stiffness_n_per_m > 0
+                     and np.isfinite(nonlinear.bump_stop_clearance_m))
 
     def generalised(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Q (7, n) for states x (14, n) and inputs u (n_in, n).
-
-        A term whose option is off is zero and not computed (a long drive evaluates this
-        some ten million times).
-        """
+        """Q (7, n) for states x (14, n) and inputs u (n_in, n)."""
         q, dq = x[:7], x[7:]
-        f_s = np.zeros((4, x.shape[1]))
-        if self.nl.damper_rebound_ratio != 1.0:
+        f_s = None
+        if self.asymmetric:
             v = self.S @ dq
-            f_s += damper_force_n(self.c, v, self.nl.damper_rebound_ratio) - self.c * v
-        if self.nl.bump_stop_stiffness_n_per_m > 0 and np.isfinite(self.nl.bump_stop_clearance_m):
-            f_s += bump_stop_force_n(self.S @ q, self.nl.bump_stop_clearance_m,
-                                     self.nl.bump_stop_stiffness_n_per_m)
-        Q = -self.S.T @ f_s
+            f_s = damper_force_n(self.c, v, self.nl.damper_rebound_ratio) - self.c * v
+        if self.stop:
+            f_b = bump_stop_force_n(self.S @ q, self.nl.bump_stop_clearance_m,
+                                    self.nl.bump_stop_stiffness_n_per_m)
+            f_s = f_b if f_s is None else f_s + f_b
+        Q = np.zeros((7, x.shape[1])) if f_s is None else self.minus_S_T @ f_s
         if self.one_sided:
-            dz_r = u[4:] if self.with_rates else 0.0
-            f_t = self.k_t * (u[:4] - q[3:]) + self.c_t * (dz_r - dq[3:])
-            Q[3:] += np.maximum(f_t, -self.static) - f_t
+            f_t = self.k_t * (u[:4] - q[3:])
+            if self.with_rates:  # some c_t > 0
+                f_t += self.c_t * (u[4:] - dq[3:])
+            Q[3:] += np.maximum(f_t, self.minus_static) - f_t
         return Q
 
     def accelerations(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
