@@ -31,7 +31,8 @@ tyres, and the body acceleration to 4e-4 of its range against a 1e7 N/m stop's i
 the record is cut into ``B`` chunks of ``T`` seconds integrated as ``B`` columns at once
 (``x`` (14, B) for the ride model), each from a start state: in the first pass the ``guess``
 (the linear solution, exact without extra forces), then the previous pass's end state of the
-chunk before. Pass p reproduces the sequential integration exactly on the first p chunks, and a
+chunk before. Pass p reproduces the sequential integration (to round-off) on the first p chunks,
+and a
 start state's error decays through a chunk like the slowest mode, ``e^{-sigma T}`` with
 ``sigma = min(-Re lambda)`` (0.72 1/s, the study's car's roll); with ``T = CHUNK_DECAYS /
 sigma`` each pass shrinks the junctions' mismatch by ``e^-CHUNK_DECAYS``. Passes stop once

@@ -318,7 +318,7 @@ def _simulate_fixed_step(system: StateSpace, u: np.ndarray, x0: np.ndarray, dt_s
     """
     params = system.params
     lam = np.linalg.eigvals(system.A)
-    k_b = forces.nl.bump_stop_stiffness_n_per_m if forces.nl.active else 0.0
+    k_b = forces.nl.bump_stop_stiffness_n_per_m if forces.stop else 0.0
     wheel = np.sqrt((params.corner_array("k") + params.corner_array("k_t") + k_b)
                     / np.asarray(params.m_u, float))
     n_sub = fixed_step.substeps(dt_s, max(float(np.abs(lam).max()), float(wheel.max())))

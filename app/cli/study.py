@@ -67,7 +67,10 @@ def cmd_study_bumps(args) -> int:
     out = args.out
     print(f"simulating the study grid (3 bumps x 5 speeds x 2 readings of the bump equation, "
           f"{args.tyre_contact} tyres"
-          + (f", nonlinear options {options['nonlinear']}" if nonlinear.active else "")
+          + (f", dampers {nonlinear.damper_rebound_ratio:g}:1 rebound to compression, bump stops "
+             f"of {nonlinear.bump_stop_stiffness_n_per_m:g} N/m beyond "
+             f"{nonlinear.bump_stop_clearance_m:g} m: nonlinear options" if nonlinear.active
+             else "")
           + ")...", file=sys.stderr)
     grid = bump_grid(params, tyre_contact=args.tyre_contact, nonlinear=nonlinear)
     rows = study_rows(grid)

@@ -16,7 +16,7 @@ from model.modal import modes
 from model.parameters import CORNERS, ZAFIRA_2001
 from model.roads import KMH_TO_MS, distance_from_speed, road_psd, track_coherence
 from model.sensors import RoadSegment, SensorNoise, drive_road, envelopment_gain, simulate_drive
-from model.simulate import LINEAR, Nonlinear, simulate, with_tyre_damping
+from model.simulate import Nonlinear, simulate, with_tyre_damping
 from model.system import second_order, state_space, suspension_selector
 
 QUIET = SensorNoise(accelerometer_ms2_rthz=0.0, dtps_kpa_rthz=0.0)
@@ -129,9 +129,9 @@ def test_inactive_options_on_the_rk4_path_are_the_linear_drive(case):
 
 @pytest.mark.slow
 def test_rk4_agrees_with_adaptive_rk45_with_every_option_on():
-    """3 s of a class D road with a 3:1 damper, a bump stop it reaches, one-sided tyres that
-    lift off and tyre damping: the drive's RK4 against solve_ivp's RK45 (rtol 1e-8), the bump
-    simulation's integrator, within 3e-5 of each output's range (model.fixed_step)."""
+    """3 s of a class E road at 70 km/h with a 3:1 damper, a bump stop it reaches, one-sided
+    tyres that lift off and tyre damping: the drive's RK4 against solve_ivp's RK45 (rtol 1e-8),
+    the bump simulation's integrator, within 3e-5 of each output's range (model.fixed_step)."""
     params = with_tyre_damping(ZAFIRA_2001, 200.0)
     t, z_r, dz_r = _road(3.0, 1000.0, "E", 70.0)
     options = dict(outputs=["body_acceleration_front_left", "tyre_deflection_front_left",
@@ -238,6 +238,20 @@ def test_tyre_damping_lowers_the_dtps_wheel_hop_peak_as_the_frf_predicts(path):
     assert predicted < 0.85  # the damping shows
 
 
+def test_options_that_are_all_off_keep_the_exact_linear_recursion():
+    """Rebound ratio 1 and no bump-stop spring, linear tyres: not one sample differs from the
+    default drive's (the linear path, not RK4, which would differ at 1e-9)."""
+    drive = dict(duration_s=10.0, speed_kmh=60.0, roads=[RoadSegment(0.0, "D")], seed=2)
+    default = simulate_drive(ZAFIRA_2001, **drive)
+    off = simulate_drive(ZAFIRA_2001, **drive, tyre_contact="linear",
+                         nonlinear=Nonlinear(damper_rebound_ratio=1.0, bump_stop_clearance_m=0.01,
+                                             bump_stop_stiffness_n_per_m=0.0))
+    for a, b in zip(default.channels, off.channels):
+        np.testing.assert_array_equal(a.samples, b.samples)
+    stop = simulate_drive(ZAFIRA_2001, **drive, nonlinear=NEVER_REACHED)
+    assert not np.array_equal(default.channels[1].samples, stop.channels[1].samples)
+
+
 def test_one_sided_tyres_in_the_air_read_as_free_tyres():
     """A rough road at speed lifts the front tyres: with linear tyres the DTPS reads the
     tension a tyre cannot carry, one-sided tyres never read below their free shape,
@@ -252,4 +266,3 @@ def test_one_sided_tyres_in_the_air_read_as_free_tyres():
     assert pressure[0].min() < free_kpa - 1.0
     assert pressure[1].min() == pytest.approx(free_kpa, rel=1e-9)
     assert linear.lift_off_s["front_left"] > 0 and one_sided.lift_off_s["front_left"] > 0
-    assert linear.lift_off_s == simulate_drive(ZAFIRA_2001, **drive, nonlinear=LINEAR).lift_off_s
