@@ -103,7 +103,7 @@ def integrate(A: np.ndarray, B: np.ndarray, extra: ExtraAcceleration, u: np.ndar
     # sample indices of every chunk, padded past the end by holding the last input
     index = np.minimum(np.arange(n_chunks)[:, None] * chunk + np.arange(chunk + 1), n - 1)
     U = u[:, index]  # (n_in, B, chunk + 1)
-    BU = np.einsum("si,ibk->sbk", B[n_states // 2:], U)  # (n_dof, B, chunk + 1): the road's
+    BU = np.einsum("si,ibk->sbk", B[n_states // 2:], U)  # (n_dof, B, chunk + 1): B u, in q''
     starts = guess[:, index[:, 0]].copy()
     starts[:, 0] = x0
     X = np.empty((n_states, n_chunks, chunk + 1))
