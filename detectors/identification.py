@@ -599,7 +599,7 @@ class Peak:
 #: Peaks of the corner's own-wheel FRFs: (output quantity, search band Hz, modal labels).
 PEAKS = {
     "body": ("body_displacement", (0.3, 3.0), BODY_MODES),
-    "wheel_hop": ("tyre_deflection", (3.0, 15.0), None),
+    "wheel_hop": ("tyre_deflection", (3.0, BAND_HZ[1]), None),
 }
 
 
@@ -611,7 +611,7 @@ def corner_peaks(params: VehicleParameters, position: str) -> dict[str, tuple[fl
     by a parabola; damping ratio: that of the mode (model.modal; body modes for the body peak,
     wheel modes for the wheel hop) whose undamped frequency is nearest to the peak.
     """
-    f = np.arange(0.3, 15.0, 0.01)
+    f = np.arange(0.3, BAND_HZ[1] + 0.015, 0.01)  # a bin past the top: the parabola needs it
     fr = corner_response(params, position, f, [q for q, _, _ in PEAKS.values()])
     mag = np.abs(fr.H[0, :, :, 0])
     all_modes = modes(params)

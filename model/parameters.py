@@ -215,6 +215,22 @@ for _field, _axle_stem, _corner_stem in (("m_u", "m_u", "m_u"), ("k", "k_", "k_"
 OVERRIDE_NAMES: tuple[str, ...] = _SCALARS + tuple(_PER_CORNER)
 
 
+def corner_override_name(symbol: str, corner: str) -> str:
+    """The override name of one corner's per-corner parameter: ``("k_t", "front_left")`` ->
+    ``"k_t1"``, ``("c", "rear_right")`` -> ``"c_4"``."""
+    return next(name for name, (fld, idx) in _PER_CORNER.items()
+                if fld == symbol and idx == (_CORNER_INDEX[corner],))
+
+
+def override_target(name: str) -> tuple[str, tuple[str, ...]]:
+    """(field, corners) an override name sets: ``"k_tf"`` -> ``("k_t", ("front_left",
+    "front_right"))``; a scalar (``"m_s"``) sets itself at no corner, ``("m_s", ())``."""
+    if name in _SCALARS:
+        return name, ()
+    fld, idx = _PER_CORNER[name]
+    return fld, tuple(CORNERS[i] for i in idx)
+
+
 def load_profile(name: str = DEFAULT_PROFILE,
                  overrides: Mapping[str, float] | None = None) -> VehicleParameters:
     """A built-in profile with optional overrides by spec name.
