@@ -93,6 +93,35 @@ class Vehicle(Base):
     decommissioned_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
 
 
+class VehicleCalibration(Base):
+    """A calibrated profile version of a vehicle (:mod:`detectors.calibration`), ``version``
+    1, 2, ... per vehicle; the latest is in force.
+
+    ``parameters``/``stds``: every calibrated value in force with this version (this one's
+    fitted values over the earlier versions' still in force), in the override form of
+    ``load_profile(profile, overrides)``, SI units; ``report``: this version's whole result per
+    parameter (fitted or prior, reference, std and its parts, the class's range) and its
+    warnings. ``data_from``/``data_until``: the span of the ``windows`` pooled; ``applies_from``:
+    the data time the analysis had reached (its windows from there on, and every window
+    analysed after ``created_at``, are relative to this version)."""
+
+    __tablename__ = "vehicle_calibrations"
+
+    vehicle_id: Mapped[str] = mapped_column(
+        ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), primary_key=True)
+    version: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
+    data_from: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    data_until: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    windows: Mapped[int] = mapped_column(Integer)
+    positions: Mapped[list] = mapped_column(JSON)
+    applies_from: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    parameters: Mapped[dict] = mapped_column(JSON)
+    stds: Mapped[dict] = mapped_column(JSON)
+    report: Mapped[dict] = mapped_column(JSON)
+    created_by: Mapped[str | None] = mapped_column(String(200))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
 class Node(Base):
     """A sensor node of a vehicle and its calibration.
 

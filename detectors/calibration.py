@@ -128,8 +128,11 @@ class CalibrationError(ValueError):
     """Too little data to calibrate: names what is short (``field``)."""
 
     def __init__(self, field_name: str, message: str):
-        super().__init__(message)
+        super().__init__(field_name, message)  # both in args: it pickles (process pools)
         self.field = field_name
+
+    def __str__(self) -> str:
+        return self.args[1]
 
 
 @dataclass(frozen=True)
@@ -161,9 +164,10 @@ class CalibratedParameter:
 
     @property
     def interval(self) -> tuple[float, float] | None:
-        """95 % interval, log-normal for a fitted value; None without a std."""
-        if self.std is None:
-            return None
+        """95 % interval, log-normal, of a fitted value; a prior's is its class's range (None
+        where the profile states none)."""
+        if self.source == "prior" or self.std is None:
+            return self.prior_range
         log_std = self.std / self.value
         return (self.value * math.exp(-Z95 * log_std), self.value * math.exp(Z95 * log_std))
 

@@ -1,9 +1,10 @@
 """`ridewatch vehicles ...`: registered vehicles on the configured database: their lifecycle
-(add, list, update, decommission, token), their notifications' silences (silence, unsilence)
-and their maintenance (event, events).
+(add, list, update, decommission, token), their calibration (calibrate, calibrations), their
+notifications' silences (silence, unsilence) and their maintenance (event, events).
 
 The commands call the services the admin API calls (:mod:`app.vehicles.service`,
-:mod:`app.webhooks.service`, :mod:`app.maintenance.service`), in one transaction each, so the
+:mod:`app.vehicles.calibrations`, :mod:`app.webhooks.service`, :mod:`app.maintenance.service`),
+in one transaction each, so the
 rules and the messages are the API's, and a fault resolved by ``vehicles event`` notifies the
 webhooks as the API's would. A device token is printed once, on stdout alone.
 """
@@ -91,6 +92,53 @@ def cmd_vehicles_token(args) -> int:
         issued = service.issue_device_token(session, args.vehicle_id)
     print_secret(args, issued, issued.token, f"further device token of {args.vehicle_id}, "
                                              f"credential {issued.credential_id}")
+    return 0
+
+
+# --- calibration ---------------------------------------------------------------------------
+
+def cmd_vehicles_calibrate(args) -> int:
+    from app.vehicles import calibrations
+    from app.vehicles.schemas import CalibrationIn
+
+    span = validated(CalibrationIn, {"since": args.since, "until": args.until})
+    with write() as session:
+        calibration = calibrations.calibrate(session, args.vehicle_id, span, CLI_ACTOR)
+    print_result(args, calibration, _calibration_text(calibration))
+    return 0
+
+
+def _calibration_text(c) -> str:
+    """A calibration as lines: version and span, then each fitted value against its reference,
+    its 95 % interval and the allowance for what stays at the prior, then its warnings."""
+    lines = [f"{c.vehicle_id} calibration {c.version}: {c.windows} windows at "
+             f"{', '.join(c.positions)}, {when(c.data_from)} to {when(c.data_until)}"]
+    for name, p in c.result.items():
+        if p.source == "fitted":
+            lines.append(f"  {name:6} {p.value:12.6g} (was {p.reference:.6g}; 95 % "
+                         f"{p.ci_low:.6g}-{p.ci_high:.6g}; pooled {100 * p.statistical_std:.1f} "
+                         f"%, held at the prior {100 * p.held_allowance:.1f} %)")
+    priors = sum(p.source == "prior" for p in c.result.values())
+    lines.append(f"  the {priors} other parameters stay at the prior, with the class's range")
+    lines += [f"  warning: {w.message}" for w in c.warnings]
+    return "\n".join(lines)
+
+
+def cmd_vehicles_calibrations(args) -> int:
+    from app.vehicles import calibrations
+
+    if args.version is not None:
+        found = read(lambda session: calibrations.get(session, args.vehicle_id, args.version))
+        print_result(args, found, _calibration_text(found))
+        return 0
+    items = read(lambda session: calibrations.list_calibrations(session, args.vehicle_id)).items
+    print_table(args, items, {"version": lambda c: c.version,
+                              "created": lambda c: when(c.created_at),
+                              "windows": lambda c: c.windows,
+                              "corners": lambda c: ",".join(c.positions),
+                              "from": lambda c: when(c.data_from),
+                              "until": lambda c: when(c.data_until),
+                              "warnings": lambda c: len(c.warnings)})
     return 0
 
 
@@ -183,6 +231,22 @@ def register(subparsers) -> None:
     p.add_argument("vehicle_id")
     p.add_argument("--json", action="store_true", help=JSON_OBJECT_HELP)
     p.set_defaults(func=cmd_vehicles_token)
+
+    p = vsub.add_parser("calibrate", help="fit the parameters the nodes observe from the "
+                                          "vehicle's windows and store them as its next "
+                                          "calibrated profile version")
+    p.add_argument("vehicle_id")
+    p.add_argument("--from", dest="since", metavar="TIME",
+                   help="windows starting at or after (ISO 8601 with a time zone)")
+    p.add_argument("--until", metavar="TIME", help="windows ending at or before")
+    p.add_argument("--json", action="store_true", help=JSON_OBJECT_HELP)
+    p.set_defaults(func=cmd_vehicles_calibrate)
+    p = vsub.add_parser("calibrations", help="a vehicle's calibrations, latest first, or one")
+    p.add_argument("vehicle_id")
+    p.add_argument("--version", type=int, help="one calibration, with its whole result")
+    p.add_argument("--json", action="store_true",
+                   help=f"{JSON_LINES_HELP}; with --version {JSON_OBJECT_HELP}")
+    p.set_defaults(func=cmd_vehicles_calibrations)
 
     p = vsub.add_parser("silence", help="hold a vehicle's notifications until a time "
                                         "(maintenance window); faults are still recorded")

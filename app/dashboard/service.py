@@ -56,7 +56,7 @@ from detectors.vocabulary import (
     PEAK_COLUMN_UNITS,
 )
 from detectors.windows import analysis_windows
-from model.parameters import CORNERS, load_profile
+from model.parameters import CORNERS
 
 #: Longest range a trend or coverage query may span.
 MAX_RANGE = dt.timedelta(days=400)
@@ -178,9 +178,8 @@ def fault_detail(session: Session, fault_id: uuid.UUID) -> FaultDetail:
 
 def _transfer_functions(session: Session, vehicle_id: str, position: str,
                         baseline: dict[str, float], current: dict[str, float]) -> TransferFunctions:
-    vehicle = get_vehicle(session, vehicle_id)
-    params = load_profile(vehicle.profile, vehicle.parameters)
-    curves = transfer.corner_curves(params, position, baseline, current)
+    curves = transfer.corner_curves(vehicle_parameters(session, vehicle_id), position, baseline,
+                                    current)
     return TransferFunctions(
         f_hz=transfer.F_HZ.tolist(), input=f"z_r{CORNERS.index(position) + 1}",
         ratios_baseline=baseline, ratios_current=current,

@@ -2,7 +2,8 @@
 
 ``POST /api/v1/vehicles`` registers (admin); ``GET /api/v1/vehicles/{vehicle_id}`` reads
 (reader); listing, ``PATCH`` (profile, overrides, calibration), decommissioning and issuing a
-further device token are admin's.
+further device token are admin's. ``POST .../calibrations`` fits and stores a calibrated
+profile version (admin, :mod:`app.vehicles.calibrations`); reading them is a reader's.
 
 Bodies are read as uploads are (:mod:`app.api.body`), after the admin key is
 checked and within :data:`REGISTRATION_MAX_BODY_BYTES`: not ``application/json`` is 415, and a
@@ -13,17 +14,32 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Path
 
 from app.api.body import json_body, request_body
 from app.api.deps import Admin, Reader, ReadSession, WriteSession, admin
 from app.api.errors import error_responses
 from app.auth.schemas import CredentialIssued
-from app.vehicles import service
-from app.vehicles.schemas import VehicleCreated, VehicleIn, VehicleList, VehicleOut, VehicleUpdate
+from app.vehicles import calibrations, service
+from app.vehicles.schemas import (
+    CalibrationIn,
+    CalibrationList,
+    CalibrationOut,
+    VehicleCreated,
+    VehicleIn,
+    VehicleList,
+    VehicleOut,
+    VehicleUpdate,
+)
 
 #: A registration is a few hundred bytes; 16 nodes with long ids and overrides stay far below.
 REGISTRATION_MAX_BODY_BYTES = 64 * 1024
+#: A calibration's body is two timestamps.
+CALIBRATION_MAX_BODY_BYTES = 4 * 1024
+#: The optional body of a calibration, read after the admin key is checked.
+CalibrationBody = Annotated[CalibrationIn | None,
+                            json_body(CalibrationIn, CALIBRATION_MAX_BODY_BYTES, admin,
+                                      required=False)]
 
 router = APIRouter(prefix="/api/v1/vehicles", tags=["vehicles"])
 
@@ -79,3 +95,34 @@ def issue_device_token(vehicle_id: str, _: Admin, session: WriteSession) -> Cred
     """A new token for the vehicle, shown only once; its other tokens keep working until
     revoked (``DELETE /api/v1/credentials/{credential_id}``)."""
     return service.issue_device_token(session, vehicle_id)
+
+
+@router.post("/{vehicle_id}/calibrations", status_code=201, response_model=CalibrationOut,
+             summary="Calibrate a vehicle's parameters",
+             responses=error_responses(401, 403, 404, 408, 409, 413, 415, 422, 503),
+             openapi_extra=request_body(CalibrationIn, CALIBRATION_MAX_BODY_BYTES,
+                                        required=False))
+def calibrate_vehicle(vehicle_id: str, body: CalibrationBody, caller: Admin,
+                      session: WriteSession) -> CalibrationOut:
+    """Fit the parameters the nodes observe (each instrumented corner's tyre, damper and spring;
+    the sprung mass) from the vehicle's windows in the span, store them as its next calibrated
+    profile version and move its baseline onto them; 422 naming the span when its windows are
+    too few, 409 while a re-analysis of it is unfinished or once it is decommissioned."""
+    return calibrations.calibrate(session, vehicle_id, body or CalibrationIn(),
+                                  created_by=caller.key)
+
+
+@router.get("/{vehicle_id}/calibrations", response_model=CalibrationList,
+            summary="A vehicle's calibrations", responses=error_responses(401, 403, 404, 422, 503))
+def list_calibrations(vehicle_id: str, _: Reader, session: ReadSession) -> CalibrationList:
+    """Every calibrated profile version, latest (the one in force) first."""
+    return calibrations.list_calibrations(session, vehicle_id)
+
+
+@router.get("/{vehicle_id}/calibrations/{version}", response_model=CalibrationOut,
+            summary="One calibration of a vehicle",
+            responses=error_responses(401, 403, 404, 422, 503))
+def get_calibration(vehicle_id: str, version: Annotated[int, Path(ge=1, le=2**31 - 1)],
+                    _: Reader, session: ReadSession) -> CalibrationOut:
+    """One calibrated profile version, with its whole result."""
+    return calibrations.get(session, vehicle_id, version)

@@ -8,7 +8,7 @@ from sqlalchemy import func, insert, select, update
 from sqlalchemy.orm import Session
 
 from app.core.db import dialect_insert
-from app.models import Batch, Node, Vehicle
+from app.models import AnalysisWindow, Batch, Node, Vehicle, VehicleCalibration
 
 
 def insert_vehicle(session: Session, vehicle_id: str, profile: str, parameters: dict) -> bool:
@@ -66,3 +66,46 @@ def batch_stats(session: Session, vehicle_id: str) -> tuple[int, int, object, ob
                func.min(Batch.started_at), func.max(Batch.ended_at))
         .where(Batch.vehicle_id == vehicle_id)).one()
     return row[0], row[1], row[2], row[3]
+
+
+def latest_calibration(session: Session, vehicle_id: str) -> VehicleCalibration | None:
+    return session.scalars(select(VehicleCalibration)
+                           .where(VehicleCalibration.vehicle_id == vehicle_id)
+                           .order_by(VehicleCalibration.version.desc()).limit(1)).first()
+
+
+def list_calibrations(session: Session, vehicle_id: str) -> list[VehicleCalibration]:
+    """The vehicle's calibrations, latest first."""
+    return list(session.scalars(select(VehicleCalibration)
+                                .where(VehicleCalibration.vehicle_id == vehicle_id)
+                                .order_by(VehicleCalibration.version.desc())))
+
+
+def get_calibration(session: Session, vehicle_id: str, version: int) -> VehicleCalibration | None:
+    return session.get(VehicleCalibration, (vehicle_id, version))
+
+
+def insert_calibration(session: Session, values: dict) -> bool:
+    """Insert a calibration unless its (vehicle, version) exists (a concurrent calibration took
+    the number: the primary key decides); True if inserted."""
+    table = VehicleCalibration.__table__
+    stmt = (dialect_insert(session, VehicleCalibration).values(**values)
+            .on_conflict_do_nothing(index_elements=[table.c.vehicle_id, table.c.version])
+            .returning(table.c.vehicle_id))
+    return session.execute(stmt).first() is not None
+
+
+def calibration_windows(session: Session, vehicle_id: str, version: str,
+                        since: dt.datetime | None, until: dt.datetime | None,
+                        analysed_after: dt.datetime | None) -> list[AnalysisWindow]:
+    """The vehicle's usable windows of ``version`` within [since, until], analysed after
+    ``analysed_after`` (None: any), by start."""
+    w = AnalysisWindow
+    stmt = select(w).where(w.vehicle_id == vehicle_id, w.detector_version == version, w.usable)
+    if since is not None:
+        stmt = stmt.where(w.started_at >= since)
+    if until is not None:
+        stmt = stmt.where(w.ended_at <= until)
+    if analysed_after is not None:
+        stmt = stmt.where(w.analysed_at > analysed_after)
+    return list(session.scalars(stmt.order_by(w.started_at, w.position)))

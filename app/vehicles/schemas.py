@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import datetime as dt
-from typing import Annotated
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, Field
+from pydantic import AwareDatetime, BaseModel, Field, model_validator
 
 from app.schemas import Identifier, Position, Sensor, StrictModel, VehicleId
 from model.parameters import DEFAULT_PROFILE
@@ -86,3 +86,73 @@ class VehicleOut(VehicleSummary):
     parameters: dict[str, float]
     nodes: list[NodeOut]
     batches: BatchStats
+
+
+class CalibrationIn(StrictModel):
+    """The data span to calibrate from (data times, with a time zone); default all the windows
+    analysed against the vehicle's current parameters."""
+
+    since: AwareDatetime | None = Field(None, description="Windows starting at or after.")
+    until: AwareDatetime | None = Field(None, description="Windows ending at or before.")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> CalibrationIn:
+        if self.since and self.until and self.until <= self.since:
+            raise ValueError("until must be after since")
+        return self
+
+
+class CalibratedParameterOut(BaseModel):
+    """One model parameter in this calibration (SI units)."""
+
+    source: Literal["fitted", "prior"] = Field(description=(
+        "`fitted` from the windows, or `prior`: no node observes it, the reference's value."))
+    value: float
+    std: float | None = Field(description=(
+        "Stated std: for a fitted value the pooled std and the allowance for what is held at "
+        "the prior, in quadrature; for a prior the std of the class's plausible range (null: "
+        "the profile states none)."))
+    ci_low: float | None
+    ci_high: float | None
+    reference: float = Field(description="The value before this calibration.")
+    prior_range: tuple[float, float] | None = Field(description="The class's plausible range.")
+    statistical_std: float | None = Field(description="Pooled std of the log (fitted only).")
+    held_allowance: float | None = Field(description=(
+        "Std of the log the held parameters' ranges allow (fitted only)."))
+    tau: float | None = Field(description="Between-window scatter of the log (fitted only).")
+    windows: int
+
+
+class CalibrationWarning(BaseModel):
+    parameter: str
+    message: str
+
+
+class CalibrationOut(BaseModel):
+    """A calibrated profile version: the vehicle's analysis uses the latest."""
+
+    vehicle_id: str
+    version: int
+    created_at: dt.datetime
+    created_by: str | None
+    data_from: dt.datetime = Field(description="Start of the earliest window pooled.")
+    data_until: dt.datetime = Field(description="End of the latest window pooled.")
+    windows: int = Field(description="Usable windows pooled, over the corners fitted.")
+    positions: list[str] = Field(description="The corners whose parameters were fitted.")
+    applies_from: dt.datetime | None = Field(description=(
+        "Data time the analysis had reached: its windows from there on are relative to this "
+        "version."))
+    parameters: dict[str, float] = Field(description=(
+        "The calibrated values in force with this version (this one's and the earlier "
+        "versions' still in force), as overrides by the spec's names; applied over the "
+        "registered overrides."))
+    stds: dict[str, float | None]
+    result: dict[str, CalibratedParameterOut] = Field(description=(
+        "This version's result for every parameter, fitted or prior."))
+    warnings: list[CalibrationWarning] = Field(description=(
+        "Fitted values whose 95 % interval lies outside the profile class's plausible range: "
+        "a car unlike its class, or a fault present during the span (it is calibrated in)."))
+
+
+class CalibrationList(BaseModel):
+    items: list[CalibrationOut] = Field(description="Latest version first.")

@@ -55,14 +55,18 @@ def register(session: Session, vehicle: VehicleIn) -> VehicleCreated:
 
 
 def vehicle_parameters(session: Session, vehicle_id: str) -> VehicleParameters:
-    """The vehicle's model parameters: its profile with its registered overrides."""
+    """The vehicle's model parameters: its profile with its registered overrides and, over
+    them, its latest calibration's values (:mod:`app.vehicles.calibrations`); the reference
+    every analysis ratio of the vehicle is relative to."""
     vehicle = repository.get_vehicle(session, vehicle_id)
-    return load_profile(vehicle.profile, vehicle.parameters)
+    calibration = repository.latest_calibration(session, vehicle_id)
+    return load_profile(vehicle.profile, {**vehicle.parameters,
+                                          **(calibration.parameters if calibration else {})})
 
 
 def describe(session: Session, vehicle_id: str) -> VehicleOut:
     """A vehicle's registration and a summary of its stored batches."""
-    found = _existing(session, vehicle_id)
+    found = existing(session, vehicle_id)
     count, samples, data_from, data_until = repository.batch_stats(session, vehicle_id)
     return VehicleOut(
         **_summary(found).model_dump(), parameters=found.parameters,
@@ -81,7 +85,7 @@ def list_vehicles(session: Session) -> VehicleList:
 def update(session: Session, vehicle_id: str, changes: VehicleUpdate) -> VehicleOut:
     """Change the profile, the overrides (all of them) or nodes' calibration; checked as at
     registration. 409 for a decommissioned vehicle (it no longer changes)."""
-    found = _in_service(session, vehicle_id)
+    found = in_service(session, vehicle_id)
     profile = found.profile if changes.profile is None else changes.profile
     parameters = found.parameters if changes.parameters is None else changes.parameters
     _check_parameters(profile, parameters)
@@ -104,7 +108,7 @@ def update(session: Session, vehicle_id: str, changes: VehicleUpdate) -> Vehicle
 def decommission(session: Session, vehicle_id: str) -> VehicleOut:
     """Take a vehicle out of service: its uploads are refused (403), its data kept. Idempotent:
     a second call keeps the first time."""
-    _existing(session, vehicle_id)
+    existing(session, vehicle_id)
     repository.decommission(session, vehicle_id, utcnow())
     auth.withdraw_cached_rights(session)
     session.expire_all()
@@ -113,20 +117,20 @@ def decommission(session: Session, vehicle_id: str) -> VehicleOut:
 
 def issue_device_token(session: Session, vehicle_id: str) -> CredentialIssued:
     """A further device token for an in-service vehicle (its other tokens keep working)."""
-    _in_service(session, vehicle_id)
+    in_service(session, vehicle_id)
     return auth.issue(session, "device", vehicle_id=vehicle_id,
                       label=_DEVICE_LABEL.format(vehicle_id))
 
 
-def _existing(session: Session, vehicle_id: str) -> Vehicle:
+def existing(session: Session, vehicle_id: str) -> Vehicle:
     found = repository.get_vehicle(session, vehicle_id)
     if found is None:
         raise NotFound(f"no vehicle {vehicle_id!r}", field="vehicle_id")
     return found
 
 
-def _in_service(session: Session, vehicle_id: str) -> Vehicle:
-    found = _existing(session, vehicle_id)
+def in_service(session: Session, vehicle_id: str) -> Vehicle:
+    found = existing(session, vehicle_id)
     if found.decommissioned_at is not None:
         raise Conflict(f"vehicle {vehicle_id!r} was decommissioned at "
                        f"{found.decommissioned_at.isoformat()}", field="vehicle_id")

@@ -1,0 +1,145 @@
+"""Calibrated profile versions of a vehicle: fitted from its stored windows, used by its analysis.
+
+:func:`calibrate` pools the vehicle's usable windows (:func:`detectors.calibration.calibrate`)
+and stores version N + 1, in one transaction:
+
+1. the windows: the active version's, within the asked span, and analysed against the vehicle's
+   current parameters (after its latest calibration): a window's ratios are relative to the
+   parameters in force when it was analysed, so windows of different references are never
+   pooled (a recalibration needs drives since the last one);
+2. the detector state (its row locked on PostgreSQL; SQLite serialises writers) is
+   re-referenced to the calibrated parameters (:func:`detectors.calibration.rereference`:
+   exact for the parameters the fit scales, every decision stays as it was) and stored with
+   its revision raised, so a worker step computed on the old parameters is dropped and redone
+   on the new;
+3. the calibration row: this version's fitted values over the earlier versions' still in force,
+   their stds, the whole result and its warnings, who and when.
+
+From then on :func:`app.vehicles.service.vehicle_parameters` (the analysis, the read-back, the
+dashboard, re-analysis) is profile + registered overrides + this version. Stored windows are
+never rewritten: those analysed before ``created_at`` stay relative to the earlier reference
+(``applies_from`` is the data time from which new windows are relative to this one). A
+calibration is refused while a re-analysis job that covers the vehicle is unfinished (its
+chunks and handed-on state would straddle two references).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from sqlalchemy.orm import Session
+
+from app.analysis import repository as analysis
+from app.core.errors import Conflict, InvalidInput, NotFound
+from app.jobs import repository as jobs
+from app.models import VehicleCalibration, utcnow
+from app.vehicles import repository
+from app.vehicles.schemas import (
+    CalibratedParameterOut,
+    CalibrationIn,
+    CalibrationList,
+    CalibrationOut,
+    CalibrationWarning,
+)
+from app.vehicles.service import existing, in_service, vehicle_parameters
+from detectors.calibration import CalibratedParameter, CalibrationError, prior_ranges, rereference
+from detectors.calibration import calibrate as fit
+from detectors.decision import DetectorState
+from detectors.identification import CornerIdentification
+from detectors.windows import SENSORS
+
+
+def calibrate(session: Session, vehicle_id: str, body: CalibrationIn,
+              created_by: str | None) -> CalibrationOut:
+    """Fit, re-reference and store the vehicle's next calibration (module docstring). 422 naming
+    ``since``/``until`` (or ``vehicle_id`` without a span) when the windows are too few; 409
+    for a decommissioned vehicle or an unfinished re-analysis of it."""
+    vehicle = in_service(session, vehicle_id)
+    for job in jobs.unfinished_jobs(session):
+        if job.vehicles is None or vehicle_id in job.vehicles:
+            raise Conflict(f"re-analysis job {job.job_id} of this vehicle is {job.status}; "
+                           "calibrate once it is done", field="vehicle_id")
+    record = analysis.get_state(session, vehicle_id, lock=True)
+    latest = repository.latest_calibration(session, vehicle_id)
+    rows = [] if record is None else repository.calibration_windows(
+        session, vehicle_id, record.detector_version, body.since, body.until,
+        latest.created_at if latest else None)
+    channels = set(analysis.corner_channels(session, vehicle_id))
+    sensors = {p: tuple(s for s in SENSORS if (s, p) in channels) for _, p in channels if p}
+    reference = vehicle_parameters(session, vehicle_id)
+    try:
+        result = fit([CornerIdentification.from_dict(r.identification) for r in rows], reference,
+                     prior_ranges(vehicle.profile), sensors)
+    except CalibrationError as exc:
+        since = f" analysed since calibration {latest.version}" if latest else ""
+        raise InvalidInput(f"{exc} (usable windows{since} in the span)",
+                           field=_span_field(body)) from None
+    assert record is not None, "windows come from an analysed vehicle"
+    state = rereference(DetectorState.from_dict(record.state), result.shifts())
+    if not analysis.save_state(session, vehicle_id, record.revision, {"state": state.to_dict()}):
+        raise Conflict("the vehicle's analysis moved on while calibrating; try again",
+                       field="vehicle_id")
+    used = [r for r in rows if r.position in result.positions]
+    report = {name: _parameter_out(p) for name, p in result.parameters.items()}
+    warnings = [CalibrationWarning(parameter=p.name, message=_warning(p))
+                for p in result.parameters.values() if p.outside_prior]
+    values = {
+        "vehicle_id": vehicle_id, "version": (latest.version if latest else 0) + 1,
+        "data_from": min(r.started_at for r in used), "data_until": max(r.ended_at for r in used),
+        "windows": result.windows, "positions": list(result.positions),
+        "applies_from": record.analyzed_through,
+        "parameters": {**(latest.parameters if latest else {}), **result.overrides()},
+        "stds": {**(latest.stds if latest else {}), **result.stds()},
+        "report": {"result": {n: p.model_dump() for n, p in report.items()},
+                   "warnings": [w.model_dump() for w in warnings]},
+        "created_by": created_by, "created_at": utcnow()}
+    if not repository.insert_calibration(session, values):
+        raise Conflict(f"calibration {values['version']} of {vehicle_id!r} was stored by a "
+                       "concurrent request; read it, or try again", field="vehicle_id")
+    return get(session, vehicle_id, values["version"])
+
+
+def list_calibrations(session: Session, vehicle_id: str) -> CalibrationList:
+    existing(session, vehicle_id)
+    return CalibrationList(items=[_out(c) for c in repository.list_calibrations(session,
+                                                                                vehicle_id)])
+
+
+def get(session: Session, vehicle_id: str, version: int) -> CalibrationOut:
+    existing(session, vehicle_id)
+    found = repository.get_calibration(session, vehicle_id, version)
+    if found is None:
+        raise NotFound(f"vehicle {vehicle_id!r} has no calibration {version}", field="version")
+    return _out(found)
+
+
+def _span_field(body: CalibrationIn) -> str:
+    """The input a caller widens when the windows are too few: the span's start, its end, or
+    (no span given) the vehicle, which has not driven enough yet."""
+    return "since" if body.since else "until" if body.until else "vehicle_id"
+
+
+def _parameter_out(p: CalibratedParameter) -> CalibratedParameterOut:
+    low, high = p.interval or (None, None)
+    fields = dataclasses.asdict(p)
+    return CalibratedParameterOut(**{k: v for k, v in fields.items()
+                                     if k not in ("name", "n_windows")},
+                                  ci_low=low, ci_high=high, windows=p.n_windows)
+
+
+def _warning(p: CalibratedParameter) -> str:
+    assert p.interval is not None and p.prior_range is not None
+    (low, high), (lo, hi) = p.interval, p.prior_range
+    return (f"{p.name} fitted {p.value:.6g} (95 % {low:.6g}-{high:.6g}) lies outside the "
+            f"profile class's range {lo:.6g}-{hi:.6g}: a car unlike its class, or a fault "
+            "present during the span (now calibrated in: the baseline will not flag it)")
+
+
+def _out(c: VehicleCalibration) -> CalibrationOut:
+    return CalibrationOut(
+        vehicle_id=c.vehicle_id, version=c.version, created_at=c.created_at,
+        created_by=c.created_by, data_from=c.data_from, data_until=c.data_until,
+        windows=c.windows, positions=c.positions, applies_from=c.applies_from,
+        parameters=c.parameters, stds=c.stds,
+        result={n: CalibratedParameterOut(**p) for n, p in c.report["result"].items()},
+        warnings=[CalibrationWarning(**w) for w in c.report["warnings"]])

@@ -1,0 +1,175 @@
+"""Calibrated profile versions end to end, on SQLite and PostgreSQL: a car registered with a
+generic profile uploads drives of a car 20-30 % off it (the project simulator), the worker
+analyses them, the API and the CLI calibrate it, and the analysis after it is relative to the
+calibrated parameters. The second method is the pure pipeline and calibration run in process on
+the same samples (detectors.pipeline, detectors.calibration)."""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import json
+import math
+
+import numpy as np
+import pytest
+from ingest_helpers import ADMIN, replay_settings, upload_all
+from sqlalchemy import select
+
+from app.analysis.config import WorkerSettings
+from app.analysis.worker import AnalysisWorker
+from app.core.db import Database
+from app.models import AnalysisWindow
+from app.tools.bench.calibration import off_profile_car
+from app.tools.gateway_sim import stream_batches
+from detectors.calibration import calibrate, prior_ranges
+from detectors.pipeline import analyse_stream
+from model.parameters import Faults, load_profile
+from model.sensors import Phase, RoadSegment, SensorStream, simulate_drive
+
+T0 = dt.datetime(2026, 12, 12, 10, 0, tzinfo=dt.UTC)
+PROFILE = "generic-compact-mpv"
+VEHICLE = "mpv-001"
+NODES = [{"node_id": "vib-fl", "sensor": "accelerometer", "position": "front_left"},
+         {"node_id": "dtps-fl", "sensor": "tyre_pressure", "position": "front_left"},
+         {"node_id": "can", "sensor": "speed"}]
+#: Healthy for 13 minutes (the baseline's 10 and the calibration's span), then the front-left
+#: tyre 35 % low from minute 16.
+HEALTHY_MIN, ONSET_MIN, MINUTES = 13.0, 16.0, 19.0
+
+
+@pytest.fixture
+def settings(database_url):
+    return replay_settings(database_url)
+
+
+@pytest.fixture(scope="module")
+def car():
+    return off_profile_car(5)
+
+
+@pytest.fixture(scope="module")
+def drive(car) -> SensorStream:
+    """19 minutes at 200 Hz and 70 km/h on a class C road, stored as float32 would be."""
+    stream = simulate_drive(car, 60.0 * MINUTES, 70.0, rate_hz=200.0, seed=21,
+                            roads=(RoadSegment(0.0, "C", 2.0, 21),),
+                            phases=(Phase(0.0), Phase(60.0 * ONSET_MIN, Faults(
+                                tyre_pressure_drop_pct={"front_left": 35.0}))))
+    return dataclasses.replace(stream, channels=tuple(
+        dataclasses.replace(c, samples=c.samples.astype(np.float32).astype(float))
+        for c in stream.channels))
+
+
+def _batches(stream: SensorStream, from_min: float, to_min: float) -> list[dict]:
+    return [b for b in stream_batches(stream, VEHICLE, T0, nodes=NODES)
+            if from_min * 60 <= (dt.datetime.fromisoformat(b["started_at"]) - T0).total_seconds()
+            < to_min * 60]
+
+
+def _analyse(settings) -> None:
+    worker = AnalysisWorker(Database.from_url(settings.database_url),
+                            WorkerSettings(in_process=False), "w")
+    worker.run_until_idle()
+    worker.database.dispose()
+
+
+def _get(client, path: str, status: int = 200) -> dict:
+    response = client.get(f"/api/v1/vehicles/{VEHICLE}{path}", headers=ADMIN)
+    assert response.status_code == status, response.text
+    return response.json()
+
+
+@pytest.mark.slow
+def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, settings, cli,
+                                                                    database, car, drive):
+    token = client.post("/api/v1/vehicles", headers=ADMIN, json={
+        "vehicle_id": VEHICLE, "profile": PROFILE, "nodes": NODES}).json()["device_token"]
+    upload_all(client, token, _batches(drive, 0.0, HEALTHY_MIN))
+    _analyse(settings)
+    before = _get(client, "/health")
+    assert before["baseline"]["status"] == "ready"
+    # too few windows in the span: refused naming it, nothing stored
+    url = f"/api/v1/vehicles/{VEHICLE}/calibrations"
+    short = client.post(url, headers=ADMIN, json={"since": (T0 + dt.timedelta(minutes=8))
+                                                  .isoformat()})
+    assert short.status_code == 422, short.text
+    assert short.json()["error"]["field"] == "since" and "20 usable windows" in short.text
+    assert client.post(url, headers={"Authorization": "Bearer nope"}).status_code == 401
+    assert _get(client, "/calibrations") == {"items": []}
+
+    status, out, err = cli("vehicles", "calibrate", VEHICLE, "--json")
+    assert status == 0, err
+    stored = json.loads(out)
+    assert (stored["version"], stored["positions"], stored["created_by"]) == (
+        1, ["front_left"], "ridewatch CLI")
+    assert _get(client, "/calibrations/1") == stored
+    assert set(stored["parameters"]) == {"k_t1", "c_1", "k_1", "m_s"}
+    assert stored["result"]["I_p"]["source"] == "prior"
+    assert stored["data_from"].startswith("2026-12-12T10:00:00")
+    # the second method: the pipeline and the calibration in process on the same samples
+    reference = load_profile(PROFILE)
+    pure = calibrate([r["front_left"] for r in analyse_stream(
+        _part(drive, HEALTHY_MIN), reference, ride=False).results], reference,
+        prior_ranges(PROFILE))
+    assert stored["windows"] == pure.windows >= 20
+    for name, value in pure.overrides().items():
+        assert stored["parameters"][name] == pytest.approx(value, rel=1e-3), name
+    # the damper, which what stays at the prior moves least, is found near the truth (how often
+    # the stated intervals cover it is tests/detectors/test_calibration.py's)
+    damper = stored["result"]["c_1"]
+    assert damper["ci_low"] <= car.c[0] <= damper["ci_high"]
+    assert abs(math.log(damper["value"] / car.c[0])) < 0.5 * abs(math.log(damper["reference"]
+                                                                          / car.c[0]))
+    # the baseline moved onto the calibration: its levels are the old ones over the shift
+    shift = stored["parameters"]["k_t1"] / reference.k_t[0]
+    after = _get(client, "/health")
+    level = after["corners"]["front_left"]["baseline"]["tyre_stiffness_ratio"]
+    assert level == pytest.approx(before["corners"]["front_left"]["baseline"][
+        "tyre_stiffness_ratio"] / shift, rel=1e-9)
+    assert abs(math.log(level)) < 0.05  # the calibration pooled the baseline's own windows
+    # cold-start warnings compare with the calibration now: the profile's spring, 27 % stiffer
+    # than this healthy car's, read as a weakened spring; the calibrated one does not
+    assert [(w["position"], w["parameter"], w["reference"])
+            for w in before["baseline"]["warnings"]] == [("front_left", "spring", "profile")]
+    assert after["baseline"]["warnings"] == []
+    # a recalibration needs windows analysed since: refused, naming the vehicle
+    again = client.post(url, headers=ADMIN)
+    assert again.status_code == 422 and again.json()["error"]["field"] == "vehicle_id"
+    assert "since calibration 1" in again.text
+
+    # the analysis after it uses it: the healthy windows read near 1, the fault is found
+    upload_all(client, token, _batches(drive, HEALTHY_MIN, MINUTES))
+    _analyse(settings)
+    h = _get(client, "/health")
+    fl = h["corners"]["front_left"]
+    assert fl["open_faults"] == ["tyre_under_inflation"]
+    faults = client.get(f"/api/v1/vehicles/{VEHICLE}/faults", headers=ADMIN).json()["items"]
+    (fault,) = faults
+    assert abs(fault["estimate"]["pressure_drop_pct"] - 35.0) < 8.0
+    onset = T0 + dt.timedelta(minutes=ONSET_MIN)
+    assert onset <= dt.datetime.fromisoformat(fault["detected_at"]) <= onset + dt.timedelta(
+        minutes=2)
+    with database.read() as session:  # the windows as stored: each relative to its reference
+        windows = session.scalars(select(AnalysisWindow).where(
+            AnalysisWindow.vehicle_id == VEHICLE, AnalysisWindow.usable)).all()
+    healthy = {k: [w.tyre_stiffness_ratio for w in windows if T0 + dt.timedelta(minutes=a)
+                   <= w.started_at < T0 + dt.timedelta(minutes=b)]
+               for k, (a, b) in {"before": (0.0, HEALTHY_MIN),
+                                 "after": (HEALTHY_MIN, ONSET_MIN)}.items()}
+    assert len(healthy["after"]) == 6
+    assert np.median(healthy["before"]) == pytest.approx(
+        before["corners"]["front_left"]["baseline"]["tyre_stiffness_ratio"], abs=0.05)
+    assert abs(math.log(np.median(healthy["after"]))) < 0.05  # now relative to the calibration
+
+    status, out, _ = cli("vehicles", "calibrations", VEHICLE, "--json")
+    assert status == 0 and [json.loads(line)["version"] for line in out.splitlines()] == [1]
+    status, out, _ = cli("vehicles", "calibrations", VEHICLE)
+    assert status == 0 and "front_left" in out
+
+
+def _part(stream: SensorStream, to_min: float) -> SensorStream:
+    return dataclasses.replace(stream, channels=tuple(
+        dataclasses.replace(c, samples=c.samples[:round(to_min * 60 * c.sample_rate_hz)])
+        for c in stream.channels))
+
+
