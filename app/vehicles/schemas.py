@@ -5,7 +5,7 @@ from __future__ import annotations
 import datetime as dt
 from typing import Annotated, Literal
 
-from pydantic import AwareDatetime, BaseModel, Field, model_validator
+from pydantic import AwareDatetime, BaseModel, Field, ValidationInfo, field_validator
 
 from app.schemas import Identifier, Position, Sensor, StrictModel, VehicleId
 from model.parameters import DEFAULT_PROFILE
@@ -95,11 +95,13 @@ class CalibrationIn(StrictModel):
     since: AwareDatetime | None = Field(None, description="Windows starting at or after.")
     until: AwareDatetime | None = Field(None, description="Windows ending at or before.")
 
-    @model_validator(mode="after")
-    def _ordered(self) -> CalibrationIn:
-        if self.since and self.until and self.until <= self.since:
+    @field_validator("until")
+    @classmethod
+    def _after_since(cls, until: dt.datetime | None, info: ValidationInfo) -> dt.datetime | None:
+        since = info.data.get("since")
+        if until is not None and since is not None and until <= since:
             raise ValueError("until must be after since")
-        return self
+        return until
 
 
 class CalibratedParameterOut(BaseModel):

@@ -14,12 +14,12 @@ import math
 import numpy as np
 import pytest
 from ingest_helpers import ADMIN, replay_settings, upload_all
-from sqlalchemy import select
+from sqlalchemy import select, update
 
 from app.analysis.config import WorkerSettings
 from app.analysis.worker import AnalysisWorker
 from app.core.db import Database
-from app.models import AnalysisWindow
+from app.models import AnalysisWindow, ReanalysisJob
 from app.tools.bench.calibration import off_profile_car
 from app.tools.gateway_sim import stream_batches
 from detectors.calibration import calibrate, prior_ranges
@@ -173,3 +173,40 @@ def _part(stream: SensorStream, to_min: float) -> SensorStream:
         for c in stream.channels))
 
 
+
+
+def test_calibration_refusals_name_their_cause(client, monkeypatch):
+    """No analysed windows yet: 422 naming the vehicle; a span out of order or without a time
+    zone: 422 naming it; an unknown vehicle or version: 404; an unfinished re-analysis of the
+    vehicle, or a decommissioned one: 409 naming the vehicle; reading them is a reader's."""
+    monkeypatch.setenv("RIDEWATCH_REANALYSIS_IN_PROCESS", "false")  # the job stays queued
+    client.post("/api/v1/vehicles", headers=ADMIN, json={
+        "vehicle_id": VEHICLE, "profile": PROFILE, "nodes": NODES})
+    url = f"/api/v1/vehicles/{VEHICLE}/calibrations"
+
+    def refused(status: int, field: str, **kwargs) -> str:
+        response = client.post(url, headers=ADMIN, **kwargs)
+        assert response.status_code == status, response.text
+        assert response.json()["error"]["field"] == field
+        return response.json()["error"]["message"]
+
+    assert "needs 20 usable windows" in refused(422, "vehicle_id")
+    refused(422, "until", json={"until": "2026-12-12T10:00:00"})
+    refused(422, "until", json={"since": "2026-12-12T11:00:00Z",
+                                "until": "2026-12-12T10:00:00Z"})
+    refused(422, "window", json={"window": 3})
+    assert client.post("/api/v1/vehicles/nope/calibrations", headers=ADMIN).status_code == 404
+    assert _get(client, "/calibrations/7", 404)["error"]["field"] == "version"
+    assert _get(client, "/calibrations/0", 422)["error"]["field"] == "path.version"
+    job = client.post("/api/v1/reanalysis", headers=ADMIN, json={"vehicles": [VEHICLE]})
+    assert job.status_code == 202, job.text
+    assert f"job {job.json()['job_id']}" in refused(409, "vehicle_id")
+    with Database.from_url(client.app.state.settings.database_url).write() as session:
+        session.execute(update(ReanalysisJob).values(status="failed"))
+    client.post(f"/api/v1/vehicles/{VEHICLE}/decommission", headers=ADMIN)
+    assert "decommissioned" in refused(409, "vehicle_id")
+    reader = client.post("/api/v1/credentials", headers=ADMIN, json={"role": "reader"})
+    assert reader.status_code == 201, reader.text
+    read = {"Authorization": f"Bearer {reader.json()['token']}"}
+    assert client.get(url, headers=read).json() == {"items": []}
+    assert client.post(url, headers=read).status_code == 403

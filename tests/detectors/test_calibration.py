@@ -321,3 +321,15 @@ def test_calibrations_apply_per_corner_and_scalar():
         assert true_value(applied, name) == pytest.approx(cal.parameters[name].value)
     assert applied.m_u == reference.m_u and applied.k_t[1:] == reference.k_t[1:]
     assert set(cal.shifts()) == {"front_left"} and set(CORNERS) > set(cal.positions)
+
+
+def test_a_wheel_hop_above_15_hz_is_found_where_the_quarter_car_puts_it():
+    """A generic car with a stiff tyre (k_t twice the class's) hops above 15 Hz, where the
+    peak search once ran off its grid: the peak lies within 10 % of the wheel's frequency on a
+    fixed body, sqrt((k + k_t) / m_u) / 2 pi (16.2 Hz)."""
+    from detectors.identification import corner_peaks
+    params = load_profile(PROFILE, {"k_t1": 420_000.0})
+    on_fixed_body = math.sqrt((params.k[0] + params.k_t[0]) / params.m_u[0]) / (2 * math.pi)
+    assert on_fixed_body > 15.0
+    frequency_hz, _, _ = corner_peaks(params, "front_left")["wheel_hop"]
+    assert frequency_hz == pytest.approx(on_fixed_body, rel=0.1)
