@@ -12,13 +12,13 @@ from app.cli.options import bounded
 #: The benchmarks, each a module of app.tools.bench by that name (imported only to run it, so
 #: that building the command line loads no tooling).
 BENCHMARKS = ("model", "kalman", "ingest", "detectors", "reanalysis", "dashboard", "scenarios",
-              "load")
+              "load", "calibration")
 #: Size options of benchmarks; each is passed on to the benchmarks whose run() takes it.
 BENCH_SIZES = {"vehicles": (bounded(0, 100_000, integer=True),
                             "scenarios: vehicles per fault kind and size"),
                "hours": (bounded(0.0, 100_000.0, "h"), "scenarios: healthy vehicle-hours"),
                "runs": (bounded(0, 100_000, integer=True),
-                        "scenarios --statistical: runs per fault case"),
+                        "scenarios --statistical, calibration: runs per fault case"),
                "simulators": (str, "scenarios --statistical: second,project (both by default)"),
                "minutes": (bounded(0.0, 10_000.0, "min"), "load: minutes of sustained uploads"),
                "gateways": (bounded(0, 10_000, integer=True), "load: simulated gateways")}

@@ -175,12 +175,12 @@ def _second_batch(jobs: list[tuple[FaultCase | None, int, str]]) -> list[Outcome
     return out
 
 
-def _project_vehicle(job: tuple[FaultCase | None, int, str]) -> list[Outcome]:
-    """One vehicle of the project's simulator (app.tools.gateway_sim's random drives)."""
+def project_drive(case: FaultCase | None, seed: int, params):
+    """(stream, time grid s, driving s on it, onset s or None) of one drive of the project's
+    simulator (app.tools.gateway_sim's random drives) by the car of ``params``, with the case's
+    fault at the front left."""
     from app.tools.bench.scenarios import random_spec
     from app.tools.gateway_sim import FaultEvent, simulate
-    from model.parameters import CORNERS, Faults, apply_faults, load_profile
-    case, seed, _ = job
     rng = np.random.default_rng(seed)
     spec = random_spec(HEALTHY_DRIVE_MIN if case is None else 40.0, rng,
                        (1000.0, 500.0)[seed % 2], seed)
@@ -194,6 +194,13 @@ def _project_vehicle(job: tuple[FaultCase | None, int, str]) -> list[Outcome]:
                               driving, grid))
         spec = dataclasses.replace(spec, minutes=end / 60.0, faults=(
             FaultEvent(case.parameter.short, case.size_pct, onset / 60.0),))
+    return simulate(spec, params), grid, driving, onset
+
+
+def _project_vehicle(job: tuple[FaultCase | None, int, str]) -> list[Outcome]:
+    """One vehicle of the project's simulator (:func:`project_drive`)."""
+    from model.parameters import CORNERS, Faults, apply_faults, load_profile
+    case, seed, _ = job
     params = load_profile()
     if case is None or case.offset_pct:  # a car off its profile at every corner
         rng_offset = np.random.default_rng(seed + 3)
@@ -201,7 +208,7 @@ def _project_vehicle(job: tuple[FaultCase | None, int, str]) -> list[Outcome]:
         scale = lambda: {p: float(rng_offset.uniform(1 - limit, 1 + limit)) for p in CORNERS}  # noqa: E731
         params = apply_faults(params, Faults(tyre_stiffness_scale=scale(), damper_scale=scale(),
                                              spring_scale=scale()))
-    stream = simulate(spec, params)
+    stream, grid, driving, onset = project_drive(case, seed, params)
     return [_outcome("project", case, _analyse(stream), grid, driving, onset)]
 
 
