@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from app.tools.bench.calibration import off_profile_car
 from detectors.calibration import (
     MIN_WINDOWS,
     CalibrationError,
@@ -35,7 +36,6 @@ from model.parameters import (
     Faults,
     VehicleParameters,
     load_profile,
-    scale_parameters,
 )
 from model.sensors import Phase, RoadSegment, simulate_drive
 from tests.support import second_sim as ss
@@ -48,17 +48,9 @@ FITTED = {"k_t1": "k_t", "c_1": "c", "k_1": "k", "m_s": "m_s"}
 
 def true_car(seed: int) -> VehicleParameters:
     """A car registered as ``PROFILE`` that is not its nominal car: every parameter the nodes
-    do not observe drawn (log-uniform) within the class's plausible range, and the four they do
-    observe 20-30 % off the profile, up or down."""
-    rng = np.random.default_rng(seed)
-    ranges = prior_ranges(PROFILE)
-    held = {n: float(np.exp(rng.uniform(*np.log(band)))) for n, band in ranges.items()
-            if n not in FITTED and band[0] > 0}
-    off = {n: 1.0 + float(rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 0.3)) for n in FITTED}
-    car = load_profile(PROFILE, held)
-    return scale_parameters(car, {"k_t": {"front_left": off["k_t1"]},
-                                  "c": {"front_left": off["c_1"]},
-                                  "k": {"front_left": off["k_1"]}, "m_s": off["m_s"]})
+    do not observe within the class's plausible range, the four they do 20-30 % off
+    (:func:`app.tools.bench.calibration.off_profile_car`)."""
+    return off_profile_car(seed, PROFILE)
 
 
 def true_value(car: VehicleParameters, name: str) -> float:
@@ -126,12 +118,12 @@ def coverage(pairs) -> tuple[int, int, list[str]]:
 def test_project_simulator_cars_are_recovered_within_their_stated_intervals():
     """Six cars of the class, 20-30 % off the profile where the nodes see and anywhere within
     the class elsewhere; each calibrated from 15 minutes of driving against the nominal profile.
-    Seen: 24 of 24 intervals cover the truth, while the pooled (statistical) stds alone, 0.4-2.5 %,
-    would cover 2: the held parameters' allowance (5-50 %; the wheelbase split and the unsprung
+    Seen: 24 of 24 intervals cover the truth, while the pooled (statistical) stds alone, 0.2-2.5 %,
+    would cover 1: the held parameters' allowance (5-50 %; the wheelbase split and the unsprung
     mass move k_t, k and m_s most) is what makes the stated intervals honest. The calibrated
-    values are nearer the truth than the profile (mean log error 0.13 against 0.27), the damper
-    within 12 % in every car, but k_t, k and m_s of a car far inside its class's range can end
-    farther off than the profile was (one car in six): what the nodes cannot see bounds them."""
+    values are nearer the truth than the profile (mean log error 0.14 against 0.27), the damper
+    within 12 % in every car, but k_t, k or m_s can end farther off than the profile was (on
+    two cars of six): what the nodes cannot see bounds them."""
     reference = load_profile(PROFILE)
     pairs = []
     for seed in range(6):
@@ -169,7 +161,8 @@ def test_second_simulator_cars_are_recovered_within_their_stated_intervals():
 @pytest.mark.slow
 def test_the_pooled_std_falls_as_one_over_the_root_of_the_windows():
     """A stationary drive (60 km/h, one class C road): the pooled std of 40 windows is half
-    that of the first 10 (1/sqrt(4)), within the scatter of the windows' own stds."""
+    that of the first 10 (1/sqrt(4)) within 30 %. Seen: 2.14 (k_t), 2.48 (c), 2.34 (m_s) times
+    smaller; the between-window scatter tau is estimated again from each set."""
     reference = load_profile(PROFILE)
     car = true_car(7)
     stream = simulate_drive(car, 1200.0, 60.0, roads=(RoadSegment(0.0, "C", 2.0, 7),),
@@ -290,6 +283,14 @@ def test_rereferencing_leaves_every_decision_as_it_was():
     rest = _part(stream, 840.0, 1200.0)
     plain = analyse_stream(rest, reference, first.state, first.warm_start, ride=False)
     moved = rereference(first.state, cal.shifts())
+    for key, chain in first.state.chains.items():  # every deviation from the baseline kept
+        position, name = key.split("/")
+        old, new = (state.baseline.levels[position][name].log_ratio
+                    for state in (first.state, moved))
+        recent = [(sum(r[2] for r in c.recent[-n:]) / sum(r[1] for r in c.recent[-n:]))
+                  for c in (chain, moved.chains[key]) for n in (1, len(chain.recent))]
+        assert recent[0] - old == pytest.approx(recent[2] - new, abs=1e-12)
+        assert recent[1] - old == pytest.approx(recent[3] - new, abs=1e-12)
     after = analyse_stream(rest, calibrated, moved, first.warm_start, ride=False)
     opened = [[(f.kind, f.detected_at_s) for s in a.steps for f in s.opened]
               for a in (plain, after)]
