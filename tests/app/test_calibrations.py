@@ -165,6 +165,11 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
     assert status == 0 and [json.loads(line)["version"] for line in out.splitlines()] == [1]
     status, out, _ = cli("vehicles", "calibrations", VEHICLE)
     assert status == 0 and "front_left" in out
+    status, out, _ = cli("vehicles", "calibrations", VEHICLE, "--version", "1")
+    assert status == 0 and out.startswith(f"{VEHICLE} calibration 1: {stored['windows']} windows")
+    assert all(name in out for name in stored["parameters"])
+    status, _, err = cli("vehicles", "calibrations", VEHICLE, "--version", "2")
+    assert status == 2 and "no calibration 2" in err
 
 
 def _part(stream: SensorStream, to_min: float) -> SensorStream:

@@ -334,3 +334,24 @@ def test_a_wheel_hop_above_15_hz_is_found_where_the_quarter_car_puts_it():
     assert on_fixed_body > 15.0
     frequency_hz, _, _ = corner_peaks(params, "front_left")["wheel_hop"]
     assert frequency_hz == pytest.approx(on_fixed_body, rel=0.1)
+
+
+def test_corners_are_fitted_each_and_the_sprung_mass_pooled_over_them():
+    """Windows at the front left (30) and rear right (25): each corner's k_t, c, k are its
+    own windows' pool, m_s pools all 55, a corner with fewer than the minimum (front right, 5)
+    stays at the prior, and neither fitted corner's parameters are held for the other."""
+    reference = load_profile(PROFILE)
+    results = (_synthetic_results(reference, 30)
+               + [dataclasses.replace(r, position="rear_right")
+                  for r in _synthetic_results(reference, 25, log_tyre=math.log(1.2))]
+               + [dataclasses.replace(r, position="front_right")
+                  for r in _synthetic_results(reference, 5)])
+    cal = calibrate(results, reference, prior_ranges(PROFILE))
+    assert cal.positions == ("front_left", "rear_right") and cal.windows == 55
+    assert cal.parameters["k_t4"].value == pytest.approx(1.2 * reference.k_t[3], rel=0.03)
+    assert cal.parameters["k_t1"].value == pytest.approx(reference.k_t[0], rel=0.03)
+    assert cal.parameters["k_t2"].source == "prior" and cal.parameters["m_s"].n_windows == 55
+    assert set(cal.shifts()) == {"front_left", "rear_right"}
+    held = held_names(reference, cal.positions)
+    assert not {"k_t1", "c_1", "k_1", "k_t4", "c_4", "k_4", "m_s"} & set(held)
+    assert {"k_t2", "m_u1", "m_u4", "I_p", "l1"} <= set(held)
