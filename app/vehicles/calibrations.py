@@ -6,7 +6,8 @@ and stores version N + 1, in one transaction:
 1. the windows: the active version's, within the asked span, and analysed against the vehicle's
    current parameters (after its latest calibration): a window's ratios are relative to the
    parameters in force when it was analysed, so windows of different references are never
-   pooled (a recalibration needs drives since the last one);
+   pooled (a recalibration needs drives since the last one); the latest :data:`MAX_WINDOWS`
+   of them, which bounds the request's reads;
 2. the detector state (its row locked on PostgreSQL; SQLite serialises writers) is
    re-referenced to the calibrated parameters (:func:`detectors.calibration.rereference`:
    exact for the parameters the fit scales, every decision stays as it was) and stored with
@@ -48,6 +49,11 @@ from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
 from detectors.windows import SENSORS
 
+#: Windows a calibration pools at most, the latest in its span: 20 hours of driving at one
+#: corner, or 5 at four, where the pooled std has long stopped mattering against what the held
+#: parameters allow (detectors.calibration).
+MAX_WINDOWS = 2400
+
 
 def calibrate(session: Session, vehicle_id: str, body: CalibrationIn,
               created_by: str | None) -> CalibrationOut:
@@ -63,7 +69,7 @@ def calibrate(session: Session, vehicle_id: str, body: CalibrationIn,
     latest = repository.latest_calibration(session, vehicle_id)
     rows = [] if record is None else repository.calibration_windows(
         session, vehicle_id, record.detector_version, body.since, body.until,
-        latest.created_at if latest else None)
+        latest.created_at if latest else None, MAX_WINDOWS)
     channels = set(analysis.corner_channels(session, vehicle_id))
     sensors = {p: tuple(s for s in SENSORS if (s, p) in channels) for _, p in channels if p}
     reference = vehicle_parameters(session, vehicle_id)

@@ -97,9 +97,9 @@ def insert_calibration(session: Session, values: dict) -> bool:
 
 def calibration_windows(session: Session, vehicle_id: str, version: str,
                         since: dt.datetime | None, until: dt.datetime | None,
-                        analysed_after: dt.datetime | None) -> list[AnalysisWindow]:
-    """The vehicle's usable windows of ``version`` within [since, until], analysed after
-    ``analysed_after`` (None: any), by start."""
+                        analysed_after: dt.datetime | None, limit: int) -> list[AnalysisWindow]:
+    """The vehicle's latest ``limit`` usable windows of ``version`` within [since, until],
+    analysed after ``analysed_after`` (None: any), by start."""
     w = AnalysisWindow
     stmt = select(w).where(w.vehicle_id == vehicle_id, w.detector_version == version, w.usable)
     if since is not None:
@@ -108,4 +108,5 @@ def calibration_windows(session: Session, vehicle_id: str, version: str,
         stmt = stmt.where(w.ended_at <= until)
     if analysed_after is not None:
         stmt = stmt.where(w.analysed_at > analysed_after)
-    return list(session.scalars(stmt.order_by(w.started_at, w.position)))
+    latest = session.scalars(stmt.order_by(w.started_at.desc(), w.position).limit(limit))
+    return list(reversed(list(latest)))

@@ -22,6 +22,7 @@ from app.core.db import Database
 from app.models import AnalysisWindow, ReanalysisJob
 from app.tools.bench.calibration import off_profile_car
 from app.tools.gateway_sim import stream_batches
+from app.vehicles import repository
 from detectors.calibration import calibrate, prior_ranges
 from detectors.pipeline import analyse_stream
 from model.parameters import Faults, load_profile
@@ -149,6 +150,11 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
     onset = T0 + dt.timedelta(minutes=ONSET_MIN)
     assert onset <= dt.datetime.fromisoformat(fault["detected_at"]) <= onset + dt.timedelta(
         minutes=2)
+    with database.read() as session:  # a calibration reads the latest windows, at most a limit
+        latest = repository.calibration_windows(session, VEHICLE, h["detector_version"], None,
+                                                None, None, limit=5)
+        assert [w.ended_at for w in latest] == [T0 + dt.timedelta(seconds=30 * k)
+                                                for k in range(34, 39)]
     with database.read() as session:  # the windows as stored: each relative to its reference
         windows = session.scalars(select(AnalysisWindow).where(
             AnalysisWindow.vehicle_id == VEHICLE, AnalysisWindow.usable)).all()
