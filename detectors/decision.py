@@ -24,10 +24,14 @@ to every y. A fault is a *loss* of stiffness or damping, so every rule is one-si
   Sherman-Morrison the likelihood ratio of a shift delta, maximised over delta, is
   ``zeta_L^2 / 2`` (the baseline's error enters once, not as a margin on every window). L = 1
   is the one-window (Shewhart) test: alarm when ``zeta_1 < -h_1``; longer runs alarm when
-  ``min_{L >= 2} zeta_L < -h_L``. A step of d window-stds stands ``d sqrt(L) / sqrt(1 + L
-  sigma_b^2 / s^2)`` out after L windows: a 20 % under-inflation (about 3.5 stds a window on
-  clean data) passes in three windows, where the CUSUM, whose increment is capped at
-  ``Z_CLIP - k_n`` a window, takes five. The lengths grow by at most 1.5, so a run of any length
+  ``min_{L >= 2} zeta_L < -h_L``, with each window's y clipped to ``+-Z_CLIP s_i`` as in the
+  CUSUM: a window that alone nearly passes h_1 must not carry a run with one ordinary window
+  (the one-window test has a margin for the tail of a single window's error, the runs' Gaussian
+  thresholds have none; clipping only thins the sums' tails, so their bound still holds). A
+  step of d window-stds stands ``d sqrt(L) / sqrt(1 + L sigma_b^2 / s^2)`` out after L windows:
+  a 20 % under-inflation (about 3.5 stds a window on clean data) passes in three windows, where
+  the CUSUM, whose increment is capped at ``Z_CLIP - k_n`` a window, takes five. The lengths
+  grow by at most 1.5, so a run of any length
   m is within a factor 1.5 of a tested one, which keeps at least ``sqrt(1 / 1.5)`` = 82 % of its
   zeta; the longest, 128 windows, is an hour of data.
 
@@ -199,7 +203,7 @@ class Fault:
 @dataclass(frozen=True)
 class Chain:
     """CUSUM and scan state of one corner and parameter; ``run_*`` accumulate since the run
-    started, ``recent`` holds the scan's windows (start, w = 1/s^2, w x) while no fault is open."""
+    started, ``recent`` holds the scan's windows (start, w = 1/s^2, x) while no fault is open."""
 
     s: float = 0.0
     run_start_s: float | None = None
@@ -311,10 +315,12 @@ def _scan_alarm(recent: tuple[tuple[float, float, float], ...], level: Parameter
     """The run length L of ``SCAN_LENGTHS`` whose zeta_L (module docstring) is furthest past its
     threshold, or None when none is past."""
     w = np.array([r[1] for r in reversed(recent)])
-    wx = np.array([r[2] for r in reversed(recent)])
+    y = np.array([r[2] for r in reversed(recent)]) - level.log_ratio
+    y_clipped = np.clip(y, -Z_CLIP / np.sqrt(w), Z_CLIP / np.sqrt(w))
     lengths = np.array([n for n in SCAN_LENGTHS if n <= w.size])
-    a, b = np.cumsum(w)[lengths - 1], np.cumsum(wx)[lengths - 1]
-    zeta = (b / a - level.log_ratio) / np.sqrt(1.0 / a + level.std**2)
+    a, b = np.cumsum(w)[lengths - 1], np.cumsum(w * y_clipped)[lengths - 1]
+    zeta = (b / a) / np.sqrt(1.0 / a + level.std**2)
+    zeta[0] = y[0] / np.sqrt(1.0 / w[0] + level.std**2)  # one window: unclipped
     margin = zeta + np.array([limits.scan_limit(int(n)) for n in lengths])
     worst = int(np.argmin(margin))
     return int(lengths[worst]) if margin[worst] < 0.0 else None
@@ -344,7 +350,7 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
             resolved = dataclasses.replace(fault, status="resolved", resolved_at_s=result.end_s)
             return Chain(), resolved, "resolved"
         return dataclasses.replace(run, resolve=resolve, fault=fault), fault, "updated"
-    recent = (chain.recent + ((result.start_s, w, w * x),))[-SCAN_LENGTHS[-1]:]
+    recent = (chain.recent + ((result.start_s, w, x),))[-SCAN_LENGTHS[-1]:]
     k = K_REF + 2 * level.std / s
     s_new = max(0.0, float(chain.s - z - k))
     trace = (chain.trace + (s_new,))[-TRACE_WINDOWS:]
@@ -355,7 +361,7 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
         # an onset holds part of the change, too little to be one of the L
         start = min(recent[-length][0], cusum_start if s_new > 0.0 else np.inf)
         run = Chain(s=s_new, run_start_s=start, run_sum_w=sum(r[1] for r in recent[-length:]),
-                    run_sum_wx=sum(r[2] for r in recent[-length:]), run_windows=length,
+                    run_sum_wx=sum(r[1] * r[2] for r in recent[-length:]), run_windows=length,
                     trace=trace, recent=recent)
     elif s_new == 0.0:
         return Chain(recent=recent), None, None

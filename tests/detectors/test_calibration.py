@@ -287,7 +287,7 @@ def test_rereferencing_leaves_every_decision_as_it_was():
         position, name = key.split("/")
         old, new = (state.baseline.levels[position][name].log_ratio
                     for state in (first.state, moved))
-        recent = [(sum(r[2] for r in c.recent[-n:]) / sum(r[1] for r in c.recent[-n:]))
+        recent = [(sum(r[1] * r[2] for r in c.recent[-n:]) / sum(r[1] for r in c.recent[-n:]))
                   for c in (chain, moved.chains[key]) for n in (1, len(chain.recent))]
         assert recent[0] - old == pytest.approx(recent[2] - new, abs=1e-12)
         assert recent[1] - old == pytest.approx(recent[3] - new, abs=1e-12)

@@ -183,6 +183,21 @@ def test_scan_finds_a_step_when_its_closed_form_passes_and_sizes_it_from_its_run
     assert fault.estimate["ratio_to_baseline"] == pytest.approx(np.exp(-d * s), rel=1e-12)
 
 
+def test_one_outlying_window_does_not_carry_a_run_with_an_ordinary_one():
+    """A window at -5.0 window-stds (just short of the one-window threshold, 5.21) then one at
+    -2.8: their mean stands 5.4 out, past the runs' 5.26, but each window's deviation enters
+    the runs clipped to Z_CLIP = 4 stds, as in the CUSUM, so the pair stands (4 + 2.8) / sqrt(2)
+    = 4.7 out and raises nothing; two windows at -4.5 (a real step) still do (6.2)."""
+    s, params = 0.04, load_profile()
+    for levels, expected in (([-5.0, -2.8], []), ([-4.5, -4.5], [1])):
+        state, opened = _ready_state(0.005), []
+        for n, d in enumerate(levels):
+            out = step(state, {"front_left": _result(WINDOW_S * n, d * s, s)}, WINDOW_S, params)
+            state = out.state
+            opened += [n for _ in out.opened]
+        assert opened == expected
+
+
 def test_two_outlying_windows_do_not_resolve_a_fault_that_four_returned_ones_do():
     """A 35 % fault (6 window-stds) raised, then two windows back at the baseline amid windows at
     the fault's level: each adds at most RESOLVE_CLIP = 2 to the resolution's log-odds (4.6 <
