@@ -64,3 +64,15 @@ def test_the_bench_finds_the_second_simulator_of_its_source_checkout():
     simulator, adapter = _second_sim()
     assert simulator is second_sim
     assert adapter.__name__ == "tests.support.second_sim_stream"
+
+
+def test_the_statistical_bench_takes_its_first_seed_from_the_command_line(capsys):
+    """`ridewatch bench scenarios --statistical --seed N` reports from seed N (a fresh set of
+    seeds for a report after development); without --seed from 10 000."""
+    from app.cli.bench import run_bench
+    for seed, expected in ((20_000, 20_000), (None, 10_000)):
+        sizes = {} if seed is None else {"seed": seed}
+        figures = run_bench("scenarios", statistical=True, runs=0, hours=0.0,
+                            simulators="project", **sizes)
+        assert figures["seed"] == expected and figures["simulators"] == {}
+    capsys.readouterr()

@@ -182,15 +182,18 @@ def table(results: list[tuple[Case, dict]]) -> dict:
             "false_alarms_per_vehicle_hour": alarms / hours if hours else None}
 
 
-def run(json_output: bool = False, vehicles: int = 3, hours: float | None = None, seed: int = 1,
-        statistical: bool = False, runs: int = 20, simulators: str = "second,project") -> dict:
+def run(json_output: bool = False, vehicles: int = 3, hours: float | None = None,
+        seed: int | None = None, statistical: bool = False, runs: int = 20,
+        simulators: str = "second,project") -> dict:
     """Over HTTP (module docstring), or ``statistical``: app.tools.bench.statistics, in process, on
-    both simulators (``runs`` per case, ``hours`` healthy vehicle-hours on each)."""
+    both simulators (``runs`` per case, ``hours`` healthy vehicle-hours on each, seeds from
+    ``seed``: 10 000 by default, clear of the development's)."""
     if statistical:
         from app.tools.bench import statistics
         return statistics.run(json_output, runs=runs, hours=50.0 if hours is None else hours,
-                              seed=10_000 if seed == 1 else seed, simulators=simulators)
+                              seed=10_000 if seed is None else seed, simulators=simulators)
     hours = 4.0 if hours is None else hours
+    seed = 1 if seed is None else seed
     from app.core import migrations
     from app.core.config import Settings
     from app.main import create_app
