@@ -27,13 +27,14 @@ to every y. A fault is a *loss* of stiffness or damping, so every rule is one-si
   ``min_{L >= 2} zeta_L < -h_L``, with each window's y clipped to ``+-Z_CLIP s_i`` as in the
   CUSUM: a window that alone nearly passes h_1 must not carry a run with one ordinary window
   (the one-window test has a margin for the tail of a single window's error, the runs' Gaussian
-  thresholds have none; clipping only thins the sums' tails, so their bound still holds). A
+  thresholds have none; clipping thins the sums' tails, so their bound holds up to terms in
+  ``P(|y_i| > 4 s_i)``). A
   step of d window-stds stands ``d sqrt(L) / sqrt(1 + L sigma_b^2 / s^2)`` out after L windows:
   a 20 % under-inflation (about 3.5 stds a window on clean data) passes in three windows, where
-  the CUSUM, whose increment is capped at ``Z_CLIP - k_n`` a window, takes five. The lengths
-  grow by at most 1.5, so a run of any length
-  m is within a factor 1.5 of a tested one, which keeps at least ``sqrt(1 / 1.5)`` = 82 % of its
-  zeta; the longest, 128 windows, is an hour of data.
+  the CUSUM, whose increment is capped at ``Z_CLIP - k_n`` a window, takes five. From 2 on the
+  lengths grow by at most 1.5, so a run of any length m is within a factor 1.5 of a tested one,
+  which keeps at least ``sqrt(1 / 1.5)`` = 82 % of its zeta; the longest, 128 windows, is an
+  hour of data.
 
 **False-alarm budget and thresholds.** ``FALSE_ALARMS_PER_1000_H`` = B = 1 false alarm per
 1000 vehicle-hours, shared by the vehicle's C chains, ``CHAINS_PER_CORNER`` = 3 per monitored
@@ -57,9 +58,9 @@ false-alarm rate is at most the sum):
 * Longer runs: the same p, split evenly (Bonferroni) over the 13 lengths ``L >= 2``:
   ``h_L = Phi^-1(1 - p / 13)`` (5.26 at C = 3, 5.51 at C = 12). Every chain-window raises at
   most one alarm, so bounding each window's exceedance bounds the rate however strongly the
-  zeta_L are correlated (adjacent lengths by ``sqrt(2/3)`` to ``sqrt(1/2)``, so the bound is
-  close: tests/detectors measures it). No tail margin: a mean over two or more windows has a
-  thinner tail than one window.
+  zeta_L are correlated (adjacent lengths from 2 on by ``sqrt(2/3)`` to ``sqrt(3/4)``, so the
+  bound is close: tests/detectors measures it). No tail margin: a mean over two or more windows
+  has a thinner tail than one window.
 
 With ``WINDOW_S`` = 30 s a 35 % under-inflation (-24 % of k_t, about 6 s_n) passes h_1 in the
 first whole window after its onset most of the time and the two-window scan in the next:
@@ -117,7 +118,7 @@ FULL_CAR_CHAINS = 4 * CHAINS_PER_CORNER
 #: The budget's shares (module docstring): the CUSUM, the one-window test, the scan's longer runs.
 CUSUM_SHARE = ONE_WINDOW_SHARE = SCAN_SHARE = 1.0 / 3.0
 ONE_WINDOW_TAIL_MARGIN = 10.0
-#: Run lengths (windows) of the scan, each at most 1.5 times the one before.
+#: Run lengths (windows) of the scan, from 2 on each at most 1.5 times the one before.
 SCAN_LENGTHS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128)
 K_REF = 0.5
 Z_CLIP = 4.0
@@ -151,7 +152,6 @@ def exceedance_probability(false_alarms_per_1000_h: float = FALSE_ALARMS_PER_100
 
 def one_window_threshold(margin: float = ONE_WINDOW_TAIL_MARGIN, **budget) -> float:
     """h_1 = Phi^-1(1 - p / margin) (module docstring); ``budget``: exceedance_probability's."""
-    budget.setdefault("share", ONE_WINDOW_SHARE)
     return float(-scipy.stats.norm.ppf(exceedance_probability(**budget) / margin))
 
 
@@ -171,6 +171,7 @@ class Thresholds:
     scan: float
 
     def scan_limit(self, length: int) -> float:
+        """The threshold of the scan's run of ``length`` windows."""
         return self.one_window if length == 1 else self.scan
 
 
@@ -202,8 +203,9 @@ class Fault:
 
 @dataclass(frozen=True)
 class Chain:
-    """CUSUM and scan state of one corner and parameter; ``run_*`` accumulate since the run
-    started, ``recent`` holds the scan's windows (start, w = 1/s^2, x) while no fault is open."""
+    """CUSUM and scan state of one corner and parameter: ``run_*`` accumulate the size's windows
+    (a CUSUM run's since it started, a scan alarm's L windows, then every window while the fault
+    is open); ``recent`` holds the scan's windows (start, w = 1/s^2, x) while no fault is open."""
 
     s: float = 0.0
     run_start_s: float | None = None
@@ -379,7 +381,7 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
                   detected_at_s=result.end_s, resolved_at_s=None,
                   estimate=_estimate(name, mean - level.log_ratio, d_std, params),
                   evidence=_evidence(name, baseline, position, result, mean))
-    return dataclasses.replace(run, fault=fault), fault, "opened"
+    return dataclasses.replace(run, fault=fault, recent=()), fault, "opened"
 
 
 def step(state: DetectorState, results: Mapping[str, CornerIdentification], moving_s: float,

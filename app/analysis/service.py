@@ -20,7 +20,7 @@ from detectors.version import DETECTOR_VERSION
 def reset_baseline(session: Session, vehicle_id: str) -> VehicleHealth:
     """Learn the baseline again from the next 10 minutes of moving data (from analyzed_through).
 
-    The CUSUM chains start afresh and the vehicle's open faults are resolved
+    The decision chains start afresh and the vehicle's open faults are resolved
     (``resolution: baseline_reset``, at the analysed data time). The state's revision rises, so
     a worker step computed on the old state is dropped and redone.
     """

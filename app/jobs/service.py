@@ -5,7 +5,7 @@
 vehicle's *active version* is its detector state row's ``detector_version``: the online worker
 writes under it and the health and faults queries read it (:mod:`app.analysis.readback`).
 
-**Tasks.** A vehicle is one task (its baseline and CUSUM chains are sequential in data time). A
+**Tasks.** A vehicle is one task (its baseline and decision chains are sequential in data time). A
 task carries keys only (database URL, job id, vehicle id) and reads its data itself, in chunks of
 ``CHUNK_WINDOWS`` windows planned exactly as the online worker plans them
 (:func:`app.analysis.assembly.plan_runs`) and analysed by the online worker's own step
@@ -17,7 +17,7 @@ redone after a crash rewrites the same rows.
 
 **Start state.** Without ``since`` the task replays the vehicle's data from its first batch with
 a fresh state (the baseline is learned from the first 10 minutes of moving data, as online).
-From ``since`` on, the baseline in use is kept (if it is ready) with fresh CUSUM chains;
+From ``since`` on, the baseline in use is kept (if it is ready) with fresh decision chains;
 ``rebaseline`` learns it again from ``since``.
 
 **Lease.** A running job is held by one runner (``runner``), which renews ``heartbeat_at`` every

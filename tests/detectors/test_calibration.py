@@ -284,6 +284,8 @@ def test_rereferencing_leaves_every_decision_as_it_was():
     plain = analyse_stream(rest, reference, first.state, first.warm_start, ride=False)
     moved = rereference(first.state, cal.shifts())
     for key, chain in first.state.chains.items():  # every deviation from the baseline kept
+        if not chain.recent:  # a chain with its fault open keeps no scan windows
+            continue
         position, name = key.split("/")
         old, new = (state.baseline.levels[position][name].log_ratio
                     for state in (first.state, moved))

@@ -125,7 +125,8 @@ def test_scan_bonferroni_bound_holds_and_is_close_by_monte_carlo():
     """At a budget 1000 times the real one (h_L ~ 3.8, so that exceedances are countable), the
     per-window probability that any length L >= 2 passes h_L, on independent N(0, 1) windows,
     is at most the share's p (the bound the thresholds are built on) and not far below it
-    (the lengths' zeta are correlated by sqrt(2/3) to sqrt(1/2): Bonferroni is nearly tight)."""
+    (adjacent lengths' zeta are correlated by sqrt(2/3) to sqrt(3/4): Bonferroni is nearly
+    tight)."""
     rng = np.random.default_rng(5)
     budget = {"false_alarms_per_1000_h": 1000.0, "chains": CHAINS_PER_CORNER}
     h_scan = scan_threshold(**budget)
