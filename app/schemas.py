@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import datetime as dt
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints
+from pydantic import AfterValidator, AwareDatetime, BaseModel, ConfigDict, Field, StringConstraints
 
 Sensor = Literal["accelerometer", "tyre_pressure", "speed"]
 Position = Literal["front_left", "front_right", "rear_left", "rear_right"]
@@ -16,6 +17,20 @@ Identifier = Annotated[str, StringConstraints(strict=True, min_length=1, max_len
 #: A vehicle id, also used in URLs.
 VehicleId = Annotated[str, StringConstraints(strict=True, min_length=1, max_length=64,
                                              pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$")]
+
+
+
+def in_utc(value: dt.datetime) -> dt.datetime:
+    """The time in UTC; one that UTC cannot hold (year 1 east of Greenwich, 9999 west) is
+    refused here rather than by the database driver."""
+    try:
+        return value.astimezone(dt.UTC)
+    except OverflowError:
+        raise ValueError("out of the range of UTC date-times (years 1-9999)") from None
+
+
+#: A date-time with a time zone, in UTC.
+UtcDatetime = Annotated[AwareDatetime, AfterValidator(in_utc)]
 
 
 class StrictModel(BaseModel):

@@ -7,7 +7,7 @@ from typing import Literal
 
 from pydantic import BaseModel, Field, field_validator, model_validator
 
-from app.schemas import StrictModel, VehicleId
+from app.schemas import StrictModel, VehicleId, in_utc
 
 JobStatus = Literal["queued", "running", "done", "failed"]
 
@@ -27,9 +27,11 @@ class ReanalysisIn(StrictModel):
     @field_validator("since", "until")
     @classmethod
     def _aware(cls, value: dt.datetime | None) -> dt.datetime | None:
-        if value is not None and value.tzinfo is None:
+        if value is None:
+            return None
+        if value.tzinfo is None:
             raise ValueError("give a time zone (e.g. 2026-12-12T10:00:00Z)")
-        return value
+        return in_utc(value)
 
     @model_validator(mode="after")
     def _ordered(self) -> ReanalysisIn:

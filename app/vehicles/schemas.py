@@ -5,9 +5,9 @@ from __future__ import annotations
 import datetime as dt
 from typing import Annotated, Literal
 
-from pydantic import AwareDatetime, BaseModel, Field, ValidationInfo, field_validator
+from pydantic import BaseModel, Field, ValidationInfo, field_validator
 
-from app.schemas import Identifier, Position, Sensor, StrictModel, VehicleId
+from app.schemas import Identifier, Position, Sensor, StrictModel, UtcDatetime, VehicleId
 from model.parameters import DEFAULT_PROFILE
 
 #: A finite positive calibration constant.
@@ -92,8 +92,8 @@ class CalibrationIn(StrictModel):
     """The data span to calibrate from (data times, with a time zone); default all the windows
     analysed against the vehicle's current parameters."""
 
-    since: AwareDatetime | None = Field(None, description="Windows starting at or after.")
-    until: AwareDatetime | None = Field(None, description="Windows ending at or before.")
+    since: UtcDatetime | None = Field(None, description="Windows starting at or after.")
+    until: UtcDatetime | None = Field(None, description="Windows ending at or before.")
 
     @field_validator("until")
     @classmethod

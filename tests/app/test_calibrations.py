@@ -206,6 +206,9 @@ def test_calibration_refusals_name_their_cause(client, monkeypatch):
     refused(422, "until", json={"since": "2026-12-12T11:00:00Z",
                                 "until": "2026-12-12T10:00:00Z"})
     refused(422, "window", json={"window": 3})
+    # times that UTC cannot hold: refused naming the field, not a database driver's 500
+    refused(422, "since", json={"since": "0001-01-01T00:00:00+01:00"})
+    refused(422, "until", json={"until": "9999-12-31T23:59:59-01:00"})
     assert client.post("/api/v1/vehicles/nope/calibrations", headers=ADMIN).status_code == 404
     assert _get(client, "/calibrations/7", 404)["error"]["field"] == "version"
     assert _get(client, "/calibrations/0", 422)["error"]["field"] == "path.version"

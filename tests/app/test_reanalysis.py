@@ -316,6 +316,8 @@ def test_the_api_starts_a_job_and_reports_queued_running_failed_and_done(
     assert client.post("/api/v1/reanalysis", json={}, headers=reader).status_code == 403
     for body, field in (({"vehicles": ["nope"]}, "vehicles[0]"),
                         ({"since": "2026-12-12T10:00:00"}, "since"),
+                        ({"since": "0001-01-01T00:00:00+01:00"}, "since"),
+                        ({"until": "9999-12-31T23:59:59-01:00"}, "until"),
                         ({"since": "2026-12-12T11:00:00Z", "until": "2026-12-12T10:00:00Z"}, None),
                         ({"vehicles": []}, "vehicles")):
         bad = client.post("/api/v1/reanalysis", json=body, headers=ADMIN)
