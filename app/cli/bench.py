@@ -12,7 +12,7 @@ from app.cli.options import bounded
 #: The benchmarks, each a module of app.tools.bench by that name (imported only to run it, so
 #: that building the command line loads no tooling).
 BENCHMARKS = ("model", "kalman", "ingest", "detectors", "reanalysis", "dashboard", "scenarios",
-              "load", "calibration")
+              "load", "calibration", "information")
 #: Size options of benchmarks; each is passed on to the benchmarks whose run() takes it.
 BENCH_SIZES = {"vehicles": (bounded(0, 100_000, integer=True),
                             "scenarios: vehicles per fault kind and size"),

@@ -1,7 +1,7 @@
 """`ridewatch bench detectors`: CPU cost of the detectors per window and per vehicle-hour.
 
 20 minutes of a simulated drive (one instrumented corner, 1 kHz nodes, class B-D roads,
-30-80 km/h) through windows, Whittle identification and CUSUM decisions, process CPU time.
+30-80 km/h) through windows, Whittle identification and CUSUM + scan decisions, process CPU time.
 Baselines measured in the same run: the data's own duration (real time) and the CPU time of
 simulating that stream (model.sensors).
 """
