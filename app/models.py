@@ -292,6 +292,8 @@ class AnalysisWindow(Base):
     __tablename__ = "analysis_windows"
     __table_args__ = (
         UniqueConstraint("vehicle_id", "position", "started_at", "detector_version"),
+        #: a vehicle's latest windows of one detector version at every corner (calibrations)
+        Index(None, "vehicle_id", "detector_version", "started_at"),
     )
 
     id: Mapped[int] = mapped_column(BigInteger().with_variant(Integer, "sqlite"),

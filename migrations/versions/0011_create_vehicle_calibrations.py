@@ -3,7 +3,9 @@
 ``vehicle_calibrations`` holds each calibration of a vehicle (``app.vehicles.calibrations``):
 version, the data span and windows pooled, the calibrated values in force in the override form
 ``load_profile`` takes and their stds, the whole result, who and when. The latest version's
-values apply over the registered overrides.
+values apply over the registered overrides. An index on ``analysis_windows`` (vehicle,
+detector version, start) serves a calibration's read of a vehicle's latest windows at every
+corner.
 
 Revision ID: 0011
 Revises: 0010
@@ -41,7 +43,12 @@ def upgrade() -> None:
                                 ondelete='CASCADE'),
         sa.PrimaryKeyConstraint('vehicle_id', 'version', name=op.f('pk_vehicle_calibrations')),
     )
+    op.create_index(op.f('ix_analysis_windows_vehicle_id_detector_version_started_at'),
+                    'analysis_windows', ['vehicle_id', 'detector_version', 'started_at'],
+                    unique=False)
 
 
 def downgrade() -> None:
+    op.drop_index(op.f('ix_analysis_windows_vehicle_id_detector_version_started_at'),
+                  table_name='analysis_windows')
     op.drop_table('vehicle_calibrations')
