@@ -94,11 +94,14 @@ def integrate(A: np.ndarray, B: np.ndarray, extra: ExtraAcceleration, u: np.ndar
     """States x (2 n_dof, n) = [q; q'] at the samples of ``u`` (n_in, n), from ``x0`` at sample 0.
 
     ``A`` (2 n_dof, 2 n_dof), ``B`` (2 n_dof, n_in): the linear system (the ride model's
-    ``n_dof`` is 7); ``extra``: its extra accelerations; ``guess`` (2 n_dof, n): first start
+    ``n_dof`` is 7) in second-order form, the inputs driving accelerations only (``B``'s upper
+    half zero, checked); ``extra``: its extra accelerations; ``guess`` (2 n_dof, n): first start
     states of the chunks; ``n_sub`` RK4 steps per sample interval, ``chunk`` sample intervals
     per chunk (module docstring).
     """
     n, n_states = u.shape[1], A.shape[0]
+    if np.any(B[:n_states // 2]):
+        raise ValueError("the inputs must drive accelerations only (B's upper half zero)")
     n_chunks = max(1, -(-(n - 1) // chunk))
     # sample indices of every chunk, padded past the end by holding the last input
     index = np.minimum(np.arange(n_chunks)[:, None] * chunk + np.arange(chunk + 1), n - 1)
@@ -110,8 +113,8 @@ def integrate(A: np.ndarray, B: np.ndarray, extra: ExtraAcceleration, u: np.ndar
     first, passes = 0, 0
     while True:
         passes += 1
-        X[:, first:] = _rk4(A, extra, U[:, first:], BU[:, first:], starts[:, first:],
-                            dt_s / n_sub, n_sub)
+        _rk4(A, extra, U[:, first:], BU[:, first:], starts[:, first:], dt_s / n_sub, n_sub,
+             out=X[:, first:])
         if passes == 1:  # each state's range over the first pass
             tol = JUNCTION_RTOL * (np.ptp(X.reshape(n_states, -1), axis=1)[:, None] + 1e-300)
         ends = X[:, :-1, chunk]
@@ -126,11 +129,11 @@ def integrate(A: np.ndarray, B: np.ndarray, extra: ExtraAcceleration, u: np.ndar
 
 
 def _rk4(A: np.ndarray, extra: ExtraAcceleration, U: np.ndarray, BU: np.ndarray,
-         x0: np.ndarray, h: float, n_sub: int) -> np.ndarray:
-    """RK4 on every column at once: X (2 n_dof, B, K + 1) from x0 (2 n_dof, B); U, BU (., B, K + 1).
-    """
+         x0: np.ndarray, h: float, n_sub: int, out: np.ndarray) -> None:
+    """RK4 on every column at once into ``out`` (2 n_dof, B, K + 1) from x0 (2 n_dof, B); U, BU
+    (., B, K + 1)."""
     n_dof = A.shape[0] // 2
-    X = np.empty((A.shape[0],) + U.shape[1:])
+    X = out
     X[:, :, 0] = x = x0
     half, sixth = h / 2.0, h / 6.0
     fractions = [(s, s + 0.5, s + 1.0) for s in range(n_sub)]
@@ -151,4 +154,3 @@ def _rk4(A: np.ndarray, extra: ExtraAcceleration, U: np.ndarray, BU: np.ndarray,
             k4 = f(x + h * k3, u0 + s1 * du, b0 + s1 * db)
             x = x + sixth * (k1 + 2.0 * (k2 + k3) + k4)
         X[:, :, k + 1] = x
-    return X
