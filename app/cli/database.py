@@ -121,26 +121,30 @@ def service_errors() -> Iterator[None]:
 
 
 @contextlib.contextmanager
+def opened() -> Iterator:
+    """The configured :class:`~app.core.db.Database`, for a command that runs its own
+    transactions, disposed on leaving; the service's refusals as one line."""
+    database = open_database()
+    try:
+        with service_errors():
+            yield database
+    finally:
+        database.dispose()
+
+
+@contextlib.contextmanager
 def write() -> Iterator:
     """A write transaction on the configured database, committed on leaving; the service's
     refusals as one line."""
-    database = open_database()
-    try:
-        with service_errors(), database.write() as session:
-            yield session
-    finally:
-        database.dispose()
+    with opened() as database, database.write() as session:
+        yield session
 
 
 def read(query: Callable[..., T]) -> T:
     """``query(session)`` in a read transaction on the configured database; the service's
     refusals as one line."""
-    database = open_database()
-    try:
-        with service_errors(), database.read() as session:
-            return query(session)
-    finally:
-        database.dispose()
+    with opened() as database, database.read() as session:
+        return query(session)
 
 
 def _parsed(url: str) -> URL:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 
 from app.cli import CLIError
-from app.cli.database import CLI_ACTOR, read, validated, write
+from app.cli.database import CLI_ACTOR, opened, read, validated, write
 from app.cli.options import JSON_LINES_HELP, JSON_OBJECT_HELP, assignment, number
 from app.cli.output import print_result, print_secret, print_table, when
 
@@ -102,8 +102,8 @@ def cmd_vehicles_calibrate(args) -> int:
     from app.vehicles.schemas import CalibrationIn
 
     span = validated(CalibrationIn, {"since": args.since, "until": args.until})
-    with write() as session:
-        calibration = calibrations.calibrate(session, args.vehicle_id, span, CLI_ACTOR)
+    with opened() as database:
+        calibration = calibrations.calibrate(database, args.vehicle_id, span, CLI_ACTOR)
     print_result(args, calibration, _calibration_text(calibration))
     return 0
 

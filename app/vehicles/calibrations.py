@@ -1,14 +1,19 @@
 """Calibrated profile versions of a vehicle: fitted from its stored windows, used by its analysis.
 
 :func:`calibrate` pools the vehicle's usable windows (:func:`detectors.calibration.calibrate`)
-and stores version N + 1, in one transaction:
+in a read transaction, then stores version N + 1 in a short write transaction (the fit takes
+seconds; a write transaction held as long would stall every upload on SQLite, whose writers are
+serialised, and the vehicle's worker steps on PostgreSQL). The write re-references the state
+as it is then (worker steps in between analysed against the old parameters, as every window
+analysed before the calibration's ``created_at`` is), and refuses with 409 if the vehicle's
+calibrations or its detector version moved on, or a re-analysis of it started, meanwhile:
 
 1. the windows: the active version's, within the asked span, and analysed against the vehicle's
    current parameters (after its latest calibration): a window's ratios are relative to the
    parameters in force when it was analysed, so windows of different references are never
    pooled (a recalibration needs drives since the last one); the latest :data:`MAX_WINDOWS`
    of them, which bounds the request's reads;
-2. the detector state (its row locked on PostgreSQL; SQLite serialises writers) is
+2. the detector state (its row locked on PostgreSQL in the write; SQLite serialises writers) is
    re-referenced to the calibrated parameters (:func:`detectors.calibration.rereference`:
    exact for the parameters the fit scales, every decision stays as it was) and stored with
    its revision raised, so a worker step computed on the old parameters is dropped and redone
@@ -31,6 +36,7 @@ import dataclasses
 from sqlalchemy.orm import Session
 
 from app.analysis import repository as analysis
+from app.core.db import Database
 from app.core.errors import Conflict, InvalidInput, NotFound
 from app.jobs import repository as jobs
 from app.models import VehicleCalibration, utcnow
@@ -55,54 +61,75 @@ from detectors.windows import SENSORS
 MAX_WINDOWS = 2400
 
 
-def calibrate(session: Session, vehicle_id: str, body: CalibrationIn,
+def calibrate(database: Database, vehicle_id: str, body: CalibrationIn,
               created_by: str | None) -> CalibrationOut:
     """Fit, re-reference and store the vehicle's next calibration (module docstring). 422 naming
     ``since``/``until`` (or ``vehicle_id`` without a span) when the windows are too few; 409
-    for a decommissioned vehicle or an unfinished re-analysis of it."""
-    vehicle = in_service(session, vehicle_id)
+    for a decommissioned vehicle, an unfinished re-analysis of it, or its calibrations or
+    detector version moving on during the fit."""
+    with database.read() as session:
+        vehicle = in_service(session, vehicle_id)
+        _no_unfinished_job(session, vehicle_id)
+        record = analysis.get_state(session, vehicle_id)
+        latest = repository.latest_calibration(session, vehicle_id)
+        rows = [] if record is None else repository.calibration_windows(
+            session, vehicle_id, record.detector_version, body.since, body.until,
+            latest.created_at if latest else None, MAX_WINDOWS)
+        channels = set(analysis.corner_channels(session, vehicle_id))
+        sensors = {p: tuple(s for s in SENSORS if (s, p) in channels) for _, p in channels if p}
+        reference = vehicle_parameters(session, vehicle_id)
+        spans = [(r.position, r.started_at, r.ended_at) for r in rows]
+        identifications = [CornerIdentification.from_dict(r.identification) for r in rows]
+        version = (latest.version if latest else 0) + 1
+        earlier = (dict(latest.parameters), dict(latest.stds)) if latest else ({}, {})
+    try:
+        result = fit(identifications, reference, prior_ranges(vehicle.profile), sensors)
+    except CalibrationError as exc:
+        since = f" analysed since calibration {version - 1}" if version > 1 else ""
+        raise InvalidInput(f"{exc} (usable windows{since} in the span)",
+                           field=_span_field(body)) from None
+    assert record is not None, "windows come from an analysed vehicle"
+    used = [(start, end) for position, start, end in spans if position in result.positions]
+    report = {name: _parameter_out(p) for name, p in result.parameters.items()}
+    warnings = [CalibrationWarning(parameter=p.name, message=_warning(p))
+                for p in result.parameters.values() if p.outside_prior]
+    with database.write() as session:
+        in_service(session, vehicle_id)
+        _no_unfinished_job(session, vehicle_id)
+        current = analysis.get_state(session, vehicle_id, lock=True)
+        now_latest = repository.latest_calibration(session, vehicle_id)
+        if (current is None or current.detector_version != record.detector_version
+                or (now_latest.version if now_latest else 0) != version - 1):
+            raise Conflict("the vehicle's calibrations or detector version moved on while "
+                           "calibrating; try again", field="vehicle_id")
+        state = rereference(DetectorState.from_dict(current.state), result.shifts())
+        if not analysis.save_state(session, vehicle_id, current.revision,
+                                   {"state": state.to_dict()}):
+            raise Conflict("the vehicle's analysis moved on while calibrating; try again",
+                           field="vehicle_id")
+        values = {
+            "vehicle_id": vehicle_id, "version": version,
+            "data_from": min(start for start, _ in used),
+            "data_until": max(end for _, end in used),
+            "windows": result.windows, "positions": list(result.positions),
+            "applies_from": current.analyzed_through,
+            "parameters": {**earlier[0], **result.overrides()},
+            "stds": {**earlier[1], **result.stds()},
+            "report": {"result": {n: p.model_dump() for n, p in report.items()},
+                       "warnings": [w.model_dump() for w in warnings]},
+            "created_by": created_by, "created_at": utcnow()}
+        if not repository.insert_calibration(session, values):
+            raise Conflict(f"calibration {version} of {vehicle_id!r} was stored by a "
+                           "concurrent request; read it, or try again", field="vehicle_id")
+        return get(session, vehicle_id, version)
+
+
+def _no_unfinished_job(session: Session, vehicle_id: str) -> None:
+    """409 while a re-analysis job covering the vehicle is unfinished (module docstring)."""
     for job in jobs.unfinished_jobs(session):
         if job.vehicles is None or vehicle_id in job.vehicles:
             raise Conflict(f"re-analysis job {job.job_id} of this vehicle is {job.status}; "
                            "calibrate once it is done", field="vehicle_id")
-    record = analysis.get_state(session, vehicle_id, lock=True)
-    latest = repository.latest_calibration(session, vehicle_id)
-    rows = [] if record is None else repository.calibration_windows(
-        session, vehicle_id, record.detector_version, body.since, body.until,
-        latest.created_at if latest else None, MAX_WINDOWS)
-    channels = set(analysis.corner_channels(session, vehicle_id))
-    sensors = {p: tuple(s for s in SENSORS if (s, p) in channels) for _, p in channels if p}
-    reference = vehicle_parameters(session, vehicle_id)
-    try:
-        result = fit([CornerIdentification.from_dict(r.identification) for r in rows], reference,
-                     prior_ranges(vehicle.profile), sensors)
-    except CalibrationError as exc:
-        since = f" analysed since calibration {latest.version}" if latest else ""
-        raise InvalidInput(f"{exc} (usable windows{since} in the span)",
-                           field=_span_field(body)) from None
-    assert record is not None, "windows come from an analysed vehicle"
-    state = rereference(DetectorState.from_dict(record.state), result.shifts())
-    if not analysis.save_state(session, vehicle_id, record.revision, {"state": state.to_dict()}):
-        raise Conflict("the vehicle's analysis moved on while calibrating; try again",
-                       field="vehicle_id")
-    used = [r for r in rows if r.position in result.positions]
-    report = {name: _parameter_out(p) for name, p in result.parameters.items()}
-    warnings = [CalibrationWarning(parameter=p.name, message=_warning(p))
-                for p in result.parameters.values() if p.outside_prior]
-    values = {
-        "vehicle_id": vehicle_id, "version": (latest.version if latest else 0) + 1,
-        "data_from": min(r.started_at for r in used), "data_until": max(r.ended_at for r in used),
-        "windows": result.windows, "positions": list(result.positions),
-        "applies_from": record.analyzed_through,
-        "parameters": {**(latest.parameters if latest else {}), **result.overrides()},
-        "stds": {**(latest.stds if latest else {}), **result.stds()},
-        "report": {"result": {n: p.model_dump() for n, p in report.items()},
-                   "warnings": [w.model_dump() for w in warnings]},
-        "created_by": created_by, "created_at": utcnow()}
-    if not repository.insert_calibration(session, values):
-        raise Conflict(f"calibration {values['version']} of {vehicle_id!r} was stored by a "
-                       "concurrent request; read it, or try again", field="vehicle_id")
-    return get(session, vehicle_id, values["version"])
 
 
 def list_calibrations(session: Session, vehicle_id: str) -> CalibrationList:

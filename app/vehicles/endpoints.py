@@ -17,7 +17,7 @@ from typing import Annotated
 from fastapi import APIRouter, Path
 
 from app.api.body import json_body, request_body
-from app.api.deps import Admin, Reader, ReadSession, WriteSession, admin
+from app.api.deps import Admin, DatabaseDep, Reader, ReadSession, WriteSession, admin
 from app.api.errors import error_responses
 from app.auth.schemas import CredentialIssued
 from app.vehicles import calibrations, service
@@ -103,12 +103,12 @@ def issue_device_token(vehicle_id: str, _: Admin, session: WriteSession) -> Cred
              openapi_extra=request_body(CalibrationIn, CALIBRATION_MAX_BODY_BYTES,
                                         required=False))
 def calibrate_vehicle(vehicle_id: str, body: CalibrationBody, caller: Admin,
-                      session: WriteSession) -> CalibrationOut:
+                      database: DatabaseDep) -> CalibrationOut:
     """Fit the parameters the nodes observe (each instrumented corner's tyre, damper and spring;
     the sprung mass) from the vehicle's windows in the span, store them as its next calibrated
     profile version and move its baseline onto them; 422 naming the span when its windows are
     too few, 409 while a re-analysis of it is unfinished or once it is decommissioned."""
-    return calibrations.calibrate(session, vehicle_id, body or CalibrationIn(),
+    return calibrations.calibrate(database, vehicle_id, body or CalibrationIn(),
                                   created_by=caller.key)
 
 

@@ -224,3 +224,55 @@ def test_calibration_refusals_name_their_cause(client, monkeypatch):
     read = {"Authorization": f"Bearer {reader.json()['token']}"}
     assert client.get(url, headers=read).json() == {"items": []}
     assert client.post(url, headers=read).status_code == 403
+
+
+@pytest.mark.slow
+def test_the_fit_runs_outside_the_write_transaction(client, settings, database, drive,
+                                                    monkeypatch):
+    """While the calibration fits (seconds on a long-driven car), writes go on: a calibration
+    stored by a concurrent request during the fit makes this one a 409 (nothing of it stored);
+    a worker step that stores the state during the fit is not blocked (SQLite serialises
+    writers: a fit held in the write transaction would wait on itself here) and the calibration
+    re-references the state as that step left it."""
+    from sqlalchemy import delete
+
+    from app.analysis import repository as analysis
+    from app.models import VehicleCalibration
+    from app.vehicles import calibrations
+
+    token = client.post("/api/v1/vehicles", headers=ADMIN, json={
+        "vehicle_id": VEHICLE, "profile": PROFILE, "nodes": NODES}).json()["device_token"]
+    upload_all(client, token, _batches(drive, 0.0, HEALTHY_MIN))
+    _analyse(settings)
+    fit = calibrations.fit
+    url = f"/api/v1/vehicles/{VEHICLE}/calibrations"
+
+    def with_a_concurrent_calibration(*args, **kwargs):
+        result = fit(*args, **kwargs)
+        with database.write() as session:
+            assert repository.insert_calibration(session, {
+                "vehicle_id": VEHICLE, "version": 1, "data_from": T0, "data_until": T0,
+                "windows": 0, "positions": [], "applies_from": None, "parameters": {},
+                "stds": {}, "report": {"result": {}, "warnings": []}, "created_by": "other",
+                "created_at": dt.datetime.now(dt.UTC)})
+        return result
+
+    monkeypatch.setattr(calibrations, "fit", with_a_concurrent_calibration)
+    refused = client.post(url, headers=ADMIN)
+    assert refused.status_code == 409 and refused.json()["error"]["field"] == "vehicle_id"
+    assert [c["created_by"] for c in _get(client, "/calibrations")["items"]] == ["other"]
+    with database.write() as session:
+        session.execute(delete(VehicleCalibration))
+
+    def with_a_worker_step(*args, **kwargs):
+        with database.write() as session:
+            record = analysis.get_state(session, VEHICLE, lock=True)
+            assert analysis.save_state(session, VEHICLE, record.revision, {"state": record.state})
+        return fit(*args, **kwargs)
+
+    with database.read() as session:
+        revision = analysis.get_state(session, VEHICLE).revision
+    monkeypatch.setattr(calibrations, "fit", with_a_worker_step)
+    assert client.post(url, headers=ADMIN).status_code == 201
+    with database.read() as session:  # the step's revision, then the calibration's
+        assert analysis.get_state(session, VEHICLE).revision == revision + 2
