@@ -63,6 +63,7 @@ def test_command_line_errors_are_one_line(cli, database):
     assert status == 2 and "url" in err
 
 
+@pytest.mark.slow
 def test_result_commands_answer_json(cli, database):
     """--json gives what the services hold: the webhook the list shows, the silence the API's
     `GET .../silence` reads, the deliverer's outcomes as the deliveries record them."""

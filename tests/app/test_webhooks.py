@@ -135,6 +135,7 @@ def test_only_admins_manage_webhooks(client, database, receiver):
     assert refused.status_code == 403
 
 
+@pytest.mark.slow
 def test_fault_actions_are_delivered_signed_in_order_with_the_listed_fault(
         client, database, settings, fleet, receiver):
     webhook_id = _create(client, receiver.url)
@@ -356,6 +357,7 @@ def _gauges(client, name: str) -> dict[tuple, float]:
             for f in families if f.name == name for s in f.samples}
 
 
+@pytest.mark.slow
 def test_metrics_count_open_faults_by_severity_and_deliveries_by_outcome(
         client, database, settings, fleet):
     faults = _gauges(client, "ridewatch_open_faults")
