@@ -60,8 +60,8 @@ def test_every_fault_parameter_has_its_kind_in_the_second_simulator():
 def test_the_bench_finds_the_second_simulator_of_its_source_checkout():
     """The bench lives in app/tools/bench; the simulator it drives is the checkout's own
     tests/support/second_sim.py, wherever the package sits inside the checkout."""
-    from app.tools.bench.statistics import _second_sim
-    simulator, adapter = _second_sim()
+    from app.tools.bench.statistics import second_sim_modules
+    simulator, adapter = second_sim_modules()
     assert simulator is second_sim
     assert adapter.__name__ == "tests.support.second_sim_stream"
 

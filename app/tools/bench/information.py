@@ -50,11 +50,11 @@ def conditions(ss) -> dict:
 
 
 def run(json_output: bool = False) -> dict:
-    from app.tools.bench.statistics import _second_sim
+    from app.tools.bench.statistics import second_sim_modules
     from detectors.pipeline import analyse_stream
     from detectors.vocabulary import TYRE
     from model.parameters import load_profile
-    ss, adapter = _second_sim()
+    ss, adapter = second_sim_modules()
     chosen = conditions(ss)
     reference_road = chosen["reference"]["road"]
     vehicles = [ss.VehicleConfig(seed=SEED, speed=ss.SpeedProfile.constant(SPEED_KMH),

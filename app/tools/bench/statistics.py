@@ -81,7 +81,7 @@ SECOND_SIM_KIND = {TYRE: "tyre_pressure", DAMPER: "damper", SPRING: "spring"}
 HEALTHY_MIXES = ("mixed", "urban", "rural", "motorway")
 
 
-def _second_sim():
+def second_sim_modules():
     """tests/support's simulator and adapter (a source checkout's, beside app/)."""
     root = Path(__file__).resolve().parents[len(__name__.split(".")) - 1]
     if not (root / "tests" / "support" / "second_sim.py").exists():
@@ -138,7 +138,7 @@ def _analyse(stream):
 
 def _second_batch(jobs: list[tuple[FaultCase | None, int, str]]) -> list[Outcome]:
     """Simulate a batch of second-simulator vehicles together, then analyse each."""
-    ss, adapter = _second_sim()
+    ss, adapter = second_sim_modules()
     vehicles, onsets, durations = [], [], []
     for case, seed, mix in jobs:
         sensors = None
