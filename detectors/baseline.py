@@ -16,6 +16,25 @@ k_t two to four times. Then per corner and parameter, on the conditioned ``x_i, 
   ``Q = sum w (x_i - x_w)^2``;
 * centre the weighted mean with ``w* = 1 / (sigma_i^2 + tau^2)``, its std ``1 / sqrt(sum w*)``.
 
+**Single-fault estimates** (:func:`single_fault`, what the decisions test). Within a window the
+three fault parameters' estimates are correlated (k_t with c by 0.8 in the median window on the
+second simulator's drives, tests/support, where the fitted left/right coherency is partial: both
+shape the wheel-hop peak), so k_t's marginal std holds the damper's uncertainty too. A fault is
+one part worn (a tyre losing air leaves its damper as it was), and the likelihood ratio of a
+change of parameter f alone, the others at their levels, is the test on f's estimate conditioned
+on the others' pseudo-measurements ``x_o = mu_o +- tau_o`` (a Kalman update, exact in the
+quadratic approximation; ``tau_o``: their windows' extra scatter):
+
+    q_f = x_f - C_fo (C_oo + T_o)^-1 (x_o - mu_o),   var q_f = C_ff - C_fo (C_oo + T_o)^-1 C_of
+
+which sharpens k_t 1.7 times in the median window there (1.4-2.1 between the quartiles; 1.01
+on the project simulator, whose fitted coherency is rarely partial). Its levels
+(``single_fault_levels``) are learned as above on the baseline's own q's, whose scatter
+beyond their stated stds (tau) is thereby measured on the quantity tested. A change of another
+parameter moves q_f by ``-C_fo (C_oo + T_o)^-1 delta_o``: with k_t and c positively correlated
+a worn damper raises q of the tyre and a soft tyre raises q of the damper, away from the
+one-sided tests' alarms, so each fault is still told apart (tests/detectors).
+
 The body and wheel-hop peaks (frequency, damping ratio) are kept as medians, for evidence.
 
 **Relearning a corner** (:func:`relearn`, after maintenance: a tyre inflated or replaced, a
@@ -95,6 +114,8 @@ class Baseline:
     samples: Mapping[str, tuple[MonitoredSample, ...]] = field(default_factory=dict)
     peak_samples: Mapping[str, Mapping[str, tuple[float, ...]]] = field(default_factory=dict)
     levels: Mapping[str, Mapping[str, ParameterBaseline]] = field(default_factory=dict)
+    #: Position -> parameter -> the level of its single-fault estimate (:func:`single_fault`).
+    single_fault_levels: Mapping[str, Mapping[str, ParameterBaseline]] = field(default_factory=dict)
     gain_levels: Mapping[str, ParameterBaseline] = field(default_factory=dict)
     peaks: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     #: Corners of a ready baseline learning some levels again (:func:`relearn`).
@@ -128,8 +149,9 @@ class Baseline:
                         for p, ps in d["samples"].items()}
         d["peak_samples"] = {p: {k: tuple(v) for k, v in ps.items()}
                              for p, ps in d["peak_samples"].items()}
-        d["levels"] = {p: {k: ParameterBaseline(**v) for k, v in ps.items()}
-                       for p, ps in d["levels"].items()}
+        for key in ("levels", "single_fault_levels"):
+            d[key] = {p: {k: ParameterBaseline(**v) for k, v in ps.items()}
+                      for p, ps in d.get(key, {}).items()}
         d["gain_levels"] = {p: ParameterBaseline(**v) for p, v in d.get("gain_levels", {}).items()}
         d["relearning"] = {p: Relearning(**dict(v, parameters=tuple(v["parameters"])))
                            for p, v in d.get("relearning", {}).items()}
@@ -153,8 +175,24 @@ def robust_level(x: np.ndarray, sigma: np.ndarray) -> ParameterBaseline:
                              n_windows=int(x.size))
 
 
-def _corner_levels(samples) -> tuple[ParameterBaseline, dict[str, ParameterBaseline]]:
-    """u's level, then the fault parameters' levels on the windows conditioned on u's prior."""
+def single_fault(v: np.ndarray, C: np.ndarray, levels: Mapping[str, ParameterBaseline],
+                 name: str, given: tuple[str, ...] = PARAMETER_NAMES) -> tuple[float, float]:
+    """(q_f, its std): the log ratio of parameter ``name`` if it alone has changed (module
+    docstring), from a window's monitored vector v and covariance C (conditioned on u's prior),
+    the other parameters of ``given`` held at their ``levels``."""
+    for other in given:
+        if other != name:
+            level = levels[other]
+            a = np.eye(len(MONITORED))[MONITORED.index(other)]
+            v, C = conditioned(v, C, a, level.log_ratio, level.tau**2)
+    k = MONITORED.index(name)
+    return float(v[k]), float(np.sqrt(C[k, k]))
+
+
+def _corner_levels(samples) -> tuple[ParameterBaseline, dict[str, ParameterBaseline],
+                                     dict[str, ParameterBaseline]]:
+    """u's level, then the fault parameters' levels on the windows conditioned on u's prior, then
+    the levels of their single-fault estimates."""
     v = np.array([x for x, _ in samples])  # (n, 4)
     C = np.array([c for _, c in samples])  # (n, 4, 4)
     gain = robust_level(v[:, _GAIN], np.sqrt(C[:, _GAIN, _GAIN]))
@@ -163,7 +201,12 @@ def _corner_levels(samples) -> tuple[ParameterBaseline, dict[str, ParameterBasel
     cond = [conditioned(x, c, a, gain.log_ratio, prior_var) for x, c in zip(v, C)]
     x = np.array([xc for xc, _ in cond])
     sd = np.sqrt(np.array([np.diag(cc) for _, cc in cond]))
-    return gain, {name: robust_level(x[:, k], sd[:, k]) for k, name in enumerate(PARAMETER_NAMES)}
+    levels = {name: robust_level(x[:, k], sd[:, k]) for k, name in enumerate(PARAMETER_NAMES)}
+    single = {}
+    for name in PARAMETER_NAMES:
+        q = np.array([single_fault(xc, cc, levels, name) for xc, cc in cond])
+        single[name] = robust_level(q[:, 0], q[:, 1])
+    return gain, levels, single
 
 
 def relearn(baseline: Baseline, position: str, parameters: tuple[str, ...],
@@ -212,6 +255,7 @@ def _update_relearning(baseline: Baseline, usable: Mapping[str, CornerIdentifica
         return baseline
     samples, peak_samples = _add_samples(baseline, taken)
     relearning, levels = dict(baseline.relearning), dict(baseline.levels)
+    single_fault_levels = dict(baseline.single_fault_levels)
     gain_levels, peaks = dict(baseline.gain_levels), dict(baseline.peaks)
     for p, r in taken.items():
         old = relearning[p]
@@ -220,12 +264,15 @@ def _update_relearning(baseline: Baseline, usable: Mapping[str, CornerIdentifica
         if now.progress_s < BASELINE_MOVING_S:
             relearning[p] = now
             continue
-        gain_levels[p], new = _corner_levels(samples[p])
+        gain_levels[p], new, single = _corner_levels(samples[p])
         levels[p] = {n: new[n] if n in now.parameters else level for n, level in levels[p].items()}
+        single_fault_levels[p] = {n: single[n] if n in now.parameters else level
+                                  for n, level in single_fault_levels[p].items()}
         peaks[p] = _medians(peak_samples[p])
         del relearning[p]
     return dataclasses.replace(baseline, samples=samples, peak_samples=peak_samples, levels=levels,
-                               gain_levels=gain_levels, peaks=peaks, relearning=relearning)
+                               single_fault_levels=single_fault_levels, gain_levels=gain_levels,
+                               peaks=peaks, relearning=relearning)
 
 
 def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentification],
@@ -249,5 +296,6 @@ def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentificati
     peaks = {p: _medians(s) for p, s in peak_samples.items()}
     return Baseline(status="ready", progress_s=progress, started_s=start,
                     ready_s=max(r.end_s for r in usable.values()), samples=samples,
-                    peak_samples=peak_samples, levels={p: lv for p, (_, lv) in corners.items()},
-                    gain_levels={p: g for p, (g, _) in corners.items()}, peaks=peaks)
+                    peak_samples=peak_samples, levels={p: lv for p, (_, lv, _) in corners.items()},
+                    single_fault_levels={p: sf for p, (_, _, sf) in corners.items()},
+                    gain_levels={p: g for p, (g, _, _) in corners.items()}, peaks=peaks)

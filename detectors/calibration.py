@@ -378,8 +378,9 @@ def rereference(state: DetectorState, shifts: Mapping[str, Mapping[str, float]])
 
     A window's fit scales the reference's k_t, c, k (and m_s) by e^theta, so the same data
     fitted against a reference moved by ``d`` (log) gives ``theta' = theta - d`` and the same
-    likelihood: the shift is exact for the parameters theta scales. So the baseline's levels and
-    samples, its DTPS gain level (u = log g_p - log k_t ratio: ``u' = u + d_k_t``), the
+    likelihood: the shift is exact for the parameters theta scales. So the baseline's levels
+    (those of the single-fault estimates too: ``q_f`` moves with ``x_f``, ``x_o - mu_o`` stays)
+    and samples, its DTPS gain level (u = log g_p - log k_t ratio: ``u' = u + d_k_t``), the
     chains' running sums (``sum w x' = sum w x - d sum w``), the scan's recent windows' x and
     the evidence ratios move by ``d``; the decisions' ``x - mu_b``, and so every fault, CUSUM
     and scan, stay as they were. ``shifts``:
@@ -393,15 +394,18 @@ def rereference(state: DetectorState, shifts: Mapping[str, Mapping[str, float]])
     for position, ps in b.samples.items():
         d = np.append(moved(position), -moved(position)[PARAMETER_NAMES.index(TYRE.name)])
         samples[position] = tuple((tuple(map(float, np.asarray(v) - d)), c) for v, c in ps)
-    levels = {p: {n: _moved_level(level, moved(p)[PARAMETER_NAMES.index(n)])
-                  for n, level in corner.items()} for p, corner in b.levels.items()}
+    levels, single_fault_levels = ({p: {n: _moved_level(level, moved(p)[PARAMETER_NAMES.index(n)])
+                                        for n, level in corner.items()}
+                                    for p, corner in by_corner.items()}
+                                   for by_corner in (b.levels, b.single_fault_levels))
     gain_levels = {p: _moved_level(level, -moved(p)[PARAMETER_NAMES.index(TYRE.name)])
                    for p, level in b.gain_levels.items()}
     chains = {}
     for key, chain in state.chains.items():
         position, name = key.split("/")
         chains[key] = _moved_chain(chain, name, float(moved(position)[PARAMETER_NAMES.index(name)]))
-    baseline = dataclasses.replace(b, samples=samples, levels=levels, gain_levels=gain_levels)
+    baseline = dataclasses.replace(b, samples=samples, levels=levels,
+                                   single_fault_levels=single_fault_levels, gain_levels=gain_levels)
     return dataclasses.replace(state, baseline=baseline, chains=chains)
 
 

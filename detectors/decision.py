@@ -1,10 +1,14 @@
 """Fault decisions per corner and parameter against the healthy baseline: CUSUM + scan.
 
-For each corner and parameter (tyre stiffness, damper, spring; log ratios ``x_n`` with stds
-``sigma_n`` from the identification) and the baseline level ``mu_b`` (std ``sigma_b``, extra
-scatter ``tau``), each usable window gives the deviation ``y_n = x_n - mu_b`` with std
-``s_n = sqrt(sigma_n^2 + tau^2)``; the baseline's own error ``e_b ~ N(0, sigma_b^2)`` is common
-to every y. A fault is a *loss* of stiffness or damping, so every rule is one-sided (low):
+For each corner and parameter (tyre stiffness, damper, spring) each usable window's
+identification gives the parameter's **single-fault estimate** ``x_n`` with std ``sigma_n``
+(detectors.baseline.single_fault: its log ratio conditioned on the corner's other two at their
+levels, the likelihood ratio's statistic for that part alone having changed; 1.7 times sharper
+for k_t where the fitted coherency is partial, and what tells a soft tyre from a worn damper).
+With the level of those estimates ``mu_b`` (std ``sigma_b``, extra scatter ``tau``), each gives
+the deviation ``y_n = x_n - mu_b`` with std ``s_n = sqrt(sigma_n^2 + tau^2)``; the baseline's
+own error ``e_b ~ N(0, sigma_b^2)`` is common to every y. A fault is a *loss* of stiffness or
+damping, so every rule is one-sided (low):
 
 * **CUSUM** (small, lasting changes) on ``z_n = y_n / s_n`` clipped to +-``Z_CLIP`` (so that one
   odd window adds at most 4 to it):
@@ -104,7 +108,14 @@ import scipy.stats
 
 from model.parameters import VehicleParameters, pressure_drop_pct
 
-from .baseline import Baseline, ParameterBaseline, peak_values, relearn, update_baseline
+from .baseline import (
+    Baseline,
+    ParameterBaseline,
+    peak_values,
+    relearn,
+    single_fault,
+    update_baseline,
+)
 from .identification import Z95, CornerIdentification
 from .version import DETECTOR_VERSION
 from .vocabulary import BY_NAME, FAULT_PARAMETERS, PARAMETER_NAMES, SPRING, TYRE
@@ -333,8 +344,11 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
     """One window through one chain -> (chain, fault, event): event "opened", "updated" or
     "resolved" with the fault it concerns, or None with None."""
     limits = thresholds(len(baseline.levels))
-    level = baseline.levels[position][name]
-    x, sigma = result.log_ratio(name)
+    level = baseline.single_fault_levels[position][name]
+    relearning = baseline.relearning.get(position)
+    given = tuple(n for n in PARAMETER_NAMES
+                  if relearning is None or n not in relearning.parameters)
+    x, sigma = single_fault(*result.monitored(), baseline.levels[position], name, given)
     s = np.hypot(sigma, level.tau)
     z_raw = float((x - level.log_ratio) / s)
     z = float(np.clip(z_raw, -Z_CLIP, Z_CLIP))

@@ -157,7 +157,7 @@ def _ready_state(sigma_b: float) -> DetectorState:
     levels = {name: ParameterBaseline(0.0, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
     peaks = {peak_column(p, q): 1.0 for p in PEAKS for q in PEAK_QUANTITIES}
     baseline = Baseline(status="ready", ready_s=0.0, levels={"front_left": levels},
-                        peaks={"front_left": peaks})
+                        single_fault_levels={"front_left": levels}, peaks={"front_left": peaks})
     return DetectorState(baseline=baseline)
 
 

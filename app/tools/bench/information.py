@@ -7,7 +7,9 @@ envelopment, potholes or joints, the specification's sensors at 500 Hz, no paylo
 the worker's analysis (:func:`detectors.pipeline.analyse_stream`). Per condition, over all
 the drive's usable windows (the baseline's 10 minutes unconditioned, the rest conditioned on
 its DTPS gain prior): the median of the windows' stated std of log(k_t ratio) (the Fisher
-information's) and their actual scatter (std of the log ratios; the tyre does not change).
+information's) and their actual scatter (std of the log ratios; the tyre does not change);
+and over the windows after the baseline, the same of the tyre's single-fault estimate, the
+decisions' statistic (:func:`detectors.baseline.single_fault`).
 What a target of driving minutes needs follows from these: a shift of d window-stds stands
 ``d sqrt(m) / sqrt(1 + m / n_b)`` out over m windows against a baseline of n_b windows
 (:mod:`detectors.decision`).
@@ -24,6 +26,8 @@ import numpy as np
 SPEED_KMH = 60.0
 DRIVE_MIN = 16.0
 SEED = 7
+#: The second simulator's instrumented corner.
+POSITION = "front_left"
 
 
 def conditions(ss) -> dict:
@@ -51,6 +55,7 @@ def conditions(ss) -> dict:
 
 def run(json_output: bool = False) -> dict:
     from app.tools.bench.statistics import second_sim_modules
+    from detectors.baseline import single_fault
     from detectors.pipeline import analyse_stream
     from detectors.vocabulary import TYRE
     from model.parameters import load_profile
@@ -68,14 +73,25 @@ def run(json_output: bool = False) -> dict:
         fits = [r.log_ratio(TYRE.name) for res in analysis.results
                 for r in res.values() if r.usable]
         x, std = np.array(fits).T
+        baseline = analysis.state.baseline
+        assert baseline.ready_s is not None, f"{DRIVE_MIN} minutes make a baseline"
+        monitored = [r.monitored() for res in analysis.results for r in res.values()
+                     if r.usable and r.start_s >= baseline.ready_s]
+        q, q_std = np.array([single_fault(v, C, baseline.levels[POSITION], TYRE.name)
+                             for v, C in monitored]).T
         figures[name] = {"windows": len(fits), "stated_std": float(np.median(std)),
-                         "scatter": float(np.std(x))}
+                         "scatter": float(np.std(x)), "single_fault_windows": len(monitored),
+                         "single_fault_stated_std": float(np.median(q_std)),
+                         "single_fault_scatter": float(np.std(q))}
     if json_output:
         print(json.dumps(figures, indent=2))
     else:
         print(f"log(k_t ratio) per 30 s window, second simulator, {SPEED_KMH:g} km/h, "
               f"{DRIVE_MIN:g} min a condition")
-        print("| condition | windows | stated std (median) | scatter |\n|---|---|---|---|")
+        print("| condition | windows | stated std (median) | scatter | after the baseline: "
+              "windows | single-fault stated std | scatter |\n|---|---|---|---|---|---|---|")
         for name, f in figures.items():
-            print(f"| {name} | {f['windows']} | {f['stated_std']:.3f} | {f['scatter']:.3f} |")
+            print(f"| {name} | {f['windows']} | {f['stated_std']:.3f} | {f['scatter']:.3f} | "
+                  f"{f['single_fault_windows']} | {f['single_fault_stated_std']:.3f} | "
+                  f"{f['single_fault_scatter']:.3f} |")
     return figures

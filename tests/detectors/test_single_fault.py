@@ -1,0 +1,159 @@
+"""Single-fault estimates (detectors.baseline.single_fault): the generalised likelihood ratio's
+estimate of one parameter's change by a second method (the normal equations of the GLR), a
+unit-variance z on a healthy corner (Monte Carlo), faults told apart by their signs, the
+baseline's levels of them, and a decision that opens when the conditioned closed form says."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from detectors.baseline import Baseline, ParameterBaseline, _corner_levels, single_fault
+from detectors.decision import DetectorState, step, thresholds
+from detectors.identification import (
+    MONITORED,
+    THETA_NAMES,
+    CornerIdentification,
+    Estimate,
+    Peak,
+    ratio_index,
+)
+from detectors.vocabulary import DAMPER, PARAMETER_NAMES, PEAK_QUANTITIES, PEAKS, TYRE, peak_column
+from detectors.windows import WINDOW_S
+from model.parameters import load_profile
+
+#: log ratios: k_t, c, k, u (MONITORED's order)
+TYRE_K, DAMPER_K = MONITORED.index(TYRE.name), MONITORED.index(DAMPER.name)
+
+
+def _covariance(rng: np.random.Generator) -> np.ndarray:
+    """A monitored covariance with k_t and c correlated by about 0.8, as in the second
+    simulator's windows of partial coherency."""
+    sd = np.array([0.08, 0.10, 0.06, 0.05])
+    corr = np.eye(4)
+    corr[TYRE_K, DAMPER_K] = corr[DAMPER_K, TYRE_K] = 0.8
+    corr[0, 2] = corr[2, 0] = 0.2
+    corr[1, 2] = corr[2, 1] = 0.25
+    corr[0, 3] = corr[3, 0] = rng.uniform(-0.3, 0.3)
+    return corr * np.outer(sd, sd)
+
+
+def _levels(mu: np.ndarray, tau: np.ndarray) -> dict[str, ParameterBaseline]:
+    return {n: ParameterBaseline(float(mu[k]), 0.01, float(tau[k]), 20)
+            for k, n in enumerate(PARAMETER_NAMES)}
+
+
+@pytest.mark.parametrize("name", PARAMETER_NAMES)
+def test_single_fault_is_the_likelihood_ratios_estimate_of_one_change(name):
+    """Second method: for d = x - mu ~ N(delta e_f, Sigma + T_o) (T_o the others' tau^2 on the
+    diagonal), the GLR's estimate of delta is e_f^T W d / e_f^T W e_f, W = (Sigma + T_o)^-1,
+    with variance 1 / e_f^T W e_f. Agreement to 1e-10 (two 3x3 solves; condition number < 50)."""
+    rng = np.random.default_rng(1)
+    C = _covariance(rng)
+    mu, tau = np.array([0.02, -0.05, 0.1]), np.array([0.01, 0.03, 0.02])
+    v = np.append(mu + rng.normal(scale=0.1, size=3), 0.0)
+    q, sd = single_fault(v, C, _levels(mu, tau), name)
+    f = MONITORED.index(name)
+    sigma = C[:3, :3] + np.diag([0.0 if k == f else tau[k] ** 2 for k in range(3)])
+    W, e = np.linalg.inv(sigma), np.eye(3)[f]
+    assert q - mu[f] == pytest.approx(e @ W @ (v[:3] - mu) / (e @ W @ e), abs=1e-10)
+    assert sd == pytest.approx(1.0 / np.sqrt(e @ W @ e), rel=1e-10)
+
+
+def test_a_healthy_corners_single_fault_z_is_standard_normal_and_sharper():
+    """Monte Carlo, 20 000 windows drawn from N(mu, C): z = (q - mu_f) / sd has mean 0 and
+    std 1 (to 4 standard errors: 0.028 and 0.020), and k_t's sd is the marginal's times
+    sqrt(1 - rho^2) for the k_t-c-k correlations (the Schur complement, 0.59 here)."""
+    rng = np.random.default_rng(2)
+    C = _covariance(rng)
+    mu = np.array([0.0, 0.0, 0.0])
+    draws = rng.multivariate_normal(np.append(mu, 0.0), C, size=20_000)
+    levels = _levels(mu, np.zeros(3))
+    q = np.array([single_fault(v, C, levels, TYRE.name) for v in draws])
+    z = (q[:, 0] - mu[0]) / q[:, 1]
+    assert abs(z.mean()) < 4 / np.sqrt(z.size)
+    assert abs(z.std() - 1.0) < 4 / np.sqrt(2 * z.size)
+    schur = np.sqrt(1.0 / np.linalg.inv(C[:3, :3])[0, 0]) / np.sqrt(C[0, 0])
+    assert q[0, 1] / np.sqrt(C[0, 0]) == pytest.approx(schur, rel=1e-12)
+    assert schur < 0.62
+
+
+def test_a_worn_damper_does_not_read_as_a_soft_tyre_nor_a_soft_tyre_as_a_worn_damper():
+    """With k_t and c positively correlated the damper's change moves the tyre's single-fault
+    estimate up by -beta delta_c (beta = C_tc / C_cc given k), away from the one-sided test's
+    alarm, and the other way round; each fault's own estimate is its size, exactly."""
+    C = _covariance(np.random.default_rng(3))
+    levels = _levels(np.zeros(3), np.zeros(3))
+    worn_damper = np.array([0.0, np.log(0.7), 0.0, 0.0])
+    soft_tyre = np.array([np.log(0.85), 0.0, 0.0, 0.0])  # u: no fault moves it
+    assert single_fault(worn_damper, C, levels, TYRE.name)[0] > 0.1
+    assert single_fault(worn_damper, C, levels, DAMPER.name)[0] == pytest.approx(np.log(0.7))
+    assert single_fault(soft_tyre, C, levels, DAMPER.name)[0] > 0.05
+    assert single_fault(soft_tyre, C, levels, TYRE.name)[0] == pytest.approx(np.log(0.85))
+
+
+def test_the_baselines_single_fault_levels_centre_on_the_truth_with_the_sharper_std():
+    """Forty windows about levels (0.05, -0.1, 0.2) with a common covariance: the single-fault
+    levels centre on the truth within 4 of their stds, and their std is the window's
+    conditioned one over sqrt(40), below the marginal level's."""
+    rng = np.random.default_rng(4)
+    C = _covariance(rng)
+    truth = np.array([0.05, -0.1, 0.2, 0.0])
+    samples = tuple((tuple(v), tuple(map(tuple, C)))
+                    for v in rng.multivariate_normal(truth, C, size=40))
+    _, levels, single = _corner_levels(samples)
+    for k, name in enumerate(PARAMETER_NAMES):
+        assert abs(single[name].log_ratio - truth[k]) < 4 * single[name].std
+    assert single[TYRE.name].std < 0.7 * levels[TYRE.name].std
+
+
+def _correlated_result(start_s: float, log_tyre: float, s: float, rho: float
+                       ) -> CornerIdentification:
+    """A usable front-left window, k_t and c of std s correlated by rho, c at its level."""
+    theta = np.zeros(len(THETA_NAMES))
+    theta[ratio_index(TYRE.name)] = log_tyre
+    cov = np.diag(np.full(len(THETA_NAMES), s**2))
+    kt, c = ratio_index(TYRE.name), ratio_index(DAMPER.name)
+    cov[kt, c] = cov[c, kt] = rho * s**2
+    est = Estimate.normal(1.0, 0.1)
+    return CornerIdentification(
+        position="front_left", start_s=start_s, end_s=start_s + WINDOW_S, usable=True,
+        reason="ok", theta=tuple(theta), covariance=tuple(map(tuple, cov)),
+        body=Peak(est, est, est), wheel_hop=Peak(est, est, est))
+
+
+def test_a_step_opens_when_the_conditioned_closed_form_passes():
+    """k_t's marginal std s, correlated with c by 0.8, c at its level: the tyre's single-fault
+    std is s sqrt(1 - 0.64) = 0.6 s, so a step of 2.1 s stands 3.5 of them out a window and the
+    scan's zeta_L = 3.5 sqrt(L) / sqrt(1 + L sigma_b^2 / (0.6 s)^2) passes h_L on the step's
+    third window (on the marginal statistic, 2.1 a window, it would need eight)."""
+    s, rho, sigma_b, d = 0.04, 0.8, 0.006, 2.1
+    s_single = s * np.sqrt(1 - rho**2)
+    limits = thresholds(1)
+    zeta = lambda n, sd: d * s / sd * np.sqrt(n) / np.sqrt(1 + n * sigma_b**2 / sd**2)  # noqa: E731
+    assert zeta(2, s_single) < limits.scan < zeta(3, s_single)
+    assert zeta(6, s) < limits.scan
+    levels = {name: ParameterBaseline(0.0, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
+    peaks = {peak_column(p, q): 1.0 for p in PEAKS for q in PEAK_QUANTITIES}
+    state = DetectorState(baseline=Baseline(
+        status="ready", ready_s=0.0, levels={"front_left": levels},
+        single_fault_levels={"front_left": levels}, peaks={"front_left": peaks}))
+    opened, params = [], load_profile()
+    for n in range(10):
+        result = _correlated_result(WINDOW_S * n, -d * s if n >= 4 else 0.0, s, rho)
+        out = step(state, {"front_left": result}, moving_s=WINDOW_S, params=params)
+        state = out.state
+        opened += [(n, f.kind) for f in out.opened]
+    assert opened == [(6, TYRE.kind)]
+
+
+def test_the_baseline_round_trips_with_its_single_fault_levels():
+    rng = np.random.default_rng(5)
+    C = _covariance(rng)
+    samples = tuple((tuple(v), tuple(map(tuple, C)))
+                    for v in rng.multivariate_normal(np.zeros(4), C, size=25))
+    gain, levels, single = _corner_levels(samples)
+    baseline = Baseline(status="ready", levels={"front_left": levels},
+                        single_fault_levels={"front_left": single},
+                        gain_levels={"front_left": gain}, samples={"front_left": samples})
+    assert Baseline.from_dict(baseline.to_dict()) == baseline
