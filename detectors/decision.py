@@ -2,6 +2,7 @@
 
 For each corner and parameter (tyre stiffness, damper, spring) each usable window's
 identification gives the parameter's **single-fault estimate** ``x_n`` with std ``sigma_n``
+(the one-window test excepted, below)
 (detectors.baseline.single_fault: its log ratio conditioned on the corner's other two at their
 levels, the likelihood ratio's statistic for that part alone having changed; 1.7 times sharper
 for k_t where the fitted coherency is partial, and what tells a soft tyre from a worn damper).
@@ -27,7 +28,15 @@ damping, so every rule is one-sided (low):
   is exactly N(0, 1) on a healthy corner: ``y ~ N(delta 1, D + sigma_b^2 1 1^T)``, and by
   Sherman-Morrison the likelihood ratio of a shift delta, maximised over delta, is
   ``zeta_L^2 / 2`` (the baseline's error enters once, not as a margin on every window). L = 1
-  is the one-window (Shewhart) test: alarm when ``zeta_1 < -h_1``; longer runs alarm when
+  is the one-window (Shewhart) test: alarm when ``zeta_1 < -h_1``, on the window's *marginal*
+  estimate against its marginal level (:func:`one_window_zeta`; every other test takes the
+  single-fault one). A single window is the one test no clipping protects from its own tail,
+  and on the second simulator's healthy cars (tests/support: potholes, joints, partial
+  coherency) the single-fault z's tail is the heavier: 9 of 5181 windows beyond 4 of its stds
+  and 3 beyond 5 (the marginal's: 4 and 1; a Gaussian's: 0.2 and 0.002), because conditioning
+  shrinks the stated std where a misfit's error is no smaller. The one-window test on the
+  single-fault estimate turned one of those windows (-4.8 marginal, -6.0 single-fault) into a
+  false alarm in 48 development hours. Longer runs alarm when
   ``min_{L >= 2} zeta_L < -h_L``, with each window's y clipped to ``+-Z_CLIP s_i`` as in the
   CUSUM: a window that alone nearly passes h_1 must not carry a run with one ordinary window
   (the one-window test has a margin for the tail of a single window's error, the runs' Gaussian
@@ -323,17 +332,26 @@ def _size(chain: Chain) -> tuple[float, float]:
     return chain.run_sum_wx / chain.run_sum_w, chain.run_sum_w
 
 
+def one_window_zeta(result: CornerIdentification, name: str, level: ParameterBaseline) -> float:
+    """zeta_1 of the one-window test: the window's *marginal* log ratio of ``name`` against its
+    marginal baseline ``level`` (module docstring), ``(x - mu_b) / sqrt(sigma^2 + tau^2 +
+    sigma_b^2)``."""
+    x, sigma = result.log_ratio(name)
+    return float((x - level.log_ratio) / np.sqrt(sigma**2 + level.tau**2 + level.std**2))
+
+
 def _scan_alarm(recent: tuple[tuple[float, float, float], ...], level: ParameterBaseline,
-                limits: Thresholds) -> int | None:
-    """The run length L of ``SCAN_LENGTHS`` whose zeta_L (module docstring) is furthest past its
-    threshold, or None when none is past."""
+                limits: Thresholds, zeta_1: float) -> int | None:
+    """The run length L of ``SCAN_LENGTHS`` whose zeta_L (module docstring; ``zeta_1`` the
+    one-window test's, :func:`one_window_zeta`) is furthest past its threshold, or None when
+    none is past."""
     w = np.array([r[1] for r in reversed(recent)])
     y = np.array([r[2] for r in reversed(recent)]) - level.log_ratio
     y_clipped = np.clip(y, -Z_CLIP / np.sqrt(w), Z_CLIP / np.sqrt(w))
     lengths = np.array([n for n in SCAN_LENGTHS if n <= w.size])
     a, b = np.cumsum(w)[lengths - 1], np.cumsum(w * y_clipped)[lengths - 1]
     zeta = (b / a) / np.sqrt(1.0 / a + level.std**2)
-    zeta[0] = y[0] / np.sqrt(1.0 / w[0] + level.std**2)  # one window: unclipped
+    zeta[0] = zeta_1
     margin = zeta + np.array([limits.scan_limit(int(n)) for n in lengths])
     worst = int(np.argmin(margin))
     return int(lengths[worst]) if margin[worst] < 0.0 else None
@@ -371,7 +389,8 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
     s_new = max(0.0, float(chain.s - z - k))
     trace = (chain.trace + (s_new,))[-TRACE_WINDOWS:]
     cusum_start = chain.run_start_s if chain.run_start_s is not None else result.start_s
-    length = _scan_alarm(recent, level, limits)
+    length = _scan_alarm(recent, level, limits,
+                         one_window_zeta(result, name, baseline.levels[position][name]))
     if length is not None:  # the size is the L windows' that raised it; the evidence starts
         # at Page's change point (the CUSUM's run) if that is earlier: the window straddling
         # an onset holds part of the change, too little to be one of the L
