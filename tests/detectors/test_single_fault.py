@@ -157,3 +157,20 @@ def test_the_baseline_round_trips_with_its_single_fault_levels():
                         single_fault_levels={"front_left": single},
                         gain_levels={"front_left": gain}, samples={"front_left": samples})
     assert Baseline.from_dict(baseline.to_dict()) == baseline
+
+
+def test_the_one_window_test_takes_the_marginal_estimate():
+    """One window, k_t and c correlated by 0.8 (single-fault std 0.6 s): a window at -5.5
+    single-fault stds is -3.3 marginal ones and raises nothing (the one-window test takes the
+    marginal estimate, h_1 = 5.21); at -5.5 marginal stds it raises the tyre at once."""
+    s, rho, sigma_b = 0.04, 0.8, 0.002
+    levels = {name: ParameterBaseline(0.0, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
+    peaks = {peak_column(p, q): 1.0 for p in PEAKS for q in PEAK_QUANTITIES}
+    state = DetectorState(baseline=Baseline(
+        status="ready", ready_s=0.0, levels={"front_left": levels},
+        single_fault_levels={"front_left": levels}, peaks={"front_left": peaks}))
+    params = load_profile()
+    for deviation, expected in ((-5.5 * 0.6 * s, []), (-5.5 * s, [TYRE.kind])):
+        out = step(state, {"front_left": _correlated_result(0.0, deviation, s, rho)},
+                   moving_s=WINDOW_S, params=params)
+        assert [f.kind for f in out.opened] == expected
