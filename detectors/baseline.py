@@ -153,6 +153,9 @@ class Baseline:
         for key in ("levels", "single_fault_levels"):
             d[key] = {p: {k: ParameterBaseline(**v) for k, v in ps.items()}
                       for p, ps in d.get(key, {}).items()}
+        for p in set(d["levels"]) - set(d["single_fault_levels"]):  # stored before version 8
+            d["single_fault_levels"][p] = (_corner_levels(d["samples"][p])[2]
+                                           if d["samples"].get(p) else d["levels"][p])
         d["gain_levels"] = {p: ParameterBaseline(**v) for p, v in d.get("gain_levels", {}).items()}
         d["relearning"] = {p: Relearning(**dict(v, parameters=tuple(v["parameters"])))
                            for p, v in d.get("relearning", {}).items()}

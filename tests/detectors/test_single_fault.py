@@ -174,3 +174,22 @@ def test_the_one_window_test_takes_the_marginal_estimate():
         out = step(state, {"front_left": _correlated_result(0.0, deviation, s, rho)},
                    moving_s=WINDOW_S, params=params)
         assert [f.kind for f in out.opened] == expected
+
+
+def test_a_baseline_stored_before_single_fault_levels_gets_them_from_its_samples():
+    """A ready baseline stored by detector version 7 has no single-fault levels: loading it
+    computes them from its samples, as the baseline would have when it became ready (a
+    vehicle's worker steps it on the next window), and a corner without samples (relearning
+    from scratch) takes its marginal levels."""
+    rng = np.random.default_rng(6)
+    C = _covariance(rng)
+    samples = tuple((tuple(v), tuple(map(tuple, C)))
+                    for v in rng.multivariate_normal(np.zeros(4), C, size=25))
+    gain, levels, single = _corner_levels(samples)
+    baseline = Baseline(status="ready", levels={"front_left": levels, "rear_left": levels},
+                        gain_levels={"front_left": gain, "rear_left": gain},
+                        samples={"front_left": samples, "rear_left": ()})
+    stored = baseline.to_dict()
+    del stored["single_fault_levels"]
+    loaded = Baseline.from_dict(stored)
+    assert loaded.single_fault_levels == {"front_left": single, "rear_left": levels}
