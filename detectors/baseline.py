@@ -153,12 +153,13 @@ class Baseline:
         for key in ("levels", "single_fault_levels"):
             d[key] = {p: {k: ParameterBaseline(**v) for k, v in ps.items()}
                       for p, ps in d.get(key, {}).items()}
-        for p in set(d["levels"]) - set(d["single_fault_levels"]):  # stored before version 8
-            d["single_fault_levels"][p] = (_corner_levels(d["samples"][p])[2]
-                                           if d["samples"].get(p) else d["levels"][p])
         d["gain_levels"] = {p: ParameterBaseline(**v) for p, v in d.get("gain_levels", {}).items()}
         d["relearning"] = {p: Relearning(**dict(v, parameters=tuple(v["parameters"])))
                            for p, v in d.get("relearning", {}).items()}
+        for p in set(d["levels"]) - set(d["single_fault_levels"]):  # stored before version 8
+            d["single_fault_levels"][p] = (
+                dict(d["levels"][p]) if p in d["relearning"]
+                else _stored_single_fault_levels(d["samples"].get(p, ()), d["levels"][p]))
         return cls(**d)
 
 
@@ -193,10 +194,12 @@ def single_fault(v: np.ndarray, C: np.ndarray, levels: Mapping[str, ParameterBas
     return float(v[k]), float(np.sqrt(C[k, k]))
 
 
-def _corner_levels(samples) -> tuple[ParameterBaseline, dict[str, ParameterBaseline],
-                                     dict[str, ParameterBaseline]]:
-    """u's level, then the fault parameters' levels on the windows conditioned on u's prior, then
-    the levels of their single-fault estimates."""
+def _corner_levels(samples, kept: Mapping[str, ParameterBaseline] | None = None
+                   ) -> tuple[ParameterBaseline, dict[str, ParameterBaseline],
+                              dict[str, ParameterBaseline]]:
+    """u's level, then the fault parameters' levels on the windows conditioned on u's prior
+    (those of ``kept`` instead where given: a relearning corner's parameters not relearned),
+    then the levels of their single-fault estimates, conditioned on those levels."""
     v = np.array([x for x, _ in samples])  # (n, 4)
     C = np.array([c for _, c in samples])  # (n, 4, 4)
     gain = robust_level(v[:, _GAIN], np.sqrt(C[:, _GAIN, _GAIN]))
@@ -206,11 +209,27 @@ def _corner_levels(samples) -> tuple[ParameterBaseline, dict[str, ParameterBasel
     x = np.array([xc for xc, _ in cond])
     sd = np.sqrt(np.array([np.diag(cc) for _, cc in cond]))
     levels = {name: robust_level(x[:, k], sd[:, k]) for k, name in enumerate(PARAMETER_NAMES)}
+    levels.update(kept or {})
     single = {}
     for name in PARAMETER_NAMES:
         q = np.array([single_fault(xc, cc, levels, name) for xc, cc in cond])
         single[name] = robust_level(q[:, 0], q[:, 1])
     return gain, levels, single
+
+
+def _stored_single_fault_levels(samples, levels: Mapping[str, ParameterBaseline]
+                                ) -> dict[str, ParameterBaseline]:
+    """A corner's single-fault levels for a state stored before detector version 8, from its
+    samples where those are what its levels were learned from (the levels computed again
+    agree), else its marginal levels: a corner that has relearned some parameters after
+    maintenance holds only the samples since, which its other parameters' levels predate."""
+    if not samples:
+        return dict(levels)
+    single = _corner_levels(samples, kept=levels)[2]
+    recomputed = _corner_levels(samples)[1]
+    return {n: single[n] if np.isclose(recomputed[n].log_ratio, levels[n].log_ratio, rtol=0.0,
+                                       atol=1e-9) else levels[n]
+            for n in PARAMETER_NAMES}
 
 
 def relearn(baseline: Baseline, position: str, parameters: tuple[str, ...],
@@ -268,8 +287,8 @@ def _update_relearning(baseline: Baseline, usable: Mapping[str, CornerIdentifica
         if now.progress_s < BASELINE_MOVING_S:
             relearning[p] = now
             continue
-        gain_levels[p], new, single = _corner_levels(samples[p])
-        levels[p] = {n: new[n] if n in now.parameters else level for n, level in levels[p].items()}
+        gain_levels[p], levels[p], single = _corner_levels(
+            samples[p], kept={n: lv for n, lv in levels[p].items() if n not in now.parameters})
         single_fault_levels[p] = {n: single[n] if n in now.parameters else level
                                   for n, level in single_fault_levels[p].items()}
         peaks[p] = _medians(peak_samples[p])

@@ -29,7 +29,7 @@ damping, so every rule is one-sided (low):
   Sherman-Morrison the likelihood ratio of a shift delta, maximised over delta, is
   ``zeta_L^2 / 2`` (the baseline's error enters once, not as a margin on every window). L = 1
   is the one-window (Shewhart) test: alarm when ``zeta_1 < -h_1``, on the window's *marginal*
-  estimate against its marginal level (:func:`one_window_zeta`; every other test takes the
+  estimate against its marginal level (:func:`one_window`; every other test takes the
   single-fault one). A single window is the one test no clipping protects from its own tail,
   and on the second simulator's healthy cars (tests/support: potholes, joints, partial
   coherency) the single-fault z's tail is the heavier: 9 of 5181 windows beyond 4 of its stds
@@ -75,10 +75,10 @@ false-alarm rate is at most the sum):
   bound is close: tests/detectors measures it). No tail margin: a mean over two or more windows
   has a thinner tail than one window.
 
-With ``WINDOW_S`` = 30 s a 35 % under-inflation (-24 % of k_t, about 6 s_n) passes h_1 in the
-first whole window after its onset most of the time and the two-window scan in the next:
-detected within a minute or two; a 20 % one passes the scan in three windows; smaller faults
-accumulate in the CUSUM and the long runs of the scan.
+With ``WINDOW_S`` = 30 s a 35 % under-inflation (-24 % of k_t, about 6 marginal stds a window on
+the project's simulator) passes h_1 in the first whole window after its onset most of the time
+and the two-window scan in the next: detected within a minute or two; a 20 % one passes the
+scan in three windows; smaller faults accumulate in the CUSUM and the long runs of the scan.
 
 A CUSUM run starts when S leaves 0: ``evidence_from`` is the start of its first window and
 ``detected_at`` the end of the window that raised the alarm. The fault's size is the
@@ -305,10 +305,13 @@ def _estimate(name: str, log_ratio: float, std: float,
 
 
 def _evidence(name: str, baseline: Baseline, position: str, result: CornerIdentification,
-              mean_log: float) -> dict[str, float]:
+              deviation: float) -> dict[str, float]:
+    """The fault's evidence: the baseline's (marginal) ratio and the current one, that ratio
+    times ``exp(deviation)`` (the size's log ratio to the baseline), and the peaks."""
     level = baseline.levels[position][name]
     column = BY_NAME[name].ratio_column
-    ev = {f"baseline_{column}": level.ratio, f"current_{column}": float(np.exp(mean_log))}
+    ev = {f"baseline_{column}": level.ratio,
+          f"current_{column}": float(np.exp(level.log_ratio + deviation))}
     for q, v in peak_values(result).items():
         ev[f"baseline_{q}"] = baseline.peaks[position][q]
         ev[f"current_{q}"] = v
@@ -332,18 +335,23 @@ def _size(chain: Chain) -> tuple[float, float]:
     return chain.run_sum_wx / chain.run_sum_w, chain.run_sum_w
 
 
-def one_window_zeta(result: CornerIdentification, name: str, level: ParameterBaseline) -> float:
-    """zeta_1 of the one-window test: the window's *marginal* log ratio of ``name`` against its
-    marginal baseline ``level`` (module docstring), ``(x - mu_b) / sqrt(sigma^2 + tau^2 +
-    sigma_b^2)``."""
+def one_window(result: CornerIdentification, name: str, marginal: ParameterBaseline,
+               level: ParameterBaseline) -> tuple[float, float, float]:
+    """The one-window test's statistic on the window's *marginal* log ratio x of ``name``
+    against its ``marginal`` baseline level (module docstring),
+    ``zeta_1 = (x - mu_b) / sqrt(sigma^2 + tau^2 + sigma_b^2)``, and the window as a one-window
+    alarm sizes the fault: x moved onto the single-fault ``level`` (``level + x - mu_b``) and its
+    weight ``1 / (sigma^2 + tau^2)``."""
     x, sigma = result.log_ratio(name)
-    return float((x - level.log_ratio) / np.sqrt(sigma**2 + level.tau**2 + level.std**2))
+    s = float(np.hypot(sigma, marginal.tau))
+    zeta_1 = float((x - marginal.log_ratio) / np.hypot(s, marginal.std))
+    return zeta_1, level.log_ratio + x - marginal.log_ratio, 1.0 / s**2
 
 
 def _scan_alarm(recent: tuple[tuple[float, float, float], ...], level: ParameterBaseline,
                 limits: Thresholds, zeta_1: float) -> int | None:
     """The run length L of ``SCAN_LENGTHS`` whose zeta_L (module docstring; ``zeta_1`` the
-    one-window test's, :func:`one_window_zeta`) is furthest past its threshold, or None when
+    one-window test's, :func:`one_window`) is furthest past its threshold, or None when
     none is past."""
     w = np.array([r[1] for r in reversed(recent)])
     y = np.array([r[2] for r in reversed(recent)]) - level.log_ratio
@@ -379,7 +387,7 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
         resolve = max(0.0, chain.resolve + llr)
         d_log, d_std = mean - level.log_ratio, float(np.hypot(1 / np.sqrt(sum_w), level.std))
         fault = dataclasses.replace(chain.fault, estimate=_estimate(name, d_log, d_std, params),
-                                    evidence=_evidence(name, baseline, position, result, mean))
+                                    evidence=_evidence(name, baseline, position, result, d_log))
         if resolve > RESOLVE_LOG_ODDS:
             resolved = dataclasses.replace(fault, status="resolved", resolved_at_s=result.end_s)
             return Chain(), resolved, "resolved"
@@ -389,15 +397,18 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
     s_new = max(0.0, float(chain.s - z - k))
     trace = (chain.trace + (s_new,))[-TRACE_WINDOWS:]
     cusum_start = chain.run_start_s if chain.run_start_s is not None else result.start_s
-    length = _scan_alarm(recent, level, limits,
-                         one_window_zeta(result, name, baseline.levels[position][name]))
-    if length is not None:  # the size is the L windows' that raised it; the evidence starts
-        # at Page's change point (the CUSUM's run) if that is earlier: the window straddling
-        # an onset holds part of the change, too little to be one of the L
+    zeta_1, x_1, w_1 = one_window(result, name, baseline.levels[position][name], level)
+    length = _scan_alarm(recent, level, limits, zeta_1)
+    if length is not None:  # the size is the L windows' that raised it (the marginal estimate
+        # of a one-window alarm's); the evidence starts at Page's change point (the CUSUM's
+        # run) if that is earlier: the window straddling an onset holds part of the change,
+        # too little to be one of the L
         start = min(recent[-length][0], cusum_start if s_new > 0.0 else np.inf)
-        run = Chain(s=s_new, run_start_s=start, run_sum_w=sum(r[1] for r in recent[-length:]),
-                    run_sum_wx=sum(r[1] * r[2] for r in recent[-length:]), run_windows=length,
-                    trace=trace, recent=recent)
+        sums = ((w_1, w_1 * x_1) if length == 1
+                else (sum(r[1] for r in recent[-length:]),
+                      sum(r[1] * r[2] for r in recent[-length:])))
+        run = Chain(s=s_new, run_start_s=start, run_sum_w=sums[0], run_sum_wx=sums[1],
+                    run_windows=length, trace=trace, recent=recent)
     elif s_new == 0.0:
         return Chain(recent=recent), None, None
     else:
@@ -407,13 +418,13 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
         if s_new <= limits.cusum:
             return run, None, None
     mean, sum_w = _size(run)
-    d_std = float(np.hypot(1 / np.sqrt(sum_w), level.std))
+    d_log, d_std = mean - level.log_ratio, float(np.hypot(1 / np.sqrt(sum_w), level.std))
     kind = BY_NAME[name].kind
     fault = Fault(key=f"{kind}:{position}:{start:.3f}", kind=kind,
                   position=position, status="open", evidence_from_s=start,
                   detected_at_s=result.end_s, resolved_at_s=None,
-                  estimate=_estimate(name, mean - level.log_ratio, d_std, params),
-                  evidence=_evidence(name, baseline, position, result, mean))
+                  estimate=_estimate(name, d_log, d_std, params),
+                  evidence=_evidence(name, baseline, position, result, d_log))
     return dataclasses.replace(run, fault=fault, recent=()), fault, "opened"
 
 

@@ -8,14 +8,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from detectors.baseline import Baseline, ParameterBaseline, _corner_levels, single_fault
-from detectors.decision import DetectorState, step, thresholds
+from detectors.baseline import (
+    BASELINE_MOVING_S,
+    Baseline,
+    ParameterBaseline,
+    _corner_levels,
+    single_fault,
+)
+from detectors.decision import DetectorState, relearn_corner, step, thresholds
 from detectors.identification import (
     MONITORED,
     THETA_NAMES,
     CornerIdentification,
     Estimate,
     Peak,
+    conditioned,
     ratio_index,
 )
 from detectors.vocabulary import DAMPER, PARAMETER_NAMES, PEAK_QUANTITIES, PEAKS, TYRE, peak_column
@@ -24,6 +31,7 @@ from model.parameters import load_profile
 
 #: log ratios: k_t, c, k, u (MONITORED's order)
 TYRE_K, DAMPER_K = MONITORED.index(TYRE.name), MONITORED.index(DAMPER.name)
+GAIN = "dtps_gain_to_tyre"  #: u, the DTPS gain relative to the tyre
 
 
 def _covariance(rng: np.random.Generator) -> np.ndarray:
@@ -107,11 +115,12 @@ def test_the_baselines_single_fault_levels_centre_on_the_truth_with_the_sharper_
     assert single[TYRE.name].std < 0.7 * levels[TYRE.name].std
 
 
-def _correlated_result(start_s: float, log_tyre: float, s: float, rho: float
-                       ) -> CornerIdentification:
-    """A usable front-left window, k_t and c of std s correlated by rho, c at its level."""
+def _correlated_result(start_s: float, log_tyre: float, s: float, rho: float,
+                       log_damper: float = 0.0) -> CornerIdentification:
+    """A usable front-left window, k_t and c of std s correlated by rho."""
     theta = np.zeros(len(THETA_NAMES))
     theta[ratio_index(TYRE.name)] = log_tyre
+    theta[ratio_index(DAMPER.name)] = log_damper
     cov = np.diag(np.full(len(THETA_NAMES), s**2))
     kt, c = ratio_index(TYRE.name), ratio_index(DAMPER.name)
     cov[kt, c] = cov[c, kt] = rho * s**2
@@ -159,28 +168,67 @@ def test_the_baseline_round_trips_with_its_single_fault_levels():
     assert Baseline.from_dict(baseline.to_dict()) == baseline
 
 
-def test_the_one_window_test_takes_the_marginal_estimate():
+def test_the_one_window_test_takes_the_marginal_estimate_and_sizes_from_it():
     """One window, k_t and c correlated by 0.8 (single-fault std 0.6 s): a window at -5.5
     single-fault stds is -3.3 marginal ones and raises nothing (the one-window test takes the
-    marginal estimate, h_1 = 5.21); at -5.5 marginal stds it raises the tyre at once."""
+    marginal estimate against the marginal level, h_1 = 5.21); at -5.5 marginal stds it raises
+    the tyre at once, sized from that estimate (its log ratio to the marginal level, to 1e-12)
+    and evidenced against the marginal level, whatever the single-fault level (here 0.1 off)."""
     s, rho, sigma_b = 0.04, 0.8, 0.002
-    levels = {name: ParameterBaseline(0.0, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
+    marginal = {name: ParameterBaseline(0.0, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
+    single = {name: ParameterBaseline(0.1, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
     peaks = {peak_column(p, q): 1.0 for p in PEAKS for q in PEAK_QUANTITIES}
     state = DetectorState(baseline=Baseline(
-        status="ready", ready_s=0.0, levels={"front_left": levels},
-        single_fault_levels={"front_left": levels}, peaks={"front_left": peaks}))
+        status="ready", ready_s=0.0, levels={"front_left": marginal},
+        single_fault_levels={"front_left": single}, peaks={"front_left": peaks}))
     params = load_profile()
     for deviation, expected in ((-5.5 * 0.6 * s, []), (-5.5 * s, [TYRE.kind])):
         out = step(state, {"front_left": _correlated_result(0.0, deviation, s, rho)},
                    moving_s=WINDOW_S, params=params)
         assert [f.kind for f in out.opened] == expected
+    fault = out.opened[0]
+    assert fault.estimate["ratio_to_baseline"] == pytest.approx(np.exp(-5.5 * s), rel=1e-12)
+    assert fault.evidence["current_tyre_stiffness_ratio"] == pytest.approx(np.exp(-5.5 * s),
+                                                                           rel=1e-12)
+
+
+def test_a_relearned_tyre_is_levelled_against_the_worn_damper_it_is_decided_against():
+    """A corner whose damper is worn (log 0.75, not relearned: its level stays the healthy 0)
+    gets a new tyre (relearned, +0.05): the tyre's single-fault level is learned conditioned on
+    the damper's kept level, as the decisions condition every later window, so a later window
+    like the relearned ones stands at z = 0 (to 1e-9), not at the worn damper's pull
+    (+beta log(0.75) / s_q, about +9 here)."""
+    s, rho = 0.04, 0.8
+    levels = {name: ParameterBaseline(0.0, 0.005, 0.0, 20) for name in PARAMETER_NAMES}
+    peaks = {peak_column(p, q): 1.0 for p in PEAKS for q in PEAK_QUANTITIES}
+    state = DetectorState(baseline=Baseline(
+        status="ready", ready_s=0.0, levels={"front_left": levels},
+        single_fault_levels={"front_left": levels},
+        gain_levels={"front_left": ParameterBaseline(0.0, 0.01, 0.0, 20)},
+        peaks={"front_left": peaks}))
+    state = relearn_corner(state, "front_left", (TYRE.name,), from_s=0.0)
+    params = load_profile()
+    window = lambda n: _correlated_result(WINDOW_S * n, 0.05, s, rho, np.log(0.75))  # noqa: E731
+    for n in range(int(BASELINE_MOVING_S / WINDOW_S)):
+        state = step(state, {"front_left": window(n)}, moving_s=WINDOW_S, params=params).state
+    baseline = state.baseline
+    assert not baseline.relearning
+    assert baseline.levels["front_left"][DAMPER.name] == levels[DAMPER.name]
+    level = baseline.single_fault_levels["front_left"][TYRE.name]
+    prior = baseline.gain_prior("front_left")  # what identify_corner conditions a window on
+    assert prior is not None
+    v, C = conditioned(*window(99).monitored(), np.eye(len(MONITORED))[MONITORED.index(GAIN)],
+                       prior.mean, prior.std**2)
+    q, sd = single_fault(v, C, baseline.levels["front_left"], TYRE.name)
+    assert abs(q - level.log_ratio) / np.hypot(sd, level.tau) < 1e-9
 
 
 def test_a_baseline_stored_before_single_fault_levels_gets_them_from_its_samples():
     """A ready baseline stored by detector version 7 has no single-fault levels: loading it
     computes them from its samples, as the baseline would have when it became ready (a
-    vehicle's worker steps it on the next window), and a corner without samples (relearning
-    from scratch) takes its marginal levels."""
+    vehicle's worker steps it on the next window), a corner without samples (relearning
+    from scratch) takes its marginal levels, and a parameter whose level the samples did not
+    make keeps its marginal level."""
     rng = np.random.default_rng(6)
     C = _covariance(rng)
     samples = tuple((tuple(v), tuple(map(tuple, C)))
@@ -193,3 +241,11 @@ def test_a_baseline_stored_before_single_fault_levels_gets_them_from_its_samples
     del stored["single_fault_levels"]
     loaded = Baseline.from_dict(stored)
     assert loaded.single_fault_levels == {"front_left": single, "rear_left": levels}
+    # a corner that relearned its tyre: its samples are the new tyre's, its damper's level
+    # predates them, so the damper keeps its marginal level and the tyre is learned against it
+    old_damper = ParameterBaseline(-0.3, 0.01, 0.0, 20)
+    stored["levels"]["front_left"]["damper"] = dict(vars(old_damper))
+    loaded = Baseline.from_dict(stored).single_fault_levels["front_left"]
+    assert loaded[DAMPER.name] == old_damper
+    kept = {**levels, DAMPER.name: old_damper}
+    assert loaded[TYRE.name] == _corner_levels(samples, kept=kept)[2][TYRE.name]
