@@ -7,7 +7,15 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from app.tools.bench.statistics import CASES, SECOND_SIM_KIND, Outcome, garwood_upper, table, wilson
+from app.tools.bench.statistics import (
+    CASES,
+    SECOND_SIM_KIND,
+    Outcome,
+    garwood_upper,
+    report,
+    table,
+    wilson,
+)
 from detectors.vocabulary import FAULT_PARAMETERS
 from tests.support import second_sim
 
@@ -47,6 +55,23 @@ def test_table_counts_rates_and_percentiles():
     assert (row["false_alarms"], row["healthy_false_alarms"]) == (1, 1)
     assert row["monitored_vehicle_hours"] == pytest.approx(3.0)
     assert row["false_alarms_per_1000_h"] == pytest.approx(1000 / 3.0)
+
+
+def test_the_monitored_windows_tails_are_summed_and_reported_against_a_gaussians():
+    """Two vehicles' tail counts add up; the report gives them beside a Gaussian's expectation
+    for as many windows (n Phi(-4), n Phi(-5))."""
+    tails = [{"windows": 3000, "marginal_below_4": 1, "marginal_below_5": 0,
+              "single_fault_below_4": 2, "single_fault_below_5": 1},
+             {"windows": 2000, "marginal_below_4": 0, "marginal_below_5": 0,
+              "single_fault_below_4": 1, "single_fault_below_5": 0}]
+    outcomes = [Outcome("second", None, None, None, 0, 1.0, t) for t in tails]
+    figures = {"simulators": table(outcomes), "runs_per_case": 0, "seed": 1, "wall_s": 60.0}
+    summed = figures["simulators"]["second"]["monitored_tyre_z_tails"]
+    assert summed == {"windows": 5000, "marginal_below_4": 1, "marginal_below_5": 0,
+                      "single_fault_below_4": 3, "single_fault_below_5": 1}
+    expected = f"{5000 * scipy.stats.norm.cdf(-4):.2g} and {5000 * scipy.stats.norm.cdf(-5):.2g}"
+    assert ("marginal estimate 1 and 0, single-fault estimate 3 and 1 (a Gaussian's: "
+            f"{expected})") in report(figures)
 
 
 def test_every_fault_parameter_has_its_kind_in_the_second_simulator():

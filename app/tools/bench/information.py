@@ -8,8 +8,9 @@ the worker's analysis (:func:`detectors.pipeline.analyse_stream`). Per condition
 the drive's usable windows (the baseline's 10 minutes unconditioned, the rest conditioned on
 its DTPS gain prior): the median of the windows' stated std of log(k_t ratio) (the Fisher
 information's) and their actual scatter (std of the log ratios; the tyre does not change);
-and over the windows after the baseline, the same of the tyre's single-fault estimate, the
-decisions' statistic (:func:`detectors.baseline.single_fault`).
+and over the windows after the baseline, the median correlation of k_t and c within a window
+and the same two figures of the tyre's single-fault estimate, the decisions' runs' statistic
+(:func:`detectors.baseline.single_fault`).
 What a target of driving minutes needs follows from these: a shift of d window-stds stands
 ``d sqrt(m) / sqrt(1 + m / n_b)`` out over m windows against a baseline of n_b windows
 (:mod:`detectors.decision`).
@@ -56,8 +57,9 @@ def conditions(ss) -> dict:
 def run(json_output: bool = False) -> dict:
     from app.tools.bench.statistics import second_sim_modules
     from detectors.baseline import single_fault
+    from detectors.identification import MONITORED
     from detectors.pipeline import analyse_stream
-    from detectors.vocabulary import TYRE
+    from detectors.vocabulary import DAMPER, TYRE
     from model.parameters import load_profile
     ss, adapter = second_sim_modules()
     chosen = conditions(ss)
@@ -79,19 +81,24 @@ def run(json_output: bool = False) -> dict:
                      if r.usable and r.start_s >= baseline.ready_s]
         q, q_std = np.array([single_fault(v, C, baseline.levels[POSITION], TYRE.name)
                              for v, C in monitored]).T
+        tyre, damper = MONITORED.index(TYRE.name), MONITORED.index(DAMPER.name)
+        correlation = [C[tyre, damper] / np.sqrt(C[tyre, tyre] * C[damper, damper])
+                       for _, C in monitored]
         figures[name] = {"windows": len(fits), "stated_std": float(np.median(std)),
                          "scatter": float(np.std(x)), "single_fault_windows": len(monitored),
                          "single_fault_stated_std": float(np.median(q_std)),
-                         "single_fault_scatter": float(np.std(q))}
+                         "single_fault_scatter": float(np.std(q)),
+                         "tyre_damper_correlation": float(np.median(correlation))}
     if json_output:
         print(json.dumps(figures, indent=2))
     else:
         print(f"log(k_t ratio) per 30 s window, second simulator, {SPEED_KMH:g} km/h, "
               f"{DRIVE_MIN:g} min a condition")
         print("| condition | windows | stated std (median) | scatter | after the baseline: "
-              "windows | single-fault stated std | scatter |\n|---|---|---|---|---|---|---|")
+              "windows | k_t-c correlation (median) | single-fault stated std | scatter |\n"
+              "|---|---|---|---|---|---|---|---|")
         for name, f in figures.items():
             print(f"| {name} | {f['windows']} | {f['stated_std']:.3f} | {f['scatter']:.3f} | "
-                  f"{f['single_fault_windows']} | {f['single_fault_stated_std']:.3f} | "
-                  f"{f['single_fault_scatter']:.3f} |")
+                  f"{f['single_fault_windows']} | {f['tyre_damper_correlation']:.2f} | "
+                  f"{f['single_fault_stated_std']:.3f} | {f['single_fault_scatter']:.3f} |")
     return figures

@@ -33,6 +33,7 @@ import json
 import os
 import sys
 import time
+from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -103,6 +104,40 @@ class Outcome:
     size_error_pct: float | None
     false_alarms: int
     monitored_h: float
+    #: The monitored windows' tail of the tyre's z (:func:`tyre_z_tails`).
+    tails: Mapping[str, int] = dataclasses.field(default_factory=dict)
+
+
+#: The corner both simulators instrument and every fault case is at.
+POSITION = "front_left"
+#: How far below the baseline a healthy window's tyre z is counted in its tail (stds).
+TAIL_Z = (4.0, 5.0)
+
+
+def tyre_z_tails(analysis, until_s: float) -> dict[str, int]:
+    """Over the usable windows from the baseline's readiness to ``until_s`` (a healthy car's
+    end, a faulty one's onset): how many, and how many of them lie more than each of
+    :data:`TAIL_Z` stds below the baseline in the tyre's marginal estimate (the one-window
+    test's) and its single-fault estimate (the runs'). A Gaussian z puts 3.2e-5 and 2.9e-7 of
+    them there."""
+    from detectors.baseline import single_fault
+    from detectors.vocabulary import TYRE
+    baseline = analysis.state.baseline
+    marginal = baseline.levels[POSITION][TYRE.name]
+    single = baseline.single_fault_levels[POSITION][TYRE.name]
+    z_marginal, z_single = [], []
+    for res in analysis.results:
+        r = res.get(POSITION)
+        if r is None or not r.usable or r.start_s < baseline.ready_s or r.end_s > until_s:
+            continue
+        x, sigma = r.log_ratio(TYRE.name)
+        z_marginal.append((x - marginal.log_ratio) / np.hypot(sigma, marginal.tau))
+        q, q_std = single_fault(*r.monitored(), baseline.levels[POSITION], TYRE.name)
+        z_single.append((q - single.log_ratio) / np.hypot(q_std, single.tau))
+    tails = {"windows": len(z_marginal)}
+    for name, z in (("marginal", np.array(z_marginal)), ("single_fault", np.array(z_single))):
+        tails.update({f"{name}_below_{limit:g}": int(np.sum(z < -limit)) for limit in TAIL_Z})
+    return tails
 
 
 def _outcome(simulator: str, case: FaultCase | None, analysis, t_s: np.ndarray,
@@ -116,18 +151,19 @@ def _outcome(simulator: str, case: FaultCase | None, analysis, t_s: np.ndarray,
         return Outcome(simulator, case and case.name, None, None, 0, 0.0)
     parameter = case.parameter if case else None
     hits = [(t, f) for t, f in steps if case and f.kind == parameter.kind
-            and f.position == "front_left" and t > onset_s]
+            and f.position == POSITION and t > onset_s]
     false = [f for t, f in steps if not any(f is g for _, g in hits)]
     monitored_until = onset_s if case else end
     monitored_h = max(0.0, monitored_until - ready) / 3600.0
+    tails = tyre_z_tails(analysis, monitored_until)
     if not hits:
-        return Outcome(simulator, case and case.name, None, None, len(false), monitored_h)
+        return Outcome(simulator, case and case.name, None, None, len(false), monitored_h, tails)
     t_hit, first = hits[0]
     drive = lambda t: float(np.interp(t, t_s, driving_s))  # noqa: E731
     minutes = (drive(t_hit) - drive(onset_s)) / 60.0
     latest = next((f for f in analysis.state.open_faults if f.key == first.key), first)
     error = latest.estimate[parameter.quantity] - parameter.loss_sign * case.size_pct
-    return Outcome(simulator, case.name, minutes, float(error), len(false), monitored_h)
+    return Outcome(simulator, case.name, minutes, float(error), len(false), monitored_h, tails)
 
 
 def _analyse(stream):
@@ -155,7 +191,7 @@ def _second_batch(jobs: list[tuple[FaultCase | None, int, str]]) -> list[Outcome
         if case:
             onset = float(np.interp(ONSET_AFTER_DRIVING_S, driving, grid)) + float(
                 np.random.default_rng(seed + 2).uniform(0.0, 30.0))
-            v = dataclasses.replace(v, fault=ss.Fault(SECOND_SIM_KIND[case.parameter], "front_left",
+            v = dataclasses.replace(v, fault=ss.Fault(SECOND_SIM_KIND[case.parameter], POSITION,
                                                      case.size_pct, onset))
             end = float(np.interp(np.interp(onset, grid, driving) + 60 * AFTER_ONSET_DRIVING_MIN,
                                   driving, grid))
@@ -257,7 +293,9 @@ def table(outcomes: list[Outcome]) -> dict:
             "healthy_vehicle_hours": sum(o.monitored_h for o in healthy),
             "healthy_false_alarms": sum(o.false_alarms for o in healthy),
             "false_alarms_per_1000_h": 1000 * alarms / hours if hours else None,
-            "false_alarms_per_1000_h_upper95": 1000 * garwood_upper(alarms, hours)}
+            "false_alarms_per_1000_h_upper95": 1000 * garwood_upper(alarms, hours),
+            "monitored_tyre_z_tails": {k: sum(o.tails.get(k, 0) for o in mine)
+                                       for k in mine[0].tails} if mine else {}}
     return figures
 
 
@@ -327,5 +365,17 @@ def report(figures: dict) -> str:
                       f"{f['healthy_vehicle_hours']:.0f} on healthy vehicles): "
                       f"{fmt(f['false_alarms_per_1000_h'])} per 1000 h, 95 % upper bound "
                       f"{fmt(f['false_alarms_per_1000_h_upper95'])}.", ""]
+        tails = f["monitored_tyre_z_tails"]
+        if tails.get("windows"):
+            lines += [f"Tyre z of the {tails['windows']} monitored windows more than "
+                      + " and ".join(f"{limit:g}" for limit in TAIL_Z)
+                      + " stds below the baseline: marginal estimate "
+                      + " and ".join(str(tails[f"marginal_below_{limit:g}"]) for limit in TAIL_Z)
+                      + ", single-fault estimate "
+                      + " and ".join(str(tails[f"single_fault_below_{limit:g}"])
+                                     for limit in TAIL_Z)
+                      + " (a Gaussian's: "
+                      + " and ".join(f"{tails['windows'] * scipy.stats.norm.cdf(-limit):.2g}"
+                                     for limit in TAIL_Z) + ").", ""]
     lines.append(f"Wall time {figures['wall_s'] / 60:.0f} min.")
     return "\n".join(lines)
