@@ -31,8 +31,9 @@ damping, so every rule is one-sided (low):
   is the one-window (Shewhart) test: alarm when ``zeta_1 < -h_1``, on the window's *marginal*
   estimate against its marginal level (:func:`one_window`; every other test takes the
   single-fault one). A single window is the one test no clipping protects from its own tail,
-  and on the second simulator's healthy cars (tests/support: potholes, joints, partial
-  coherency) the single-fault z's tail is the heavier: 9 of 5181 windows beyond 4 of its stds
+  and on the second simulator's healthy development cars (tests/support: potholes, joints,
+  partial coherency; ``ridewatch bench scenarios --statistical`` counts these tails) the
+  single-fault z's tail is the heavier: 9 of 5181 windows beyond 4 of its stds
   and 3 beyond 5 (the marginal's: 4 and 1; a Gaussian's: 0.2 and 0.002), because conditioning
   shrinks the stated std where a misfit's error is no smaller. The one-window test on the
   single-fault estimate turned one of those windows (-4.8 marginal, -6.0 single-fault) into a
