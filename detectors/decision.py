@@ -2,14 +2,14 @@
 
 For each corner and parameter (tyre stiffness, damper, spring) each usable window's
 identification gives the parameter's **single-fault estimate** ``x_n`` with std ``sigma_n``
-(the one-window test excepted, below)
 (detectors.baseline.single_fault: its log ratio conditioned on the corner's other two at their
 levels, the likelihood ratio's statistic for that part alone having changed; 1.7 times sharper
-for k_t where the fitted coherency is partial, and what tells a soft tyre from a worn damper).
-With the level of those estimates ``mu_b`` (std ``sigma_b``, extra scatter ``tau``), each gives
-the deviation ``y_n = x_n - mu_b`` with std ``s_n = sqrt(sigma_n^2 + tau^2)``; the baseline's
-own error ``e_b ~ N(0, sigma_b^2)`` is common to every y. A fault is a *loss* of stiffness or
-damping, so every rule is one-sided (low):
+for k_t where the fitted coherency is partial, and what tells a soft tyre from a worn damper;
+the one-window test, below, takes the marginal estimate instead). With the level of those
+estimates ``mu_b`` (std ``sigma_b``, extra scatter ``tau``), each gives the deviation
+``y_n = x_n - mu_b`` with std ``s_n = sqrt(sigma_n^2 + tau^2)``; the baseline's own error
+``e_b ~ N(0, sigma_b^2)`` is common to every y. A fault is a *loss* of stiffness or damping,
+so every rule is one-sided (low):
 
 * **CUSUM** (small, lasting changes) on ``z_n = y_n / s_n`` clipped to +-``Z_CLIP`` (so that one
   odd window adds at most 4 to it):
