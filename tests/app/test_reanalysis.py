@@ -620,3 +620,17 @@ def test_retention_while_a_job_runs_fails_the_job_and_keeps_the_results_in_use(
     assert failed.status == "failed" and "deleted by retention" in failed.error
     assert _health(database, "car-a").detector_version == DETECTOR_VERSION
     _assert_same_windows(_windows(database, "car-a", DETECTOR_VERSION), before)
+
+
+def test_every_version_label_fits_the_columns_that_store_it():
+    """The detector version, and a job's ``<version>+r<job_id>`` up to a billion jobs, fit
+    every ``detector_version`` and ``version`` column (PostgreSQL refuses a longer one; SQLite
+    would store it and the two would disagree)."""
+    from app.models import Base
+    columns = [c for table in Base.metadata.tables.values() for c in table.columns
+               if c.name in ("detector_version", "version") and hasattr(c.type, "length")
+               and c.type.length is not None]
+    assert len(columns) >= 4
+    for column in columns:
+        assert len(service.job_version(10**9)) <= column.type.length, column
+        assert len(DETECTOR_VERSION) <= column.type.length, column
