@@ -37,7 +37,8 @@ so every rule is one-sided (low):
   and 3 beyond 5 (the marginal's: 4 and 1; a Gaussian's: 0.2 and 0.002), because conditioning
   shrinks the stated std where a misfit's error is no smaller. The one-window test on the
   single-fault estimate turned one of those windows (-4.8 marginal, -6.0 single-fault) into a
-  false alarm in 48 development hours. Longer runs alarm when
+  false alarm in 48 development hours. (On the report seeds both tails are as heavy: 10 and 2
+  marginal, 7 and 3 single-fault, of 4324 windows.) Longer runs alarm when
   ``min_{L >= 2} zeta_L < -h_L``, with each window's y clipped to ``+-Z_CLIP s_i`` as in the
   CUSUM: a window that alone nearly passes h_1 must not carry a run with one ordinary window
   (the one-window test has a margin for the tail of a single window's error, the runs' Gaussian
