@@ -19,7 +19,6 @@ VehicleId = Annotated[str, StringConstraints(strict=True, min_length=1, max_leng
                                              pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$")]
 
 
-
 def in_utc(value: dt.datetime) -> dt.datetime:
     """The time in UTC; one that UTC cannot hold (year 1 east of Greenwich, 9999 west) is
     refused here rather than by the database driver."""

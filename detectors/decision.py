@@ -367,17 +367,28 @@ def _scan_alarm(recent: tuple[tuple[float, float, float], ...], level: Parameter
     return int(lengths[worst]) if margin[worst] < 0.0 else None
 
 
-def _advance(chain: Chain, name: str, position: str, result: CornerIdentification,
-             baseline: Baseline, params: VehicleParameters):
-    """One window through one chain -> (chain, fault, event): event "opened", "updated" or
-    "resolved" with the fault it concerns, or None with None."""
-    limits = thresholds(len(baseline.levels))
-    level = baseline.single_fault_levels[position][name]
+def single_fault_estimate(monitored: tuple[np.ndarray, np.ndarray], name: str,
+                          baseline: Baseline, position: str) -> tuple[float, float]:
+    """(x, s): the single-fault log ratio of ``name`` that the runs test at ``position``, from
+    a window's monitored vector and covariance (CornerIdentification.monitored), the corner's
+    other parameters held at their levels but those it is relearning, and its std with the
+    level's extra scatter, ``s = sqrt(sigma^2 + tau^2)`` (module docstring)."""
     relearning = baseline.relearning.get(position)
     given = tuple(n for n in PARAMETER_NAMES
                   if relearning is None or n not in relearning.parameters)
-    x, sigma = single_fault(*result.monitored(), baseline.levels[position], name, given)
-    s = np.hypot(sigma, level.tau)
+    x, sigma = single_fault(*monitored, baseline.levels[position], name, given)
+    return x, float(np.hypot(sigma, baseline.single_fault_levels[position][name].tau))
+
+
+def _advance(chain: Chain, name: str, position: str, result: CornerIdentification,
+             monitored: tuple[np.ndarray, np.ndarray], baseline: Baseline,
+             params: VehicleParameters):
+    """One window through one chain -> (chain, fault, event): event "opened", "updated" or
+    "resolved" with the fault it concerns, or None with None. ``monitored``: the result's
+    monitored vector and covariance."""
+    limits = thresholds(len(baseline.levels))
+    level = baseline.single_fault_levels[position][name]
+    x, s = single_fault_estimate(monitored, name, baseline, position)
     z_raw = float((x - level.log_ratio) / s)
     z = float(np.clip(z_raw, -Z_CLIP, Z_CLIP))
     w = 1.0 / s**2
@@ -448,12 +459,13 @@ def step(state: DetectorState, results: Mapping[str, CornerIdentification], movi
         if not result.usable or position not in state.baseline.levels:
             continue
         relearning = state.baseline.relearning.get(position)
+        monitored = result.monitored()
         for name in PARAMETER_NAMES:
             if relearning is not None and name in relearning.parameters:
                 continue
             key = f"{position}/{name}"
             chains[key], fault, event = _advance(chains.get(key, Chain()), name, position,
-                                                 result, state.baseline, params)
+                                                 result, monitored, state.baseline, params)
             if event:
                 events[event].append(fault)
     new = dataclasses.replace(state, chains=chains, analyzed_through_s=end,

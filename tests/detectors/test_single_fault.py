@@ -131,6 +131,16 @@ def _correlated_result(start_s: float, log_tyre: float, s: float, rho: float,
         body=Peak(est, est, est), wheel_hop=Peak(est, est, est))
 
 
+def _ready_state(levels: dict[str, ParameterBaseline], single: dict[str, ParameterBaseline],
+                 gain: ParameterBaseline | None = None) -> DetectorState:
+    """A front-left corner's ready state: these marginal and single-fault levels, peaks at 1."""
+    peaks = {peak_column(p, q): 1.0 for p in PEAKS for q in PEAK_QUANTITIES}
+    return DetectorState(baseline=Baseline(
+        status="ready", ready_s=0.0, levels={"front_left": levels},
+        single_fault_levels={"front_left": single},
+        gain_levels={} if gain is None else {"front_left": gain}, peaks={"front_left": peaks}))
+
+
 def test_a_step_opens_when_the_conditioned_closed_form_passes():
     """k_t's marginal std s, correlated with c by 0.8, c at its level: the tyre's single-fault
     std is s sqrt(1 - 0.64) = 0.6 s, so a step of 2.1 s stands 3.5 of them out a window and the
@@ -143,10 +153,7 @@ def test_a_step_opens_when_the_conditioned_closed_form_passes():
     assert zeta(2, s_single) < limits.scan < zeta(3, s_single)
     assert zeta(6, s) < limits.scan
     levels = {name: ParameterBaseline(0.0, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
-    peaks = {peak_column(p, q): 1.0 for p in PEAKS for q in PEAK_QUANTITIES}
-    state = DetectorState(baseline=Baseline(
-        status="ready", ready_s=0.0, levels={"front_left": levels},
-        single_fault_levels={"front_left": levels}, peaks={"front_left": peaks}))
+    state = _ready_state(levels, levels)
     opened, params = [], load_profile()
     for n in range(10):
         result = _correlated_result(WINDOW_S * n, -d * s if n >= 4 else 0.0, s, rho)
@@ -177,10 +184,7 @@ def test_the_one_window_test_takes_the_marginal_estimate_and_sizes_from_it():
     s, rho, sigma_b = 0.04, 0.8, 0.002
     marginal = {name: ParameterBaseline(0.0, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
     single = {name: ParameterBaseline(0.1, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
-    peaks = {peak_column(p, q): 1.0 for p in PEAKS for q in PEAK_QUANTITIES}
-    state = DetectorState(baseline=Baseline(
-        status="ready", ready_s=0.0, levels={"front_left": marginal},
-        single_fault_levels={"front_left": single}, peaks={"front_left": peaks}))
+    state = _ready_state(marginal, single)
     params = load_profile()
     for deviation, expected in ((-5.5 * 0.6 * s, []), (-5.5 * s, [TYRE.kind])):
         out = step(state, {"front_left": _correlated_result(0.0, deviation, s, rho)},
@@ -200,12 +204,7 @@ def test_a_relearned_tyre_is_levelled_against_the_worn_damper_it_is_decided_agai
     (+beta log(0.75) / s_q, about +9 here)."""
     s, rho = 0.04, 0.8
     levels = {name: ParameterBaseline(0.0, 0.005, 0.0, 20) for name in PARAMETER_NAMES}
-    peaks = {peak_column(p, q): 1.0 for p in PEAKS for q in PEAK_QUANTITIES}
-    state = DetectorState(baseline=Baseline(
-        status="ready", ready_s=0.0, levels={"front_left": levels},
-        single_fault_levels={"front_left": levels},
-        gain_levels={"front_left": ParameterBaseline(0.0, 0.01, 0.0, 20)},
-        peaks={"front_left": peaks}))
+    state = _ready_state(levels, levels, gain=ParameterBaseline(0.0, 0.01, 0.0, 20))
     state = relearn_corner(state, "front_left", (TYRE.name,), from_s=0.0)
     params = load_profile()
     window = lambda n: _correlated_result(WINDOW_S * n, 0.05, s, rho, np.log(0.75))  # noqa: E731

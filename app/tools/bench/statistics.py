@@ -120,7 +120,7 @@ def tyre_z_tails(analysis, until_s: float) -> dict[str, int]:
     :data:`TAIL_Z` stds below the baseline in the tyre's marginal estimate (the one-window
     test's) and its single-fault estimate (the runs'). A Gaussian z puts 3.2e-5 and 2.9e-7 of
     them there."""
-    from detectors.baseline import single_fault
+    from detectors.decision import single_fault_estimate
     from detectors.vocabulary import TYRE
     baseline = analysis.state.baseline
     marginal = baseline.levels[POSITION][TYRE.name]
@@ -132,8 +132,8 @@ def tyre_z_tails(analysis, until_s: float) -> dict[str, int]:
             continue
         x, sigma = r.log_ratio(TYRE.name)
         z_marginal.append((x - marginal.log_ratio) / np.hypot(sigma, marginal.tau))
-        q, q_std = single_fault(*r.monitored(), baseline.levels[POSITION], TYRE.name)
-        z_single.append((q - single.log_ratio) / np.hypot(q_std, single.tau))
+        q, s = single_fault_estimate(r.monitored(), TYRE.name, baseline, POSITION)
+        z_single.append((q - single.log_ratio) / s)
     tails = {"windows": len(z_marginal)}
     for name, z in (("marginal", np.array(z_marginal)), ("single_fault", np.array(z_single))):
         tails.update({f"{name}_below_{limit:g}": int(np.sum(z < -limit)) for limit in TAIL_Z})
