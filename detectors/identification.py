@@ -32,6 +32,22 @@ crest checks otherwise pulled the tyre's stiffness of a healthy car 30-40 % low 
 (on the second simulator, tests/support: a false alarm in 16 healthy hours, and the fattest
 tails of k_t's scatter).
 
+**The segments' own scatter.** ``F^-1`` is theta's covariance if the model explains the window.
+Where it does not (a transient the segment test lets through, a change of road, speed or tyre
+inside the window that one fitted spectrum cannot follow), the segments pull the fit apart, and
+how far they disagree measures the error the window actually carries: Huber's sandwich with the
+segments as clusters (:func:`sandwich_covariance`), ``V = F^-1 B F^-1`` with B the variance of
+the window's gradient estimated from the segments' own gradients (corrected for their overlap).
+On windows that follow the model V scatters about ``F^-1`` (mean ratio 1 within its standard
+error, tests/detectors). On three of the second simulator's healthy development drives (233
+windows) the five windows whose single-fault k_t lay beyond 4.5 of its stated stds, two false
+alarms' among them, had ratios of k_t's sandwich variance to its stated one of 4.9-13.7, most
+with only two or three segments left, where the median window's is 1.0 (8 % above 3; 1 % of
+windows that follow the model). Each result
+carries V carried to the monitored vector (``segment_covariance``), and the decisions widen a
+window's std by its excess along the quantity they test (CornerIdentification.misfit_variance,
+detectors.decision).
+
 ``theta`` (:class:`Theta`): log ratios of the corner's tyre stiffness ``k_t``, damper ``c`` and
 spring ``k`` to the profile, log of the sprung-mass ratio (payload, at the CG), and the
 nuisance parameters log road level ``G_d(n0)`` (m^3), waviness ``w``, log DTPS gain ``g_p``
@@ -544,26 +560,50 @@ def _spectrum(model: CornerModel, products: _TrackProducts, terms: _RoadTerms,
     return S[:, model.rows][:, :, model.rows]
 
 
-def segment_scores(S: np.ndarray, A: np.ndarray, S_segments: np.ndarray, dof: float,
-                   covariance: np.ndarray) -> np.ndarray:
-    """Rao's score statistic of each segment against the window's fit, (K,):
+def segment_gradients(S: np.ndarray, A: np.ndarray, S_segments: np.ndarray) -> np.ndarray:
+    """Each segment's gradient of the Whittle likelihood at the window's fit, (K, n_theta):
 
-        g_j = sum_f Re tr(S^-1 dS S^-1 (S - I_j(f))),   T_j = K_eff g_j^T F^-1 g_j
+        g_j = sum_f Re tr(S^-1 dS S^-1 (S - I_j(f)))
 
-    with ``I_j`` (n_f, 2, 2) segment j's periodogram, ``F^-1`` the fit's ``covariance`` and
-    K_eff = ``spectra.dof``. A segment that follows the fitted spectrum has score covariance
-    F_1 = F / K_eff (one periodogram's information) and T_j about chi^2 with one degree of
-    freedom per parameter the data determine (at most ``len(Theta)``). A pothole, a joint or a
-    burst of noise that the kurtosis and crest checks let through lifts one or two segments' T_j
-    many times over (the fitted spectrum cannot explain them) while their periodograms pull the
-    window's k_t by several of its standard deviations.
-
-    ``S`` (n_f, 2, 2) the fitted spectrum, ``A`` (n_theta, n_f, 2, 2) = S^-1 dS/dtheta_k,
-    ``S_segments`` (K, n_f, 2, 2) the periodograms I_j, ``covariance`` (n_theta, n_theta).
+    (the window's gradient is ``K_eff`` times their mean). ``S`` (n_f, 2, 2) the fitted
+    spectrum, ``A`` (n_theta, n_f, 2, 2) = S^-1 dS/dtheta_k, ``S_segments`` (K, n_f, 2, 2) the
+    periodograms I_j. A segment that follows the fitted spectrum has gradient covariance
+    F_1 = F / K_eff, one periodogram's information.
     """
     resid = np.linalg.solve(S, S - S_segments)  # (K, n_f, 2, 2): S^-1 (S - I_j)
-    g = np.real(np.einsum("kfij,sfji->sk", A, resid))  # (K, n_theta)
-    return dof * np.einsum("sk,kl,sl->s", g, covariance, g)
+    return np.real(np.einsum("kfij,sfji->sk", A, resid))
+
+
+def segment_scores(gradients: np.ndarray, dof: float, covariance: np.ndarray) -> np.ndarray:
+    """Rao's score statistic of each segment against the window's fit, (K,):
+    ``T_j = K_eff g_j^T F^-1 g_j`` (:func:`segment_gradients`; ``F^-1`` the fit's
+    ``covariance``, K_eff = ``dof``), about chi^2 with one degree of freedom per parameter the
+    data determine (at most ``len(Theta)``) for a segment that follows the fitted spectrum. A
+    pothole, a joint or a burst of noise that the kurtosis and crest checks let through lifts one
+    or two segments' T_j many times over (the fitted spectrum cannot explain them) while their
+    periodograms pull the window's k_t by several of its standard deviations."""
+    return dof * np.einsum("sk,kl,sl->s", gradients, covariance, gradients)
+
+
+def sandwich_covariance(gradients: np.ndarray, dof: float, covariance: np.ndarray) -> np.ndarray:
+    """theta's covariance as the scatter of the window's segments measures it (Huber's sandwich,
+    the segments as clusters), (n_theta, n_theta):
+
+        V = F^-1 B F^-1,   B = K_eff sum_j (g_j - g_bar)(g_j - g_bar)^T / (K (1 - 1 / K_eff))
+
+    with g_j the segments' gradients (:func:`segment_gradients`) and ``F^-1`` the fit's
+    ``covariance``. B estimates the variance of the window's gradient, ``K_eff F_1``, from the
+    gradients themselves: overlapping segments' gradients correlate as their periodograms do, so
+    that ``E sum_j (g_j - g_bar)(g_j - g_bar)^T = K (1 - 1 / K_eff) F_1`` (``Var g_bar = F_1 /
+    K_eff``, :func:`segments_dof`). Where the model explains the window, V scatters about F^-1
+    (less the priors' share, deterministic here) with K - 1 degrees of freedom; where it does not
+    (a transient the segment checks let through, a change of road or speed the fitted spectrum
+    cannot follow), the segments disagree and V exceeds F^-1 in the directions they pull the fit.
+    """
+    k = gradients.shape[0]
+    deviations = gradients - gradients.mean(axis=0)
+    information = dof * deviations.T @ deviations / (k * (1.0 - 1.0 / dof))
+    return covariance @ information @ covariance
 
 
 @dataclass(frozen=True)
@@ -667,6 +707,10 @@ class CornerIdentification:
     #: The window's speed fitted from the data (a car without a speed channel; module docstring),
     #: None where it was measured; ``mean_speed_kmh`` is then its value.
     speed_kmh: Estimate | None = None
+    #: The monitored vector's covariance as the scatter of the window's segments measures it
+    #: (:meth:`monitored`'s T V T^T, V theta's sandwich: :func:`sandwich_covariance`, through the
+    #: gain prior's conditioning as ``covariance`` is); None in results stored before it.
+    segment_covariance: tuple[tuple[float, ...], ...] | None = None
 
     @property
     def warm_theta(self) -> np.ndarray:
@@ -674,11 +718,19 @@ class CornerIdentification:
         return np.asarray(self.fit_theta if self.fit_theta is not None else self.theta)
 
     def monitored(self) -> tuple[np.ndarray, np.ndarray]:
-        """(v, its covariance): v = T theta = [log k_t, c, k ratios, u] (:data:`MONITORED`),
-        T C T^T."""
-        T = np.vstack([np.eye(len(Theta))[[Theta.LOG_TYRE_STIFFNESS_RATIO, Theta.LOG_DAMPER_RATIO,
-                                           Theta.LOG_SPRING_RATIO]], GAIN_TO_TYRE])
+        """(v, its covariance): v = T theta = [log k_t, c, k ratios, u] (:data:`MONITORED`,
+        T = :data:`MONITORED_FROM_THETA`), T C T^T."""
+        T = MONITORED_FROM_THETA
         return T @ np.asarray(self.theta), T @ np.asarray(self.covariance) @ T.T
+
+    def misfit_variance(self, direction: np.ndarray) -> float:
+        """How much more ``d^T v`` (v the monitored vector, d = ``direction``) scatters between
+        the window's segments than its covariance states: ``max(0, d^T (V - C) d)``, V the
+        :attr:`segment_covariance` and C :meth:`monitored`'s (0 where none is stored)."""
+        if self.segment_covariance is None:
+            return 0.0
+        excess = np.asarray(self.segment_covariance) - self.monitored()[1]
+        return max(0.0, float(direction @ excess @ direction))
 
     def log_ratio(self, name: str) -> tuple[float, float]:
         """(log ratio, its std) of a ratio (:func:`ratio_index`)."""
@@ -703,8 +755,9 @@ class CornerIdentification:
         for k in ("theta", "fit_theta"):
             if d.get(k) is not None:
                 d[k] = tuple(d[k])
-        if d.get("covariance") is not None:
-            d["covariance"] = tuple(tuple(r) for r in d["covariance"])
+        for k in ("covariance", "segment_covariance"):
+            if d.get(k) is not None:
+                d[k] = tuple(tuple(r) for r in d[k])
         return cls(**d)
 
 
@@ -712,7 +765,8 @@ class CornerIdentification:
 class CornerFit:
     """The optimum of :func:`fit_corner`: theta, its covariance (inverse Fisher information at
     the optimum, prior included), the objective there, iterations, whether it converged, and
-    each segment's score statistic against it (:func:`segment_scores`)."""
+    each segment's score statistic against it (:func:`segment_scores`) and theta's sandwich
+    covariance over the segments (:func:`sandwich_covariance`)."""
 
     theta: np.ndarray
     covariance: np.ndarray
@@ -720,6 +774,7 @@ class CornerFit:
     iterations: int
     converged: bool
     segment_scores: np.ndarray
+    sandwich: np.ndarray
     #: Where the speed is fitted: how much higher the best fit at another speed ended (the
     #: negative log-likelihood's margin; inf when every start ended at this one).
     speed_margin_nll: float | None = None
@@ -878,16 +933,18 @@ def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = 
                                       hess=lambda th: evaluate(th)[2], method="trust-exact",
                                       callback=stop_when_close, options={"maxiter": 60})
     except np.linalg.LinAlgError:  # a parameter ran off to where the data no longer see it
-        return CornerFit(theta=x0, covariance=np.full((x0.size, x0.size), np.nan),
-                         neg_log_likelihood=np.inf, iterations=0, converged=False,
-                         segment_scores=np.zeros(spectra.S_segments.shape[0]))
+        unknown = np.full((x0.size, x0.size), np.nan)
+        return CornerFit(theta=x0, covariance=unknown, neg_log_likelihood=np.inf, iterations=0,
+                         converged=False, segment_scores=np.zeros(spectra.S_segments.shape[0]),
+                         sandwich=unknown)
     nll, _, fisher, S, A = evaluate(res.x)
     covariance = np.linalg.inv(fisher)
+    gradients = segment_gradients(S, A, spectra.S_segments)
     return CornerFit(theta=res.x, covariance=covariance, neg_log_likelihood=nll,
                      iterations=int(res.nit),
                      converged=newton_decrement(res.x) < NEWTON_DECREMENT_TOL,
-                     segment_scores=segment_scores(S, A, spectra.S_segments, spectra.dof,
-                                                   covariance))
+                     segment_scores=segment_scores(gradients, spectra.dof, covariance),
+                     sandwich=sandwich_covariance(gradients, spectra.dof, covariance))
 
 
 def _peak_estimates(params: VehicleParameters, position: str, theta: np.ndarray,
@@ -915,16 +972,19 @@ class _WindowFields(TypedDict):
 
 
 def _identification(base: _WindowFields, speed_kmh: float | None, theta: np.ndarray,
-                    cov: np.ndarray, nll: float, iterations: int, params: VehicleParameters,
-                    fit_theta: np.ndarray | None) -> CornerIdentification:
-    """The usable result of theta and its covariance: named estimates and peaks derive from them.
-    Where theta ends with the fitted log speed (:data:`LOG_SPEED`), the speed is reported
-    (``speed_kmh``) and theta's own quantities keep their marginal covariance (module docstring)."""
+                    cov: np.ndarray, sandwich: np.ndarray, nll: float, iterations: int,
+                    params: VehicleParameters, fit_theta: np.ndarray | None
+                    ) -> CornerIdentification:
+    """The usable result of theta, its covariance and its ``sandwich`` covariance
+    (:func:`sandwich_covariance`): named estimates and peaks derive from them. Where theta ends
+    with the fitted log speed (:data:`LOG_SPEED`), the speed is reported (``speed_kmh``) and
+    theta's own quantities keep their marginal covariance (module docstring)."""
     sd = np.sqrt(np.maximum(np.diag(cov), 0))
     speed = None
     if theta.size > LOG_SPEED:
         speed = Estimate.log_normal(float(theta[LOG_SPEED]), float(sd[LOG_SPEED]))
-        speed_kmh, theta, cov = speed.value, theta[:LOG_SPEED], cov[:LOG_SPEED, :LOG_SPEED]
+        speed_kmh, theta = speed.value, theta[:LOG_SPEED]
+        cov, sandwich = cov[:LOG_SPEED, :LOG_SPEED], sandwich[:LOG_SPEED, :LOG_SPEED]
         fit_theta = None if fit_theta is None else fit_theta[:LOG_SPEED]
     peaks = _peak_estimates(params, base["position"], theta, cov)
     ratio = lambda k: Estimate.log_normal(float(theta[k]), float(sd[k]))  # noqa: E731
@@ -934,6 +994,8 @@ def _identification(base: _WindowFields, speed_kmh: float | None, theta: np.ndar
     return CornerIdentification(
         usable=True, reason="ok", mean_speed_kmh=speed_kmh, speed_kmh=speed,
         theta=tuple(map(float, theta)), covariance=tuple(tuple(map(float, r)) for r in cov),
+        segment_covariance=tuple(tuple(map(float, r))
+                                 for r in MONITORED_FROM_THETA @ sandwich @ MONITORED_FROM_THETA.T),
         tyre_stiffness_ratio=ratio(Theta.LOG_TYRE_STIFFNESS_RATIO),
         damper_ratio=ratio(Theta.LOG_DAMPER_RATIO),
         spring_ratio=ratio(Theta.LOG_SPRING_RATIO),
@@ -1067,16 +1129,18 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
         if _speed_reason(fit) != "ok":
             return CornerIdentification(usable=False, reason=_speed_reason(fit),
                                         mean_speed_kmh=speed, iterations=fit.iterations, **base)
-        fit = dataclasses.replace(fit, covariance=_with_speed_allowance(fit.covariance))
+        allowance = _with_speed_allowance(fit.covariance) - fit.covariance
+        fit = dataclasses.replace(fit, covariance=fit.covariance + allowance,
+                                  sandwich=fit.sandwich + allowance)
     if gain_prior is None or model.held:  # u is seen only where both nodes are
-        return _identification(base, speed, fit.theta, fit.covariance, fit.neg_log_likelihood,
-                               fit.iterations, params, fit_theta=None)
+        return _identification(base, speed, fit.theta, fit.covariance, fit.sandwich,
+                               fit.neg_log_likelihood, fit.iterations, params, fit_theta=None)
     # the speed, where fitted, is updated with theta (its entry of a is 0)
-    theta, cov = conditioned(fit.theta, fit.covariance,
-                             np.append(GAIN_TO_TYRE, np.zeros(fit.theta.size - len(Theta))),
-                             gain_prior.mean, gain_prior.std**2)
-    return _identification(base, speed, theta, cov, fit.neg_log_likelihood, fit.iterations, params,
-                           fit_theta=fit.theta)
+    a = np.append(GAIN_TO_TYRE, np.zeros(fit.theta.size - len(Theta)))
+    theta, cov = conditioned(fit.theta, fit.covariance, a, gain_prior.mean, gain_prior.std**2)
+    sandwich = conditioned_sandwich(fit.covariance, fit.sandwich, a, gain_prior.std**2)
+    return _identification(base, speed, theta, cov, sandwich, fit.neg_log_likelihood,
+                           fit.iterations, params, fit_theta=fit.theta)
 
 
 def conditioned(theta: np.ndarray, cov: np.ndarray, a: np.ndarray, mean: float,
@@ -1089,6 +1153,17 @@ def conditioned(theta: np.ndarray, cov: np.ndarray, a: np.ndarray, mean: float,
     """
     g = cov @ a / (a @ cov @ a + var)
     return theta - g * (a @ theta - mean), cov - np.outer(g, a @ cov)
+
+
+def conditioned_sandwich(cov: np.ndarray, sandwich: np.ndarray, a: np.ndarray,
+                         var: float) -> np.ndarray:
+    """The sandwich covariance (:func:`sandwich_covariance`) of :func:`conditioned`'s theta':
+    ``theta' = M theta + g mean`` with ``M = I - g a^T`` is linear in theta and the
+    pseudo-measurement's error is its own, so ``V' = M V M^T + var g g^T`` (Joseph's form, which
+    gives :func:`conditioned`'s cov' for V = cov)."""
+    g = cov @ a / (a @ cov @ a + var)
+    M = np.eye(a.size) - np.outer(g, a)
+    return M @ sandwich @ M.T + var * np.outer(g, g)
 
 
 @dataclass(frozen=True)
@@ -1117,6 +1192,9 @@ MONITORED = (*PARAMETER_NAMES, "dtps_gain_to_tyre")
 GAIN_TO_TYRE = np.zeros(len(Theta))
 GAIN_TO_TYRE[Theta.LOG_DTPS_GAIN_KPA_PER_M] = 1.0
 GAIN_TO_TYRE[Theta.LOG_TYRE_STIFFNESS_RATIO] = -1.0
+#: T (len(MONITORED), len(Theta)): v = T theta (CornerIdentification.monitored).
+MONITORED_FROM_THETA = np.vstack([
+    np.eye(len(Theta))[[ratio_index(name) for name in PARAMETER_NAMES]], GAIN_TO_TYRE])
 #: Allowance for the DTPS gain to drift from its baseline (sensor temperature and ageing, a gain
 #: only roughly proportional to absolute pressure), as a std of u.
 GAIN_DRIFT = 0.03

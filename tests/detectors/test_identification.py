@@ -17,6 +17,8 @@ from detectors.identification import (
     CornerModel,
     Theta,
     _responses,
+    conditioned,
+    conditioned_sandwich,
     corner_parameters,
     corner_peaks,
     fit_corner,
@@ -230,6 +232,78 @@ def test_a_segment_the_model_cannot_explain_is_left_out(model_windows):
     result = identify_corner(rattled, ZAFIRA_2001, "front_left")
     sd = np.sqrt(np.diag(rest.covariance))
     np.testing.assert_array_less(np.abs(np.array(result.theta) - rest.theta), 0.06 * sd)
+
+
+@pytest.fixture(scope="module")
+def sandwich_ratios():
+    """Per usable window of 30 minutes that follow the model (class C, 50 km/h, 60 windows):
+    the monitored vector's segment (sandwich) variances over its stated ones."""
+    ratios = []
+    for seed in range(3):
+        s = simulate_drive(ZAFIRA_2001, 600.0, 50.0, rate_hz=200.0, seed=seed,
+                           roads=[RoadSegment(0.0, "C", 2.0, 200 + seed)])
+        for result in (identify_corner(w, ZAFIRA_2001, "front_left") for w in analysis_windows(s)
+                       if w.usable):
+            ratios.append(np.diag(result.segment_covariance) / np.diag(result.monitored()[1]))
+    return np.array(ratios)
+
+
+def test_the_segments_scatter_is_the_model_covariance_where_the_model_holds(sandwich_ratios):
+    """On windows that follow the model the sandwich covariance scatters about the stated one:
+    the mean ratio of k_t's, c's, k's and u's variances lies within three standard errors of 1
+    (over 60 windows a ratio of 5 degrees of freedom has a standard error of about 0.08), so the
+    overlap correction of the segments' gradients (:func:`sandwich_covariance`) is right; and
+    one window in a hundred at most reads more than 3.5 times its stated variance (the 99th
+    percentile of chi^2_5 / 5 is 3.0)."""
+    assert len(sandwich_ratios) >= 50
+    mean = sandwich_ratios.mean(axis=0)
+    se = sandwich_ratios.std(axis=0) / np.sqrt(len(sandwich_ratios))
+    np.testing.assert_array_less(np.abs(mean - 1.0), 3.0 * se)
+    assert np.mean(sandwich_ratios > 3.5) <= 0.01
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_a_window_that_holds_two_tyres_widens_along_k_t(seed):
+    """A window whose last 16 s come from the same road and noise with the tyre 50 % under-
+    inflated (an onset inside the window: a change the fitted spectrum cannot follow). Its
+    segments disagree on k_t by about 4.6 of a segment's stds (0.42 in log k_t against 0.038
+    sqrt(5.7)), and a third of them wholly on the other side adds about p (1 - p) 4.6^2 = 4.7 to
+    the ratio of k_t's sandwich variance to its stated one, whose expectation is 1 on a window
+    that follows the model: measured above 2.5 (against below 1.5 for the window unspliced) and
+    exactly what :meth:`misfit_variance` adds along k_t; the fit itself sits between the two."""
+    road = [RoadSegment(0.0, "C", 2.0, 200 + seed)]
+    plain, soft = (analysis_windows(simulate_drive(
+        ZAFIRA_2001, WINDOW_S, 50.0, rate_hz=200.0, seed=seed, roads=road,
+        phases=[Phase(0.0, Faults(tyre_pressure_drop_pct={"front_left": drop}))]))[0]
+        for drop in (0.0, 50.0))
+    cut = int(round((WINDOW_S - 16.0) * plain.rate_hz))
+    spliced = dataclasses.replace(plain, **{
+        name: {"front_left": np.r_[getattr(plain, name)["front_left"][:cut],
+                                   getattr(soft, name)["front_left"][cut:]]}
+        for name in ("acceleration_ms2", "pressure_kpa")})
+    kt = Theta.LOG_TYRE_STIFFNESS_RATIO
+    before, mixed, after = (identify_corner(w, ZAFIRA_2001, "front_left")
+                            for w in (plain, spliced, soft))
+    ratio = lambda r: r.segment_covariance[kt][kt] / r.monitored()[1][kt, kt]  # noqa: E731
+    assert ratio(before) < 1.5 and ratio(mixed) > 2.5
+    assert mixed.misfit_variance(np.eye(4)[kt]) == pytest.approx(
+        mixed.segment_covariance[kt][kt] - mixed.monitored()[1][kt, kt], rel=1e-12)
+    assert after.theta[kt] < mixed.theta[kt] < before.theta[kt]
+
+
+def test_the_sandwich_conditions_as_the_covariance_does():
+    """Joseph's form: conditioning the covariance itself as a sandwich gives the Kalman update's
+    covariance (to 1e-12, a product of 11 x 11 matrices of condition number < 1e3); a sandwich
+    scaled by 2 keeps the pseudo-measurement's share once."""
+    rng = np.random.default_rng(3)
+    root = rng.normal(size=(len(Theta), len(Theta)))
+    cov = root @ root.T / len(Theta) + 0.1 * np.eye(len(Theta))
+    a = rng.normal(size=len(Theta))
+    _, updated = conditioned(np.zeros(len(Theta)), cov, a, 0.0, 0.3)
+    np.testing.assert_allclose(conditioned_sandwich(cov, cov, a, 0.3), updated, atol=1e-12)
+    g = cov @ a / (a @ cov @ a + 0.3)
+    np.testing.assert_allclose(conditioned_sandwich(cov, 2 * cov, a, 0.3),
+                               2 * updated - 0.3 * np.outer(g, g), atol=1e-12)
 
 
 @pytest.fixture(scope="module")
