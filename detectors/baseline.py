@@ -194,6 +194,21 @@ def single_fault(v: np.ndarray, C: np.ndarray, levels: Mapping[str, ParameterBas
     return float(v[k]), float(np.sqrt(C[k, k]))
 
 
+def single_fault_direction(C: np.ndarray, levels: Mapping[str, ParameterBaseline], name: str,
+                           given: tuple[str, ...] = PARAMETER_NAMES) -> np.ndarray:
+    """d (len(MONITORED),): the single-fault estimate as a combination of the monitored vector,
+    ``q_f = d^T v + (a term in the levels)`` (:func:`single_fault`, module docstring):
+    ``d_f = 1``, ``d_o = -(C_oo + T_o)^-1 C_of`` over the others of ``given``, 0 elsewhere."""
+    f = MONITORED.index(name)
+    others = [MONITORED.index(o) for o in given if o != name]
+    d = np.zeros(len(MONITORED))
+    d[f] = 1.0
+    if others:
+        tau2 = np.diag([levels[MONITORED[o]].tau ** 2 for o in others])
+        d[others] = -np.linalg.solve(C[np.ix_(others, others)] + tau2, C[others, f])
+    return d
+
+
 def _corner_levels(samples, kept: Mapping[str, ParameterBaseline] | None = None
                    ) -> tuple[ParameterBaseline, dict[str, ParameterBaseline],
                               dict[str, ParameterBaseline]]:

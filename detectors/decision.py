@@ -4,10 +4,16 @@ For each corner and parameter (tyre stiffness, damper, spring) each usable windo
 identification gives the parameter's **single-fault estimate** ``x_n`` with std ``sigma_n``
 (detectors.baseline.single_fault: its log ratio conditioned on the corner's other two at their
 levels, the likelihood ratio's statistic for that part alone having changed; 1.7 times sharper
-for k_t where the fitted coherency is partial, and what tells a soft tyre from a worn damper;
-the one-window test, below, takes the marginal estimate instead). With the level of those
+for k_t where the fitted coherency is partial, and what tells a soft tyre from a worn damper).
+With the level of those
 estimates ``mu_b`` (std ``sigma_b``, extra scatter ``tau``), each gives the deviation
-``y_n = x_n - mu_b`` with std ``s_n = sqrt(sigma_n^2 + tau^2)``; the baseline's own error
+``y_n = x_n - mu_b`` with std ``s_n = sqrt(sigma_n^2 + m_n^2 + tau^2)``, where ``m_n^2`` is the
+window's misfit variance: how much more the estimate scatters between the window's segments
+than ``sigma_n^2`` says (``d^T (V - C) d`` along the estimate's direction d in the monitored
+vector, V the segments' sandwich covariance and C the stated one; 0 where they scatter no more:
+detectors.identification, "The segments' own scatter"). A window the model explains keeps its
+std; one whose segments disagree (a transient, a change the fitted spectrum cannot follow,
+an onset inside it) counts for what its segments show. The baseline's own error
 ``e_b ~ N(0, sigma_b^2)`` is common to every y. A fault is a *loss* of stiffness or damping,
 so every rule is one-sided (low):
 
@@ -28,17 +34,17 @@ so every rule is one-sided (low):
   is exactly N(0, 1) on a healthy corner: ``y ~ N(delta 1, D + sigma_b^2 1 1^T)``, and by
   Sherman-Morrison the likelihood ratio of a shift delta, maximised over delta, is
   ``zeta_L^2 / 2`` (the baseline's error enters once, not as a margin on every window). L = 1
-  is the one-window (Shewhart) test: alarm when ``zeta_1 < -h_1``, on the window's *marginal*
-  estimate against its marginal level (:func:`one_window`; every other test takes the
-  single-fault one). A single window is the one test no clipping protects from its own tail,
-  and on the second simulator's healthy development cars (tests/support: potholes, joints,
-  partial coherency; ``ridewatch bench scenarios --statistical`` counts these tails) the
-  single-fault z's tail is the heavier: 9 of 5181 windows beyond 4 of its stds
-  and 3 beyond 5 (the marginal's: 4 and 1; a Gaussian's: 0.2 and 0.002), because conditioning
-  shrinks the stated std where a misfit's error is no smaller. The one-window test on the
-  single-fault estimate turned one of those windows (-4.8 marginal, -6.0 single-fault) into a
-  false alarm in 48 development hours. (On the report seeds both tails are as heavy: 10 and 2
-  marginal, 7 and 3 single-fault, of 4324 windows.) Longer runs alarm when
+  is the one-window (Shewhart) test: alarm when ``zeta_1 < -h_1``. A single window is the one
+  test no clipping protects from its own tail, and the misfit variance is what gives it one
+  worth the name: on the second simulator's healthy development cars (tests/support: potholes,
+  joints, partial coherency, speed changes) the single-fault z on the stated std alone had 9 of
+  5181 windows beyond 4 stds and 3 beyond 5 (a Gaussian's: 0.2 and 0.002), and those windows'
+  segments scatter 5-14 times as much as stated; widened by their misfit they lie within 4.
+  Until detector version 9 the one-window test took the marginal estimate, whose stated std is
+  larger, for that tail; on the single-fault estimate, widened, it finds a 35 % under-inflation
+  in the first whole window five times as often on the development drives
+  (``ridewatch bench scenarios --statistical``, README) at no false alarm more. Longer runs
+  alarm when
   ``min_{L >= 2} zeta_L < -h_L``, with each window's y clipped to ``+-Z_CLIP s_i`` as in the
   CUSUM: a window that alone nearly passes h_1 must not carry a run with one ordinary window
   (the one-window test has a margin for the tail of a single window's error, the runs' Gaussian
@@ -77,7 +83,7 @@ false-alarm rate is at most the sum):
   bound is close: tests/detectors measures it). No tail margin: a mean over two or more windows
   has a thinner tail than one window.
 
-With ``WINDOW_S`` = 30 s a 35 % under-inflation (-24 % of k_t, about 6 marginal stds a window on
+With ``WINDOW_S`` = 30 s a 35 % under-inflation (-24 % of k_t, about 6 stds a window on
 the project's simulator) passes h_1 in the first whole window after its onset most of the time
 and the two-window scan in the next: detected within a minute or two; a 20 % one passes the
 scan in three windows; smaller faults accumulate in the CUSUM and the long runs of the scan.
@@ -125,6 +131,7 @@ from .baseline import (
     peak_values,
     relearn,
     single_fault,
+    single_fault_direction,
     update_baseline,
 )
 from .identification import Z95, CornerIdentification
@@ -337,58 +344,48 @@ def _size(chain: Chain) -> tuple[float, float]:
     return chain.run_sum_wx / chain.run_sum_w, chain.run_sum_w
 
 
-def one_window(result: CornerIdentification, name: str, marginal: ParameterBaseline,
-               level: ParameterBaseline) -> tuple[float, float, float]:
-    """The one-window test's statistic on the window's *marginal* log ratio x of ``name``
-    against its ``marginal`` baseline level (module docstring),
-    ``zeta_1 = (x - mu_b) / sqrt(sigma^2 + tau^2 + sigma_b^2)``, and the window as a one-window
-    alarm sizes the fault: x moved onto the single-fault ``level`` (``level + x - mu_b``) and its
-    weight ``1 / (sigma^2 + tau^2)``."""
-    x, sigma = result.log_ratio(name)
-    s = float(np.hypot(sigma, marginal.tau))
-    zeta_1 = float((x - marginal.log_ratio) / np.hypot(s, marginal.std))
-    return zeta_1, level.log_ratio + x - marginal.log_ratio, 1.0 / s**2
-
-
 def _scan_alarm(recent: tuple[tuple[float, float, float], ...], level: ParameterBaseline,
-                limits: Thresholds, zeta_1: float) -> int | None:
-    """The run length L of ``SCAN_LENGTHS`` whose zeta_L (module docstring; ``zeta_1`` the
-    one-window test's, :func:`one_window`) is furthest past its threshold, or None when
-    none is past."""
+                limits: Thresholds) -> int | None:
+    """The run length L of ``SCAN_LENGTHS`` whose zeta_L (module docstring: the last window's
+    own y for L = 1, the clipped y's for the longer runs) is furthest past its threshold, or
+    None when none is past."""
     w = np.array([r[1] for r in reversed(recent)])
     y = np.array([r[2] for r in reversed(recent)]) - level.log_ratio
     y_clipped = np.clip(y, -Z_CLIP / np.sqrt(w), Z_CLIP / np.sqrt(w))
+    y_clipped[0] = y[0]
     lengths = np.array([n for n in SCAN_LENGTHS if n <= w.size])
     a, b = np.cumsum(w)[lengths - 1], np.cumsum(w * y_clipped)[lengths - 1]
     zeta = (b / a) / np.sqrt(1.0 / a + level.std**2)
-    zeta[0] = zeta_1
     margin = zeta + np.array([limits.scan_limit(int(n)) for n in lengths])
     worst = int(np.argmin(margin))
     return int(lengths[worst]) if margin[worst] < 0.0 else None
 
 
-def single_fault_estimate(monitored: tuple[np.ndarray, np.ndarray], name: str,
-                          baseline: Baseline, position: str) -> tuple[float, float]:
+def single_fault_estimate(result: CornerIdentification, name: str, baseline: Baseline,
+                          position: str) -> tuple[float, float]:
     """(x, s): the single-fault log ratio of ``name`` that the runs test at ``position``, from
     a window's monitored vector and covariance (CornerIdentification.monitored), the corner's
     other parameters held at their levels but those it is relearning, and its std with the
-    level's extra scatter, ``s = sqrt(sigma^2 + tau^2)`` (module docstring)."""
+    window's misfit variance and the level's extra scatter, ``s = sqrt(sigma^2 + m^2 + tau^2)``
+    (module docstring)."""
     relearning = baseline.relearning.get(position)
     given = tuple(n for n in PARAMETER_NAMES
                   if relearning is None or n not in relearning.parameters)
-    x, sigma = single_fault(*monitored, baseline.levels[position], name, given)
-    return x, float(np.hypot(sigma, baseline.single_fault_levels[position][name].tau))
+    levels = baseline.levels[position]
+    v, C = result.monitored()
+    x, sigma = single_fault(v, C, levels, name, given)
+    misfit = result.misfit_variance(single_fault_direction(C, levels, name, given))
+    tau = baseline.single_fault_levels[position][name].tau
+    return x, float(np.sqrt(sigma**2 + misfit + tau**2))
 
 
 def _advance(chain: Chain, name: str, position: str, result: CornerIdentification,
-             monitored: tuple[np.ndarray, np.ndarray], baseline: Baseline,
-             params: VehicleParameters):
+             baseline: Baseline, params: VehicleParameters):
     """One window through one chain -> (chain, fault, event): event "opened", "updated" or
-    "resolved" with the fault it concerns, or None with None. ``monitored``: the result's
-    monitored vector and covariance."""
+    "resolved" with the fault it concerns, or None with None."""
     limits = thresholds(len(baseline.levels))
     level = baseline.single_fault_levels[position][name]
-    x, s = single_fault_estimate(monitored, name, baseline, position)
+    x, s = single_fault_estimate(result, name, baseline, position)
     z_raw = float((x - level.log_ratio) / s)
     z = float(np.clip(z_raw, -Z_CLIP, Z_CLIP))
     w = 1.0 / s**2
@@ -410,16 +407,12 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
     s_new = max(0.0, float(chain.s - z - k))
     trace = (chain.trace + (s_new,))[-TRACE_WINDOWS:]
     cusum_start = chain.run_start_s if chain.run_start_s is not None else result.start_s
-    zeta_1, x_1, w_1 = one_window(result, name, baseline.levels[position][name], level)
-    length = _scan_alarm(recent, level, limits, zeta_1)
-    if length is not None:  # the size is the L windows' that raised it (the marginal estimate
-        # of a one-window alarm's); the evidence starts at Page's change point (the CUSUM's
-        # run) if that is earlier: the window straddling an onset holds part of the change,
-        # too little to be one of the L
+    length = _scan_alarm(recent, level, limits)
+    if length is not None:  # the size is the L windows' that raised it; the evidence starts at
+        # Page's change point (the CUSUM's run) if that is earlier: the window straddling an
+        # onset holds part of the change, too little to be one of the L
         start = min(recent[-length][0], cusum_start if s_new > 0.0 else np.inf)
-        sums = ((w_1, w_1 * x_1) if length == 1
-                else (sum(r[1] for r in recent[-length:]),
-                      sum(r[1] * r[2] for r in recent[-length:])))
+        sums = (sum(r[1] for r in recent[-length:]), sum(r[1] * r[2] for r in recent[-length:]))
         run = Chain(s=s_new, run_start_s=start, run_sum_w=sums[0], run_sum_wx=sums[1],
                     run_windows=length, trace=trace, recent=recent)
     elif s_new == 0.0:
@@ -459,13 +452,12 @@ def step(state: DetectorState, results: Mapping[str, CornerIdentification], movi
         if not result.usable or position not in state.baseline.levels:
             continue
         relearning = state.baseline.relearning.get(position)
-        monitored = result.monitored()
         for name in PARAMETER_NAMES:
             if relearning is not None and name in relearning.parameters:
                 continue
             key = f"{position}/{name}"
             chains[key], fault, event = _advance(chains.get(key, Chain()), name, position,
-                                                 result, monitored, state.baseline, params)
+                                                 result, state.baseline, params)
             if event:
                 events[event].append(fault)
     new = dataclasses.replace(state, chains=chains, analyzed_through_s=end,

@@ -60,17 +60,17 @@ def test_table_counts_rates_and_percentiles():
 def test_the_monitored_windows_tails_are_summed_and_reported_against_a_gaussians():
     """Two vehicles' tail counts add up; the report gives them beside a Gaussian's expectation
     for as many windows (n Phi(-4), n Phi(-5))."""
-    tails = [{"windows": 3000, "marginal_below_4": 1, "marginal_below_5": 0,
-              "single_fault_below_4": 2, "single_fault_below_5": 1},
-             {"windows": 2000, "marginal_below_4": 0, "marginal_below_5": 0,
-              "single_fault_below_4": 1, "single_fault_below_5": 0}]
+    tails = [{"windows": 3000, "stated_below_4": 2, "stated_below_5": 1,
+              "widened_below_4": 1, "widened_below_5": 0},
+             {"windows": 2000, "stated_below_4": 1, "stated_below_5": 0,
+              "widened_below_4": 0, "widened_below_5": 0}]
     outcomes = [Outcome("second", None, None, None, 0, 1.0, t) for t in tails]
     figures = {"simulators": table(outcomes), "runs_per_case": 0, "seed": 1, "wall_s": 60.0}
     summed = figures["simulators"]["second"]["monitored_tyre_z_tails"]
-    assert summed == {"windows": 5000, "marginal_below_4": 1, "marginal_below_5": 0,
-                      "single_fault_below_4": 3, "single_fault_below_5": 1}
+    assert summed == {"windows": 5000, "stated_below_4": 3, "stated_below_5": 1,
+                      "widened_below_4": 1, "widened_below_5": 0}
     expected = f"{5000 * scipy.stats.norm.cdf(-4):.2g} and {5000 * scipy.stats.norm.cdf(-5):.2g}"
-    assert ("marginal estimate 1 and 0, single-fault estimate 3 and 1 (a Gaussian's: "
+    assert ("on the stated std 3 and 1, widened by the misfit (tested) 1 and 0 (a Gaussian's: "
             f"{expected})") in report(figures)
 
 

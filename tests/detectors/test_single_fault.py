@@ -5,6 +5,8 @@ baseline's levels of them, and a decision that opens when the conditioned closed
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -14,8 +16,15 @@ from detectors.baseline import (
     ParameterBaseline,
     _corner_levels,
     single_fault,
+    single_fault_direction,
 )
-from detectors.decision import DetectorState, relearn_corner, step, thresholds
+from detectors.decision import (
+    DetectorState,
+    relearn_corner,
+    single_fault_estimate,
+    step,
+    thresholds,
+)
 from detectors.identification import (
     MONITORED,
     THETA_NAMES,
@@ -66,6 +75,55 @@ def test_single_fault_is_the_likelihood_ratios_estimate_of_one_change(name):
     W, e = np.linalg.inv(sigma), np.eye(3)[f]
     assert q - mu[f] == pytest.approx(e @ W @ (v[:3] - mu) / (e @ W @ e), abs=1e-10)
     assert sd == pytest.approx(1.0 / np.sqrt(e @ W @ e), rel=1e-10)
+
+
+@pytest.mark.parametrize("name", PARAMETER_NAMES)
+def test_the_single_fault_estimate_is_a_linear_combination_of_the_window(name):
+    """q_f = d^T v + (a term in the levels): q moves by d^T dv for any dv (linear: to 1e-12), and
+    its variance splits into the window's share and the levels' pseudo-measurements',
+    var q = d^T C d + sum_o d_o^2 tau_o^2 (an identity of the Kalman update)."""
+    rng = np.random.default_rng(4)
+    C = _covariance(rng)
+    levels = _levels(rng.normal(0, 0.05, 3), np.array([0.02, 0.03, 0.01]))
+    d = single_fault_direction(C, levels, name)
+    v, dv = rng.normal(0, 0.1, 4), rng.normal(0, 0.1, 4)
+    (q0, sigma), (q1, _) = single_fault(v, C, levels, name), single_fault(v + dv, C, levels, name)
+    assert q1 - q0 == pytest.approx(d @ dv, abs=1e-12)
+    tau2 = np.array([levels[n].tau ** 2 for n in PARAMETER_NAMES if n != name])
+    others = [MONITORED.index(n) for n in PARAMETER_NAMES if n != name]
+    assert sigma**2 == pytest.approx(d @ C @ d + np.sum(d[others] ** 2 * tau2), rel=1e-12)
+    assert d[MONITORED.index(GAIN)] == 0.0 and d[MONITORED.index(name)] == 1.0
+
+
+def test_a_window_whose_segments_disagree_is_weighed_by_their_scatter():
+    """The runs' std of a window is sqrt(sigma^2 + m^2 + tau^2) with m^2 the excess of its
+    segments' (sandwich) variance along the single-fault direction d over the stated one:
+    unchanged for a window whose segments scatter as stated or less, widened by exactly
+    d^T E d for an excess E (to 1e-12), the estimate itself unchanged; and a window 7 of its
+    single-fault stds low whose segments scatter four times as much as stated (as the second
+    simulator's transients do: about -3.5 widened, h_1 = 5.21) raises nothing, where the same
+    window without that excess raises the tyre at once."""
+    s, rho = 0.04, 0.8
+    levels = {name: ParameterBaseline(0.0, 0.002, 0.01, 20) for name in PARAMETER_NAMES}
+    state = _ready_state(levels, levels)
+    result = _correlated_result(0.0, -0.05, s, rho)
+    C = result.monitored()[1]
+    d = single_fault_direction(C, levels, TYRE.name)
+    x, stated = single_fault_estimate(result, TYRE.name, state.baseline, "front_left")
+    for segment_covariance, expected in ((C, stated**2), (0.5 * C, stated**2),
+                                         (C + np.outer(d, d), stated**2 + (d @ d) ** 2)):
+        widened = dataclasses.replace(result, segment_covariance=tuple(map(tuple,
+                                                                           segment_covariance)))
+        x_widened, s_widened = single_fault_estimate(widened, TYRE.name, state.baseline,
+                                                     "front_left")
+        assert x_widened == x and s_widened == pytest.approx(np.sqrt(expected), rel=1e-12)
+    params = load_profile()
+    for scatter, raised in ((1.0, [TYRE.kind]), (4.0, [])):
+        deep = _correlated_result(0.0, -7.0 * stated, s, rho)  # the damper at its level: q = x
+        deep = dataclasses.replace(deep, segment_covariance=tuple(map(
+            tuple, scatter * deep.monitored()[1])))
+        out = step(state, {"front_left": deep}, moving_s=WINDOW_S, params=params)
+        assert [f.kind for f in out.opened] == raised
 
 
 def test_a_healthy_corners_single_fault_z_is_standard_normal_and_sharper():
@@ -175,25 +233,27 @@ def test_the_baseline_round_trips_with_its_single_fault_levels():
     assert Baseline.from_dict(baseline.to_dict()) == baseline
 
 
-def test_the_one_window_test_takes_the_marginal_estimate_and_sizes_from_it():
-    """One window, k_t and c correlated by 0.8 (single-fault std 0.6 s): a window at -5.5
-    single-fault stds is -3.3 marginal ones and raises nothing (the one-window test takes the
-    marginal estimate against the marginal level, h_1 = 5.21); at -5.5 marginal stds it raises
-    the tyre at once, sized from that estimate (its log ratio to the marginal level, to 1e-12)
-    and evidenced against the marginal level, whatever the single-fault level (here 0.1 off)."""
+def test_the_one_window_test_takes_the_single_fault_estimate_and_sizes_from_it():
+    """One window, k_t and c correlated by 0.8 (single-fault std 0.6 s): a window at -4.5
+    single-fault stds raises nothing (h_1 = 5.21), one at -5.5 of them (-3.3 marginal ones)
+    raises the tyre at once, sized from that estimate against the single-fault level (to 1e-12)
+    and evidenced as that deviation from the marginal level (here 0.1 off the single-fault one)."""
     s, rho, sigma_b = 0.04, 0.8, 0.002
-    marginal = {name: ParameterBaseline(0.0, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
-    single = {name: ParameterBaseline(0.1, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
+    s_single = s * np.sqrt(1 - rho**2)
+    marginal = {name: ParameterBaseline(0.1, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
+    single = {name: ParameterBaseline(0.0, sigma_b, 0.0, 20) for name in PARAMETER_NAMES}
     state = _ready_state(marginal, single)
     params = load_profile()
-    for deviation, expected in ((-5.5 * 0.6 * s, []), (-5.5 * s, [TYRE.kind])):
-        out = step(state, {"front_left": _correlated_result(0.0, deviation, s, rho)},
-                   moving_s=WINDOW_S, params=params)
+    for deviation, expected in ((-4.5 * s_single, []), (-5.5 * s_single, [TYRE.kind])):
+        # the damper at its (marginal) level, so that q = x
+        result = _correlated_result(0.0, deviation, s, rho, log_damper=0.1)
+        out = step(state, {"front_left": result}, moving_s=WINDOW_S, params=params)
         assert [f.kind for f in out.opened] == expected
     fault = out.opened[0]
-    assert fault.estimate["ratio_to_baseline"] == pytest.approx(np.exp(-5.5 * s), rel=1e-12)
-    assert fault.evidence["current_tyre_stiffness_ratio"] == pytest.approx(np.exp(-5.5 * s),
-                                                                           rel=1e-12)
+    assert fault.estimate["ratio_to_baseline"] == pytest.approx(np.exp(-5.5 * s_single),
+                                                                rel=1e-12)
+    assert fault.evidence["current_tyre_stiffness_ratio"] == pytest.approx(
+        np.exp(0.1 - 5.5 * s_single), rel=1e-12)
 
 
 def test_a_relearned_tyre_is_levelled_against_the_worn_damper_it_is_decided_against():

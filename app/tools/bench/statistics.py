@@ -117,25 +117,25 @@ TAIL_Z = (4.0, 5.0)
 def tyre_z_tails(analysis, until_s: float) -> dict[str, int]:
     """Over the usable windows from the baseline's readiness to ``until_s`` (a healthy car's
     end, a faulty one's onset): how many, and how many of them lie more than each of
-    :data:`TAIL_Z` stds below the baseline in the tyre's marginal estimate (the one-window
-    test's) and its single-fault estimate (the runs'). A Gaussian z puts 3.2e-5 and 2.9e-7 of
-    them there."""
+    :data:`TAIL_Z` stds below the baseline in the tyre's single-fault estimate (the tests'),
+    on its stated std alone (``stated``) and widened by the window's misfit variance
+    (``widened``, what the tests take). A Gaussian z puts 3.2e-5 and 2.9e-7 of them there."""
+    from detectors.baseline import single_fault
     from detectors.decision import single_fault_estimate
     from detectors.vocabulary import TYRE
     baseline = analysis.state.baseline
-    marginal = baseline.levels[POSITION][TYRE.name]
-    single = baseline.single_fault_levels[POSITION][TYRE.name]
-    z_marginal, z_single = [], []
+    level = baseline.single_fault_levels[POSITION][TYRE.name]
+    z_stated, z_widened = [], []
     for res in analysis.results:
         r = res.get(POSITION)
         if r is None or not r.usable or r.start_s < baseline.ready_s or r.end_s > until_s:
             continue
-        x, sigma = r.log_ratio(TYRE.name)
-        z_marginal.append((x - marginal.log_ratio) / np.hypot(sigma, marginal.tau))
-        q, s = single_fault_estimate(r.monitored(), TYRE.name, baseline, POSITION)
-        z_single.append((q - single.log_ratio) / s)
-    tails = {"windows": len(z_marginal)}
-    for name, z in (("marginal", np.array(z_marginal)), ("single_fault", np.array(z_single))):
+        q, sigma = single_fault(*r.monitored(), baseline.levels[POSITION], TYRE.name)
+        z_stated.append((q - level.log_ratio) / np.hypot(sigma, level.tau))
+        q, s = single_fault_estimate(r, TYRE.name, baseline, POSITION)
+        z_widened.append((q - level.log_ratio) / s)
+    tails = {"windows": len(z_stated)}
+    for name, z in (("stated", np.array(z_stated)), ("widened", np.array(z_widened))):
         tails.update({f"{name}_below_{limit:g}": int(np.sum(z < -limit)) for limit in TAIL_Z})
     return tails
 
@@ -369,11 +369,10 @@ def report(figures: dict) -> str:
         if tails.get("windows"):
             lines += [f"Tyre z of the {tails['windows']} monitored windows more than "
                       + " and ".join(f"{limit:g}" for limit in TAIL_Z)
-                      + " stds below the baseline: marginal estimate "
-                      + " and ".join(str(tails[f"marginal_below_{limit:g}"]) for limit in TAIL_Z)
-                      + ", single-fault estimate "
-                      + " and ".join(str(tails[f"single_fault_below_{limit:g}"])
-                                     for limit in TAIL_Z)
+                      + " stds below the baseline (single-fault estimate): on the stated std "
+                      + " and ".join(str(tails[f"stated_below_{limit:g}"]) for limit in TAIL_Z)
+                      + ", widened by the misfit (tested) "
+                      + " and ".join(str(tails[f"widened_below_{limit:g}"]) for limit in TAIL_Z)
                       + " (a Gaussian's: "
                       + " and ".join(f"{tails['windows'] * scipy.stats.norm.cdf(-limit):.2g}"
                                      for limit in TAIL_Z) + ").", ""]
