@@ -16,7 +16,7 @@ k_t two to four times. Then per corner and parameter, on the conditioned ``x_i, 
   ``Q = sum w (x_i - x_w)^2``;
 * centre the weighted mean with ``w* = 1 / (sigma_i^2 + tau^2)``, its std ``1 / sqrt(sum w*)``.
 
-**Single-fault estimates** (:func:`single_fault`, the decisions' runs). Within a window the
+**Single-fault estimates** (:func:`single_fault`, what every decision tests). Within a window the
 three fault parameters' estimates are correlated (k_t with c by 0.8 in the median window on the
 second simulator's drives, tests/support, where the fitted left/right coherency is partial: both
 shape the wheel-hop peak), so k_t's marginal std holds the damper's uncertainty too. A fault is
@@ -33,8 +33,9 @@ on the project simulator, whose fitted coherency is rarely partial). Its levels
 beyond their stated stds (tau) is thereby measured on the quantity tested. A change of another
 parameter moves q_f by ``-C_fo (C_oo + T_o)^-1 delta_o``: with k_t and c positively correlated
 a worn damper raises q of the tyre and a soft tyre raises q of the damper, away from the
-one-sided tests' alarms, so each fault is still told apart (tests/detectors). The one-window
-test keeps the marginal estimate and level (detectors.decision: a single window's tail).
+one-sided tests' alarms, so each fault is still told apart (tests/detectors). The decisions
+take q_f as the combination ``d^T v`` of the window's monitored vector
+(:func:`single_fault_direction`) to weigh it by its segments' scatter (detectors.decision).
 
 The body and wheel-hop peaks (frequency, damping ratio) are kept as medians, for evidence.
 

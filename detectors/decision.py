@@ -38,19 +38,18 @@ so every rule is one-sided (low):
   test no clipping protects from its own tail, and the misfit variance is what gives it one
   worth the name: on the second simulator's healthy development cars (tests/support: potholes,
   joints, partial coherency, speed changes) the single-fault z on the stated std alone had 9 of
-  5181 windows beyond 4 stds and 3 beyond 5 (a Gaussian's: 0.2 and 0.002), and those windows'
-  segments scatter 5-14 times as much as stated; widened by their misfit they lie within 4.
-  Until detector version 9 the one-window test took the marginal estimate, whose stated std is
-  larger, for that tail; on the single-fault estimate, widened, it finds a 35 % under-inflation
-  in the first whole window five times as often on the development drives
-  (``ridewatch bench scenarios --statistical``, README) at no false alarm more. Longer runs
-  alarm when
-  ``min_{L >= 2} zeta_L < -h_L``, with each window's y clipped to ``+-Z_CLIP s_i`` as in the
-  CUSUM: a window that alone nearly passes h_1 must not carry a run with one ordinary window
-  (the one-window test has a margin for the tail of a single window's error, the runs' Gaussian
-  thresholds have none; clipping thins the sums' tails, so their bound holds up to terms in
-  ``P(|y_i| > 4 s_i)``). A
-  step of d window-stds stands ``d sqrt(L) / sqrt(1 + L sigma_b^2 / s^2)`` out after L windows:
+  5181 windows beyond 4 stds and 3 beyond 5 (a Gaussian's: 0.2 and 0.002); on three of those
+  drives the five windows beyond 4.5 had segments that scatter 4.9-13.7 times as much as
+  stated, and widened by their misfit they lie within 3.6. Until detector version 9 the
+  one-window test took the marginal estimate, whose stated std is larger, for that tail; on
+  the single-fault estimate, widened, it found a 35 % under-inflation within a minute in 5 of
+  10 development runs against 1 (``ridewatch bench scenarios --statistical``, README) at no
+  false alarm more. Longer runs alarm when ``min_{L >= 2} zeta_L < -h_L``, with each window's
+  y clipped to ``+-Z_CLIP s_i`` as in the CUSUM: a window that alone nearly passes h_1 must not
+  carry a run with one ordinary window (the one-window test has a margin for the tail of a
+  single window's error, the runs' Gaussian thresholds have none; clipping thins the sums'
+  tails, so their bound holds up to terms in ``P(|y_i| > 4 s_i)``). A step of d window-stds
+  stands ``d sqrt(L) / sqrt(1 + L sigma_b^2 / s^2)`` out after L windows:
   a 20 % under-inflation (about 3.5 stds a window on clean data) passes in three windows, where
   the CUSUM, whose increment is capped at ``Z_CLIP - k_n`` a window, takes five. From 2 on the
   lengths grow by at most 1.5, so a run of any length m is within a factor 1.5 of a tested one,

@@ -250,15 +250,18 @@ def sandwich_ratios():
 
 def test_the_segments_scatter_is_the_model_covariance_where_the_model_holds(sandwich_ratios):
     """On windows that follow the model the sandwich covariance scatters about the stated one:
-    the mean ratio of k_t's, c's, k's and u's variances lies within three standard errors of 1
-    (over 60 windows a ratio of 5 degrees of freedom has a standard error of about 0.08), so the
-    overlap correction of the segments' gradients (:func:`sandwich_covariance`) is right; and
-    one window in a hundred at most reads more than 3.5 times its stated variance (the 99th
-    percentile of chi^2_5 / 5 is 3.0)."""
+    the mean ratio of each of k_t's, c's, k's and u's variances lies within three standard errors
+    of 1 (over 60 windows a ratio of 5 degrees of freedom has one of about 0.08), and so does the
+    mean of the four (0.04): without the overlap correction of the segments' gradients
+    (:func:`sandwich_covariance`, a factor 1 - 1/K_eff = 0.82 at six segments) it would lie near
+    0.86, four of those standard errors low. One window in a hundred at most reads more than 3.5
+    times its stated variance (the 99th percentile of chi^2_5 / 5 is 3.0)."""
     assert len(sandwich_ratios) >= 50
-    mean = sandwich_ratios.mean(axis=0)
-    se = sandwich_ratios.std(axis=0) / np.sqrt(len(sandwich_ratios))
+    n = len(sandwich_ratios)
+    mean, se = sandwich_ratios.mean(axis=0), sandwich_ratios.std(axis=0) / np.sqrt(n)
     np.testing.assert_array_less(np.abs(mean - 1.0), 3.0 * se)
+    pooled = sandwich_ratios.mean(axis=1)  # the four are correlated: their mean's error per window
+    assert abs(pooled.mean() - 1.0) < 3.0 * pooled.std() / np.sqrt(n)
     assert np.mean(sandwich_ratios > 3.5) <= 0.01
 
 
