@@ -30,9 +30,11 @@ quadratic approximation; ``tau_o``: their windows' extra scatter):
 which sharpens k_t 1.7 times in the median window there (1.4-2.1 between the quartiles; 1.01
 on the project simulator, whose fitted coherency is rarely partial). Its levels
 (``single_fault_levels``) are learned as above on the baseline's own q's, whose scatter
-beyond their stated stds (tau) is thereby measured on the quantity tested. A change of another
-parameter moves q_f by ``-C_fo (C_oo + T_o)^-1 delta_o``: with k_t and c positively correlated
-a worn damper raises q of the tyre and a soft tyre raises q of the damper, away from the
+beyond their stated stds (tau) is thereby measured on the quantity tested (on the stated stds:
+a window the decisions widen by its misfit, detectors.decision, counts in tau too where the
+trimming keeps it, so that its excess is counted twice there, towards fewer alarms). A change
+of another parameter moves q_f by ``-C_fo (C_oo + T_o)^-1 delta_o``: with k_t and c positively
+correlated a worn damper raises q of the tyre and a soft tyre raises q of the damper, away from the
 one-sided tests' alarms, so each fault is still told apart (tests/detectors). The decisions
 take q_f as the combination ``d^T v`` of the window's monitored vector
 (:func:`single_fault_direction`) to weigh it by its segments' scatter (detectors.decision).

@@ -10,12 +10,12 @@ estimates ``mu_b`` (std ``sigma_b``, extra scatter ``tau``), each gives the devi
 ``y_n = x_n - mu_b`` with std ``s_n = sqrt(sigma_n^2 + m_n^2 + tau^2)``, where ``m_n^2`` is the
 window's misfit variance: how much more the estimate scatters between the window's segments
 than ``sigma_n^2`` says (``d^T (V - C) d`` along the estimate's direction d in the monitored
-vector, V the segments' sandwich covariance and C the stated one; 0 where they scatter no more:
-detectors.identification, "The segments' own scatter"). A window the model explains keeps its
-std; one whose segments disagree (a transient, a change the fitted spectrum cannot follow,
-an onset inside it) counts for what its segments show. The baseline's own error
-``e_b ~ N(0, sigma_b^2)`` is common to every y. A fault is a *loss* of stiffness or damping,
-so every rule is one-sided (low):
+vector, V the segments' sandwich covariance and C the stated one), where significantly more
+(at 5 %: detectors.identification.misfit_limit), else 0. A window the model explains keeps
+its std but for 1 in 20; one whose segments disagree (a transient, a change the fitted
+spectrum cannot follow, an onset inside it) counts for what its segments show. The
+baseline's own error ``e_b ~ N(0, sigma_b^2)`` is common to every y. A fault is a *loss* of
+stiffness or damping, so every rule is one-sided (low):
 
 * **CUSUM** (small, lasting changes) on ``z_n = y_n / s_n`` clipped to +-``Z_CLIP`` (so that one
   odd window adds at most 4 to it):
@@ -346,15 +346,15 @@ def _size(chain: Chain) -> tuple[float, float]:
 def _scan_alarm(recent: tuple[tuple[float, float, float], ...], level: ParameterBaseline,
                 limits: Thresholds) -> int | None:
     """The run length L of ``SCAN_LENGTHS`` whose zeta_L (module docstring: the last window's
-    own y for L = 1, the clipped y's for the longer runs) is furthest past its threshold, or
-    None when none is past."""
+    own y for L = 1, every window's clipped y in the longer runs, the last one's too) is furthest
+    past its threshold, or None when none is past."""
     w = np.array([r[1] for r in reversed(recent)])
     y = np.array([r[2] for r in reversed(recent)]) - level.log_ratio
     y_clipped = np.clip(y, -Z_CLIP / np.sqrt(w), Z_CLIP / np.sqrt(w))
-    y_clipped[0] = y[0]
     lengths = np.array([n for n in SCAN_LENGTHS if n <= w.size])
     a, b = np.cumsum(w)[lengths - 1], np.cumsum(w * y_clipped)[lengths - 1]
     zeta = (b / a) / np.sqrt(1.0 / a + level.std**2)
+    zeta[0] = y[0] / np.sqrt(1.0 / w[0] + level.std**2)  # one window: its own y, unclipped
     margin = zeta + np.array([limits.scan_limit(int(n)) for n in lengths])
     worst = int(np.argmin(margin))
     return int(lengths[worst]) if margin[worst] < 0.0 else None

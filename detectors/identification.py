@@ -596,7 +596,8 @@ def sandwich_covariance(gradients: np.ndarray, dof: float, covariance: np.ndarra
     gradients themselves: overlapping segments' gradients correlate as their periodograms do, so
     that ``E sum_j (g_j - g_bar)(g_j - g_bar)^T = K (1 - 1 / K_eff) F_1`` (``Var g_bar = F_1 /
     K_eff``, :func:`segments_dof`). Where the model explains the window, V scatters about F^-1
-    (less the priors' share, deterministic here) with K - 1 degrees of freedom; where it does not
+    (less the priors' share, deterministic here) with about K - 1 degrees of freedom (the segments'
+    gradients are nearly independent: :func:`misfit_limit`); where it does not
     (a transient the segment checks let through, a change of road or speed the fitted spectrum
     cannot follow), the segments disagree and V exceeds F^-1 in the directions they pull the fit.
     """
@@ -711,6 +712,8 @@ class CornerIdentification:
     #: (:meth:`monitored`'s T V T^T, V theta's sandwich: :func:`sandwich_covariance`, through the
     #: gain prior's conditioning as ``covariance`` is); None in results stored before it.
     segment_covariance: tuple[tuple[float, ...], ...] | None = None
+    #: How many of the window's segments the fit used (None in results stored before it).
+    segments: int | None = None
 
     @property
     def warm_theta(self) -> np.ndarray:
@@ -725,12 +728,15 @@ class CornerIdentification:
 
     def misfit_variance(self, direction: np.ndarray) -> float:
         """How much more ``d^T v`` (v the monitored vector, d = ``direction``) scatters between
-        the window's segments than its covariance states: ``max(0, d^T (V - C) d)``, V the
-        :attr:`segment_covariance` and C :meth:`monitored`'s (0 where none is stored)."""
-        if self.segment_covariance is None:
+        the window's segments than its covariance states, where significantly more:
+        ``d^T (V - C) d`` when the ratio ``r = d^T V d / d^T C d`` exceeds
+        :func:`misfit_limit` of the segments used, else 0 (V the :attr:`segment_covariance`,
+        C :meth:`monitored`'s; 0 where none is stored)."""
+        if self.segment_covariance is None or self.segments is None:
             return 0.0
-        excess = np.asarray(self.segment_covariance) - self.monitored()[1]
-        return max(0.0, float(direction @ excess @ direction))
+        stated = float(direction @ self.monitored()[1] @ direction)
+        measured = float(direction @ np.asarray(self.segment_covariance) @ direction)
+        return measured - stated if measured > misfit_limit(self.segments) * stated else 0.0
 
     def log_ratio(self, name: str) -> tuple[float, float]:
         """(log ratio, its std) of a ratio (:func:`ratio_index`)."""
@@ -972,11 +978,12 @@ class _WindowFields(TypedDict):
 
 
 def _identification(base: _WindowFields, speed_kmh: float | None, theta: np.ndarray,
-                    cov: np.ndarray, sandwich: np.ndarray, nll: float, iterations: int,
-                    params: VehicleParameters, fit_theta: np.ndarray | None
+                    cov: np.ndarray, sandwich: np.ndarray, segments: int, nll: float,
+                    iterations: int, params: VehicleParameters, fit_theta: np.ndarray | None
                     ) -> CornerIdentification:
     """The usable result of theta, its covariance and its ``sandwich`` covariance
-    (:func:`sandwich_covariance`): named estimates and peaks derive from them. Where theta ends
+    (:func:`sandwich_covariance`) over the fit's ``segments``: named estimates and peaks derive
+    from them. Where theta ends
     with the fitted log speed (:data:`LOG_SPEED`), the speed is reported (``speed_kmh``) and
     theta's own quantities keep their marginal covariance (module docstring)."""
     sd = np.sqrt(np.maximum(np.diag(cov), 0))
@@ -996,6 +1003,7 @@ def _identification(base: _WindowFields, speed_kmh: float | None, theta: np.ndar
         theta=tuple(map(float, theta)), covariance=tuple(tuple(map(float, r)) for r in cov),
         segment_covariance=tuple(tuple(map(float, r))
                                  for r in MONITORED_FROM_THETA @ sandwich @ MONITORED_FROM_THETA.T),
+        segments=segments,
         tyre_stiffness_ratio=ratio(Theta.LOG_TYRE_STIFFNESS_RATIO),
         damper_ratio=ratio(Theta.LOG_DAMPER_RATIO),
         spring_ratio=ratio(Theta.LOG_SPRING_RATIO),
@@ -1134,13 +1142,14 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
                                   sandwich=fit.sandwich + allowance)
     if gain_prior is None or model.held:  # u is seen only where both nodes are
         return _identification(base, speed, fit.theta, fit.covariance, fit.sandwich,
-                               fit.neg_log_likelihood, fit.iterations, params, fit_theta=None)
+                               fit.segment_scores.size, fit.neg_log_likelihood, fit.iterations,
+                               params, fit_theta=None)
     # the speed, where fitted, is updated with theta (its entry of a is 0)
     a = np.append(GAIN_TO_TYRE, np.zeros(fit.theta.size - len(Theta)))
     theta, cov = conditioned(fit.theta, fit.covariance, a, gain_prior.mean, gain_prior.std**2)
     sandwich = conditioned_sandwich(fit.covariance, fit.sandwich, a, gain_prior.std**2)
-    return _identification(base, speed, theta, cov, sandwich, fit.neg_log_likelihood,
-                           fit.iterations, params, fit_theta=fit.theta)
+    return _identification(base, speed, theta, cov, sandwich, fit.segment_scores.size,
+                           fit.neg_log_likelihood, fit.iterations, params, fit_theta=fit.theta)
 
 
 def conditioned(theta: np.ndarray, cov: np.ndarray, a: np.ndarray, mean: float,
@@ -1153,6 +1162,25 @@ def conditioned(theta: np.ndarray, cov: np.ndarray, a: np.ndarray, mean: float,
     """
     g = cov @ a / (a @ cov @ a + var)
     return theta - g * (a @ theta - mean), cov - np.outer(g, a @ cov)
+
+
+#: The misfit test's level: of the windows the model explains, this share is widened by its
+#: segments' scatter (:func:`misfit_limit`).
+MISFIT_LEVEL = 0.05
+
+
+def misfit_limit(segments: int) -> float:
+    """The ratio of a direction's sandwich variance to its stated one past which a window's
+    segments scatter significantly more than stated: ``chi^2_nu(1 - MISFIT_LEVEL) / nu`` with
+    ``nu = segments - 1``. The segments' gradients are nearly independent (overlapping Hann
+    segments' periodograms correlate by 0.03 at 50 %: :func:`segments_dof`), so where the model
+    holds the ratio is about chi^2_nu / nu; 2.2 for six segments, 3.8 for two. Widening by any
+    excess instead (the limit 1) would widen 42 % of the windows the model explains, by 0.24 of
+    their variance on average at six segments and 0.48 at two, and keep 87 % (85 %) of their
+    information ``E[1 / max(1, r)]``; past the limit 1 in 20 is widened and 97 % (96 %) is kept,
+    while a misfit of the second simulator's (ratios of 5-14) is widened all the same."""
+    nu = segments - 1
+    return float(scipy.stats.chi2.ppf(1.0 - MISFIT_LEVEL, nu) / nu)
 
 
 def conditioned_sandwich(cov: np.ndarray, sandwich: np.ndarray, a: np.ndarray,

@@ -24,6 +24,7 @@ from detectors.identification import (
     fit_corner,
     identify_corner,
     measured_spectra,
+    misfit_limit,
     segments_dof,
 )
 from detectors.windows import SEGMENT_S, WINDOW_S, analysis_windows
@@ -238,14 +239,15 @@ def test_a_segment_the_model_cannot_explain_is_left_out(model_windows):
 def sandwich_ratios():
     """Per usable window of 30 minutes that follow the model (class C, 50 km/h, 60 windows):
     the monitored vector's segment (sandwich) variances over its stated ones."""
-    ratios = []
+    ratios, limits = [], []
     for seed in range(3):
         s = simulate_drive(ZAFIRA_2001, 600.0, 50.0, rate_hz=200.0, seed=seed,
                            roads=[RoadSegment(0.0, "C", 2.0, 200 + seed)])
         for result in (identify_corner(w, ZAFIRA_2001, "front_left") for w in analysis_windows(s)
                        if w.usable):
             ratios.append(np.diag(result.segment_covariance) / np.diag(result.monitored()[1]))
-    return np.array(ratios)
+            limits.append(misfit_limit(result.segments))
+    return np.array(ratios), np.array(limits)
 
 
 def test_the_segments_scatter_is_the_model_covariance_where_the_model_holds(sandwich_ratios):
@@ -256,6 +258,7 @@ def test_the_segments_scatter_is_the_model_covariance_where_the_model_holds(sand
     (:func:`sandwich_covariance`, a factor 1 - 1/K_eff = 0.82 at six segments) it would lie near
     0.86, four of those standard errors low. One window in a hundred at most reads more than 3.5
     times its stated variance (the 99th percentile of chi^2_5 / 5 is 3.0)."""
+    sandwich_ratios, _ = sandwich_ratios
     assert len(sandwich_ratios) >= 50
     n = len(sandwich_ratios)
     mean, se = sandwich_ratios.mean(axis=0), sandwich_ratios.std(axis=0) / np.sqrt(n)
@@ -263,6 +266,17 @@ def test_the_segments_scatter_is_the_model_covariance_where_the_model_holds(sand
     pooled = sandwich_ratios.mean(axis=1)  # the four are correlated: their mean's error per window
     assert abs(pooled.mean() - 1.0) < 3.0 * pooled.std() / np.sqrt(n)
     assert np.mean(sandwich_ratios > 3.5) <= 0.01
+
+
+def test_the_misfit_test_widens_one_window_in_twenty_that_follow_the_model(sandwich_ratios):
+    """Past :func:`misfit_limit` (chi^2_nu / nu at 95 %, nu = segments - 1) lie about 5 % of the
+    ratios of windows that follow the model: of 240 (60 windows, four quantities, correlated)
+    a binomial's 12 +- 3.4, so between 2 and 10 % (the limit 1, widening any excess, would take
+    about 40 %)."""
+    ratios, limits = sandwich_ratios
+    share = np.mean(ratios > limits[:, None])
+    assert 0.02 <= share <= 0.10
+    assert np.mean(ratios > 1.0) > 0.25
 
 
 @pytest.mark.parametrize("seed", range(2))

@@ -96,21 +96,24 @@ def test_the_single_fault_estimate_is_a_linear_combination_of_the_window(name):
 
 
 def test_a_window_whose_segments_disagree_is_weighed_by_their_scatter():
-    """The runs' std of a window is sqrt(sigma^2 + m^2 + tau^2) with m^2 the excess of its
-    segments' (sandwich) variance along the single-fault direction d over the stated one:
-    unchanged for a window whose segments scatter as stated or less, widened by exactly
-    d^T E d for an excess E (to 1e-12), the estimate itself unchanged; and a window 7 of its
-    single-fault stds low whose segments scatter four times as much as stated (as the second
-    simulator's transients do: about -3.5 widened, h_1 = 5.21) raises nothing, where the same
-    window without that excess raises the tyre at once."""
+    """The tests' std of a window is sqrt(sigma^2 + m^2 + tau^2) with m^2 the excess of its
+    segments' (sandwich) variance along the single-fault direction d over the stated one, where
+    their ratio passes the misfit limit (2.21 at six segments): unchanged for a window whose
+    segments scatter as stated, less, or twice as much; widened by exactly d^T E d for an excess
+    E (to 1e-12), the estimate itself unchanged; and a window 7 of its single-fault stds low
+    whose segments scatter four times as much as stated (as the second simulator's transients
+    do: about -3.5 widened, h_1 = 5.21) raises nothing, where the same window without that
+    excess raises the tyre at once."""
     s, rho = 0.04, 0.8
     levels = {name: ParameterBaseline(0.0, 0.002, 0.01, 20) for name in PARAMETER_NAMES}
     state = _ready_state(levels, levels)
-    result = _correlated_result(0.0, -0.05, s, rho)
+    result = dataclasses.replace(_correlated_result(0.0, -0.05, s, rho), segments=6)
     C = result.monitored()[1]
     d = single_fault_direction(C, levels, TYRE.name)
     x, stated = single_fault_estimate(result, TYRE.name, state.baseline, "front_left")
+    excess = d @ C @ d  # the window's share of the stated variance
     for segment_covariance, expected in ((C, stated**2), (0.5 * C, stated**2),
+                                         (2.0 * C, stated**2), (3.0 * C, stated**2 + 2 * excess),
                                          (C + np.outer(d, d), stated**2 + (d @ d) ** 2)):
         widened = dataclasses.replace(result, segment_covariance=tuple(map(tuple,
                                                                            segment_covariance)))
@@ -120,10 +123,26 @@ def test_a_window_whose_segments_disagree_is_weighed_by_their_scatter():
     params = load_profile()
     for scatter, raised in ((1.0, [TYRE.kind]), (4.0, [])):
         deep = _correlated_result(0.0, -7.0 * stated, s, rho)  # the damper at its level: q = x
-        deep = dataclasses.replace(deep, segment_covariance=tuple(map(
+        deep = dataclasses.replace(deep, segments=6, segment_covariance=tuple(map(
             tuple, scatter * deep.monitored()[1])))
         out = step(state, {"front_left": deep}, moving_s=WINDOW_S, params=params)
         assert [f.kind for f in out.opened] == raised
+
+
+def test_a_window_that_alone_nearly_passes_the_one_window_test_is_clipped_in_the_runs():
+    """A window at -3.0 of its stds, then one at -5.1 (short of h_1 = 5.21): unclipped, the pair
+    would stand (3.0 + 5.1) / sqrt(2) = 5.7 out, past h_2 = 5.26; with the last window clipped to
+    -4 like every other in the runs it stands 4.9 out, and nothing is raised."""
+    s, rho = 0.04, 0.0
+    levels = {name: ParameterBaseline(0.0, 1e-4, 0.0, 20) for name in PARAMETER_NAMES}
+    state, params = _ready_state(levels, levels), load_profile()
+    limits = thresholds(1)
+    assert 5.1 < limits.one_window and (3.0 + 4.0) / np.sqrt(2) < limits.scan < 8.1 / np.sqrt(2)
+    for n, z in enumerate((-3.0, -5.1)):
+        out = step(state, {"front_left": _correlated_result(WINDOW_S * n, z * s, s, rho)},
+                   moving_s=WINDOW_S, params=params)
+        state = out.state
+        assert out.opened == ()
 
 
 def test_a_healthy_corners_single_fault_z_is_standard_normal_and_sharper():

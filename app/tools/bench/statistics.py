@@ -120,7 +120,6 @@ def tyre_z_tails(analysis, until_s: float) -> dict[str, int]:
     :data:`TAIL_Z` stds below the baseline in the tyre's single-fault estimate (the tests'),
     on its stated std alone (``stated``) and widened by the window's misfit variance
     (``widened``, what the tests take). A Gaussian z puts 3.2e-5 and 2.9e-7 of them there."""
-    from detectors.baseline import single_fault
     from detectors.decision import single_fault_estimate
     from detectors.vocabulary import TYRE
     baseline = analysis.state.baseline
@@ -130,10 +129,10 @@ def tyre_z_tails(analysis, until_s: float) -> dict[str, int]:
         r = res.get(POSITION)
         if r is None or not r.usable or r.start_s < baseline.ready_s or r.end_s > until_s:
             continue
-        q, sigma = single_fault(*r.monitored(), baseline.levels[POSITION], TYRE.name)
-        z_stated.append((q - level.log_ratio) / np.hypot(sigma, level.tau))
-        q, s = single_fault_estimate(r, TYRE.name, baseline, POSITION)
-        z_widened.append((q - level.log_ratio) / s)
+        for z, result in ((z_stated, dataclasses.replace(r, segment_covariance=None)),
+                          (z_widened, r)):
+            q, s = single_fault_estimate(result, TYRE.name, baseline, POSITION)
+            z.append((q - level.log_ratio) / s)
     tails = {"windows": len(z_stated)}
     for name, z in (("stated", np.array(z_stated)), ("widened", np.array(z_widened))):
         tails.update({f"{name}_below_{limit:g}": int(np.sum(z < -limit)) for limit in TAIL_Z})
