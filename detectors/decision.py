@@ -44,7 +44,13 @@ stiffness or damping, so every rule is one-sided (low):
   one-window test took the marginal estimate, whose stated std is larger, for that tail; on
   the single-fault estimate, widened, it found a 35 % under-inflation within a minute in 5 of
   10 development runs against 1 (``ridewatch bench scenarios --statistical``, README) at no
-  false alarm more. Longer runs alarm when ``min_{L >= 2} zeta_L < -h_L``, with each window's
+  false alarm more. A window acts alone only where its misfit can be judged: with at least
+  ``ONE_WINDOW_MIN_SEGMENTS`` = 4 segments (with two or three the misfit test has one or two
+  degrees of freedom, its 95 % point 3.8 or 3.0 times the stated variance, so that only a gross
+  misfit shows; the windows of the development drives' false alarms and near misses beyond
+  4.5 stated stds whose segments were counted, six, had two or three, the one left after the
+  widening two, at 25 km/h about a stop). Such windows, 11 % of the second simulator's, still
+  enter the runs. Longer runs alarm when ``min_{L >= 2} zeta_L < -h_L``, with each window's
   y clipped to ``+-Z_CLIP s_i`` as in the CUSUM: a window that alone nearly passes h_1 must not
   carry a run with one ordinary window (the one-window test has a margin for the tail of a
   single window's error, the runs' Gaussian thresholds have none; clipping thins the sums'
@@ -146,6 +152,8 @@ FULL_CAR_CHAINS = 4 * CHAINS_PER_CORNER
 #: The budget's shares (module docstring): the CUSUM, the one-window test, the scan's longer runs.
 CUSUM_SHARE = ONE_WINDOW_SHARE = SCAN_SHARE = 1.0 / 3.0
 ONE_WINDOW_TAIL_MARGIN = 10.0
+#: The fewest segments of a window the one-window test acts on alone (module docstring).
+ONE_WINDOW_MIN_SEGMENTS = 4
 #: Run lengths (windows) of the scan, from 2 on each at most 1.5 times the one before.
 SCAN_LENGTHS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128)
 K_REF = 0.5
@@ -344,17 +352,18 @@ def _size(chain: Chain) -> tuple[float, float]:
 
 
 def _scan_alarm(recent: tuple[tuple[float, float, float], ...], level: ParameterBaseline,
-                limits: Thresholds) -> int | None:
+                limits: Thresholds, one_window: bool) -> int | None:
     """The run length L of ``SCAN_LENGTHS`` whose zeta_L (module docstring: the last window's
-    own y for L = 1, every window's clipped y in the longer runs, the last one's too) is furthest
-    past its threshold, or None when none is past."""
+    own y for L = 1 where ``one_window``, every window's clipped y in the longer runs, the last
+    one's too) is furthest past its threshold, or None when none is past."""
     w = np.array([r[1] for r in reversed(recent)])
     y = np.array([r[2] for r in reversed(recent)]) - level.log_ratio
     y_clipped = np.clip(y, -Z_CLIP / np.sqrt(w), Z_CLIP / np.sqrt(w))
     lengths = np.array([n for n in SCAN_LENGTHS if n <= w.size])
     a, b = np.cumsum(w)[lengths - 1], np.cumsum(w * y_clipped)[lengths - 1]
     zeta = (b / a) / np.sqrt(1.0 / a + level.std**2)
-    zeta[0] = y[0] / np.sqrt(1.0 / w[0] + level.std**2)  # one window: its own y, unclipped
+    if one_window:  # its own y, unclipped (clipped, one window cannot pass h_1)
+        zeta[0] = y[0] / np.sqrt(1.0 / w[0] + level.std**2)
     margin = zeta + np.array([limits.scan_limit(int(n)) for n in lengths])
     worst = int(np.argmin(margin))
     return int(lengths[worst]) if margin[worst] < 0.0 else None
@@ -406,7 +415,8 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
     s_new = max(0.0, float(chain.s - z - k))
     trace = (chain.trace + (s_new,))[-TRACE_WINDOWS:]
     cusum_start = chain.run_start_s if chain.run_start_s is not None else result.start_s
-    length = _scan_alarm(recent, level, limits)
+    length = _scan_alarm(recent, level, limits, result.segments is None
+                         or result.segments >= ONE_WINDOW_MIN_SEGMENTS)
     if length is not None:  # the size is the L windows' that raised it; the evidence starts at
         # Page's change point (the CUSUM's run) if that is earlier: the window straddling an
         # onset holds part of the change, too little to be one of the L

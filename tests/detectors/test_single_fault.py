@@ -19,6 +19,7 @@ from detectors.baseline import (
     single_fault_direction,
 )
 from detectors.decision import (
+    ONE_WINDOW_MIN_SEGMENTS,
     DetectorState,
     relearn_corner,
     single_fault_estimate,
@@ -127,6 +128,27 @@ def test_a_window_whose_segments_disagree_is_weighed_by_their_scatter():
             tuple, scatter * deep.monitored()[1])))
         out = step(state, {"front_left": deep}, moving_s=WINDOW_S, params=params)
         assert [f.kind for f in out.opened] == raised
+
+
+def test_a_window_of_fewer_than_four_segments_does_not_act_alone():
+    """The one-window test acts on a window of at least ONE_WINDOW_MIN_SEGMENTS = 4 segments
+    (below, its misfit test has one or two degrees of freedom): a window at -7 of its stds
+    raises the tyre at once with four segments and, with three, nothing; the same window still
+    enters the runs (clipped to -4 as any other: two such windows pass h_2, 4 sqrt(2) = 5.66)."""
+    s, rho = 0.04, 0.0
+    levels = {name: ParameterBaseline(0.0, 1e-4, 0.0, 20) for name in PARAMETER_NAMES}
+    state, params = _ready_state(levels, levels), load_profile()
+    deep = lambda n, k: dataclasses.replace(  # noqa: E731
+        _correlated_result(WINDOW_S * n, -7.0 * s, s, rho), segments=k,
+        segment_covariance=tuple(map(tuple, _correlated_result(0.0, 0.0, s, rho).monitored()[1])))
+    out = step(state, {"front_left": deep(0, ONE_WINDOW_MIN_SEGMENTS)}, WINDOW_S, params)
+    assert [f.kind for f in out.opened] == [TYRE.kind]
+    opened = []
+    for n in range(2):
+        out = step(state, {"front_left": deep(n, ONE_WINDOW_MIN_SEGMENTS - 1)}, WINDOW_S, params)
+        state = out.state
+        opened.append([f.kind for f in out.opened])
+    assert opened == [[], [TYRE.kind]]
 
 
 def test_a_window_that_alone_nearly_passes_the_one_window_test_is_clipped_in_the_runs():
