@@ -371,7 +371,7 @@ def _scan_alarm(recent: tuple[tuple[float, float, float], ...], level: Parameter
 
 def single_fault_estimate(result: CornerIdentification, name: str, baseline: Baseline,
                           position: str) -> tuple[float, float]:
-    """(x, s): the single-fault log ratio of ``name`` that the runs test at ``position``, from
+    """(x, s): the single-fault log ratio of ``name`` that the tests take at ``position``, from
     a window's monitored vector and covariance (CornerIdentification.monitored), the corner's
     other parameters held at their levels but those it is relearning, and its std with the
     window's misfit variance and the level's extra scatter, ``s = sqrt(sigma^2 + m^2 + tau^2)``
