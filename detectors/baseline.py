@@ -183,33 +183,42 @@ def robust_level(x: np.ndarray, sigma: np.ndarray) -> ParameterBaseline:
                              n_windows=int(x.size))
 
 
-def single_fault(v: np.ndarray, C: np.ndarray, levels: Mapping[str, ParameterBaseline],
-                 name: str, given: tuple[str, ...] = PARAMETER_NAMES) -> tuple[float, float]:
-    """(q_f, its std): the log ratio of parameter ``name`` if it alone has changed (module
-    docstring), from a window's monitored vector v and covariance C (conditioned on u's prior),
-    the other parameters of ``given`` held at their ``levels``."""
-    for other in given:
-        if other != name:
-            level = levels[other]
-            a = np.eye(len(MONITORED))[MONITORED.index(other)]
-            v, C = conditioned(v, C, a, level.log_ratio, level.tau**2)
-    k = MONITORED.index(name)
-    return float(v[k]), float(np.sqrt(C[k, k]))
+def _held(levels: Mapping[str, ParameterBaseline], name: str, given: tuple[str, ...]
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """(mu, T) over MONITORED: the levels and tau^2 of the parameters of ``given`` other than
+    ``name``, held as pseudo-measurements in :func:`single_fault`; 0 elsewhere."""
+    held = [n for n in given if n != name]
+    mu = np.array([levels[n].log_ratio if n in held else 0.0 for n in MONITORED])
+    tau2 = np.array([levels[n].tau ** 2 if n in held else 0.0 for n in MONITORED])
+    return mu, np.diag(tau2)
 
 
 def single_fault_direction(C: np.ndarray, levels: Mapping[str, ParameterBaseline], name: str,
                            given: tuple[str, ...] = PARAMETER_NAMES) -> np.ndarray:
     """d (len(MONITORED),): the single-fault estimate as a combination of the monitored vector,
-    ``q_f = d^T v + (a term in the levels)`` (:func:`single_fault`, module docstring):
-    ``d_f = 1``, ``d_o = -(C_oo + T_o)^-1 C_of`` over the others of ``given``, 0 elsewhere."""
+    ``q_f = d^T (v - mu)`` (:func:`single_fault`, module docstring): ``d_f = 1``,
+    ``d_o = -(C_oo + T_o)^-1 C_of`` over the others of ``given``, 0 elsewhere."""
     f = MONITORED.index(name)
     others = [MONITORED.index(o) for o in given if o != name]
+    _, T = _held(levels, name, given)
     d = np.zeros(len(MONITORED))
     d[f] = 1.0
     if others:
-        tau2 = np.diag([levels[MONITORED[o]].tau ** 2 for o in others])
-        d[others] = -np.linalg.solve(C[np.ix_(others, others)] + tau2, C[others, f])
+        d[others] = -np.linalg.solve((C + T)[np.ix_(others, others)], C[others, f])
     return d
+
+
+def single_fault(v: np.ndarray, C: np.ndarray, levels: Mapping[str, ParameterBaseline],
+                 name: str, given: tuple[str, ...] = PARAMETER_NAMES) -> tuple[float, float]:
+    """(q_f, its std): the log ratio of parameter ``name`` if it alone has changed (module
+    docstring), from a window's monitored vector v and covariance C (conditioned on u's prior),
+    the other parameters of ``given`` held at their ``levels``:
+    ``q_f = d^T (v - mu)``, ``var q_f = d^T (C + T) d`` (:func:`single_fault_direction`; mu and
+    T the held levels and their tau^2, 0 at f, so that ``q_f = x_f - C_fo (C_oo + T_o)^-1
+    (x_o - mu_o)`` and ``var q_f = C_ff - C_fo (C_oo + T_o)^-1 C_of``)."""
+    mu, T = _held(levels, name, given)
+    d = single_fault_direction(C, levels, name, given)
+    return float(d @ (v - mu)), float(np.sqrt(d @ (C + T) @ d))
 
 
 def _corner_levels(samples, kept: Mapping[str, ParameterBaseline] | None = None

@@ -112,6 +112,7 @@ corner on the bench's drive, against about 4 with a speed channel (one core, on 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import IntEnum
@@ -1077,12 +1078,12 @@ def _consistent_fit(model: CornerModel, window: Window, start: np.ndarray | None
     return fit
 
 
-def _with_speed_allowance(cov: np.ndarray) -> np.ndarray:
-    """``cov`` (n, n) of theta and log v with ``SPEED_ALLOWANCE^2`` added to log v's variance and
-    carried to theta through its covariance with log v (the joint normal whose theta given v is
-    unchanged): ``cov + (a^2 / var_v^2) c c^T``, ``c = cov[:, LOG_SPEED]``."""
+def _speed_allowance(cov: np.ndarray) -> np.ndarray:
+    """What ``SPEED_ALLOWANCE^2`` added to log v's variance adds to ``cov`` (n, n) of theta and
+    log v, carried to theta through its covariance with log v (the joint normal whose theta given
+    v is unchanged): ``(a^2 / var_v^2) c c^T``, ``c = cov[:, LOG_SPEED]``."""
     c = cov[:, LOG_SPEED]
-    return cov + SPEED_ALLOWANCE**2 / c[LOG_SPEED] ** 2 * np.outer(c, c)
+    return SPEED_ALLOWANCE**2 / c[LOG_SPEED] ** 2 * np.outer(c, c)
 
 
 def _speed_reason(fit: CornerFit) -> str:
@@ -1137,7 +1138,7 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
         if _speed_reason(fit) != "ok":
             return CornerIdentification(usable=False, reason=_speed_reason(fit),
                                         mean_speed_kmh=speed, iterations=fit.iterations, **base)
-        allowance = _with_speed_allowance(fit.covariance) - fit.covariance
+        allowance = _speed_allowance(fit.covariance)
         fit = dataclasses.replace(fit, covariance=fit.covariance + allowance,
                                   sandwich=fit.sandwich + allowance)
     if gain_prior is None or model.held:  # u is seen only where both nodes are
@@ -1169,6 +1170,7 @@ def conditioned(theta: np.ndarray, cov: np.ndarray, a: np.ndarray, mean: float,
 MISFIT_LEVEL = 0.05
 
 
+@functools.cache
 def misfit_limit(segments: int) -> float:
     """The ratio of a direction's sandwich variance to its stated one past which a window's
     segments scatter significantly more than stated: ``chi^2_nu(1 - MISFIT_LEVEL) / nu`` with
