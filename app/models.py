@@ -103,16 +103,19 @@ class VehicleCalibration(Base):
     parameter (fitted or prior, reference, std and its parts, the class's range) and its
     warnings. ``data_from``/``data_until``: the span of the ``windows`` pooled; ``applies_from``:
     the data time the analysis had reached (its windows from there on, and every window
-    analysed after ``created_at``, are relative to this version)."""
+    analysed after ``created_at``, are relative to this version). ``retires``: set on a version
+    that retires the one before it instead of fitting (no windows, no span, the values in force
+    before the retired version)."""
 
     __tablename__ = "vehicle_calibrations"
 
     vehicle_id: Mapped[str] = mapped_column(
         ForeignKey("vehicles.vehicle_id", ondelete="CASCADE"), primary_key=True)
     version: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
-    data_from: Mapped[dt.datetime] = mapped_column(UTCDateTime)
-    data_until: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    data_from: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    data_until: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
     windows: Mapped[int] = mapped_column(Integer)
+    retires: Mapped[int | None] = mapped_column(Integer)
     positions: Mapped[list] = mapped_column(JSON)
     applies_from: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
     parameters: Mapped[dict] = mapped_column(JSON)

@@ -409,6 +409,15 @@ def rereference(state: DetectorState, shifts: Mapping[str, Mapping[str, float]])
     return dataclasses.replace(state, baseline=baseline, chains=chains)
 
 
+def reference_shifts(old: VehicleParameters, new: VehicleParameters) -> dict[str, dict[str, float]]:
+    """position -> fault parameter name -> ``log(new / old)`` of the corner's value: the shifts
+    :func:`rereference` takes when a vehicle's reference moves from ``old`` to ``new`` other
+    than by a fit (retiring a calibration: back to the values in force before it)."""
+    return {position: {fp.name: math.log(getattr(new, fp.symbol)[i] / getattr(old, fp.symbol)[i])
+                       for fp in FAULT_PARAMETERS}
+            for i, position in enumerate(CORNERS)}
+
+
 def _moved_level(level: ParameterBaseline, d: float) -> ParameterBaseline:
     return dataclasses.replace(level, log_ratio=level.log_ratio - float(d))
 

@@ -38,6 +38,17 @@ def get_state(session: Session, vehicle_id: str, lock: bool = False
                        populate_existing=lock)
 
 
+def lock_states(session: Session, vehicle_ids: Sequence[str] | None) -> None:
+    """Hold the state rows of ``vehicle_ids`` (None: every vehicle's) until commit
+    (PostgreSQL; SQLite serialises writers): a change that checks for what another holds them
+    to do (a calibration and a re-analysis job, :mod:`app.vehicles.calibrations`) waits for it
+    to commit and then sees it."""
+    stmt = select(DetectorStateRecord.vehicle_id).with_for_update()
+    if vehicle_ids is not None:
+        stmt = stmt.where(DetectorStateRecord.vehicle_id.in_(list(vehicle_ids)))
+    session.execute(stmt.order_by(DetectorStateRecord.vehicle_id)).all()
+
+
 def active_version(session: Session, vehicle_id: str) -> str | None:
     """The version the vehicle's results are read and written under: its state row's
     ``detector_version`` (None before any analysis). Re-analysis switches it (app.jobs)."""

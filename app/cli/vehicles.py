@@ -1,6 +1,7 @@
 """`ridewatch vehicles ...`: registered vehicles on the configured database: their lifecycle
-(add, list, update, decommission, token), their calibration (calibrate, calibrations), their
-notifications' silences (silence, unsilence) and their maintenance (event, events).
+(add, list, update, decommission, token), their calibration (calibrate, calibrations,
+retire-calibration), their notifications' silences (silence, unsilence) and their maintenance
+(event, events).
 
 The commands call the services the admin API calls (:mod:`app.vehicles.service`,
 :mod:`app.vehicles.calibrations`, :mod:`app.webhooks.service`, :mod:`app.maintenance.service`),
@@ -108,9 +109,23 @@ def cmd_vehicles_calibrate(args) -> int:
     return 0
 
 
+def cmd_vehicles_retire_calibration(args) -> int:
+    from app.vehicles import calibrations
+
+    with opened() as database:
+        retirement = calibrations.retire(database, args.vehicle_id, args.version, CLI_ACTOR)
+    print_result(args, retirement, _calibration_text(retirement))
+    return 0
+
+
 def _calibration_text(c) -> str:
     """A calibration as lines: version and span, then each fitted value against its reference,
-    its 95 % interval and the allowance for what stays at the prior, then its warnings."""
+    its 95 % interval and the allowance for what stays at the prior, then its warnings; a
+    retirement as what it retired and the values in force again."""
+    if c.retires is not None:
+        restored = ", ".join(f"{n} {v:.6g}" for n, v in c.parameters.items())
+        return (f"{c.vehicle_id} calibration {c.version} retires calibration {c.retires}: in "
+                f"force again {restored or 'the profile and the registered overrides'}")
     lines = [f"{c.vehicle_id} calibration {c.version}: {c.windows} windows at "
              f"{', '.join(c.positions)}, {when(c.data_from)} to {when(c.data_until)}"]
     for name, p in c.result.items():
@@ -134,6 +149,7 @@ def cmd_vehicles_calibrations(args) -> int:
     items = read(lambda session: calibrations.list_calibrations(session, args.vehicle_id)).items
     print_table(args, items, {"version": lambda c: c.version,
                               "created": lambda c: when(c.created_at),
+                              "retires": lambda c: c.retires,
                               "windows": lambda c: c.windows,
                               "corners": lambda c: ",".join(c.positions),
                               "from": lambda c: when(c.data_from),
@@ -247,6 +263,13 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true",
                    help=f"{JSON_LINES_HELP}; with --version {JSON_OBJECT_HELP}")
     p.set_defaults(func=cmd_vehicles_calibrations)
+    p = vsub.add_parser("retire-calibration",
+                        help="retire the calibration in force: the values before it apply "
+                             "again (stored as the next version; nothing is deleted)")
+    p.add_argument("vehicle_id")
+    p.add_argument("version", type=int, help="the version in force")
+    p.add_argument("--json", action="store_true", help=JSON_OBJECT_HELP)
+    p.set_defaults(func=cmd_vehicles_retire_calibration)
 
     p = vsub.add_parser("silence", help="hold a vehicle's notifications until a time "
                                         "(maintenance window); faults are still recorded")

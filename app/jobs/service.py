@@ -96,6 +96,9 @@ def create_job(session: Session, request: ReanalysisIn, requested_by: str | None
         if not vehicle_exists(session, vehicle_id):
             raise InvalidInput(f"no vehicle {vehicle_id!r}", field=f"vehicles[{i}]")
     _refuse_expired(session, vehicles or repository.vehicles_with_data(session), request.since)
+    # a calibration of a vehicle the job covers, committing meanwhile, holds its state row:
+    # the job waits for it (and then analyses against it), or it sees the job and refuses
+    analysis.lock_states(session, vehicles)
     values = {"vehicles": vehicles, "since": request.since, "until": request.until,
               "rebaseline": request.rebaseline}
     if resume:

@@ -26,7 +26,13 @@ dashboard, re-analysis) is profile + registered overrides + this version. Stored
 never rewritten: those analysed before ``created_at`` stay relative to the earlier reference
 (``applies_from`` is the data time from which new windows are relative to this one). A
 calibration is refused while a re-analysis job that covers the vehicle is unfinished (its
-chunks and handed-on state would straddle two references).
+chunks and handed-on state would straddle two references). The check comes after the state
+row's lock, which a job's creation takes too (:func:`app.jobs.service.create_job`): on
+PostgreSQL a job created while a calibration commits waits for it, or the calibration sees the
+job.
+
+:func:`retire` stores a version that retires the one in force (nothing deleted; the values in
+force before it apply again) and re-references the state the same way.
 """
 
 from __future__ import annotations
@@ -49,7 +55,13 @@ from app.vehicles.schemas import (
     CalibrationWarning,
 )
 from app.vehicles.service import existing, in_service, vehicle_parameters
-from detectors.calibration import CalibratedParameter, CalibrationError, prior_ranges, rereference
+from detectors.calibration import (
+    CalibratedParameter,
+    CalibrationError,
+    prior_ranges,
+    reference_shifts,
+    rereference,
+)
 from detectors.calibration import calibrate as fit
 from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
@@ -95,8 +107,8 @@ def calibrate(database: Database, vehicle_id: str, body: CalibrationIn,
                 for p in result.parameters.values() if p.outside_prior]
     with database.write() as session:
         in_service(session, vehicle_id)
-        _no_unfinished_job(session, vehicle_id)
         current = analysis.get_state(session, vehicle_id, lock=True)
+        _no_unfinished_job(session, vehicle_id)  # after the lock (app.jobs.service.create_job)
         now_latest = repository.latest_calibration(session, vehicle_id)
         if (current is None or current.detector_version != record.detector_version
                 or (now_latest.version if now_latest else 0) != version - 1):
@@ -122,6 +134,53 @@ def calibrate(database: Database, vehicle_id: str, body: CalibrationIn,
             raise Conflict(f"calibration {version} of {vehicle_id!r} was stored by a "
                            "concurrent request; read it, or try again", field="vehicle_id")
         return get(session, vehicle_id, version)
+
+
+def retire(database: Database, vehicle_id: str, version: int,
+           created_by: str | None) -> CalibrationOut:
+    """Retire the calibration in force: store version N + 1 with the values in force before
+    version N (the earlier version's, or none: the profile and registered overrides again),
+    ``retires`` = N, and move the detector state onto that reference as a calibration does
+    (:func:`detectors.calibration.rereference` over
+    :func:`detectors.calibration.reference_shifts`: every decision stays as it was). Nothing is
+    deleted: version N stays readable, and windows analysed while it was in force stay relative
+    to it. A retirement is itself a version in force, so retiring it restores version N's
+    values. 404 for an unknown version, 409 for one not in force, a decommissioned vehicle, an
+    unfinished re-analysis of it, or its analysis moving on meanwhile."""
+    with database.write() as session:
+        in_service(session, vehicle_id)
+        retired = repository.get_calibration(session, vehicle_id, version)
+        if retired is None:
+            raise NotFound(f"vehicle {vehicle_id!r} has no calibration {version}",
+                           field="version")
+        latest = repository.latest_calibration(session, vehicle_id)
+        assert latest is not None, "a stored version implies a latest one"
+        if latest.version != version:
+            raise Conflict(f"calibration {version} is not in force (version {latest.version} "
+                           "is); only the version in force can be retired", field="version")
+        state = analysis.get_state(session, vehicle_id, lock=True)
+        _no_unfinished_job(session, vehicle_id)  # after the lock (app.jobs.service.create_job)
+        before = repository.get_calibration(session, vehicle_id, version - 1)
+        old_reference = vehicle_parameters(session, vehicle_id)
+        if not repository.insert_calibration(session, {
+                "vehicle_id": vehicle_id, "version": version + 1, "retires": version,
+                "data_from": None, "data_until": None, "windows": 0,
+                "positions": list(retired.positions),
+                "applies_from": state.analyzed_through if state else None,
+                "parameters": dict(before.parameters) if before else {},
+                "stds": dict(before.stds) if before else {},
+                "report": {"result": {}, "warnings": []},
+                "created_by": created_by, "created_at": utcnow()}):
+            raise Conflict(f"calibration {version + 1} of {vehicle_id!r} was stored by a "
+                           "concurrent request; read it, or try again", field="version")
+        if state is not None:
+            shifts = reference_shifts(old_reference, vehicle_parameters(session, vehicle_id))
+            moved = rereference(DetectorState.from_dict(state.state), shifts)
+            if not analysis.save_state(session, vehicle_id, state.revision,
+                                       {"state": moved.to_dict()}):
+                raise Conflict("the vehicle's analysis moved on while retiring; try again",
+                               field="vehicle_id")
+        return get(session, vehicle_id, version + 1)
 
 
 def _no_unfinished_job(session: Session, vehicle_id: str) -> None:
@@ -171,7 +230,8 @@ def _warning(p: CalibratedParameter) -> str:
 def _out(c: VehicleCalibration) -> CalibrationOut:
     return CalibrationOut(
         vehicle_id=c.vehicle_id, version=c.version, created_at=c.created_at,
-        created_by=c.created_by, data_from=c.data_from, data_until=c.data_until,
+        created_by=c.created_by, retires=c.retires, data_from=c.data_from,
+        data_until=c.data_until,
         windows=c.windows, positions=c.positions, applies_from=c.applies_from,
         parameters=c.parameters, stds=c.stds,
         result={n: CalibratedParameterOut(**p) for n, p in c.report["result"].items()},

@@ -3,7 +3,8 @@
 ``POST /api/v1/vehicles`` registers (admin); ``GET /api/v1/vehicles/{vehicle_id}`` reads
 (reader); listing, ``PATCH`` (profile, overrides, calibration), decommissioning and issuing a
 further device token are admin's. ``POST .../calibrations`` fits and stores a calibrated
-profile version (admin, :mod:`app.vehicles.calibrations`); reading them is a reader's.
+profile version, ``POST .../calibrations/{version}/retire`` retires the one in force (admin,
+:mod:`app.vehicles.calibrations`); reading them is a reader's.
 
 Bodies are read as uploads are (:mod:`app.api.body`), after the admin key is
 checked and within :data:`REGISTRATION_MAX_BODY_BYTES`: not ``application/json`` is 415, and a
@@ -110,6 +111,18 @@ def calibrate_vehicle(vehicle_id: str, body: CalibrationBody, caller: Admin,
     too few, 409 while a re-analysis of it is unfinished or once it is decommissioned."""
     return calibrations.calibrate(database, vehicle_id, body or CalibrationIn(),
                                   created_by=caller.key)
+
+
+@router.post("/{vehicle_id}/calibrations/{version}/retire", status_code=201,
+             response_model=CalibrationOut, summary="Retire the calibration in force",
+             responses=error_responses(401, 403, 404, 409, 422, 503))
+def retire_calibration(vehicle_id: str, version: Annotated[int, Path(ge=1, le=2**31 - 1)],
+                       caller: Admin, database: DatabaseDep) -> CalibrationOut:
+    """Store the next version with the values in force before ``version`` (the profile and
+    registered overrides again, or the calibration before it) and move the baseline onto them;
+    nothing is deleted. 409 unless ``version`` is the one in force, while a re-analysis of the
+    vehicle is unfinished, or once it is decommissioned. No body is read."""
+    return calibrations.retire(database, vehicle_id, version, created_by=caller.key)
 
 
 @router.get("/{vehicle_id}/calibrations", response_model=CalibrationList,

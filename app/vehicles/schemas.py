@@ -137,10 +137,17 @@ class CalibrationOut(BaseModel):
     version: int
     created_at: dt.datetime
     created_by: str | None
-    data_from: dt.datetime = Field(description="Start of the earliest window pooled.")
-    data_until: dt.datetime = Field(description="End of the latest window pooled.")
+    retires: int | None = Field(description=(
+        "Set on a version that retires the version before it instead of fitting: its values "
+        "are those in force before the retired version (null: a fit)."))
+    data_from: dt.datetime | None = Field(description=(
+        "Start of the earliest window pooled (null for a retirement)."))
+    data_until: dt.datetime | None = Field(description=(
+        "End of the latest window pooled (null for a retirement)."))
     windows: int = Field(description="Usable windows pooled, over the corners fitted.")
-    positions: list[str] = Field(description="The corners whose parameters were fitted.")
+    positions: list[str] = Field(description=(
+        "The corners whose parameters were fitted (a retirement: those of the retired "
+        "version)."))
     applies_from: dt.datetime | None = Field(description=(
         "Data time the analysis had reached: its windows from there on are relative to this "
         "version."))

@@ -177,6 +177,38 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
     status, _, err = cli("vehicles", "calibrations", VEHICLE, "--version", "2")
     assert status == 2 and "no calibration 2" in err
 
+    # retiring it: the profile again, the baseline moved back onto it (its levels exactly the
+    # ones learned before the calibration), the open fault kept, the cold-start warning back
+    retired = client.post(f"{url}/1/retire", headers=ADMIN)
+    assert retired.status_code == 201, retired.text
+    retirement = retired.json()
+    assert (retirement["version"], retirement["retires"], retirement["parameters"],
+            retirement["data_from"], retirement["windows"]) == (2, 1, {}, None, 0)
+    assert retirement["created_by"] == "admin:None"  # the caller, as a calibration names it
+    back = _get(client, "/health")
+    assert back["corners"]["front_left"]["baseline"]["tyre_stiffness_ratio"] == pytest.approx(
+        before["corners"]["front_left"]["baseline"]["tyre_stiffness_ratio"], rel=1e-9)
+    assert back["corners"]["front_left"]["open_faults"] == ["tyre_under_inflation"]
+    assert [(w["position"], w["parameter"]) for w in back["baseline"]["warnings"]] == [
+        ("front_left", "spring")]
+    for version, status in ((1, 409), (7, 404)):  # only the version in force
+        response = client.post(f"{url}/{version}/retire", headers=ADMIN)
+        assert response.status_code == status and response.json()["error"]["field"] == "version"
+    again = client.post(url, headers=ADMIN)  # windows analysed since the retirement only
+    assert again.status_code == 422 and "since calibration 2" in again.text
+    # retiring the retirement restores version 1's values (and the baseline with them)
+    status, out, err = cli("vehicles", "retire-calibration", VEHICLE, "2", "--json")
+    assert status == 0, err
+    restored = json.loads(out)
+    assert (restored["version"], restored["retires"]) == (3, 2)
+    assert restored["parameters"] == stored["parameters"]
+    assert _get(client, "/health")["corners"]["front_left"]["baseline"][
+        "tyre_stiffness_ratio"] == pytest.approx(level, rel=1e-9)
+    status, out, _ = cli("vehicles", "calibrations", VEHICLE, "--version", "2")
+    assert status == 0 and out.startswith(f"{VEHICLE} calibration 2 retires calibration 1: "
+                                          "in force again the profile")
+    assert [c["version"] for c in _get(client, "/calibrations")["items"]] == [3, 2, 1]
+
 
 def _part(stream: SensorStream, to_min: float) -> SensorStream:
     return dataclasses.replace(stream, channels=tuple(
@@ -212,6 +244,9 @@ def test_calibration_refusals_name_their_cause(client, monkeypatch):
     assert client.post("/api/v1/vehicles/nope/calibrations", headers=ADMIN).status_code == 404
     assert _get(client, "/calibrations/7", 404)["error"]["field"] == "version"
     assert _get(client, "/calibrations/0", 422)["error"]["field"] == "path.version"
+    retire = client.post(f"{url}/1/retire", headers=ADMIN)  # nothing to retire
+    assert retire.status_code == 404 and retire.json()["error"]["field"] == "version"
+    assert client.post(f"{url}/0/retire", headers=ADMIN).status_code == 422
     job = client.post("/api/v1/reanalysis", headers=ADMIN, json={"vehicles": [VEHICLE]})
     assert job.status_code == 202, job.text
     assert f"job {job.json()['job_id']}" in refused(409, "vehicle_id")
@@ -224,6 +259,7 @@ def test_calibration_refusals_name_their_cause(client, monkeypatch):
     read = {"Authorization": f"Bearer {reader.json()['token']}"}
     assert client.get(url, headers=read).json() == {"items": []}
     assert client.post(url, headers=read).status_code == 403
+    assert client.post(f"{url}/1/retire", headers=read).status_code == 403
 
 
 @pytest.mark.slow
@@ -276,3 +312,68 @@ def test_the_fit_runs_outside_the_write_transaction(client, settings, database, 
     assert client.post(url, headers=ADMIN).status_code == 201
     with database.read() as session:  # the step's revision, then the calibration's
         assert analysis.get_state(session, VEHICLE).revision == revision + 2
+
+
+def test_a_reanalysis_job_created_while_a_calibration_commits_is_serialised_with_it(
+        client, database, database_url):
+    """A re-analysis job of the vehicle created in one transaction while another retires its
+    calibration: the retirement waits for the job's commit and then refuses (409 naming the
+    job), rather than committing a new reference under a job it did not see. On PostgreSQL the
+    state row's lock, which both take, decides; SQLite serialises writers outright."""
+    import threading
+    import time
+
+    from sqlalchemy import text
+
+    from app.analysis.service import reset_baseline
+    from app.core.errors import Conflict
+    from app.jobs.schemas import ReanalysisIn
+    from app.jobs.service import create_job
+    from app.vehicles import calibrations
+
+    client.post("/api/v1/vehicles", headers=ADMIN, json={
+        "vehicle_id": VEHICLE, "profile": PROFILE, "nodes": NODES})
+    with database.write() as session:
+        reset_baseline(session, VEHICLE)  # the vehicle's state row
+        assert repository.insert_calibration(session, {
+            "vehicle_id": VEHICLE, "version": 1, "data_from": T0, "data_until": T0,
+            "windows": 20, "positions": ["front_left"], "applies_from": None,
+            "parameters": {"k_t1": 2.0e5}, "stds": {"k_t1": 1.0e4},
+            "report": {"result": {}, "warnings": []}, "created_by": "test",
+            "created_at": dt.datetime.now(dt.UTC)})
+    job_open, commit_job, retired = threading.Event(), threading.Event(), []
+
+    def create_a_job() -> None:
+        with database.write() as session:
+            create_job(session, ReanalysisIn(vehicles=[VEHICLE]))
+            job_open.set()
+            commit_job.wait()
+
+    def retire() -> None:
+        try:
+            retired.append(calibrations.retire(database, VEHICLE, 1, "test"))
+        except Conflict as exc:
+            retired.append(exc)
+
+    creator = threading.Thread(target=create_a_job)
+    creator.start()
+    assert job_open.wait(60)
+    retirer = threading.Thread(target=retire)
+    retirer.start()
+    try:
+        if database_url.startswith("postgresql"):  # the retirement waits on a row lock
+            with database.engine.connect() as connection:
+                waiting = 0
+                while retirer.is_alive() and not waiting:
+                    waiting = connection.execute(text(
+                        "SELECT count(*) FROM pg_stat_activity WHERE wait_event_type = 'Lock' "
+                        "AND datname = current_database()")).scalar()
+                    time.sleep(0.01)
+            assert waiting and not retired, f"committed beside the job's creation: {retired}"
+    finally:
+        commit_job.set()  # the job's transaction ends whatever the assertion found
+    creator.join(60)
+    retirer.join(60)
+    (outcome,) = retired
+    assert isinstance(outcome, Conflict) and "re-analysis job" in str(outcome), outcome
+    assert [c["version"] for c in _get(client, "/calibrations")["items"]] == [1]

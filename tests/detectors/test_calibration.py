@@ -20,6 +20,7 @@ from detectors.calibration import (
     held_names,
     held_sensitivity,
     prior_ranges,
+    reference_shifts,
     rereference,
 )
 from detectors.identification import (
@@ -306,6 +307,21 @@ def test_rereferencing_leaves_every_decision_as_it_was():
                              - shift))
     assert calibrated.k_t[0] == pytest.approx(cal.parameters["k_t1"].value)
     assert calibrated.k_t[1:] == reference.k_t[1:] and calibrated.I_p == reference.I_p
+    # retiring the calibration moves the state back: there and back is the state as it was
+    # (to rounding: each log ratio is shifted and shifted back, 1e-12 of values of order 1)
+    back = rereference(moved, reference_shifts(calibrated, reference))
+    flat = [_numbers(state.to_dict()) for state in (first.state, back)]
+    assert len(flat[0]) == len(flat[1]) > 100
+    assert np.allclose(flat[1], flat[0], rtol=1e-12, atol=1e-12)
+
+
+def _numbers(tree) -> list[float]:
+    """Every number of a JSON-like tree, in order."""
+    if isinstance(tree, dict):
+        return [x for k in sorted(tree) for x in _numbers(tree[k])]
+    if isinstance(tree, list | tuple):
+        return [x for v in tree for x in _numbers(v)]
+    return [float(tree)] if isinstance(tree, int | float) and not isinstance(tree, bool) else []
 
 
 def _part(stream, start_s: float, end_s: float):
@@ -324,6 +340,22 @@ def test_calibrations_apply_per_corner_and_scalar():
         assert true_value(applied, name) == pytest.approx(cal.parameters[name].value)
     assert applied.m_u == reference.m_u and applied.k_t[1:] == reference.k_t[1:]
     assert set(cal.shifts()) == {"front_left"} and set(CORNERS) > set(cal.positions)
+
+
+def test_reference_shifts_are_the_calibrations_own_and_antisymmetric():
+    """The shifts between two references (what retiring a calibration moves the state by) are,
+    from the profile to the calibrated car, the calibration's own (a second route: the fitted
+    values' log ratios), zero at the corners it did not fit, and reversed going back."""
+    reference = load_profile(PROFILE)
+    cal = calibrate(_synthetic_results(reference, MIN_WINDOWS), reference, prior_ranges(PROFILE))
+    there = reference_shifts(reference, cal.apply(reference))
+    back = reference_shifts(cal.apply(reference), reference)
+    assert set(there) == set(CORNERS)
+    for position, by_name in there.items():
+        for name, d in by_name.items():
+            assert d == pytest.approx(cal.shifts().get(position, {}).get(name, 0.0), abs=1e-12)
+            assert back[position][name] == pytest.approx(-d, abs=1e-12)
+    assert there["front_left"]["tyre_stiffness"] != 0.0
 
 
 def test_a_wheel_hop_above_15_hz_is_found_where_the_quarter_car_puts_it():
