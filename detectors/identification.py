@@ -396,6 +396,17 @@ def coherence(log_n: np.ndarray | float, eta_n0: float, slope: float) -> np.ndar
     return np.exp(-_coherence_exponent(log_n, eta_n0, slope))
 
 
+def coherence_at_n0(eta_n0: Estimate) -> Estimate:
+    """gamma(n0) = exp(-e^eta) from the fitted eta_n0: its std by the delta method,
+    ``|dgamma/deta| = gamma e^eta`` (finite, 0 where gamma underflows: independent tracks; the
+    form ``|gamma log gamma|`` is 0 * inf there), its 95 % interval eta's mapped (gamma falls
+    as eta rises)."""
+    gamma = float(coherence(0.0, eta_n0.value, 0.0))
+    return Estimate(gamma, float(gamma * _coherence_exponent(0.0, eta_n0.value, 0.0) * eta_n0.std),
+                    float(coherence(0.0, eta_n0.ci_high, 0.0)),
+                    float(coherence(0.0, eta_n0.ci_low, 0.0)))
+
+
 def _coherence_exponent(log_n: np.ndarray | float, eta_n0: float, slope: float) -> np.ndarray:
     """exp(eta) = -log(gamma), eta capped at 50 (gamma = exp(-e^50) is 0 in float64)."""
     return np.exp(np.minimum(eta_n0 + slope * log_n, 50.0))
@@ -998,7 +1009,6 @@ def _identification(base: _WindowFields, speed_kmh: float | None, theta: np.ndar
     ratio = lambda k: Estimate.log_normal(float(theta[k]), float(sd[k]))  # noqa: E731
     g_p = ratio(Theta.LOG_DTPS_GAIN_KPA_PER_M)
     eta = Estimate.normal(theta[Theta.COHERENCE_ETA_N0], sd[Theta.COHERENCE_ETA_N0])
-    gamma_n0 = float(coherence(0.0, eta.value, 0.0))
     return CornerIdentification(
         usable=True, reason="ok", mean_speed_kmh=speed_kmh, speed_kmh=speed,
         theta=tuple(map(float, theta)), covariance=tuple(tuple(map(float, r)) for r in cov),
@@ -1012,9 +1022,7 @@ def _identification(base: _WindowFields, speed_kmh: float | None, theta: np.ndar
         road_gd_n0_m3=ratio(Theta.LOG_ROAD_GD_N0_M3),
         waviness=Estimate.normal(theta[Theta.WAVINESS], sd[Theta.WAVINESS]),
         dtps_gain_kpa_per_mm=Estimate(*(1e-3 * x for x in dataclasses.astuple(g_p))),
-        track_coherence_n0=Estimate(gamma_n0, float(abs(gamma_n0 * np.log(gamma_n0)) * eta.std),
-                                    float(coherence(0.0, eta.ci_high, 0.0)),
-                                    float(coherence(0.0, eta.ci_low, 0.0))),
+        track_coherence_n0=coherence_at_n0(eta),
         body=peaks["body"], wheel_hop=peaks["wheel_hop"], neg_log_likelihood=nll,
         iterations=iterations,
         fit_theta=None if fit_theta is None else tuple(map(float, fit_theta)), **base)

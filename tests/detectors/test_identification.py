@@ -15,10 +15,12 @@ from detectors.identification import (
     MAX_SEGMENT_SCORE,
     CornerIdentification,
     CornerModel,
+    Estimate,
     Theta,
     _responses,
     conditioned,
     conditioned_sandwich,
+    coherence_at_n0,
     corner_parameters,
     corner_peaks,
     fit_corner,
@@ -357,3 +359,19 @@ def test_a_corner_with_one_node_is_fitted_within_its_stated_uncertainty(drives_f
     assert sum(fitted) >= 18
     assert (np.abs(np.array(z)) < 1.96).mean() >= 0.80
     assert np.all(np.median(ratio, axis=0) > 1.0)
+
+
+@pytest.mark.parametrize("eta", [-3.0, 0.3, 2.0, 20.0, 60.0])
+def test_the_coherence_at_n0_is_finite_for_any_track_pair(eta):
+    """gamma = exp(-e^eta) with its delta-method std: the second form |gamma log gamma| sd where
+    gamma is a normal number (to 1e-12), 0 where it underflows (tracks fitted independent, eta
+    beyond 6.6), never NaN, which a stored window's JSON must not hold (PostgreSQL refuses it);
+    the interval brackets the value."""
+    sd = 0.4
+    gamma = coherence_at_n0(Estimate.normal(eta, sd))
+    assert json.dumps(dataclasses.asdict(gamma), allow_nan=False)
+    assert gamma.ci_low <= gamma.value <= gamma.ci_high
+    if gamma.value > 1e-300:
+        assert gamma.std == pytest.approx(abs(gamma.value * np.log(gamma.value)) * sd, rel=1e-12)
+    else:
+        assert gamma.std == 0.0
