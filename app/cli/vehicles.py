@@ -4,7 +4,8 @@ retire-calibration), their notifications' silences (silence, unsilence) and thei
 (event, events).
 
 The commands call the services the admin API calls (:mod:`app.vehicles.service`,
-:mod:`app.vehicles.calibrations`, :mod:`app.webhooks.service`, :mod:`app.maintenance.service`),
+:mod:`app.vehicles.reference`, :mod:`app.vehicles.calibrations`, :mod:`app.webhooks.service`,
+:mod:`app.maintenance.service`),
 in one transaction each, so the
 rules and the messages are the API's, and a fault resolved by ``vehicles event`` notifies the
 webhooks as the API's would. A device token is printed once, on stdout alone.
@@ -60,7 +61,7 @@ def cmd_vehicles_list(args) -> int:
 
 
 def cmd_vehicles_update(args) -> int:
-    from app.vehicles import service
+    from app.vehicles import reference
     from app.vehicles.schemas import VehicleUpdate
 
     changes = {"profile": args.profile,
@@ -70,7 +71,7 @@ def cmd_vehicles_update(args) -> int:
         raise CLIError("nothing to change: give --profile, --param, --no-params or --sensitivity")
     update = validated(VehicleUpdate, changes)
     with write() as session:
-        vehicle = service.update(session, args.vehicle_id, update)
+        vehicle = reference.update(session, args.vehicle_id, update)
     print_result(args, vehicle, vehicle.model_dump_json(indent=2))
     return 0
 

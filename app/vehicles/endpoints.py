@@ -21,7 +21,7 @@ from app.api.body import json_body, request_body
 from app.api.deps import Admin, DatabaseDep, Reader, ReadSession, WriteSession, admin
 from app.api.errors import error_responses
 from app.auth.schemas import CredentialIssued
-from app.vehicles import calibrations, service
+from app.vehicles import calibrations, reference, service
 from app.vehicles.schemas import (
     CalibrationIn,
     CalibrationList,
@@ -76,8 +76,10 @@ def update_vehicle(vehicle_id: str,
                    changes: Annotated[VehicleUpdate, json_body(VehicleUpdate,
                                                                REGISTRATION_MAX_BODY_BYTES, admin)],
                    session: WriteSession) -> VehicleOut:
-    """Profile, overrides (replaced whole) or nodes' sensitivity; 409 once decommissioned."""
-    return service.update(session, vehicle_id, changes)
+    """Profile, overrides (replaced whole) or nodes' sensitivity; 409 once decommissioned. The
+    baseline follows the parameters in force: re-referenced where only a corner's tyre, damper
+    or spring moved, learned again otherwise (:mod:`app.vehicles.reference`)."""
+    return reference.update(session, vehicle_id, changes)
 
 
 @router.post("/{vehicle_id}/decommission", response_model=VehicleOut,

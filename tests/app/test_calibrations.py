@@ -377,3 +377,42 @@ def test_a_reanalysis_job_created_while_a_calibration_commits_is_serialised_with
     (outcome,) = retired
     assert isinstance(outcome, Conflict) and "re-analysis job" in str(outcome), outcome
     assert [c["version"] for c in _get(client, "/calibrations")["items"]] == [1]
+
+
+@pytest.mark.slow
+def test_a_changed_registration_moves_the_baseline_with_the_reference(client, settings, drive,
+                                                                       database):
+    """A healthy car's front-left tyre stiffness registered 25 % higher once its baseline is
+    ready: the baseline moves by exactly -log(1.25) with it (every later window is relative
+    to the new value) and the healthy windows after the change raise nothing, where comparing
+    them with the old levels would read a tyre 20 % soft at once. A change of the geometry
+    (the wheelbase split), which no shift maps, learns the baseline again; one that leaves the
+    parameters in force as they were touches nothing."""
+    from app.analysis import repository as analysis
+
+    token = client.post("/api/v1/vehicles", headers=ADMIN, json={
+        "vehicle_id": VEHICLE, "profile": PROFILE, "nodes": NODES}).json()["device_token"]
+    upload_all(client, token, _batches(drive, 0.0, HEALTHY_MIN))
+    _analyse(settings)
+    before = _get(client, "/health")
+    assert before["baseline"]["status"] == "ready"
+    stiffer = 1.25 * load_profile(PROFILE).k_t[0]
+    patch = lambda body: client.patch(f"/api/v1/vehicles/{VEHICLE}", headers=ADMIN,  # noqa: E731
+                                      json=body)
+    assert patch({"parameters": {"k_t1": stiffer}}).status_code == 200
+    after = _get(client, "/health")
+    level = lambda h: h["corners"]["front_left"]["baseline"]["tyre_stiffness_ratio"]  # noqa: E731
+    assert level(after) == pytest.approx(level(before) / 1.25, rel=1e-9)
+    upload_all(client, token, _batches(drive, HEALTHY_MIN, ONSET_MIN))  # still healthy
+    _analyse(settings)
+    healthy = _get(client, "/health")
+    assert healthy["corners"]["front_left"]["open_faults"] == []
+    with database.read() as session:
+        revision = analysis.get_state(session, VEHICLE).revision
+    assert patch({"parameters": {"k_t1": stiffer}}).status_code == 200  # as it was
+    with database.read() as session:
+        assert analysis.get_state(session, VEHICLE).revision == revision
+    split = load_profile(PROFILE)
+    assert patch({"parameters": {"k_t1": stiffer, "l1": 1.1 * split.l1,
+                                 "l2": split.l1 + split.l2 - 1.1 * split.l1}}).status_code == 200
+    assert _get(client, "/health")["baseline"]["status"] == "learning"
