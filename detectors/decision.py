@@ -62,6 +62,17 @@ stiffness or damping, so every rule is one-sided (low):
   which keeps at least ``sqrt(1 / 1.5)`` = 82 % of its zeta; the longest, 128 windows, is an
   hour of data.
 
+**A second fault at a corner.** The estimates hold the corner's other parameters at their
+levels also while one of them has a fault open, so the open fault leaks into the others'
+estimates by the regression coefficient ``-C_fo (C_oo + T_o)^-1``, and a second, wrong fault
+can follow it (a spring 11 % weak eight minutes into a 20 % tyre fault). Releasing an open
+fault's parameter from the others' estimates (the two-fault estimate) removes that leak under
+the model, and was measured (``ridewatch bench calibration``, 12 cars a case): cars
+registered with their true parameters went from 2 secondary faults in 24 drives to none, but
+under the generic profile's misspecified model from 15 to 25 in 96 drives, where the fit's
+shift from the first fault is not the covariance's and holding its parameter cancels part of
+it. It was not kept.
+
 **False-alarm budget and thresholds.** ``FALSE_ALARMS_PER_1000_H`` = B = 1 false alarm per
 1000 vehicle-hours, shared by the vehicle's C chains, ``CHAINS_PER_CORNER`` = 3 per monitored
 corner (C = 3 for the usual front-left pair of nodes, 12 for a car instrumented at all four

@@ -74,6 +74,18 @@ def _analyse(settings) -> None:
     worker.database.dispose()
 
 
+def _healthy_and_ready(client, settings, drive: SensorStream) -> tuple[str, dict]:
+    """(device token, health) of the generic car registered, its healthy minutes uploaded and
+    analysed: its baseline ready."""
+    token = client.post("/api/v1/vehicles", headers=ADMIN, json={
+        "vehicle_id": VEHICLE, "profile": PROFILE, "nodes": NODES}).json()["device_token"]
+    upload_all(client, token, _batches(drive, 0.0, HEALTHY_MIN))
+    _analyse(settings)
+    health = _get(client, "/health")
+    assert health["baseline"]["status"] == "ready"
+    return token, health
+
+
 def _get(client, path: str, status: int = 200) -> dict:
     response = client.get(f"/api/v1/vehicles/{VEHICLE}{path}", headers=ADMIN)
     assert response.status_code == status, response.text
@@ -83,12 +95,7 @@ def _get(client, path: str, status: int = 200) -> dict:
 @pytest.mark.slow
 def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, settings, cli,
                                                                     database, car, drive):
-    token = client.post("/api/v1/vehicles", headers=ADMIN, json={
-        "vehicle_id": VEHICLE, "profile": PROFILE, "nodes": NODES}).json()["device_token"]
-    upload_all(client, token, _batches(drive, 0.0, HEALTHY_MIN))
-    _analyse(settings)
-    before = _get(client, "/health")
-    assert before["baseline"]["status"] == "ready"
+    token, before = _healthy_and_ready(client, settings, drive)
     # too few windows in the span: refused naming it, nothing stored
     url = f"/api/v1/vehicles/{VEHICLE}/calibrations"
     short = client.post(url, headers=ADMIN, json={"since": (T0 + dt.timedelta(minutes=8))
@@ -276,10 +283,7 @@ def test_the_fit_runs_outside_the_write_transaction(client, settings, database, 
     from app.models import VehicleCalibration
     from app.vehicles import calibrations
 
-    token = client.post("/api/v1/vehicles", headers=ADMIN, json={
-        "vehicle_id": VEHICLE, "profile": PROFILE, "nodes": NODES}).json()["device_token"]
-    upload_all(client, token, _batches(drive, 0.0, HEALTHY_MIN))
-    _analyse(settings)
+    _healthy_and_ready(client, settings, drive)
     fit = calibrations.fit
     url = f"/api/v1/vehicles/{VEHICLE}/calibrations"
 
@@ -390,12 +394,7 @@ def test_a_changed_registration_moves_the_baseline_with_the_reference(client, se
     parameters in force as they were touches nothing."""
     from app.analysis import repository as analysis
 
-    token = client.post("/api/v1/vehicles", headers=ADMIN, json={
-        "vehicle_id": VEHICLE, "profile": PROFILE, "nodes": NODES}).json()["device_token"]
-    upload_all(client, token, _batches(drive, 0.0, HEALTHY_MIN))
-    _analyse(settings)
-    before = _get(client, "/health")
-    assert before["baseline"]["status"] == "ready"
+    token, before = _healthy_and_ready(client, settings, drive)
     stiffer = 1.25 * load_profile(PROFILE).k_t[0]
     patch = lambda body: client.patch(f"/api/v1/vehicles/{VEHICLE}", headers=ADMIN,  # noqa: E731
                                       json=body)
