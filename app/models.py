@@ -380,7 +380,10 @@ class Fault(Base):
     ``fault_key`` is the detector's stable key of the fault; (vehicle, key, version) is unique.
     ``resolution``: ``returned_to_baseline``, ``baseline_reset``, ``operator`` or ``maintenance``
     once resolved. The index on (vehicle, status, detected_at) serves the newest-first listing
-    with a status filter.
+    with a status filter. ``reference``: the vehicle's parameters (every field of
+    ``model.parameters.VehicleParameters``, SI) that the evidence's ratios were relative to when
+    the analysis last wrote them (a calibration, its retirement or a changed registration moves
+    the reference later; null for faults stored before migration 0013).
     """
 
     __tablename__ = "faults"
@@ -404,6 +407,7 @@ class Fault(Base):
     resolution: Mapped[str | None] = mapped_column(String(32))
     estimate: Mapped[dict] = mapped_column(JSON)
     evidence: Mapped[dict] = mapped_column(JSON)
+    reference: Mapped[dict | None] = mapped_column(JSON)
     detector_version: Mapped[str] = mapped_column(String(32))
     acknowledged_by: Mapped[str | None] = mapped_column(String(200))
     acknowledged_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)

@@ -196,8 +196,9 @@ def count_windows(session: Session, rows: Sequence[WindowRow]) -> None:
 
 
 def upsert_faults(session: Session, rows: Sequence[FaultRow]) -> None:
-    """Insert faults or update them by (vehicle, key, version): estimate and evidence always;
-    status only on resolution (an acknowledged fault stays acknowledged while open)."""
+    """Insert faults or update them by (vehicle, key, version): estimate, evidence and its
+    reference always; status only on resolution (an acknowledged fault stays acknowledged
+    while open)."""
     table = Fault.__table__
     for row in rows:
         stmt = dialect_insert(session, Fault).values(**row.values())
@@ -205,6 +206,7 @@ def upsert_faults(session: Session, rows: Sequence[FaultRow]) -> None:
         session.execute(stmt.on_conflict_do_update(
             index_elements=[table.c.vehicle_id, table.c.fault_key, table.c.detector_version],
             set_={"estimate": new.estimate, "evidence": new.evidence,
+                  "reference": new.reference,
                   "resolved_at": new.resolved_at, "resolution": new.resolution,
                   "updated_at": new.updated_at,
                   "status": case((new.status == "resolved", new.status),

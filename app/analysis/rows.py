@@ -27,6 +27,7 @@ from detectors.vocabulary import (
     SPRUNG_MASS_RATIO,
     peak_column,
 )
+from model.parameters import VehicleParameters
 
 _FAULT_NAMESPACE = uuid.UUID("6f1d0c3e-6a43-4d5e-9a55-2c8f0e9b1d27")
 #: Every column of ``analysis_windows`` a row fills (the id is the database's).
@@ -132,18 +133,33 @@ class FaultRow:
     evidence: Mapping[str, Any]
     detector_version: str
     updated_at: dt.datetime
+    #: The parameters the evidence is relative to (models.Fault, :func:`reference_of`).
+    reference: Mapping[str, Any] | None = None
 
     @classmethod
     def of(cls, vehicle_id: str, f: DetectedFault, detector_version: str,
-           updated_at: dt.datetime) -> FaultRow:
+           updated_at: dt.datetime, params: VehicleParameters) -> FaultRow:
+        """The row of fault ``f`` found against the reference ``params``."""
         resolved = f.status == "resolved"
         return cls(fault_id(vehicle_id, f.key, detector_version), vehicle_id, f.key, f.kind,
                    f.position, f.status, from_data_s(f.detected_at_s),
                    from_data_s(f.evidence_from_s),
                    from_data_s(f.resolved_at_s) if f.resolved_at_s is not None else None,
                    "returned_to_baseline" if resolved else None, dict(f.estimate),
-                   dict(f.evidence), detector_version, updated_at)
+                   dict(f.evidence), detector_version, updated_at, reference_of(params))
 
     def values(self) -> dict[str, Any]:
         """The ``faults`` columns."""
         return {field.name: getattr(self, field.name) for field in dataclasses.fields(self)}
+
+
+def reference_of(params: VehicleParameters) -> dict[str, Any]:
+    """The parameters as ``faults.reference`` stores them (every field, JSON's types)."""
+    return {name: list(v) if isinstance(v, tuple) else v
+            for name, v in dataclasses.asdict(params).items()}
+
+
+def parameters_of(reference: Mapping[str, Any]) -> VehicleParameters:
+    """:func:`reference_of` read back."""
+    return VehicleParameters(**{name: tuple(v) if isinstance(v, list) else v
+                                for name, v in reference.items()})

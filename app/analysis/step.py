@@ -237,7 +237,7 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
         analysed_batches += [b.batch_id for b in run.batches
                              if b.ended_at <= cursor and b.batch_id in used]
     state = dataclasses.replace(state, analyzed_through_s=to_data_s(cursor) if cursor else None)
-    fault_rows = [FaultRow.of(vehicle_id, f, version, now) for f, _ in faults.values()]
+    fault_rows = [FaultRow.of(vehicle_id, f, version, now, params) for f, _ in faults.values()]
     return AnalysisResult(state, warm, version, cursor, windows, fault_rows, analysed_batches,
                           late_batches, opened=sum(o for _, o in faults.values()),
                           resolved=sum(f.status == "resolved" for f, _ in faults.values()),

@@ -8,6 +8,7 @@ from __future__ import annotations
 import base64
 import datetime as dt
 import json
+import math
 import uuid
 from collections.abc import Sequence
 
@@ -17,6 +18,7 @@ from app.analysis import repository as analysis_repository
 from app.analysis.assembly import Run
 from app.analysis.readback import fault_out
 from app.analysis.repository import OPEN_STATUSES
+from app.analysis.rows import parameters_of
 from app.analysis.service import notify_faults
 from app.analysis.step import read_run
 from app.auth.service import Principal
@@ -45,6 +47,7 @@ from app.dashboard.schemas import (
 from app.models import Fault, utcnow
 from app.vehicles.repository import get_vehicle
 from app.vehicles.service import vehicle_parameters
+from detectors.calibration import reference_shifts
 from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
 from detectors.version import DETECTOR_VERSION
@@ -56,7 +59,7 @@ from detectors.vocabulary import (
     PEAK_COLUMN_UNITS,
 )
 from detectors.windows import analysis_windows
-from model.parameters import CORNERS
+from model.parameters import CORNERS, VehicleParameters
 
 #: Longest range a trend or coverage query may span.
 MAX_RANGE = dt.timedelta(days=400)
@@ -153,13 +156,21 @@ def fault_detail(session: Session, fault_id: uuid.UUID) -> FaultDetail:
     """A fault with its evidence as a table and the transfer functions behind it.
 
     Baseline curves use the corner's baseline ratios; current curves the same with the fault's
-    parameter at its current level (``current_<parameter>_ratio`` of the evidence).
+    parameter at its current level (``current_<parameter>_ratio`` of the evidence). The curves
+    are drawn on the parameters the fault was found against (``faults.reference``; the
+    parameters in force for a fault stored without), the corner's other levels moved onto them
+    from the parameters in force (:func:`detectors.calibration.reference_shifts`), so a
+    calibration, its retirement or a changed registration since leaves them as they were.
     """
     fault = _get_fault(session, fault_id)
     parameter = BY_KIND[fault.kind]
     name, column = parameter.name, parameter.ratio_column
     ev = fault.evidence
-    baseline = _baseline_ratios(session, fault.vehicle_id, fault.position)
+    now = vehicle_parameters(session, fault.vehicle_id)
+    found_against = parameters_of(fault.reference) if fault.reference else now
+    shifts = reference_shifts(found_against, now)[fault.position]
+    baseline = {n: ratio * math.exp(shifts[n]) for n, ratio in
+                _baseline_ratios(session, fault.vehicle_id, fault.position).items()}
     baseline[name] = ev.get(f"baseline_{column}", baseline[name])
     current = dict(baseline)
     current[name] = ev.get(f"current_{column}", baseline[name])
@@ -169,17 +180,16 @@ def fault_detail(session: Session, fault_id: uuid.UUID) -> FaultDetail:
     comparison = [EvidenceRow(quantity=q, unit=u, baseline=b, current=c,
                               change_pct=100.0 * (c / b - 1.0) if b else float("nan"))
                   for q, u, b, c in rows]
-    tf = _transfer_functions(session, fault.vehicle_id, fault.position, baseline, current)
+    tf = _transfer_functions(found_against, fault.position, baseline, current)
     actions = [FaultActionOut(action=a.action, actor=a.actor, at=a.at, note=a.note)
                for a in repository.fault_actions(session, fault.fault_id)]
     return FaultDetail(**fleet_fault(fault).model_dump(), parameter=name, comparison=comparison,
                        transfer_functions=tf, actions=actions)
 
 
-def _transfer_functions(session: Session, vehicle_id: str, position: str,
-                        baseline: dict[str, float], current: dict[str, float]) -> TransferFunctions:
-    curves = transfer.corner_curves(vehicle_parameters(session, vehicle_id), position, baseline,
-                                    current)
+def _transfer_functions(params: VehicleParameters, position: str, baseline: dict[str, float],
+                        current: dict[str, float]) -> TransferFunctions:
+    curves = transfer.corner_curves(params, position, baseline, current)
     return TransferFunctions(
         f_hz=transfer.F_HZ.tolist(), input=f"z_r{CORNERS.index(position) + 1}",
         ratios_baseline=baseline, ratios_current=current,
@@ -199,7 +209,8 @@ def corner_transfer(session: Session, vehicle_id: str, position: str) -> Transfe
         return None
     baseline = _baseline_ratios(session, vehicle_id, position)
     current = {p.name: getattr(window, p.ratio_column) or 1.0 for p in FAULT_PARAMETERS}
-    return _transfer_functions(session, vehicle_id, position, baseline, current)
+    return _transfer_functions(vehicle_parameters(session, vehicle_id), position, baseline,
+                               current)
 
 
 def actor_name(session: Session, principal: Principal) -> str:

@@ -185,7 +185,11 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
     assert status == 2 and "no calibration 2" in err
 
     # retiring it: the profile again, the baseline moved back onto it (its levels exactly the
-    # ones learned before the calibration), the open fault kept, the cold-start warning back
+    # ones learned before the calibration), the open fault kept, the cold-start warning back;
+    # the fault's transfer functions stay those it was found with (drawn on the profile now)
+    detail = lambda: client.get(f"/api/v1/faults/{fault['fault_id']}",  # noqa: E731
+                                headers=ADMIN).json()
+    found_with = detail()
     retired = client.post(f"{url}/1/retire", headers=ADMIN)
     assert retired.status_code == 201, retired.text
     retirement = retired.json()
@@ -198,6 +202,12 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
     assert back["corners"]["front_left"]["open_faults"] == ["tyre_under_inflation"]
     assert [(w["position"], w["parameter"]) for w in back["baseline"]["warnings"]] == [
         ("front_left", "spring")]
+    drawn_now = detail()
+    assert drawn_now["comparison"] == found_with["comparison"]  # the evidence as found
+    for then, now in zip(found_with["transfer_functions"]["curves"],
+                         drawn_now["transfer_functions"]["curves"], strict=True):
+        for key in ("baseline", "current"):  # the same physics on another reference: 1e-9
+            np.testing.assert_allclose(now[key], then[key], rtol=1e-9, err_msg=then["output"])
     for version, status in ((1, 409), (7, 404)):  # only the version in force
         response = client.post(f"{url}/{version}/retire", headers=ADMIN)
         assert response.status_code == status and response.json()["error"]["field"] == "version"
