@@ -1086,6 +1086,36 @@ def _consistent_fit(model: CornerModel, window: Window, start: np.ndarray | None
     return fit
 
 
+def delay_speed(window: Window, params: VehicleParameters, position: str,
+                noise: SensorNoise = SensorNoise()) -> Estimate | None:
+    """The speed that a window's rear-wheel delay reads against ``params``' wheelbase, with its
+    std: the corner's fit with log v free, as for a car without a speed channel (module
+    docstring), but started at the window's measured mean speed instead of searched for, so
+    that it stays in the delay's basin nearest it (the phase ``2 pi f L / v`` wraps; at 60
+    km/h a wheelbase within about 10 % of the reference's keeps 15 Hz inside it). A car's
+    wheelbase is ``L_ref v / v_delay`` (:func:`detectors.calibration.wheelbase_from_speeds`).
+    None for an unusable window, a window without a measured speed, a corner without both
+    nodes or a fit that does not converge."""
+    if not window.usable or window.speed_estimated:
+        return None
+    model = CornerModel(params=params, position=position, noise=noise,
+                        sensors=window.sensors_at(position))
+    if model.held:
+        return None
+    measured_kmh = float(np.mean(window.speed_kmh))
+    starts = np.asarray(window.segment_starts, int)
+    f_hz, periodograms = _segment_periodograms(
+        np.stack([window.channel(sensor, position) for sensor in model.sensors]), window.rate_hz,
+        starts, BAND_HZ)
+    blind = _welch_spectra(f_hz, periodograms, window.rate_hz, None, starts)
+    start = fit_corner(model, dataclasses.replace(blind, speeds_kmh=np.array([measured_kmh]))).theta
+    fit = fit_corner(model, blind, start, measured_kmh)
+    log_std = float(np.sqrt(max(fit.covariance[LOG_SPEED, LOG_SPEED], 0.0)))
+    if not fit.converged or not 0.0 < log_std <= MAX_LOG_SPEED_STD:
+        return None
+    return Estimate.log_normal(float(fit.theta[LOG_SPEED]), log_std)
+
+
 def _speed_allowance(cov: np.ndarray) -> np.ndarray:
     """What ``SPEED_ALLOWANCE^2`` added to log v's variance adds to ``cov`` (n, n) of theta and
     log v, carried to theta through its covariance with log v (the joint normal whose theta given

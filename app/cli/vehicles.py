@@ -136,6 +136,11 @@ def _calibration_text(c) -> str:
                          f"%, held at the prior {100 * p.held_allowance:.1f} %)")
     priors = sum(p.source == "prior" for p in c.result.values())
     lines.append(f"  the {priors} other parameters stay at the prior, with the class's range")
+    if c.wheelbase is not None:
+        w = c.wheelbase
+        lines.append(f"  wheelbase from the rear wheels' delay {w.value_m:.3f} m (95 % "
+                     f"{w.ci_low_m:.3f}-{w.ci_high_m:.3f}; the parameters' {w.reference_m:.3f}; "
+                     f"{w.windows} windows), reported, not applied")
     lines += [f"  warning: {w.message}" for w in c.warnings]
     return "\n".join(lines)
 

@@ -33,6 +33,13 @@ job.
 
 :func:`retire` stores a version that retires the one in force (nothing deleted; the values in
 force before it apply again) and re-references the state the same way.
+
+The calibration also reads the wheelbase from the data (:func:`detectors.calibration.
+wheelbase_from_speeds`): the raw samples of the latest windows at corners with both nodes,
+fitted again with the speed free. It is reported (and warned of where the parameters' lies
+outside its interval), not applied: a change of geometry maps no window's fit onto another, so
+registering it (``PATCH``) learns the baseline again (:mod:`app.vehicles.reference`), which a
+calibration must not do unasked.
 """
 
 from __future__ import annotations
@@ -42,6 +49,8 @@ import dataclasses
 from sqlalchemy.orm import Session
 
 from app.analysis import repository as analysis
+from app.analysis.assembly import Run
+from app.analysis.step import read_run
 from app.core.db import Database
 from app.core.errors import Conflict, InvalidInput, NotFound
 from app.jobs import repository as jobs
@@ -53,14 +62,19 @@ from app.vehicles.schemas import (
     CalibrationList,
     CalibrationOut,
     CalibrationWarning,
+    WheelbaseOut,
 )
 from app.vehicles.service import existing, in_service, vehicle_parameters
 from detectors.calibration import (
+    WHEELBASE_WINDOWS,
     CalibratedParameter,
     CalibrationError,
+    WheelbaseEstimate,
+    delay_speeds,
     prior_ranges,
     reference_shifts,
     rereference,
+    wheelbase_from_speeds,
 )
 from detectors.calibration import calibrate as fit
 from detectors.decision import DetectorState
@@ -90,6 +104,7 @@ def calibrate(database: Database, vehicle_id: str, body: CalibrationIn,
         channels = set(analysis.corner_channels(session, vehicle_id))
         sensors = {p: tuple(s for s in SENSORS if (s, p) in channels) for _, p in channels if p}
         reference = vehicle_parameters(session, vehicle_id)
+        delay_windows = _delay_windows(session, vehicle_id, rows, sensors)
         spans = [(r.position, r.started_at, r.ended_at) for r in rows]
         identifications = [CornerIdentification.from_dict(r.identification) for r in rows]
         version = (latest.version if latest else 0) + 1
@@ -105,6 +120,10 @@ def calibrate(database: Database, vehicle_id: str, body: CalibrationIn,
     report = {name: _parameter_out(p) for name, p in result.parameters.items()}
     warnings = [CalibrationWarning(parameter=p.name, message=_warning(p))
                 for p in result.parameters.values() if p.outside_prior]
+    wheelbase = _wheelbase(delay_windows, reference, vehicle.profile)
+    if wheelbase is not None and wheelbase.reference_outside:
+        warnings.append(CalibrationWarning(parameter="wheelbase",
+                                           message=_wheelbase_warning(wheelbase, reference)))
     with database.write() as session:
         in_service(session, vehicle_id)
         current = analysis.get_state(session, vehicle_id, lock=True)
@@ -128,7 +147,9 @@ def calibrate(database: Database, vehicle_id: str, body: CalibrationIn,
             "parameters": {**earlier[0], **result.overrides()},
             "stds": {**earlier[1], **result.stds()},
             "report": {"result": {n: p.model_dump() for n, p in report.items()},
-                       "warnings": [w.model_dump() for w in warnings]},
+                       "warnings": [w.model_dump() for w in warnings],
+                       "wheelbase": (None if wheelbase is None else
+                                     _wheelbase_out(wheelbase, reference).model_dump())},
             "created_by": created_by, "created_at": utcnow()}
         if not repository.insert_calibration(session, values):
             raise Conflict(f"calibration {version} of {vehicle_id!r} was stored by a "
@@ -183,6 +204,44 @@ def retire(database: Database, vehicle_id: str, version: int,
         return get(session, vehicle_id, version + 1)
 
 
+def _delay_windows(session: Session, vehicle_id: str, rows, sensors) -> list:
+    """The stored samples (one SensorStream each: the speed and the corner's nodes) of the
+    latest :data:`detectors.calibration.WHEELBASE_WINDOWS` of ``rows`` at corners with both
+    nodes, for the wheelbase's delay fits (raw samples retention deleted read as dropout and
+    are skipped by them)."""
+    channels = analysis.corner_channels(session, vehicle_id)
+    both = [r for r in rows if set(sensors.get(r.position, ())) == set(SENSORS)]
+    streams = []
+    for r in both[-WHEELBASE_WINDOWS:]:
+        run = Run(r.started_at, r.ended_at, 1, True, ())
+        stream = read_run(session, vehicle_id, [(s, p) for s, p in channels
+                                                if p is None or p == r.position], run)
+        if stream is not None:
+            streams.append(stream)
+    return streams
+
+
+def _wheelbase(streams, reference, profile: str) -> WheelbaseEstimate | None:
+    """The wheelbase the windows' rear-wheel delay shows (detectors.calibration), or None."""
+    speeds = [s for stream in streams for s in delay_speeds(stream, reference)]
+    return wheelbase_from_speeds(speeds, reference, prior_ranges(profile))
+
+
+def _wheelbase_out(w: WheelbaseEstimate, reference) -> WheelbaseOut:
+    low, high = w.interval_m
+    return WheelbaseOut(value_m=w.value_m, std_m=w.std_m, ci_low_m=low, ci_high_m=high,
+                        reference_m=w.reference_m, windows=w.windows,
+                        overrides=w.overrides(reference))
+
+
+def _wheelbase_warning(w: WheelbaseEstimate, reference) -> str:
+    low, high = w.interval_m
+    split = ", ".join(f"{n} = {v:.3f} m" for n, v in w.overrides(reference).items())
+    return (f"the rear wheels' delay puts the wheelbase at {w.value_m:.3f} m (95 % {low:.3f}-"
+            f"{high:.3f}) against the parameters' {w.reference_m:.3f} m: register {split} "
+            "(PATCH the vehicle; the baseline is then learned again)")
+
+
 def _no_unfinished_job(session: Session, vehicle_id: str) -> None:
     """409 while a re-analysis job covering the vehicle is unfinished (module docstring)."""
     for job in jobs.unfinished_jobs(session):
@@ -235,4 +294,5 @@ def _out(c: VehicleCalibration) -> CalibrationOut:
         windows=c.windows, positions=c.positions, applies_from=c.applies_from,
         parameters=c.parameters, stds=c.stds,
         result={n: CalibratedParameterOut(**p) for n, p in c.report["result"].items()},
+        wheelbase=WheelbaseOut(**c.report["wheelbase"]) if c.report.get("wheelbase") else None,
         warnings=[CalibrationWarning(**w) for w in c.report["warnings"]])

@@ -125,6 +125,20 @@ class CalibratedParameterOut(BaseModel):
     windows: int
 
 
+class WheelbaseOut(BaseModel):
+    """The wheelbase l1 + l2 that the rear wheels' delay shows (detectors.calibration)."""
+
+    value_m: float
+    std_m: float = Field(description="Pooled std and the allowance for what the fit holds.")
+    ci_low_m: float
+    ci_high_m: float
+    reference_m: float = Field(description="The parameters' in force.")
+    windows: int = Field(description="Windows pooled (of those whose delay was fitted).")
+    overrides: dict[str, float] = Field(description=(
+        "l1 and l2 for this wheelbase, split as the reference splits its own: what to register "
+        "(`PATCH /api/v1/vehicles/{id}`; a change of geometry learns the baseline again)."))
+
+
 class CalibrationWarning(BaseModel):
     parameter: str
     message: str
@@ -158,9 +172,13 @@ class CalibrationOut(BaseModel):
     stds: dict[str, float | None]
     result: dict[str, CalibratedParameterOut] = Field(description=(
         "This version's result for every parameter, fitted or prior."))
+    wheelbase: WheelbaseOut | None = Field(None, description=(
+        "The wheelbase the data show, reported and not applied (null: too few windows of "
+        "corners with both nodes whose raw samples are still stored read a plausible delay)."))
     warnings: list[CalibrationWarning] = Field(description=(
         "Fitted values whose 95 % interval lies outside the profile class's plausible range: "
-        "a car unlike its class, or a fault present during the span (it is calibrated in)."))
+        "a car unlike its class, or a fault present during the span (it is calibrated in); "
+        "and `wheelbase` where the parameters' lies outside the data's 95 % interval."))
 
 
 class CalibrationList(BaseModel):

@@ -23,7 +23,7 @@ from app.models import AnalysisWindow, ReanalysisJob
 from app.tools.bench.calibration import off_profile_car
 from app.tools.gateway_sim import stream_batches
 from app.vehicles import repository
-from detectors.calibration import calibrate, prior_ranges
+from detectors.calibration import calibrate, delay_speeds, prior_ranges, wheelbase_from_speeds
 from detectors.pipeline import analyse_stream
 from model.parameters import Faults, load_profile
 from model.sensors import Phase, RoadSegment, SensorStream, simulate_drive
@@ -120,6 +120,17 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
         _part(drive, HEALTHY_MIN), reference, ride=False).results], reference,
         prior_ranges(PROFILE))
     assert stored["windows"] == pure.windows >= 20
+    # the wheelbase the rear wheels' delay shows, against the same fits in process
+    wheelbase, truth = stored["wheelbase"], car.l1 + car.l2
+    assert wheelbase["ci_low_m"] <= truth <= wheelbase["ci_high_m"]
+    assert wheelbase["reference_m"] == pytest.approx(reference.l1 + reference.l2)
+    in_process = wheelbase_from_speeds(delay_speeds(_part(drive, HEALTHY_MIN), reference),
+                                       reference, prior_ranges(PROFILE))
+    # the service reads each window alone: its decimation's edges are not the whole drive's
+    assert wheelbase["value_m"] == pytest.approx(in_process.value_m, rel=1e-3)
+    warned = any(w["parameter"] == "wheelbase" for w in stored["warnings"])
+    assert warned == (not wheelbase["ci_low_m"] <= wheelbase["reference_m"]
+                      <= wheelbase["ci_high_m"])
     for name, value in pure.overrides().items():
         assert stored["parameters"][name] == pytest.approx(value, rel=1e-3), name
     # the damper, which what stays at the prior moves least, is found near the truth (how often
@@ -366,7 +377,7 @@ def test_a_reanalysis_job_created_while_a_calibration_commits_is_serialised_with
     def retire() -> None:
         try:
             retired.append(calibrations.retire(database, VEHICLE, 1, "test"))
-        except Conflict as exc:
+        except Exception as exc:  # noqa: BLE001 - the outcome, asserted below
             retired.append(exc)
 
     creator = threading.Thread(target=create_a_job)
@@ -382,6 +393,7 @@ def test_a_reanalysis_job_created_while_a_calibration_commits_is_serialised_with
                     waiting = connection.execute(text(
                         "SELECT count(*) FROM pg_stat_activity WHERE wait_event_type = 'Lock' "
                         "AND datname = current_database()")).scalar()
+                    connection.rollback()  # the activity view is a snapshot per transaction
                     time.sleep(0.01)
             assert waiting and not retired, f"committed beside the job's creation: {retired}"
     finally:

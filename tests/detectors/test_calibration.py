@@ -17,11 +17,13 @@ from detectors.calibration import (
     MIN_WINDOWS,
     CalibrationError,
     calibrate,
+    delay_speeds,
     held_names,
     held_sensitivity,
     prior_ranges,
     reference_shifts,
     rereference,
+    wheelbase_from_speeds,
 )
 from detectors.identification import (
     BAND_HZ,
@@ -389,3 +391,34 @@ def test_corners_are_fitted_each_and_the_sprung_mass_pooled_over_them():
     held = held_names(reference, cal.positions)
     assert not {"k_t1", "c_1", "k_1", "k_t4", "c_4", "k_4", "m_s"} & set(held)
     assert {"k_t2", "m_u1", "m_u4", "I_p", "l1"} <= set(held)
+
+
+@pytest.mark.slow
+def test_the_wheelbase_is_read_from_the_rear_wheels_delay_on_both_simulators():
+    """Cars anywhere within the compact-MPV class, read against its nominal car (wheelbase
+    2.70 m), on 10-minute drives of each simulator: the wheelbase their rear wheels' delay
+    shows is within 3 % of the truth and its stated 95 % interval covers it; the nominal
+    wheelbase lies outside the interval for the car 9 % shorter and inside for those within
+    1 %. Seen: errors -1.4 to +0.2 %; the second simulator's car 44, whose delay fits mostly
+    fell in other phase wraps, gives none (7 of 16 windows plausible) rather than a wrong
+    one."""
+    reference, ranges = load_profile(PROFILE), prior_ranges(PROFILE)
+    project_seeds, second_seeds = [3, 7], [44, 45, 46]
+    cars = {seed: true_car(seed) for seed in project_seeds + second_seeds}
+    streams = {seed: project_drive(cars[seed], seed, 10.0) for seed in project_seeds}
+    streams.update(zip(second_seeds, second_drives([cars[s] for s in second_seeds],
+                                                   second_seeds, 10.0)))
+    found = {}
+    for seed, stream in streams.items():
+        est = wheelbase_from_speeds(delay_speeds(stream, reference), reference, ranges)
+        truth = cars[seed].l1 + cars[seed].l2
+        if est is None:
+            found[seed] = None
+            continue
+        low, high = est.interval_m
+        found[seed] = round(100 * (est.value_m / truth - 1), 2)
+        assert low <= truth <= high and abs(est.value_m / truth - 1) < 0.03, (seed, est, truth)
+        off = abs(truth / est.reference_m - 1)
+        if off > 0.08 or off < 0.01:
+            assert est.reference_outside == (off > 0.08), (seed, est, truth)
+    assert found[44] is None and sum(v is not None for v in found.values()) == 4, found

@@ -17,7 +17,11 @@ for all:
   drive then analysed again against it (as a re-analysis after a calibration does);
 * ``generic + data sheet``: the nominal car with the car's public geometry registered as
   overrides (l1, l2 from the wheelbase and axle loads, the tracks);
-* ``generic + data sheet, calibrated``: that, calibrated as above.
+* ``generic + data sheet, calibrated``: that, calibrated as above;
+* ``generic + data's wheelbase``: the nominal car with the wheelbase its calibration reads
+  from the rear wheels' delay before the onset (:func:`detectors.calibration.
+  wheelbase_from_speeds`, the split kept) registered as overrides, which the service reports
+  for the operator to register; the nominal car where too few windows show it.
 
 Per case and reference: detected within the case's target (Wilson 95 % interval), median
 driving minutes to detection, median size error (points), false alarms. Seeds from 0 (below
@@ -26,6 +30,7 @@ driving minutes to detection, median size error (points), false alarms. Seeds fr
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -40,7 +45,7 @@ PROFILE = "generic-compact-mpv"
 #: The cases measured: the tyre -20 % and damper -30 % of ``bench scenarios --statistical``.
 MEASURED = tuple(c for c in CASES if c.name in ("tyre -20 %", "damper -30 %"))
 REFERENCES = ("true", "generic", "generic, calibrated", "generic + data sheet",
-              "generic + data sheet, calibrated")
+              "generic + data sheet, calibrated", "generic + data's wheelbase")
 #: What a data sheet gives of a car: wheelbase and axle loads (so l1, l2) and the tracks.
 DATA_SHEET = ("l1", "l2", "w_f", "w_r")
 #: Usable windows a calibration here needs (module docstring).
@@ -73,6 +78,19 @@ def _calibrated(stream, reference, onset_s: float):
                      min_windows=CALIBRATION_WINDOWS).apply(reference)
 
 
+def _with_data_wheelbase(stream, reference, onset_s: float):
+    """The reference with the wheelbase its drive shows before the onset, or as it is."""
+    from detectors.calibration import delay_speeds, prior_ranges, wheelbase_from_speeds
+    from model.parameters import load_profile
+    before = dataclasses.replace(stream, channels=tuple(
+        dataclasses.replace(c, samples=c.samples[:round((onset_s - stream.start_s)
+                                                         * c.sample_rate_hz)])
+        for c in stream.channels))
+    found = wheelbase_from_speeds(delay_speeds(before, reference), reference,
+                                  prior_ranges(PROFILE))
+    return reference if found is None else load_profile(PROFILE, found.overrides(reference))
+
+
 def _run(job: tuple[FaultCase, int]) -> list[tuple[str, Outcome]]:
     """One car and drive (module docstring) against the five references."""
     from detectors.pipeline import analyse_stream
@@ -83,7 +101,8 @@ def _run(job: tuple[FaultCase, int]) -> list[tuple[str, Outcome]]:
     generic = load_profile(PROFILE)
     sheet = load_profile(PROFILE, {n: getattr(car, n) for n in DATA_SHEET})
     references = dict(zip(REFERENCES, (car, generic, _calibrated(stream, generic, onset), sheet,
-                                       _calibrated(stream, sheet, onset))))
+                                       _calibrated(stream, sheet, onset),
+                                       _with_data_wheelbase(stream, generic, onset)), strict=True))
     return [(name, _outcome("project", case, analyse_stream(stream, params, ride=False), grid,
                             driving, onset))
             for name, params in references.items()]
