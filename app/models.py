@@ -91,6 +91,12 @@ class Vehicle(Base):
     registered_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
     #: Set once the car is out of service: its uploads are refused, its data kept and readable.
     decommissioned_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    #: When a change of the profile or overrides last moved the parameters in force, and the
+    #: data time the analysis had reached then (app.vehicles.reference): windows analysed
+    #: before are relative to the parameters before, as for a calibration's ``created_at`` and
+    #: ``applies_from``.
+    reference_changed_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    reference_applies_from: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
 
 
 class VehicleCalibration(Base):

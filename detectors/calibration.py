@@ -395,6 +395,10 @@ WHEELBASE_DEFAULT_BAND = (0.75, 1.25)
 #: test_calibration, tests/app/test_calibrations); iterating on the estimate leaves it so (the
 #: bias is the inertias' and masses', not the wheelbase's own).
 WHEELBASE_HELD_STD = 0.015
+#: Relative std allowed for the speed channel's own error, which enters L one for one (a wheel
+#: speed is as true as the rolling radius it assumes: tyre wear alone moves that 2-3 %; the
+#: simulators' speeds are exact).
+WHEELBASE_SPEED_STD = 0.015
 
 
 @dataclass(frozen=True)
@@ -433,13 +437,13 @@ def delay_speeds(stream, reference: VehicleParameters, noise: SensorNoise = Sens
     :func:`detectors.identification.delay_speed`) of the last ``limit`` usable windows of
     ``stream`` at each corner with both nodes."""
     from .windows import analysis_windows
-    out = []
-    for window in analysis_windows(stream, noise=noise):
+    out: list[tuple[float, Estimate]] = []
+    for window in reversed(analysis_windows(stream, noise=noise)):
         for position in window.positions if window.usable else ():
-            speed = delay_speed(window, reference, position, noise)
-            if speed is not None:
-                out.append((float(np.mean(window.speed_kmh)), speed))
-    return out[-limit:]
+            found = delay_speed(window, reference, position, noise)
+            if found is not None and len(out) < limit:
+                out.append(found)
+    return out[::-1]
 
 
 def wheelbase_from_speeds(speeds: Sequence[tuple[float, Estimate]],
@@ -456,7 +460,8 @@ def wheelbase_from_speeds(speeds: Sequence[tuple[float, Estimate]],
     range would need: ``l1`` + ``l2`` of ``ranges``, else :data:`WHEELBASE_DEFAULT_BAND`) are
     set aside, the rest pooled as the baseline pools its levels (:func:`robust_level`), and
     the pooled std widened by :data:`WHEELBASE_HELD_STD` for what the fit holds at the
-    reference. None with fewer than ``min_windows`` left."""
+    reference and :data:`WHEELBASE_SPEED_STD` for the speed channel's error. None with fewer
+    than ``min_windows`` pooled."""
     reference_m = reference.l1 + reference.l2
     ranges = ranges or {}
     if "l1" in ranges and "l2" in ranges:
@@ -469,11 +474,14 @@ def wheelbase_from_speeds(speeds: Sequence[tuple[float, Estimate]],
         if low_m <= reference_m * math.exp(log_ratio) <= high_m:
             x.append(log_ratio)
             sd.append(delay.std / delay.value)
-    if len(x) < min_windows:
+    if not x:
         return None
     level = robust_level(np.array(x), np.array(sd))
+    if level.n_windows < min_windows:
+        return None
     value = reference_m * math.exp(level.log_ratio)
-    return WheelbaseEstimate(value_m=value, std_m=value * math.hypot(level.std, WHEELBASE_HELD_STD),
+    allowance = math.hypot(WHEELBASE_HELD_STD, WHEELBASE_SPEED_STD)
+    return WheelbaseEstimate(value_m=value, std_m=value * math.hypot(level.std, allowance),
                              reference_m=reference_m,
                              windows=level.n_windows, refitted=len(speeds))
 
@@ -518,8 +526,11 @@ def reference_shifts(old: VehicleParameters, new: VehicleParameters) -> dict[str
     """position -> fault parameter name -> ``log(new / old)`` of the corner's value: the shifts
     :func:`rereference` takes when a vehicle's reference moves from ``old`` to ``new`` other
     than by a fit (retiring a calibration: back to the values in force before it)."""
-    return {position: {fp.name: math.log(getattr(new, fp.symbol)[i] / getattr(old, fp.symbol)[i])
-                       for fp in FAULT_PARAMETERS}
+    def shift(symbol: str, i: int) -> float:
+        was, now = getattr(old, symbol)[i], getattr(new, symbol)[i]
+        return math.log(now / was) if was > 0 and now > 0 else 0.0  # a zero has no ratio
+
+    return {position: {fp.name: shift(fp.symbol, i) for fp in FAULT_PARAMETERS}
             for i, position in enumerate(CORNERS)}
 
 

@@ -1087,33 +1087,35 @@ def _consistent_fit(model: CornerModel, window: Window, start: np.ndarray | None
 
 
 def delay_speed(window: Window, params: VehicleParameters, position: str,
-                noise: SensorNoise = SensorNoise()) -> Estimate | None:
-    """The speed that a window's rear-wheel delay reads against ``params``' wheelbase, with its
-    std: the corner's fit with log v free, as for a car without a speed channel (module
-    docstring), but started at the window's measured mean speed instead of searched for, so
-    that it stays in the delay's basin nearest it (the phase ``2 pi f L / v`` wraps; at 60
-    km/h a wheelbase within about 10 % of the reference's keeps 15 Hz inside it). A car's
-    wheelbase is ``L_ref v / v_delay`` (:func:`detectors.calibration.wheelbase_from_speeds`).
-    None for an unusable window, a window without a measured speed, a corner without both
-    nodes or a fit that does not converge."""
+                noise: SensorNoise = SensorNoise()) -> tuple[float, Estimate] | None:
+    """(measured speed km/h, the speed that the window's rear-wheel delay reads against
+    ``params``' wheelbase, with its std): the corner's fit with log v free, as for a car
+    without a speed channel (module docstring), but started at the measured speed instead of
+    searched for, so that it stays in the delay's basin nearest it (the phase ``2 pi f L / v``
+    wraps; at 60 km/h a wheelbase within about 10 % of the reference's keeps 15 Hz inside it).
+    The measured speed is over the samples the fit sees, the segments', and harmonic, as the
+    delay goes with 1/v. A car's wheelbase is ``L_ref v / v_delay``
+    (:func:`detectors.calibration.wheelbase_from_speeds`). None for an unusable window, one
+    without a measured speed, a corner without both nodes or a fit that does not converge."""
     if not window.usable or window.speed_estimated:
         return None
     model = CornerModel(params=params, position=position, noise=noise,
                         sensors=window.sensors_at(position))
     if model.held:
         return None
-    measured_kmh = float(np.mean(window.speed_kmh))
     starts = np.asarray(window.segment_starts, int)
-    f_hz, periodograms = _segment_periodograms(
-        np.stack([window.channel(sensor, position) for sensor in model.sensors]), window.rate_hz,
-        starts, BAND_HZ)
-    blind = _welch_spectra(f_hz, periodograms, window.rate_hz, None, starts)
+    n_segment = int(round(SEGMENT_S * window.rate_hz))
+    seen_kmh = np.concatenate([window.analysis_speed_kmh[s:s + n_segment] for s in starts])
+    measured_kmh = float(1.0 / np.mean(1.0 / seen_kmh))
+    blind = measured_spectra(np.stack([window.channel(sensor, position)
+                                       for sensor in model.sensors]),
+                             window.rate_hz, None, starts)
     start = fit_corner(model, dataclasses.replace(blind, speeds_kmh=np.array([measured_kmh]))).theta
     fit = fit_corner(model, blind, start, measured_kmh)
     log_std = float(np.sqrt(max(fit.covariance[LOG_SPEED, LOG_SPEED], 0.0)))
     if not fit.converged or not 0.0 < log_std <= MAX_LOG_SPEED_STD:
         return None
-    return Estimate.log_normal(float(fit.theta[LOG_SPEED]), log_std)
+    return measured_kmh, Estimate.log_normal(float(fit.theta[LOG_SPEED]), log_std)
 
 
 def _speed_allowance(cov: np.ndarray) -> np.ndarray:

@@ -32,7 +32,7 @@ from app.analysis.schemas import (
 from app.analysis.severity import severity
 from app.core.errors import InvalidInput, NotFound
 from app.models import AnalysisWindow, DetectorStateRecord, Fault
-from app.vehicles.repository import get_vehicle, latest_calibration
+from app.vehicles.repository import get_vehicle, reference_since
 from app.vehicles.service import vehicle_parameters
 from detectors.baseline import BASELINE_MOVING_S
 from detectors.decision import DetectorState
@@ -132,17 +132,16 @@ def _prognoses(session: Session, vehicle_id: str, position: str, version: str | 
     over its latest usable windows: at most TREND_DAYS and TREND_WINDOWS, and only since the
     latest change the detector found in that kind (the baseline becoming ready, an open
     fault's evidence after its first window, which straddles the onset, a fault's
-    resolution, the latest calibration, whose reference the windows before it do not share):
-    a line does not fit across a step."""
+    resolution, the latest calibration or change of the registered parameters, whose reference
+    the windows before it do not share): a line does not fit across a step."""
     rows = repository.trend_windows(session, vehicle_id, position, version,
                                     from_data_s(state.baseline.ready_s), TREND_WINDOWS)
     if not rows:
         return None
     end_s = np.array([to_data_s(r.ended_at) for r in rows])
     log_ratios, since_s = {}, {}
-    calibration = latest_calibration(session, vehicle_id)  # earlier windows: another reference
-    recalibrated = ([to_data_s(calibration.applies_from)]
-                    if calibration and calibration.applies_from else [])
+    _, applies_from = reference_since(session, vehicle_id)  # earlier: another reference
+    recalibrated = [to_data_s(applies_from)] if applies_from else []
     for p in FAULT_PARAMETERS:
         ratio, std = (np.array([getattr(r, column) for r in rows])
                       for column in (p.ratio_column, p.ratio_std_column))

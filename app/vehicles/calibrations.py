@@ -45,7 +45,9 @@ calibration must not do unasked.
 from __future__ import annotations
 
 import dataclasses
+import logging
 
+import numpy as np
 from sqlalchemy.orm import Session
 
 from app.analysis import repository as analysis
@@ -81,6 +83,8 @@ from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
 from detectors.windows import SENSORS
 
+log = logging.getLogger(__name__)
+
 #: Windows a calibration pools at most, the latest in its span: 20 hours of driving at one
 #: corner, or 5 at four, where the pooled std has long stopped mattering against what the held
 #: parameters allow (detectors.calibration).
@@ -95,16 +99,16 @@ def calibrate(database: Database, vehicle_id: str, body: CalibrationIn,
     detector version moving on during the fit."""
     with database.read() as session:
         vehicle = in_service(session, vehicle_id)
-        _no_unfinished_job(session, vehicle_id)
+        no_unfinished_job(session, vehicle_id, "calibrate")
         record = analysis.get_state(session, vehicle_id)
         latest = repository.latest_calibration(session, vehicle_id)
         rows = [] if record is None else repository.calibration_windows(
             session, vehicle_id, record.detector_version, body.since, body.until,
-            latest.created_at if latest else None, MAX_WINDOWS)
+            repository.reference_since(session, vehicle_id)[0], MAX_WINDOWS)
         channels = set(analysis.corner_channels(session, vehicle_id))
         sensors = {p: tuple(s for s in SENSORS if (s, p) in channels) for _, p in channels if p}
         reference = vehicle_parameters(session, vehicle_id)
-        delay_windows = _delay_windows(session, vehicle_id, rows, sensors)
+        delay_windows = _delay_windows(session, vehicle_id, rows, sensors, channels)
         spans = [(r.position, r.started_at, r.ended_at) for r in rows]
         identifications = [CornerIdentification.from_dict(r.identification) for r in rows]
         version = (latest.version if latest else 0) + 1
@@ -127,12 +131,13 @@ def calibrate(database: Database, vehicle_id: str, body: CalibrationIn,
     with database.write() as session:
         in_service(session, vehicle_id)
         current = analysis.get_state(session, vehicle_id, lock=True)
-        _no_unfinished_job(session, vehicle_id)  # after the lock (app.jobs.service.create_job)
+        no_unfinished_job(session, vehicle_id, "calibrate")  # after the lock (create_job's)
         now_latest = repository.latest_calibration(session, vehicle_id)
         if (current is None or current.detector_version != record.detector_version
-                or (now_latest.version if now_latest else 0) != version - 1):
-            raise Conflict("the vehicle's calibrations or detector version moved on while "
-                           "calibrating; try again", field="vehicle_id")
+                or (now_latest.version if now_latest else 0) != version - 1
+                or vehicle_parameters(session, vehicle_id) != reference):
+            raise Conflict("the vehicle's calibrations, parameters or detector version moved "
+                           "on while calibrating; try again", field="vehicle_id")
         state = rereference(DetectorState.from_dict(current.state), result.shifts())
         if not analysis.save_state(session, vehicle_id, current.revision,
                                    {"state": state.to_dict()}):
@@ -180,7 +185,7 @@ def retire(database: Database, vehicle_id: str, version: int,
             raise Conflict(f"calibration {version} is not in force (version {latest.version} "
                            "is); only the version in force can be retired", field="version")
         state = analysis.get_state(session, vehicle_id, lock=True)
-        _no_unfinished_job(session, vehicle_id)  # after the lock (app.jobs.service.create_job)
+        no_unfinished_job(session, vehicle_id, "retire it")  # after the lock (create_job's)
         before = repository.get_calibration(session, vehicle_id, version - 1)
         old_reference = vehicle_parameters(session, vehicle_id)
         if not repository.insert_calibration(session, {
@@ -204,12 +209,11 @@ def retire(database: Database, vehicle_id: str, version: int,
         return get(session, vehicle_id, version + 1)
 
 
-def _delay_windows(session: Session, vehicle_id: str, rows, sensors) -> list:
+def _delay_windows(session: Session, vehicle_id: str, rows, sensors, channels) -> list:
     """The stored samples (one SensorStream each: the speed and the corner's nodes) of the
     latest :data:`detectors.calibration.WHEELBASE_WINDOWS` of ``rows`` at corners with both
     nodes, for the wheelbase's delay fits (raw samples retention deleted read as dropout and
     are skipped by them)."""
-    channels = analysis.corner_channels(session, vehicle_id)
     both = [r for r in rows if set(sensors.get(r.position, ())) == set(SENSORS)]
     streams = []
     for r in both[-WHEELBASE_WINDOWS:]:
@@ -222,9 +226,15 @@ def _delay_windows(session: Session, vehicle_id: str, rows, sensors) -> list:
 
 
 def _wheelbase(streams, reference, profile: str) -> WheelbaseEstimate | None:
-    """The wheelbase the windows' rear-wheel delay shows (detectors.calibration), or None."""
-    speeds = [s for stream in streams for s in delay_speeds(stream, reference)]
-    return wheelbase_from_speeds(speeds, reference, prior_ranges(profile))
+    """The wheelbase the windows' rear-wheel delay shows (detectors.calibration), or None
+    (also where a delay fit fails: the wheelbase is a report, the calibration stands)."""
+    try:
+        speeds = [s for stream in streams for s in delay_speeds(stream, reference)]
+        return wheelbase_from_speeds(speeds, reference, prior_ranges(profile))
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+        log.warning("the wheelbase's delay fits failed; the calibration reports none",
+                    exc_info=True)
+        return None
 
 
 def _wheelbase_out(w: WheelbaseEstimate, reference) -> WheelbaseOut:
@@ -242,12 +252,13 @@ def _wheelbase_warning(w: WheelbaseEstimate, reference) -> str:
             "(PATCH the vehicle; the baseline is then learned again)")
 
 
-def _no_unfinished_job(session: Session, vehicle_id: str) -> None:
-    """409 while a re-analysis job covering the vehicle is unfinished (module docstring)."""
+def no_unfinished_job(session: Session, vehicle_id: str, action: str) -> None:
+    """409 while a re-analysis job covering the vehicle is unfinished (module docstring): its
+    chunks would straddle two references. ``action``: what to do once it is done."""
     for job in jobs.unfinished_jobs(session):
         if job.vehicles is None or vehicle_id in job.vehicles:
             raise Conflict(f"re-analysis job {job.job_id} of this vehicle is {job.status}; "
-                           "calibrate once it is done", field="vehicle_id")
+                           f"{action} once it is done", field="vehicle_id")
 
 
 def list_calibrations(session: Session, vehicle_id: str) -> CalibrationList:

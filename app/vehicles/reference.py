@@ -7,30 +7,38 @@ of the profile or the overrides that moves those parameters must move the state 
 every window after it would be compared with a baseline learned against another model (an
 override of a tyre's stiffness 25 % up would read at once as that tyre 20 % soft):
 
-* **only the fault parameters move** (a corner's k_t, c or k, what a window's fit scales by
-  e^theta): the state is re-referenced by the shift between the two references
+* **only what a window's fit scales by e^theta moves** (a corner's k_t, c or k, the sprung
+  mass): the state is re-referenced by the shift between the two references
   (:func:`detectors.calibration.reference_shifts`, :func:`detectors.calibration.rereference`),
   which is exact for those, so every decision and open fault stays as it was;
-* **anything else moves** (the profile, masses, inertias, geometry, unsprung or tyre damping):
+* **anything else moves** (inertias, geometry, unsprung masses, tyre damping; a profile whose
+  values differ there):
   no shift maps a fit against one model onto a fit against the other, so the baseline is
   learned again from the next 10 minutes of moving data
   (:func:`app.analysis.service.reset_baseline`; its open faults resolved as
   ``baseline_reset``).
 
 A change that leaves the parameters in force as they were (an override of a parameter a
-calibration in force fitted, a node's sensitivity) touches nothing.
+calibration in force fitted, a node's sensitivity) touches nothing. One that moves them
+records when (``vehicles.reference_changed_at`` and the data time reached,
+``reference_applies_from``): a calibration then pools only windows analysed since, and the
+prognosis trends only from there (:func:`app.vehicles.repository.reference_since`), and it
+is refused (409) while a re-analysis of the vehicle is unfinished.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 from sqlalchemy.orm import Session
 
 from app.analysis import repository as analysis
 from app.analysis.service import reset_baseline
 from app.core.errors import Conflict
-from app.vehicles import service
+from app.models import utcnow
+from app.vehicles import repository, service
+from app.vehicles.calibrations import no_unfinished_job
 from app.vehicles.schemas import VehicleOut, VehicleUpdate
 from detectors.calibration import reference_shifts, rereference
 from detectors.decision import DetectorState
@@ -40,15 +48,21 @@ from model.parameters import VehicleParameters
 
 def update(session: Session, vehicle_id: str, changes: VehicleUpdate) -> VehicleOut:
     """:func:`app.vehicles.service.update`, and the detector state moved onto the parameters
-    in force after it (module docstring)."""
+    in force after it (module docstring). 409 while a re-analysis of the vehicle is unfinished
+    and the change moves them (its chunks would straddle two references)."""
     record = analysis.get_state(session, vehicle_id, lock=True)
-    before = service.vehicle_parameters(session, vehicle_id) if record else None
+    service.existing(session, vehicle_id)
+    before = service.vehicle_parameters(session, vehicle_id)
     out = service.update(session, vehicle_id, changes)
-    if record is None or before is None:
-        return out
     after = service.vehicle_parameters(session, vehicle_id)
     if after == before:
         return out
+    no_unfinished_job(session, vehicle_id, "change its parameters")
+    repository.update_vehicle(
+        session, vehicle_id, reference_changed_at=utcnow(),
+        reference_applies_from=record.analyzed_through if record else None)
+    if record is None:
+        return service.describe(session, vehicle_id)
     if scales_fault_parameters_only(before, after):
         state = rereference(DetectorState.from_dict(record.state),
                             reference_shifts(before, after))
@@ -61,8 +75,16 @@ def update(session: Session, vehicle_id: str, changes: VehicleUpdate) -> Vehicle
     return service.describe(session, vehicle_id)
 
 
+#: What a window's fit scales by e^theta (the fault parameters' symbols and the sprung mass):
+#: a change of these alone is re-referenced exactly (the sprung mass's shift moves nothing the
+#: state keeps, as for a calibration).
+SCALED = (*(p.symbol for p in FAULT_PARAMETERS), "m_s")
+
+
 def scales_fault_parameters_only(before: VehicleParameters, after: VehicleParameters) -> bool:
-    """Whether ``after`` differs from ``before`` in the fault parameters' symbols (k_t, c, k at
-    the corners) alone, which a re-reference maps exactly."""
-    return dataclasses.replace(after, **{p.symbol: getattr(before, p.symbol)
-                                         for p in FAULT_PARAMETERS}) == before
+    """Whether ``after`` differs from ``before`` only in what a window's fit scales
+    (:data:`SCALED`), with every corner's value positive in both (a zero has no ratio)."""
+    positive = all(min(np.atleast_1d(getattr(params, symbol))) > 0
+                   for params in (before, after) for symbol in SCALED)
+    return positive and dataclasses.replace(
+        after, **{symbol: getattr(before, symbol) for symbol in SCALED}) == before

@@ -74,6 +74,21 @@ def latest_calibration(session: Session, vehicle_id: str) -> VehicleCalibration 
                            .order_by(VehicleCalibration.version.desc()).limit(1)).first()
 
 
+def reference_since(session: Session, vehicle_id: str
+                    ) -> tuple[dt.datetime | None, dt.datetime | None]:
+    """(wall time, data time) from which the vehicle's windows are relative to its parameters
+    in force: the later of its latest calibration's ``created_at``/``applies_from`` and its
+    registration's last change of them (``reference_changed_at``/``reference_applies_from``);
+    (None, None) when neither ever moved them."""
+    vehicle = session.get(Vehicle, vehicle_id)
+    calibration = latest_calibration(session, vehicle_id)
+    marks = [(c, a) for c, a in (
+        (calibration.created_at, calibration.applies_from) if calibration else (None, None),
+        (vehicle.reference_changed_at, vehicle.reference_applies_from) if vehicle else
+        (None, None)) if c is not None]
+    return max(marks, key=lambda m: m[0]) if marks else (None, None)
+
+
 def list_calibrations(session: Session, vehicle_id: str) -> list[VehicleCalibration]:
     """The vehicle's calibrations, latest first."""
     return list(session.scalars(select(VehicleCalibration)

@@ -278,6 +278,11 @@ def test_calibration_refusals_name_their_cause(client, monkeypatch):
     job = client.post("/api/v1/reanalysis", headers=ADMIN, json={"vehicles": [VEHICLE]})
     assert job.status_code == 202, job.text
     assert f"job {job.json()['job_id']}" in refused(409, "vehicle_id")
+    moved = client.patch(f"/api/v1/vehicles/{VEHICLE}", headers=ADMIN,  # its chunks would
+                         json={"parameters": {"k_t1": 2.5e5}})  # straddle two references
+    assert moved.status_code == 409 and "change its parameters once" in moved.text
+    assert client.patch(f"/api/v1/vehicles/{VEHICLE}", headers=ADMIN,  # no move: no matter
+                        json={"parameters": {}}).status_code == 200
     with Database.from_url(client.app.state.settings.database_url).write() as session:
         session.execute(update(ReanalysisJob).values(status="failed"))
     client.post(f"/api/v1/vehicles/{VEHICLE}/decommission", headers=ADMIN)
@@ -302,7 +307,8 @@ def test_the_fit_runs_outside_the_write_transaction(client, settings, database, 
 
     from app.analysis import repository as analysis
     from app.models import VehicleCalibration
-    from app.vehicles import calibrations
+    from app.vehicles import calibrations, reference
+    from app.vehicles.schemas import VehicleUpdate
 
     _healthy_and_ready(client, settings, drive)
     fit = calibrations.fit
@@ -330,6 +336,20 @@ def test_the_fit_runs_outside_the_write_transaction(client, settings, database, 
             record = analysis.get_state(session, VEHICLE, lock=True)
             assert analysis.save_state(session, VEHICLE, record.revision, {"state": record.state})
         return fit(*args, **kwargs)
+
+    def with_a_registration_change(*args, **kwargs):
+        result = fit(*args, **kwargs)
+        with database.write() as session:
+            reference.update(session, VEHICLE, VehicleUpdate(parameters={"k_t1": 2.5e5}))
+        return result
+
+    monkeypatch.setattr(calibrations, "fit", with_a_registration_change)
+    changed = client.post(url, headers=ADMIN)  # its shift would be from the old reference
+    assert changed.status_code == 409 and "parameters" in changed.text
+    assert _get(client, "/calibrations") == {"items": []}
+    with database.write() as session:  # back, and windows analysed since to calibrate from
+        reference.update(session, VEHICLE, VehicleUpdate(parameters={}))
+        session.execute(update(AnalysisWindow).values(analysed_at=dt.datetime.now(dt.UTC)))
 
     with database.read() as session:
         revision = analysis.get_state(session, VEHICLE).revision
@@ -428,12 +448,21 @@ def test_a_changed_registration_moves_the_baseline_with_the_reference(client, se
     _analyse(settings)
     healthy = _get(client, "/health")
     assert healthy["corners"]["front_left"]["open_faults"] == []
+    # a calibration pools only the windows analysed since the change: 6, too few
+    short = client.post(f"/api/v1/vehicles/{VEHICLE}/calibrations", headers=ADMIN)
+    assert short.status_code == 422 and "front_left 6" in short.text, short.text
+    # the sprung mass, which the fit scales too, is re-referenced (nothing the state keeps
+    # moves), not learned again
+    heavier = 1.1 * load_profile(PROFILE).m_s
+    assert patch({"parameters": {"k_t1": stiffer, "m_s": heavier}}).status_code == 200
+    assert level(_get(client, "/health")) == level(healthy)
+    assert _get(client, "/health")["baseline"]["status"] == "ready"
     with database.read() as session:
         revision = analysis.get_state(session, VEHICLE).revision
-    assert patch({"parameters": {"k_t1": stiffer}}).status_code == 200  # as it was
-    with database.read() as session:
+    assert patch({"parameters": {"k_t1": stiffer, "m_s": heavier}}).status_code == 200
+    with database.read() as session:  # as it was: nothing moved
         assert analysis.get_state(session, VEHICLE).revision == revision
     split = load_profile(PROFILE)
-    assert patch({"parameters": {"k_t1": stiffer, "l1": 1.1 * split.l1,
+    assert patch({"parameters": {"k_t1": stiffer, "m_s": heavier, "l1": 1.1 * split.l1,
                                  "l2": split.l1 + split.l2 - 1.1 * split.l1}}).status_code == 200
     assert _get(client, "/health")["baseline"]["status"] == "learning"
