@@ -359,6 +359,7 @@ def test_the_fit_runs_outside_the_write_transaction(client, settings, database, 
         assert analysis.get_state(session, VEHICLE).revision == revision + 2
 
 
+@pytest.mark.slow
 def test_a_reanalysis_job_created_while_a_calibration_commits_is_serialised_with_it(
         client, database, database_url):
     """A re-analysis job of the vehicle created in one transaction while another retires its

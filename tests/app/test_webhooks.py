@@ -181,6 +181,7 @@ def test_only_subscribed_events_are_written_and_a_refused_change_writes_none(
     assert [d["event"] for d in _deliveries(client, webhook_id)] == ["fault.resolved"]
 
 
+@pytest.mark.slow
 def test_a_failing_receiver_is_retried_with_backoff_until_it_heals(
         client, database, settings, fleet):
     with receiving(answers=[500, 503, 500]) as receiver:
@@ -231,6 +232,7 @@ def test_redirects_are_not_followed(client, database, settings, fleet):
         assert elsewhere.received == []
 
 
+@pytest.mark.slow
 def test_a_delivery_failing_past_the_retry_period_is_given_up(database_url, database, fleet):
     # waits of 10 s and 20 s fit in 35 s after the first attempt, the third's 40 s does not;
     # the attempts themselves are made due at once, so the test runs in well under the 5 s of
@@ -308,6 +310,7 @@ def test_a_silence_holds_notifications_until_it_is_lifted(client, database, sett
     assert [r.body["event"] for r in receiver.received] == ["fault.acknowledged"]
 
 
+@pytest.mark.slow
 def test_a_fault_announced_before_a_silence_still_gets_its_resolution(
         client, database, settings, fleet, receiver):
     _create(client, receiver.url)

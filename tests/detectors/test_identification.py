@@ -252,6 +252,7 @@ def sandwich_ratios():
     return np.array(ratios), np.array(limits)
 
 
+@pytest.mark.slow
 def test_the_segments_scatter_is_the_model_covariance_where_the_model_holds(sandwich_ratios):
     """On windows that follow the model the sandwich covariance scatters about the stated one:
     the mean ratio of each of k_t's, c's, k's and u's variances lies within three standard errors
@@ -270,6 +271,7 @@ def test_the_segments_scatter_is_the_model_covariance_where_the_model_holds(sand
     assert np.mean(sandwich_ratios > 3.5) <= 0.01
 
 
+@pytest.mark.slow
 def test_the_misfit_test_widens_one_window_in_twenty_that_follow_the_model(sandwich_ratios):
     """Past :func:`misfit_limit` (chi^2_nu / nu at 95 %, nu = segments - 1) lie about 5 % of the
     ratios of windows that follow the model: of 240 (60 windows, four quantities, correlated)
