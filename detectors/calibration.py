@@ -391,7 +391,7 @@ WHEELBASE_MIN_WINDOWS = 10
 WHEELBASE_DEFAULT_BAND = (0.75, 1.25)
 #: Relative std allowed for what the delay fit's other held parameters bias: the pooled std of
 #: 15-25 windows is 0.1-0.3 %, but on six cars anywhere within the compact-MPV class, read
-#: against its nominal car, the estimates were off by -2.1 to +0.2 % (tests/detectors/
+#: against its nominal car, the estimates were off by -2.1 to +1.1 % (tests/detectors/
 #: test_calibration, tests/app/test_calibrations); iterating on the estimate leaves it so (the
 #: bias is the inertias' and masses', not the wheelbase's own).
 WHEELBASE_HELD_STD = 0.015

@@ -399,7 +399,7 @@ def test_the_wheelbase_is_read_from_the_rear_wheels_delay_on_both_simulators():
     2.70 m), on 10-minute drives of each simulator: the wheelbase their rear wheels' delay
     shows is within 3 % of the truth and its stated 95 % interval covers it; the nominal
     wheelbase lies outside the interval for the car 9 % shorter and inside for those within
-    1 %. Seen: errors -1.4 to +0.2 %; the second simulator's car 44, whose delay fits mostly
+    1 %. Seen: errors -1.3 to +1.1 %; the second simulator's car 44, whose delay fits mostly
     fell in other phase wraps, gives none (7 of 16 windows plausible) rather than a wrong
     one."""
     reference, ranges = load_profile(PROFILE), prior_ranges(PROFILE)
