@@ -1201,8 +1201,13 @@ def conditioned(theta: np.ndarray, cov: np.ndarray, a: np.ndarray, mean: float,
         g = cov a / (a^T cov a + var),   theta' = theta - g (a^T theta - mean),
         cov' = cov - g a^T cov
     """
-    g = cov @ a / (a @ cov @ a + var)
+    g = _kalman_gain(cov, a, var)
     return theta - g * (a @ theta - mean), cov - np.outer(g, a @ cov)
+
+
+def _kalman_gain(cov: np.ndarray, a: np.ndarray, var: float) -> np.ndarray:
+    """``g = cov a / (a^T cov a + var)`` of :func:`conditioned` (and its sandwich's)."""
+    return cov @ a / (a @ cov @ a + var)
 
 
 #: The misfit test's level: of the windows the model explains, this share is widened by its
@@ -1231,7 +1236,7 @@ def conditioned_sandwich(cov: np.ndarray, sandwich: np.ndarray, a: np.ndarray,
     ``theta' = M theta + g mean`` with ``M = I - g a^T`` is linear in theta and the
     pseudo-measurement's error is its own, so ``V' = M V M^T + var g g^T`` (Joseph's form, which
     gives :func:`conditioned`'s cov' for V = cov)."""
-    g = cov @ a / (a @ cov @ a + var)
+    g = _kalman_gain(cov, a, var)
     M = np.eye(a.size) - np.outer(g, a)
     return M @ sandwich @ M.T + var * np.outer(g, g)
 

@@ -55,9 +55,9 @@ from app.analysis.assembly import Run
 from app.analysis.step import read_run
 from app.core.db import Database
 from app.core.errors import Conflict, InvalidInput, NotFound
-from app.jobs import repository as jobs
 from app.models import VehicleCalibration, utcnow
 from app.vehicles import repository
+from app.vehicles.reference import move_state, no_unfinished_job
 from app.vehicles.schemas import (
     CalibratedParameterOut,
     CalibrationIn,
@@ -75,11 +75,9 @@ from detectors.calibration import (
     delay_speeds,
     prior_ranges,
     reference_shifts,
-    rereference,
     wheelbase_from_speeds,
 )
 from detectors.calibration import calibrate as fit
-from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
 from detectors.windows import SENSORS
 
@@ -138,11 +136,7 @@ def calibrate(database: Database, vehicle_id: str, body: CalibrationIn,
                 or vehicle_parameters(session, vehicle_id) != reference):
             raise Conflict("the vehicle's calibrations, parameters or detector version moved "
                            "on while calibrating; try again", field="vehicle_id")
-        state = rereference(DetectorState.from_dict(current.state), result.shifts())
-        if not analysis.save_state(session, vehicle_id, current.revision,
-                                   {"state": state.to_dict()}):
-            raise Conflict("the vehicle's analysis moved on while calibrating; try again",
-                           field="vehicle_id")
+        move_state(session, vehicle_id, current, result.shifts(), "while calibrating")
         values = {
             "vehicle_id": vehicle_id, "version": version,
             "data_from": min(start for start, _ in used),
@@ -200,12 +194,9 @@ def retire(database: Database, vehicle_id: str, version: int,
             raise Conflict(f"calibration {version + 1} of {vehicle_id!r} was stored by a "
                            "concurrent request; read it, or try again", field="version")
         if state is not None:
-            shifts = reference_shifts(old_reference, vehicle_parameters(session, vehicle_id))
-            moved = rereference(DetectorState.from_dict(state.state), shifts)
-            if not analysis.save_state(session, vehicle_id, state.revision,
-                                       {"state": moved.to_dict()}):
-                raise Conflict("the vehicle's analysis moved on while retiring; try again",
-                               field="vehicle_id")
+            move_state(session, vehicle_id, state,
+                       reference_shifts(old_reference, vehicle_parameters(session, vehicle_id)),
+                       "while retiring")
         return get(session, vehicle_id, version + 1)
 
 
@@ -250,15 +241,6 @@ def _wheelbase_warning(w: WheelbaseEstimate, reference) -> str:
     return (f"the rear wheels' delay puts the wheelbase at {w.value_m:.3f} m (95 % {low:.3f}-"
             f"{high:.3f}) against the parameters' {w.reference_m:.3f} m: register {split} "
             "(PATCH the vehicle; the baseline is then learned again)")
-
-
-def no_unfinished_job(session: Session, vehicle_id: str, action: str) -> None:
-    """409 while a re-analysis job covering the vehicle is unfinished (module docstring): its
-    chunks would straddle two references. ``action``: what to do once it is done."""
-    for job in jobs.unfinished_jobs(session):
-        if job.vehicles is None or vehicle_id in job.vehicles:
-            raise Conflict(f"re-analysis job {job.job_id} of this vehicle is {job.status}; "
-                           f"{action} once it is done", field="vehicle_id")
 
 
 def list_calibrations(session: Session, vehicle_id: str) -> CalibrationList:

@@ -29,6 +29,7 @@ is refused (409) while a re-analysis of the vehicle is unfinished.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 
 import numpy as np
 from sqlalchemy.orm import Session
@@ -36,9 +37,9 @@ from sqlalchemy.orm import Session
 from app.analysis import repository as analysis
 from app.analysis.service import reset_baseline
 from app.core.errors import Conflict
-from app.models import utcnow
+from app.jobs import repository as jobs
+from app.models import DetectorStateRecord, utcnow
 from app.vehicles import repository, service
-from app.vehicles.calibrations import no_unfinished_job
 from app.vehicles.schemas import VehicleOut, VehicleUpdate
 from detectors.calibration import reference_shifts, rereference
 from detectors.decision import DetectorState
@@ -63,13 +64,9 @@ def update(session: Session, vehicle_id: str, changes: VehicleUpdate) -> Vehicle
         reference_applies_from=record.analyzed_through if record else None)
     if record is None:
         return service.describe(session, vehicle_id)
-    if scales_fault_parameters_only(before, after):
-        state = rereference(DetectorState.from_dict(record.state),
-                            reference_shifts(before, after))
-        if not analysis.save_state(session, vehicle_id, record.revision,
-                                   {"state": state.to_dict()}):
-            raise Conflict("the vehicle's analysis moved on during the change; try again",
-                           field="vehicle_id")
+    if moves_only_what_the_fit_scales(before, after):
+        move_state(session, vehicle_id, record, reference_shifts(before, after),
+                   "during the change")
     else:
         reset_baseline(session, vehicle_id)
     return service.describe(session, vehicle_id)
@@ -81,10 +78,33 @@ def update(session: Session, vehicle_id: str, changes: VehicleUpdate) -> Vehicle
 SCALED = (*(p.symbol for p in FAULT_PARAMETERS), "m_s")
 
 
-def scales_fault_parameters_only(before: VehicleParameters, after: VehicleParameters) -> bool:
+def moves_only_what_the_fit_scales(before: VehicleParameters, after: VehicleParameters
+                                   ) -> bool:
     """Whether ``after`` differs from ``before`` only in what a window's fit scales
     (:data:`SCALED`), with every corner's value positive in both (a zero has no ratio)."""
     positive = all(min(np.atleast_1d(getattr(params, symbol))) > 0
                    for params in (before, after) for symbol in SCALED)
     return positive and dataclasses.replace(
         after, **{symbol: getattr(before, symbol) for symbol in SCALED}) == before
+
+
+def move_state(session: Session, vehicle_id: str, record: DetectorStateRecord,
+               shifts: Mapping[str, Mapping[str, float]], during: str) -> None:
+    """Store the vehicle's detector state (``record``, its row locked) re-referenced by
+    ``shifts`` (:func:`detectors.calibration.rereference`), its revision raised so that a worker
+    step computed on the old reference is dropped and redone; 409 naming the vehicle where a
+    step stored it first (``during``: what was under way)."""
+    state = rereference(DetectorState.from_dict(record.state), shifts)
+    if not analysis.save_state(session, vehicle_id, record.revision, {"state": state.to_dict()}):
+        raise Conflict(f"the vehicle's analysis moved on {during}; try again",
+                       field="vehicle_id")
+
+
+def no_unfinished_job(session: Session, vehicle_id: str, action: str) -> None:
+    """409 while a re-analysis job covering the vehicle is unfinished: its chunks would
+    straddle two references. ``action``: what to do once it is done. Called after the state
+    row's lock, which a job's creation takes too (app.jobs.service.create_job)."""
+    for job in jobs.unfinished_jobs(session):
+        if job.vehicles is None or vehicle_id in job.vehicles:
+            raise Conflict(f"re-analysis job {job.job_id} of this vehicle is {job.status}; "
+                           f"{action} once it is done", field="vehicle_id")

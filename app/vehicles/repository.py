@@ -82,11 +82,12 @@ def reference_since(session: Session, vehicle_id: str
     (None, None) when neither ever moved them."""
     vehicle = session.get(Vehicle, vehicle_id)
     calibration = latest_calibration(session, vehicle_id)
-    marks = [(c, a) for c, a in (
-        (calibration.created_at, calibration.applies_from) if calibration else (None, None),
-        (vehicle.reference_changed_at, vehicle.reference_applies_from) if vehicle else
-        (None, None)) if c is not None]
-    return max(marks, key=lambda m: m[0]) if marks else (None, None)
+    marks = []
+    if calibration is not None:
+        marks.append((calibration.created_at, calibration.applies_from))
+    if vehicle is not None and vehicle.reference_changed_at is not None:
+        marks.append((vehicle.reference_changed_at, vehicle.reference_applies_from))
+    return max(marks, key=lambda mark: mark[0]) if marks else (None, None)
 
 
 def list_calibrations(session: Session, vehicle_id: str) -> list[VehicleCalibration]:
