@@ -75,7 +75,8 @@ degenerate, ``G(f/v)/v = v^(w-1) G_0 f^-w`` (the waviness is seen without the sp
 slope in frequency), and so are speed and the coherency's scale (gamma is a function of f/v,
 its scale fitted); what tells the speed is the wheelbase delay ``e^{-j 2 pi f L / v}``, through
 the cross-spectrum's phase between the DTPS (the front wheel's own input) and the body's
-acceleration (the front and the delayed rear inputs), and the contact patch's filtering. That
+acceleration (the front and the delayed rear inputs); the contact patch's filtering, a function
+of ``f L_p / v``, is degenerate with it too, its length being fitted. That
 profile likelihood is jagged (the delay's phase wraps every ``v / L`` Hz), with basins a few
 percent wide, hence:
 
@@ -176,16 +177,16 @@ N_PHYSICAL = int(Theta.LOG_ROAD_GD_N0_M3)
 #: long waves the fit's band sees as a moving average of the same second moment would
 #: (``sinc(n L_p) ~ 1 - (pi n L_p)^2 / 6``, a rectangle of L_p has ``L_p^2 / 12``): a Hann
 #: kernel 0.1-0.3 m long stands for L_p 0.06-0.19 m, a triangle for 0.07-0.21 m. Held at 0.2 m,
-#: a second simulator's car at 25 km/h (sensor noise 2.5 times the specification's) on a point
-#: contact read its tyre 8 % stiffer and one enveloping over a 0.28 m rectangle 6 % softer, the
-#: waviness 1.77 and 2.42 for 2, with the DTPS noise fitted 7.6 times the specification's on
-#: the point contact to absorb the misfit; fitted, the tyre within -1.6 to +0.6 % over nine
-#: road and sensor conditions there (+3.9 % on tracks 0.83 alike, whose windows scatter 0.08),
-#: the waviness 1.92-1.97 for 2, 2.41 for 2.5, 1.52 for 1.6. At low speed the band reaches
-#: the short waves (20 Hz at 25 km/h is n = 2.9 cycles/m, where sinc(n L_p) falls from 1 to 0.5
-#: as L_p goes from 0 to 0.2 m), so the bias moved with speed from window to window; at 60 km/h
-#: it was within 2 % either way (``tests/detectors/test_identification.py``,
-#: ``tests/detectors/test_second_simulator.py``).
+#: a second simulator's car at 25 km/h (class B, 8 minutes, sensor noise 2.5 times the
+#: specification's) on a point contact read its tyre 8 % stiffer and one enveloping over a
+#: 0.28 m rectangle 6 % softer, the waviness 1.77 and 2.42 for 2, with the DTPS noise fitted 7.6
+#: times the specification's on the point contact to absorb the misfit; fitted, the tyre within
+#: -1.6 to +0.6 % over nine road and sensor conditions there (+3.9 % on tracks of squared
+#: coherence 0.83, whose windows scatter 0.08), the waviness 1.92-1.97 for 2, 2.41 for 2.5, 1.52
+#: for 1.6. At low speed the band reaches the short waves (20 Hz at 25 km/h is n = 2.9 cycles/m,
+#: where sinc(n L_p) falls from 1 to 0.5 as L_p goes from 0 to 0.2 m), so the bias moved with
+#: speed from window to window; at 60 km/h it was within 2 % either way
+#: (``tests/detectors/test_identification.py``, ``tests/detectors/test_second_simulator.py``).
 CONTACT_PATCH_LOG_STD = 0.75
 #: Weak Gaussian priors (mean, std), wide enough to let the data decide and keeping the Fisher
 #: matrix invertible on a window that barely sees a parameter: on the coherency's parameters
@@ -501,8 +502,9 @@ def _track_products(H: np.ndarray) -> _TrackProducts:
 class _RoadResponse:
     """The corner's response to the road, ``R = G_d D_g sum_q a_q [same_q + gamma_q cross_q] D_g``
     (same_q and cross_q the tracks' outer products at quantile q, :class:`_TrackProducts`), and
-    its parts: a_q = unit_psd_q (n/n0)^-w (n_q, n_f), gamma (n_q, n_f), ``scale`` (2, 2) =
-    G_d D_g 1 1^T D_g, the road's ``terms``."""
+    its parts: a_q = unit_psd_q (n/n0)^-w sinc^2(n L_p) (n_q, n_f) and its derivative in
+    log L_p (``a_patch``), gamma (n_q, n_f), ``scale`` (2, 2) = G_d D_g 1 1^T D_g, the road's
+    ``terms``."""
 
     products: _TrackProducts
     terms: _RoadTerms
@@ -520,7 +522,7 @@ class _RoadResponse:
 def _road_response(products: _TrackProducts, terms: _RoadTerms,
                    theta: np.ndarray) -> _RoadResponse:
     """:class:`_RoadResponse` of the response's ``products`` on the road of ``terms`` at theta's
-    road level, waviness, coherency and g_p."""
+    road level, waviness, contact patch, coherency and g_p."""
     g = np.exp(theta[Theta.LOG_DTPS_GAIN_KPA_PER_M])
     Dg = np.array([1.0, -g])
     scale = np.exp(theta[Theta.LOG_ROAD_GD_N0_M3]) * Dg[:, None] * Dg[None, :]
@@ -534,7 +536,8 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
     """S (n_f, r, r) and dS/dtheta (n_theta, n_f, r, r) at theta (n_theta,), r the corner's
     channels (model.rows of the two-channel matrix).
 
-    With a_q = unit_psd_q (n/n0)^-w: dS/dlog G_d = R, dS/dw = R with a_q -> -a_q log(n/n0),
+    With a_q = unit_psd_q (n/n0)^-w sinc^2(n L_p): dS/dlog G_d = R, dS/dw = R with
+    a_q -> -a_q log(n/n0), dS/dlog L_p = R with a_q -> da_q/dlog L_p (:func:`_road_weights`),
     dS/dlog g_p = P R + R P (P = diag(0, 1)), dS/dlog noise ratio = 2 n^2 on its channel,
     dS/deta_n0 = -sum_q a_q gamma e^eta cross_q
     and dS/d slope the same times log(n/n0); the physical ones by central differences.
@@ -811,13 +814,14 @@ class CornerIdentification:
         for k in ("body", "wheel_hop"):
             if d.get(k) is not None:
                 d[k] = Peak(**{q: Estimate(**e) for q, e in d[k].items()})
+        stored = len(d["theta"]) if d.get("theta") is not None else len(Theta)
         for k in ("theta", "fit_theta"):
             if d.get(k) is not None:
                 d[k] = tuple(d[k]) + _stored_without(len(Theta) - len(d[k]))
         for k in ("covariance", "segment_covariance"):
             if d.get(k) is not None:
                 d[k] = tuple(tuple(r) for r in d[k])
-        if d.get("covariance") is not None and len(d["covariance"]) < len(Theta):
+        if d.get("covariance") is not None and len(d["covariance"]) == stored < len(Theta):
             d["covariance"] = _held_covariance(d["covariance"])
         return cls(**d)
 
@@ -828,8 +832,11 @@ _HELD_BEFORE_FITTED = (float(np.log(CONTACT_PATCH_M)),)
 
 
 def _stored_without(missing: int) -> tuple[float, ...]:
-    """The last ``missing`` entries of :data:`_HELD_BEFORE_FITTED` (none for a current theta)."""
-    return _HELD_BEFORE_FITTED[len(_HELD_BEFORE_FITTED) - missing:] if missing > 0 else ()
+    """The last ``missing`` entries of :data:`_HELD_BEFORE_FITTED`: none for a current theta,
+    or for one shorter than any version that held only those (stored before version 4, read
+    as stored)."""
+    held = len(_HELD_BEFORE_FITTED)
+    return _HELD_BEFORE_FITTED[held - missing:] if 0 < missing <= held else ()
 
 
 def _held_covariance(cov: tuple[tuple[float, ...], ...]) -> tuple[tuple[float, ...], ...]:
@@ -929,10 +936,14 @@ def speed_profile(model: CornerModel, spectra: Spectra, reference: np.ndarray,
 
 def _moved(reference: np.ndarray, reference_kmh: float, speed_kmh: float) -> np.ndarray:
     """theta (len(Theta),) of a fit at ``reference_kmh`` with the coherency's scale moved to
-    ``speed_kmh``: ``eta_n0 + slope log(v / v_ref)`` keeps gamma the same function of frequency."""
+    ``speed_kmh``: ``eta_n0 + slope log(v / v_ref)`` keeps gamma the same function of frequency;
+    and the contact patch at its prior's centre: its filter is a function of ``f L_p / v``, so a
+    reference fitted at the wrong speed soaks the speed's error into L_p (0.44 m for a car at
+    25 km/h fitted at 50), and held there it made the coarse search find 50 km/h again."""
     theta = np.array(reference[:LOG_SPEED])
     theta[Theta.COHERENCE_ETA_N0] += (theta[Theta.COHERENCE_SLOPE]
                                       * np.log(speed_kmh / reference_kmh))
+    theta[Theta.LOG_CONTACT_PATCH_M] = NUISANCE_PRIOR[Theta.LOG_CONTACT_PATCH_M][0]
     return theta
 
 

@@ -16,7 +16,9 @@ import pytest
 from detectors.identification import (
     CORNER_QUANTITIES,
     MAX_SEGMENT_SCORE,
+    N_PHYSICAL,
     CornerModel,
+    Theta,
     _responses,
     _road_terms,
     _spectra_and_derivatives,
@@ -145,3 +147,24 @@ def test_the_model_spectrum_is_the_fits(window, speed_fitted):
     S = model_spectrum(MODEL, theta, spectra)
     reference = _spectra_and_derivatives(MODEL, theta, spectra, terms)[0]
     assert np.max(np.abs(S - reference)) < 1e-12 * np.abs(reference).max()
+
+
+def test_the_nuisance_parameters_derivatives_are_the_spectrums(window):
+    """dS/dtheta_k of the road level, waviness, DTPS gain, coherency, noise ratios and contact
+    patch (analytic in the fit) against central differences of model_spectrum at a window's fit,
+    with the patch at 0.3 m so that sinc(n L_p) bends within the band: to 1e-6 of each
+    derivative's largest entry (a step of 1e-5 leaves a truncation of about 1e-10 and round-off
+    of about 1e-11 relative)."""
+    spectra = _spectra(window, window.segment_starts)
+    theta = np.array(identify_corner(window, ZAFIRA_2001, "front_left").theta)
+    theta[Theta.LOG_CONTACT_PATCH_M] = np.log(0.3)
+    terms = _road_terms(MODEL, spectra.f_hz, spectra.speeds_kmh)
+    _, dS = _spectra_and_derivatives(MODEL, theta, spectra, terms)
+    step = 1e-5
+    for k in Theta:
+        if k < N_PHYSICAL:  # the physical ones are central differences in the fit already
+            continue
+        e = step * np.eye(len(Theta))[k]
+        expected = (model_spectrum(MODEL, theta + e, spectra)
+                    - model_spectrum(MODEL, theta - e, spectra)) / (2 * step)
+        assert np.max(np.abs(dS[k] - expected)) < 1e-6 * np.abs(expected).max(), k.name

@@ -155,18 +155,19 @@ def test_result_round_trips_through_json(class_c):
 
 def test_a_result_stored_before_the_contact_patch_was_fitted_reads_it_held(class_c):
     """A stored result whose theta and covariance end before the contact patch's entry (detector
-    versions up to 9, which held it at model.sensors' 0.2 m) reads with the patch appended at
+    versions 4 to 9, which held it at model.sensors' 0.2 m) reads with the patch appended at
     0.2 m, uncorrelated, held (std HELD_STD), so that it warm-starts a fit and is pooled with
     current results; its other entries are as stored."""
     f = next(r for r in class_c if r.usable)
     d = json.loads(json.dumps(f.to_dict()))
     patch = Theta.LOG_CONTACT_PATCH_M
     d["theta"] = d["theta"][:patch]
-    d["fit_theta"] = None
+    d["fit_theta"] = d["theta"]
     d["covariance"] = [row[:patch] for row in d["covariance"][:patch]]
     old = CornerIdentification.from_dict(d)
     assert old.theta[patch] == pytest.approx(np.log(0.2), abs=1e-15)
-    assert old.theta[:patch] == f.theta[:patch]
+    assert old.theta[:patch] == f.theta[:patch] and old.fit_theta == old.theta
+    assert old.segment_covariance == f.segment_covariance  # the monitored vector's, as stored
     cov = np.array(old.covariance)
     assert cov[patch, patch] == pytest.approx(HELD_STD**2)
     assert not cov[patch, :patch].any() and not cov[:patch, patch].any()
@@ -215,11 +216,12 @@ def test_a_tyre_enveloping_more_or_less_road_than_assumed_does_not_bias_the_rati
         contact_patch_m):
     """The contact patch's length is fitted: a tyre enveloping 0.08 m or 0.4 m of road
     (model.sensors' default 0.2 m) at 25 km/h, where the band's top reaches 2.9 cycles/m and
-    sinc^2(n L_p) falls to 0.84 or 0.04 there, leaves every ratio unbiased (mean of 10 windows
+    sinc^2(n L_p) falls to 0.84 or 0.02 there, leaves every ratio unbiased (mean of 10 windows
     within 3 standard errors plus the 1.5 % of the test above), and the fitted length is the
     simulated one within two of a window's stated stds: 0.3 in log at 0.08 m, where a short
     patch barely filters the band and its prior (a factor 2.1 at one std about 0.2 m) pulls the
-    estimate up by about one, 0.003 at 0.4 m, whose first zero (2.5 cycles/m) is in the band."""
+    estimate up by about half of one, 0.003 at 0.4 m, whose first zero (2.5 cycles/m) is in
+    the band."""
     s = simulate_drive(ZAFIRA_2001, 300.0, 25.0, rate_hz=200.0, seed=5,
                        roads=[RoadSegment(0.0, "C", 2.0, 8)], contact_patch_m=contact_patch_m)
     fits = [identify_corner(w, ZAFIRA_2001, "front_left") for w in analysis_windows(s)]
