@@ -295,7 +295,7 @@ def held_sensitivity(model: CornerModel, theta: np.ndarray, speed_kmh: float,
     d_held = []
     for name in held:
         up, down = (CornerModel(scale_parameters(model.params, scales_of({name: math.exp(s)})),
-                                model.position, model.noise, model.sensors)
+                                model.position, model.noise, model.contact_patch_m, model.sensors)
                     for s in (_FD_STEP, -_FD_STEP))
         d_held.append((spectrum(up, theta) - spectrum(down, theta)) / (2 * _FD_STEP))
     S_inv = np.linalg.inv(spectrum(model, theta))

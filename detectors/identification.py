@@ -8,8 +8,7 @@ Frequency-domain maximum likelihood (Whittle). At a corner i the two channels
 with ``H`` (2, 4) the 7-DOF model's response of ``[body_acceleration_i, tyre_deflection_i]`` to
 the four road inputs (model.frf) and ``S_rr`` the road's 4x4 spectral matrix at speed v: the
 ISO 8608 PSD in ``n = f / v`` divided by v, filtered by the tyre's contact patch
-(``sinc^2(n L_p)``, model.sensors; its length fitted, below), left/right coherency ``gamma(n)``
-(fitted, below), the
+(``sinc^2(n L_p)``, model.sensors), left/right coherency ``gamma(n)`` (fitted, below), the
 rear wheels delayed by ``L / v`` (``e^{-j 2 pi f L / v}``). Within a window the speed varies:
 S_rr is averaged over the speed quantiles of the segments used. With the left (right) track
 driving corners 1, 3 (2, 4) and ``h_L = H_1 + e^{-j w L/v} H_3``, ``h_R = H_2 + e^{-j w L/v} H_4``:
@@ -26,7 +25,7 @@ with ``K`` equivalent independent segments (:func:`segments_dof`); its negative 
     dL/dtheta_k = K sum_f tr(S^-1 dS_k S^-1 (S - S_hat)),   F_kl = K sum_f tr(S^-1 dS_k S^-1 dS_l)
 
 Each segment is then tested against the window's fit by Rao's score statistic
-(:func:`segment_scores`, about chi^2 with up to 12 degrees of freedom for a segment the model
+(:func:`segment_scores`, about chi^2 with up to 11 degrees of freedom for a segment the model
 explains); while one exceeds :data:`MAX_SEGMENT_SCORE` the worst is left out and the rest
 refitted. Potholes on the far track, joints and rattles that pass the windows' kurtosis and
 crest checks otherwise pulled the tyre's stiffness of a healthy car 30-40 % low in one window
@@ -52,16 +51,17 @@ detectors.decision).
 ``theta`` (:class:`Theta`): log ratios of the corner's tyre stiffness ``k_t``, damper ``c`` and
 spring ``k`` to the profile, log of the sprung-mass ratio (payload, at the CG), and the
 nuisance parameters log road level ``G_d(n0)`` (m^3), waviness ``w``, log DTPS gain ``g_p``
-(kPa/m), the two parameters of the left/right coherency ``gamma(n)`` (:func:`coherence`) and
-the log of the contact patch's length L_p: the detection hinges neither on the road, nor on
-``g_p``, nor on how alike the two tracks are (a coherency fixed at model.roads' would read
-tracks more alike than assumed as a stiffer tyre, by 30 % at a tenfold cutoff), nor on how the
-tyre envelops the road (a length held at 0.2 m read a tyre on a point contact at 25 km/h 8 %
-stiffer: :data:`CONTACT_PATCH_LOG_STD`), nor on the sensors' noise: the two white-noise
-densities are fitted as ratios to the specification's (model.sensors.SensorNoise). ``L`` plus
-weak priors on the coherency, the noise and the contact patch (:data:`NUISANCE_PRIOR`) is
-minimised by a trust-region Newton method with the Fisher information as Hessian (Fisher
-scoring) until the Newton decrement is below
+(kPa/m) and the two parameters of the left/right coherency ``gamma(n)`` (:func:`coherence`):
+the detection hinges neither on the road, nor on ``g_p``, nor on how alike the two tracks are
+(a coherency fixed at model.roads' would read tracks more alike than assumed as a stiffer tyre,
+by 30 % at a tenfold cutoff), nor on the sensors' noise: the two white-noise densities are fitted
+as ratios to the specification's (model.sensors.SensorNoise). The contact patch's length is
+held at model.sensors' 0.2 m: fitted in every window it removed a speed-dependent bias (a point
+contact at 25 km/h read the tyre 8 % stiffer) but traded with k_t on a car whose profile is
+misspecified, drifting along that ridge from window to window (README, "Evidence on data the
+detectors were not tuned to"). ``L`` plus weak priors on the
+coherency and the noise (:data:`NUISANCE_PRIOR`) is minimised by a trust-region Newton method
+with the Fisher information as Hessian (Fisher scoring) until the Newton decrement is below
 :data:`NEWTON_DECREMENT_TOL`; dS from central differences of the corner's responses
 (:func:`model.frf.corner_response`, batched over the parameter sets); the covariance of theta is
 ``F^-1`` at the optimum. Modal peaks (frequency, damping ratio, FRF amplitude) of the fitted
@@ -75,8 +75,7 @@ degenerate, ``G(f/v)/v = v^(w-1) G_0 f^-w`` (the waviness is seen without the sp
 slope in frequency), and so are speed and the coherency's scale (gamma is a function of f/v,
 its scale fitted); what tells the speed is the wheelbase delay ``e^{-j 2 pi f L / v}``, through
 the cross-spectrum's phase between the DTPS (the front wheel's own input) and the body's
-acceleration (the front and the delayed rear inputs); the contact patch's filtering, a function
-of ``f L_p / v``, is degenerate with it too, its length being fitted. That
+acceleration (the front and the delayed rear inputs), and the contact patch's filtering. That
 profile likelihood is jagged (the delay's phase wraps every ``v / L`` Hz), with basins a few
 percent wide, hence:
 
@@ -132,7 +131,7 @@ from model.frf import ROAD_INPUTS, corner_response
 from model.modal import BODY_MODES, modes
 from model.parameters import VehicleParameters, scale_parameters
 from model.roads import ISO8608_N0_CPM, KMH_TO_MS
-from model.sensors import CONTACT_PATCH_M, SensorNoise
+from model.sensors import CONTACT_PATCH_M, SensorNoise, envelopment_gain
 
 from .vocabulary import FAULT_PARAMETERS, PARAMETER_NAMES, RATIO_COLUMNS, SPRUNG_MASS_RATIO
 from .windows import MIN_SEGMENTS, MIN_SPEED_KMH, SEGMENT_S, SENSORS, Window
@@ -152,7 +151,6 @@ class Theta(IntEnum):
     COHERENCE_SLOPE = 8
     LOG_ACCELEROMETER_NOISE_RATIO = 9
     LOG_DTPS_NOISE_RATIO = 10
-    LOG_CONTACT_PATCH_M = 11
 
 
 THETA_NAMES = tuple(name.lower() for name in Theta.__members__)
@@ -172,37 +170,18 @@ _SPRUNG_MASS = int(Theta.LOG_SPRUNG_MASS_RATIO)
 
 #: The vehicle's own quantities come first: theta[:N_PHYSICAL] scales the profile.
 N_PHYSICAL = int(Theta.LOG_ROAD_GD_N0_M3)
-#: Prior std of log L_p: a factor 2.1 either way, from a tyre that envelops hardly at all
-#: (0.05 m at two stds) to a long patch (0.9 m). Any smoothing kernel of the tyre acts on the
-#: long waves the fit's band sees as a moving average of the same second moment would
-#: (``sinc(n L_p) ~ 1 - (pi n L_p)^2 / 6``, a rectangle of L_p has ``L_p^2 / 12``): a Hann
-#: kernel 0.1-0.3 m long stands for L_p 0.06-0.19 m, a triangle for 0.07-0.21 m. Held at 0.2 m,
-#: a second simulator's car at 25 km/h (class B, 8 minutes, sensor noise 2.5 times the
-#: specification's) on a point contact read its tyre 8 % stiffer and one enveloping over a
-#: 0.28 m rectangle 6 % softer, the waviness 1.77 and 2.42 for 2, with the DTPS noise fitted 7.6
-#: times the specification's on the point contact to absorb the misfit; fitted, the tyre within
-#: -1.6 to +0.6 % over nine road and sensor conditions there (+3.9 % on tracks of squared
-#: coherence 0.83, whose windows scatter 0.08), the waviness 1.92-1.97 for 2, 2.41 for 2.5, 1.52
-#: for 1.6. At low speed the band reaches the short waves (20 Hz at 25 km/h is n = 2.9 cycles/m,
-#: where sinc(n L_p) falls from 1 to 0.5 as L_p goes from 0 to 0.2 m), so the bias moved with
-#: speed from window to window; at 60 km/h it was within 2 % either way
-#: (``tests/detectors/test_identification.py``, ``tests/detectors/test_second_simulator.py``).
-CONTACT_PATCH_LOG_STD = 0.75
 #: Weak Gaussian priors (mean, std), wide enough to let the data decide and keeping the Fisher
 #: matrix invertible on a window that barely sees a parameter: on the coherency's parameters
 #: (:func:`coherence`) centred on model.roads' default ``exp(-n / 0.1 cpm)`` (eta 0, slope 1;
 #: std 2: gamma at n0 from 0.001 to 0.9992 within one std), and on the log ratios of the
 #: sensors' noise densities to the specification's (std 1.5: a factor 4.5 either way). Noise
 #: held at the specification's read a node 2x noisier on a smooth road at 30 km/h as a tyre
-#: 20 % softer (the extra white noise flattens the wheel-hop peak). And on the log of the
-#: contact patch's length L_p (m) through which the tyre envelops the road, centred on
-#: model.sensors' 0.2 m with :data:`CONTACT_PATCH_LOG_STD`.
+#: 20 % softer (the extra white noise flattens the wheel-hop peak).
 NUISANCE_PRIOR: dict[int, tuple[float, float]] = {
     Theta.COHERENCE_ETA_N0: (0.0, 2.0), Theta.COHERENCE_SLOPE: (1.0, 2.0),
-    Theta.LOG_ACCELEROMETER_NOISE_RATIO: (0.0, 1.5), Theta.LOG_DTPS_NOISE_RATIO: (0.0, 1.5),
-    Theta.LOG_CONTACT_PATCH_M: (float(np.log(CONTACT_PATCH_M)), CONTACT_PATCH_LOG_STD)}
+    Theta.LOG_ACCELEROMETER_NOISE_RATIO: (0.0, 1.5), Theta.LOG_DTPS_NOISE_RATIO: (0.0, 1.5)}
 #: A segment whose score statistic against its window's fit exceeds this is left out and the
-#: window refitted (:func:`segment_scores`): at theta's 12 degrees of freedom (13 where the
+#: window refitted (:func:`segment_scores`): at theta's 11 degrees of freedom (12 where the
 #: speed is fitted too).
 def max_segment_score(n_fitted: int) -> float:
     """The chi^2 quantile of 1e-6 at ``n_fitted`` degrees of freedom, which a segment that
@@ -354,11 +333,12 @@ CORNER_QUANTITIES = ("body_acceleration", "tyre_deflection")
 
 @dataclass(frozen=True)
 class CornerModel:
-    """What the fit assumes about a corner: vehicle profile, position, sensors' noise and nodes."""
+    """What the fit assumes about a corner: vehicle profile, position, sensors, contact patch."""
 
     params: VehicleParameters
     position: str
     noise: SensorNoise = SensorNoise()
+    contact_patch_m: float = CONTACT_PATCH_M
     #: The corner's nodes (windows.SENSORS, in that order): both, or either alone.
     sensors: tuple[str, ...] = SENSORS
 
@@ -393,11 +373,9 @@ def _responses(model: CornerModel, theta_physical: np.ndarray, f_hz: np.ndarray)
 
 @dataclass(frozen=True, eq=False)
 class _RoadTerms:
-    """Per speed quantile q: w_q / v_q (a unit road's PSD in f: G_d(n0) = 1, w = 0, point
-    contact), the wavenumber n = f / v and log(n/n0), the delay."""
+    """Per speed quantile q: a_q(f) = w_q G_q(f)/G_d(n0) (unit road, w = 0), log(n/n0), delay."""
 
-    unit_psd: np.ndarray  #: (n_q, n_f) s/m / n_q
-    n_cpm: np.ndarray  #: (n_q, n_f) n = f / v, cycles/m
+    unit_psd: np.ndarray  #: (n_q, n_f) s/m * sinc^2 / n_q, for G_d(n0) = 1 and w = 0
     log_n: np.ndarray  #: (n_q, n_f) log(n / n0)
     delay: np.ndarray  #: (n_q, n_f) complex e^{-j 2 pi f L / v}
 
@@ -406,20 +384,9 @@ def _road_terms(model: CornerModel, f_hz: np.ndarray, speeds_kmh) -> _RoadTerms:
     """The road's terms at ``f_hz`` (n_f,) for the speed quantiles ``speeds_kmh`` (n_q,)."""
     v = np.asarray(speeds_kmh, float)[:, None] * KMH_TO_MS
     n = f_hz[None, :] / v
-    return _RoadTerms(unit_psd=np.broadcast_to(1.0 / v / v.size, n.shape), n_cpm=n,
-                      log_n=np.log(n / ISO8608_N0_CPM),
+    unit = envelopment_gain(n, model.contact_patch_m) ** 2 / v / v.size
+    return _RoadTerms(unit_psd=unit, log_n=np.log(n / ISO8608_N0_CPM),
                       delay=np.exp(-2j * np.pi * f_hz[None, :] * model.params.wheelbase_m / v))
-
-
-def _road_weights(terms: _RoadTerms, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(a, da/dlog L_p) (n_q, n_f): the road's PSD in f per unit G_d(n0) at theta's waviness
-    and contact patch, ``a_q = unit_psd_q (n/n0)^-w E^2``, ``E = sinc(x)``, ``x = n L_p``
-    (model.sensors.envelopment_gain), and its derivative ``dE^2/dlog L_p = 2 E (cos(pi x) - E)``
-    (``x dE/dx = cos(pi x) - E``)."""
-    x = terms.n_cpm * np.exp(theta[Theta.LOG_CONTACT_PATCH_M])
-    e = np.sinc(x)
-    power_law = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
-    return power_law * e**2, power_law * 2.0 * e * (np.cos(np.pi * x) - e)
 
 
 def coherence(log_n: np.ndarray | float, eta_n0: float, slope: float) -> np.ndarray:
@@ -502,16 +469,14 @@ def _track_products(H: np.ndarray) -> _TrackProducts:
 class _RoadResponse:
     """The corner's response to the road, ``R = G_d D_g sum_q a_q [same_q + gamma_q cross_q] D_g``
     (same_q and cross_q the tracks' outer products at quantile q, :class:`_TrackProducts`), and
-    its parts: a_q = unit_psd_q (n/n0)^-w sinc^2(n L_p) (n_q, n_f) and its derivative in
-    log L_p (``a_patch``), gamma (n_q, n_f), ``scale`` (2, 2) = G_d D_g 1 1^T D_g, the road's
-    ``terms``."""
+    its parts: a_q = unit_psd_q (n/n0)^-w (n_q, n_f), gamma (n_q, n_f), ``scale`` (2, 2) =
+    G_d D_g 1 1^T D_g, the road's ``terms``."""
 
     products: _TrackProducts
     terms: _RoadTerms
     a: np.ndarray
     gamma: np.ndarray
     scale: np.ndarray
-    a_patch: np.ndarray  #: da/dlog L_p (:func:`_road_weights`)
 
     @property
     def R(self) -> np.ndarray:
@@ -522,13 +487,13 @@ class _RoadResponse:
 def _road_response(products: _TrackProducts, terms: _RoadTerms,
                    theta: np.ndarray) -> _RoadResponse:
     """:class:`_RoadResponse` of the response's ``products`` on the road of ``terms`` at theta's
-    road level, waviness, contact patch, coherency and g_p."""
+    road level, waviness, coherency and g_p."""
     g = np.exp(theta[Theta.LOG_DTPS_GAIN_KPA_PER_M])
     Dg = np.array([1.0, -g])
     scale = np.exp(theta[Theta.LOG_ROAD_GD_N0_M3]) * Dg[:, None] * Dg[None, :]
-    a, a_patch = _road_weights(terms, theta)
+    a = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
     gamma = coherence(terms.log_n, theta[Theta.COHERENCE_ETA_N0], theta[Theta.COHERENCE_SLOPE])
-    return _RoadResponse(products, terms, a, gamma, scale, a_patch)
+    return _RoadResponse(products, terms, a, gamma, scale)
 
 
 def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spectra,
@@ -536,8 +501,7 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
     """S (n_f, r, r) and dS/dtheta (n_theta, n_f, r, r) at theta (n_theta,), r the corner's
     channels (model.rows of the two-channel matrix).
 
-    With a_q = unit_psd_q (n/n0)^-w sinc^2(n L_p): dS/dlog G_d = R, dS/dw = R with
-    a_q -> -a_q log(n/n0), dS/dlog L_p = R with a_q -> da_q/dlog L_p (:func:`_road_weights`),
+    With a_q = unit_psd_q (n/n0)^-w: dS/dlog G_d = R, dS/dw = R with a_q -> -a_q log(n/n0),
     dS/dlog g_p = P R + R P (P = diag(0, 1)), dS/dlog noise ratio = 2 n^2 on its channel,
     dS/deta_n0 = -sum_q a_q gamma e^eta cross_q
     and dS/d slope the same times log(n/n0); the physical ones by central differences.
@@ -567,8 +531,6 @@ def _spectra_and_derivatives(model: CornerModel, theta: np.ndarray, spectra: Spe
                                                theta[Theta.COHERENCE_SLOPE])
     dS[Theta.COHERENCE_ETA_N0] = at_theta.weighted(None, d_gamma, terms.delay) * scale
     dS[Theta.COHERENCE_SLOPE] = at_theta.weighted(None, d_gamma * terms.log_n, terms.delay) * scale
-    dS[Theta.LOG_CONTACT_PATCH_M] = at_theta.weighted(road.a_patch, road.a_patch * gamma,
-                                                      terms.delay) * scale
     for k, channel in ((Theta.LOG_ACCELEROMETER_NOISE_RATIO, 0), (Theta.LOG_DTPS_NOISE_RATIO, 1)):
         dS[k] = 0.0
         dS[k, :, channel, channel] = 2.0 * noise[channel]
@@ -751,8 +713,6 @@ class CornerIdentification:
     waviness: Estimate | None = None
     dtps_gain_kpa_per_mm: Estimate | None = None
     track_coherence_n0: Estimate | None = None  #: left/right coherency at n0 = 0.1 cycles/m
-    #: The length of road the tyre envelops (L_p, m; None in results stored before it was fitted).
-    contact_patch_m: Estimate | None = None
     body: Peak | None = None
     wheel_hop: Peak | None = None
     neg_log_likelihood: float | None = None
@@ -808,44 +768,19 @@ class CornerIdentification:
     def from_dict(cls, d: dict) -> CornerIdentification:
         d = dict(d)
         for k in (*RATIO_COLUMNS, SPRUNG_MASS_RATIO, "road_gd_n0_m3", "waviness",
-                  "dtps_gain_kpa_per_mm", "track_coherence_n0", "contact_patch_m", "speed_kmh"):
+                  "dtps_gain_kpa_per_mm", "track_coherence_n0", "speed_kmh"):
             if d.get(k) is not None:
                 d[k] = Estimate(**d[k])
         for k in ("body", "wheel_hop"):
             if d.get(k) is not None:
                 d[k] = Peak(**{q: Estimate(**e) for q, e in d[k].items()})
-        stored = len(d["theta"]) if d.get("theta") is not None else len(Theta)
         for k in ("theta", "fit_theta"):
             if d.get(k) is not None:
-                d[k] = tuple(d[k]) + _stored_without(len(Theta) - len(d[k]))
+                d[k] = tuple(d[k])
         for k in ("covariance", "segment_covariance"):
             if d.get(k) is not None:
                 d[k] = tuple(tuple(r) for r in d[k])
-        if d.get("covariance") is not None and len(d["covariance"]) == stored < len(Theta):
-            d["covariance"] = _held_covariance(d["covariance"])
         return cls(**d)
-
-
-#: What a result stored before theta had its last entries held them at (the contact patch at
-#: model.sensors' length): a stored theta lacking them is read with these appended.
-_HELD_BEFORE_FITTED = (float(np.log(CONTACT_PATCH_M)),)
-
-
-def _stored_without(missing: int) -> tuple[float, ...]:
-    """The last ``missing`` entries of :data:`_HELD_BEFORE_FITTED`: none for a current theta,
-    or for one shorter than any version that held only those (stored before version 4, read
-    as stored)."""
-    held = len(_HELD_BEFORE_FITTED)
-    return _HELD_BEFORE_FITTED[held - missing:] if 0 < missing <= held else ()
-
-
-def _held_covariance(cov: tuple[tuple[float, ...], ...]) -> tuple[tuple[float, ...], ...]:
-    """A stored covariance lacking theta's last entries (:data:`_HELD_BEFORE_FITTED`), with
-    them held: uncorrelated, variance HELD_STD^2."""
-    full = np.diag(np.full(len(Theta), HELD_STD**2))
-    n = len(cov)
-    full[:n, :n] = cov
-    return tuple(tuple(map(float, r)) for r in full)
 
 
 @dataclass(frozen=True, eq=False)
@@ -898,7 +833,7 @@ def _initial_theta(model: CornerModel, spectra: Spectra, terms: _RoadTerms,
     theta = _start_theta(start)
     if products is None:
         products = _track_products(_responses(model, theta[None, :N_PHYSICAL], spectra.f_hz)[0])
-    a, _ = _road_weights(terms, theta)
+    a = terms.unit_psd * np.exp(-theta[Theta.WAVINESS] * terms.log_n)
     gamma = coherence(terms.log_n, theta[Theta.COHERENCE_ETA_N0], theta[Theta.COHERENCE_SLOPE])
     unit = np.real(np.diagonal(products.weighted(a, a * gamma, terms.delay),
                                axis1=-2, axis2=-1))[:, model.rows]  # (n_f, r)
@@ -936,14 +871,10 @@ def speed_profile(model: CornerModel, spectra: Spectra, reference: np.ndarray,
 
 def _moved(reference: np.ndarray, reference_kmh: float, speed_kmh: float) -> np.ndarray:
     """theta (len(Theta),) of a fit at ``reference_kmh`` with the coherency's scale moved to
-    ``speed_kmh``: ``eta_n0 + slope log(v / v_ref)`` keeps gamma the same function of frequency;
-    and the contact patch at its prior's centre: its filter is a function of ``f L_p / v``, so a
-    reference fitted at the wrong speed soaks the speed's error into L_p (0.44 m for a car at
-    25 km/h fitted at 50), and held there it made the coarse search find 50 km/h again."""
+    ``speed_kmh``: ``eta_n0 + slope log(v / v_ref)`` keeps gamma the same function of frequency."""
     theta = np.array(reference[:LOG_SPEED])
     theta[Theta.COHERENCE_ETA_N0] += (theta[Theta.COHERENCE_SLOPE]
                                       * np.log(speed_kmh / reference_kmh))
-    theta[Theta.LOG_CONTACT_PATCH_M] = NUISANCE_PRIOR[Theta.LOG_CONTACT_PATCH_M][0]
     return theta
 
 
@@ -1096,7 +1027,6 @@ def _identification(base: _WindowFields, speed_kmh: float | None, theta: np.ndar
         waviness=Estimate.normal(theta[Theta.WAVINESS], sd[Theta.WAVINESS]),
         dtps_gain_kpa_per_mm=Estimate(*(1e-3 * x for x in dataclasses.astuple(g_p))),
         track_coherence_n0=coherence_at_n0(eta),
-        contact_patch_m=ratio(Theta.LOG_CONTACT_PATCH_M),
         body=peaks["body"], wheel_hop=peaks["wheel_hop"], neg_log_likelihood=nll,
         iterations=iterations,
         fit_theta=None if fit_theta is None else tuple(map(float, fit_theta)), **base)

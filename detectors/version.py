@@ -1,3 +1,3 @@
 """The detectors' method version, stored with every result (bump it when results change)."""
 
-DETECTOR_VERSION = "envelopment-10"
+DETECTOR_VERSION = "segment-scatter-9"

@@ -40,7 +40,7 @@ from model.parameters import (
     VehicleParameters,
     load_profile,
 )
-from model.sensors import CONTACT_PATCH_M, Phase, RoadSegment, simulate_drive
+from model.sensors import Phase, RoadSegment, simulate_drive
 from tests.support import second_sim as ss
 from tests.support.second_sim_stream import to_sensor_stream
 
@@ -180,28 +180,29 @@ def test_the_pooled_std_falls_as_one_over_the_root_of_the_windows():
 
 
 def test_held_sensitivity_is_the_shift_of_the_fit_itself():
-    """The first-order shift F^-1 G of the fitted ratios when a held parameter is 0.2 % off
-    equals the shift fit_corner finds on the exact spectrum of such a car (the fit's own
-    optimiser, the misspecified model), within 10 % of each ratio's shift or 5 % of the largest.
-    It is a linearisation: the fit's nuisance parameters bend it, most the contact patch's
-    length, which 60 km/h barely sees and which moves by 5 to 20 times the held parameter's log
-    change (at 1 % off the rear tyre the m_s ratio's shift is 1.35 times the linear one; at
-    5 % the noise levels bend it too)."""
+    """The first-order shift F^-1 G of the fitted ratios when a held parameter is 1 % off equals
+    the shift fit_corner finds on the exact spectrum of such a car (the fit's own optimiser,
+    the misspecified model), within 10 % of each ratio's shift or 5 % of the largest. It is a
+    linearisation: at 5 % the fit's nuisance parameters (noise levels) bend it, the m_s ratio's
+    shift then 1.5 times the linear one."""
     reference = load_profile(PROFILE)
-    theta = _nominal_theta()
-    off = 1.002  # the held parameter's factor
+    theta = np.zeros(len(Theta))
+    theta[Theta.LOG_ROAD_GD_N0_M3] = np.log(64e-6)
+    theta[Theta.WAVINESS] = 2.0
+    theta[Theta.LOG_DTPS_GAIN_KPA_PER_M] = np.log(300.0)
+    theta[Theta.COHERENCE_SLOPE] = 1.0
     f_hz = np.arange(BAND_HZ[0], BAND_HZ[1] + 1e-9, 0.25)
     held = ("m_u1", "l1", "k_t3")
     sensitivity = held_sensitivity(CornerModel(reference, "front_left"), theta, 60.0, held,
                                    dof=1e4)
     for j, name in enumerate(held):
-        truth = load_profile(PROFILE, {name: off * _attribute(reference, name)})
+        truth = load_profile(PROFILE, {name: 1.01 * _attribute(reference, name)})
         spectra = Spectra(f_hz=f_hz, S_hat=np.empty(0), dof=1e4, speeds_kmh=np.array([60.0]),
                           duration_s=0.0, S_segments=np.empty(0))
         S = model_spectrum(CornerModel(truth, "front_left"), theta, spectra)
         spectra = dataclasses.replace(spectra, S_hat=S, S_segments=S[None])
         fit = fit_corner(CornerModel(reference, "front_left"), spectra, theta)
-        expected = sensitivity[:, j] * math.log(off)
+        expected = sensitivity[:, j] * math.log(1.01)
         np.testing.assert_allclose(fit.theta[:4], expected, rtol=0.1,
                                    atol=0.05 * np.abs(expected).max(), err_msg=name)
 
@@ -237,11 +238,10 @@ def test_too_few_windows_are_refused_naming_them():
 
 def test_a_fitted_value_outside_the_class_range_is_flagged():
     """A tyre whose stiffness is 55 % below the profile's over the span is fitted as this car's
-    tyre, and flagged as outside what the class allows; at 35 % below it is not: the class's
-    spread and the held parameters' allowance (18 % on k_t) cover it (40 % below is the edge:
-    its interval's top lies within 1 % of the range's bottom)."""
+    tyre, and flagged as outside what the class allows; at 40 % below it is not: the class's
+    spread and the held parameters' allowance (18 % on k_t) cover it."""
     reference = load_profile(PROFILE)
-    results = _synthetic_results(reference, MIN_WINDOWS, log_tyre=math.log(0.65))
+    results = _synthetic_results(reference, MIN_WINDOWS, log_tyre=math.log(0.6))
     assert not calibrate(results, reference, prior_ranges(PROFILE)).parameters["k_t1"].outside_prior
     results = _synthetic_results(reference, MIN_WINDOWS, log_tyre=math.log(0.45))
     cal = calibrate(results, reference, prior_ranges(PROFILE))
@@ -249,24 +249,16 @@ def test_a_fitted_value_outside_the_class_range_is_flagged():
     assert not cal.parameters["c_1"].outside_prior
 
 
-def _nominal_theta() -> np.ndarray:
-    """theta of the profile's car on a class-C road (64e-6 m^3, w = 2), g_p 0.3 kPa/mm, tracks
-    of model.roads' coherency, the specification's noise and model.sensors' contact patch."""
-    theta = np.zeros(len(Theta))
-    theta[Theta.LOG_ROAD_GD_N0_M3] = np.log(64e-6)
-    theta[Theta.WAVINESS] = 2.0
-    theta[Theta.LOG_DTPS_GAIN_KPA_PER_M] = np.log(300.0)
-    theta[Theta.COHERENCE_SLOPE] = 1.0
-    theta[Theta.LOG_CONTACT_PATCH_M] = np.log(CONTACT_PATCH_M)
-    return theta
-
-
 def _synthetic_results(reference: VehicleParameters, n: int, log_tyre: float = 0.0):
     """n usable front-left identifications scattered about theta (k_t at ``log_tyre``)."""
     from detectors.identification import CornerIdentification
     rng = np.random.default_rng(3)
-    theta0 = _nominal_theta()
+    theta0 = np.zeros(len(Theta))
     theta0[Theta.LOG_TYRE_STIFFNESS_RATIO] = log_tyre
+    theta0[Theta.LOG_ROAD_GD_N0_M3] = np.log(64e-6)
+    theta0[Theta.WAVINESS] = 2.0
+    theta0[Theta.LOG_DTPS_GAIN_KPA_PER_M] = np.log(300.0)
+    theta0[Theta.COHERENCE_SLOPE] = 1.0
     cov = np.diag(np.full(len(Theta), 0.03**2))
     return [CornerIdentification(position="front_left", start_s=30.0 * k, end_s=30.0 * (k + 1),
                                  usable=True, reason="ok", mean_speed_kmh=60.0,

@@ -150,14 +150,12 @@ def test_the_model_spectrum_is_the_fits(window, speed_fitted):
 
 
 def test_the_nuisance_parameters_derivatives_are_the_spectrums(window):
-    """dS/dtheta_k of the road level, waviness, DTPS gain, coherency, noise ratios and contact
-    patch (analytic in the fit) against central differences of model_spectrum at a window's fit,
-    with the patch at 0.3 m so that sinc(n L_p) bends within the band: to 1e-6 of each
-    derivative's largest entry (a step of 1e-5 leaves a truncation of about 1e-10 and round-off
-    of about 1e-11 relative)."""
+    """dS/dtheta_k of the road level, waviness, DTPS gain, coherency and noise ratios (analytic
+    in the fit) against central differences of model_spectrum at a window's fit: to 1e-6 of
+    each derivative's largest entry (a step of 1e-5 leaves a truncation of about 1e-10 and
+    round-off of about 1e-11 relative)."""
     spectra = _spectra(window, window.segment_starts)
     theta = np.array(identify_corner(window, ZAFIRA_2001, "front_left").theta)
-    theta[Theta.LOG_CONTACT_PATCH_M] = np.log(0.3)
     terms = _road_terms(MODEL, spectra.f_hz, spectra.speeds_kmh)
     _, dS = _spectra_and_derivatives(MODEL, theta, spectra, terms)
     step = 1e-5

@@ -12,7 +12,6 @@ import pytest
 import scipy.signal
 
 from detectors.identification import (
-    HELD_STD,
     MAX_SEGMENT_SCORE,
     CornerIdentification,
     CornerModel,
@@ -153,28 +152,6 @@ def test_result_round_trips_through_json(class_c):
     assert back == f
 
 
-def test_a_result_stored_before_the_contact_patch_was_fitted_reads_it_held(class_c):
-    """A stored result whose theta and covariance end before the contact patch's entry (detector
-    versions 4 to 9, which held it at model.sensors' 0.2 m) reads with the patch appended at
-    0.2 m, uncorrelated, held (std HELD_STD), so that it warm-starts a fit and is pooled with
-    current results; its other entries are as stored."""
-    f = next(r for r in class_c if r.usable)
-    d = json.loads(json.dumps(f.to_dict()))
-    patch = Theta.LOG_CONTACT_PATCH_M
-    d["theta"] = d["theta"][:patch]
-    d["fit_theta"] = d["theta"]
-    d["covariance"] = [row[:patch] for row in d["covariance"][:patch]]
-    old = CornerIdentification.from_dict(d)
-    assert old.theta[patch] == pytest.approx(np.log(0.2), abs=1e-15)
-    assert old.theta[:patch] == f.theta[:patch] and old.fit_theta == old.theta
-    assert old.segment_covariance == f.segment_covariance  # the monitored vector's, as stored
-    cov = np.array(old.covariance)
-    assert cov[patch, patch] == pytest.approx(HELD_STD**2)
-    assert not cov[patch, :patch].any() and not cov[:patch, patch].any()
-    np.testing.assert_array_equal(cov[:patch, :patch], np.array(f.covariance)[:patch, :patch])
-    assert old.warm_theta.size == len(Theta)
-
-
 def test_spectra_of_all_segments_are_welchs_and_their_dof_welchs_formula():
     """Second method: the mean of the segments' periodograms is scipy's Welch estimate (Hann,
     50 % overlap) when every segment is used; segments_dof gives Welch's K_eff for contiguous
@@ -211,29 +188,6 @@ def test_tracks_more_or_less_alike_than_assumed_do_not_bias_the_ratios(cutoff_cp
     assert np.all(np.abs(th.mean(axis=0)) < 3 * se + 0.015)
 
 
-@pytest.mark.parametrize("contact_patch_m", [0.08, 0.4])
-def test_a_tyre_enveloping_more_or_less_road_than_assumed_does_not_bias_the_ratios(
-        contact_patch_m):
-    """The contact patch's length is fitted: a tyre enveloping 0.08 m or 0.4 m of road
-    (model.sensors' default 0.2 m) at 25 km/h, where the band's top reaches 2.9 cycles/m and
-    sinc^2(n L_p) falls to 0.84 or 0.02 there, leaves every ratio unbiased (mean of 10 windows
-    within 3 standard errors plus the 1.5 % of the test above), and the fitted length is the
-    simulated one within two of a window's stated stds: 0.3 in log at 0.08 m, where a short
-    patch barely filters the band and its prior (a factor 2.1 at one std about 0.2 m) pulls the
-    estimate up by about half of one, 0.003 at 0.4 m, whose first zero (2.5 cycles/m) is in
-    the band."""
-    s = simulate_drive(ZAFIRA_2001, 300.0, 25.0, rate_hz=200.0, seed=5,
-                       roads=[RoadSegment(0.0, "C", 2.0, 8)], contact_patch_m=contact_patch_m)
-    fits = [identify_corner(w, ZAFIRA_2001, "front_left") for w in analysis_windows(s)]
-    assert all(f.usable for f in fits)
-    th = np.array([f.theta for f in fits])
-    se = th.std(axis=0, ddof=1) / np.sqrt(len(th))
-    assert np.all(np.abs(th[:, :3].mean(axis=0)) < 3 * se[:3] + 0.015)
-    patch = Theta.LOG_CONTACT_PATCH_M
-    stated = np.median([np.sqrt(f.covariance[patch][patch]) for f in fits])
-    assert abs(th[:, patch].mean() - np.log(contact_patch_m)) < 2 * stated
-
-
 def _corner_fit(window, starts=None):
     spectra = measured_spectra(np.stack([window.acceleration_ms2["front_left"],
                                          window.pressure_kpa["front_left"]]), window.rate_hz,
@@ -255,8 +209,8 @@ def model_windows():
 
 def test_segment_scores_are_chi2_sized_on_data_that_follow_the_model(model_windows):
     """Rao's score statistic of a segment that follows the fitted model is about chi^2 with one
-    degree of freedom per parameter the data determine (at most len(Theta) = 12; the priors
-    shrink the weakly seen ones): its mean lies between 2 and 12 and no segment of 8 windows
+    degree of freedom per parameter the data determine (at most len(Theta) = 11; the priors
+    shrink the weakly seen ones): its mean lies between 2 and 11 and no segment of 8 windows
     (48) comes near the 1e-6 quantile that leaves a segment out."""
     scores = np.concatenate([_corner_fit(w).segment_scores for w in model_windows])
     assert scores.size >= 40

@@ -85,37 +85,3 @@ def test_a_worn_damper_is_found_and_told_from_the_tyre(drives):
     opened = _opened(analysis)
     assert [(f.kind, f.position) for f in opened] == [("damper_wear", "front_left")]
     assert _driving_min(truth, onset, opened[0].detected_at_s) <= 5.0
-
-
-@pytest.fixture(scope="module")
-def envelopments():
-    """The tyre's estimates over 6 minutes at 25 km/h on a point contact and on a 0.28 m
-    rectangle, the same road and car otherwise (class B, waviness 2, independent tracks)."""
-    road = ss.RoadConfig(segments=(ss.RoadSegment(iso_class="B", waviness=2.0),))
-    kernels = {"point": None, "rectangle 0.28 m": ss.Envelopment("rectangular", 0.28)}
-    vehicles = [ss.VehicleConfig(seed=7, speed=ss.SpeedProfile.constant(25.0),
-                                 road=dataclasses.replace(road, envelopment=kernel))
-                for kernel in kernels.values()]
-    chunks = list(ss.simulate_batch(vehicles, 360.0, chunk_s=60.0))
-    out = {}
-    for i, name in enumerate(kernels):
-        analysis = analyse_stream(to_sensor_stream([c.vehicles[i] for c in chunks]), ZAFIRA_2001,
-                                  ride=False)
-        out[name] = np.array([r.log_ratio("tyre_stiffness") for res in analysis.results
-                              for r in res.values() if r.usable])
-    return out
-
-
-@pytest.mark.slow
-def test_how_the_tyre_envelops_the_road_leaves_its_stiffness(envelopments):
-    """The envelopment is the second simulator's own (its kernels, not the fit's sinc) and the
-    fit's contact patch is fitted: on a point contact and on a 0.28 m rectangle the tyre's mean
-    log ratio over 12 windows lies within 3 standard errors plus the Whittle estimator's 1.5 %
-    (tests/detectors/test_identification.py) of the truth, 0, and the two means within 0.04 of
-    each other (three standard errors of a difference at the windows' scatter, 0.033). With
-    the patch held at 0.2 m they were +0.087 and +0.032 (scatter 0.043 on the point contact)."""
-    assert all(x.shape[0] >= 10 for x in envelopments.values())
-    means = {name: float(x[:, 0].mean()) for name, x in envelopments.items()}
-    for name, x in envelopments.items():
-        assert abs(means[name]) < 3 * x[:, 0].std(ddof=1) / np.sqrt(x.shape[0]) + 0.015
-    assert abs(means["point"] - means["rectangle 0.28 m"]) < 0.04
