@@ -440,8 +440,10 @@ def delay_speeds(stream, reference: VehicleParameters, noise: SensorNoise = Sens
     out: list[tuple[float, Estimate]] = []
     for window in reversed(analysis_windows(stream, noise=noise)):
         for position in window.positions if window.usable else ():
+            if len(out) == limit:  # each fit costs two: none past the limit
+                return out[::-1]
             found = delay_speed(window, reference, position, noise)
-            if found is not None and len(out) < limit:
+            if found is not None:
                 out.append(found)
     return out[::-1]
 

@@ -32,7 +32,7 @@ seen by piezoelectric sensors and are not modelled).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import fft
@@ -126,6 +126,14 @@ class SensorStream:
         """Corners with an accelerometer or a tyre-pressure channel, in CORNERS order."""
         have = {c.position for c in self.channels}
         return tuple(p for p in CORNERS if p in have)
+
+    def part(self, from_s: float, to_s: float) -> SensorStream:
+        """The stream's samples from ``from_s`` to ``to_s`` after its start (s), every channel
+        cut at the same times; its start moved to ``start_s + from_s``."""
+        return replace(self, start_s=self.start_s + from_s, channels=tuple(
+            replace(c, samples=c.samples[round(from_s * c.sample_rate_hz):
+                                         round(to_s * c.sample_rate_hz)])
+            for c in self.channels))
 
 
 def envelopment_gain(n_cpm, contact_patch_m: float = CONTACT_PATCH_M) -> np.ndarray:

@@ -117,14 +117,14 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
     # the second method: the pipeline and the calibration in process on the same samples
     reference = load_profile(PROFILE)
     pure = calibrate([r["front_left"] for r in analyse_stream(
-        _part(drive, HEALTHY_MIN), reference, ride=False).results], reference,
+        drive.part(0.0, 60 * HEALTHY_MIN), reference, ride=False).results], reference,
         prior_ranges(PROFILE))
     assert stored["windows"] == pure.windows >= 20
     # the wheelbase the rear wheels' delay shows, against the same fits in process
     wheelbase, truth = stored["wheelbase"], car.l1 + car.l2
     assert wheelbase["ci_low_m"] <= truth <= wheelbase["ci_high_m"]
     assert wheelbase["reference_m"] == pytest.approx(reference.l1 + reference.l2)
-    in_process = wheelbase_from_speeds(delay_speeds(_part(drive, HEALTHY_MIN), reference),
+    in_process = wheelbase_from_speeds(delay_speeds(drive.part(0.0, 60 * HEALTHY_MIN), reference),
                                        reference, prior_ranges(PROFILE))
     # the service reads each window alone: its decimation's edges are not the whole drive's
     assert wheelbase["value_m"] == pytest.approx(in_process.value_m, rel=1e-3)
@@ -238,10 +238,6 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
     assert [c["version"] for c in _get(client, "/calibrations")["items"]] == [3, 2, 1]
 
 
-def _part(stream: SensorStream, to_min: float) -> SensorStream:
-    return dataclasses.replace(stream, channels=tuple(
-        dataclasses.replace(c, samples=c.samples[:round(to_min * 60 * c.sample_rate_hz)])
-        for c in stream.channels))
 
 
 

@@ -279,11 +279,11 @@ def test_rereferencing_leaves_every_decision_as_it_was():
     phases = (Phase(0.0), Phase(900.0, Faults(tyre_pressure_drop_pct={"front_left": 35.0})))
     stream = simulate_drive(car, 1200.0, 70.0, roads=(RoadSegment(0.0, "C", 2.0, 11),),
                             phases=phases, rate_hz=500.0, seed=11)
-    first = analyse_stream(_part(stream, 0.0, 840.0), reference, ride=False)
+    first = analyse_stream(stream.part(0.0, 840.0), reference, ride=False)
     assert first.state.baseline.ready
     cal = calibrate([r["front_left"] for r in first.results], reference, prior_ranges(PROFILE))
     calibrated = cal.apply(reference)
-    rest = _part(stream, 840.0, 1200.0)
+    rest = stream.part(840.0, 1200.0)
     plain = analyse_stream(rest, reference, first.state, first.warm_start, ride=False)
     moved = rereference(first.state, cal.shifts())
     for key, chain in first.state.chains.items():  # every deviation from the baseline kept
@@ -324,14 +324,6 @@ def _numbers(tree) -> list[float]:
     if isinstance(tree, list | tuple):
         return [x for v in tree for x in _numbers(v)]
     return [float(tree)] if isinstance(tree, int | float) and not isinstance(tree, bool) else []
-
-
-def _part(stream, start_s: float, end_s: float):
-    """The stream's data from start_s to end_s (data time)."""
-    chans = tuple(dataclasses.replace(c, samples=c.samples[round(start_s * c.sample_rate_hz):
-                                                           round(end_s * c.sample_rate_hz)])
-                  for c in stream.channels)
-    return dataclasses.replace(stream, start_s=stream.start_s + start_s, channels=chans)
 
 
 def test_calibrations_apply_per_corner_and_scalar():

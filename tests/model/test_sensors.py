@@ -111,3 +111,14 @@ def test_phases_after_the_end_of_the_drive_change_nothing():
                                   Phase(35.0, Faults(tyre_pressure_drop_pct={"front_left": 30.0}))])
     for a, b in zip(plain.channels, late.channels):
         np.testing.assert_array_equal(a.samples, b.samples)
+
+
+def test_a_part_of_a_stream_cuts_every_channel_at_the_same_times():
+    """SensorStream.part: each channel's samples from the same offsets at its own rate, the start
+    moved by the first offset; two parts end to end give the whole back."""
+    s = simulate_drive(ZAFIRA_2001, 20.0, 50.0, rate_hz=200.0)
+    head, tail = s.part(0.0, 7.5), s.part(7.5, 20.0)
+    assert (head.start_s, tail.start_s) == (s.start_s, s.start_s + 7.5)
+    for whole, a, b in zip(s.channels, head.channels, tail.channels, strict=True):
+        assert a.duration_s == pytest.approx(7.5) and b.duration_s == pytest.approx(12.5)
+        np.testing.assert_array_equal(np.concatenate([a.samples, b.samples]), whole.samples)

@@ -30,7 +30,6 @@ driving minutes to detection, median size error (points), false alarms. Seeds fr
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import sys
@@ -82,10 +81,7 @@ def _with_data_wheelbase(stream, reference, onset_s: float):
     """The reference with the wheelbase its drive shows before the onset, or as it is."""
     from detectors.calibration import delay_speeds, prior_ranges, wheelbase_from_speeds
     from model.parameters import load_profile
-    before = dataclasses.replace(stream, channels=tuple(
-        dataclasses.replace(c, samples=c.samples[:round((onset_s - stream.start_s)
-                                                         * c.sample_rate_hz)])
-        for c in stream.channels))
+    before = stream.part(0.0, onset_s - stream.start_s)
     found = wheelbase_from_speeds(delay_speeds(before, reference), reference,
                                   prior_ranges(PROFILE))
     return reference if found is None else load_profile(PROFILE, found.overrides(reference))
