@@ -110,19 +110,39 @@ def test_a_body_is_read_only_after_its_credential_and_within_its_route_limit(ser
             status, _, body = _answer_then_close(sock)
             assert status == 413, (path, body)
             assert json.loads(body)["error"]["code"] == "payload_too_large"
-        with _connect(base) as sock:
-            sock.sendall(_head(method, path, {"Content-Type": "application/json",
-                                              "Transfer-Encoding": "chunked",
-                                              **_credential(path, device_token)}))
-            chunk = b"[" + b"0," * 8191
-            for _ in range(limit // len(chunk) + 1):
-                # stop once the answer is in: a byte sent to a socket the server closed makes
-                # its kernel reset the connection, and ours then drops the answer unread
-                if select.select([sock], [], [], 0)[0]:
-                    break
-                sock.sendall(b"%x\r\n%s\r\n" % (len(chunk), chunk))
-            status, _, body = _answer_then_close(sock)  # no terminating chunk was sent
-            assert status == 413, (path, body)
+        status, body = _chunked_past_the_limit(base, method, path, limit,
+                                               _credential(path, device_token))
+        assert status == 413, (path, body)
+
+
+def _chunked_past_the_limit(base: str, method: str, path: str, limit: int,
+                            credential: dict[str, str], attempts: int = 3) -> tuple[int, bytes]:
+    """(status, body) of a chunked body sent past ``limit`` without its end. The sender stops
+    once the answer is in, but a chunk already on its way when the server closes makes the
+    server's kernel reset the connection, and ours then drops the answer unread: that race
+    (seen once in a CI run, ConnectionResetError) is the client's, so such an attempt is made
+    again, up to ``attempts`` times."""
+    for _ in range(attempts - 1):
+        try:
+            return _chunked_once(base, method, path, limit, credential)
+        except ConnectionResetError:
+            pass
+    return _chunked_once(base, method, path, limit, credential)
+
+
+def _chunked_once(base: str, method: str, path: str, limit: int,
+                  credential: dict[str, str]) -> tuple[int, bytes]:
+    """One attempt of :func:`_chunked_past_the_limit`."""
+    chunk = b"[" + b"0," * 8191
+    with _connect(base) as sock:
+        sock.sendall(_head(method, path, {"Content-Type": "application/json",
+                                          "Transfer-Encoding": "chunked", **credential}))
+        for _ in range(limit // len(chunk) + 1):
+            if select.select([sock], [], [], 0)[0]:  # stop once the answer is in
+                break
+            sock.sendall(b"%x\r\n%s\r\n" % (len(chunk), chunk))
+        status, _, body = _answer_then_close(sock)  # no terminating chunk was sent
+        return status, body
 
 
 @pytest.mark.slow
