@@ -1,14 +1,25 @@
 """A vehicle's healthy baseline, learned from its first 10 minutes of moving data.
 
-After registration or a reset the baseline is ``learning``: each usable window (the vehicle
-moving, above 12 km/h for the identification) adds per corner its monitored quantities
-``v_i`` (log ratios of k_t, c and k, and the DTPS gain relative to the tyre, u:
-detectors.identification.MONITORED) with their covariance ``C_i``, and its seconds of moving
-data (speed above 5 km/h) to ``progress_s``. Once ``progress_s`` reaches ``BASELINE_MOVING_S``
-= 600 s the baseline is ``ready`` and frozen. First u's level (below) gives the corner's
-:class:`GainPrior`, ``u ~ N(m_u, std^2 + tau^2 + GAIN_DRIFT^2)``; every window, the baseline's
-own and every later one, is conditioned on it (identification.conditioned), which sharpens
-k_t two to four times. Then per corner and parameter, on the conditioned ``x_i, sigma_i``:
+After registration or a reset the baseline is ``learning``: every window adds its seconds of
+moving data (speed above 5 km/h) to ``progress_s``, and each usable one (the vehicle moving,
+above 12 km/h for the identification) adds per corner its monitored quantities ``v_i`` (log
+ratios of k_t, c and k, and the DTPS gain relative to the tyre, u:
+detectors.identification.MONITORED) with their covariance ``C_i``. Once ``progress_s`` reaches
+``BASELINE_MOVING_S`` = 600 s, the contract's "first 10 minutes of data with the vehicle
+moving", the baseline is ``ready`` and frozen, provided it holds at least
+``BASELINE_MIN_WINDOWS`` = 10 usable windows (else it learns on until it does). Why every
+window's moving time counts, not only the usable windows': in stop-and-go driving a third of
+the windows are refused (standstill, too slow, transient), and counting only the usable ones
+stretched the second simulator's urban baselines (tests/support) to 11-13.5 minutes of
+driving, past a fault's onset at 11 in 14 of 16 development drives, so that the baseline
+learned part of the fault (the trimming drops some of its windows, not all) and the decisions
+started after it. The floor of 10 windows (half of 10 minutes') keeps the centre's std within
+sqrt(2) of a full baseline's where the car crawled through its first 10 minutes.
+
+First u's level (below) gives the corner's :class:`GainPrior`, ``u ~ N(m_u, std^2 + tau^2 +
+GAIN_DRIFT^2)``; every window, the baseline's own and every later one, is conditioned on it
+(identification.conditioned), which sharpens k_t two to four times. Then per corner and
+parameter, on the conditioned ``x_i, sigma_i``:
 
 * outliers dropped: ``|x_i - median| > 4 * 1.4826 * MAD`` (a window the model could not fit);
 * between-window scatter beyond the stated stds (DerSimonian-Laird):
@@ -44,10 +55,11 @@ The body and wheel-hop peaks (frequency, damping ratio) are kept as medians, for
 **Relearning a corner** (:func:`relearn`, after maintenance: a tyre inflated or replaced, a
 damper or spring replaced) while the rest stays monitored: the corner's samples start afresh
 from data time ``from_s`` on, its u prior is withdrawn (its windows are identified
-unconditioned, as while learning), and once it has ``BASELINE_MOVING_S`` of moving data of
-its own the relearned parameters' levels, u and the peaks are computed from the new samples as
-above; the parameters not relearned keep their levels (a worn damper is not learned as
-healthy because its tyre was pumped up).
+unconditioned, as while learning), and once it has ``BASELINE_MOVING_S`` of moving data of its
+own holding ``BASELINE_MIN_WINDOWS`` usable windows at the corner, the relearned parameters'
+levels, u and the peaks are computed from the new samples as above; the parameters not
+relearned keep their levels (a worn damper is not learned as healthy because its tyre was
+pumped up).
 """
 
 from __future__ import annotations
@@ -63,6 +75,8 @@ from .vocabulary import PARAMETER_NAMES, PEAK_QUANTITIES, PEAKS, peak_column
 
 #: Moving data that makes a baseline, s (gateway protocol: 10 minutes).
 BASELINE_MOVING_S = 600.0
+#: Fewest usable windows a baseline (or a corner relearning) is made from (module docstring).
+BASELINE_MIN_WINDOWS = 10
 #: Index of u in the monitored vector.
 _GAIN = MONITORED.index("dtps_gain_to_tyre")
 
@@ -295,23 +309,23 @@ def _medians(peak_samples: Mapping[str, tuple[float, ...]]) -> dict[str, float]:
     return {name: float(np.median(v)) for name, v in peak_samples.items()}
 
 
-def _update_relearning(baseline: Baseline, usable: Mapping[str, CornerIdentification],
+def _update_relearning(baseline: Baseline, results: Mapping[str, CornerIdentification],
                        moving_s: float) -> Baseline:
-    """One window through the corners relearning: their samples from ``from_s`` on, and the
-    new levels once a corner has learned enough."""
-    taken = {p: r for p, r in usable.items()
+    """One window through the corners relearning: its moving seconds and, where usable, its
+    samples from ``from_s`` on, and the new levels once a corner has learned enough."""
+    taken = {p: r for p, r in results.items()
              if p in baseline.relearning and r.start_s >= baseline.relearning[p].from_s}
     if not taken:
         return baseline
-    samples, peak_samples = _add_samples(baseline, taken)
+    samples, peak_samples = _add_samples(baseline, {p: r for p, r in taken.items() if r.usable})
     relearning, levels = dict(baseline.relearning), dict(baseline.levels)
     single_fault_levels = dict(baseline.single_fault_levels)
     gain_levels, peaks = dict(baseline.gain_levels), dict(baseline.peaks)
     for p, r in taken.items():
         old = relearning[p]
-        started_s = old.started_s if old.started_s is not None else r.start_s
+        started_s = old.started_s if old.started_s is not None or not r.usable else r.start_s
         now = dataclasses.replace(old, progress_s=old.progress_s + moving_s, started_s=started_s)
-        if now.progress_s < BASELINE_MOVING_S:
+        if not _learned(now.progress_s, len(samples.get(p, ()))):
             relearning[p] = now
             continue
         gain_levels[p], levels[p], single = _corner_levels(
@@ -325,27 +339,32 @@ def _update_relearning(baseline: Baseline, usable: Mapping[str, CornerIdentifica
                                peaks=peaks, relearning=relearning)
 
 
+def _learned(progress_s: float, windows: int) -> bool:
+    """Whether ``progress_s`` of moving data holding ``windows`` usable windows make a baseline."""
+    return progress_s >= BASELINE_MOVING_S and windows >= BASELINE_MIN_WINDOWS
+
+
 def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentification],
                     moving_s: float) -> Baseline:
-    """Add one window's identifications (position -> result, unconditioned) while learning;
-    freeze when done. Only windows with at least one usable corner count; a ready baseline
-    takes them only at corners relearning (:func:`relearn`)."""
-    usable = {p: r for p, r in results.items() if r.usable}
+    """Add one window's identifications (position -> result, unconditioned) and its seconds
+    above 5 km/h while learning; freeze when done (module docstring). A ready baseline takes
+    them only at corners relearning (:func:`relearn`)."""
     if baseline.ready:
-        return _update_relearning(baseline, usable, moving_s)
-    if not usable:
+        return _update_relearning(baseline, results, moving_s)
+    if not results:
         return baseline
+    usable = {p: r for p, r in results.items() if r.usable}
     samples, peak_samples = _add_samples(baseline, usable)
-    start = (baseline.started_s if baseline.started_s is not None
+    start = (baseline.started_s if baseline.started_s is not None or not usable
              else min(r.start_s for r in usable.values()))
     progress = baseline.progress_s + moving_s
-    if progress < BASELINE_MOVING_S:
+    if not _learned(progress, max(map(len, samples.values()), default=0)):
         return dataclasses.replace(baseline, progress_s=progress, started_s=start, samples=samples,
                                    peak_samples=peak_samples)
     corners = {p: _corner_levels(s) for p, s in samples.items()}
     peaks = {p: _medians(s) for p, s in peak_samples.items()}
     return Baseline(status="ready", progress_s=progress, started_s=start,
-                    ready_s=max(r.end_s for r in usable.values()), samples=samples,
+                    ready_s=max(r.end_s for r in results.values()), samples=samples,
                     peak_samples=peak_samples, levels={p: lv for p, (_, lv, _) in corners.items()},
                     single_fault_levels={p: sf for p, (_, _, sf) in corners.items()},
                     gain_levels={p: g for p, (g, _, _) in corners.items()}, peaks=peaks)

@@ -126,7 +126,8 @@ class BaselineWarningOut(BaseModel):
 
 class BaselineOut(BaseModel):
     status: Literal["learning", "ready"]
-    progress_s: float = Field(description="Moving data (speed > 5 km/h) learned from, s.")
+    progress_s: float = Field(description="Moving data (speed > 5 km/h) seen while learning, "
+                                       "s, the windows refused included.")
     required_s: float = Field(description="Moving data a baseline needs, s (10 minutes).")
     started_at: dt.datetime | None = Field(description="Data time of the first window learned.")
     ready_at: dt.datetime | None = Field(description="Data time at which it became ready.")

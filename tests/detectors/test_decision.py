@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from detectors.baseline import Baseline, ParameterBaseline, robust_level
+from detectors.baseline import BASELINE_MIN_WINDOWS, Baseline, ParameterBaseline, robust_level
 from detectors.decision import (
     CHAINS_PER_CORNER,
     CUSUM_SHARE,
@@ -246,10 +246,42 @@ def test_robust_level_ignores_an_outlier_and_finds_extra_scatter():
 
 
 def test_no_decision_while_learning():
-    """Even a hopeless window does not raise a fault before the baseline is ready."""
+    """Even a hopeless window does not raise a fault before the baseline is ready; its seconds
+    above 5 km/h still count towards the contract's 10 minutes of moving data."""
     bad = CornerIdentification(position="front_left", start_s=0.0, end_s=60.0, usable=False,
                                reason="too_slow")
     out = step(DetectorState(), {"front_left": bad}, moving_s=60.0, params=None)
     assert out.opened == () and out.state.baseline.status == "learning"
-    assert out.state.baseline.progress_s == 0.0  # no usable corner: no progress
+    assert out.state.baseline.progress_s == 60.0 and out.state.baseline.samples == {}
     assert out.state.analyzed_through_s == 60.0
+
+
+def _refused(start_s: float) -> CornerIdentification:
+    return CornerIdentification(position="front_left", start_s=start_s, end_s=start_s + WINDOW_S,
+                                usable=False, reason="transient")
+
+
+@pytest.mark.parametrize(("usable_every", "ready_after"), [
+    (1, 20), (2, 20), (3, 3 * (BASELINE_MIN_WINDOWS - 1) + 1)])
+def test_the_baseline_is_ready_after_10_moving_minutes_refused_windows_included(
+        usable_every, ready_after):
+    """Windows of 30 s all moving, one in ``usable_every`` usable (the others refused, as
+    stop-and-go driving's are): the baseline is ready on the 20th window, 600 s of moving data,
+    whatever share of them was usable, once it holds BASELINE_MIN_WINDOWS = 10 usable ones (one
+    in two: 10 by the 20th; one in three: 7, so it learns on to the 10th usable window, the
+    28th);
+    it learned from the usable windows alone, and is ready from the end of the window that
+    made it so."""
+    state, params = DetectorState(), load_profile()
+    for n in range(60):
+        window = (_result(WINDOW_S * n, 0.01, 0.04) if n % usable_every == 0
+                  else _refused(WINDOW_S * n))
+        state = step(state, {"front_left": window}, moving_s=WINDOW_S, params=params).state
+        if state.baseline.ready:
+            break
+    baseline = state.baseline
+    assert baseline.ready and n + 1 == ready_after
+    assert baseline.ready_s == WINDOW_S * ready_after
+    assert baseline.progress_s == WINDOW_S * ready_after
+    assert len(baseline.samples["front_left"]) == len(range(0, ready_after, usable_every))
+    assert baseline.levels["front_left"][TYRE.name].log_ratio == pytest.approx(0.01, abs=1e-12)
