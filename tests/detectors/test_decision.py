@@ -21,6 +21,7 @@ from detectors.decision import (
     DetectorState,
     cusum_threshold,
     exceedance_probability,
+    relearn_corner,
     scan_threshold,
     siegmund_arl,
     step,
@@ -261,27 +262,34 @@ def _refused(start_s: float) -> CornerIdentification:
                                 usable=False, reason="transient")
 
 
+def _learning(baseline: Baseline, relearning: bool) -> bool:
+    """Whether the baseline (relearning: its corner relearning) is still learning."""
+    return bool(baseline.relearning) if relearning else not baseline.ready
+
+
+@pytest.mark.parametrize("relearning", [False, True])
 @pytest.mark.parametrize(("usable_every", "ready_after"), [
     (1, 20), (2, 20), (3, 3 * (BASELINE_MIN_WINDOWS - 1) + 1)])
 def test_the_baseline_is_ready_after_10_moving_minutes_refused_windows_included(
-        usable_every, ready_after):
+        usable_every, ready_after, relearning):
     """Windows of 30 s all moving, one in ``usable_every`` usable (the others refused, as
-    stop-and-go driving's are): the baseline is ready on the 20th window, 600 s of moving data,
-    whatever share of them was usable, once it holds BASELINE_MIN_WINDOWS = 10 usable ones (one
-    in two: 10 by the 20th; one in three: 7, so it learns on to the 10th usable window, the
-    28th);
-    it learned from the usable windows alone, and is ready from the end of the window that
-    made it so."""
-    state, params = DetectorState(), load_profile()
+    stop-and-go driving's are): the baseline (or a corner relearning its tyre after maintenance)
+    is learned on the 20th window, 600 s of moving data, whatever share of them was usable,
+    once it holds BASELINE_MIN_WINDOWS = 10 usable ones (one in two: 10 by the 20th; one in
+    three: 7, so it learns on to the 10th usable window, the 28th), from the usable windows
+    alone."""
+    params = load_profile()
+    state = (relearn_corner(_ready_state(0.01), "front_left", (TYRE.name,), from_s=0.0)
+             if relearning else DetectorState())
     for n in range(60):
         window = (_result(WINDOW_S * n, 0.01, 0.04) if n % usable_every == 0
                   else _refused(WINDOW_S * n))
         state = step(state, {"front_left": window}, moving_s=WINDOW_S, params=params).state
-        if state.baseline.ready:
+        if not _learning(state.baseline, relearning):
             break
     baseline = state.baseline
-    assert baseline.ready and n + 1 == ready_after
-    assert baseline.ready_s == WINDOW_S * ready_after
-    assert baseline.progress_s == WINDOW_S * ready_after
+    assert not _learning(baseline, relearning) and n + 1 == ready_after
     assert len(baseline.samples["front_left"]) == len(range(0, ready_after, usable_every))
     assert baseline.levels["front_left"][TYRE.name].log_ratio == pytest.approx(0.01, abs=1e-12)
+    if not relearning:  # ready from the end of the window that made it so
+        assert baseline.ready_s == baseline.progress_s == WINDOW_S * ready_after
