@@ -14,7 +14,12 @@ stretched the second simulator's urban baselines (tests/support) to 11-13.5 minu
 driving, past a fault's onset at 11 in 14 of 16 development drives, so that the baseline
 learned part of the fault (the trimming drops some of its windows, not all) and the decisions
 started after it. The floor of 10 windows (half of 10 minutes') keeps the centre's std within
-sqrt(2) of a full baseline's where the car crawled through its first 10 minutes.
+sqrt(2) of a full baseline's where the car crawled through its first 10 minutes (at the
+vehicle's best corner: a corner whose own windows were refused more often has fewer). Each
+stretch of data counts once: a window whose data is missing (``dropout``, detectors.windows
+``UNJUDGED``) counts nothing, and when a late batch completes it, its seconds count then,
+unless the detectors judged that window at another corner before (:func:`analyse_stream`'s
+``counted_s``).
 
 First u's level (below) gives the corner's :class:`GainPrior`, ``u ~ N(m_u, std^2 + tau^2 +
 GAIN_DRIFT^2)``; every window, the baseline's own and every later one, is conditioned on it
@@ -72,6 +77,7 @@ import numpy as np
 
 from .identification import GAIN_DRIFT, MONITORED, CornerIdentification, GainPrior, conditioned
 from .vocabulary import PARAMETER_NAMES, PEAK_QUANTITIES, PEAKS, peak_column
+from .windows import UNJUDGED
 
 #: Moving data that makes a baseline, s (gateway protocol: 10 minutes).
 BASELINE_MOVING_S = 600.0
@@ -349,6 +355,8 @@ def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentificati
     """Add one window's identifications (position -> result, unconditioned) and its seconds
     above 5 km/h while learning; freeze when done (module docstring). A ready baseline takes
     them only at corners relearning (:func:`relearn`)."""
+    if not any(r.reason not in UNJUDGED for r in results.values()):
+        moving_s = 0.0  # data missing: its seconds count when a late batch completes it
     if baseline.ready:
         return _update_relearning(baseline, results, moving_s)
     if not results:

@@ -11,6 +11,7 @@ them).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from model.parameters import VehicleParameters
@@ -19,7 +20,7 @@ from model.sensors import SensorNoise
 from .decision import DetectorState, Step, step
 from .identification import CornerIdentification, identify_window
 from .ride import corner_ride_metrics
-from .windows import Window, analysis_windows
+from .windows import WINDOW_S, Window, analysis_windows
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,9 +40,12 @@ class StreamAnalysis:
 
 def analyse_stream(stream, params: VehicleParameters, state: DetectorState | None = None,
                    warm_start: dict[str, CornerIdentification] | None = None,
-                   noise: SensorNoise = SensorNoise(), ride: bool = True) -> StreamAnalysis:
+                   noise: SensorNoise = SensorNoise(), ride: bool = True,
+                   counted_s: Sequence[tuple[float, float]] = ()) -> StreamAnalysis:
     """Windows of ``stream`` (complete ones only) through :func:`identify_window` and
-    :func:`step`."""
+    :func:`step`. ``counted_s``: data-time spans (start, end) whose seconds above 5 km/h the
+    baseline has counted already (a late batch's windows judged before at other corners:
+    detectors.baseline); a window more than half inside them steps with none."""
     state = state or DetectorState()
     warm = dict(warm_start or {})
     windows, results, steps = [], [], []
@@ -53,7 +57,9 @@ def analyse_stream(stream, params: VehicleParameters, state: DetectorState | Non
         if ride:
             res = {p: dataclasses.replace(r, ride=corner_ride_metrics(window, params, r))
                    for p, r in res.items()}
-        out = step(state, res, window.moving_s, params)
+        inside_s = sum(max(0.0, min(b, window.end_s) - max(a, window.start_s))
+                       for a, b in counted_s)
+        out = step(state, res, 0.0 if inside_s > WINDOW_S / 2 else window.moving_s, params)
         state = out.state
         windows.append(window)
         results.append(res)

@@ -104,6 +104,8 @@ MOVING_NOISE_RATIO = 4.0
 #: The band of the moving rule, Hz (the identification's, detectors.identification.BAND_HZ).
 MOVING_BAND_HZ = (0.5, 20.0)
 MIN_SPEED_KMH = 12.0
+#: Reasons that say only that data was missing: the detectors judged nothing in the window.
+UNJUDGED = frozenset({"dropout", "too_short"})
 MAX_KURTOSIS = 6.0
 MAX_CREST = 7.0
 FLATLINE_S = 0.5

@@ -21,9 +21,9 @@ Data time in the detectors is seconds since the Unix epoch (float64 keeps micros
   speed-only batch is context: it analyses nothing by itself); ``analyzed_through`` does not
   move back.
 * **Judged windows.** A window is *judged* when the detectors saw all of its data; ``dropout``
-  and ``too_short`` (``UNJUDGED``) say only that data was missing, so such a row never
-  replaces a stored window, and a batch counts as used (the analysis ledger, which retention
-  reads) only once a judged window covers some of its data.
+  and ``too_short`` (``detectors.windows.UNJUDGED``) say only that data was missing, so such a
+  row never replaces a stored window, and a batch counts as used (the analysis ledger, which
+  retention reads) only once a judged window covers some of its data.
 
 Channels are placed on the run's sample grid by their start times (no drift from splicing);
 holes up to ``SPLICE_TOLERANCE_S`` are bridged by linear interpolation, longer ones (a node
@@ -49,8 +49,6 @@ EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
 SPLICE_TOLERANCE_S = CLOCK_JITTER_S
 #: Data time beyond a gap after which the gap is taken as final, s.
 GAP_FINAL_S = 300.0
-#: Window reasons that say only that data was missing: the detectors judged nothing.
-UNJUDGED = frozenset({"dropout", "too_short"})
 
 
 def to_data_s(t: dt.datetime) -> float:
@@ -87,6 +85,8 @@ class Run:
 
     ``closed``: a final gap follows, so the tail [analysed_until, end) is judged too short.
     ``positions``: of a late run, the corners it analyses (None: every corner of the vehicle).
+    ``counted``: of a late run, the spans of the windows judged before at any corner, whose
+    moving seconds the baseline counted then (detectors.baseline).
     """
 
     start: dt.datetime
@@ -95,6 +95,7 @@ class Run:
     closed: bool
     batches: tuple[BatchSpan, ...]
     positions: tuple[str, ...] | None = None
+    counted: tuple[tuple[dt.datetime, dt.datetime], ...] = ()
 
     @property
     def late(self) -> bool:
@@ -170,7 +171,9 @@ def plan_late_runs(spans: Sequence[BatchSpan], carried: Mapping[object, Set[str]
             for a, b in free:
                 n_windows = int((b - a) / dt.timedelta(seconds=WINDOW_S) + 1e-9)
                 runs.append(Run(a, b, n_windows, True, tuple(
-                    s for s in stretch if s.started_at < b and s.ended_at > a), tuple(positions)))
+                    s for s in stretch if s.started_at < b and s.ended_at > a), tuple(positions),
+                    tuple(sorted({(w.started_at, w.ended_at) for w in judged
+                                  if w.started_at < b and w.ended_at > a}))))
                 budget -= n_windows
         i = j
     return runs, list(spans[i:])

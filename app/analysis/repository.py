@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from sqlalchemy import and_, case, func, or_, select, true, update
 from sqlalchemy.orm import Session
 
-from app.analysis.assembly import UNJUDGED, BatchSpan, WindowSpan
+from app.analysis.assembly import BatchSpan, WindowSpan
 from app.analysis.rows import FaultRow, WindowRow
 from app.core.db import dialect_insert
 from app.ingest.repository import MAX_CHUNK_S
@@ -26,6 +26,7 @@ from app.models import (
     utcnow,
 )
 from detectors.vocabulary import FAULT_PARAMETERS
+from detectors.windows import UNJUDGED
 
 OPEN_STATUSES = ("open", "acknowledged")
 

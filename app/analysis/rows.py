@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from app.analysis.assembly import UNJUDGED, from_data_s
+from app.analysis.assembly import from_data_s
 from app.models import AnalysisWindow
 from detectors.decision import Fault as DetectedFault
 from detectors.identification import CornerIdentification
@@ -27,6 +27,7 @@ from detectors.vocabulary import (
     SPRUNG_MASS_RATIO,
     peak_column,
 )
+from detectors.windows import UNJUDGED
 from model.parameters import VehicleParameters
 
 _FAULT_NAMESPACE = uuid.UUID("6f1d0c3e-6a43-4d5e-9a55-2c8f0e9b1d27")

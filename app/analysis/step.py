@@ -207,7 +207,8 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
         run_windows: list[WindowRow] = []
         k = 0
         while k < run.n_windows:
-            analysis = analyse_stream(_from_window(stream, k), params, state, warm)
+            analysis = analyse_stream(_from_window(stream, k), params, state, warm, counted_s=[
+                (to_data_s(a), to_data_s(b)) for a, b in run.counted])
             for window, results, step in zip(analysis.windows, analysis.results, analysis.steps):
                 run_windows += [WindowRow.of(vehicle_id, r, window.moving_s, worker_id, version,
                                              now) for r in results.values()]

@@ -20,7 +20,7 @@ from ingest_helpers import ADMIN, ADMIN_TOKEN, upload_all
 from sqlalchemy import select
 
 from app.analysis import step
-from app.analysis.assembly import UNJUDGED, BatchSpan, WindowSpan, from_data_s, plan_late_runs
+from app.analysis.assembly import BatchSpan, WindowSpan, from_data_s, plan_late_runs
 from app.analysis.config import WorkerSettings
 from app.analysis.worker import AnalysisWorker
 from app.core.config import Settings
@@ -28,7 +28,7 @@ from app.core.db import Database
 from app.models import AnalysedBatch, AnalysisWindow, Chunk, DetectorStateRecord
 from app.ops.retention import apply_retention
 from app.tools.gateway_sim import stream_batches
-from detectors.windows import WINDOW_S
+from detectors.windows import UNJUDGED, WINDOW_S
 from model.parameters import CORNERS, load_profile
 from model.sensors import Channel, SensorStream, simulate_drive
 
@@ -79,6 +79,18 @@ def _windows(database: Database) -> dict[tuple, tuple]:
         rows = session.scalars(select(AnalysisWindow).where(AnalysisWindow.vehicle_id == VEHICLE))
         return {(w.position, w.started_at): (w.reason, w.analysed_at, w.tyre_stiffness_ratio)
                 for w in rows}
+
+
+def _progress_s(database: Database) -> float:
+    """The vehicle's baseline progress as stored: moving seconds counted while learning."""
+    with database.read() as session:
+        return session.scalar(select(DetectorStateRecord.baseline_progress_s).where(
+            DetectorStateRecord.vehicle_id == VEHICLE))
+
+
+def _judged_corners(database: Database) -> set[str]:
+    """The corners with a judged window stored."""
+    return {p for (p, _), (reason, *_) in _windows(database).items() if reason not in UNJUDGED}
 
 
 def _ids(batches) -> set[uuid.UUID]:
@@ -148,7 +160,10 @@ def test_a_late_batch_of_two_corners_completes_the_windows_of_all_four_once(
     """The front corners and the speed travel in one batch, the rear corners in another; the
     rear batches of minute 1-2 arrive after it was analysed, its windows dropout at every
     corner (data missing). Then every corner's windows of that minute are judged, each once;
-    the windows judged before are not judged again, and every batch is in the ledger."""
+    the windows judged before are not judged again, and every batch is in the ledger. The
+    baseline counts the drive's 240 s of moving time once: the minute whose data is missing
+    counts nothing at first, its seconds count when the late batches complete it, and the
+    windows judged before count no second time."""
     token = _register(client)
     front = _batches(_part(drive, lambda c: c.position in (None, "front_left", "front_right")),
                      "gw-front", 10.0)
@@ -166,6 +181,7 @@ def test_a_late_batch_of_two_corners_completes_the_windows_of_all_four_once(
     assert {before[p, s][0] for p in CORNERS for s in gap} == {"dropout"}
     assert {before[p, s][0] for p in CORNERS for s in starts if s not in gap} == {"ok"}
     assert not _ids(front[minute]) & _ledger(worker.database)  # used by no judged window yet
+    assert _progress_s(worker.database) == DRIVE_S - 2 * WINDOW_S
 
     judged = _judged_calls(monkeypatch)
     upload_all(client, token, held)
@@ -176,6 +192,7 @@ def test_a_late_batch_of_two_corners_completes_the_windows_of_all_four_once(
     assert {k: v for k, v in after.items() if k[1] not in gap} == {
         k: v for k, v in before.items() if k[1] not in gap}
     assert _ledger(worker.database) == _ids(front + rear)
+    assert _progress_s(worker.database) == DRIVE_S
     worker.database.dispose()
 
 
@@ -197,3 +214,27 @@ def test_late_runs_are_planned_at_the_corners_carried_over_data_not_judged():
              r.positions, {b.batch_id for b in r.batches}) for r in runs] == [
         (30.0, 90.0, 2, ("front_left",), {"nodes", "speed"}),
         (0.0, 90.0, 3, ("front_right", "rear_left"), {"nodes", "speed"})]
+
+
+@pytest.mark.slow
+def test_a_corner_judged_late_adds_no_moving_time_twice(client, settings, drive):
+    """The front corners and the speed arrive and are analysed (judged at the front corners:
+    240 s of moving time counted); the rear corners' batches of the same 240 s arrive after and
+    are judged in late runs of their own, which count no second time (without the late runs'
+    counted spans the baseline read 480 s)."""
+    token = _register(client)
+    front = _batches(_part(drive, lambda c: c.position in (None, "front_left", "front_right")),
+                     "gw-front", 10.0)
+    rear = _batches(_part(drive, lambda c: c.position in ("rear_left", "rear_right")),
+                    "gw-rear", 10.0)
+    upload_all(client, token, front)
+    worker = AnalysisWorker(Database.from_url(settings.database_url),
+                            WorkerSettings(in_process=False), "w")
+    worker.run_until_idle()
+    assert _judged_corners(worker.database) == {"front_left", "front_right"}
+    assert _progress_s(worker.database) == DRIVE_S
+    upload_all(client, token, rear)
+    worker.run_until_idle()
+    assert _judged_corners(worker.database) == set(CORNERS)
+    assert _progress_s(worker.database) == DRIVE_S
+    worker.database.dispose()

@@ -5,6 +5,8 @@ decisions while learning."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.stats
@@ -255,6 +257,8 @@ def test_no_decision_while_learning():
     assert out.opened == () and out.state.baseline.status == "learning"
     assert out.state.baseline.progress_s == 60.0 and out.state.baseline.samples == {}
     assert out.state.analyzed_through_s == 60.0
+    missing = dataclasses.replace(bad, reason="dropout")  # data missing: counted once completed
+    assert step(DetectorState(), {"front_left": missing}, 60.0, None).state.baseline.progress_s == 0
 
 
 def _refused(start_s: float) -> CornerIdentification:
