@@ -34,7 +34,7 @@ from app.core.errors import InvalidInput, NotFound
 from app.models import AnalysisWindow, DetectorStateRecord, Fault
 from app.vehicles.repository import get_vehicle, reference_since
 from app.vehicles.service import vehicle_parameters
-from detectors.baseline import BASELINE_MOVING_S
+from detectors.baseline import BASELINE_MIN_WINDOWS, BASELINE_MOVING_S
 from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
 from detectors.prognosis import DAY_S, baseline_warnings, corner_prognoses
@@ -87,6 +87,8 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
         detector_version=version or DETECTOR_VERSION,
         baseline=BaselineOut(
             status=b.status, progress_s=b.progress_s, required_s=BASELINE_MOVING_S,
+            windows=max(map(len, b.samples.values()), default=0),
+            required_windows=BASELINE_MIN_WINDOWS,
             started_at=from_data_s(b.started_s) if b.started_s is not None else None,
             ready_at=from_data_s(b.ready_s) if b.ready_s is not None else None,
             warnings=[BaselineWarningOut(position=w.position, parameter=w.name,

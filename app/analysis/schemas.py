@@ -129,6 +129,10 @@ class BaselineOut(BaseModel):
     progress_s: float = Field(description="Moving data (speed > 5 km/h) seen while learning, "
                                        "s, the windows refused included.")
     required_s: float = Field(description="Moving data a baseline needs, s (10 minutes).")
+    windows: int = Field(description=(
+        "Usable windows learned from (at the vehicle's corner with the most): a baseline whose "
+        "progress_s has reached required_s learns on until it holds required_windows."))
+    required_windows: int = Field(description="Fewest usable windows a baseline is made from.")
     started_at: dt.datetime | None = Field(description="Data time of the first window learned.")
     ready_at: dt.datetime | None = Field(description="Data time at which it became ready.")
     warnings: list[BaselineWarningOut] = Field(default_factory=list, description=(

@@ -100,6 +100,7 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     h = _health(client)
     assert _at(h["analyzed_through"]) == T0 + dt.timedelta(minutes=5)
     assert h["baseline"]["status"] == "learning" and h["baseline"]["progress_s"] == 300.0
+    assert (h["baseline"]["windows"], h["baseline"]["required_windows"]) == (10, 10)
     assert h["corners"]["front_left"]["status"] == "ok" and h["open_faults"] == 0
     assert h["corners"]["front_left"]["prognosis"] is None  # no baseline to trend against yet
     assert _faults(client) == []
@@ -145,7 +146,8 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     reset = client.post(f"/api/v1/vehicles/{VEHICLE}/baseline/reset", headers=ADMIN)
     assert reset.status_code == 200, reset.text
     assert reset.json()["baseline"] == {"status": "learning", "progress_s": 0.0,
-                                        "required_s": 600.0, "started_at": None,
+                                        "required_s": 600.0, "windows": 0,
+                                        "required_windows": 10, "started_at": None,
                                         "ready_at": None, "warnings": []}
     assert reset.json()["open_faults"] == 0
     (resolved,) = _faults(client, status="resolved")
@@ -155,7 +157,8 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     upload_all(client, device_token, tyre_drive[96:])  # 3 more minutes, tyre still low
     worker.run_until_idle()
     h = _health(client)
-    assert h["baseline"] == {**h["baseline"], "status": "learning", "progress_s": 180.0}
+    assert h["baseline"] == {**h["baseline"], "status": "learning", "progress_s": 180.0,
+                             "windows": 6}
     assert _at(h["baseline"]["started_at"]) == T0 + dt.timedelta(minutes=16)
     assert h["open_faults"] == 0 and len(_faults(client)) == 1  # nothing raised while learning
     worker.database.dispose()
