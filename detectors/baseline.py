@@ -149,6 +149,11 @@ class Baseline:
     def ready(self) -> bool:
         return self.status == "ready"
 
+    @property
+    def windows(self) -> int:
+        """Usable windows learned from, at the corner with the most."""
+        return max(map(len, self.samples.values()), default=0)
+
     def gain_prior(self, position: str) -> GainPrior | None:
         """The corner's prior on u once ready (module docstring), else None."""
         return self.gain_priors().get(position)
@@ -365,13 +370,13 @@ def update_baseline(baseline: Baseline, results: Mapping[str, CornerIdentificati
     samples, peak_samples = _add_samples(baseline, usable)
     start = (baseline.started_s if baseline.started_s is not None or not usable
              else min(r.start_s for r in usable.values()))
-    progress = baseline.progress_s + moving_s
-    if not _learned(progress, max(map(len, samples.values()), default=0)):
-        return dataclasses.replace(baseline, progress_s=progress, started_s=start, samples=samples,
-                                   peak_samples=peak_samples)
+    learning = dataclasses.replace(baseline, progress_s=baseline.progress_s + moving_s,
+                                   started_s=start, samples=samples, peak_samples=peak_samples)
+    if not _learned(learning.progress_s, learning.windows):
+        return learning
     corners = {p: _corner_levels(s) for p, s in samples.items()}
     peaks = {p: _medians(s) for p, s in peak_samples.items()}
-    return Baseline(status="ready", progress_s=progress, started_s=start,
+    return Baseline(status="ready", progress_s=learning.progress_s, started_s=start,
                     ready_s=max(r.end_s for r in results.values()), samples=samples,
                     peak_samples=peak_samples, levels={p: lv for p, (_, lv, _) in corners.items()},
                     single_fault_levels={p: sf for p, (_, _, sf) in corners.items()},

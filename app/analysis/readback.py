@@ -87,7 +87,7 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
         detector_version=version or DETECTOR_VERSION,
         baseline=BaselineOut(
             status=b.status, progress_s=b.progress_s, required_s=BASELINE_MOVING_S,
-            windows=max(map(len, b.samples.values()), default=0),
+            windows=b.windows,
             required_windows=BASELINE_MIN_WINDOWS,
             started_at=from_data_s(b.started_s) if b.started_s is not None else None,
             ready_at=from_data_s(b.ready_s) if b.ready_s is not None else None,

@@ -205,10 +205,11 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
     for run, stream in zip(runs, streams):
         run_corners = list(run.positions) if run.late else corners
         run_windows: list[WindowRow] = []
+        counted_s = [(to_data_s(a), to_data_s(b)) for a, b in run.counted]
         k = 0
         while k < run.n_windows:
-            analysis = analyse_stream(_from_window(stream, k), params, state, warm, counted_s=[
-                (to_data_s(a), to_data_s(b)) for a, b in run.counted])
+            analysis = analyse_stream(_from_window(stream, k), params, state, warm,
+                                      counted_s=counted_s)
             for window, results, step in zip(analysis.windows, analysis.results, analysis.steps):
                 run_windows += [WindowRow.of(vehicle_id, r, window.moving_s, worker_id, version,
                                              now) for r in results.values()]
