@@ -26,14 +26,13 @@ rest cannot be fitted from these nodes:
   one number: m_s, I_p and I_r are not separated by one corner's nodes, and the fit attributes
   the effective mass to m_s. Separating them needs corners at different x_i and y_i in one fit
   (the fit is per corner), so I_p, I_r, l1, l2 and the tracks stay at the prior.
-* **The wheelbase is seen, through the rear wheels' delay.** A corner with both nodes sees
-  the rear wheels meet the front wheel's road ``L / v`` later (the cross-spectrum's phase,
-  which tells a car without a speed channel its speed); fitted again with the speed free and
-  started at the measured speed (:func:`detectors.identification.delay_speed`), a window reads
-  ``L / L_ref = v / v_delay`` (:func:`wheelbase_from_speeds`). That is reported, not applied:
-  a change of geometry is not a scaling of what the fit scales, so the baseline cannot be
-  moved onto it (:func:`rereference`) and must be learned again, which is the operator's call
-  (the split l1 : l2, the CG's place, stays unseen).
+* **The wheelbase is seen, through the rear wheels' delay** (:mod:`detectors.wheelbase`): a
+  window fitted again with the speed free reads ``L / L_ref = v / v_delay``. A calibration
+  reports it, and does not apply it: a change of geometry is not a scaling of what the fit
+  scales, so the baseline cannot be moved onto it (:func:`rereference`) and must be learned
+  again. A car registered with a class profile learns its wheelbase before its baseline
+  (:class:`detectors.wheelbase.WheelbaseLearning`); for one registered otherwise, registering
+  the reported value is the operator's call (the split l1 : l2, the CG's place, stays unseen).
 * **Corners without nodes.** The other corners reach corner i's nodes only through the body
   (their wheel modes appear as small side peaks): their k_t, c, k stay at the prior.
 * **Sprung mass and payload.** theta_3 is the window's sprung mass, payload included (the fit
@@ -96,10 +95,8 @@ from .identification import (
     Z95,
     CornerIdentification,
     CornerModel,
-    Estimate,
     Spectra,
     Theta,
-    delay_speed,
     model_spectrum,
     segments_dof,
 )
@@ -381,111 +378,6 @@ def _fitted(name: str, reference: VehicleParameters, level, allowance: float,
         name=name, value=value, std=value * math.hypot(level.std, allowance), source="fitted",
         reference=ref, prior_range=ranges.get(name), statistical_std=level.std,
         held_allowance=allowance, tau=level.tau, n_windows=level.n_windows)
-
-
-#: Windows a wheelbase estimate fits again with the speed free (the latest usable ones).
-WHEELBASE_WINDOWS = 40
-#: Fewest of them whose fitted speed a wheelbase within the plausible range explains.
-WHEELBASE_MIN_WINDOWS = 10
-#: The plausible wheelbase where the profile states no range: the reference's, +-25 %.
-WHEELBASE_DEFAULT_BAND = (0.75, 1.25)
-#: Relative std allowed for what the delay fit's other held parameters bias: the pooled std of
-#: 15-25 windows is 0.1-0.3 %, but on six cars anywhere within the compact-MPV class, read
-#: against its nominal car, the estimates were off by -2.1 to +1.1 % (tests/detectors/
-#: test_calibration, tests/app/test_calibrations); iterating on the estimate leaves it so (the
-#: bias is the inertias' and masses', not the wheelbase's own).
-WHEELBASE_HELD_STD = 0.015
-#: Relative std allowed for the speed channel's own error, which enters L one for one (a wheel
-#: speed is as true as the rolling radius it assumes: tyre wear alone moves that 2-3 %; the
-#: simulators' speeds are exact).
-WHEELBASE_SPEED_STD = 0.015
-
-
-@dataclass(frozen=True)
-class WheelbaseEstimate:
-    """The wheelbase L = l1 + l2 (m) the data show (:func:`wheelbase_from_speeds`): its value
-    and std, the reference's, and the windows pooled of those fitted again."""
-
-    value_m: float
-    std_m: float
-    reference_m: float
-    windows: int
-    refitted: int
-
-    @property
-    def interval_m(self) -> tuple[float, float]:
-        """The 95 % interval (log-normal, as pooled)."""
-        spread = math.exp(Z95 * self.std_m / self.value_m)
-        return self.value_m / spread, self.value_m * spread
-
-    @property
-    def reference_outside(self) -> bool:
-        """Whether the reference's wheelbase lies outside the 95 % interval."""
-        low, high = self.interval_m
-        return not low <= self.reference_m <= high
-
-    def overrides(self, reference: VehicleParameters) -> dict[str, float]:
-        """``l1`` and ``l2`` for this wheelbase, split as the reference splits its own (the CG's
-        place along it is not observed)."""
-        scale = self.value_m / self.reference_m
-        return {"l1": reference.l1 * scale, "l2": reference.l2 * scale}
-
-
-def delay_speeds(stream, reference: VehicleParameters, noise: SensorNoise = SensorNoise(),
-                 limit: int = WHEELBASE_WINDOWS) -> list[tuple[float, Estimate]]:
-    """(measured mean speed km/h, the speed its rear-wheel delay reads,
-    :func:`detectors.identification.delay_speed`) of the last ``limit`` usable windows of
-    ``stream`` at each corner with both nodes."""
-    from .windows import analysis_windows
-    out: list[tuple[float, Estimate]] = []
-    for window in reversed(analysis_windows(stream, noise=noise)):
-        for position in window.positions if window.usable else ():
-            if len(out) == limit:  # each fit costs two: none past the limit
-                return out[::-1]
-            found = delay_speed(window, reference, position, noise)
-            if found is not None:
-                out.append(found)
-    return out[::-1]
-
-
-def wheelbase_from_speeds(speeds: Sequence[tuple[float, Estimate]],
-                          reference: VehicleParameters,
-                          ranges: Mapping[str, tuple[float, float]] | None = None,
-                          min_windows: int = WHEELBASE_MIN_WINDOWS) -> WheelbaseEstimate | None:
-    """The car's wheelbase from its windows' measured speeds and the speeds their rear-wheel
-    delay reads (:func:`delay_speeds`).
-
-    The delay fit reads ``L_ref / v_delay`` against the reference's wheelbase; the delay is the
-    car's, ``L / v``, at the measured speed v, so each window gives
-    ``log(L / L_ref) = log(v / v_delay)`` with the delay speed's std. Windows whose fit took
-    another of the delay's phase wraps (a speed that a wheelbase outside the profile class's
-    range would need: ``l1`` + ``l2`` of ``ranges``, else :data:`WHEELBASE_DEFAULT_BAND`) are
-    set aside, the rest pooled as the baseline pools its levels (:func:`robust_level`), and
-    the pooled std widened by :data:`WHEELBASE_HELD_STD` for what the fit holds at the
-    reference and :data:`WHEELBASE_SPEED_STD` for the speed channel's error. None with fewer
-    than ``min_windows`` pooled."""
-    reference_m = reference.l1 + reference.l2
-    ranges = ranges or {}
-    if "l1" in ranges and "l2" in ranges:
-        low_m, high_m = ranges["l1"][0] + ranges["l2"][0], ranges["l1"][1] + ranges["l2"][1]
-    else:
-        low_m, high_m = (reference_m * f for f in WHEELBASE_DEFAULT_BAND)
-    x, sd = [], []
-    for measured_kmh, delay in speeds:
-        log_ratio = math.log(measured_kmh / delay.value)
-        if low_m <= reference_m * math.exp(log_ratio) <= high_m:
-            x.append(log_ratio)
-            sd.append(delay.std / delay.value)
-    if not x:
-        return None
-    level = robust_level(np.array(x), np.array(sd))
-    if level.n_windows < min_windows:
-        return None
-    value = reference_m * math.exp(level.log_ratio)
-    allowance = math.hypot(WHEELBASE_HELD_STD, WHEELBASE_SPEED_STD)
-    return WheelbaseEstimate(value_m=value, std_m=value * math.hypot(level.std, allowance),
-                             reference_m=reference_m,
-                             windows=level.n_windows, refitted=len(speeds))
 
 
 def rereference(state: DetectorState, shifts: Mapping[str, Mapping[str, float]]) -> DetectorState:

@@ -153,6 +153,7 @@ from .baseline import (
 from .identification import Z95, CornerIdentification
 from .version import DETECTOR_VERSION
 from .vocabulary import BY_NAME, FAULT_PARAMETERS, PARAMETER_NAMES, SPRING, TYRE
+from .wheelbase import LEARNING, NOT_SHOWN, WheelbaseLearning
 from .windows import WINDOW_S
 
 FALSE_ALARMS_PER_1000_H = 1.0
@@ -269,12 +270,15 @@ class Chain:
 
 @dataclass(frozen=True)
 class DetectorState:
-    """Everything the decision needs to resume: baseline, chains, data time analysed through."""
+    """Everything the decision needs to resume: baseline, chains, data time analysed through,
+    and the wheelbase a car registered with a class profile learns before its baseline
+    (detectors.wheelbase)."""
 
     baseline: Baseline = field(default_factory=Baseline)
     chains: Mapping[str, Chain] = field(default_factory=dict)  #: "<position>/<parameter>"
     analyzed_through_s: float | None = None
     version: str = DETECTOR_VERSION
+    wheelbase: WheelbaseLearning = field(default_factory=WheelbaseLearning)
 
     @property
     def open_faults(self) -> tuple[Fault, ...]:
@@ -283,7 +287,8 @@ class DetectorState:
     def to_dict(self) -> dict:
         return {"baseline": self.baseline.to_dict(), "version": self.version,
                 "analyzed_through_s": self.analyzed_through_s,
-                "chains": {k: dataclasses.asdict(c) for k, c in self.chains.items()}}
+                "chains": {k: dataclasses.asdict(c) for k, c in self.chains.items()},
+                "wheelbase": self.wheelbase.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict) -> DetectorState:
@@ -294,7 +299,18 @@ class DetectorState:
             c["fault"] = Fault(**c["fault"]) if c["fault"] is not None else None
             chains[k] = Chain(**c)
         return cls(baseline=Baseline.from_dict(d["baseline"]), chains=chains,
-                   analyzed_through_s=d["analyzed_through_s"], version=d["version"])
+                   analyzed_through_s=d["analyzed_through_s"], version=d["version"],
+                   wheelbase=cls.wheelbase_of(d))
+
+    @staticmethod
+    def wheelbase_of(d: dict) -> WheelbaseLearning:
+        """The wheelbase learning of a stored state (:meth:`to_dict`), read alone. A state
+        stored before version 12 has a ready baseline learned against the wheelbase in force
+        (``not_shown``), or is learning."""
+        if "wheelbase" in d:
+            return WheelbaseLearning.from_dict(d["wheelbase"])
+        return WheelbaseLearning(status=NOT_SHOWN if d["baseline"]["status"] == "ready"
+                                 else LEARNING)
 
 
 @dataclass(frozen=True)

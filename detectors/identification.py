@@ -1099,7 +1099,7 @@ def delay_speed(window: Window, params: VehicleParameters, position: str,
     wraps; at 60 km/h a wheelbase within about 10 % of the reference's keeps 15 Hz inside it).
     The measured speed is over the samples the fit sees, the segments', and harmonic, as the
     delay goes with 1/v. A car's wheelbase is ``L_ref v / v_delay``
-    (:func:`detectors.calibration.wheelbase_from_speeds`). None for an unusable window, one
+    (:func:`detectors.wheelbase.wheelbase_from_speeds`). None for an unusable window, one
     without a measured speed, a corner without both nodes or a fit that does not converge."""
     if not window.usable or window.speed_estimated:
         return None

@@ -1,3 +1,3 @@
 """The detectors' method version, stored with every result (bump it when results change)."""
 
-DETECTOR_VERSION = "moving-time-11"
+DETECTOR_VERSION = "wheelbase-12"

@@ -27,13 +27,14 @@ from app.analysis.schemas import (
     PeakOut,
     PrognosisOut,
     VehicleHealth,
+    WheelbaseLearningOut,
     WindowOut,
 )
 from app.analysis.severity import severity
 from app.core.errors import InvalidInput, NotFound
 from app.models import AnalysisWindow, DetectorStateRecord, Fault
 from app.vehicles.repository import get_vehicle, reference_since
-from app.vehicles.service import vehicle_parameters
+from app.vehicles.service import registered_parameters, vehicle_parameters
 from detectors.baseline import BASELINE_MIN_WINDOWS, BASELINE_MOVING_S
 from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
@@ -48,6 +49,7 @@ from detectors.vocabulary import (
     RATIO_COLUMNS,
     SPRUNG_MASS_RATIO,
 )
+from detectors.wheelbase import LEARN_WINDOWS, WheelbaseLearning, wheelbase_m
 from detectors.windows import SENSORS, WINDOW_S
 from model.parameters import VehicleParameters
 
@@ -61,6 +63,23 @@ RESOLVED_LOOKED_AT = 100
 def require_vehicle(session: Session, vehicle_id: str) -> None:
     if get_vehicle(session, vehicle_id) is None:
         raise NotFound(f"no vehicle {vehicle_id!r}", field="vehicle_id")
+
+
+def _wheelbase(learning: WheelbaseLearning, registered: VehicleParameters, band_m
+               ) -> WheelbaseLearningOut:
+    """The health's view of the wheelbase the vehicle learns (detectors.wheelbase); for one
+    that learns none, its registration's."""
+    if band_m is None:
+        return WheelbaseLearningOut(status="registered", value_m=None, ci_low_m=None,
+                                    ci_high_m=None, profile_m=wheelbase_m(registered),
+                                    learned_at=None, windows=0, required_windows=LEARN_WINDOWS)
+    estimate = learning.estimate
+    low, high = estimate.interval_m if estimate else (None, None)
+    return WheelbaseLearningOut(
+        status=learning.status, value_m=estimate.value_m if estimate else None, ci_low_m=low,
+        ci_high_m=high, profile_m=wheelbase_m(registered),
+        learned_at=from_data_s(learning.learned_s) if learning.learned_s is not None else None,
+        windows=learning.windows, required_windows=LEARN_WINDOWS)
 
 
 def health(session: Session, vehicle_id: str) -> VehicleHealth:
@@ -91,6 +110,7 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
             required_windows=BASELINE_MIN_WINDOWS,
             started_at=from_data_s(b.started_s) if b.started_s is not None else None,
             ready_at=from_data_s(b.ready_s) if b.ready_s is not None else None,
+            wheelbase=_wheelbase(state.wheelbase, *registered_parameters(session, vehicle_id)),
             warnings=[BaselineWarningOut(position=w.position, parameter=w.name,
                                          reference=w.reference, quantity=w.quantity,
                                          size=w.size, ci_low=w.size_ci[0], ci_high=w.size_ci[1])

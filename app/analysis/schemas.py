@@ -124,6 +124,26 @@ class BaselineWarningOut(BaseModel):
     ci_high: float
 
 
+class WheelbaseLearningOut(BaseModel):
+    """The wheelbase a car registered with a class profile learns before its baseline, from its
+    rear wheels' delay (detectors.wheelbase)."""
+
+    status: Literal["learning", "learned", "not_shown", "registered"] = Field(description=(
+        "`learning`: windows being fitted with the speed free; `learned`: in force (the "
+        "baseline learned against it); `not_shown`: too few windows showed it by the time the "
+        "baseline was ready, the profile's stays; `registered`: the registration, a "
+        "calibration or a profile without a plausible range gives it, nothing is learned."))
+    value_m: float | None = Field(description="The wheelbase in force once learned, m.")
+    ci_low_m: float | None
+    ci_high_m: float | None
+    profile_m: float | None = Field(description="The registration's wheelbase (l1 + l2), m.")
+    learned_at: dt.datetime | None = Field(description=(
+        "Data time from which the analysis uses the learned wheelbase (the baseline is learned "
+        "from there; a calibration pools windows from there)."))
+    windows: int = Field(description="Windows pooled so far (of those fitted again).")
+    required_windows: int = Field(description="Windows the learning pools before it applies.")
+
+
 class BaselineOut(BaseModel):
     status: Literal["learning", "ready"]
     progress_s: float = Field(description="Moving data (speed > 5 km/h) seen while learning, "
@@ -135,6 +155,7 @@ class BaselineOut(BaseModel):
     required_windows: int = Field(description="Fewest usable windows a baseline is made from.")
     started_at: dt.datetime | None = Field(description="Data time of the first window learned.")
     ready_at: dt.datetime | None = Field(description="Data time at which it became ready.")
+    wheelbase: WheelbaseLearningOut
     warnings: list[BaselineWarningOut] = Field(default_factory=list, description=(
         "Once ready: corners whose learned healthy level is already past a fault's limit (a "
         "tyre 20 % low, a damper -30 %, a spring -25 %) with its whole 95 % interval, from the "

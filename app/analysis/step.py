@@ -5,7 +5,8 @@
    (none stamped ahead of the server's clock) and the claim's late batches (behind it, in no
    analysis yet), and their chunks; plan runs of contiguous data, the late ones first
    (:mod:`app.analysis.assembly`);
-3. run :func:`detectors.pipeline.analyse_stream` on each run, the state carried through;
+3. run :func:`detectors.pipeline.analyse_stream` on each run, the state carried through (a
+   vehicle learning its wheelbase, :mod:`detectors.wheelbase`, with its plausible band);
 4. in ONE write transaction: store the state (only if its revision is still the one read in 2,
    so a claim taken over or a baseline reset in the meantime makes this result stale and
    nothing is written), the windows and faults (typed rows, :mod:`app.analysis.rows`): opened,
@@ -36,13 +37,14 @@ from app.analysis.service import notify_faults
 from app.core.db import Database
 from app.ingest.repository import read_channel
 from app.models import utcnow
-from app.vehicles.service import vehicle_parameters
+from app.vehicles.service import registered_parameters
 from app.work import repository as work
 from detectors.decision import DetectorState
 from detectors.decision import Fault as DetectedFault
 from detectors.identification import CornerIdentification
 from detectors.pipeline import analyse_stream
 from detectors.version import DETECTOR_VERSION
+from detectors.wheelbase import in_force
 from detectors.windows import WINDOW_S
 from model.parameters import VehicleParameters
 
@@ -84,7 +86,7 @@ def analyse_next(database: Database, worker_id: str, stale_after_s: float,
     vehicle_id = claim.vehicle_id
     with database.read() as session:
         snapshot = _snapshot(session, vehicle_id)
-        params = vehicle_parameters(session, vehicle_id)
+        params, band_m = registered_parameters(session, vehicle_id)
         spans = repository.batch_spans_after(session, vehicle_id, snapshot.cursor, utcnow())
         runs, more = plan_runs(snapshot.cursor, spans, max_windows)
         channels = repository.corner_channels(session, vehicle_id)
@@ -94,7 +96,8 @@ def analyse_next(database: Database, worker_id: str, stale_after_s: float,
         streams = [read_run(session, vehicle_id, run_channels(channels, run), run)
                    for run in runs]
     corners = sorted({p for s, p in channels if p is not None})
-    result = analyse_runs(vehicle_id, runs, streams, corners, snapshot, params, worker_id)
+    result = analyse_runs(vehicle_id, runs, streams, corners, snapshot, params, worker_id,
+                          wheelbase_band_m=band_m)
     with database.write() as session:
         stored = repository.save_state(session, vehicle_id, snapshot.revision,
                                        result.state_values())
@@ -194,8 +197,13 @@ class AnalysisResult:
 
 
 def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
-                 snapshot: Snapshot, params: VehicleParameters, worker_id: str) -> AnalysisResult:
-    """Step 3: the detectors over each run, state carried through; rows for step 4."""
+                 snapshot: Snapshot, params: VehicleParameters, worker_id: str,
+                 wheelbase_band_m: tuple[float, float] | None = None) -> AnalysisResult:
+    """Step 3: the detectors over each run, state carried through; rows for step 4.
+    ``params``, ``wheelbase_band_m``: the vehicle's registered parameters and the band of the
+    wheelbase it learns (:func:`app.vehicles.service.registered_parameters`); the state's
+    learned wheelbase applies over them. A late run learns no wheelbase: the windows after it
+    were analysed already."""
     state, warm, cursor = snapshot.state, dict(snapshot.warm_start), snapshot.cursor
     version, now = snapshot.version, utcnow()
     windows: list[WindowRow] = []
@@ -209,7 +217,8 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
         k = 0
         while k < run.n_windows:
             analysis = analyse_stream(_from_window(stream, k), params, state, warm,
-                                      counted_s=counted_s)
+                                      counted_s=counted_s, wheelbase_band_m=wheelbase_band_m,
+                                      learn_wheelbase=not run.late)
             for window, results, step in zip(analysis.windows, analysis.results, analysis.steps):
                 run_windows += [WindowRow.of(vehicle_id, r, window.moving_s, worker_id, version,
                                              now) for r in results.values()]
@@ -239,7 +248,8 @@ def analyse_runs(vehicle_id: str, runs: list[Run], streams, corners: list[str],
         analysed_batches += [b.batch_id for b in run.batches
                              if b.ended_at <= cursor and b.batch_id in used]
     state = dataclasses.replace(state, analyzed_through_s=to_data_s(cursor) if cursor else None)
-    fault_rows = [FaultRow.of(vehicle_id, f, version, now, params) for f, _ in faults.values()]
+    reference = in_force(params, state.wheelbase, wheelbase_band_m)
+    fault_rows = [FaultRow.of(vehicle_id, f, version, now, reference) for f, _ in faults.values()]
     return AnalysisResult(state, warm, version, cursor, windows, fault_rows, analysed_batches,
                           late_batches, opened=sum(o for _, o in faults.values()),
                           resolved=sum(f.status == "resolved" for f, _ in faults.values()),

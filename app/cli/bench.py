@@ -21,7 +21,8 @@ BENCH_SIZES = {"vehicles": (bounded(0, 100_000, integer=True),
                         "scenarios --statistical, calibration: runs per fault case"),
                "simulators": (str, "scenarios --statistical: second,project (both by default)"),
                "seed": (bounded(0, 10**9, integer=True),
-                        "scenarios: the first seed (--statistical: 10 000 by default)"),
+                        "scenarios, calibration: the first seed (scenarios --statistical: "
+                        "10 000 by default; calibration: 0)"),
                "minutes": (bounded(0.0, 10_000.0, "min"), "load: minutes of sustained uploads"),
                "gateways": (bounded(0, 10_000, integer=True), "load: simulated gateways")}
 

@@ -18,7 +18,9 @@ redone after a crash rewrites the same rows.
 **Start state.** Without ``since`` the task replays the vehicle's data from its first batch with
 a fresh state (the baseline is learned from the first 10 minutes of moving data, as online).
 From ``since`` on, the baseline in use is kept (if it is ready) with fresh decision chains;
-``rebaseline`` learns it again from ``since``.
+``rebaseline`` learns it again from ``since``. A wheelbase the vehicle learned
+(:mod:`detectors.wheelbase`) is kept either way: the parameters in force hold it, and the
+replay's baseline is learned against them.
 
 **Lease.** A running job is held by one runner (``runner``), which renews ``heartbeat_at`` every
 quarter of RIDEWATCH_REANALYSIS_STALE_AFTER_S; a lease older than that is its runner's death:
@@ -64,13 +66,14 @@ from app.jobs.config import ReanalysisSettings
 from app.jobs.schemas import JobOut, JobProgress, JobSummary, ReanalysisIn
 from app.models import ReanalysisJob, ReanalysisTask, utcnow
 from app.vehicles.repository import vehicle_exists
-from app.vehicles.service import vehicle_parameters
+from app.vehicles.service import registered_parameters
 from app.work import repository as work
 from app.work.repository import runner_id
 from detectors.baseline import Baseline
 from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
 from detectors.version import DETECTOR_VERSION
+from detectors.wheelbase import WheelbaseLearning
 
 log = logging.getLogger(__name__)
 #: Windows (60 s) analysed per chunk of a task: bounds memory (a 1 kHz corner is 1 MB a
@@ -297,14 +300,14 @@ def reanalyse_vehicle(database_url: str, job_id: int, vehicle_id: str) -> TaskOu
             if task is None or task.status == "done":
                 break
             snapshot = _task_snapshot(session, job, task)
-            params = vehicle_parameters(session, vehicle_id)
+            params, band_m = registered_parameters(session, vehicle_id)
             runs, more = plan_runs(snapshot.cursor, _spans(session, job, vehicle_id,
                                                            snapshot.cursor), CHUNK_WINDOWS)
             channels = analysis.corner_channels(session, vehicle_id)
             streams = [read_run(session, vehicle_id, channels, run) for run in runs]
         corners = sorted({p for _, p in channels if p is not None})
         result = analyse_runs(vehicle_id, runs, streams, corners, snapshot, params,
-                              f"reanalysis:{job_id}")
+                              f"reanalysis:{job_id}", wheelbase_band_m=band_m)
         n_windows = sum(r.n_windows for r in runs)
         state = result.state_values()
         values = {"state": state["state"], "warm_start": state["warm_start"],
@@ -325,12 +328,16 @@ def _task_snapshot(session: Session, job: ReanalysisJob, task: ReanalysisTask) -
         warm = {p: CornerIdentification.from_dict(d) for p, d in task.warm_start.items()}
         return Snapshot(None, DetectorState.from_dict(task.state), warm, task.analyzed_through,
                          job.version)
-    baseline = Baseline()
     record = analysis.get_state(session, task.vehicle_id)
-    if job.since is not None and not job.rebaseline and record is not None:
-        in_use = DetectorState.from_dict(record.state).baseline
-        baseline = in_use if in_use.ready else baseline
-    return Snapshot(None, DetectorState(baseline=baseline), {}, job.since, job.version)
+    if record is None:
+        return Snapshot(None, DetectorState(), {}, job.since, job.version)
+    in_use = DetectorState.from_dict(record.state)
+    keep = job.since is not None and not job.rebaseline and in_use.baseline.ready
+    # the wheelbase the vehicle learned stays: the parameters in force hold it
+    start = DetectorState(baseline=in_use.baseline if keep else Baseline(),
+                          wheelbase=in_use.wheelbase if in_use.wheelbase.learned or keep
+                          else WheelbaseLearning())
+    return Snapshot(None, start, {}, job.since, job.version)
 
 
 # --- switch-over ------------------------------------------------------------------------------

@@ -11,8 +11,9 @@ calibrations or its detector version moved on, or a re-analysis of it started, m
 1. the windows: the active version's, within the asked span, and analysed against the vehicle's
    current parameters (after its latest calibration): a window's ratios are relative to the
    parameters in force when it was analysed, so windows of different references are never
-   pooled (a recalibration needs drives since the last one); the latest :data:`MAX_WINDOWS`
-   of them, which bounds the request's reads;
+   pooled (a recalibration needs drives since the last one; a vehicle that learned its
+   wheelbase pools from where it was learned on, :func:`_since`); the latest
+   :data:`MAX_WINDOWS` of them, which bounds the request's reads;
 2. the detector state (its row locked on PostgreSQL in the write; SQLite serialises writers) is
    re-referenced to the calibrated parameters (:func:`detectors.calibration.rereference`:
    exact for the parameters the fit scales, every decision stays as it was) and stored with
@@ -22,7 +23,8 @@ calibrations or its detector version moved on, or a re-analysis of it started, m
    their stds, the whole result and its warnings, who and when.
 
 From then on :func:`app.vehicles.service.vehicle_parameters` (the analysis, the read-back, the
-dashboard, re-analysis) is profile + registered overrides + this version. Stored windows are
+dashboard, re-analysis) is profile + registered overrides + this version (+ a wheelbase the
+vehicle learned, :mod:`detectors.wheelbase`). Stored windows are
 never rewritten: those analysed before ``created_at`` stay relative to the earlier reference
 (``applies_from`` is the data time from which new windows are relative to this one). A
 calibration is refused while a re-analysis job that covers the vehicle is unfinished (its
@@ -34,28 +36,31 @@ job.
 :func:`retire` stores a version that retires the one in force (nothing deleted; the values in
 force before it apply again) and re-references the state the same way.
 
-The calibration also reads the wheelbase from the data (:func:`detectors.calibration.
+The calibration also reads the wheelbase from the data (:func:`detectors.wheelbase.
 wheelbase_from_speeds`): the raw samples of the latest windows at corners with both nodes,
 fitted again with the speed free. It is reported (and warned of where the parameters' lies
 outside its interval), not applied: a change of geometry maps no window's fit onto another, so
 registering it (``PATCH``) learns the baseline again (:mod:`app.vehicles.reference`), which a
-calibration must not do unasked.
+calibration must not do unasked. A car registered with a class profile has learned its
+wheelbase before its baseline (:mod:`detectors.wheelbase`); its calibration pools only the
+windows analysed against it (from ``learned_s`` on).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import datetime as dt
 import logging
 
 import numpy as np
 from sqlalchemy.orm import Session
 
 from app.analysis import repository as analysis
-from app.analysis.assembly import Run
+from app.analysis.assembly import Run, from_data_s
 from app.analysis.step import read_run
 from app.core.db import Database
 from app.core.errors import Conflict, InvalidInput, NotFound
-from app.models import VehicleCalibration, utcnow
+from app.models import DetectorStateRecord, VehicleCalibration, utcnow
 from app.vehicles import repository
 from app.vehicles.reference import move_state, no_unfinished_job
 from app.vehicles.schemas import (
@@ -66,19 +71,27 @@ from app.vehicles.schemas import (
     CalibrationWarning,
     WheelbaseOut,
 )
-from app.vehicles.service import existing, in_service, vehicle_parameters
+from app.vehicles.service import (
+    existing,
+    in_service,
+    registered_parameters,
+    vehicle_parameters,
+)
 from detectors.calibration import (
-    WHEELBASE_WINDOWS,
     CalibratedParameter,
     CalibrationError,
-    WheelbaseEstimate,
-    delay_speeds,
     prior_ranges,
     reference_shifts,
-    wheelbase_from_speeds,
 )
 from detectors.calibration import calibrate as fit
+from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
+from detectors.wheelbase import (
+    WHEELBASE_WINDOWS,
+    WheelbaseEstimate,
+    delay_speeds,
+    wheelbase_from_speeds,
+)
 from detectors.windows import SENSORS
 
 log = logging.getLogger(__name__)
@@ -101,7 +114,9 @@ def calibrate(database: Database, vehicle_id: str, body: CalibrationIn,
         record = analysis.get_state(session, vehicle_id)
         latest = repository.latest_calibration(session, vehicle_id)
         rows = [] if record is None else repository.calibration_windows(
-            session, vehicle_id, record.detector_version, body.since, body.until,
+            session, vehicle_id, record.detector_version,
+            _since(body.since, record, registered_parameters(session, vehicle_id)[1]),
+            body.until,
             repository.reference_since(session, vehicle_id)[0], MAX_WINDOWS)
         channels = set(analysis.corner_channels(session, vehicle_id))
         sensors = {p: tuple(s for s in SENSORS if (s, p) in channels) for _, p in channels if p}
@@ -202,7 +217,7 @@ def retire(database: Database, vehicle_id: str, version: int,
 
 def _delay_windows(session: Session, vehicle_id: str, rows, sensors, channels) -> list:
     """The stored samples (one SensorStream each: the speed and the corner's nodes) of the
-    latest :data:`detectors.calibration.WHEELBASE_WINDOWS` of ``rows`` at corners with both
+    latest :data:`detectors.wheelbase.WHEELBASE_WINDOWS` of ``rows`` at corners with both
     nodes, for the wheelbase's delay fits (raw samples retention deleted read as dropout and
     are skipped by them)."""
     both = [r for r in rows if set(sensors.get(r.position, ())) == set(SENSORS)]
@@ -214,6 +229,17 @@ def _delay_windows(session: Session, vehicle_id: str, rows, sensors, channels) -
         if stream is not None:
             streams.append(stream)
     return streams
+
+
+def _since(since: dt.datetime | None, record: DetectorStateRecord,
+           band_m: tuple[float, float] | None) -> dt.datetime | None:
+    """The span's start: ``since``, or later where the vehicle learned its wheelbase
+    (detectors.wheelbase): the windows before it were analysed against the profile's."""
+    learning = DetectorState.wheelbase_of(record.state)
+    if band_m is None or not learning.learned or learning.learned_s is None:
+        return since
+    learned = from_data_s(learning.learned_s)
+    return learned if since is None else max(since, learned)
 
 
 def _wheelbase(streams, reference, profile: str) -> WheelbaseEstimate | None:

@@ -2,10 +2,11 @@
 
 Every analysis ratio is relative to the vehicle's parameters in force
 (:func:`app.vehicles.service.vehicle_parameters`: profile, registered overrides, latest
-calibration), and so are the detector state's baseline levels, samples and chains. A ``PATCH``
-of the profile or the overrides that moves those parameters must move the state with them, or
-every window after it would be compared with a baseline learned against another model (an
-override of a tyre's stiffness 25 % up would read at once as that tyre 20 % soft):
+calibration, a wheelbase learned), and so are the detector state's baseline levels, samples
+and chains. A ``PATCH`` of the profile or the overrides that moves those parameters must move
+the state with them, or every window after it would be compared with a baseline learned
+against another model (an override of a tyre's stiffness 25 % up would read at once as that
+tyre 20 % soft):
 
 * **only what a window's fit scales by e^theta moves** (a corner's k_t, c or k, the sprung
   mass): the state is re-referenced by the shift between the two references
@@ -19,8 +20,10 @@ override of a tyre's stiffness 25 % up would read at once as that tyre 20 % soft
   ``baseline_reset``).
 
 A change that leaves the parameters in force as they were (an override of a parameter a
-calibration in force fitted, a node's sensitivity) touches nothing. One that moves them
-records when (``vehicles.reference_changed_at`` and the data time reached,
+calibration in force fitted, a node's sensitivity) touches nothing, but for the state's
+revision where it changes whether the vehicle learns its wheelbase (:mod:`detectors.wheelbase`:
+``l1`` registered at the value learned), so that a worker step on the old rule is redone. One
+that moves them records when (``vehicles.reference_changed_at`` and the data time reached,
 ``reference_applies_from``): a calibration then pools only windows analysed since, and the
 prognosis trends only from there (:func:`app.vehicles.repository.reference_since`), and it
 is refused (409) while a re-analysis of the vehicle is unfinished.
@@ -54,9 +57,13 @@ def update(session: Session, vehicle_id: str, changes: VehicleUpdate) -> Vehicle
     record = analysis.get_state(session, vehicle_id, lock=True)
     service.existing(session, vehicle_id)
     before = service.vehicle_parameters(session, vehicle_id)
+    band_before = service.registered_parameters(session, vehicle_id)[1]
     out = service.update(session, vehicle_id, changes)
     after = service.vehicle_parameters(session, vehicle_id)
     if after == before:
+        if record is not None and service.registered_parameters(session, vehicle_id)[1] != \
+                band_before:  # whether it learns its wheelbase: a step on the old rule is stale
+            move_state(session, vehicle_id, record, {}, "during the change")
         return out
     no_unfinished_job(session, vehicle_id, "change its parameters")
     repository.update_vehicle(

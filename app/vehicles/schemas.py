@@ -126,7 +126,7 @@ class CalibratedParameterOut(BaseModel):
 
 
 class WheelbaseOut(BaseModel):
-    """The wheelbase l1 + l2 that the rear wheels' delay shows (detectors.calibration)."""
+    """The wheelbase l1 + l2 that the rear wheels' delay shows (detectors.wheelbase)."""
 
     value_m: float
     std_m: float = Field(description="Pooled std and the allowance for what the fit holds.")

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from sqlalchemy.orm import Session
 
+from app.analysis import repository as analysis
 from app.auth import service as auth
 from app.auth.schemas import CredentialIssued
 from app.core.errors import Conflict, InvalidInput, NotFound
@@ -33,6 +34,9 @@ from app.vehicles.schemas import (
     VehicleSummary,
     VehicleUpdate,
 )
+from detectors.calibration import prior_ranges
+from detectors.decision import DetectorState
+from detectors.wheelbase import WheelbaseLearning, in_force, learning_band_m
 from model.parameters import ParameterError, VehicleParameters, load_profile
 
 #: The label of a vehicle's device tokens.
@@ -55,13 +59,27 @@ def register(session: Session, vehicle: VehicleIn) -> VehicleCreated:
 
 
 def vehicle_parameters(session: Session, vehicle_id: str) -> VehicleParameters:
-    """The vehicle's model parameters: its profile with its registered overrides and, over
-    them, its latest calibration's values (:mod:`app.vehicles.calibrations`); the reference
-    every analysis ratio of the vehicle is relative to."""
+    """The vehicle's model parameters: its :func:`registered_parameters` with the wheelbase it
+    learned where it learns its own (:mod:`detectors.wheelbase`); the reference every analysis
+    ratio of the vehicle is relative to."""
+    registered, band_m = registered_parameters(session, vehicle_id)
+    record = analysis.get_state(session, vehicle_id)
+    learning = DetectorState.wheelbase_of(record.state) if record else WheelbaseLearning()
+    return in_force(registered, learning, band_m)
+
+
+def registered_parameters(session: Session, vehicle_id: str
+                          ) -> tuple[VehicleParameters, tuple[float, float] | None]:
+    """The vehicle's profile with its registered overrides and, over them, its latest
+    calibration's values (:mod:`app.vehicles.calibrations`), and the plausible band (m) of the
+    wheelbase it learns before its baseline, None for one that does not
+    (:func:`detectors.wheelbase.learning_band_m`). What an analysis with the vehicle's detector
+    state in hand starts from (:func:`detectors.wheelbase.in_force` applies that state's)."""
     vehicle = repository.get_vehicle(session, vehicle_id)
     calibration = repository.latest_calibration(session, vehicle_id)
-    return load_profile(vehicle.profile, {**vehicle.parameters,
-                                          **(calibration.parameters if calibration else {})})
+    names = {**vehicle.parameters, **(calibration.parameters if calibration else {})}
+    registered = load_profile(vehicle.profile, names)
+    return registered, learning_band_m(registered, prior_ranges(vehicle.profile), names)
 
 
 def describe(session: Session, vehicle_id: str) -> VehicleOut:

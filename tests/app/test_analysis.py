@@ -148,7 +148,13 @@ def test_baseline_learns_then_the_tyre_fault_is_reported_and_reset_relearns(
     assert reset.json()["baseline"] == {"status": "learning", "progress_s": 0.0,
                                         "required_s": 600.0, "windows": 0,
                                         "required_windows": 10, "started_at": None,
-                                        "ready_at": None, "warnings": []}
+                                        "ready_at": None, "warnings": [],
+                                        # the study's table claims its wheelbase: not learned
+                                        "wheelbase": {
+                                            "status": "registered", "value_m": None,
+                                            "ci_low_m": None, "ci_high_m": None,
+                                            "profile_m": pytest.approx(4.13), "windows": 0,
+                                            "required_windows": 3, "learned_at": None}}
     assert reset.json()["open_faults"] == 0
     (resolved,) = _faults(client, status="resolved")
     assert resolved["fault_id"] == fault["fault_id"] and resolved["resolution"] == "baseline_reset"
@@ -251,8 +257,8 @@ def test_a_result_from_a_claim_taken_over_is_dropped(client, device_token, setti
     analysed, release = threading.Event(), threading.Event()
     original = step.analyse_runs
 
-    def stalling(*args):
-        result = original(*args)
+    def stalling(*args, **kwargs):
+        result = original(*args, **kwargs)
         if args[-1] == "stalled":
             analysed.set()
             release.wait(30)

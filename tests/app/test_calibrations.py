@@ -23,8 +23,16 @@ from app.models import AnalysisWindow, ReanalysisJob
 from app.tools.bench.calibration import off_profile_car
 from app.tools.gateway_sim import stream_batches
 from app.vehicles import repository
-from detectors.calibration import calibrate, delay_speeds, prior_ranges, wheelbase_from_speeds
+from app.vehicles.service import vehicle_parameters
+from detectors.calibration import calibrate, prior_ranges
 from detectors.pipeline import analyse_stream
+from detectors.wheelbase import (
+    LEARN_WINDOWS,
+    delay_speeds,
+    in_force,
+    learning_band_m,
+    wheelbase_from_speeds,
+)
 from model.parameters import Faults, load_profile
 from model.sensors import Phase, RoadSegment, SensorStream, simulate_drive
 
@@ -113,19 +121,30 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
     assert _get(client, "/calibrations/1") == stored
     assert set(stored["parameters"]) == {"k_t1", "c_1", "k_1", "m_s"}
     assert stored["result"]["I_p"]["source"] == "prior"
-    assert stored["data_from"].startswith("2026-12-12T10:00:00")
+    # the car learned its wheelbase before its baseline, and the calibration pools the windows
+    # analysed against it
+    learned, truth = before["baseline"]["wheelbase"], car.l1 + car.l2
+    assert learned["status"] == "learned" and learned["windows"] >= LEARN_WINDOWS
+    assert learned["ci_low_m"] <= truth <= learned["ci_high_m"]
+    assert abs(learned["value_m"] / truth - 1) < 0.03
+    assert stored["data_from"] == learned["learned_at"] < (T0 + dt.timedelta(minutes=5)).isoformat()
     # the second method: the pipeline and the calibration in process on the same samples
-    reference = load_profile(PROFILE)
-    pure = calibrate([r["front_left"] for r in analyse_stream(
-        drive.part(0.0, 60 * HEALTHY_MIN), reference, ride=False).results], reference,
-        prior_ranges(PROFILE))
+    profile = load_profile(PROFILE)
+    band = learning_band_m(profile, prior_ranges(PROFILE), ())
+    pipeline = analyse_stream(drive.part(0.0, 60 * HEALTHY_MIN), profile, ride=False,
+                              wheelbase_band_m=band)
+    learned_s = pipeline.state.wheelbase.learned_s
+    assert learned["value_m"] == pytest.approx(pipeline.state.wheelbase.value_m, rel=1e-3)
+    reference = in_force(profile, pipeline.state.wheelbase, band)
+    pure = calibrate([r["front_left"] for w, r in zip(pipeline.windows, pipeline.results)
+                      if w.start_s >= learned_s], reference, prior_ranges(PROFILE))
     assert stored["windows"] == pure.windows >= 20
     # the wheelbase the rear wheels' delay shows, against the same fits in process
-    wheelbase, truth = stored["wheelbase"], car.l1 + car.l2
+    wheelbase = stored["wheelbase"]
     assert wheelbase["ci_low_m"] <= truth <= wheelbase["ci_high_m"]
     assert wheelbase["reference_m"] == pytest.approx(reference.l1 + reference.l2)
-    in_process = wheelbase_from_speeds(delay_speeds(drive.part(0.0, 60 * HEALTHY_MIN), reference),
-                                       reference, prior_ranges(PROFILE))
+    in_process = wheelbase_from_speeds(delay_speeds(drive.part(learned_s, 60 * HEALTHY_MIN),
+                                                    reference), reference, prior_ranges(PROFILE))
     # the service reads each window alone: its decimation's edges are not the whole drive's
     assert wheelbase["value_m"] == pytest.approx(in_process.value_m, rel=1e-3)
     warned = any(w["parameter"] == "wheelbase" for w in stored["warnings"])
@@ -236,6 +255,22 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
     assert status == 0 and out.startswith(f"{VEHICLE} calibration 2 retires calibration 1: "
                                           "in force again the profile")
     assert [c["version"] for c in _get(client, "/calibrations")["items"]] == [3, 2, 1]
+
+    # a wheelbase registered is the registration's: the baseline is learned again and nothing
+    # of the wheelbase (status `registered`); dropping the registration brings back the learned
+    # one, which a reset keeps (the car's own)
+    vehicle_url = f"/api/v1/vehicles/{VEHICLE}"
+    for parameters, status in (({"l1": 1.3}, "registered"), ({}, "learned")):
+        patched = client.patch(vehicle_url, headers=ADMIN, json={"parameters": parameters})
+        assert patched.status_code == 200, patched.text
+        h = _get(client, "/health")
+        assert (h["baseline"]["status"], h["baseline"]["wheelbase"]["status"]) == (
+            "learning", status)
+        with database.read() as session:
+            in_use = vehicle_parameters(session, VEHICLE)
+        expected = profile.l2 + 1.3 if parameters else learned["value_m"]
+        assert in_use.l1 + in_use.l2 == pytest.approx(expected, rel=1e-12)
+    assert h["baseline"]["wheelbase"]["value_m"] == learned["value_m"]
 
 
 

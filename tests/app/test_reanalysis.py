@@ -193,11 +193,11 @@ def test_a_job_killed_half_way_resumes_without_duplicates_or_gaps(
     calls = []
     original = service.analyse_runs
 
-    def crashing(*args):
+    def crashing(*args, **kwargs):
         calls.append(args[0])
         if len(calls) == chunks_a + 2:  # car-a done, car-b in its second chunk
             raise RuntimeError("simulated crash")
-        return original(*args)
+        return original(*args, **kwargs)
 
     monkeypatch.setattr(service, "analyse_runs", crashing)
     request = {"vehicles": ["car-b", "car-a"]}
@@ -338,7 +338,7 @@ def test_the_api_starts_a_job_and_reports_queued_running_failed_and_done(
         "queued", service.job_version(job_id), ["car-a"])
     assert queued["progress"] is None and queued["summary"] is None
 
-    def broken(*args):
+    def broken(*args, **kwargs):
         raise RuntimeError("detectors unavailable")
 
     with monkeypatch.context() as patch:

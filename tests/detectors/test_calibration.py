@@ -17,13 +17,11 @@ from detectors.calibration import (
     MIN_WINDOWS,
     CalibrationError,
     calibrate,
-    delay_speeds,
     held_names,
     held_sensitivity,
     prior_ranges,
     reference_shifts,
     rereference,
-    wheelbase_from_speeds,
 )
 from detectors.identification import (
     BAND_HZ,
@@ -34,6 +32,7 @@ from detectors.identification import (
     model_spectrum,
 )
 from detectors.pipeline import analyse_stream
+from detectors.wheelbase import delay_speeds, wheelbase_from_speeds
 from model.parameters import (
     CORNERS,
     Faults,

@@ -6,31 +6,36 @@ Each run is one car of the ``generic-compact-mpv`` class that is not the class's
 else anywhere within the class's plausible range) on one drive of the project's simulator
 (:func:`app.tools.bench.statistics.project_drive`: 10 minutes of baseline, the fault at the front
 left about a minute later, 12 more minutes), analysed in process by the worker's code
-(:func:`detectors.pipeline.analyse_stream`) against five references, the same drive and seed
+(:func:`detectors.pipeline.analyse_stream`) against seven references, the same drive and seed
 for all:
 
 * ``true``: the car's own parameters;
-* ``generic``: the class's nominal car;
-* ``generic, calibrated``: the nominal car calibrated (:func:`detectors.calibration.calibrate`)
-  from the drive's windows before the onset (at least ``CALIBRATION_WINDOWS``: the 10 minutes
-  of moving data before the onset do not always give the service's 20 usable windows), the
-  drive then analysed again against it (as a re-analysis after a calibration does);
+* ``generic``: the class's nominal car, as the service analyses it: learning its wheelbase
+  before its baseline (:mod:`detectors.wheelbase`);
+* ``generic, wheelbase held``: the nominal car with the class's nominal wheelbase held, as
+  before detector version 12;
+* ``generic, calibrated``: the ``generic`` car calibrated (:func:`detectors.calibration.
+  calibrate`) from the drive's windows before the onset analysed against its learned wheelbase
+  (at least ``CALIBRATION_WINDOWS``: the 10 minutes of moving data before the onset do not
+  always give the service's 20 usable windows), the drive then analysed again against it and
+  the wheelbase learned (as a re-analysis after a calibration does, its wheelbase kept);
 * ``generic + data sheet``: the nominal car with the car's public geometry registered as
   overrides (l1, l2 from the wheelbase and axle loads, the tracks);
 * ``generic + data sheet, calibrated``: that, calibrated as above;
 * ``generic + data's wheelbase``: the nominal car with the wheelbase its calibration reads
-  from the rear wheels' delay before the onset (:func:`detectors.calibration.
-  wheelbase_from_speeds`, the split kept) registered as overrides, which the service reports
-  for the operator to register; the nominal car where too few windows show it.
+  from the rear wheels' delay before the onset (:func:`detectors.wheelbase.
+  wheelbase_from_speeds`, the split kept) registered as overrides, as an operator would
+  register what a calibration reports; the nominal car where too few windows show it.
 
 Per case and reference: detected within the case's target (Wilson 95 % interval), median
-driving minutes to detection, median size error (points), false alarms. Seeds from 0 (below
-1 000, the seeds the method was developed on).
+driving minutes to detection, median size error (points), false alarms. Seeds from ``--seed``
+(0 by default; below 1 000, the seeds the method was developed on).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import time
@@ -43,8 +48,9 @@ from app.tools.bench.statistics import CASES, FaultCase, Outcome, _outcome, proj
 PROFILE = "generic-compact-mpv"
 #: The cases measured: the tyre -20 % and damper -30 % of ``bench scenarios --statistical``.
 MEASURED = tuple(c for c in CASES if c.name in ("tyre -20 %", "damper -30 %"))
-REFERENCES = ("true", "generic", "generic, calibrated", "generic + data sheet",
-              "generic + data sheet, calibrated", "generic + data's wheelbase")
+REFERENCES = ("true", "generic", "generic, wheelbase held", "generic, calibrated",
+              "generic + data sheet", "generic + data sheet, calibrated",
+              "generic + data's wheelbase")
 #: What a data sheet gives of a car: wheelbase and axle loads (so l1, l2) and the tracks.
 DATA_SHEET = ("l1", "l2", "w_f", "w_r")
 #: Usable windows a calibration here needs (module docstring).
@@ -67,19 +73,26 @@ def off_profile_car(seed: int, profile: str = PROFILE, observed_off=(0.2, 0.3)):
     return scale_parameters(load_profile(profile, held), scales_of(off))
 
 
-def _calibrated(stream, reference, onset_s: float):
-    """The reference calibrated from the drive's windows that end before the onset."""
+def _calibrated(stream, reference, band_m, onset_s: float):
+    """The reference calibrated from the drive's windows that end before the onset, analysed
+    against the wheelbase in force (learned where ``band_m`` is given: the windows after it)."""
     from detectors.calibration import calibrate, prior_ranges
     from detectors.pipeline import analyse_stream
-    before = [r for results in analyse_stream(stream, reference, ride=False).results
-              for r in results.values() if r.end_s <= onset_s]
-    return calibrate(before, reference, prior_ranges(PROFILE),
-                     min_windows=CALIBRATION_WINDOWS).apply(reference)
+    from detectors.wheelbase import in_force
+    analysis = analyse_stream(stream, reference, ride=False, wheelbase_band_m=band_m)
+    wheelbase = analysis.state.wheelbase
+    since_s = wheelbase.learned_s if band_m is not None and wheelbase.learned else -math.inf
+    before = [r for results in analysis.results for r in results.values()
+              if since_s <= r.start_s and r.end_s <= onset_s]
+    now = in_force(reference, wheelbase, band_m)
+    return calibrate(before, now, prior_ranges(PROFILE),
+                     min_windows=CALIBRATION_WINDOWS).apply(now)
 
 
 def _with_data_wheelbase(stream, reference, onset_s: float):
     """The reference with the wheelbase its drive shows before the onset, or as it is."""
-    from detectors.calibration import delay_speeds, prior_ranges, wheelbase_from_speeds
+    from detectors.calibration import prior_ranges
+    from detectors.wheelbase import delay_speeds, wheelbase_from_speeds
     from model.parameters import load_profile
     before = stream.part(0.0, onset_s - stream.start_s)
     found = wheelbase_from_speeds(delay_speeds(before, reference), reference,
@@ -88,20 +101,27 @@ def _with_data_wheelbase(stream, reference, onset_s: float):
 
 
 def _run(job: tuple[FaultCase, int]) -> list[tuple[str, Outcome]]:
-    """One car and drive (module docstring) against the five references."""
+    """One car and drive (module docstring) against each reference: (parameters, the band of
+    a wheelbase learned, or None)."""
+    from detectors.calibration import prior_ranges
     from detectors.pipeline import analyse_stream
+    from detectors.wheelbase import learning_band_m
     from model.parameters import load_profile
     case, seed = job
     car = off_profile_car(seed)
     stream, grid, driving, onset = project_drive(case, seed, car)
     generic = load_profile(PROFILE)
     sheet = load_profile(PROFILE, {n: getattr(car, n) for n in DATA_SHEET})
-    references = dict(zip(REFERENCES, (car, generic, _calibrated(stream, generic, onset), sheet,
-                                       _calibrated(stream, sheet, onset),
-                                       _with_data_wheelbase(stream, generic, onset)), strict=True))
-    return [(name, _outcome("project", case, analyse_stream(stream, params, ride=False), grid,
-                            driving, onset))
-            for name, params in references.items()]
+    band = learning_band_m(generic, prior_ranges(PROFILE), ())
+    references = dict(zip(REFERENCES, (
+        (car, None), (generic, band), (generic, None), (_calibrated(stream, generic, band, onset),
+                                                       None),
+        (sheet, None), (_calibrated(stream, sheet, None, onset), None),
+        (_with_data_wheelbase(stream, generic, onset), None)), strict=True))
+    return [(name, _outcome("project", case, analyse_stream(stream, params, ride=False,
+                                                            wheelbase_band_m=band_m),
+                            grid, driving, onset))
+            for name, (params, band_m) in references.items()]
 
 
 def table(outcomes: list[tuple[str, Outcome]], runs: int) -> dict:
@@ -122,9 +142,11 @@ def table(outcomes: list[tuple[str, Outcome]], runs: int) -> dict:
     return {"cases": rows, "runs_per_case": runs, "profile": PROFILE}
 
 
-def run(json_output: bool = False, runs: int = 12, workers: int | None = None) -> dict:
-    """``runs`` cars per case (seeds 0.. for the tyre, 100.. for the damper)."""
-    jobs = [(case, 100 * k + r) for k, case in enumerate(MEASURED) for r in range(runs)]
+def run(json_output: bool = False, runs: int = 12, workers: int | None = None,
+        seed: int = 0) -> dict:
+    """``runs`` cars per case (seeds ``seed``.. for the tyre, ``seed`` + 100.. for the damper;
+    below 1 000 the method's development seeds)."""
+    jobs = [(case, seed + 100 * k + r) for k, case in enumerate(MEASURED) for r in range(runs)]
     t0 = time.perf_counter()
     outcomes: list[tuple[str, Outcome]] = []
     with ProcessPoolExecutor(workers or min(2, os.cpu_count() or 1)) as pool:
@@ -133,7 +155,7 @@ def run(json_output: bool = False, runs: int = 12, workers: int | None = None) -
             print(f"\r{done}/{len(jobs)} cars, {time.perf_counter() - t0:.0f} s", end="",
                   file=sys.stderr, flush=True)
     print(file=sys.stderr)
-    figures = {**table(outcomes, runs), "wall_s": time.perf_counter() - t0}
+    figures = {**table(outcomes, runs), "seed": seed, "wall_s": time.perf_counter() - t0}
     print(json.dumps(figures, indent=2) if json_output else report(figures))
     return figures
 
