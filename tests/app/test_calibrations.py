@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from ingest_helpers import ADMIN, replay_settings, upload_all
+from ingest_helpers import ADMIN, replay_settings, sign_in, upload_all
 from sqlalchemy import select, update
 
 from app.analysis.config import WorkerSettings
@@ -128,6 +128,10 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
     assert learned["ci_low_m"] <= truth <= learned["ci_high_m"]
     assert abs(learned["value_m"] / truth - 1) < 0.03
     assert stored["data_from"] == learned["learned_at"] < (T0 + dt.timedelta(minutes=5)).isoformat()
+    sign_in(client)  # and the vehicle's page says so
+    page = client.get(f"/dashboard/vehicles/{VEHICLE}")
+    assert (f"wheelbase {learned['value_m']:.2f} m learned from the data (profile "
+            f"{learned['profile_m']:.2f} m)") in page.text
     # the second method: the pipeline and the calibration in process on the same samples
     profile = load_profile(PROFILE)
     band = learning_band_m(profile, prior_ranges(PROFILE), ())
