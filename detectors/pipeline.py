@@ -71,10 +71,9 @@ def analyse_stream(stream, params: VehicleParameters, state: DetectorState | Non
         inside_s = sum(max(0.0, min(b, window.end_s) - max(a, window.start_s))
                        for a, b in counted_s)
         out = step(state, res, 0.0 if inside_s > WINDOW_S / 2 else window.moving_s, now)
-        if (learn_wheelbase and wheelbase_band_m is not None
-                and out.state.wheelbase.status == LEARNING):
-            out = dataclasses.replace(out, state=_learn_wheelbase(out.state, window, now,
-                                                                  wheelbase_band_m, noise))
+        if wheelbase_band_m is not None and out.state.wheelbase.status == LEARNING:
+            out = dataclasses.replace(out, state=_learn_wheelbase(
+                out.state, window, now, wheelbase_band_m, noise, learn_wheelbase))
         state = out.state
         windows.append(window)
         results.append(res)
@@ -83,14 +82,18 @@ def analyse_stream(stream, params: VehicleParameters, state: DetectorState | Non
 
 
 def _learn_wheelbase(state: DetectorState, window: Window, params: VehicleParameters,
-                     band_m: tuple[float, float], noise: SensorNoise) -> DetectorState:
+                     band_m: tuple[float, float], noise: SensorNoise, learn: bool
+                     ) -> DetectorState:
     """The state after one window of a car learning its wheelbase (detectors.wheelbase): with
     the baseline ready (in this window or before, as when a registered wheelbase is dropped
-    later), the registered one stays (``not_shown``); once learned, the baseline starts its
+    later), the registered one stays (``not_shown``); else, where the window may teach it
+    (``learn``: not a late batch's), its fits are added, and once learned the baseline starts its
     samples afresh and keeps its moving time."""
     if state.baseline.ready:
         return dataclasses.replace(state, wheelbase=dataclasses.replace(state.wheelbase,
                                                                         status=NOT_SHOWN))
+    if not learn:
+        return state
     learning = learn_wheelbase(state.wheelbase, window, params, band_m, noise)
     if learning.learned:
         return dataclasses.replace(state, wheelbase=learning,

@@ -19,30 +19,30 @@ along the wheelbase) is not observed: an estimate keeps the reference's.
 
 **Why a car learns it before its baseline.** A car registered with a class profile
 (``generic-compact-mpv`` and the like) holds its wheelbase at the class's nominal value, and
-that is most of what such a car misses (``ridewatch bench calibration``: registered with its
-true wheelbase alone, the class's nominal car found a 20 % under-inflation within 3 minutes
-11 times of 12 against 4 of 12). A change of geometry is no scaling of what a window's fit
-scales, so a baseline learned against one wheelbase cannot be moved onto another
-(:func:`detectors.calibration.rereference`); it must be learned again. So the wheelbase is
-learned first (:class:`WheelbaseLearning`): while the baseline learns, each usable window is
-also fitted with its speed free, and once :data:`LEARN_WINDOWS` windows have shown it (a fit
-within the plausible range each, as many pooled after the trimming) the car's wheelbase is in
-force and the baseline drops the samples it learned against the registered one. Their moving
-time stays counted: the baseline is still the first 10 minutes', holding at least
-``BASELINE_MIN_WINDOWS`` windows against the car's own wheelbase. Three windows (a minute
-and a half of usable driving) are enough, and fewer spent on it leave more for the baseline:
-one window's estimate scatters by 0.04-1.6 % between windows of a drive, so three pool within
-1 %, inside the 2.1 % allowance for the bias of what the fit holds, which more windows do not
-reduce (three windows read the bench's 12 tyre drives' wheelbases within -1.9 to +3.0 %, six
-within -1.9 to +2.2 %, all 13-21 windows before the onset within -1.6 to +3.1 %); on those
-drives (``ridewatch bench calibration``, seeds 0-11) the 20 % under-inflation was found within
-3 minutes 11 times with three, 9 with six (the baselines then held 15-18 windows and 13-15).
-Where the data have not shown it by the time the baseline is ready, the
-registered one stays (``not_shown``) and the baseline is ready as it would be (a ready
-baseline is never dropped). A late batch (behind the analysis' cursor) teaches no wheelbase:
-the windows after it were analysed already. A car whose wheelbase is registered (``l1`` or
-``l2`` among its overrides) or whose profile states no range for it (the study's table claims
-its values) learns nothing (:func:`learning_band_m`).
+that is most of what such a car misses (``ridewatch bench calibration``, seeds 0-11: the
+class's nominal car with the wheelbase its drive shows registered found a 20 % under-inflation
+within 3 minutes 12 times of 12, with the class's held 5 of 12). A change of geometry is no
+scaling of what a window's fit scales, so a baseline learned against one wheelbase cannot be
+moved onto another (:func:`detectors.calibration.rereference`); it must be learned again. So
+the wheelbase is learned first (:class:`WheelbaseLearning`): while the baseline learns, each
+usable window is also fitted with its speed free, and once :data:`LEARN_WINDOWS` windows have
+shown it (a fit within the plausible range each, as many pooled after the trimming) the car's
+wheelbase is in force and the baseline drops the samples it learned against the registered one.
+Their moving time stays counted: the baseline is still the first 10 minutes', holding at least
+``BASELINE_MIN_WINDOWS`` windows against the car's own wheelbase. Three windows (a minute and a
+half of usable driving) are enough, and fewer spent on it leave more for the baseline: one
+window's estimate scatters by 0.04-1.6 % between windows of a drive, so three pool within 1 %,
+inside the 1.5 % allowance for the bias of what the fit holds (2.1 % with the speed channel's),
+which more windows do not reduce (three windows read the bench's 12 tyre drives' wheelbases
+within -1.9 to +3.0 %, six within -1.9 to +2.2 %, all 13-21 windows before the onset within
+-1.6 to +3.1 %); on those drives (``ridewatch bench calibration``, seeds 0-11) the 20 %
+under-inflation was found within 3 minutes 11 times with three, 9 with six (the baselines then
+held 15-18 windows and 13-15). Where the data have not shown it by the time the baseline is
+ready, the registered one stays (``not_shown``) and the baseline is ready as it would be (a
+ready baseline is never dropped). A late batch (behind the analysis' cursor) teaches no
+wheelbase: the windows after it were analysed already. A car whose wheelbase is registered
+(``l1`` or ``l2`` among its overrides) or whose profile states it (the study's table, a data
+sheet's car) learns nothing (:func:`learning_band_m`).
 """
 
 from __future__ import annotations
@@ -55,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from model.parameters import VehicleParameters
+from model.profiles import DESIGNED_PROFILES, parameter_ranges
 from model.sensors import SensorNoise
 
 from .baseline import robust_level
@@ -136,16 +137,19 @@ def plausible_band_m(reference: VehicleParameters,
     return tuple(wheelbase_m(reference) * f for f in WHEELBASE_DEFAULT_BAND)  # type: ignore
 
 
-def learning_band_m(reference: VehicleParameters, ranges: Mapping[str, tuple[float, float]],
-                    registered: Collection[str]) -> tuple[float, float] | None:
+def learning_band_m(profile: str, reference: VehicleParameters, registered: Collection[str]
+                    ) -> tuple[float, float] | None:
     """The plausible wheelbase of a car that learns its own before its baseline (module
-    docstring): its profile class's, where the profile states one and neither ``l1`` nor
-    ``l2`` is among the ``registered`` names (overrides, calibrated values); else None."""
+    docstring): that of ``profile``'s class (:func:`plausible_band_m` over its l1, l2 ranges),
+    where the profile is a class whose wheelbase is a range (not a data sheet's value, as the
+    Opel's, nor the study's table) and neither ``l1`` nor ``l2`` is among the ``registered``
+    names (overrides, calibrated values); else None."""
+    spec = next((s for s in DESIGNED_PROFILES if s.name == profile), None)
+    if spec is None or "wheelbase_m" not in spec.ranges:
+        return None
     if any(name in registered for name in WHEELBASE_NAMES):
         return None
-    if not all(name in ranges for name in WHEELBASE_NAMES):
-        return None
-    return plausible_band_m(reference, ranges)
+    return plausible_band_m(reference, parameter_ranges(spec))
 
 
 def delay_log_ratio(measured_kmh: float, delay: Estimate, reference_m: float,
@@ -214,8 +218,9 @@ class WheelbaseLearning:
     """A car learning its wheelbase before its baseline (module docstring): the fits'
     ``log(L / L_ref)`` and stds kept so far against the reference's wheelbase ``reference_m``,
     the fits made, the windows with a fit kept, and once ``learned`` the estimate in force
-    (``value_m``, ``std_m``) and the data time from which the windows were analysed against it
-    (``learned_s``: the end of the window that completed it)."""
+    (``value_m``, ``std_m``, the fits ``pooled`` after the trimming) and the data time from
+    which the windows were analysed against it (``learned_s``: the end of the window that
+    completed it)."""
 
     status: str = LEARNING
     log_ratios: tuple[float, ...] = ()
@@ -225,6 +230,7 @@ class WheelbaseLearning:
     reference_m: float | None = None
     value_m: float | None = None
     std_m: float | None = None
+    pooled: int = 0
     learned_s: float | None = None
 
     @property
@@ -237,7 +243,7 @@ class WheelbaseLearning:
         if not self.learned or None in (self.value_m, self.std_m, self.reference_m):
             return None
         return WheelbaseEstimate(self.value_m, self.std_m, self.reference_m,  # type: ignore
-                                 self.windows, self.refitted)
+                                 self.pooled, self.refitted)
 
     def apply(self, params: VehicleParameters) -> VehicleParameters:
         """``params`` (the registered ones) with the learned wheelbase, or as they are."""
@@ -286,4 +292,5 @@ def learn_wheelbase(learning: WheelbaseLearning, window, params: VehicleParamete
     if estimate is None or windows < LEARN_WINDOWS:
         return now
     return dataclasses.replace(now, status=LEARNED, value_m=estimate.value_m,
-                               std_m=estimate.std_m, learned_s=window.end_s)
+                               std_m=estimate.std_m, pooled=estimate.windows,
+                               learned_s=window.end_s)

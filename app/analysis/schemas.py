@@ -138,10 +138,12 @@ class WheelbaseLearningOut(BaseModel):
     ci_high_m: float | None
     profile_m: float | None = Field(description="The registration's wheelbase (l1 + l2), m.")
     learned_at: dt.datetime | None = Field(description=(
-        "Data time from which the analysis uses the learned wheelbase (the baseline is learned "
-        "from there; a calibration pools windows from there)."))
-    windows: int = Field(description="Windows pooled so far (of those fitted again).")
-    required_windows: int = Field(description="Windows the learning pools before it applies.")
+        "Data time from which the analysis used the learned wheelbase (the baseline learned "
+        "then was learned from there on; a calibration pools windows from there)."))
+    windows: int = Field(description="Windows whose delay fit showed a plausible wheelbase.")
+    required_windows: int = Field(description=(
+        "Windows (and as many fits kept after the trimming) the learning needs before it "
+        "applies."))
 
 
 class BaselineOut(BaseModel):

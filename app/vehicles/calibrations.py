@@ -98,7 +98,7 @@ log = logging.getLogger(__name__)
 
 #: Windows a calibration pools at most, the latest in its span: 20 hours of driving at one
 #: corner, or 5 at four, where the pooled std has long stopped mattering against what the held
-#: parameters allow (detectors.calibration).
+#: parameters allow (detectors.wheelbase).
 MAX_WINDOWS = 2400
 
 
@@ -243,7 +243,7 @@ def _since(since: dt.datetime | None, record: DetectorStateRecord,
 
 
 def _wheelbase(streams, reference, profile: str) -> WheelbaseEstimate | None:
-    """The wheelbase the windows' rear-wheel delay shows (detectors.calibration), or None
+    """The wheelbase the windows' rear-wheel delay shows (detectors.wheelbase), or None
     (also where a delay fit fails: the wheelbase is a report, the calibration stands)."""
     try:
         speeds = [s for stream in streams for s in delay_speeds(stream, reference)]

@@ -22,7 +22,8 @@ tyre 20 % soft):
 A change that leaves the parameters in force as they were (an override of a parameter a
 calibration in force fitted, a node's sensitivity) touches nothing, but for the state's
 revision where it changes whether the vehicle learns its wheelbase (:mod:`detectors.wheelbase`:
-``l1`` registered at the value learned), so that a worker step on the old rule is redone. One
+``l1`` registered at the profile's value while none is learned), so that a worker step on the
+old rule is redone (refused, 409, while a re-analysis of the vehicle is unfinished). One
 that moves them records when (``vehicles.reference_changed_at`` and the data time reached,
 ``reference_applies_from``): a calibration then pools only windows analysed since, and the
 prognosis trends only from there (:func:`app.vehicles.repository.reference_since`), and it
@@ -63,6 +64,7 @@ def update(session: Session, vehicle_id: str, changes: VehicleUpdate) -> Vehicle
     if after == before:
         if record is not None and service.registered_parameters(session, vehicle_id)[1] != \
                 band_before:  # whether it learns its wheelbase: a step on the old rule is stale
+            no_unfinished_job(session, vehicle_id, "change its parameters")
             move_state(session, vehicle_id, record, {}, "during the change")
         return out
     no_unfinished_job(session, vehicle_id, "change its parameters")

@@ -34,7 +34,6 @@ from app.vehicles.schemas import (
     VehicleSummary,
     VehicleUpdate,
 )
-from detectors.calibration import prior_ranges
 from detectors.decision import DetectorState
 from detectors.wheelbase import WheelbaseLearning, in_force, learning_band_m
 from model.parameters import ParameterError, VehicleParameters, load_profile
@@ -79,7 +78,7 @@ def registered_parameters(session: Session, vehicle_id: str
     calibration = repository.latest_calibration(session, vehicle_id)
     names = {**vehicle.parameters, **(calibration.parameters if calibration else {})}
     registered = load_profile(vehicle.profile, names)
-    return registered, learning_band_m(registered, prior_ranges(vehicle.profile), names)
+    return registered, learning_band_m(vehicle.profile, registered, names)
 
 
 def describe(session: Session, vehicle_id: str) -> VehicleOut:

@@ -134,7 +134,7 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
             f"{learned['profile_m']:.2f} m)") in page.text
     # the second method: the pipeline and the calibration in process on the same samples
     profile = load_profile(PROFILE)
-    band = learning_band_m(profile, prior_ranges(PROFILE), ())
+    band = learning_band_m(PROFILE, profile, ())
     pipeline = analyse_stream(drive.part(0.0, 60 * HEALTHY_MIN), profile, ride=False,
                               wheelbase_band_m=band)
     learned_s = pipeline.state.wheelbase.learned_s

@@ -35,16 +35,18 @@ PROFILE = "generic-compact-mpv"
 
 def test_only_a_class_profile_car_without_a_registered_wheelbase_learns_it():
     generic, ranges = load_profile(PROFILE), prior_ranges(PROFILE)
-    low, high = learning_band_m(generic, ranges, ())
+    low, high = learning_band_m(PROFILE, generic, ())
     assert (low, high) == pytest.approx((ranges["l1"][0] + ranges["l2"][0],
                                          ranges["l1"][1] + ranges["l2"][1]))
     assert low < wheelbase_m(generic) < high
-    assert learning_band_m(generic, ranges, ("k_t1", "m_s")) == (low, high)
-    assert learning_band_m(generic, ranges, ("l1",)) is None  # registered: the registration's
-    assert learning_band_m(generic, ranges, ("l2",)) is None
-    study = load_profile()  # the study's table claims its values: no range, nothing learned
-    assert prior_ranges("vauxhall-zafira-2001") == {}
-    assert learning_band_m(study, {}, ()) is None
+    assert learning_band_m(PROFILE, generic, ("k_t1", "m_s")) == (low, high)
+    assert learning_band_m(PROFILE, generic, ("l1",)) is None  # registered: the registration's
+    assert learning_band_m(PROFILE, generic, ("l2",)) is None
+    for stated in ("vauxhall-zafira-2001", "opel-zafira-a-2001"):  # the study's, a data sheet's
+        assert learning_band_m(stated, load_profile(stated), ()) is None, stated
+    assert prior_ranges("opel-zafira-a-2001")["l1"]  # its axle split is a range, not its length
+    for profile in ("generic-small-car", "generic-suv", "generic-light-van"):
+        assert learning_band_m(profile, load_profile(profile), ()) is not None, profile
 
 
 @pytest.mark.parametrize("factor", [0.93, 1.05, 1.08])
@@ -85,21 +87,22 @@ def _drive(car, seed: int, minutes: float):
 
 def test_a_car_learns_its_wheelbase_first_and_its_baseline_against_it():
     """The class's nominal car with a wheelbase 8 % longer, registered as the nominal one: the
-    learned wheelbase is within 2.5 % of the truth (the allowance for what the fit holds is 2.1 %
-    at 1 std) and its 95 % interval covers it; the baseline keeps every moving second, learns
-    only from the windows after it, and is ready when the same drive analysed without the
-    learning is (its 10 minutes, not the windows, decide). A car whose wheelbase is registered
-    learns nothing."""
+    learned wheelbase is within 2.5 % of the truth (the allowance for what the fit holds is
+    2.1 % at 1 std, the held parameters' 1.5 % with the speed channel's) and its 95 % interval
+    covers it; the baseline keeps every moving second, learns only from the windows after it,
+    and is ready when the same drive analysed without the learning is (its 10 minutes, not the
+    windows, decide). A car whose wheelbase is registered learns nothing."""
     generic = load_profile(PROFILE)
     car = with_wheelbase(generic, 1.08 * wheelbase_m(generic))
     stream = _drive(car, 31, 11.0)
-    band = learning_band_m(generic, prior_ranges(PROFILE), ())
+    band = learning_band_m(PROFILE, generic, ())
     learning = analyse_stream(stream, generic, ride=False, wheelbase_band_m=band)
     held = analyse_stream(stream, generic, ride=False)
     wheelbase = learning.state.wheelbase
     truth = wheelbase_m(car)
     assert wheelbase.status == LEARNED and wheelbase.windows >= LEARN_WINDOWS
     estimate = wheelbase.estimate
+    assert estimate.windows == wheelbase.pooled >= LEARN_WINDOWS
     low, high = estimate.interval_m
     assert abs(estimate.value_m / truth - 1) < 0.025 and low <= truth <= high, estimate
     assert estimate.reference_m == pytest.approx(wheelbase_m(generic))
@@ -126,7 +129,7 @@ def test_cars_of_the_class_learn_their_wheelbase_on_the_second_simulator():
     the drive, -0.4 %), their baselines ready at 10.5 minutes."""
     generic, seeds = load_profile(PROFILE), [44, 45, 46, 47]
     cars = [true_car(seed) for seed in seeds]
-    band = learning_band_m(generic, prior_ranges(PROFILE), ())
+    band = learning_band_m(PROFILE, generic, ())
     outcome = {}
     for seed, car, stream in zip(seeds, cars, second_drives(cars, seeds, 16.0)):
         analysis = analyse_stream(stream, generic, ride=False, wheelbase_band_m=band)
@@ -160,7 +163,7 @@ def test_a_wheelbase_the_data_do_not_show_before_the_baseline_leaves_the_registe
     assert shown_none.state.wheelbase.log_ratios == () and shown_none.state.wheelbase.refitted > 0
     assert shown_none.state.baseline == held.state.baseline
     assert in_force(generic, shown_none.state.wheelbase, narrow) == generic
-    band = learning_band_m(generic, prior_ranges(PROFILE), ())
+    band = learning_band_m(PROFILE, generic, ())
     later = analyse_stream(stream.part(600.0, 660.0), generic, held.state, held.warm_start,
                            ride=False, wheelbase_band_m=band)
     assert later.state.wheelbase.status == NOT_SHOWN and later.state.wheelbase.refitted == 0
@@ -170,7 +173,7 @@ def test_a_wheelbase_the_data_do_not_show_before_the_baseline_leaves_the_registe
 def test_a_late_batch_teaches_no_wheelbase():
     generic = load_profile(PROFILE)
     stream = _drive(with_wheelbase(generic, 1.08 * wheelbase_m(generic)), 31, 5.0)
-    band = learning_band_m(generic, prior_ranges(PROFILE), ())
+    band = learning_band_m(PROFILE, generic, ())
     late = analyse_stream(stream, generic, ride=False, wheelbase_band_m=band,
                           learn_wheelbase=False)
     assert late.state.wheelbase == WheelbaseLearning()

@@ -103,7 +103,6 @@ def _with_data_wheelbase(stream, reference, onset_s: float):
 def _run(job: tuple[FaultCase, int]) -> list[tuple[str, Outcome]]:
     """One car and drive (module docstring) against each reference: (parameters, the band of
     a wheelbase learned, or None)."""
-    from detectors.calibration import prior_ranges
     from detectors.pipeline import analyse_stream
     from detectors.wheelbase import learning_band_m
     from model.parameters import load_profile
@@ -112,7 +111,7 @@ def _run(job: tuple[FaultCase, int]) -> list[tuple[str, Outcome]]:
     stream, grid, driving, onset = project_drive(case, seed, car)
     generic = load_profile(PROFILE)
     sheet = load_profile(PROFILE, {n: getattr(car, n) for n in DATA_SHEET})
-    band = learning_band_m(generic, prior_ranges(PROFILE), ())
+    band = learning_band_m(PROFILE, generic, ())
     references = dict(zip(REFERENCES, (
         (car, None), (generic, band), (generic, None), (_calibrated(stream, generic, band, onset),
                                                        None),
