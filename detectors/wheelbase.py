@@ -134,7 +134,8 @@ def plausible_band_m(reference: VehicleParameters,
     if all(name in ranges for name in WHEELBASE_NAMES):
         low, high = zip(*(ranges[name] for name in WHEELBASE_NAMES), strict=True)
         return sum(low), sum(high)
-    return tuple(wheelbase_m(reference) * f for f in WHEELBASE_DEFAULT_BAND)  # type: ignore
+    low_f, high_f = WHEELBASE_DEFAULT_BAND
+    return wheelbase_m(reference) * low_f, wheelbase_m(reference) * high_f
 
 
 def learning_band_m(profile: str, reference: VehicleParameters, registered: Collection[str]
@@ -216,47 +217,47 @@ LEARNING, LEARNED, NOT_SHOWN = "learning", "learned", "not_shown"
 @dataclass(frozen=True)
 class WheelbaseLearning:
     """A car learning its wheelbase before its baseline (module docstring): the fits'
-    ``log(L / L_ref)`` and stds kept so far against the reference's wheelbase ``reference_m``,
-    the fits made, the windows with a fit kept, and once ``learned`` the estimate in force
-    (``value_m``, ``std_m``, the fits ``pooled`` after the trimming) and the data time from
-    which the windows were analysed against it (``learned_s``: the end of the window that
-    completed it)."""
+    ``log(L / L_ref)`` and stds kept so far against the registered wheelbase, the fits made,
+    the windows with a fit kept, and once ``learned`` the ``estimate`` in force and the data
+    time from which the windows were analysed against it (``learned_s``: the end of the window
+    that completed it)."""
 
     status: str = LEARNING
     log_ratios: tuple[float, ...] = ()
     log_stds: tuple[float, ...] = ()
     refitted: int = 0
     windows: int = 0
-    reference_m: float | None = None
-    value_m: float | None = None
-    std_m: float | None = None
-    pooled: int = 0
+    estimate: WheelbaseEstimate | None = None
     learned_s: float | None = None
 
     @property
     def learned(self) -> bool:
         return self.status == LEARNED
 
-    @property
-    def estimate(self) -> WheelbaseEstimate | None:
-        """The estimate in force once learned, else None."""
-        if not self.learned or None in (self.value_m, self.std_m, self.reference_m):
-            return None
-        return WheelbaseEstimate(self.value_m, self.std_m, self.reference_m,  # type: ignore
-                                 self.pooled, self.refitted)
-
     def apply(self, params: VehicleParameters) -> VehicleParameters:
         """``params`` (the registered ones) with the learned wheelbase, or as they are."""
-        if not self.learned or self.value_m is None:
+        if not self.learned or self.estimate is None:
             return params
-        return with_wheelbase(params, self.value_m)
+        return with_wheelbase(params, self.estimate.value_m)
+
+    def kept(self, band_m: tuple[float, float] | None) -> WheelbaseLearning:
+        """What a baseline learned afresh (a reset, a re-analysis) keeps of this: a learned
+        wheelbase, the car's own, while it lies within the plausible ``band_m`` (or the car
+        learns none: the registration's applies, and this again once that is dropped); else
+        a learning from the start."""
+        if self.learned and self.estimate is not None and (
+                band_m is None or band_m[0] <= self.estimate.value_m <= band_m[1]):
+            return self
+        return WheelbaseLearning()
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> WheelbaseLearning:
-        return cls(**dict(d, log_ratios=tuple(d["log_ratios"]), log_stds=tuple(d["log_stds"])))
+        estimate = d["estimate"]
+        return cls(**dict(d, log_ratios=tuple(d["log_ratios"]), log_stds=tuple(d["log_stds"]),
+                          estimate=WheelbaseEstimate(**estimate) if estimate else None))
 
 
 def in_force(params: VehicleParameters, learning: WheelbaseLearning,
@@ -287,10 +288,8 @@ def learn_wheelbase(learning: WheelbaseLearning, window, params: VehicleParamete
             s.append(kept[1])
     windows = learning.windows + (len(x) > len(learning.log_ratios))
     now = dataclasses.replace(learning, log_ratios=tuple(x), log_stds=tuple(s), refitted=refitted,
-                              windows=windows, reference_m=reference_m)
+                              windows=windows)
     estimate = pooled_wheelbase(x, s, reference_m, refitted, LEARN_WINDOWS)
     if estimate is None or windows < LEARN_WINDOWS:
         return now
-    return dataclasses.replace(now, status=LEARNED, value_m=estimate.value_m,
-                               std_m=estimate.std_m, pooled=estimate.windows,
-                               learned_s=window.end_s)
+    return dataclasses.replace(now, status=LEARNED, estimate=estimate, learned_s=window.end_s)

@@ -34,7 +34,7 @@ from app.analysis.severity import severity
 from app.core.errors import InvalidInput, NotFound
 from app.models import AnalysisWindow, DetectorStateRecord, Fault
 from app.vehicles.repository import get_vehicle, reference_since
-from app.vehicles.service import registered_parameters, vehicle_parameters
+from app.vehicles.service import registered_parameters
 from detectors.baseline import BASELINE_MIN_WINDOWS, BASELINE_MOVING_S
 from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
@@ -49,7 +49,7 @@ from detectors.vocabulary import (
     RATIO_COLUMNS,
     SPRUNG_MASS_RATIO,
 )
-from detectors.wheelbase import LEARN_WINDOWS, WheelbaseLearning, wheelbase_m
+from detectors.wheelbase import LEARN_WINDOWS, WheelbaseLearning, in_force, wheelbase_m
 from detectors.windows import SENSORS, WINDOW_S
 from model.parameters import VehicleParameters
 
@@ -68,16 +68,15 @@ def require_vehicle(session: Session, vehicle_id: str) -> None:
 def _wheelbase(learning: WheelbaseLearning, registered: VehicleParameters, band_m
                ) -> WheelbaseLearningOut:
     """The health's view of the wheelbase the vehicle learns (detectors.wheelbase); for one
-    that learns none, its registration's."""
+    that learns none (``registered``), its registration's."""
     if band_m is None:
-        return WheelbaseLearningOut(status="registered", value_m=None, ci_low_m=None,
-                                    ci_high_m=None, profile_m=wheelbase_m(registered),
-                                    learned_at=None, windows=0, required_windows=LEARN_WINDOWS)
+        learning = WheelbaseLearning()  # whatever it learned before does not apply
     estimate = learning.estimate
     low, high = estimate.interval_m if estimate else (None, None)
     return WheelbaseLearningOut(
-        status=learning.status, value_m=estimate.value_m if estimate else None, ci_low_m=low,
-        ci_high_m=high, profile_m=wheelbase_m(registered),
+        status="registered" if band_m is None else learning.status,
+        value_m=estimate.value_m if estimate else None, ci_low_m=low, ci_high_m=high,
+        profile_m=wheelbase_m(registered),
         learned_at=from_data_s(learning.learned_s) if learning.learned_s is not None else None,
         windows=learning.windows, required_windows=LEARN_WINDOWS)
 
@@ -93,7 +92,8 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
     open_faults = repository.open_faults(session, vehicle_id, version)
     resolved = repository.list_faults(session, vehicle_id, "resolved", RESOLVED_LOOKED_AT, None,
                                       version)
-    params = vehicle_parameters(session, vehicle_id)
+    registered, band_m = registered_parameters(session, vehicle_id)
+    params = in_force(registered, state.wheelbase, band_m)
     corners = {}
     channels = set(repository.corner_channels(session, vehicle_id))
     for position in sorted({p for _, p in channels if p}):
@@ -110,7 +110,7 @@ def health(session: Session, vehicle_id: str) -> VehicleHealth:
             required_windows=BASELINE_MIN_WINDOWS,
             started_at=from_data_s(b.started_s) if b.started_s is not None else None,
             ready_at=from_data_s(b.ready_s) if b.ready_s is not None else None,
-            wheelbase=_wheelbase(state.wheelbase, *registered_parameters(session, vehicle_id)),
+            wheelbase=_wheelbase(state.wheelbase, registered, band_m),
             warnings=[BaselineWarningOut(position=w.position, parameter=w.name,
                                          reference=w.reference, quantity=w.quantity,
                                          size=w.size, ci_low=w.size_ci[0], ci_high=w.size_ci[1])

@@ -12,7 +12,6 @@ from app.analysis import repository
 from app.analysis.assembly import to_data_s
 from app.analysis.readback import fault_out, health, require_vehicle
 from app.analysis.schemas import VehicleHealth
-from app.models import DetectorStateRecord
 from app.vehicles.service import registered_parameters
 from app.webhooks import service as webhooks
 from detectors.decision import DetectorState
@@ -22,7 +21,8 @@ from detectors.wheelbase import WheelbaseLearning
 
 def reset_baseline(session: Session, vehicle_id: str) -> VehicleHealth:
     """Learn the baseline again from the next 10 minutes of moving data (from analyzed_through),
-    against the wheelbase the vehicle learned if it keeps it (:func:`_kept_wheelbase`).
+    against the wheelbase the vehicle learned if it keeps it
+    (:meth:`detectors.wheelbase.WheelbaseLearning.kept`).
 
     The decision chains start afresh and the vehicle's open faults are resolved
     (``resolution: baseline_reset``, at the analysed data time). The state's revision rises, so
@@ -32,8 +32,9 @@ def reset_baseline(session: Session, vehicle_id: str) -> VehicleHealth:
     record = repository.get_state(session, vehicle_id)
     cursor = record.analyzed_through if record else None
     warm = record.warm_start if record else {}
+    learning = DetectorState.wheelbase_of(record.state) if record else WheelbaseLearning()
     state = DetectorState(analyzed_through_s=to_data_s(cursor) if cursor else None,
-                          wheelbase=_kept_wheelbase(session, vehicle_id, record))
+                          wheelbase=learning.kept(registered_parameters(session, vehicle_id)[1]))
     repository.save_state(session, vehicle_id, record.revision if record else None, {
         "detector_version": record.detector_version if record else DETECTOR_VERSION,
         "state": state.to_dict(), "warm_start": warm,
@@ -44,20 +45,6 @@ def reset_baseline(session: Session, vehicle_id: str) -> VehicleHealth:
     session.flush()
     session.expire_all()
     return health(session, vehicle_id)
-
-
-def _kept_wheelbase(session: Session, vehicle_id: str, record: DetectorStateRecord | None
-                    ) -> WheelbaseLearning:
-    """The wheelbase a reset keeps (detectors.wheelbase): a learned one, the car's own, while
-    it lies within the plausible band of the profile (or the vehicle learns none: the
-    registration's applies, and the learned one again if that is dropped); else it is
-    learned again."""
-    kept = DetectorState.wheelbase_of(record.state) if record else WheelbaseLearning()
-    band_m = registered_parameters(session, vehicle_id)[1]
-    if kept.learned and kept.value_m is not None and (
-            band_m is None or band_m[0] <= kept.value_m <= band_m[1]):
-        return kept
-    return WheelbaseLearning()
 
 
 def notify_faults(session: Session, vehicle_id: str,

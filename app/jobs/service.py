@@ -73,7 +73,6 @@ from detectors.baseline import Baseline
 from detectors.decision import DetectorState
 from detectors.identification import CornerIdentification
 from detectors.version import DETECTOR_VERSION
-from detectors.wheelbase import WheelbaseLearning
 
 log = logging.getLogger(__name__)
 #: Windows (60 s) analysed per chunk of a task: bounds memory (a 1 kHz corner is 1 MB a
@@ -333,10 +332,9 @@ def _task_snapshot(session: Session, job: ReanalysisJob, task: ReanalysisTask) -
         return Snapshot(None, DetectorState(), {}, job.since, job.version)
     in_use = DetectorState.from_dict(record.state)
     keep = job.since is not None and not job.rebaseline and in_use.baseline.ready
-    # the wheelbase the vehicle learned stays: the parameters in force hold it
-    start = DetectorState(baseline=in_use.baseline if keep else Baseline(),
-                          wheelbase=in_use.wheelbase if in_use.wheelbase.learned or keep
-                          else WheelbaseLearning())
+    start = DetectorState(baseline=in_use.baseline if keep else Baseline(), wheelbase=(
+        in_use.wheelbase if keep
+        else in_use.wheelbase.kept(registered_parameters(session, task.vehicle_id)[1])))
     return Snapshot(None, start, {}, job.since, job.version)
 
 

@@ -74,7 +74,7 @@ from app.vehicles.schemas import (
 from app.vehicles.service import (
     existing,
     in_service,
-    registered_parameters,
+    parameters_in_force,
     vehicle_parameters,
 )
 from detectors.calibration import (
@@ -113,14 +113,12 @@ def calibrate(database: Database, vehicle_id: str, body: CalibrationIn,
         no_unfinished_job(session, vehicle_id, "calibrate")
         record = analysis.get_state(session, vehicle_id)
         latest = repository.latest_calibration(session, vehicle_id)
+        reference, band_m = parameters_in_force(session, vehicle_id)
         rows = [] if record is None else repository.calibration_windows(
-            session, vehicle_id, record.detector_version,
-            _since(body.since, record, registered_parameters(session, vehicle_id)[1]),
-            body.until,
-            repository.reference_since(session, vehicle_id)[0], MAX_WINDOWS)
+            session, vehicle_id, record.detector_version, _since(body.since, record, band_m),
+            body.until, repository.reference_since(session, vehicle_id)[0], MAX_WINDOWS)
         channels = set(analysis.corner_channels(session, vehicle_id))
         sensors = {p: tuple(s for s in SENSORS if (s, p) in channels) for _, p in channels if p}
-        reference = vehicle_parameters(session, vehicle_id)
         delay_windows = _delay_windows(session, vehicle_id, rows, sensors, channels)
         spans = [(r.position, r.started_at, r.ended_at) for r in rows]
         identifications = [CornerIdentification.from_dict(r.identification) for r in rows]

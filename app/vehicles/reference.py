@@ -57,13 +57,12 @@ def update(session: Session, vehicle_id: str, changes: VehicleUpdate) -> Vehicle
     and the change moves them (its chunks would straddle two references)."""
     record = analysis.get_state(session, vehicle_id, lock=True)
     service.existing(session, vehicle_id)
-    before = service.vehicle_parameters(session, vehicle_id)
-    band_before = service.registered_parameters(session, vehicle_id)[1]
+    before, band_before = service.parameters_in_force(session, vehicle_id)
     out = service.update(session, vehicle_id, changes)
-    after = service.vehicle_parameters(session, vehicle_id)
+    after, band_after = service.parameters_in_force(session, vehicle_id)
     if after == before:
-        if record is not None and service.registered_parameters(session, vehicle_id)[1] != \
-                band_before:  # whether it learns its wheelbase: a step on the old rule is stale
+        if record is not None and band_after != band_before:
+            # whether it learns its wheelbase: a step on the old rule is stale
             no_unfinished_job(session, vehicle_id, "change its parameters")
             move_state(session, vehicle_id, record, {}, "during the change")
         return out

@@ -61,10 +61,17 @@ def vehicle_parameters(session: Session, vehicle_id: str) -> VehicleParameters:
     """The vehicle's model parameters: its :func:`registered_parameters` with the wheelbase it
     learned where it learns its own (:mod:`detectors.wheelbase`); the reference every analysis
     ratio of the vehicle is relative to."""
+    return parameters_in_force(session, vehicle_id)[0]
+
+
+def parameters_in_force(session: Session, vehicle_id: str
+                        ) -> tuple[VehicleParameters, tuple[float, float] | None]:
+    """:func:`vehicle_parameters` and the band of the wheelbase the vehicle learns
+    (:func:`registered_parameters`), read once."""
     registered, band_m = registered_parameters(session, vehicle_id)
     record = analysis.get_state(session, vehicle_id)
     learning = DetectorState.wheelbase_of(record.state) if record else WheelbaseLearning()
-    return in_force(registered, learning, band_m)
+    return in_force(registered, learning, band_m), band_m
 
 
 def registered_parameters(session: Session, vehicle_id: str

@@ -138,7 +138,7 @@ def test_a_generic_car_is_calibrated_and_its_analysis_moves_onto_it(client, sett
     pipeline = analyse_stream(drive.part(0.0, 60 * HEALTHY_MIN), profile, ride=False,
                               wheelbase_band_m=band)
     learned_s = pipeline.state.wheelbase.learned_s
-    assert learned["value_m"] == pytest.approx(pipeline.state.wheelbase.value_m, rel=1e-3)
+    assert learned["value_m"] == pytest.approx(pipeline.state.wheelbase.estimate.value_m, rel=1e-3)
     reference = in_force(profile, pipeline.state.wheelbase, band)
     pure = calibrate([r["front_left"] for w, r in zip(pipeline.windows, pipeline.results)
                       if w.start_s >= learned_s], reference, prior_ranges(PROFILE))

@@ -20,6 +20,7 @@ from detectors.wheelbase import (
     LEARNED,
     LEARNING,
     NOT_SHOWN,
+    WheelbaseEstimate,
     WheelbaseLearning,
     in_force,
     learning_band_m,
@@ -52,8 +53,8 @@ def test_only_a_class_profile_car_without_a_registered_wheelbase_learns_it():
 @pytest.mark.parametrize("factor", [0.93, 1.05, 1.08])
 def test_a_learned_wheelbase_applies_keeping_the_split(factor):
     generic = load_profile(PROFILE)
-    learned = WheelbaseLearning(status=LEARNED, value_m=factor * wheelbase_m(generic),
-                                std_m=0.05, reference_m=wheelbase_m(generic), windows=6)
+    learned = WheelbaseLearning(status=LEARNED, windows=6, estimate=WheelbaseEstimate(
+        factor * wheelbase_m(generic), 0.05, wheelbase_m(generic), 6, 6))
     once = learned.apply(generic)
     assert wheelbase_m(once) == pytest.approx(factor * wheelbase_m(generic), rel=1e-12)
     assert once.l1 / once.l2 == pytest.approx(generic.l1 / generic.l2, rel=1e-12)
@@ -65,8 +66,8 @@ def test_a_learned_wheelbase_applies_keeping_the_split(factor):
 
 def test_the_learning_is_stored_and_older_states_keep_the_wheelbase_they_had():
     learned = DetectorState(wheelbase=WheelbaseLearning(
-        status=LEARNED, log_ratios=(0.01, 0.02), log_stds=(0.003, 0.004), refitted=3,
-        reference_m=2.7, value_m=2.73, std_m=0.06, windows=2, learned_s=300.0))
+        status=LEARNED, log_ratios=(0.01, 0.02), log_stds=(0.003, 0.004), refitted=3, windows=2,
+        estimate=WheelbaseEstimate(2.73, 0.06, 2.7, 2, 3), learned_s=300.0))
     assert DetectorState.from_dict(learned.to_dict()) == learned
     assert DetectorState.from_dict(json.loads(json.dumps(learned.to_dict()))) == learned
     stored = DetectorState().to_dict()
@@ -85,7 +86,16 @@ def _drive(car, seed: int, minutes: float):
                           roads=(RoadSegment(0.0, "C", 2.0, seed),), rate_hz=200.0, seed=seed)
 
 
-def test_a_car_learns_its_wheelbase_first_and_its_baseline_against_it():
+@pytest.fixture(scope="module")
+def longer_car_drive():
+    """(stream, its analysis without the learning) of the class's nominal car with a wheelbase
+    8 % longer on an 11-minute drive (:func:`_drive`)."""
+    generic = load_profile(PROFILE)
+    stream = _drive(with_wheelbase(generic, 1.08 * wheelbase_m(generic)), 31, 11.0)
+    return stream, analyse_stream(stream, generic, ride=False)
+
+
+def test_a_car_learns_its_wheelbase_first_and_its_baseline_against_it(longer_car_drive):
     """The class's nominal car with a wheelbase 8 % longer, registered as the nominal one: the
     learned wheelbase is within 2.5 % of the truth (the allowance for what the fit holds is
     2.1 % at 1 std, the held parameters' 1.5 % with the speed channel's) and its 95 % interval
@@ -94,15 +104,14 @@ def test_a_car_learns_its_wheelbase_first_and_its_baseline_against_it():
     windows, decide). A car whose wheelbase is registered learns nothing."""
     generic = load_profile(PROFILE)
     car = with_wheelbase(generic, 1.08 * wheelbase_m(generic))
-    stream = _drive(car, 31, 11.0)
+    stream, held = longer_car_drive
     band = learning_band_m(PROFILE, generic, ())
     learning = analyse_stream(stream, generic, ride=False, wheelbase_band_m=band)
-    held = analyse_stream(stream, generic, ride=False)
     wheelbase = learning.state.wheelbase
     truth = wheelbase_m(car)
     assert wheelbase.status == LEARNED and wheelbase.windows >= LEARN_WINDOWS
     estimate = wheelbase.estimate
-    assert estimate.windows == wheelbase.pooled >= LEARN_WINDOWS
+    assert estimate.windows >= LEARN_WINDOWS
     low, high = estimate.interval_m
     assert abs(estimate.value_m / truth - 1) < 0.025 and low <= truth <= high, estimate
     assert estimate.reference_m == pytest.approx(wheelbase_m(generic))
@@ -141,24 +150,24 @@ def test_cars_of_the_class_learn_their_wheelbase_on_the_second_simulator():
             continue
         assert wheelbase.status == LEARNED, (seed, wheelbase)
         low, high = wheelbase.estimate.interval_m
-        outcome[seed] = round(100 * (wheelbase.value_m / truth - 1), 2)
-        assert abs(wheelbase.value_m / truth - 1) < 0.03 and low <= truth <= high, (seed, truth)
+        error = wheelbase.estimate.value_m / truth - 1
+        outcome[seed] = round(100 * error, 2)
+        assert abs(error) < 0.03 and low <= truth <= high, (seed, truth)
         assert baseline.started_s >= wheelbase.learned_s, seed  # learned against it alone
     assert sum(v is not None for v in outcome.values()) >= 3, outcome
 
 
-def test_a_wheelbase_the_data_do_not_show_before_the_baseline_leaves_the_registered_one():
+def test_a_wheelbase_the_data_do_not_show_before_the_baseline_leaves_the_registered_one(
+        longer_car_drive):
     """The drive above with a plausible band that excludes the car's wheelbase (every fit read
     as another phase wrap): nothing is learned, the baseline is the one the drive makes without
     the learning (the same samples and levels) and the wheelbase stays the registered one
     (``not_shown``), also when a registration dropped later brings the learning back over a
     ready baseline."""
     generic = load_profile(PROFILE)
-    car = with_wheelbase(generic, 1.08 * wheelbase_m(generic))
-    stream = _drive(car, 31, 11.0)
+    stream, held = longer_car_drive
     narrow = (0.99 * wheelbase_m(generic), 1.01 * wheelbase_m(generic))
     shown_none = analyse_stream(stream, generic, ride=False, wheelbase_band_m=narrow)
-    held = analyse_stream(stream, generic, ride=False)
     assert shown_none.state.wheelbase.status == NOT_SHOWN
     assert shown_none.state.wheelbase.log_ratios == () and shown_none.state.wheelbase.refitted > 0
     assert shown_none.state.baseline == held.state.baseline

@@ -73,13 +73,12 @@ def off_profile_car(seed: int, profile: str = PROFILE, observed_off=(0.2, 0.3)):
     return scale_parameters(load_profile(profile, held), scales_of(off))
 
 
-def _calibrated(stream, reference, band_m, onset_s: float):
-    """The reference calibrated from the drive's windows that end before the onset, analysed
-    against the wheelbase in force (learned where ``band_m`` is given: the windows after it)."""
+def _calibrated(analysis, reference, band_m, onset_s: float):
+    """The reference calibrated from the windows of the drive's ``analysis`` against it that end
+    before the onset (where ``band_m`` is given, those after the wheelbase learned, against
+    it)."""
     from detectors.calibration import calibrate, prior_ranges
-    from detectors.pipeline import analyse_stream
     from detectors.wheelbase import in_force
-    analysis = analyse_stream(stream, reference, ride=False, wheelbase_band_m=band_m)
     wheelbase = analysis.state.wheelbase
     since_s = wheelbase.learned_s if band_m is not None and wheelbase.learned else -math.inf
     before = [r for results in analysis.results for r in results.values()
@@ -101,8 +100,8 @@ def _with_data_wheelbase(stream, reference, onset_s: float):
 
 
 def _run(job: tuple[FaultCase, int]) -> list[tuple[str, Outcome]]:
-    """One car and drive (module docstring) against each reference: (parameters, the band of
-    a wheelbase learned, or None)."""
+    """One car and drive (module docstring) against each reference; a calibrated reference is
+    calibrated from the analysis against the one it calibrates."""
     from detectors.pipeline import analyse_stream
     from detectors.wheelbase import learning_band_m
     from model.parameters import load_profile
@@ -112,15 +111,21 @@ def _run(job: tuple[FaultCase, int]) -> list[tuple[str, Outcome]]:
     generic = load_profile(PROFILE)
     sheet = load_profile(PROFILE, {n: getattr(car, n) for n in DATA_SHEET})
     band = learning_band_m(PROFILE, generic, ())
-    references = dict(zip(REFERENCES, (
-        (car, None), (generic, band), (generic, None), (_calibrated(stream, generic, band, onset),
-                                                       None),
-        (sheet, None), (_calibrated(stream, sheet, None, onset), None),
-        (_with_data_wheelbase(stream, generic, onset), None)), strict=True))
-    return [(name, _outcome("project", case, analyse_stream(stream, params, ride=False,
-                                                            wheelbase_band_m=band_m),
-                            grid, driving, onset))
-            for name, (params, band_m) in references.items()]
+
+    def analysed(params, band_m=None):
+        return analyse_stream(stream, params, ride=False, wheelbase_band_m=band_m)
+
+    analyses = {"true": analysed(car), "generic": analysed(generic, band),
+                "generic, wheelbase held": analysed(generic),
+                "generic + data sheet": analysed(sheet),
+                "generic + data's wheelbase": analysed(_with_data_wheelbase(stream, generic,
+                                                                           onset))}
+    analyses["generic, calibrated"] = analysed(_calibrated(analyses["generic"], generic, band,
+                                                           onset))
+    analyses["generic + data sheet, calibrated"] = analysed(_calibrated(
+        analyses["generic + data sheet"], sheet, None, onset))
+    return [(name, _outcome("project", case, analyses[name], grid, driving, onset))
+            for name in REFERENCES]
 
 
 def table(outcomes: list[tuple[str, Outcome]], runs: int) -> dict:
