@@ -11,10 +11,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from detectors.pipeline import analyse_stream
 from model.parameters import ZAFIRA_2001
 from tests.support import second_sim as ss
-from tests.support.second_sim_stream import to_sensor_stream
+from tests.support.second_sim_drives import analysed_drives, driving_min, opened
 
 ONSET_DRIVING_S = 690.0  # the 10-minute baseline, then a minute and a half
 AFTER_ONSET_DRIVING_S = 480.0
@@ -41,40 +40,23 @@ def _vehicle(seed: int, fault):
 @pytest.fixture(scope="module")
 def drives():
     """Each case's analysis, onset (s) and truth (time, driving seconds), simulated together."""
-    made = {name: _vehicle(31 + k, fault) for k, (name, fault) in enumerate(FAULTS.items())}
-    duration = 30.0 * np.ceil(max(end for _, _, end in made.values()) / 30.0)
-    chunks = list(ss.simulate_batch([v for v, _, _ in made.values()], duration, chunk_s=60.0))
-    out = {}
-    for i, (name, (_, onset, end)) in enumerate(made.items()):
-        mine = [c.vehicles[i] for c in chunks if c.start_s < end]
-        truth = (np.concatenate([c.truth.time_s for c in mine]),
-                 np.concatenate([c.truth.driving_s for c in mine]))
-        out[name] = (analyse_stream(to_sensor_stream(mine), ZAFIRA_2001, ride=False), onset, truth)
-    return out
-
-
-def _opened(analysis):
-    return [f for s in analysis.steps for f in s.opened]
-
-
-def _driving_min(truth, t0_s: float, t1_s: float) -> float:
-    t, driving = truth
-    return float(np.interp(t1_s, t, driving) - np.interp(t0_s, t, driving)) / 60.0
+    return analysed_drives({name: _vehicle(31 + k, fault) for k, (name, fault)
+                            in enumerate(FAULTS.items())}, ZAFIRA_2001)
 
 
 @pytest.mark.slow
 def test_a_healthy_car_raises_nothing(drives):
     analysis, _, _ = drives["healthy"]
     assert analysis.state.baseline.ready
-    assert _opened(analysis) == []
+    assert opened(analysis) == []
 
 
 @pytest.mark.slow
 def test_a_35_percent_low_tyre_is_found_and_sized(drives):
     analysis, onset, truth = drives["tyre"]
-    (fault,) = _opened(analysis)
+    (fault,) = opened(analysis)
     assert (fault.kind, fault.position) == ("tyre_under_inflation", "front_left")
-    assert fault.detected_at_s > onset and _driving_min(truth, onset, fault.detected_at_s) <= 3.0
+    assert fault.detected_at_s > onset and driving_min(truth, onset, fault.detected_at_s) <= 3.0
     (latest,) = analysis.state.open_faults
     assert latest.estimate["pressure_drop_pct"] == pytest.approx(35.0, abs=10.0)
 
@@ -82,6 +64,6 @@ def test_a_35_percent_low_tyre_is_found_and_sized(drives):
 @pytest.mark.slow
 def test_a_worn_damper_is_found_and_told_from_the_tyre(drives):
     analysis, onset, truth = drives["damper"]
-    opened = _opened(analysis)
-    assert [(f.kind, f.position) for f in opened] == [("damper_wear", "front_left")]
-    assert _driving_min(truth, onset, opened[0].detected_at_s) <= 5.0
+    faults = opened(analysis)
+    assert [(f.kind, f.position) for f in faults] == [("damper_wear", "front_left")]
+    assert driving_min(truth, onset, faults[0].detected_at_s) <= 5.0
