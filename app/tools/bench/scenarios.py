@@ -190,7 +190,8 @@ def run(json_output: bool = False, vehicles: int = 3, hours: float | None = None
     ``seed``: 10 000 by default, clear of the development's)."""
     if statistical:
         from app.tools.bench import statistics
-        return statistics.run(json_output, runs=runs, hours=50.0 if hours is None else hours,
+        return statistics.run(json_output, runs=runs,
+                              hours=statistics.HEALTHY_HOURS if hours is None else hours,
                               seed=10_000 if seed is None else seed, simulators=simulators)
     hours = 4.0 if hours is None else hours
     seed = 1 if seed is None else seed

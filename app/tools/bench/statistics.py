@@ -15,7 +15,8 @@ service's worker) runs in process on drives of two simulators written independen
 Cases: each fault of :data:`CASES` on ``runs`` vehicles, its onset at a random point within the
 30 s after the vehicle's 11th minute of driving (the baseline needs 10), then
 ``AFTER_ONSET_DRIVING_MIN`` more minutes of driving; and healthy vehicles for ``hours``
-vehicle-hours on each simulator (mixed, urban, rural and motorway drives, parameters up to 30 %
+vehicle-hours on each simulator (:data:`HEALTHY_HOURS` = 128 by default, over 100 of them
+monitored) (mixed, urban, rural and motorway drives, parameters up to 30 %
 off the profile at every corner). Times to detection count every second above 5 km/h from
 the onset, including seconds the detector chose not to use.
 
@@ -48,6 +49,10 @@ AFTER_ONSET_DRIVING_MIN = 12.0
 #: Driving seconds before the onset: the 10-minute baseline and one more minute.
 ONSET_AFTER_DRIVING_S = 660.0
 HEALTHY_DRIVE_MIN = 60.0
+#: Healthy vehicle-hours driven on each simulator by default: a drive is monitored from its
+#: baseline on (its first 10 minutes of driving and the stops among them), 81 % of an hour-long
+#: drive on the development seeds, so that 128 hours give over 100 monitored (issue 12's floor).
+HEALTHY_HOURS = 128.0
 #: Vehicles simulated together by the second simulator (its step is vectorised over them).
 SECOND_BATCH = 16
 
@@ -307,8 +312,9 @@ def _jobs(runs: int, hours: float, seed: int) -> list[tuple[FaultCase | None, in
     return jobs
 
 
-def run(json_output: bool = False, runs: int = 20, hours: float = 50.0, seed: int = 10_000,
-        simulators: str = "second,project", workers: int | None = None) -> dict:
+def run(json_output: bool = False, runs: int = 20, hours: float = HEALTHY_HOURS,
+        seed: int = 10_000, simulators: str = "second,project",
+        workers: int | None = None) -> dict:
     """Both simulators' cases (module docstring) over ``workers`` processes (default: cores)."""
     chosen = [s.strip() for s in simulators.split(",") if s.strip()]
     unknown = set(chosen) - {"second", "project"}
