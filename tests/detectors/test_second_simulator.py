@@ -13,7 +13,7 @@ import pytest
 
 from model.parameters import ZAFIRA_2001
 from tests.support import second_sim as ss
-from tests.support.second_sim_drives import analysed_drives, driving_min, opened
+from tests.support.second_sim_drives import analysed_drives, drive_times, driving_min, opened
 
 ONSET_DRIVING_S = 690.0  # the 10-minute baseline, then a minute and a half
 AFTER_ONSET_DRIVING_S = 480.0
@@ -25,10 +25,7 @@ FAULTS = {"healthy": None, "tyre": ("tyre_pressure", 35.0), "damper": ("damper",
 
 def _vehicle(seed: int, fault):
     speed = ss.random_drive("mixed", 3600.0, np.random.default_rng(seed))
-    grid = np.arange(0.0, 3600.0, 1.0)
-    driving = speed.driving_s_at(grid)
-    onset = float(np.interp(ONSET_DRIVING_S, driving, grid))
-    end = float(np.interp(ONSET_DRIVING_S + AFTER_ONSET_DRIVING_S, driving, grid))
+    onset, end = drive_times(speed, ONSET_DRIVING_S, ONSET_DRIVING_S + AFTER_ONSET_DRIVING_S)
     vehicle = ss.VehicleConfig(seed=seed, speed=speed, road=ROAD, payload_kg=150.0,
                                sensors=ss.SensorConfig(dtps_gain_factor=0.8))
     if fault:

@@ -10,34 +10,60 @@ from collections.abc import Hashable, Mapping
 
 import numpy as np
 
+from detectors.decision import Fault
 from detectors.pipeline import StreamAnalysis, analyse_stream
 from model.parameters import VehicleParameters
 
-from .second_sim import VehicleConfig, simulate_batch
+from .second_sim import SpeedProfile, VehicleConfig, simulate_batch
 from .second_sim_stream import to_sensor_stream
 
 #: The truth of a drive: its time (s) and cumulative driving seconds (above 5 km/h) on it.
 Truth = tuple[np.ndarray, np.ndarray]
+#: Vehicles whose ends lie within this factor of the batch's shortest are simulated together
+#: (the simulator's step is vectorised over a batch, which runs to its longest end).
+BATCH_END_FACTOR = 1.1
+
+
+def drive_times(speed: SpeedProfile, *driving_s: float, horizon_s: float = 3600.0) -> list[float]:
+    """The data times (s) at which the drive of ``speed`` has driven each of ``driving_s``
+    seconds above 5 km/h; a drive that does not get that far within ``horizon_s`` is an error
+    (an interpolation would hold its last time)."""
+    grid = np.arange(0.0, horizon_s, 1.0)
+    driving = speed.driving_s_at(grid)
+    if max(driving_s) > driving[-1]:
+        raise ValueError(f"the drive covers {driving[-1]:.0f} driving s within {horizon_s:.0f} s, "
+                         f"not {max(driving_s):.0f}")
+    return [float(np.interp(d, driving, grid)) for d in driving_s]
 
 
 def analysed_drives(made: Mapping[Hashable, tuple[VehicleConfig, float | None, float]],
-                    params: VehicleParameters) -> dict[Hashable, tuple[StreamAnalysis, float | None,
-                                                                       Truth]]:
-    """key -> (analysis, onset s, truth) of each (vehicle, onset s or None, end s) of ``made``:
-    every vehicle simulated in one batch (the simulator's step is vectorised over them) to the
-    longest end in whole 30 s windows, each analysed up to its own end against ``params``."""
-    duration = 30.0 * np.ceil(max(end for _, _, end in made.values()) / 30.0)
-    chunks = list(simulate_batch([v for v, _, _ in made.values()], duration, chunk_s=60.0))
+                    params: VehicleParameters) -> dict[Hashable, tuple[StreamAnalysis,
+                                                                       float | None, Truth]]:
+    """key -> (analysis, onset s, truth) of each (vehicle, onset s or None, end s) of ``made``,
+    analysed up to its own end against ``params``; vehicles of similar ends (within
+    :data:`BATCH_END_FACTOR`) simulated in one batch to the longest of them, in whole 30 s
+    windows."""
+    keys = sorted(made, key=lambda k: made[k][2])
+    batches: list[list[Hashable]] = []
+    for key in keys:
+        if batches and made[key][2] <= BATCH_END_FACTOR * made[batches[-1][0]][2]:
+            batches[-1].append(key)
+        else:
+            batches.append([key])
     out = {}
-    for i, (key, (_, onset, end)) in enumerate(made.items()):
-        mine = [c.vehicles[i] for c in chunks if c.start_s < end]
-        truth = (np.concatenate([c.truth.time_s for c in mine]),
-                 np.concatenate([c.truth.driving_s for c in mine]))
-        out[key] = (analyse_stream(to_sensor_stream(mine), params, ride=False), onset, truth)
-    return out
+    for batch in batches:
+        duration = 30.0 * np.ceil(max(made[k][2] for k in batch) / 30.0)
+        chunks = list(simulate_batch([made[k][0] for k in batch], duration, chunk_s=60.0))
+        for i, key in enumerate(batch):
+            _, onset, end = made[key]
+            mine = [c.vehicles[i] for c in chunks if c.start_s < end]
+            truth = (np.concatenate([c.truth.time_s for c in mine]),
+                     np.concatenate([c.truth.driving_s for c in mine]))
+            out[key] = (analyse_stream(to_sensor_stream(mine), params, ride=False), onset, truth)
+    return {key: out[key] for key in made}
 
 
-def opened(analysis: StreamAnalysis) -> list:
+def opened(analysis: StreamAnalysis) -> list[Fault]:
     """Every fault the analysis opened, in data order."""
     return [f for s in analysis.steps for f in s.opened]
 

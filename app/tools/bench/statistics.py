@@ -16,8 +16,8 @@ Cases: each fault of :data:`CASES` on ``runs`` vehicles, its onset at a random p
 30 s after the vehicle's 11th minute of driving (the baseline needs 10), then
 ``AFTER_ONSET_DRIVING_MIN`` more minutes of driving; and healthy vehicles for ``hours``
 vehicle-hours on each simulator (:data:`HEALTHY_HOURS` = 128 by default, over 100 of them
-monitored) (mixed, urban, rural and motorway drives, parameters up to 30 %
-off the profile at every corner). Times to detection count every second above 5 km/h from
+monitored): mixed, urban, rural and motorway drives, parameters up to 30 % off the profile at
+every corner. Times to detection count every second above 5 km/h from
 the onset, including seconds the detector chose not to use.
 
 Per case: detected within the target, with its Wilson 95 % interval; median and 95th
