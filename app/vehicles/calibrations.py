@@ -98,7 +98,7 @@ log = logging.getLogger(__name__)
 
 #: Windows a calibration pools at most, the latest in its span: 20 hours of driving at one
 #: corner, or 5 at four, where the pooled std has long stopped mattering against what the held
-#: parameters allow (detectors.wheelbase).
+#: parameters allow (detectors.calibration).
 MAX_WINDOWS = 2400
 
 

@@ -37,16 +37,16 @@ def drive_times(speed: SpeedProfile, *driving_s: float, horizon_s: float = 3600.
 
 
 def analysed_drives(made: Mapping[Hashable, tuple[VehicleConfig, float | None, float]],
-                    params: VehicleParameters) -> dict[Hashable, tuple[StreamAnalysis,
-                                                                       float | None, Truth]]:
+                    params: VehicleParameters, end_factor: float = BATCH_END_FACTOR
+                    ) -> dict[Hashable, tuple[StreamAnalysis, float | None, Truth]]:
     """key -> (analysis, onset s, truth) of each (vehicle, onset s or None, end s) of ``made``,
     analysed up to its own end against ``params``; vehicles of similar ends (within
-    :data:`BATCH_END_FACTOR`) simulated in one batch to the longest of them, in whole 30 s
-    windows."""
+    ``end_factor`` of the batch's shortest; inf: all in one) simulated in one batch to the
+    longest of them, in whole 30 s windows."""
     keys = sorted(made, key=lambda k: made[k][2])
     batches: list[list[Hashable]] = []
     for key in keys:
-        if batches and made[key][2] <= BATCH_END_FACTOR * made[batches[-1][0]][2]:
+        if batches and made[key][2] <= end_factor * made[batches[-1][0]][2]:
             batches[-1].append(key)
         else:
             batches.append([key])

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import sys
 import time
@@ -178,9 +179,11 @@ def _analyse(stream):
 
 def _second_batch(jobs: list[tuple[FaultCase | None, int, str]]) -> list[Outcome]:
     """Simulate a batch of second-simulator vehicles together, then analyse each."""
-    ss, adapter = second_sim_modules()
-    vehicles, onsets, durations = [], [], []
-    for case, seed, mix in jobs:
+    ss, _ = second_sim_modules()
+    from model.parameters import load_profile
+    from tests.support.second_sim_drives import analysed_drives
+    made = {}
+    for k, (case, seed, mix) in enumerate(jobs):
         sensors = None
         if case and case.highpass_hz:
             gain_factor = float(np.random.default_rng(seed).uniform(0.7, 1.4))
@@ -201,18 +204,10 @@ def _second_batch(jobs: list[tuple[FaultCase | None, int, str]]) -> list[Outcome
                                   driving, grid))
         else:
             onset, end = None, 60.0 * HEALTHY_DRIVE_MIN
-        vehicles.append(v)
-        onsets.append(onset)
-        durations.append(30.0 * np.ceil(end / 30.0))
-    chunks = list(ss.simulate_batch(vehicles, max(durations), chunk_s=60.0))
-    out = []
-    for i, (case, _, _) in enumerate(jobs):
-        mine = [c.vehicles[i] for c in chunks if c.start_s < durations[i] - 1e-9]
-        stream = adapter.to_sensor_stream(mine)
-        t_s = np.concatenate([c.truth.time_s for c in mine])
-        driving = np.concatenate([c.truth.driving_s for c in mine])
-        out.append(_outcome("second", case, _analyse(stream), t_s, driving, onsets[i]))
-    return out
+        made[k] = (v, onset, 30.0 * np.ceil(end / 30.0))
+    drives = analysed_drives(made, load_profile(), end_factor=math.inf)  # one batch
+    return [_outcome("second", case, analysis, *truth, onset)
+            for (case, _, _), (analysis, onset, truth) in zip(jobs, drives.values(), strict=True)]
 
 
 def project_drive(case: FaultCase | None, seed: int, params):
