@@ -281,7 +281,8 @@ def held_sensitivity(model: CornerModel, theta: np.ndarray, speed_kmh: float,
     ``model`` the corner's (its sensors' rows only), ``dof`` the windows' K, which weighs the
     likelihood against the fit's priors (:func:`detectors.identification.fit_corner`)."""
     spectra = Spectra(f_hz=_F_HZ, S_hat=np.empty(0), dof=1.0, speeds_kmh=np.array([speed_kmh]),
-                      duration_s=0.0, S_segments=np.empty(0))
+                      duration_s=0.0, S_segments=np.empty(0),
+                      segment_starts=np.empty(0, int), rate_hz=ANALYSIS_RATE_HZ)
 
     def spectrum(m: CornerModel, th: np.ndarray) -> np.ndarray:
         return model_spectrum(m, th, spectra)

@@ -61,6 +61,23 @@ stiffness or damping, so every rule is one-sided (low):
   lengths grow by at most 1.5, so a run of any length m is within a factor 1.5 of a tested one,
   which keeps at least ``sqrt(1 / 1.5)`` = 82 % of its zeta; the longest, 128 windows, is an
   hour of data.
+* **Onset tests** (a change inside the previous window): a fault that starts within a window
+  leaves that window's estimate part of the way, and the one-window test of the next, the first
+  whole one after the onset, then acts on 30 s of the fault where up to 58 s of it are in the
+  data. Each window's result carries its last j segments alone (``tails``,
+  detectors.identification.tail_fits: j of ``TAIL_SEGMENTS`` = 2-5, the last 12-24 s of a
+  window of six), and each of them joins the next window as a run of its own,
+
+      zeta_j = (w_n y_n + w_j y_j) / (w_n + w_j) / sqrt(1 / (w_n + w_j) + sigma_b^2)
+
+  (both y clipped as in the longer runs), with the longer runs' threshold. Exactly N(0, 1) on a
+  healthy corner as the runs are (the tail and the next window share no samples), it stands
+  ``d (1 + r_j) / sqrt(1 + r_j)`` out for a step of d window-stds whose onset precedes the tail,
+  ``r_j = w_j / w_n`` (about j / 6 of a window's information; on the second simulator's
+  development cars with a 35 % under-inflation, the first whole window's z of 4.8-5.0 where
+  h_1 is 5.21 became 5.4-6.0). A 35 % under-inflation whose onset falls in the first half of
+  a window is then found at the end of the next window as often as one that starts with a
+  window.
 
 **A second fault at a corner.** The estimates hold the corner's other parameters at their
 levels also while one of them has a fault open, so the open fault leaks into the others'
@@ -92,12 +109,13 @@ false-alarm rate is at most the sum):
   Gaussian tail of one window's z is checked on simulated healthy drives (tests/detectors,
   ``ridewatch bench scenarios``) only to about 3.5 sigma; beyond, the budget still holds if the
   real tail at h_1 is up to 10 times the Gaussian one.
-* Longer runs: the same p, split evenly (Bonferroni) over the 13 lengths ``L >= 2``:
-  ``h_L = Phi^-1(1 - p / 13)`` (5.26 at C = 3, 5.51 at C = 12). Every chain-window raises at
-  most one alarm, so bounding each window's exceedance bounds the rate however strongly the
-  zeta_L are correlated (adjacent lengths from 2 on by ``sqrt(2/3)`` to ``sqrt(3/4)``, so the
-  bound is close: tests/detectors measures it). No tail margin: a mean over two or more windows
-  has a thinner tail than one window.
+* Longer runs and onset tests: the same p, split evenly (Bonferroni) over the 13 lengths
+  ``L >= 2`` and the 4 onset tests (``SCAN_TESTS`` = 17): ``h_L = Phi^-1(1 - p / 17)`` (5.31
+  at C = 3, 5.56 at C = 12). Every chain-window raises at most one alarm, so bounding each
+  window's exceedance bounds the rate however strongly the zeta are correlated (adjacent
+  lengths from 2 on by ``sqrt(2/3)`` to ``sqrt(3/4)``, nested tails more, so the bound is
+  close: tests/detectors measures it for the runs). No tail margin: a mean over more than one
+  window's data has a thinner tail than one window.
 
 With ``WINDOW_S`` = 30 s a 35 % under-inflation (-24 % of k_t, about 6 stds a window on
 the project's simulator) passes h_1 in the first whole window after its onset most of the time
@@ -110,8 +128,8 @@ inverse-variance mean of the log ratios of the run's windows against the baselin
 the run's first window** once there are others (that window usually straddles the onset, so it
 holds only part of the change and would bias the size towards zero). A scan alarm's size is the
 L windows' that raised it (the one window after a one-window alarm: a step, the windows before it
-predate it); its evidence starts with them, or with the CUSUM's run where that started earlier
-(Page's estimate of the change point). It is
+predate it; an onset test's tail and window); its evidence starts with them, or with the
+CUSUM's run where that started earlier (Page's estimate of the change point). It is
 updated while the fault stays open. It resolves when the windows favour the baseline over the
 fault's level by Wald's odds of 1000:1: ``R_n = max(0, R_{n-1} + l_n)``,
 ``l_n = clip(((z_n - m)^2 - z_n^2) / 2, +-RESOLVE_CLIP)`` (z_n unclipped here), ``m`` the fault
@@ -150,7 +168,7 @@ from .baseline import (
     single_fault_direction,
     update_baseline,
 )
-from .identification import Z95, CornerIdentification
+from .identification import TAIL_SEGMENTS, Z95, CornerIdentification, SegmentTail
 from .version import DETECTOR_VERSION
 from .vocabulary import BY_NAME, FAULT_PARAMETERS, PARAMETER_NAMES, SPRING, TYRE
 from .wheelbase import LEARNING, NOT_SHOWN, WheelbaseLearning
@@ -203,11 +221,16 @@ def one_window_threshold(margin: float = ONE_WINDOW_TAIL_MARGIN, **budget) -> fl
     return float(-scipy.stats.norm.ppf(exceedance_probability(**budget) / margin))
 
 
+#: The tests the scan's share is split between: its run lengths L >= 2 and the onset tests, one
+#: per tail of the previous window (module docstring).
+SCAN_TESTS = len(SCAN_LENGTHS) - 1 + len(TAIL_SEGMENTS)
+
+
 def scan_threshold(**budget) -> float:
-    """h_L = Phi^-1(1 - p / n) for each of the n scan lengths L >= 2 (module docstring)."""
+    """h_L = Phi^-1(1 - p / n) for each of the n = :data:`SCAN_TESTS` scan runs L >= 2 and
+    onset tests (module docstring)."""
     budget.setdefault("share", SCAN_SHARE)
-    longer = len(SCAN_LENGTHS) - 1
-    return float(-scipy.stats.norm.ppf(exceedance_probability(**budget) / longer))
+    return float(-scipy.stats.norm.ppf(exceedance_probability(**budget) / SCAN_TESTS))
 
 
 @dataclass(frozen=True)
@@ -266,6 +289,8 @@ class Chain:
     fault: Fault | None = None
     trace: tuple[float, ...] = ()  #: S of the run's last TRACE_WINDOWS windows (for figures)
     recent: tuple[tuple[float, float, float], ...] = ()
+    #: The last window's tails (start, w, x) while no fault is open: the onset test's.
+    tails: tuple[tuple[float, float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -295,7 +320,7 @@ class DetectorState:
         chains = {}
         for k, c in d["chains"].items():
             c = dict(c, trace=tuple(c["trace"]),
-                     recent=tuple(tuple(r) for r in c.get("recent", ())))
+                     **{k: tuple(tuple(r) for r in c.get(k, ())) for k in ("recent", "tails")})
             c["fault"] = Fault(**c["fault"]) if c["fault"] is not None else None
             chains[k] = Chain(**c)
         return cls(baseline=Baseline.from_dict(d["baseline"]), chains=chains,
@@ -378,25 +403,37 @@ def _size(chain: Chain) -> tuple[float, float]:
     return chain.run_sum_wx / chain.run_sum_w, chain.run_sum_w
 
 
-def _scan_alarm(recent: tuple[tuple[float, float, float], ...], level: ParameterBaseline,
-                limits: Thresholds, one_window: bool) -> int | None:
-    """The run length L of ``SCAN_LENGTHS`` whose zeta_L (module docstring: the last window's
-    own y for L = 1 where ``one_window``, every window's clipped y in the longer runs, the last
-    one's too) is furthest past its threshold, or None when none is past."""
+Entry = tuple[float, float, float]  #: (start_s, w = 1 / s^2, x) of a window or a tail
+
+
+def _scan_alarm(recent: tuple[Entry, ...], tails: tuple[Entry, ...], level: ParameterBaseline,
+                limits: Thresholds, one_window: bool) -> tuple[Entry, ...] | None:
+    """The windows of the scan's run (the last L of ``recent``, L of ``SCAN_LENGTHS``) or of the
+    onset test (a tail of the previous window, of ``tails``, and the last window) whose zeta
+    (module docstring: the last window's own y for L = 1 where ``one_window``, every entry's
+    clipped y in the others) is furthest past its threshold, or None when none is past."""
     w = np.array([r[1] for r in reversed(recent)])
     y = np.array([r[2] for r in reversed(recent)]) - level.log_ratio
     y_clipped = np.clip(y, -Z_CLIP / np.sqrt(w), Z_CLIP / np.sqrt(w))
     lengths = np.array([n for n in SCAN_LENGTHS if n <= w.size])
     a, b = np.cumsum(w)[lengths - 1], np.cumsum(w * y_clipped)[lengths - 1]
-    zeta = (b / a) / np.sqrt(1.0 / a + level.std**2)
     if one_window:  # its own y, unclipped (clipped, one window cannot pass h_1)
-        zeta[0] = y[0] / np.sqrt(1.0 / w[0] + level.std**2)
-    margin = zeta + np.array([limits.scan_limit(int(n)) for n in lengths])
+        b[0] = w[0] * y[0]
+    runs = [recent[-n:] for n in lengths]
+    limit = [limits.scan_limit(int(n)) for n in lengths]
+    for tail in tails:
+        w_t = tail[1]
+        clip = Z_CLIP / np.sqrt(w_t)
+        y_t = float(np.clip(tail[2] - level.log_ratio, -clip, clip))
+        a, b = np.append(a, a[0] + w_t), np.append(b, w[0] * y_clipped[0] + w_t * y_t)
+        runs.append((tail, recent[-1]))
+        limit.append(limits.scan)
+    margin = (b / a) / np.sqrt(1.0 / a + level.std**2) + np.array(limit)
     worst = int(np.argmin(margin))
-    return int(lengths[worst]) if margin[worst] < 0.0 else None
+    return runs[worst] if margin[worst] < 0.0 else None
 
 
-def single_fault_estimate(result: CornerIdentification, name: str, baseline: Baseline,
+def single_fault_estimate(result: CornerIdentification | SegmentTail, name: str, baseline: Baseline,
                           position: str) -> tuple[float, float]:
     """(x, s): the single-fault log ratio of ``name`` that the tests take at ``position``, from
     a window's monitored vector and covariance (CornerIdentification.monitored), the corner's
@@ -438,25 +475,27 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
             return Chain(), resolved, "resolved"
         return dataclasses.replace(run, resolve=resolve, fault=fault), fault, "updated"
     recent = (chain.recent + ((result.start_s, w, x),))[-SCAN_LENGTHS[-1]:]
+    tails = tuple((tail.start_s, 1.0 / tail_s**2, tail_x) for tail in result.tails or ()
+                  for tail_x, tail_s in [single_fault_estimate(tail, name, baseline, position)])
     k = K_REF + 2 * level.std / s
     s_new = max(0.0, float(chain.s - z - k))
     trace = (chain.trace + (s_new,))[-TRACE_WINDOWS:]
     cusum_start = chain.run_start_s if chain.run_start_s is not None else result.start_s
-    length = _scan_alarm(recent, level, limits, result.segments is None
+    raised = _scan_alarm(recent, chain.tails, level, limits, result.segments is None
                          or result.segments >= ONE_WINDOW_MIN_SEGMENTS)
-    if length is not None:  # the size is the L windows' that raised it; the evidence starts at
+    if raised is not None:  # the size is the windows' that raised it; the evidence starts at
         # Page's change point (the CUSUM's run) if that is earlier: the window straddling an
         # onset holds part of the change, too little to be one of the L
-        start = min(recent[-length][0], cusum_start if s_new > 0.0 else np.inf)
-        sums = (sum(r[1] for r in recent[-length:]), sum(r[1] * r[2] for r in recent[-length:]))
+        start = min(raised[0][0], cusum_start if s_new > 0.0 else np.inf)
+        sums = (sum(r[1] for r in raised), sum(r[1] * r[2] for r in raised))
         run = Chain(s=s_new, run_start_s=start, run_sum_w=sums[0], run_sum_wx=sums[1],
-                    run_windows=length, trace=trace, recent=recent)
+                    run_windows=len(raised), trace=trace, recent=recent)
     elif s_new == 0.0:
-        return Chain(recent=recent), None, None
+        return Chain(recent=recent, tails=tails), None, None
     else:
         start = cusum_start
         run = dataclasses.replace(_with_window(chain, w, x), s=s_new, run_start_s=start,
-                                  trace=trace, recent=recent)
+                                  trace=trace, recent=recent, tails=tails)
         if s_new <= limits.cusum:
             return run, None, None
     mean, sum_w = _size(run)
@@ -467,7 +506,7 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
                   detected_at_s=result.end_s, resolved_at_s=None,
                   estimate=_estimate(name, d_log, d_std, params),
                   evidence=_evidence(name, baseline, position, result, d_log))
-    return dataclasses.replace(run, fault=fault, recent=()), fault, "opened"
+    return dataclasses.replace(run, fault=fault, recent=(), tails=()), fault, "opened"
 
 
 def step(state: DetectorState, results: Mapping[str, CornerIdentification], moving_s: float,

@@ -120,7 +120,7 @@ import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import TypedDict
+from typing import NamedTuple, TypedDict
 
 import numpy as np
 import scipy.optimize
@@ -250,6 +250,9 @@ class Spectra:
     duration_s: float
     #: (K, n_f, 2, 2) each segment's periodogram (S_hat is their mean).
     S_segments: np.ndarray
+    #: (K,) each segment's first sample in its window, in time order, at ``rate_hz``.
+    segment_starts: np.ndarray
+    rate_hz: float
 
 
 def segments_dof(starts: np.ndarray, window: np.ndarray) -> float:
@@ -313,7 +316,8 @@ def _welch_spectra(f_hz: np.ndarray, segments: np.ndarray, rate_hz: float,
         weights=np.tile(taper**2, starts.size), method="inverted_cdf")
     return Spectra(f_hz=f_hz, S_hat=segments.mean(axis=0), S_segments=segments,
                    dof=segments_dof(starts, taper), speeds_kmh=speeds,
-                   duration_s=starts.size * SEGMENT_S)
+                   duration_s=starts.size * SEGMENT_S, segment_starts=starts,
+                   rate_hz=rate_hz)
 
 
 def corner_parameters(params: VehicleParameters, position: str,
@@ -623,6 +627,71 @@ def sandwich_covariance(gradients: np.ndarray, dof: float, covariance: np.ndarra
     return covariance @ information @ covariance
 
 
+#: The tails of a window that the decision's onset test joins to the next window
+#: (detectors.decision): its last 2, 3, 4 and 5 segments used, at most the window's all but one
+#: (from the last 12-24 s of a window of six).
+TAIL_SEGMENTS = (2, 3, 4, 5)
+
+
+@dataclass(frozen=True, eq=False)
+class TailFit:
+    """theta of a window's last ``segments`` segments alone (:func:`tail_fits`), its covariance
+    and sandwich, the first of them starting at sample ``start_index`` of the window."""
+
+    segments: int
+    start_index: int
+    theta: np.ndarray
+    covariance: np.ndarray
+    sandwich: np.ndarray
+
+
+def tail_fits(model: CornerModel, fit: CornerFit, spectra: Spectra,
+              speed_kmh: np.ndarray | None) -> tuple[TailFit, ...]:
+    """The fit of each tail of the window's segments (:data:`TAIL_SEGMENTS`, the last j of the
+    K the fit used, j < K) by two Fisher-scoring steps from the window's optimum theta. The
+    first needs no new evaluation of the model:
+
+        theta_1 = theta - F_1^-1 (K_T g_T - K g),   F_1 = (K_T / K) (F - P) + P
+
+    with g_T and g the mean segment gradients (:func:`segment_gradients`) of the tail and of the
+    window, K_T and K their equivalent segments (:func:`segments_dof`), F the window's
+    information and P the priors' share of it: the window's optimum has ``K g`` plus the
+    priors' gradient at 0, so ``K_T g_T - K g`` is the tail's whole gradient there, and the
+    tail's information is the window's per equivalent segment times K_T, priors once. The
+    second evaluates the tail's own objective at theta_1 (its own speeds, ``speed_kmh`` the
+    window's at its rate, None where the fit fits it): ``theta_T = theta_1 - F_T^-1 grad_T``.
+    One step from a start an onset inside the window has put a few of the tail's stds away
+    falls short (on the project simulator, a 35 % under-inflation in the last 16 s: by up to
+    0.75 of the tail's std against the tail refitted); the second leaves an error of second
+    order in the first's, and stays in the window's basin where a refit of two or three
+    segments may run off along a nuisance parameter they barely see. The covariance is
+    ``F_T^-1`` and the sandwich the tail's segments' (:func:`sandwich_covariance`)."""
+    taper = scipy.signal.get_window("hann", int(round(SEGMENT_S * spectra.rate_hz)))
+    k = fit.gradients.shape[0]
+    window_gradient = spectra.dof * fit.gradients.mean(axis=0)
+    prior = np.diag(fit.priors.precision)
+    data_information = np.linalg.inv(fit.covariance) - prior
+    out = []
+    for j in TAIL_SEGMENTS:
+        if j >= k:
+            break
+        starts = spectra.segment_starts[-j:]
+        dof = segments_dof(starts, taper)
+        first = fit.theta - np.linalg.solve(dof / spectra.dof * data_information + prior,
+                                            dof * fit.gradients[-j:].mean(axis=0)
+                                            - window_gradient)
+        tail = _welch_spectra(spectra.f_hz, spectra.S_segments[-j:], spectra.rate_hz, speed_kmh,
+                              starts)
+        terms = None if speed_kmh is None else _road_terms(model, tail.f_hz, tail.speeds_kmh)
+        at_first = _evaluate(model, tail, terms, fit.priors, first)
+        covariance = np.linalg.inv(at_first.fisher)
+        gradients = segment_gradients(at_first.S, at_first.A, tail.S_segments)
+        out.append(TailFit(segments=j, start_index=int(starts[0]),
+                           theta=first - covariance @ at_first.grad, covariance=covariance,
+                           sandwich=sandwich_covariance(gradients, tail.dof, covariance)))
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class Estimate:
     """A value with its standard deviation and 95 % confidence interval."""
@@ -687,6 +756,53 @@ def corner_peaks(params: VehicleParameters, position: str) -> dict[str, tuple[fl
     return out
 
 
+def misfit_variance(stated: np.ndarray, measured: np.ndarray, segments: int,
+                    direction: np.ndarray) -> float:
+    """How much more ``d^T v`` (v a monitored vector, d = ``direction``) scatters between the
+    segments of a fit than its covariance ``stated`` says, where significantly more:
+    ``d^T (V - C) d`` when the ratio ``r = d^T V d / d^T C d`` exceeds :func:`misfit_limit` of
+    the ``segments`` used, else 0 (V = ``measured``, the segments' sandwich covariance)."""
+    c = float(direction @ stated @ direction)
+    v = float(direction @ measured @ direction)
+    return v - c if v > misfit_limit(segments) * c else 0.0
+
+
+@dataclass(frozen=True)
+class SegmentTail:
+    """A window's last ``segments`` segments alone (:func:`tail_fits`), from data time
+    ``start_s``: the monitored vector (:data:`MONITORED`), its covariance and its sandwich
+    covariance over those segments; the decision's onset test joins it to the next window."""
+
+    start_s: float
+    segments: int
+    vector: tuple[float, ...]
+    covariance: tuple[tuple[float, ...], ...]
+    segment_covariance: tuple[tuple[float, ...], ...]
+
+    @classmethod
+    def of(cls, start_s: float, segments: int, theta: np.ndarray, cov: np.ndarray,
+           sandwich: np.ndarray) -> SegmentTail:
+        """The tail of theta, its covariance and sandwich (a fitted speed, last, dropped)."""
+        T = MONITORED_FROM_THETA
+        n = len(Theta)
+
+        def rows(m: np.ndarray) -> tuple[tuple[float, ...], ...]:
+            return tuple(tuple(map(float, r)) for r in T @ m[:n, :n] @ T.T)
+
+        return cls(start_s=float(start_s), segments=segments,
+                   vector=tuple(map(float, T @ theta[:n])), covariance=rows(cov),
+                   segment_covariance=rows(sandwich))
+
+    def monitored(self) -> tuple[np.ndarray, np.ndarray]:
+        """(v, its covariance), as :meth:`CornerIdentification.monitored`."""
+        return np.asarray(self.vector), np.asarray(self.covariance)
+
+    def misfit_variance(self, direction: np.ndarray) -> float:
+        """:func:`misfit_variance` along ``direction`` of the monitored vector."""
+        return misfit_variance(self.monitored()[1], np.asarray(self.segment_covariance),
+                               self.segments, direction)
+
+
 @dataclass(frozen=True)
 class CornerIdentification:
     """The result of one window at one corner (all fields JSON-serialisable via to_dict).
@@ -730,6 +846,9 @@ class CornerIdentification:
     segment_covariance: tuple[tuple[float, ...], ...] | None = None
     #: How many of the window's segments the fit used (None in results stored before it).
     segments: int | None = None
+    #: The window's last segments alone (:data:`TAIL_SEGMENTS`); None in results stored before
+    #: detector version 13.
+    tails: tuple[SegmentTail, ...] | None = None
 
     @property
     def warm_theta(self) -> np.ndarray:
@@ -743,16 +862,12 @@ class CornerIdentification:
         return T @ np.asarray(self.theta), T @ np.asarray(self.covariance) @ T.T
 
     def misfit_variance(self, direction: np.ndarray) -> float:
-        """How much more ``d^T v`` (v the monitored vector, d = ``direction``) scatters between
-        the window's segments than its covariance states, where significantly more:
-        ``d^T (V - C) d`` when the ratio ``r = d^T V d / d^T C d`` exceeds
-        :func:`misfit_limit` of the segments used, else 0 (V the :attr:`segment_covariance`,
-        C :meth:`monitored`'s; 0 where none is stored)."""
+        """:func:`misfit_variance` along ``direction`` of the monitored vector, the
+        :attr:`segment_covariance` against :meth:`monitored`'s (0 where none is stored)."""
         if self.segment_covariance is None or self.segments is None:
             return 0.0
-        stated = float(direction @ self.monitored()[1] @ direction)
-        measured = float(direction @ np.asarray(self.segment_covariance) @ direction)
-        return measured - stated if measured > misfit_limit(self.segments) * stated else 0.0
+        return misfit_variance(self.monitored()[1], np.asarray(self.segment_covariance),
+                               self.segments, direction)
 
     def log_ratio(self, name: str) -> tuple[float, float]:
         """(log ratio, its std) of a ratio (:func:`ratio_index`)."""
@@ -780,6 +895,11 @@ class CornerIdentification:
         for k in ("covariance", "segment_covariance"):
             if d.get(k) is not None:
                 d[k] = tuple(tuple(r) for r in d[k])
+        if d.get("tails") is not None:
+            d["tails"] = tuple(SegmentTail(**dict(
+                t, vector=tuple(t["vector"]),
+                **{k: tuple(tuple(r) for r in t[k]) for k in ("covariance", "segment_covariance")}))
+                for t in d["tails"])
         return cls(**d)
 
 
@@ -797,6 +917,10 @@ class CornerFit:
     converged: bool
     segment_scores: np.ndarray
     sandwich: np.ndarray
+    #: (K, n_theta) each segment's gradient at the optimum (:func:`segment_gradients`) and the
+    #: fit's priors: what :func:`tail_fits` needs.
+    gradients: np.ndarray
+    priors: Priors
     #: Where the speed is fitted: how much higher the best fit at another speed ended (the
     #: negative log-likelihood's margin; inf when every start ended at this one).
     speed_margin_nll: float | None = None
@@ -899,6 +1023,41 @@ def speed_starts_kmh(model: CornerModel, spectra: Spectra, reference: np.ndarray
     return speeds[minima[np.argsort(nll[minima])][:SPEED_STARTS]]
 
 
+@dataclass(frozen=True, eq=False)
+class Priors:
+    """Independent Gaussian priors on theta: ``mean`` and ``precision`` 1 / s_k^2 (n_theta,),
+    precision 0 where there is none."""
+
+    mean: np.ndarray
+    precision: np.ndarray
+
+
+class _Evaluation(NamedTuple):
+    """The objective at one theta: its value, gradient and Fisher information (priors included),
+    and the model spectrum S with ``A`` = S^-1 dS/dtheta_k (:func:`segment_gradients`)."""
+
+    nll: float
+    grad: np.ndarray
+    fisher: np.ndarray
+    S: np.ndarray
+    A: np.ndarray
+
+
+def _evaluate(model: CornerModel, spectra: Spectra, terms: _RoadTerms | None, priors: Priors,
+              theta: np.ndarray) -> _Evaluation:
+    """The Whittle objective of :func:`fit_corner` (module docstring) at ``theta``."""
+    S, dS = _spectra_and_derivatives(model, theta, spectra, terms)
+    Sinv = np.linalg.inv(S)
+    A = Sinv @ dS  # (n_theta, n_f, 2, 2): S^-1 dS_k
+    resid = Sinv @ (S - spectra.S_hat)
+    deviation = theta - priors.mean
+    grad = spectra.dof * np.real(np.einsum("kfij,fji->k", A, resid)) + priors.precision * deviation
+    fisher = spectra.dof * np.real(np.einsum("kfij,lfji->kl", A, A)) + np.diag(priors.precision)
+    nll = (float(whittle_nll(S, spectra.S_hat, spectra.dof))
+           + 0.5 * float(deviation @ (priors.precision * deviation)))
+    return _Evaluation(nll, grad, fisher, S, A)
+
+
 def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = None,
                speed_start_kmh: float | None = None) -> CornerFit:
     """Minimise the Whittle negative log-likelihood plus the nuisance priors'
@@ -918,25 +1077,18 @@ def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = 
                                              **{k: (x0[k], HELD_STD) for k in model.held}}
     if terms is None:
         prior[LOG_SPEED] = SPEED_PRIOR
-    prior_index = np.array(list(prior), int)
-    prior_mean, prior_std = np.array(list(prior.values())).T
-    cache: dict[bytes, tuple] = {}
+    mean = np.zeros(x0.size)
+    precision = np.zeros(x0.size)
+    mean[list(prior)] = [m for m, _ in prior.values()]
+    precision[list(prior)] = [1.0 / sd**2 for _, sd in prior.values()]
+    priors = Priors(mean, precision)
+    cache: dict[bytes, _Evaluation] = {}
 
-    def evaluate(theta):
+    def evaluate(theta) -> _Evaluation:
         key = theta.tobytes()
         if key not in cache:
             cache.clear()
-            S, dS = _spectra_and_derivatives(model, theta, spectra, terms)
-            Sinv = np.linalg.inv(S)
-            A = Sinv @ dS  # (n_theta, n_f, 2, 2): S^-1 dS_k
-            resid = Sinv @ (S - spectra.S_hat)
-            grad = spectra.dof * np.real(np.einsum("kfij,fji->k", A, resid))
-            fisher = spectra.dof * np.real(np.einsum("kfij,lfji->kl", A, A))
-            u = (theta[prior_index] - prior_mean) / prior_std
-            grad[prior_index] += u / prior_std
-            fisher[prior_index, prior_index] += 1.0 / prior_std**2
-            nll = float(whittle_nll(S, spectra.S_hat, spectra.dof)) + 0.5 * float(u @ u)
-            cache[key] = (nll, grad, fisher, S, A)
+            cache[key] = _evaluate(model, spectra, terms, priors, theta)
         return cache[key]
 
     def newton_decrement(theta) -> float:
@@ -956,9 +1108,10 @@ def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = 
                                       callback=stop_when_close, options={"maxiter": 60})
     except np.linalg.LinAlgError:  # a parameter ran off to where the data no longer see it
         unknown = np.full((x0.size, x0.size), np.nan)
+        k = spectra.S_segments.shape[0]
         return CornerFit(theta=x0, covariance=unknown, neg_log_likelihood=np.inf, iterations=0,
-                         converged=False, segment_scores=np.zeros(spectra.S_segments.shape[0]),
-                         sandwich=unknown)
+                         converged=False, segment_scores=np.zeros(k), sandwich=unknown,
+                         gradients=np.full((k, x0.size), np.nan), priors=priors)
     nll, _, fisher, S, A = evaluate(res.x)
     covariance = np.linalg.inv(fisher)
     gradients = segment_gradients(S, A, spectra.S_segments)
@@ -966,7 +1119,8 @@ def fit_corner(model: CornerModel, spectra: Spectra, start: np.ndarray | None = 
                      iterations=int(res.nit),
                      converged=newton_decrement(res.x) < NEWTON_DECREMENT_TOL,
                      segment_scores=segment_scores(gradients, spectra.dof, covariance),
-                     sandwich=sandwich_covariance(gradients, spectra.dof, covariance))
+                     sandwich=sandwich_covariance(gradients, spectra.dof, covariance),
+                     gradients=gradients, priors=priors)
 
 
 def _peak_estimates(params: VehicleParameters, position: str, theta: np.ndarray,
@@ -995,11 +1149,11 @@ class _WindowFields(TypedDict):
 
 def _identification(base: _WindowFields, speed_kmh: float | None, theta: np.ndarray,
                     cov: np.ndarray, sandwich: np.ndarray, segments: int, nll: float,
-                    iterations: int, params: VehicleParameters, fit_theta: np.ndarray | None
-                    ) -> CornerIdentification:
+                    iterations: int, params: VehicleParameters, fit_theta: np.ndarray | None,
+                    tails: tuple[SegmentTail, ...]) -> CornerIdentification:
     """The usable result of theta, its covariance and its ``sandwich`` covariance
     (:func:`sandwich_covariance`) over the fit's ``segments``: named estimates and peaks derive
-    from them. Where theta ends
+    from them; ``tails``: the window's last segments alone. Where theta ends
     with the fitted log speed (:data:`LOG_SPEED`), the speed is reported (``speed_kmh``) and
     theta's own quantities keep their marginal covariance (module docstring)."""
     sd = np.sqrt(np.maximum(np.diag(cov), 0))
@@ -1028,7 +1182,7 @@ def _identification(base: _WindowFields, speed_kmh: float | None, theta: np.ndar
         dtps_gain_kpa_per_mm=Estimate(*(1e-3 * x for x in dataclasses.astuple(g_p))),
         track_coherence_n0=coherence_at_n0(eta),
         body=peaks["body"], wheel_hop=peaks["wheel_hop"], neg_log_likelihood=nll,
-        iterations=iterations,
+        iterations=iterations, tails=tails,
         fit_theta=None if fit_theta is None else tuple(map(float, fit_theta)), **base)
 
 
@@ -1056,15 +1210,15 @@ def _speed_fit(model: CornerModel, spectra: Spectra, reference: np.ndarray,
 
 
 def _consistent_fit(model: CornerModel, window: Window, start: np.ndarray | None,
-                    reference_kmh: float) -> CornerFit | None:
+                    reference_kmh: float) -> tuple[CornerFit, Spectra] | None:
     """The fit on the window's segments (its speed fitted too where ``window.speed_estimated``:
     :func:`_speed_fit` about the warm ``start`` at ``reference_kmh``, or without one about a fit
     at that speed); while a segment's score statistic
     (:func:`segment_scores`) exceeds :func:`max_segment_score`, the worst one is left out and
     the rest refitted from their periodograms, taken once (one odd segment lifts the others'
-    statistics too, through the fit it distorts; the speed's margin is the first fit's). None
-    when the segments left would be fewer than ``MIN_SEGMENTS`` (the window is then a
-    ``transient``)."""
+    statistics too, through the fit it distorts; the speed's margin is the first fit's), with the
+    spectra of the segments kept. None when the segments left would be fewer than
+    ``MIN_SEGMENTS`` (the window is then a ``transient``)."""
     rate_hz = window.rate_hz
     speed_kmh = None if window.speed_estimated else window.analysis_speed_kmh
     starts = np.asarray(window.segment_starts, int)
@@ -1087,7 +1241,7 @@ def _consistent_fit(model: CornerModel, window: Window, start: np.ndarray | None
         spectra = _welch_spectra(f_hz, periodograms, rate_hz, speed_kmh, starts)
         fit = dataclasses.replace(fit_corner(model, spectra, fit.theta[:LOG_SPEED], fit.speed_kmh),
                                   speed_margin_nll=fit.speed_margin_nll)
-    return fit
+    return fit, spectra
 
 
 def delay_speed(window: Window, params: VehicleParameters, position: str,
@@ -1169,9 +1323,10 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
     reference_kmh = REFERENCE_SPEED_KMH if warm is None else warm.mean_speed_kmh
     assert reference_kmh is not None, "a usable result has its window's speed"
     speed = None if window.speed_estimated else float(np.mean(window.speed_kmh))
-    fit = _consistent_fit(model, window, start, reference_kmh)
-    if fit is None:
+    consistent = _consistent_fit(model, window, start, reference_kmh)
+    if consistent is None:
         return CornerIdentification(usable=False, reason="transient", mean_speed_kmh=speed, **base)
+    fit, spectra = consistent
     sd = np.sqrt(np.maximum(np.diag(fit.covariance), 0))
     if (not fit.converged or not np.all(np.isfinite(sd))
             or np.any(np.abs(fit.theta[:N_PHYSICAL]) > _MAX_LOG_RATIO)):
@@ -1182,19 +1337,37 @@ def identify_corner(window: Window, params: VehicleParameters, position: str,
         if _speed_reason(fit) != "ok":
             return CornerIdentification(usable=False, reason=_speed_reason(fit),
                                         mean_speed_kmh=speed, iterations=fit.iterations, **base)
-        allowance = _speed_allowance(fit.covariance)
-        fit = dataclasses.replace(fit, covariance=fit.covariance + allowance,
-                                  sandwich=fit.sandwich + allowance)
-    if gain_prior is None or model.held:  # u is seen only where both nodes are
-        return _identification(base, speed, fit.theta, fit.covariance, fit.sandwich,
-                               fit.segment_scores.size, fit.neg_log_likelihood, fit.iterations,
-                               params, fit_theta=None)
-    # the speed, where fitted, is updated with theta (its entry of a is 0)
-    a = np.append(GAIN_TO_TYRE, np.zeros(fit.theta.size - len(Theta)))
-    theta, cov = conditioned(fit.theta, fit.covariance, a, gain_prior.mean, gain_prior.std**2)
-    sandwich = conditioned_sandwich(fit.covariance, fit.sandwich, a, gain_prior.std**2)
-    return _identification(base, speed, theta, cov, sandwich, fit.segment_scores.size,
-                           fit.neg_log_likelihood, fit.iterations, params, fit_theta=fit.theta)
+    prior = None if model.held else gain_prior  # u is seen only where both nodes are
+
+    def finished(theta: np.ndarray, cov: np.ndarray, sandwich: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return _finished(theta, cov, sandwich, window.speed_estimated, prior)
+
+    tails = tuple(SegmentTail.of(window.start_s + t.start_index / window.rate_hz, t.segments,
+                                 *finished(t.theta, t.covariance, t.sandwich))
+                  for t in tail_fits(model, fit, spectra, None if window.speed_estimated
+                                     else window.analysis_speed_kmh))
+    return _identification(base, speed, *finished(fit.theta, fit.covariance, fit.sandwich),
+                           fit.segment_scores.size, fit.neg_log_likelihood, fit.iterations,
+                           params, fit_theta=None if prior is None else fit.theta, tails=tails)
+
+
+def _finished(theta: np.ndarray, cov: np.ndarray, sandwich: np.ndarray, speed_estimated: bool,
+              gain_prior: GainPrior | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(theta, covariance, sandwich) of a fit as a result states them: the speed's allowance
+    added where the speed was fitted (:func:`_speed_allowance`), then conditioned on the
+    corner's gain prior where it has one (:func:`conditioned`; the speed, where fitted, is
+    updated with theta: its entry of a is 0)."""
+    if speed_estimated:
+        allowance = _speed_allowance(cov)
+        cov, sandwich = cov + allowance, sandwich + allowance
+    if gain_prior is None:
+        return theta, cov, sandwich
+    a = np.append(GAIN_TO_TYRE, np.zeros(theta.size - len(Theta)))
+    conditioned_theta, conditioned_cov = conditioned(theta, cov, a, gain_prior.mean,
+                                                     gain_prior.std**2)
+    return (conditioned_theta, conditioned_cov,
+            conditioned_sandwich(cov, sandwich, a, gain_prior.std**2))
 
 
 def conditioned(theta: np.ndarray, cov: np.ndarray, a: np.ndarray, mean: float,

@@ -1,3 +1,3 @@
 """The detectors' method version, stored with every result (bump it when results change)."""
 
-DETECTOR_VERSION = "wheelbase-12"
+DETECTOR_VERSION = "onset-13"

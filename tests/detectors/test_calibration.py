@@ -33,6 +33,7 @@ from detectors.identification import (
 )
 from detectors.pipeline import analyse_stream
 from detectors.wheelbase import delay_speeds, wheelbase_from_speeds
+from detectors.windows import ANALYSIS_RATE_HZ
 from model.parameters import (
     CORNERS,
     Faults,
@@ -197,7 +198,8 @@ def test_held_sensitivity_is_the_shift_of_the_fit_itself():
     for j, name in enumerate(held):
         truth = load_profile(PROFILE, {name: 1.01 * _attribute(reference, name)})
         spectra = Spectra(f_hz=f_hz, S_hat=np.empty(0), dof=1e4, speeds_kmh=np.array([60.0]),
-                          duration_s=0.0, S_segments=np.empty(0))
+                          duration_s=0.0, S_segments=np.empty(0),
+                          segment_starts=np.zeros(1, int), rate_hz=ANALYSIS_RATE_HZ)
         S = model_spectrum(CornerModel(truth, "front_left"), theta, spectra)
         spectra = dataclasses.replace(spectra, S_hat=S, S_segments=S[None])
         fit = fit_corner(CornerModel(reference, "front_left"), spectra, theta)

@@ -20,6 +20,7 @@ from detectors.decision import (
     ONE_WINDOW_TAIL_MARGIN,
     SCAN_LENGTHS,
     SCAN_SHARE,
+    SCAN_TESTS,
     DetectorState,
     cusum_threshold,
     exceedance_probability,
@@ -29,7 +30,15 @@ from detectors.decision import (
     step,
     thresholds,
 )
-from detectors.identification import THETA_NAMES, CornerIdentification, Estimate, Peak, ratio_index
+from detectors.identification import (
+    MONITORED,
+    THETA_NAMES,
+    CornerIdentification,
+    Estimate,
+    Peak,
+    SegmentTail,
+    ratio_index,
+)
 from detectors.vocabulary import PARAMETER_NAMES, PEAK_QUANTITIES, PEAKS, TYRE, peak_column
 from detectors.windows import WINDOW_S
 from model.parameters import load_profile
@@ -67,7 +76,7 @@ def test_thresholds_spend_one_false_alarm_per_1000_vehicle_hours(corners):
     arl0 = siegmund_arl(limits.cusum)
     assert arl0 == pytest.approx(chains * 1000 / CUSUM_SHARE * windows_per_hour, rel=1e-6)
     one_window = scipy.stats.norm.cdf(-limits.one_window) * ONE_WINDOW_TAIL_MARGIN
-    longer = scipy.stats.norm.cdf(-limits.scan) * (len(SCAN_LENGTHS) - 1)
+    longer = scipy.stats.norm.cdf(-limits.scan) * SCAN_TESTS  # the runs and onset tests
     per_hour = chains * windows_per_hour * (1 / arl0 + one_window + longer)
     assert per_hour == pytest.approx(1e-3, rel=1e-6)
     assert CUSUM_SHARE + ONE_WINDOW_SHARE + SCAN_SHARE == pytest.approx(1.0)
@@ -189,7 +198,7 @@ def test_scan_finds_a_step_when_its_closed_form_passes_and_sizes_it_from_its_run
 
 def test_one_outlying_window_does_not_carry_a_run_with_an_ordinary_one():
     """A window at -5.0 window-stds (just short of the one-window threshold, 5.21) then one at
-    -2.8: their mean stands 5.4 out, past the runs' 5.26, but each window's deviation enters
+    -2.8: their mean stands 5.4 out, past the runs' 5.31, but each window's deviation enters
     the runs clipped to Z_CLIP = 4 stds, as in the CUSUM, so the pair stands (4 + 2.8) / sqrt(2)
     = 4.7 out and raises nothing; two windows at -4.5 (a real step) still do (6.2)."""
     s, params = 0.04, load_profile()
@@ -200,6 +209,47 @@ def test_one_outlying_window_does_not_carry_a_run_with_an_ordinary_one():
             state = out.state
             opened += [n for _ in out.opened]
         assert opened == expected
+
+
+def _tail(start_s: float, segments: int, log_tyre: float, sigma: float) -> SegmentTail:
+    """A window's tail of ``segments`` segments reading ``log_tyre`` with std ``sigma`` (its
+    segments scattering as stated: no misfit)."""
+    vector = np.zeros(len(MONITORED))
+    vector[MONITORED.index(TYRE.name)] = log_tyre
+    cov = tuple(map(tuple, np.diag(np.full(len(MONITORED), sigma**2))))
+    return SegmentTail(start_s=start_s, segments=segments, vector=tuple(vector), covariance=cov,
+                       segment_covariance=cov)
+
+
+def test_an_onset_inside_a_window_is_found_with_its_tail_at_the_next_window():
+    """A step of d = 4.6 window-stds whose onset lies 6 s into a window: that window reads a
+    fifth of the step off (-1 std, too little for any run) but its last five segments (from 8 s,
+    5/6 of a window's information: std s sqrt(6/5)) read the step, and the next window reads it
+    too, short of h_1 = 5.21 on its own. The onset test joins them: with the window clipped to
+    -4 stds, zeta = (4 + (5/6) 4.6) / (11/6) / sqrt(6/11) = 5.76 past h_L = 5.31 (sigma_b 0),
+    so the fault opens at the end of the next window, sized by the tail and that window, its
+    evidence from the start of the window that holds the onset (where the CUSUM's run started:
+    Page's change point, earlier than the tail's 8 s); without the tails nothing is raised there
+    (the pair of windows stands (1 + 4) / sqrt(2) = 3.5 out)."""
+    s, d, params = 0.04, 4.6, load_profile()
+    limits = thresholds(1)
+    zeta = (4 + 5 / 6 * d) / (11 / 6) / np.sqrt(6 / 11)
+    assert d < limits.one_window and (1 + 4) / np.sqrt(2) < limits.scan < zeta
+    for with_tails, expected in ((True, [(3, 2 * WINDOW_S)]), (False, [])):
+        state, opened = _ready_state(0.0), []
+        for n, y in enumerate((0.0, 0.0, -s, -d * s)):
+            tails = (_tail(WINDOW_S * n + 8.0, 5, -d * s if n == 2 else y, s * np.sqrt(6 / 5)),)
+            result = dataclasses.replace(_result(WINDOW_S * n, y, s),
+                                         tails=tails if with_tails else None)
+            out = step(state, {"front_left": result}, WINDOW_S, params)
+            state = out.state
+            opened += [(n, f.evidence_from_s) for f in out.opened]
+            if out.opened:
+                fault = out.opened[0]
+        assert opened == expected
+    w, w_tail = 1 / s**2, 5 / 6 / s**2
+    assert fault.estimate["ratio_to_baseline"] == pytest.approx(
+        np.exp((w * -d * s + w_tail * -d * s) / (w + w_tail)), rel=1e-12)
 
 
 def test_two_outlying_windows_do_not_resolve_a_fault_that_four_returned_ones_do():

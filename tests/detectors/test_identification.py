@@ -13,10 +13,12 @@ import scipy.signal
 
 from detectors.identification import (
     MAX_SEGMENT_SCORE,
+    MONITORED,
     CornerIdentification,
     CornerModel,
     Estimate,
     Theta,
+    _consistent_fit,
     _responses,
     coherence_at_n0,
     conditioned,
@@ -28,8 +30,10 @@ from detectors.identification import (
     measured_spectra,
     misfit_limit,
     segments_dof,
+    tail_fits,
 )
-from detectors.windows import SEGMENT_S, WINDOW_S, analysis_windows
+from detectors.vocabulary import TYRE
+from detectors.windows import SEGMENT_S, WINDOW_S, Window, analysis_windows
 from model.frf import frequency_response
 from model.parameters import CORNERS, ZAFIRA_2001, Faults, apply_faults, tyre_stiffness_ratio
 from model.sensors import Phase, RoadSegment, SensorStream, simulate_drive
@@ -283,15 +287,10 @@ def test_the_misfit_test_widens_one_window_in_twenty_that_follow_the_model(sandw
     assert np.mean(ratios > 1.0) > 0.25
 
 
-@pytest.mark.parametrize("seed", range(2))
-def test_a_window_that_holds_two_tyres_widens_along_k_t(seed):
-    """A window whose last 16 s come from the same road and noise with the tyre 50 % under-
-    inflated (an onset inside the window: a change the fitted spectrum cannot follow). Its
-    segments disagree on k_t by about 4.6 of a segment's stds (0.42 in log k_t against 0.038
-    sqrt(5.7)), and a third of them wholly on the other side adds about p (1 - p) 4.6^2 = 4.7 to
-    the ratio of k_t's sandwich variance to its stated one, whose expectation is 1 on a window
-    that follows the model: measured above 2.5 (against below 1.5 for the window unspliced) and
-    exactly what :meth:`misfit_variance` adds along k_t; the fit itself sits between the two."""
+def _spliced_windows(seed: int) -> tuple[Window, Window, Window]:
+    """(plain, spliced, soft): one window of a class C road at 50 km/h with the front-left tyre
+    as profiled, the same road and noise with it 50 % under-inflated, and the first with its
+    last 16 s taken from the second (an onset 14 s into the window)."""
     road = [RoadSegment(0.0, "C", 2.0, 200 + seed)]
     plain, soft = (analysis_windows(simulate_drive(
         ZAFIRA_2001, WINDOW_S, 50.0, rate_hz=200.0, seed=seed, roads=road,
@@ -302,6 +301,19 @@ def test_a_window_that_holds_two_tyres_widens_along_k_t(seed):
         name: {"front_left": np.r_[getattr(plain, name)["front_left"][:cut],
                                    getattr(soft, name)["front_left"][cut:]]}
         for name in ("acceleration_ms2", "pressure_kpa")})
+    return plain, spliced, soft
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_a_window_that_holds_two_tyres_widens_along_k_t(seed):
+    """A window whose last 16 s come from the same road and noise with the tyre 50 % under-
+    inflated (an onset inside the window: a change the fitted spectrum cannot follow). Its
+    segments disagree on k_t by about 4.6 of a segment's stds (0.42 in log k_t against 0.038
+    sqrt(5.7)), and a third of them wholly on the other side adds about p (1 - p) 4.6^2 = 4.7 to
+    the ratio of k_t's sandwich variance to its stated one, whose expectation is 1 on a window
+    that follows the model: measured above 2.5 (against below 1.5 for the window unspliced) and
+    exactly what :meth:`misfit_variance` adds along k_t; the fit itself sits between the two."""
+    plain, spliced, soft = _spliced_windows(seed)
     kt = Theta.LOG_TYRE_STIFFNESS_RATIO
     before, mixed, after = (identify_corner(w, ZAFIRA_2001, "front_left")
                             for w in (plain, spliced, soft))
@@ -310,6 +322,62 @@ def test_a_window_that_holds_two_tyres_widens_along_k_t(seed):
     assert mixed.misfit_variance(np.eye(4)[kt]) == pytest.approx(
         mixed.segment_covariance[kt][kt] - mixed.monitored()[1][kt, kt], rel=1e-12)
     assert after.theta[kt] < mixed.theta[kt] < before.theta[kt]
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_a_windows_last_segments_alone_read_the_tyre_after_an_onset_inside_it(seed):
+    """The spliced window (its last 16 s with the tyre 50 % under-inflated: _spliced_windows):
+    its tail of the last two segments (16-24 and 20-28 s, all after the onset) reads k_t as the
+    same two segments of the wholly soft window do. The samples are the same; only the start of
+    the tail's two scoring steps differs (the spliced window's optimum, 3-4 of the tail's stds
+    off, against the soft one's). They agree within a quarter of the tail's std, the second
+    step's error being of second order (measured 0.00-0.15 on three roads and drops of 20-50 %;
+    one step alone fell short by up to 0.75), and the tail reads nearer the soft window than the
+    spliced window's own estimate does; the longest tail, from 4 s, holds 10 s of the healthy
+    tyre and reads between the two."""
+    _, spliced, soft = _spliced_windows(seed)
+    mixed, after = (identify_corner(w, ZAFIRA_2001, "front_left") for w in (spliced, soft))
+    assert mixed.segments == after.segments == 6
+    kt = MONITORED.index(TYRE.name)
+    last_two = {r: next(t for t in r.tails if t.segments == 2) for r in (mixed, after)}
+    tail, tail_soft = last_two[mixed], last_two[after]
+    assert tail.start_s == pytest.approx(16.0)
+    sd = np.sqrt(tail.covariance[kt][kt])
+    assert abs(tail.vector[kt] - tail_soft.vector[kt]) < 0.25 * sd
+    assert abs(tail.vector[kt] - after.theta[kt]) < abs(mixed.theta[kt] - after.theta[kt])
+    longest = max(mixed.tails, key=lambda t: t.segments)
+    assert longest.segments == 5
+    assert after.theta[kt] < longest.vector[kt] < mixed.theta[kt] + 3 * sd
+
+
+def test_the_tails_are_calibrated_and_agree_with_their_segments_refitted():
+    """Forty windows of healthy drives that follow the model (class C, 50 km/h, four roads):
+    each tail's log k_t ratio over its stated std (the truth is 0) scatters with a std within
+    three standard errors of 1 (a sample std of 40 has one of about 0.11; measured 0.96-1.17,
+    the two-segment tail's largest, as the same segments refitted give), and it agrees with
+    those segments refitted from the window's optimum to a median under a tenth of the tail's
+    std for each of the four ratios (measured at most 0.06: two scoring steps against a refit
+    run to convergence; single windows differ by up to 0.9, where a refit of two segments moves
+    a nuisance parameter they barely see)."""
+    model = CornerModel(params=ZAFIRA_2001, position="front_left")
+    z, differences = {j: [] for j in range(2, 6)}, {j: [] for j in range(2, 6)}
+    for seed in range(4):
+        drive = simulate_drive(ZAFIRA_2001, 300.0, 50.0, rate_hz=200.0, seed=seed,
+                               roads=[RoadSegment(0.0, "C", 2.0, 200 + seed)])
+        for window in (w for w in analysis_windows(drive) if w.usable):
+            fit, spectra = _consistent_fit(model, window, None, 50.0)
+            y = np.stack([window.acceleration_ms2["front_left"], window.pressure_kpa["front_left"]])
+            for tail in tail_fits(model, fit, spectra, window.analysis_speed_kmh):
+                refit = fit_corner(model, measured_spectra(
+                    y, window.rate_hz, window.analysis_speed_kmh,
+                    spectra.segment_starts[-tail.segments:]), fit.theta)
+                sd = np.sqrt(np.diag(tail.covariance))[:4]
+                z[tail.segments].append(tail.theta[Theta.LOG_TYRE_STIFFNESS_RATIO] / sd[0])
+                differences[tail.segments].append(np.abs(tail.theta[:4] - refit.theta[:4]) / sd)
+    for j in z:
+        assert len(z[j]) >= 35
+        assert abs(np.std(z[j]) - 1.0) < 3 / np.sqrt(2 * len(z[j]))
+        np.testing.assert_array_less(np.median(differences[j], axis=0), 0.1)
 
 
 def test_the_sandwich_conditions_as_the_covariance_does():

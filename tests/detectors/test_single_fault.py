@@ -153,7 +153,7 @@ def test_a_window_of_fewer_than_four_segments_does_not_act_alone():
 
 def test_a_window_that_alone_nearly_passes_the_one_window_test_is_clipped_in_the_runs():
     """A window at -3.0 of its stds, then one at -5.1 (short of h_1 = 5.21): unclipped, the pair
-    would stand (3.0 + 5.1) / sqrt(2) = 5.7 out, past h_2 = 5.26; with the last window clipped to
+    would stand (3.0 + 5.1) / sqrt(2) = 5.7 out, past h_2 = 5.31; with the last window clipped to
     -4 like every other in the runs it stands 4.9 out, and nothing is raised."""
     s, rho = 0.04, 0.0
     levels = {name: ParameterBaseline(0.0, 1e-4, 0.0, 20) for name in PARAMETER_NAMES}
