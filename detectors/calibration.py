@@ -389,11 +389,11 @@ def rereference(state: DetectorState, shifts: Mapping[str, Mapping[str, float]])
     likelihood: the shift is exact for the parameters theta scales. So the baseline's levels
     (those of the single-fault estimates too: ``q_f`` moves with ``x_f``, ``x_o - mu_o`` stays)
     and samples, its DTPS gain level (u = log g_p - log k_t ratio: ``u' = u + d_k_t``), the
-    chains' running sums (``sum w x' = sum w x - d sum w``), the scan's recent windows' x and
-    the evidence ratios move by ``d``; the decisions' ``x - mu_b``, and so every fault, CUSUM
-    and scan, stay as they were. ``shifts``:
-    position -> parameter name -> d (:meth:`Calibration.shifts`); the warm start only seeds the
-    next fit's search and is left as it is."""
+    chains' running sums (``sum w x' = sum w x - d sum w``), the scan's recent windows' x, the
+    onset tests' tails' x and the evidence ratios move by ``d``; the decisions' ``x - mu_b``,
+    and so every fault, CUSUM and scan, stay as they were. ``shifts``: position -> parameter
+    name -> d (:meth:`Calibration.shifts`); the warm start only seeds the next fit's search
+    and is left as it is."""
     def moved(position: str) -> np.ndarray:
         return np.array([shifts.get(position, {}).get(n, 0.0) for n in PARAMETER_NAMES])
 
@@ -434,8 +434,8 @@ def _moved_level(level: ParameterBaseline, d: float) -> ParameterBaseline:
 
 
 def _moved_chain(chain: Chain, name: str, d: float) -> Chain:
-    """A chain's run sums of w x and the scan's recent windows' x moved by -d, and its fault's
-    evidence ratios with them."""
+    """A chain's run sums of w x, the scan's recent windows' x and the onset tests' tails' x moved
+    by -d, and its fault's evidence ratios with them."""
     fault = chain.fault
     if fault is not None:
         column = BY_NAME[name].ratio_column
@@ -444,5 +444,6 @@ def _moved_chain(chain: Chain, name: str, d: float) -> Chain:
         fault = dataclasses.replace(fault, evidence=evidence)
     return dataclasses.replace(chain, run_sum_wx=chain.run_sum_wx - d * chain.run_sum_w,
                                first_wx=chain.first_wx - d * chain.first_w, fault=fault,
-                               recent=tuple((t, w, x - d) for t, w, x in chain.recent))
+                               recent=tuple((t, w, x - d) for t, w, x in chain.recent),
+                               tails=tuple((t, w, x - d) for t, w, x in chain.tails))
 

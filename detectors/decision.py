@@ -70,14 +70,20 @@ stiffness or damping, so every rule is one-sided (low):
 
       zeta_j = (w_n y_n + w_j y_j) / (w_n + w_j) / sqrt(1 / (w_n + w_j) + sigma_b^2)
 
-  (both y clipped as in the longer runs), with the longer runs' threshold. Exactly N(0, 1) on a
-  healthy corner as the runs are (the tail and the next window share no samples), it stands
-  ``d (1 + r_j) / sqrt(1 + r_j)`` out for a step of d window-stds whose onset precedes the tail,
-  ``r_j = w_j / w_n`` (about j / 6 of a window's information; on the second simulator's
-  development cars with a 35 % under-inflation, the first whole window's z of 4.8-5.0 where
-  h_1 is 5.21 became 5.4-6.0). A 35 % under-inflation whose onset falls in the first half of
-  a window is then found at the end of the next window as often as one that starts with a
-  window.
+  (both y clipped as in the longer runs), with the longer runs' threshold, where the previous
+  usable window ends where this one starts. On a healthy corner it is N(0, 1) as far as the
+  tail's and the window's stated stds hold (they share no samples; the baseline's error enters
+  once): the healthy tails' z of the second simulator's development drives scatter 0.86-0.97
+  (1236 tails of 16 drives), and on the project simulator's (tests/detectors) a two-segment
+  tail's 1.17 +- 0.13, a refit of its segments' alike. Like a run of two windows it passes only
+  where two stretches of data, each clipped to 4 of its stds, both stand about 3.5 or more out,
+  so that the heavy tail of one window's error enters it as it enters the two-window run. It
+  stands ``d (1 + r_j) / sqrt(1 + r_j)`` out for a step of d window-stds whose onset precedes the
+  tail, ``r_j = w_j / w_n`` (about j / 6 of a window's information where the extra scatter tau is
+  small): a factor up to ``sqrt(11 / 6)`` = 1.35 on the first whole window's. On 20 development
+  drives of the second simulator (tests/support, seeds 800-819) a 35 % under-inflation was found
+  within a driving minute 16 times against 13 without them, and the -20 % drives (820-839) kept
+  their 13 within 3 minutes at the runs' threshold raised from 5.26 to 5.31.
 
 **A second fault at a corner.** The estimates hold the corner's other parameters at their
 levels also while one of them has a fault open, so the open fault leaks into the others'
@@ -114,8 +120,8 @@ false-alarm rate is at most the sum):
   at C = 3, 5.56 at C = 12). Every chain-window raises at most one alarm, so bounding each
   window's exceedance bounds the rate however strongly the zeta are correlated (adjacent
   lengths from 2 on by ``sqrt(2/3)`` to ``sqrt(3/4)``, nested tails more, so the bound is
-  close: tests/detectors measures it for the runs). No tail margin: a mean over more than one
-  window's data has a thinner tail than one window.
+  close: tests/detectors measures it for the runs). No tail margin: a mean over two windows,
+  or over a window and a tail, each clipped, has a thinner tail than one window.
 
 With ``WINDOW_S`` = 30 s a 35 % under-inflation (-24 % of k_t, about 6 stds a window on
 the project's simulator) passes h_1 in the first whole window after its onset most of the time
@@ -481,8 +487,10 @@ def _advance(chain: Chain, name: str, position: str, result: CornerIdentificatio
     s_new = max(0.0, float(chain.s - z - k))
     trace = (chain.trace + (s_new,))[-TRACE_WINDOWS:]
     cusum_start = chain.run_start_s if chain.run_start_s is not None else result.start_s
-    raised = _scan_alarm(recent, chain.tails, level, limits, result.segments is None
-                         or result.segments >= ONE_WINDOW_MIN_SEGMENTS)
+    # the onset tests join the previous window's tails only where that window ends at this one
+    adjacent = bool(chain.recent) and abs(chain.recent[-1][0] + WINDOW_S - result.start_s) < 1e-6
+    raised = _scan_alarm(recent, chain.tails if adjacent else (), level, limits,
+                         result.segments is None or result.segments >= ONE_WINDOW_MIN_SEGMENTS)
     if raised is not None:  # the size is the windows' that raised it; the evidence starts at
         # Page's change point (the CUSUM's run) if that is earlier: the window straddling an
         # onset holds part of the change, too little to be one of the L

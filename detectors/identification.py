@@ -32,6 +32,12 @@ crest checks otherwise pulled the tyre's stiffness of a healthy car 30-40 % low 
 (on the second simulator, tests/support: a false alarm in 16 healthy hours, and the fattest
 tails of k_t's scatter).
 
+**A window's tails.** Each usable result also carries its last 2-5 segments fitted alone
+(:func:`tail_fits`: two Fisher-scoring steps from the window's optimum, on the tail's own
+periodograms, speeds and equivalent segments), for the decision's onset tests
+(detectors.decision): a fault that starts inside a window shows in its tail as it does in the
+next window, where the window's own estimate holds only part of it.
+
 **The segments' own scatter.** ``F^-1`` is theta's covariance if the model explains the window.
 Where it does not (a transient the segment test lets through, a change of road, speed or tyre
 inside the window that one fitted spectrum cannot follow), the segments pull the fit apart, and
@@ -651,43 +657,51 @@ def tail_fits(model: CornerModel, fit: CornerFit, spectra: Spectra,
     K the fit used, j < K) by two Fisher-scoring steps from the window's optimum theta. The
     first needs no new evaluation of the model:
 
-        theta_1 = theta - F_1^-1 (K_T g_T - K g),   F_1 = (K_T / K) (F - P) + P
+        theta_1 = theta - F_1^-1 (K_T g_T + P (theta - mu)),   F_1 = (K_T / K) (F - P) + P
 
-    with g_T and g the mean segment gradients (:func:`segment_gradients`) of the tail and of the
-    window, K_T and K their equivalent segments (:func:`segments_dof`), F the window's
-    information and P the priors' share of it: the window's optimum has ``K g`` plus the
-    priors' gradient at 0, so ``K_T g_T - K g`` is the tail's whole gradient there, and the
-    tail's information is the window's per equivalent segment times K_T, priors once. The
-    second evaluates the tail's own objective at theta_1 (its own speeds, ``speed_kmh`` the
-    window's at its rate, None where the fit fits it): ``theta_T = theta_1 - F_T^-1 grad_T``.
-    One step from a start an onset inside the window has put a few of the tail's stds away
-    falls short (on the project simulator, a 35 % under-inflation in the last 16 s: by up to
-    0.75 of the tail's std against the tail refitted); the second leaves an error of second
-    order in the first's, and stays in the window's basin where a refit of two or three
-    segments may run off along a nuisance parameter they barely see. The covariance is
-    ``F_T^-1`` and the sandwich the tail's segments' (:func:`sandwich_covariance`)."""
+    with g_T the tail's mean segment gradient at theta (:func:`segment_gradients`, on the
+    window's road terms), K_T and K the tail's and the window's equivalent segments
+    (:func:`segments_dof`), F the window's information and P, mu the priors' precision and
+    mean: the tail's information is the window's per equivalent segment times K_T, priors
+    once. The second evaluates the tail's own objective at theta_1 (its own speeds,
+    ``speed_kmh`` the window's at its rate, None where the fit fits it):
+    ``theta_T = theta_1 - F_T^-1 grad_T``. One step from a start that an onset inside the
+    window has put a few of the tail's stds away falls short (on the project simulator, drops
+    of 20-50 % in the last 16 s: by up to 0.75 of the tail's std against the tail refitted);
+    the second leaves an error of second order in the first's, and stays in the window's basin
+    where a refit of two or three segments may run off along a nuisance parameter they barely
+    see. The covariance is ``F_T^-1`` and the sandwich the tail's segments'
+    (:func:`sandwich_covariance`), both at theta_1. A tail is left out where a step meets a
+    singular information or ends non-finite or with a physical ratio beyond the windows'
+    bound (identify_corner's refusals, which the window itself passed)."""
     taper = scipy.signal.get_window("hann", int(round(SEGMENT_S * spectra.rate_hz)))
-    k = fit.gradients.shape[0]
-    window_gradient = spectra.dof * fit.gradients.mean(axis=0)
     prior = np.diag(fit.priors.precision)
+    prior_gradient = fit.priors.precision * (fit.theta - fit.priors.mean)
     data_information = np.linalg.inv(fit.covariance) - prior
     out = []
     for j in TAIL_SEGMENTS:
-        if j >= k:
+        if j >= fit.gradients.shape[0]:
             break
         starts = spectra.segment_starts[-j:]
         dof = segments_dof(starts, taper)
-        first = fit.theta - np.linalg.solve(dof / spectra.dof * data_information + prior,
-                                            dof * fit.gradients[-j:].mean(axis=0)
-                                            - window_gradient)
         tail = _welch_spectra(spectra.f_hz, spectra.S_segments[-j:], spectra.rate_hz, speed_kmh,
                               starts)
         terms = None if speed_kmh is None else _road_terms(model, tail.f_hz, tail.speeds_kmh)
-        at_first = _evaluate(model, tail, terms, fit.priors, first)
-        covariance = np.linalg.inv(at_first.fisher)
+        try:
+            first = fit.theta - np.linalg.solve(dof / spectra.dof * data_information + prior,
+                                                dof * fit.gradients[-j:].mean(axis=0)
+                                                + prior_gradient)
+            at_first = _evaluate(model, tail, terms, fit.priors, first)
+            covariance = np.linalg.inv(at_first.fisher)
+        except np.linalg.LinAlgError:
+            continue
+        theta = first - covariance @ at_first.grad
+        if (not np.all(np.isfinite(theta)) or not np.all(np.diag(covariance) > 0)
+                or np.any(np.abs(theta[:N_PHYSICAL]) > _MAX_LOG_RATIO)):
+            continue
         gradients = segment_gradients(at_first.S, at_first.A, tail.S_segments)
-        out.append(TailFit(segments=j, start_index=int(starts[0]),
-                           theta=first - covariance @ at_first.grad, covariance=covariance,
+        out.append(TailFit(segments=j, start_index=int(starts[0]), theta=theta,
+                           covariance=covariance,
                            sandwich=sandwich_covariance(gradients, tail.dof, covariance)))
     return tuple(out)
 

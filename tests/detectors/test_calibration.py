@@ -297,6 +297,9 @@ def test_rereferencing_leaves_every_decision_as_it_was():
                   for c in (chain, moved.chains[key]) for n in (1, len(chain.recent))]
         assert recent[0] - old == pytest.approx(recent[2] - new, abs=1e-12)
         assert recent[1] - old == pytest.approx(recent[3] - new, abs=1e-12)
+        assert chain.tails  # the onset tests' tails move as the windows do
+        for (_, _, x), (_, _, x_moved) in zip(chain.tails, moved.chains[key].tails, strict=True):
+            assert x - old == pytest.approx(x_moved - new, abs=1e-12)
     after = analyse_stream(rest, calibrated, moved, first.warm_start, ride=False)
     opened = [[(f.kind, f.detected_at_s) for s in a.steps for f in s.opened]
               for a in (plain, after)]

@@ -222,24 +222,28 @@ def _tail(start_s: float, segments: int, log_tyre: float, sigma: float) -> Segme
 
 
 def test_an_onset_inside_a_window_is_found_with_its_tail_at_the_next_window():
-    """A step of d = 4.6 window-stds whose onset lies 6 s into a window: that window reads a
-    fifth of the step off (-1 std, too little for any run) but its last five segments (from 8 s,
-    5/6 of a window's information: std s sqrt(6/5)) read the step, and the next window reads it
-    too, short of h_1 = 5.21 on its own. The onset test joins them: with the window clipped to
-    -4 stds, zeta = (4 + (5/6) 4.6) / (11/6) / sqrt(6/11) = 5.76 past h_L = 5.31 (sigma_b 0),
-    so the fault opens at the end of the next window, sized by the tail and that window, its
-    evidence from the start of the window that holds the onset (where the CUSUM's run started:
-    Page's change point, earlier than the tail's 8 s); without the tails nothing is raised there
-    (the pair of windows stands (1 + 4) / sqrt(2) = 3.5 out)."""
+    """A step of d = 4.6 window-stds whose onset lies inside a window, which reads a fifth of it
+    (-1 std, too little for any run; a case built for the rule) while its last five segments
+    (from 4 s, 5/6 of a window's information: std s sqrt(6/5)) read the step, and the next
+    window reads it too, short of h_1 = 5.21 on its own. The onset test joins them: with the
+    window clipped to -4 stds, zeta = (4 + (5/6) 4.6) / (11/6) / sqrt(6/11) = 5.76 past h_L =
+    5.31 (sigma_b 0), so the fault opens at the end of the next window, sized by the tail and
+    that window, its evidence from the start of the window that holds the onset (where the
+    CUSUM's run started: Page's change point, earlier than the tail's 4 s); without the tails
+    nothing is raised there (the pair of windows stands (1 + 4) / sqrt(2) = 3.5 out), nor where
+    a window is missing between the two (the tail is not joined to a window it does not end at)."""
     s, d, params = 0.04, 4.6, load_profile()
     limits = thresholds(1)
     zeta = (4 + 5 / 6 * d) / (11 / 6) / np.sqrt(6 / 11)
     assert d < limits.one_window and (1 + 4) / np.sqrt(2) < limits.scan < zeta
-    for with_tails, expected in ((True, [(3, 2 * WINDOW_S)]), (False, [])):
+    # with the tails; without them; with them, the last window a window later (a gap between)
+    for with_tails, gap, expected in ((True, 0, [(3, 2 * WINDOW_S)]), (False, 0, []),
+                                      (True, 1, [])):
         state, opened = _ready_state(0.0), []
         for n, y in enumerate((0.0, 0.0, -s, -d * s)):
-            tails = (_tail(WINDOW_S * n + 8.0, 5, -d * s if n == 2 else y, s * np.sqrt(6 / 5)),)
-            result = dataclasses.replace(_result(WINDOW_S * n, y, s),
+            start_s = WINDOW_S * (n + (gap if n == 3 else 0))
+            tails = (_tail(start_s + 4.0, 5, -d * s if n == 2 else y, s * np.sqrt(6 / 5)),)
+            result = dataclasses.replace(_result(start_s, y, s),
                                          tails=tails if with_tails else None)
             out = step(state, {"front_left": result}, WINDOW_S, params)
             state = out.state
