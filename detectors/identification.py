@@ -112,11 +112,12 @@ speed is estimated from the same window and its error moves k_t through their co
 in the fit: a decision must count it. The basins' jaggedness is why the
 refusal rules above come first: the quadratic approximation holds within the basin found.
 
-Cost (``ridewatch bench detectors`` measures a car with a speed channel, which never runs this):
-a window whose speed is fitted costs about six fits instead of one, about 0.13 CPU s per corner
-without a warm start (the coarse search's 140 speeds 0.03 s of it; fewer fits with a warm
-start, which stands for the reference fit): 14 CPU s per vehicle-hour for one instrumented
-corner on the bench's drive, against about 4 with a speed channel (one core, on a shared machine).
+Cost (``ridewatch bench detectors`` measures a car with a speed channel, which never runs this): a
+window whose speed is fitted costs about six fits instead of one, about 0.13 CPU s per corner
+without a warm start (the coarse search's 140 speeds 0.03 s of it; fewer fits with a warm start,
+which stands for the reference fit): 14 CPU s per vehicle-hour (version 12, before the tails' four
+evaluations a window) for one instrumented corner on the bench's drive, against about 4 with a
+speed channel (one core, on a shared machine).
 """
 
 from __future__ import annotations
