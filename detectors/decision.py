@@ -278,6 +278,9 @@ class Fault:
         return dataclasses.asdict(self)
 
 
+Entry = tuple[float, float, float]  #: (start_s, w = 1 / s^2, x) of a window or a tail
+
+
 @dataclass(frozen=True)
 class Chain:
     """CUSUM and scan state of one corner and parameter: ``run_*`` accumulate the size's windows
@@ -294,9 +297,9 @@ class Chain:
     resolve: float = 0.0
     fault: Fault | None = None
     trace: tuple[float, ...] = ()  #: S of the run's last TRACE_WINDOWS windows (for figures)
-    recent: tuple[tuple[float, float, float], ...] = ()
+    recent: tuple[Entry, ...] = ()
     #: The last window's tails (start, w, x) while no fault is open: the onset test's.
-    tails: tuple[tuple[float, float, float], ...] = ()
+    tails: tuple[Entry, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -409,31 +412,28 @@ def _size(chain: Chain) -> tuple[float, float]:
     return chain.run_sum_wx / chain.run_sum_w, chain.run_sum_w
 
 
-Entry = tuple[float, float, float]  #: (start_s, w = 1 / s^2, x) of a window or a tail
-
-
 def _scan_alarm(recent: tuple[Entry, ...], tails: tuple[Entry, ...], level: ParameterBaseline,
                 limits: Thresholds, one_window: bool) -> tuple[Entry, ...] | None:
     """The windows of the scan's run (the last L of ``recent``, L of ``SCAN_LENGTHS``) or of the
     onset test (a tail of the previous window, of ``tails``, and the last window) whose zeta
     (module docstring: the last window's own y for L = 1 where ``one_window``, every entry's
     clipped y in the others) is furthest past its threshold, or None when none is past."""
-    w = np.array([r[1] for r in reversed(recent)])
-    y = np.array([r[2] for r in reversed(recent)]) - level.log_ratio
-    y_clipped = np.clip(y, -Z_CLIP / np.sqrt(w), Z_CLIP / np.sqrt(w))
+    def weighed(entries) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(w, y, y clipped to +-Z_CLIP of its std) of ``entries`` against the baseline."""
+        w = np.array([e[1] for e in entries], float)
+        y = np.array([e[2] for e in entries], float) - level.log_ratio
+        return w, y, np.clip(y, -Z_CLIP / np.sqrt(w), Z_CLIP / np.sqrt(w))
+
+    w, y, y_clipped = weighed(recent[::-1])
+    w_tail, _, y_tail = weighed(tails)
     lengths = np.array([n for n in SCAN_LENGTHS if n <= w.size])
-    a, b = np.cumsum(w)[lengths - 1], np.cumsum(w * y_clipped)[lengths - 1]
+    a = np.concatenate([np.cumsum(w)[lengths - 1], w[0] + w_tail])
+    b = np.concatenate([np.cumsum(w * y_clipped)[lengths - 1],
+                        w[0] * y_clipped[0] + w_tail * y_tail])
     if one_window:  # its own y, unclipped (clipped, one window cannot pass h_1)
         b[0] = w[0] * y[0]
-    runs = [recent[-n:] for n in lengths]
-    limit = [limits.scan_limit(int(n)) for n in lengths]
-    for tail in tails:
-        w_t = tail[1]
-        clip = Z_CLIP / np.sqrt(w_t)
-        y_t = float(np.clip(tail[2] - level.log_ratio, -clip, clip))
-        a, b = np.append(a, a[0] + w_t), np.append(b, w[0] * y_clipped[0] + w_t * y_t)
-        runs.append((tail, recent[-1]))
-        limit.append(limits.scan)
+    runs = [recent[-n:] for n in lengths] + [(tail, recent[-1]) for tail in tails]
+    limit = [limits.scan_limit(int(n)) for n in lengths] + [limits.scan] * len(tails)
     margin = (b / a) / np.sqrt(1.0 / a + level.std**2) + np.array(limit)
     worst = int(np.argmin(margin))
     return runs[worst] if margin[worst] < 0.0 else None
